@@ -1,0 +1,17 @@
+#!/usr/bin/env python3
+"""Build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu reproducibly.
+
+Usage: python build_fmu.py [DEST_DIR]      (same as: qcfmu build [--dest DEST_DIR])
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
+
+from qcfmu.fmi.build import DEFAULT_DEST, build_all  # noqa: E402
+
+if __name__ == "__main__":
+    dest = Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT_DEST
+    for path in build_all(dest):
+        print(f"built {path}")

@@ -1,0 +1,9 @@
+"""qcfmu: the 4-DOF driver-seat quarter-car ride-comfort model as FMI 2.0 co-simulation FMUs.
+
+Data flows one way: parameters -> road / model -> FMUs (fmi/) -> master (cosim)
+-> results -> metrics -> studies -> plots.  The reference solver (reference)
+is the independent witness the co-simulation is validated against.
+Importing this package is cheap: submodules load on demand.
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,287 @@
+"""The co-simulation master: RoadProfile.fmu feeds QuarterCar.fmu, through fmpy.
+
+Algorithm (per run):
+
+1. Load each FMU once per process (:func:`session`), later runs ``fmi2Reset``.
+2. Set parameters, ``fmi2SetupExperiment``, enter/exit initialisation.
+3. Step both FMUs on a fixed communication grid ``t_k = t_start + k h``
+   (default h = 1 ms).  When the road's ``next_break`` falls inside a step the
+   step is split so that a communication point lands exactly on it; the road's
+   right-hand values there start the next sub-step.  The road's outputs
+   (z, v, a) at the start of each (sub-)step are the car's inputs (the car
+   holds them to second order over the step).
+4. At each grid point the road's new outputs are set on the car before the
+   car's outputs are read, so the car's direct feedthrough (accelerations,
+   tire signals) sees the road at that time.
+
+FMU errors (a status of fmi2Error or worse, or fmi2Discard from doStep) raise
+:class:`FmuError` carrying the FMU's own log messages.
+
+The hot loop calls fmpy's raw ctypes functions with preallocated arrays.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference,
+                       fmi2Integer, fmi2True, fmi2False)
+
+from .parameters import DEFAULT_STEP, car_parameters, profile_code, unknown_name_message
+from .results import COLUMNS, Result
+from .road import NO_BREAK, SNAP, RoadSpec
+
+FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
+CAR_FMU = Path(os.environ.get("QCFMU_CAR_FMU", FMU_DIR / "QuarterCar.fmu"))
+ROAD_FMU = Path(os.environ.get("QCFMU_ROAD_FMU", FMU_DIR / "RoadProfile.fmu"))
+
+_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+_CAR_OUTPUTS = tuple(c for c in COLUMNS if c not in ("z_y", "v_y", "a_y"))
+
+
+class FmuError(RuntimeError):
+    """An FMU call failed; ``messages`` holds the FMU's own log lines."""
+
+    def __init__(self, fmu: str, call: str, status: int, messages: Sequence[str]):
+        self.fmu, self.call, self.status, self.messages = fmu, call, status, list(messages)
+        text = "; ".join(messages) if messages else "no message (instantiate with logging on)"
+        super().__init__(f"{fmu}: {call} returned {_STATUS.get(status, status)}: {text}")
+
+
+class _Instance:
+    """One FMU2Slave with its value references, a message log and raw fast calls."""
+
+    def __init__(self, path: Path, name: str):
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"FMU file {str(path)!r} does not exist (run `qcfmu build` "
+                                    f"or python build_fmu.py)")
+        self.path = Path(path)
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.unzipdir = extract(str(path))
+        self.messages: list[str] = []
+        self.name = name
+        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                               modelIdentifier=self.md.coSimulation.modelIdentifier,
+                               instanceName=name)
+        self._callbacks = self._make_callbacks()
+        self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        f = self.slave._functions
+        self._doStep = f["fmi2DoStep"]
+        self._getReal = f["fmi2GetReal"]
+        self._setReal = f["fmi2SetReal"]
+        self.c = self.slave.component
+
+    def _make_callbacks(self):
+        messages = self.messages
+
+        def logger(env, instance, status, category, message):
+            text = message.decode("utf-8", "replace") if message else ""
+            messages.append(text)
+            if len(messages) > 1000:
+                del messages[:500]
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        from fmpy import calloc, free
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(ctypes.byref(cb))
+        except Exception:  # pragma: no cover - proxy is optional
+            pass
+        self._logger_ref = logger
+        return cb
+
+    def refs(self, names: Sequence[str]):
+        missing = [n for n in names if n not in self.vr]
+        if missing:
+            raise KeyError(unknown_name_message(f"variable of {self.name}", missing[0], self.vr))
+        return (fmi2ValueReference * len(names))(*[self.vr[n] for n in names])
+
+    def fail(self, call: str, status: int):
+        msgs = list(self.messages)
+        self.messages.clear()
+        raise FmuError(self.name, call, status, msgs)
+
+    def call(self, call: str, *args):
+        """Run a high-level fmpy call, turning fmpy's exception into FmuError."""
+        from fmpy.fmi1 import FMICallException
+
+        self.messages.clear()
+        try:
+            return getattr(self.slave, call)(*args)
+        except FMICallException as exc:
+            self.fail(call, exc.status)
+
+    def set_values(self, values: Mapping[str, float | int]):
+        for name, value in values.items():
+            if name not in self.vr:
+                raise KeyError(unknown_name_message(f"variable of {self.name}", name, self.vr))
+            if self.types[name] in ("Integer", "Enumeration"):
+                self.call("setInteger", [self.vr[name]], [int(value)])
+            else:
+                self.call("setReal", [self.vr[name]], [float(value)])
+
+    def close(self):
+        try:
+            self.slave.terminate()
+        except Exception:
+            pass
+        try:
+            self.slave.freeInstance()
+        except Exception:
+            pass
+
+
+class Session:
+    """Both FMUs loaded and instantiated once; :meth:`run` resets and reuses them."""
+
+    def __init__(self, car_fmu: str | Path = CAR_FMU, road_fmu: str | Path = ROAD_FMU):
+        self.car = _Instance(Path(car_fmu), "car")
+        self.road = _Instance(Path(road_fmu), "road")
+        self._used = False
+        self._lock = threading.Lock()
+
+    def close(self):
+        self.car.close()
+        self.road.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def run(self, road: RoadSpec, params: Mapping[str, float] | None = None,
+            stop_time: float | None = None, comm_step: float = DEFAULT_STEP,
+            start_time: float = 0.0, output_every: int = 1,
+            F_act: float = 0.0) -> Result:
+        """Co-simulate ``road`` from ``start_time`` to ``stop_time`` [s].
+
+        Returns a Result on the grid t_start + k * comm_step * output_every with
+        every column of results.COLUMNS.  ``params``: car parameter overrides.
+        """
+        p = car_parameters(params)
+        if not (isinstance(comm_step, (int, float)) and math.isfinite(comm_step) and comm_step > 0):
+            raise ValueError(f"communication step = {comm_step!r} s is outside its allowed "
+                             f"range (0, inf) s")
+        stop = road.default_stop_time if stop_time is None else float(stop_time)
+        if not (math.isfinite(stop) and stop > start_time):
+            raise ValueError(f"stop time = {stop_time!r} s must be finite and > start time "
+                             f"{start_time:g} s")
+        if not (isinstance(output_every, int) and output_every >= 1):
+            raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
+        n_steps = int(math.floor((stop - start_time) / comm_step + 1e-9))
+        with self._lock:
+            return self._run(road, p, start_time, comm_step, n_steps, output_every, float(F_act))
+
+    def _initialise(self, road: RoadSpec, p: Mapping[str, float], start_time: float):
+        car, rd = self.car, self.road
+        if self._used:
+            car.call("reset")
+            rd.call("reset")
+        self._used = True
+        car.set_values(p)
+        rd.set_values({"profile": profile_code(road.profile), "height": road.height,
+                       "length": road.length, "speed": road.speed, "distance": road.distance,
+                       "ramp": road.ramp})
+        for inst in (car, rd):
+            inst.call("setupExperiment", None, start_time)
+            inst.call("enterInitializationMode")
+            inst.call("exitInitializationMode")
+
+    def _run(self, road, p, t_start, h, n_steps, every, F_act) -> Result:
+        self._initialise(road, p, t_start)
+        car, rd = self.car, self.road
+        road_vr = rd.refs(("z", "v", "a", "next_break"))
+        road_val = (fmi2Real * 4)()
+        in_vr = car.refs(("z_y", "v_y", "a_y", "F_act"))
+        in_val = (fmi2Real * 4)()
+        out_vr = car.refs(_CAR_OUTPUTS)
+        n_out = len(_CAR_OUTPUTS)
+        out_val = (fmi2Real * n_out)()
+        doStep_car, doStep_road = car._doStep, rd._doStep
+        get, set_ = rd._getReal, car._setReal
+        cget = car._getReal
+        cc, rc = car.c, rd.c
+
+        n_rows = n_steps // every + 1
+        table = np.empty((n_rows, n_out + 3))
+        in_val[3] = F_act
+
+        def road_to_car():
+            """Read the road's outputs and set them as the car's inputs."""
+            s = get(rc, road_vr, 4, road_val)
+            if s > 1:
+                rd.fail("fmi2GetReal", s)
+            in_val[0], in_val[1], in_val[2] = road_val[0], road_val[1], road_val[2]
+            s = set_(cc, in_vr, 4, in_val)
+            if s > 1:
+                car.fail("fmi2SetReal", s)
+
+        def record(row):
+            s = cget(cc, out_vr, n_out, out_val)
+            if s > 1:
+                car.fail("fmi2GetReal", s)
+            table[row, :n_out] = out_val
+            table[row, n_out:] = in_val[0], in_val[1], in_val[2]
+
+        road_to_car()
+        record(0)
+        t = t_start
+        row = 1
+        for k in range(1, n_steps + 1):
+            t_target = t_start + k * h
+            while t < t_target - SNAP:
+                nb = road_val[3]
+                t_end = nb if (nb < t_target - SNAP and nb > t + SNAP) else t_target
+                dt = t_end - t
+                s = doStep_car(cc, t, dt, fmi2True)
+                if s != 0:
+                    car.fail(f"fmi2DoStep(t={t!r}, h={dt!r})", s)
+                s = doStep_road(rc, t, dt, fmi2True)
+                if s != 0:
+                    rd.fail(f"fmi2DoStep(t={t!r}, h={dt!r})", s)
+                t = t_end
+                road_to_car()
+            if k % every == 0:
+                record(row)
+                row += 1
+        time = t_start + h * every * np.arange(n_rows)
+        names = (*_CAR_OUTPUTS, "z_y", "v_y", "a_y")
+        sig = {n: table[:, i].copy() for i, n in enumerate(names)}
+        sig = {c: sig[c] for c in COLUMNS}
+        return Result(time=time, signals=sig,
+                      meta={"source": "cosim", "road": road, "params": dict(p), "comm_step": h})
+
+
+_SESSIONS: dict[tuple[str, str], Session] = {}
+
+
+def session(car_fmu: str | Path = CAR_FMU, road_fmu: str | Path = ROAD_FMU) -> Session:
+    """The process-wide Session for these FMU files (loaded on first use)."""
+    key = (str(Path(car_fmu).resolve()), str(Path(road_fmu).resolve()))
+    s = _SESSIONS.get(key)
+    if s is None:
+        s = _SESSIONS[key] = Session(car_fmu, road_fmu)
+    return s
+
+
+def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
+             stop_time: float | None = None, comm_step: float = DEFAULT_STEP, **kw) -> Result:
+    """Co-simulate the two FMUs (the process-wide session) and return a Result."""
+    car_fmu = kw.pop("car_fmu", CAR_FMU)
+    road_fmu = kw.pop("road_fmu", ROAD_FMU)
+    return session(car_fmu, road_fmu).run(road, params, stop_time, comm_step, **kw)

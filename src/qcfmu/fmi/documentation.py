@@ -1,0 +1,50 @@
+"""The documentation/ folder inside each FMU: an HTML page generated from the tables."""
+
+from __future__ import annotations
+
+import html
+
+from .interface import FmuInfo
+
+_EQUATIONS = """\
+M_h z_h'' = - C_p (z_h' - z_b') - K_p (z_h - z_b)
+M_b z_b'' =   C_p (z_h' - z_b') + K_p (z_h - z_b) - C_c (z_b' - z_s') - K_c (z_b - z_s)
+M_s z_s'' =   C_c (z_b' - z_s') + K_c (z_b - z_s) - C_s (z_s' - z_u') - K_s (z_s - z_u) + F_act
+M_u z_u'' =   C_s (z_s' - z_u') + K_s (z_s - z_u) - K_t (z_u - z_y) - F_act"""
+
+_ROAD = """\
+bump:      z = h sin(pi v (t - t0) / L)   on [t0, t0 + L/v), else 0;  t0 = distance / speed
+pothole:   z = -h sin(pi v (t - t0) / L)  on [t0, t0 + L/v), else 0
+step:      z = h for t >= t0
+trapezoid: linear ramp up over `ramp` metres, flat top at h, linear ramp down; 0 outside
+At a breakpoint every output is the right-hand limit (pieces are half-open [start, end))."""
+
+
+def render(info: FmuInfo) -> dict[str, bytes]:
+    """{file name: bytes} of the FMU's documentation folder."""
+    rows = []
+    for vr, v in enumerate(info.variables):
+        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in (
+            v.name, vr, v.causality, v.variability, v.unit or "", "" if v.start is None else v.start,
+            "" if v.min is None else v.min, "" if v.max is None else v.max, v.description)) + "</tr>")
+    body = _EQUATIONS if info.model_identifier == "QuarterCar" else _ROAD
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{info.model_identifier}</title>
+<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
+table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px}}</style></head>
+<body><h1>{info.model_identifier}</h1>
+<p>{html.escape(info.description)}.</p>
+<p>Part of qcfmu: the 4-DOF driver-seat quarter-car model of Mitra &amp; Banerjee (iNaCoMM 2013)
+as FMI 2.0 co-simulation FMUs. Built with pythonfmu; needs a Python 3 interpreter with numpy
+(see resources/requirements.txt).</p>
+<h2>{"Equations of motion" if info.model_identifier == "QuarterCar" else "Profiles"}</h2>
+<pre>{html.escape(body)}</pre>
+<h2>Variables</h2>
+<table><tr><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>unit</th>
+<th>start</th><th>min</th><th>max</th><th>description</th></tr>
+{chr(10).join(rows)}
+</table>
+<p>Default experiment: 0 to {info.stop_time:g} s, step {info.step_size:g} s.</p>
+</body></html>
+"""
+    return {"index.html": page.encode("utf-8")}

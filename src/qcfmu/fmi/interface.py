@@ -1,0 +1,152 @@
+"""Every fact of the two FMU interfaces, in one place.
+
+Value references are the position in these tables (pythonfmu numbers variables
+in registration order), so the slaves register them in exactly this order.
+Names, units and defaults of parameters come from :mod:`qcfmu.parameters`.
+
+These names are a contract with users; keep them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..parameters import CAR_PARAMETERS, PROFILES, ROAD_PARAMETERS, DEFAULT_STEP
+from ..road import RoadSpec
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU scalar variable.
+
+    ``kind``: 'Real' or 'Integer'.  ``depends`` (outputs): names of inputs it
+    depends on directly (feedthrough); ``init_depends``: names it depends on at
+    initialisation (None = not an InitialUnknown, i.e. initial="exact" or not an output).
+    """
+
+    name: str
+    kind: str
+    causality: str
+    variability: str
+    description: str
+    unit: str | None = None
+    start: float | int | None = None
+    initial: str | None = None
+    min: float | None = None
+    max: float | None = None
+    display_unit: str | None = None
+    depends: tuple[str, ...] = ()
+    init_depends: tuple[str, ...] | None = None
+
+
+def _param_var(p) -> Var:
+    return Var(p.name, "Real", "parameter", "tunable" if p.tunable else "fixed",
+               f"{p.description}; allowed {p.range_text()}", p.unit, p.default,
+               None, p.min, p.max, p.display_unit)
+
+
+_CAR_PARAMS = tuple(_param_var(p) for p in CAR_PARAMETERS)
+_MASSES_KT = ("M_h", "M_b", "M_s", "M_u", "K_t")
+
+
+def _out(name, unit, desc, depends=(), init_depends=None):
+    if init_depends is None:
+        return Var(name, "Real", "output", "continuous", desc, unit, 0.0, "exact", depends=depends)
+    return Var(name, "Real", "output", "continuous", desc, unit, None, "calculated",
+               depends=depends, init_depends=init_depends)
+
+
+QUARTER_CAR: tuple[Var, ...] = (
+    *_CAR_PARAMS,
+    Var("z_y", "Real", "input", "continuous",
+        "road height under the tire at the step's start, positive up", "m", 0.0),
+    Var("v_y", "Real", "input", "continuous", "road height rate dz_y/dt at the step's start", "m/s", 0.0),
+    Var("a_y", "Real", "input", "continuous", "road height curvature d2z_y/dt2 at the step's start",
+        "m/s2", 0.0),
+    Var("F_act", "Real", "input", "continuous",
+        "actuator force between sprung and unsprung mass: +F_act on M_s (up), -F_act on M_u", "N", 0.0),
+    _out("z_h", "m", "head displacement from static equilibrium, positive up"),
+    _out("z_b", "m", "lower body and seat displacement, positive up"),
+    _out("z_s", "m", "sprung mass displacement, positive up"),
+    _out("z_u", "m", "wheel (unsprung mass) displacement, positive up"),
+    _out("v_h", "m/s", "head velocity"),
+    _out("v_b", "m/s", "lower body velocity"),
+    _out("v_s", "m/s", "sprung mass velocity"),
+    _out("v_u", "m/s", "wheel velocity"),
+    _out("a_h", "m/s2", "head acceleration", (), ()),
+    _out("a_b", "m/s2", "lower body acceleration", (), ()),
+    _out("a_s", "m/s2", "sprung mass acceleration", ("F_act",), ("F_act", "M_s")),
+    _out("a_u", "m/s2", "wheel acceleration", ("z_y", "F_act"), ("z_y", "F_act", "M_u", "K_t")),
+    _out("tire_deflection", "m", "dynamic tire compression z_y - z_u (positive = compressed)",
+         ("z_y",), ("z_y",)),
+    _out("tire_force", "N", "road force on the wheel K_t (delta_static + z_y - z_u), static load "
+         "included; negative = wheel has left the road", ("z_y",), ("z_y", *_MASSES_KT)),
+    _out("suspension_travel", "m", "z_s - z_u (positive = suspension extended)"),
+)
+
+_ROAD_DEFAULT = RoadSpec()
+_PROFILE_DOC = ", ".join(f"{i + 1}={n}" for i, n in enumerate(PROFILES))
+_ROAD_PARAM_NAMES = ("profile", *(p.name for p in ROAD_PARAMETERS))
+
+ROAD_PROFILE: tuple[Var, ...] = (
+    Var("profile", "Integer", "parameter", "fixed", f"road profile: {_PROFILE_DOC}",
+        None, PROFILES.index(_ROAD_DEFAULT.profile) + 1, None, 1, len(PROFILES)),
+    *(_param_var(p) for p in ROAD_PARAMETERS),
+    Var("z", "Real", "output", "continuous",
+        "road height under the wheel, positive up (right-hand limit at breakpoints)", "m",
+        init_depends=_ROAD_PARAM_NAMES, initial="calculated"),
+    Var("v", "Real", "output", "continuous", "road height rate dz/dt (right-hand limit)", "m/s",
+        init_depends=_ROAD_PARAM_NAMES, initial="calculated"),
+    Var("a", "Real", "output", "continuous", "road height curvature d2z/dt2 (right-hand limit)",
+        "m/s2", init_depends=_ROAD_PARAM_NAMES, initial="calculated"),
+    Var("next_break", "Real", "output", "discrete",
+        "time of the profile's next breakpoint after the current time (1e30 when none is left); "
+        "a master should end a communication step there", "s",
+        init_depends=_ROAD_PARAM_NAMES, initial="calculated"),
+)
+
+#: Units used by either FMU, for UnitDefinitions: name -> (SI exponents, displayUnits).
+UNIT_DEFINITIONS: dict[str, tuple[dict[str, int], dict[str, tuple[float, float]]]] = {
+    "kg": ({"kg": 1}, {}),
+    "m": ({"m": 1}, {}),
+    "s": ({"s": 1}, {}),
+    "m/s": ({"m": 1, "s": -1}, {"km/h": (1 / 3.6, 0.0)}),
+    "m/s2": ({"m": 1, "s": -2}, {}),
+    "N": ({"kg": 1, "m": 1, "s": -2}, {}),
+    "N/m": ({"kg": 1, "s": -2}, {}),
+    "N.s/m": ({"kg": 1, "s": -1}, {}),
+}
+
+
+@dataclass(frozen=True)
+class FmuInfo:
+    model_identifier: str
+    description: str
+    variables: tuple[Var, ...]
+    stop_time: float
+    step_size: float = DEFAULT_STEP
+
+
+QUARTER_CAR_INFO = FmuInfo(
+    "QuarterCar",
+    "4-DOF driver-seat quarter-car (head, lower body + seat, sprung mass, wheel), vertical motion "
+    "from static equilibrium; exact integration over each communication step for a road input "
+    "held to second order (value, slope, curvature at the step's start)",
+    QUARTER_CAR, _ROAD_DEFAULT.default_stop_time)
+
+ROAD_PROFILE_INFO = FmuInfo(
+    "RoadProfile",
+    "Road height under a wheel moving at constant speed over a bump, step, pothole or trapezoid, "
+    "with its first two time derivatives and the time of the next breakpoint",
+    ROAD_PROFILE, _ROAD_DEFAULT.default_stop_time)
+
+
+def value_reference(variables: tuple[Var, ...], name: str) -> int:
+    """Value reference of a variable by name (its index in the table)."""
+    for i, v in enumerate(variables):
+        if v.name == name:
+            return i
+    from ..parameters import unknown_name_message
+    raise KeyError(unknown_name_message("FMU variable", name, (v.name for v in variables)))
+
+

@@ -1,0 +1,206 @@
+"""The single source of truth for every parameter of qcfmu.
+
+Each parameter is declared once here with its unit, description, default and
+allowed range.  The FMU model descriptions, the CLI help and the docs read
+these tables; nothing else states a default.
+
+Car parameters (SPEC section 1): four masses, three spring/damper links and the
+tire spring.  Road parameters (SPEC section 2): the profile shape and how the
+wheel meets it.
+
+Units are SI throughout (kg, m, s, N).  Speed is stored in m/s; km/h is only a
+display unit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Mapping
+
+#: Standard gravity [m/s2], used only for the static tire load.
+GRAVITY = 9.80665
+
+
+class ParameterError(ValueError):
+    """A parameter value is outside its allowed range, not finite, or unknown."""
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One physical parameter: name, unit, meaning, default and allowed range.
+
+    The allowed range is ``min < value`` (``min <= value`` if
+    ``min_inclusive``) and ``value <= max``; the value must be finite.
+    """
+
+    name: str
+    unit: str
+    description: str
+    default: float
+    min: float
+    min_inclusive: bool
+    max: float
+    tunable: bool = False
+    display_unit: str | None = None
+
+    def range_text(self) -> str:
+        lo = "[" if self.min_inclusive else "("
+        return f"{lo}{self.min:g}, {self.max:g}] {self.unit}"
+
+    def check(self, value: object) -> float:
+        """Return ``value`` as float, or raise ParameterError naming the parameter."""
+        try:
+            x = float(value)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"parameter {self.name} = {value!r} is not a number; "
+                f"allowed range {self.range_text()}") from None
+        ok_lo = x >= self.min if self.min_inclusive else x > self.min
+        if not math.isfinite(x) or not ok_lo or x > self.max:
+            raise ParameterError(
+                f"parameter {self.name} = {x!r} is outside its allowed range "
+                f"{self.range_text()} ({self.description})")
+        return x
+
+
+def _mass(name, default, what):
+    return ParameterSpec(name, "kg", what, default, 0.0, False, 1.0e5)
+
+
+def _spring(name, default, what, strictly_positive=False, tunable=False):
+    return ParameterSpec(name, "N/m", what, default, 0.0, not strictly_positive,
+                         1.0e9, tunable)
+
+
+def _damper(name, default, what, tunable=False):
+    return ParameterSpec(name, "N.s/m", what, default, 0.0, True, 1.0e7, tunable)
+
+
+#: The 11 car parameters, top of the chain first (SPEC section 1).
+CAR_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _mass("M_h", 20.0, "head and upper-body mass"),
+    _mass("M_b", 45.0, "lower-body and seat mass"),
+    _mass("M_s", 240.0, "sprung mass (quarter car body)"),
+    _mass("M_u", 36.0, "unsprung mass (wheel)"),
+    _spring("K_p", 45005.3, "thorax-pelvis stiffness (head to lower body)"),
+    _damper("C_p", 1360.0, "thorax-pelvis damping (head to lower body)"),
+    _spring("K_c", 20000.0, "seat cushion stiffness (lower body to sprung mass)"),
+    _damper("C_c", 1649.03, "seat cushion damping (lower body to sprung mass)"),
+    _spring("K_s", 20000.0, "suspension stiffness (sprung to unsprung mass)"),
+    _damper("C_s", 1649.03, "suspension damping (sprung to unsprung mass)", tunable=True),
+    _spring("K_t", 160000.0, "tire stiffness (wheel to road), a pure spring",
+            strictly_positive=True),
+)
+
+CAR_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in CAR_PARAMETERS)
+_CAR_BY_NAME = {p.name: p for p in CAR_PARAMETERS}
+
+#: Road profile kinds, in the order of their FMU integer codes (1-based).
+PROFILES: tuple[str, ...] = ("bump", "step", "pothole", "trapezoid")
+
+
+def profile_code(profile: str) -> int:
+    """FMU integer code of a profile name (bump=1, step=2, ...)."""
+    try:
+        return PROFILES.index(profile) + 1
+    except ValueError:
+        raise ParameterError(
+            f"road profile {profile!r} is unknown; allowed: {', '.join(PROFILES)}") from None
+
+
+def profile_name(code: int) -> str:
+    """Profile name of an FMU integer code; ParameterError if out of range."""
+    if isinstance(code, bool) or not isinstance(code, int) or not 1 <= code <= len(PROFILES):
+        raise ParameterError(
+            f"profile = {code!r} is outside its allowed range [1, {len(PROFILES)}] "
+            f"({', '.join(f'{i + 1}={n}' for i, n in enumerate(PROFILES))})")
+    return PROFILES[code - 1]
+
+
+#: Road parameters (SPEC section 2).  ``ramp`` applies to the trapezoid only;
+#: its default is a quarter of the default length (the CLI and Python API use
+#: length/4 when no ramp is given).
+ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("height", "m", "bump height, step height or pothole depth (>= 0)",
+                  0.1, 0.0, True, 1.0),
+    ParameterSpec("length", "m", "profile length along the road (ignored by the step)",
+                  1.0, 0.0, False, 1000.0),
+    ParameterSpec("speed", "m/s", "vehicle forward speed", 10.0 / 3.6, 0.0, False, 100.0,
+                  display_unit="km/h"),
+    ParameterSpec("distance", "m", "distance from the wheel to the profile's start at t = 0",
+                  1.0, 0.0, True, 1.0e4),
+    ParameterSpec("ramp", "m", "trapezoid ramp length on each side (<= length/2)",
+                  0.25, 0.0, False, 500.0),
+)
+_ROAD_BY_NAME = {p.name: p for p in ROAD_PARAMETERS}
+
+#: Time after the wheel leaves the profile (or meets the step) at which a run stops [s].
+SETTLE_TIME = 3.0
+#: Default communication step / output interval [s].
+DEFAULT_STEP = 1.0e-3
+
+
+def car_spec(name: str) -> ParameterSpec:
+    """The spec of car parameter ``name``; the error suggests the nearest name."""
+    try:
+        return _CAR_BY_NAME[name]
+    except KeyError:
+        raise ParameterError(unknown_name_message("car parameter", name, CAR_PARAMETER_NAMES)) from None
+
+
+def road_spec(name: str) -> ParameterSpec:
+    try:
+        return _ROAD_BY_NAME[name]
+    except KeyError:
+        raise ParameterError(unknown_name_message("road parameter", name, _ROAD_BY_NAME)) from None
+
+
+def unknown_name_message(kind: str, name: str, valid: Iterable[str]) -> str:
+    """'unknown <kind> NAME; did you mean X? valid: ...'."""
+    import difflib
+
+    valid = list(valid)
+
+    def fold(s: str) -> str:  # 'K_S', 'ks', 'KS' all fold to 'ks'
+        return s.lower().replace("_", "")
+
+    # A match ignoring case and underscores wins (difflib is case-sensitive
+    # and, for 'K_S', ties K_s with K_p/K_c/K_t and picks K_t); else the
+    # nearest name compared case-insensitively.
+    close = [v for v in valid if fold(v) == fold(name)][:1]
+    if not close:
+        lowered = {v.lower(): v for v in valid}
+        close = [lowered[c] for c in
+                 difflib.get_close_matches(name.lower(), list(lowered), n=1, cutoff=0.5)]
+    hint = f"; did you mean {close[0]}?" if close else ""
+    return f"unknown {kind} {name!r}{hint} (valid: {', '.join(valid)})"
+
+
+def car_parameters(overrides: Mapping[str, object] | None = None, **kw: object) -> dict[str, float]:
+    """All 11 car parameters: the defaults, updated by ``overrides`` and ``kw``.
+
+    Every value is checked against its allowed range; an unknown name or a bad
+    value raises ParameterError naming the parameter, the value and the range.
+    """
+    values = {p.name: p.default for p in CAR_PARAMETERS}
+    merged = dict(overrides or {})
+    merged.update(kw)
+    for name, value in merged.items():
+        values[name] = car_spec(name).check(value)
+    return values
+
+
+def static_tire_deflection(params: Mapping[str, float]) -> float:
+    """Static tire compression under the whole quarter-car weight [m] (positive)."""
+    total = params["M_h"] + params["M_b"] + params["M_s"] + params["M_u"]
+    return total * GRAVITY / params["K_t"]
+
+
+def parse_assignment(text: str) -> tuple[str, float]:
+    """Parse 'NAME=VALUE' (the CLI's --param) into a checked (name, value)."""
+    if "=" not in text:
+        raise ParameterError(f"--param {text!r} must have the form NAME=VALUE, e.g. K_s=15000")
+    name, _, value = text.partition("=")
+    name = name.strip()
+    return name, car_spec(name).check(value.strip())

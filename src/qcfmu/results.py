@@ -1,0 +1,98 @@
+"""Simulation results: one container for the co-simulation and the reference.
+
+A :class:`Result` holds a time vector [s] and one array per signal, in the
+column order of :data:`COLUMNS` (the CSV layout of ``qcfmu reference`` and
+``qcfmu simulate``).  Signs and units:
+
+- ``z_h z_b z_s z_u`` [m]: displacements from static equilibrium, positive up.
+- ``v_*`` [m/s], ``a_*`` [m/s2]: their time derivatives.
+- ``z_y v_y a_y``: road height under the tire and its derivatives.
+- ``tire_deflection`` [m] = z_y - z_u: dynamic tire compression (positive = more
+  compressed than at rest).
+- ``tire_force`` [N] = K_t (delta_static + z_y - z_u): the road's push on the
+  wheel, static load included; negative means the wheel has left the road (the
+  linear model lets the tire pull).
+- ``suspension_travel`` [m] = z_s - z_u: positive = suspension extended.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+COLUMNS: tuple[str, ...] = (
+    "z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u",
+    "a_h", "a_b", "a_s", "a_u", "z_y", "v_y", "a_y",
+    "tire_deflection", "tire_force", "suspension_travel",
+)
+
+UNITS: dict[str, str] = {
+    **{c: "m" for c in ("z_h", "z_b", "z_s", "z_u", "z_y", "tire_deflection", "suspension_travel")},
+    **{c: "m/s" for c in ("v_h", "v_b", "v_s", "v_u", "v_y")},
+    **{c: "m/s2" for c in ("a_h", "a_b", "a_s", "a_u", "a_y")},
+    "tire_force": "N", "time": "s",
+}
+
+
+@dataclass
+class Result:
+    """Time series of a run: ``time`` [s] and ``signals[name]`` (see COLUMNS)."""
+
+    time: np.ndarray
+    signals: dict[str, np.ndarray]
+    meta: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "time":
+            return self.time
+        try:
+            return self.signals[name]
+        except KeyError:
+            from .parameters import unknown_name_message
+            raise KeyError(unknown_name_message("signal", name, ("time", *self.signals))) from None
+
+    def to_csv(self, path: str | os.PathLike, columns: tuple[str, ...] = COLUMNS) -> Path:
+        """Write a CSV with a header row, ``time`` first; atomically (write, then rename)."""
+        return write_csv_atomic(path, {"time": self.time, **{c: self[c] for c in columns}})
+
+
+def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -> Path:
+    """Write columns to ``path`` as CSV via a temporary file and a rename."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise FileNotFoundError(f"output directory {str(parent)!r} does not exist")
+    names = list(table)
+    data = np.column_stack([np.asarray(table[n], dtype=float) for n in names])
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(",".join(names) + "\n")
+            np.savetxt(fh, data, delimiter=",", fmt="%.17g")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Read a CSV with a header row into {column: array}."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"CSV file {str(path)!r} does not exist")
+    with open(path, newline="") as fh:
+        header = next(csv.reader(fh), None)
+    if not header:
+        raise ValueError(f"CSV file {str(path)!r} is empty or has no header row")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.shape[1] != len(header):
+        raise ValueError(f"CSV file {str(path)!r}: {data.shape[1]} columns but {len(header)} names")
+    return {h.strip(): data[:, i] for i, h in enumerate(header)}
