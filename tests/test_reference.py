@@ -171,7 +171,7 @@ def test_energy_never_increases_after_profile(profile, params, kmh):
     spec = RoadSpec(profile, height=0.1, length=1.0, speed=kmh * KMH, distance=1.0)
     t = spec.t_leave + grid(3.0, 1e-3)
     r = reference.solve(spec, t, params)
-    assert np.all(r["z_y"] == 0.0)
+    assert np.max(np.abs(r["z_y"])) <= 1e-14      # flat road again (to rounding)
     E = energy(params, r)
     assert E[0] > 0
     dE = np.diff(E)
@@ -320,33 +320,66 @@ def test_tire_force_and_derived_columns(params):
     assert r["tire_force"].min() < 0
 
 
-def test_modes_default_parameters():
-    ms = reference.modes()
-    assert len(ms) == 4
-    # independent eigen-analysis of SPEC's equations
-    p = DEFAULTS
+def spec_state_matrix(p):
+    """x' = A x for x = [z, z'] on a flat road, column by column from SPEC's equations."""
     A = np.zeros((8, 8))
     for j in range(8):
         x = np.zeros(8)
         x[j] = 1.0
         A[:4, j] = x[4:]
         A[4:, j] = spec_accelerations(p, x[:4], x[4:], 0.0)
-    lam = np.linalg.eigvals(A)
-    lam = lam[lam.imag > 0]
-    assert lam.size == 4                           # four underdamped modes
-    want_f = np.sort(np.abs(lam) / (2 * math.pi))
+    return A
+
+
+def check_modes(p, ms):
+    """modes() = one entry per complex pair (imag > 0) and one per real eigenvalue
+    of SPEC's state matrix, sorted by |lambda|, all positively damped."""
+    lam = np.linalg.eigvals(spec_state_matrix(p))
+    assert np.all(lam.real < 0)                    # every mode decays
+    pairs = lam[lam.imag > 1e-9]
+    real = lam[np.abs(lam.imag) <= 1e-9]
+    assert 2 * pairs.size + real.size == 8
+    want_f = np.sort(np.abs(np.concatenate([pairs, real])) / (2 * math.pi))
     got_f = np.array([m[0] for m in ms])
+    assert len(ms) == pairs.size + real.size
     np.testing.assert_allclose(got_f, want_f, rtol=1e-10)
-    assert np.all(np.diff(got_f) > 0)              # sorted by frequency
+    assert np.all(np.diff(got_f) >= 0)             # sorted by frequency
     for f, zeta, ev in ms:
-        assert ev.imag > 0                         # oscillatory
-        assert ev.real < 0                         # decaying
-        assert 0 < zeta < 1                        # positive, under-critical damping
-        assert zeta == pytest.approx(-ev.real / abs(ev), rel=1e-12)
+        assert ev.real < 0 and zeta > 0            # positive damping
         assert f == pytest.approx(abs(ev) / (2 * math.pi), rel=1e-12)
+        if ev.imag > 1e-9:
+            assert 0 < zeta < 1
+            assert zeta == pytest.approx(-ev.real / abs(ev), rel=1e-12)
+        else:
+            assert zeta == 1.0
+    return [m for m in ms if m[2].imag > 1e-9]
+
+
+def test_modes_default_parameters():
+    """With SPEC's defaults the seat/lower-body mode is overdamped: three
+    oscillatory modes (body bounce ~1.2 Hz, ~3.4 Hz, wheel hop ~11 Hz) and two
+    real eigenvalues; all decay.  (Independent eigen-analysis of SPEC's
+    equations; see test_modes_lightly_damped for four oscillatory modes.)"""
+    p = DEFAULTS
+    osc = check_modes(p, reference.modes())
+    assert len(osc) == 3
     # wheel hop is the highest mode, near sqrt((K_s + K_t) / M_u) / 2 pi ~ 11 Hz
     hop = math.sqrt((p["K_s"] + p["K_t"]) / p["M_u"]) / (2 * math.pi)
-    assert got_f[-1] == pytest.approx(hop, rel=0.2)
+    assert osc[-1][0] == pytest.approx(hop, rel=0.2)
+    # body bounce: the whole sprung weight on K_s in series with K_t, ~1-1.5 Hz
+    k_ser = p["K_s"] * p["K_t"] / (p["K_s"] + p["K_t"])
+    bounce = math.sqrt(k_ser / (p["M_h"] + p["M_b"] + p["M_s"])) / (2 * math.pi)
+    assert osc[0][0] == pytest.approx(bounce, rel=0.2)
+
+
+def test_modes_lightly_damped_has_four_oscillatory_modes():
+    p = dict(DEFAULTS, C_p=100.0, C_c=100.0, C_s=100.0)
+    osc = check_modes(p, reference.modes(p))
+    assert len(osc) == 4
+
+
+def test_modes_soft_parameters():
+    check_modes(SOFT, reference.modes(SOFT))
 
 
 def test_modes_follow_parameter_overrides():

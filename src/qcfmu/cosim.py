@@ -255,7 +255,13 @@ class Session:
                 if s != 0:
                     rd.fail(f"fmi2DoStep(t={t!r}, h={dt!r})", s)
                 t = t_end
-                road_to_car()
+                s = get(rc, road_vr, 4, road_val)
+                if s > 1:
+                    rd.fail("fmi2GetReal", s)
+                in_val[0], in_val[1], in_val[2] = road_val[0], road_val[1], road_val[2]
+                s = set_(cc, in_vr, 4, in_val)
+                if s > 1:
+                    car.fail("fmi2SetReal", s)
             if k % every == 0:
                 record(row)
                 row += 1

@@ -74,7 +74,8 @@ def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -
     try:
         with os.fdopen(fd, "w", newline="") as fh:
             fh.write(",".join(names) + "\n")
-            np.savetxt(fh, data, delimiter=",", fmt="%.17g")
+            # repr() is the shortest text that reads back as the same double.
+            fh.writelines(",".join(map(repr, row)) + "\n" for row in data.tolist())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

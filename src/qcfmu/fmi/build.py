@@ -19,6 +19,7 @@ tests/test_fmu_build.py fails when the committed FMUs under fmus/ are stale.
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import sys
 import tempfile
@@ -86,7 +87,9 @@ def _documentation(info: FmuInfo) -> dict[str, bytes]:
 
 
 def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
-    tmp = path.with_suffix(".fmu.tmp")
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
     with zipfile.ZipFile(tmp, "w") as zf:
         for name in sorted(entries):
             zi = zipfile.ZipInfo(name, date_time=_ZIP_DATE)

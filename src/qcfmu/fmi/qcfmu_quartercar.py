@@ -30,6 +30,9 @@ _INPUTS = ("z_y", "v_y", "a_y", "F_act")
 _OUTPUTS = tuple(v.name for v in _INFO.variables if v.causality == "output")
 _VR = {v.name: i for i, v in enumerate(_INFO.variables)}
 _OUT0 = _VR[_OUTPUTS[0]]
+_VR_Z_Y, _VR_F_ACT = _VR["z_y"], _VR["F_act"]
+_INPUT_VRS = [_VR[n] for n in _INPUTS]
+assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
 assert _OUTPUTS == OUTPUT_NAMES and list(range(_OUT0, _OUT0 + len(_OUTPUTS))) == [
     _VR[n] for n in _OUTPUTS], "outputs must be contiguous and in model.OUTPUT_NAMES order"
 _DIVERGED = 1.0e6  # |state| beyond this [m or m/s] is reported as divergence
@@ -65,7 +68,9 @@ class QuarterCar(Fmi2Slave):
             setters[name] = (lambda value, n=name: self._set_parameter(n, value))
         for name in _INPUTS:
             getters[name] = (lambda n=name: self._u[n])
-            setters[name] = (lambda value, n=name: self._set_input(n, value))
+        setters.update(z_y=self._set_z_y, F_act=self._set_F_act,
+                       v_y=(lambda value: self._set_input("v_y", value)),
+                       a_y=(lambda value: self._set_input("a_y", value)))
         for name in _OUTPUTS:
             getters[name] = (lambda i=_VR[name]: self._output(i))
         register_table(self, _INFO.variables, getters, setters)
@@ -74,7 +79,17 @@ class QuarterCar(Fmi2Slave):
         self._vals = vals
 
     get_real = fast_get_real
-    set_real = fast_set_real
+
+    def set_real(self, vrs, values):
+        if vrs == _INPUT_VRS:   # the master's per-step call: all four inputs at once
+            z, v, a, F = values
+            u = self._u
+            u["z_y"], u["v_y"], u["a_y"], u["F_act"] = z, v, a, F
+            self._vals[_VR_Z_Y:_VR_Z_Y + 4] = values
+            self._zy_eff, self._F_eff = z, F
+            self._dirty = True
+            return
+        fast_set_real(self, vrs, values)
 
     # -- parameters and inputs ------------------------------------------------
     def _set_parameter(self, name, value):
@@ -95,6 +110,14 @@ class QuarterCar(Fmi2Slave):
             return
         self._p[name] = value
         self._vals[_VR[name]] = value
+        self._dirty = True
+
+    def _set_z_y(self, value):
+        self._u["z_y"] = self._vals[_VR_Z_Y] = self._zy_eff = value
+        self._dirty = True
+
+    def _set_F_act(self, value):
+        self._u["F_act"] = self._vals[_VR_F_ACT] = self._F_eff = value
         self._dirty = True
 
     def _set_input(self, name, value):
@@ -147,19 +170,21 @@ class QuarterCar(Fmi2Slave):
             log_error(self, problem)
             return False
         u = self._u
-        for name in _INPUTS:
-            value = u[name]
-            if not (isinstance(value, float) and math.isfinite(value)):
-                log_error(self, f"input {name} = {value!r} is not finite; allowed range "
-                                f"(-inf, inf); step discarded")
-                return False
+        z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]
+        if not math.isfinite(z + v + a + F):
+            for name in _INPUTS:
+                value = u[name]
+                if not math.isfinite(value):
+                    log_error(self, f"input {name} = {value!r} is not finite; allowed range "
+                                    f"(-inf, inf); step discarded")
+                    return False
         car = self._car
         before = car.x
-        z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]
         after = car.step(step_size, z, v, a, F)
-        peak = float(abs(after).max())
-        if not math.isfinite(peak) or peak > _DIVERGED:
+        norm2 = float(after @ after)
+        if not norm2 < _DIVERGED * _DIVERGED:   # also catches NaN
             car.x = before
+            peak = float(abs(after).max())
             self._fail(f"state diverged at t = {current_time + step_size!r} s "
                        f"(max |state| = {peak!r}, allowed <= {_DIVERGED:g}); check parameters "
                        f"and inputs")

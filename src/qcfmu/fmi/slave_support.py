@@ -48,12 +48,14 @@ def log_error(slave, message: str) -> None:
 
 def check_step(slave, expected_time: float, current_time: float, step_size: float) -> str | None:
     """A message if the doStep arguments are invalid, else None."""
-    if not (isinstance(step_size, float) and math.isfinite(step_size) and step_size > 0.0):
+    tol = TIME_TOLERANCE + 1e-12 * abs(expected_time)
+    if 0.0 < step_size < math.inf and abs(current_time - expected_time) <= tol:
+        return None
+    if not (math.isfinite(step_size) and step_size > 0.0):
         return (f"doStep: communicationStepSize = {step_size!r} s is outside its allowed "
                 f"range (0, inf) s")
     if not math.isfinite(current_time):
         return f"doStep: currentCommunicationPoint = {current_time!r} s is not finite"
-    tol = TIME_TOLERANCE + 1e-12 * abs(expected_time)
     if abs(current_time - expected_time) > tol:
         return (f"doStep: currentCommunicationPoint = {current_time!r} s, but the FMU is at "
                 f"t = {expected_time!r} s (allowed mismatch {tol:g} s); this FMU cannot "

@@ -1,0 +1,212 @@
+"""The ``qcfmu`` command line.
+
+Subcommands: ``reference`` (exact solution to CSV), ``simulate`` (co-simulation
+of the two FMUs to CSV), ``validate`` (co-simulation against the reference),
+``build`` (the FMUs), ``comfort`` (ISO 2631 figures of a CSV signal), and the
+studies (``study``, ``paper``) when available.
+
+Exit status: 0 success, 1 a run that failed (an FMU error, a validation
+tolerance exceeded), 2 bad usage or bad input.  Errors are one line on stderr;
+``--debug`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .parameters import (CAR_PARAMETERS, DEFAULT_STEP, PROFILES, ROAD_PARAMETERS, SETTLE_TIME,
+                         ParameterError, car_parameters, parse_assignment, road_spec)
+
+
+class UsageError(ValueError):
+    """Bad command-line usage (exit status 2)."""
+
+
+def _road_help(name: str) -> str:
+    p = road_spec(name)
+    return f"{p.description} [{p.unit}] (default {p.default:g}; allowed {p.range_text()})"
+
+
+def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) -> None:
+    """The road/parameter/time options shared by reference, simulate and validate."""
+    g = parser.add_argument_group("road")
+    g.add_argument("--road", choices=PROFILES, default="bump", help="road profile (default bump)")
+    g.add_argument("--height", type=float, default=road_spec("height").default, metavar="M",
+                   help=_road_help("height"))
+    g.add_argument("--length", type=float, default=road_spec("length").default, metavar="M",
+                   help=_road_help("length"))
+    sp = road_spec("speed")
+    g.add_argument("--speed-kmh", type=float, default=sp.default * 3.6, metavar="KMH",
+                   help=f"vehicle speed [km/h] (default {sp.default * 3.6:g}; allowed "
+                        f"(0, {sp.max * 3.6:g}] km/h)")
+    g.add_argument("--distance", type=float, default=road_spec("distance").default, metavar="M",
+                   help=_road_help("distance"))
+    g.add_argument("--ramp", type=float, default=None, metavar="M",
+                   help="trapezoid ramp length on each side [m] (default length/4; allowed "
+                        "(0, length/2])")
+    c = parser.add_argument_group("car parameters")
+    c.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a car parameter, e.g. --param K_s=15000 (repeatable; the "
+                        "parameters, units and defaults are listed below)")
+    parser.epilog = parameter_table()
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    t = parser.add_argument_group("time")
+    t.add_argument("--stop-time", type=float, default=None, metavar="S",
+                   help=f"end of the run [s] (default: {SETTLE_TIME:g} s after the wheel leaves "
+                        f"the profile; for the step, {SETTLE_TIME:g} s after it meets it)")
+    if with_step:
+        t.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
+                       help=f"output interval [s] (default {DEFAULT_STEP:g})")
+
+
+def parameter_table() -> str:
+    """The car parameters as a text table (for --help)."""
+    rows = [f"  {p.name:<5} {p.default:>10g} {p.unit:<6} {p.range_text():<22} {p.description}"
+            for p in CAR_PARAMETERS]
+    head = f"  {'name':<5} {'default':>10} {'unit':<6} {'allowed':<22} meaning"
+    return "car parameters (--param NAME=VALUE):\n" + "\n".join([head, *rows])
+
+
+def case_from_args(args):
+    """(RoadSpec, params dict) from parsed options; ParameterError on bad values."""
+    from .road import RoadSpec
+
+    overrides = dict(parse_assignment(a) for a in args.param)
+    params = car_parameters(overrides)
+    road = RoadSpec.from_kmh(args.speed_kmh, profile=args.road, height=args.height,
+                             length=args.length, distance=args.distance, ramp=args.ramp)
+    return road, params
+
+
+def _check_out(path: str) -> Path:
+    out = Path(path)
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"--out {path}: directory {str(parent)!r} does not exist")
+    return out
+
+
+def _cmd_reference(args) -> int:
+    from . import reference
+
+    road, params = case_from_args(args)
+    out = _check_out(args.out)
+    stop = road.default_stop_time if args.stop_time is None else args.stop_time
+    res = reference.solve(road, reference.output_times(stop, args.step), params)
+    res.to_csv(out)
+    print(f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
+          f"{road.speed_kmh:g} km/h)")
+    return 0
+
+
+def _cmd_simulate(args) -> int:
+    from . import cosim
+
+    road, params = case_from_args(args)
+    out = _check_out(args.out)
+    h = args.comm_step
+    ratio = args.step / h
+    every = int(round(ratio))
+    if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
+        raise UsageError(f"--step {args.step:g} must be a whole multiple of --comm-step {h:g}")
+    res = cosim.simulate(road, params, args.stop_time, h, output_every=every,
+                         car_fmu=args.car_fmu, road_fmu=args.road_fmu)
+    res.to_csv(out)
+    print(f"wrote {out} ({len(res.time)} rows, co-simulation, comm step {h:g} s)")
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    from . import validate
+
+    report = validate.run_validation(out_dir=Path(args.out), quick=args.quick,
+                                     car_fmu=args.car_fmu, road_fmu=args.road_fmu)
+    print(report.text())
+    return 0 if report.passed else 1
+
+
+def _cmd_build(args) -> int:
+    from .fmi.build import build_all
+
+    for path in build_all(args.dest):
+        print(f"built {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .cosim import CAR_FMU, ROAD_FMU
+    from .fmi.build import DEFAULT_DEST
+
+    parser = argparse.ArgumentParser(
+        prog="qcfmu", description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
+        "FMUs, fmpy co-simulation, exact reference and the paper's studies.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("reference", help="exact solution of the model to CSV")
+    add_case_options(p)
+    p.add_argument("--out", default="reference.csv", metavar="FILE.csv", help="output CSV")
+    p.set_defaults(func=_cmd_reference)
+
+    def fmu_options(q):
+        q.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
+        q.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
+
+    p = sub.add_parser("simulate", help="co-simulate RoadProfile.fmu -> QuarterCar.fmu to CSV")
+    add_case_options(p)
+    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
+                   help=f"communication step [s] (default {DEFAULT_STEP:g})")
+    p.add_argument("--out", default="simulate.csv", metavar="FILE.csv", help="output CSV")
+    fmu_options(p)
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("validate", help="co-simulation against the exact reference; plots")
+    p.add_argument("--out", default="results/validation", metavar="DIR",
+                   help="folder for the report and plots (created)")
+    p.add_argument("--quick", action="store_true", help="fewer cases and step sizes")
+    fmu_options(p)
+    p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("build", help="build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu")
+    p.add_argument("--dest", default=str(DEFAULT_DEST), metavar="DIR", help="output folder")
+    p.set_defaults(func=_cmd_build)
+
+    for module in ("comfort", "studies", "ssp"):
+        try:
+            mod = __import__(f"qcfmu.{module}", fromlist=["register_cli"])
+        except ImportError:
+            continue
+        if hasattr(mod, "register_cli"):
+            mod.register_cli(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("qcfmu: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # one clear line, no traceback unless --debug
+        if args.debug:
+            raise
+        from .cosim import FmuError
+
+        status = 1 if isinstance(exc, FmuError) else 2
+        if isinstance(exc, (ParameterError, UsageError, FileNotFoundError, KeyError,
+                            ValueError, FmuError, PermissionError, IsADirectoryError)):
+            msg = exc.args[0] if (isinstance(exc, KeyError) and exc.args) else str(exc)
+        else:
+            status = 1
+            msg = f"{type(exc).__name__}: {exc}"
+        print(f"qcfmu {args.command}: error: {msg}", file=sys.stderr)
+        return status
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

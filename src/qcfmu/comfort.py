@@ -1,0 +1,503 @@
+"""Ride comfort as ISO 2631-1 measures it: frequency weighting and metrics.
+
+Frequency weightings (ISO 2631-1 section 6 / ISO 8041; Wb from BS 6841 /
+ISO 2631-4) are defined as analog filters, the cascade of
+
+- a band-limiting high-pass, ``1 / (1 + w1/(Q s) + (w1/s)^2)``, Q = 1/sqrt2,
+- a band-limiting low-pass, ``1 / (1 + s/(Q w2) + (s/w2)^2)``, Q = 1/sqrt2,
+- the acceleration-velocity transition
+  ``K (1 + s/w3) / (1 + s/(Q4 w4) + (s/w4)^2)``,
+- the upward step
+  ``(1 + s/(Q5 w5) + (s/w5)^2) / (1 + s/(Q6 w6) + (s/w6)^2) (w5/w6)^2``,
+
+with ``w = 2 pi f`` and the constants of :data:`WEIGHTINGS` (Wk: vertical,
+seated/standing/recumbent; Wd: horizontal; Wb: vertical, railway/BS 6841).
+:func:`analog_response` evaluates the cascade exactly; e.g. ``|Wk(6.31 Hz)| =
+1.054`` (the ISO 8041 table value).
+
+Discretisation (how :func:`digital_filter` turns the analog cascade into a
+causal IIR filter for a uniformly sampled signal, sample rate ``fs``)
+-------------------------------------------------------------------------
+The filter is designed by a *magnitude-matching frequency mapping*: with
+``u = sin^2(pi f / fs)``, the digital magnitude at frequency ``f`` equals the
+analog magnitude at the mapped frequency ``F(f)`` given by
+
+    (2 pi F / (2 fs))^2 = u / (1 - u/3)
+
+which is the (1,1) Pade approximant of the exact relation
+``(2 pi f / (2 fs))^2 = arcsin^2(sqrt u) = u + u^2/3 + 8 u^3/45 + ...``.
+Because ``u/(1 - u/3)`` is a bilinear function of ``u`` and ``|H(j w)|^2`` of
+each analog section is a ratio of polynomials in ``w^2`` of degree <= 2, the
+mapped squared magnitude is again that of a digital biquad; its minimum-phase
+factor is found root by root (an analog pole or zero ``s_k`` gives the
+``u``-root ``r = -s_k^2 / (4 fs^2 - s_k^2 / 3)``; the digital root is the
+solution of ``z^2 - (2 - 4 r) z + 1 = 0`` inside the unit circle; every excess
+pole of a section adds a zero at ``u = 3``, ``z = 2 sqrt6 - 5``).  Compared
+with the bilinear transform (frequency error ``tan(x)/x - 1 ~ x^2/3`` with
+``x = pi f/fs``: 2.2 % at 80 Hz, 1000 Hz, i.e. a 1.4 % magnitude error for
+Wk even with per-section pre-warping) the frequency error is
+
+    F(f)/f - 1 = -x^4/30 + O(x^6)       (x = pi f / fs)
+
+e.g. -1.3e-4 at 80 Hz for fs = 1000 Hz.  The magnitude error is that times the
+local log-log slope of the weighting (|slope| < 2): at fs = 1000 Hz the digital
+magnitude is within 0.022 % (0.0019 dB) of the analog cascade from 0.5 to
+80 Hz for Wk, Wd and Wb, and within 0.07 % up to 100 Hz; at the minimum sample
+rate :func:`min_sample_rate` (500 Hz = 5 f2) within 0.36 % (0.031 dB) to
+80 Hz and 1.2 % to 100 Hz.  The tests check these bounds against the analog
+cascade.  Above about fs/4 the mapping compresses: the Nyquist frequency shows
+the analog magnitude at ``F = sqrt(6)/pi fs = 0.78 fs/2``, where every
+weighting is below 0.03.
+
+Phase: the minimum-phase digital filter runs about 1.15 samples *ahead* of the
+analog one (1.2 samples as fs grows); a one-sample delay is part of the
+filter, so the digital phase is the analog phase to within a lead of about
+0.15-0.2 samples: within 5 degrees from 0.5 to 80 Hz at fs = 1000 Hz.  The
+comfort metrics do not depend on a constant time shift.
+
+The filter starts from rest (zero state): the signal is taken as zero before
+the first sample, so a record that starts with a non-zero or moving
+acceleration produces a start-up transient (the 0.4 Hz high-pass decays as
+exp(-1.78 t), ~8 s to 1e-6).
+
+Comfort metrics (:func:`comfort_metrics`) of the weighted acceleration a_w(t):
+
+- ``a_w``: RMS, sqrt(1/T integral a_w^2 dt) [m/s2],
+- ``vdv``: vibration dose value (integral a_w^4 dt)^(1/4) [m/s^1.75],
+- ``mtvv``: maximum transient vibration value, the largest running RMS over a
+  1 s window (ISO 2631-1 eq. 3, linear integration); only complete windows are
+  used.  A record shorter than 1 s gives MTVV = a_w (the RMS of the whole
+  record) and a note saying so.  MTVV >= a_w holds for stationary and
+  shock-like signals but is not a theorem (a record whose energy sits at both
+  ends, further apart than 1 s, can have MTVV < a_w),
+- ``crest_factor``: max |a_w| / a_w; above 9 the basic (RMS) method may
+  underestimate the effect (ISO 2631-1 6.2.1): a :class:`CrestFactorWarning`
+  is issued and ``crest_warning`` is set,
+- ``comfort``: the ISO 2631-1 Annex C reactions whose range contains a_w (see
+  :data:`COMFORT_BANDS`; the ranges overlap, so one or two apply).
+
+Integrals are sums over the samples times ``1/fs`` (a record of N samples has
+duration T = N / fs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy import signal as _signal
+
+from .parameters import ParameterError, unknown_name_message
+
+__all__ = [
+    "Weighting", "WEIGHTINGS", "COMFORT_BANDS", "CREST_FACTOR_LIMIT", "MTVV_WINDOW",
+    "MAX_JITTER", "MIN_SAMPLES", "MAX_SAMPLE_RATE", "CrestFactorWarning",
+    "get_weighting", "analog_response", "analog_magnitude", "mapped_frequency",
+    "min_sample_rate", "digital_filter", "digital_response", "sample_rate",
+    "weighted", "weighted_metrics", "comfort_bands", "comfort_metrics", "register_cli",
+]
+
+_Q_BUTTER = 1.0 / math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class Weighting:
+    """Constants of one frequency weighting [Hz, -]; ``f5 = None`` means no upward step."""
+
+    name: str
+    description: str
+    f1: float
+    f2: float
+    f3: float
+    f4: float
+    Q4: float
+    f5: float | None = None
+    Q5: float | None = None
+    f6: float | None = None
+    Q6: float | None = None
+    K: float = 1.0
+
+    def sections(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Analog sections as (numerator, denominator) polynomials in s, highest power first."""
+        w1, w2, w3, w4 = (2 * math.pi * f for f in (self.f1, self.f2, self.f3, self.f4))
+        q = _Q_BUTTER
+        secs = [
+            # high-pass  (s/w1)^2 / ((s/w1)^2 + s/(q w1) + 1)
+            ([1 / w1**2, 0.0, 0.0], [1 / w1**2, 1 / (q * w1), 1.0]),
+            # low-pass   1 / ((s/w2)^2 + s/(q w2) + 1)
+            ([1.0], [1 / w2**2, 1 / (q * w2), 1.0]),
+            # acceleration-velocity transition
+            ([self.K / w3, self.K], [1 / w4**2, 1 / (self.Q4 * w4), 1.0]),
+        ]
+        if self.f5 is not None:
+            w5, w6 = 2 * math.pi * self.f5, 2 * math.pi * self.f6
+            g = (w5 / w6) ** 2
+            secs.append(([g / w5**2, g / (self.Q5 * w5), g],
+                         [1 / w6**2, 1 / (self.Q6 * w6), 1.0]))
+        return [(np.asarray(b, float), np.asarray(a, float)) for b, a in secs]
+
+
+#: The frequency weightings, by name.
+WEIGHTINGS: dict[str, Weighting] = {
+    "Wk": Weighting("Wk", "vertical (z) whole-body vibration, ISO 2631-1",
+                    0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91, 1.0),
+    "Wd": Weighting("Wd", "horizontal (x, y) whole-body vibration, ISO 2631-1",
+                    0.4, 100.0, 2.0, 2.0, 0.63),
+    "Wb": Weighting("Wb", "vertical vibration, railway vehicles (BS 6841, ISO 2631-4)",
+                    0.4, 100.0, 16.0, 16.0, 0.55, 2.5, 0.9, 4.0, 0.95, 1.024),
+}
+
+#: ISO 2631-1 Annex C comfort reactions: (name, lower, upper) in m/s2.  A band
+#: with both limits contains lower <= a_w <= upper; the first contains
+#: a_w < 0.315 ("less than") and the last a_w > 2 ("greater than").
+COMFORT_BANDS: tuple[tuple[str, float | None, float | None], ...] = (
+    ("not uncomfortable", None, 0.315),
+    ("a little uncomfortable", 0.315, 0.63),
+    ("fairly uncomfortable", 0.5, 1.0),
+    ("uncomfortable", 0.8, 1.6),
+    ("very uncomfortable", 1.25, 2.5),
+    ("extremely uncomfortable", 2.0, None),
+)
+
+#: Crest factor above which ISO 2631-1 says the RMS method may underestimate.
+CREST_FACTOR_LIMIT = 9.0
+#: Running-RMS integration time of the MTVV [s].
+MTVV_WINDOW = 1.0
+#: Largest accepted relative deviation of a time step from the mean step.
+MAX_JITTER = 1.0e-6
+#: Fewest samples a record may have.
+MIN_SAMPLES = 4
+#: Highest sample rate the filter design is verified for [Hz].
+MAX_SAMPLE_RATE = 1.0e6
+#: min_sample_rate = this factor times the low-pass corner f2.
+_MIN_FS_FACTOR = 5.0
+#: Pade coefficient of the frequency mapping (see the module docstring).
+_BETA = 1.0 / 3.0
+
+
+class CrestFactorWarning(UserWarning):
+    """The weighted signal's crest factor exceeds 9: prefer VDV / MTVV to a_w."""
+
+
+def get_weighting(name: str | Weighting) -> Weighting:
+    """The :class:`Weighting` called ``name``; ParameterError suggests the nearest name."""
+    if isinstance(name, Weighting):
+        return name
+    try:
+        return WEIGHTINGS[name]
+    except (KeyError, TypeError):
+        raise ParameterError(unknown_name_message("frequency weighting", str(name), WEIGHTINGS)) from None
+
+
+def analog_response(weighting: str | Weighting, f: np.ndarray | float) -> np.ndarray:
+    """Complex analog response W(j 2 pi f) of the weighting at frequencies ``f`` [Hz]."""
+    w = get_weighting(weighting)
+    s = 2j * math.pi * np.asarray(f, dtype=float)
+    h = np.ones_like(s)
+    for b, a in w.sections():
+        h = h * np.polyval(b, s) / np.polyval(a, s)
+    return h
+
+
+def analog_magnitude(weighting: str | Weighting, f: np.ndarray | float) -> np.ndarray:
+    """|W(j 2 pi f)| of the analog weighting at ``f`` [Hz]."""
+    return np.abs(analog_response(weighting, f))
+
+
+def mapped_frequency(f: np.ndarray | float, fs: float) -> np.ndarray:
+    """The analog frequency F [Hz] whose magnitude the digital filter shows at ``f``.
+
+    ``(pi F / fs)^2 = u / (1 - u/3)``, ``u = sin^2(pi f / fs)``; F/f - 1 ~ -(pi f/fs)^4/30.
+    """
+    u = np.sin(np.pi * np.asarray(f, dtype=float) / fs) ** 2
+    return fs / np.pi * np.sqrt(u / (1.0 - _BETA * u))
+
+
+def min_sample_rate(weighting: str | Weighting) -> float:
+    """Lowest accepted sample rate [Hz]: 5 f2 (500 Hz), so the digital magnitude is
+    within 0.4 % of the analog one up to 80 Hz (and 1.2 % up to f2 = 100 Hz)."""
+    return _MIN_FS_FACTOR * get_weighting(weighting).f2
+
+
+def _check_fs(w: Weighting, fs: float) -> float:
+    try:
+        fs = float(fs)
+    except (TypeError, ValueError):
+        raise ValueError(f"sample rate fs = {fs!r} is not a number") from None
+    lo = min_sample_rate(w)
+    if not math.isfinite(fs) or fs < lo or fs > MAX_SAMPLE_RATE:
+        raise ValueError(
+            f"sample rate {fs:g} Hz is outside the allowed range [{lo:g}, {MAX_SAMPLE_RATE:g}] Hz "
+            f"for weighting {w.name} (the digital filter needs fs >= {_MIN_FS_FACTOR:g} x its "
+            f"{w.f2:g} Hz band limit to stay within 0.4 % of ISO 2631-1 up to 80 Hz); "
+            f"resample the record")
+    return fs
+
+
+def _digital_root(s_roots: np.ndarray, fs: float) -> np.ndarray:
+    """Digital roots (inside or on the unit circle) for analog roots ``s_roots``."""
+    rv = -np.asarray(s_roots, dtype=complex) ** 2          # roots in w^2
+    r = rv / (4.0 * fs * fs + _BETA * rv)                  # roots in u = sin^2(w T / 2)
+    sq = 2.0 * np.sqrt(r * r - r)
+    z1, z2 = (1.0 - 2.0 * r) - sq, (1.0 - 2.0 * r) + sq     # z^2 - (2 - 4r) z + 1 = 0
+    return np.where(np.abs(z1) <= np.abs(z2), z1, z2)
+
+
+def digital_filter(weighting: str | Weighting, fs: float) -> np.ndarray:
+    """Second-order sections (scipy ``sos``) of the weighting at sample rate ``fs`` [Hz].
+
+    Magnitude-matching frequency mapping plus a one-sample delay; see the
+    module docstring for the method and its error.  ValueError if ``fs`` is
+    below :func:`min_sample_rate` or above :data:`MAX_SAMPLE_RATE`.
+    """
+    w = get_weighting(weighting)
+    fs = _check_fs(w, fs)
+    z_inf = 2.0 * math.sqrt(6.0) - 5.0                     # image of s = infinity (u = 3)
+    zeros, poles = [], []
+    for b, a in w.sections():
+        sz = np.roots(np.trim_zeros(b, "f"))
+        sp = np.roots(a)
+        zeros.extend(_digital_root(sz, fs))
+        zeros.extend([z_inf] * (len(sp) - len(sz)))
+        poles.extend(_digital_root(sp, fs))
+    zeros, poles = np.array(zeros), np.array(poles)
+    # gain: match the analog magnitude at the mapped frequency of f_ref (exact identity)
+    f_ref = math.sqrt(w.f1 * w.f2)
+    e = np.exp(2j * math.pi * f_ref / fs)
+    h_unit = np.abs(np.prod(1.0 - zeros / e) / np.prod(1.0 - poles / e))
+    gain = float(analog_magnitude(w, mapped_frequency(f_ref, fs))) / h_unit
+    sos = _signal.zpk2sos(zeros, poles, gain)
+    delay = np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]])     # z^-1
+    return np.vstack([sos, delay])
+
+
+def digital_response(weighting: str | Weighting, fs: float, f: np.ndarray | float) -> np.ndarray:
+    """Complex response of :func:`digital_filter` at frequencies ``f`` [Hz]."""
+    f = np.asarray(f, dtype=float)
+    _, h = _signal.sosfreqz(digital_filter(weighting, fs), worN=np.atleast_1d(f), fs=fs)
+    return h.reshape(f.shape)
+
+
+def sample_rate(time: Sequence[float] | np.ndarray) -> float:
+    """Sample rate [Hz] of a uniformly sampled, increasing time vector [s].
+
+    ValueError if it has fewer than MIN_SAMPLES samples, is not 1-D, not finite,
+    not increasing, or its steps deviate from the mean step by more than
+    MAX_JITTER (relative).
+    """
+    t = _as_1d("time", time)
+    if t.size < MIN_SAMPLES:
+        raise ValueError(f"time has {t.size} samples; at least {MIN_SAMPLES} are needed")
+    _check_finite("time", t, t)
+    dt_all = np.diff(t)
+    if np.any(dt_all <= 0):
+        i = int(np.argmax(dt_all <= 0))
+        raise ValueError(f"time must be strictly increasing; it goes from {t[i]!r} to {t[i + 1]!r} "
+                         f"at index {i + 1}")
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    jitter = np.abs(dt_all - dt) / dt
+    i = int(np.argmax(jitter))
+    if jitter[i] > MAX_JITTER:
+        raise ValueError(
+            f"time is not uniformly sampled: step {dt_all[i]:.9g} s at index {i + 1} differs from the "
+            f"mean step {dt:.9g} s by {jitter[i]:.3g} (relative); allowed at most {MAX_JITTER:g}")
+    return 1.0 / dt
+
+
+def _as_1d(what: str, x: object) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a 1-D array of numbers") from None
+    if a.ndim != 1:
+        raise ValueError(f"{what} must be a 1-D array; got shape {a.shape}")
+    return a
+
+
+def _check_finite(what: str, x: np.ndarray, t: np.ndarray) -> None:
+    bad = ~np.isfinite(x)
+    if bad.any():
+        i = int(np.argmax(bad))
+        where = f" (time {t[i]!r} s)" if what != "time" and np.isfinite(t[i]) else ""
+        raise ValueError(f"{what} contains {np.count_nonzero(bad)} non-finite value(s) (NaN or inf); "
+                         f"first at index {i}{where}")
+
+
+def _validate(time, accel) -> tuple[np.ndarray, float]:
+    fs = sample_rate(time)
+    t = np.asarray(time, dtype=float)
+    a = _as_1d("accel", accel)
+    if a.shape != t.shape:
+        raise ValueError(f"accel has {a.size} samples but time has {t.size}")
+    _check_finite("accel", a, t)
+    return a, fs
+
+
+def weighted(time, accel, weighting: str | Weighting = "Wk") -> np.ndarray:
+    """The frequency-weighted acceleration [m/s2], same length as ``accel``.
+
+    ``time`` [s] must be uniformly sampled; the filter starts from rest.
+    """
+    w = get_weighting(weighting)
+    a, fs = _validate(time, accel)
+    return _signal.sosfilt(digital_filter(w, fs), a)
+
+
+def comfort_bands(a_w: float) -> list[str]:
+    """Names of the ISO 2631-1 Annex C reactions whose range contains ``a_w`` [m/s2]."""
+    x = float(a_w)
+    if not math.isfinite(x) or x < 0:
+        raise ValueError(f"a_w = {a_w!r} must be a finite number >= 0 m/s2")
+    out = []
+    for name, lo, hi in COMFORT_BANDS:
+        if lo is None:
+            ok = x < hi
+        elif hi is None:
+            ok = x > lo
+        else:
+            ok = lo <= x <= hi
+        if ok:
+            out.append(name)
+    return out
+
+
+def weighted_metrics(aw: np.ndarray, fs: float) -> dict:
+    """a_w, VDV, MTVV, crest factor and comfort bands of an already weighted signal.
+
+    ``aw`` [m/s2] sampled at ``fs`` [Hz]; keys as :func:`comfort_metrics`
+    without ``weighting``.  Issues CrestFactorWarning if the crest factor > 9.
+    """
+    aw = np.asarray(aw, dtype=float)
+    n = aw.size
+    dt = 1.0 / fs
+    duration = n * dt
+    sq = aw * aw
+    a_rms = math.sqrt(float(np.mean(sq)))
+    vdv = float(np.sum(sq * sq) * dt) ** 0.25
+    peak = float(np.max(np.abs(aw)))
+    notes: list[str] = []
+    warns: list[str] = []
+    n_win = int(round(MTVV_WINDOW * fs))
+    if n < n_win:
+        mtvv, mtvv_window, mtvv_time = a_rms, duration, duration
+        notes.append(f"record ({duration:g} s) is shorter than the {MTVV_WINDOW:g} s MTVV window; "
+                     f"MTVV is the RMS of the whole record")
+    else:
+        c = np.concatenate(([0.0], np.cumsum(sq)))
+        running = (c[n_win:] - c[:-n_win]) / n_win
+        k = int(np.argmax(running))
+        mtvv = math.sqrt(max(float(running[k]), 0.0))
+        mtvv_window = n_win * dt
+        mtvv_time = (k + n_win) * dt            # end of the window, from the first sample
+    crest = peak / a_rms if a_rms > 0 else float("nan")
+    crest_warning = bool(a_rms > 0 and crest > CREST_FACTOR_LIMIT)
+    if crest_warning:
+        msg = (f"crest factor {crest:.3g} exceeds {CREST_FACTOR_LIMIT:g}: the RMS a_w may "
+               f"underestimate the vibration (ISO 2631-1 6.2.1); use VDV and MTVV")
+        warns.append(msg)
+        warnings.warn(msg, CrestFactorWarning, stacklevel=3)
+    return {
+        "a_w": a_rms,
+        "vdv": vdv,
+        "mtvv": mtvv,
+        "crest_factor": crest,
+        "comfort": comfort_bands(a_rms),
+        "crest_warning": crest_warning,
+        "fs": float(fs),
+        "peak": peak,
+        "duration": duration,
+        "n_samples": int(n),
+        "mtvv_window": mtvv_window,
+        "mtvv_time": mtvv_time,
+        "notes": notes,
+        "warnings": warns,
+    }
+
+
+def comfort_metrics(time, accel, weighting: str | Weighting = "Wk") -> dict:
+    """Ride-comfort metrics of an acceleration record [m/s2] (see the module docstring).
+
+    Returns a dict with ``a_w`` [m/s2], ``vdv`` [m/s^1.75], ``mtvv`` [m/s2],
+    ``crest_factor``, ``comfort`` (list of ISO 2631-1 Annex C band names),
+    ``crest_warning`` (bool), ``weighting`` (name), ``fs`` [Hz], and also
+    ``peak`` (max |a_w|), ``duration`` (N/fs) [s], ``n_samples``,
+    ``mtvv_window`` [s] (1, or the record length if shorter), ``mtvv_time``
+    [s after the first sample, end of the MTVV window], ``notes`` and
+    ``warnings`` (lists of strings).
+    The crest factor is NaN for an all-zero record.
+    """
+    w = get_weighting(weighting)
+    a, fs = _validate(time, accel)
+    out = weighted_metrics(_signal.sosfilt(digital_filter(w, fs), a), fs)
+    out["weighting"] = w.name
+    return out
+
+
+# --------------------------------------------------------------------- CLI
+
+def register_cli(subparsers) -> argparse.ArgumentParser:
+    """Add the ``comfort`` subcommand to an argparse ``subparsers`` object."""
+    p = subparsers.add_parser(
+        "comfort",
+        help="ISO 2631-1 ride comfort (a_w, VDV, MTVV, crest factor) of a CSV signal",
+        description="Frequency-weight one acceleration column of a CSV file (with a 'time' "
+                    "column, uniformly sampled, fs >= 500 Hz) and print ISO 2631-1 comfort "
+                    "metrics: weighted RMS a_w, VDV, MTVV, crest factor, comfort reaction.")
+    p.add_argument("file", metavar="FILE.csv", help="CSV with a header row and a 'time' column [s]")
+    p.add_argument("--signal", required=True,
+                   help="acceleration column [m/s2] to evaluate, e.g. a_h (head) or a_b (seat)")
+    p.add_argument("--weighting", default="Wk",
+                   help=f"frequency weighting: {', '.join(WEIGHTINGS)} (default Wk, vertical)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.set_defaults(func=_cli_comfort)
+    return p
+
+
+def _json_value(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _cli_comfort(args) -> int:
+    from .results import UNITS, read_csv
+
+    table = read_csv(args.file)
+    if "time" not in table:
+        raise ValueError(f"CSV file {str(args.file)!r} has no 'time' column "
+                         f"(columns: {', '.join(table)})")
+    if args.signal not in table or args.signal == "time":
+        raise ValueError(unknown_name_message("signal", args.signal, [c for c in table if c != "time"])
+                         + f" in CSV file {str(args.file)!r}")
+    unit = UNITS.get(args.signal)
+    if unit is not None and unit != "m/s2":
+        accels = [c for c in table if UNITS.get(c) == "m/s2"]
+        raise ValueError(f"signal {args.signal} is in {unit}, not an acceleration [m/s2]; "
+                         f"choose one of: {', '.join(accels) or 'a_h, a_b, a_s, a_u'}")
+    w = get_weighting(args.weighting)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CrestFactorWarning)   # reported below instead
+        m = comfort_metrics(table["time"], table[args.signal], w)
+    if args.json:
+        out = {"file": str(args.file), "signal": args.signal, **m}
+        print(json.dumps({k: _json_value(v) for k, v in out.items()}))
+        return 0
+    print(f"ride comfort of {args.signal} in {args.file} (ISO 2631-1, weighting {w.name}: "
+          f"{w.description})")
+    print(f"  record        {m['duration']:.6g} s, {m['n_samples']} samples at {m['fs']:.6g} Hz")
+    print(f"  a_w           {m['a_w']:.4g} m/s2   (weighted RMS)")
+    print(f"  VDV           {m['vdv']:.4g} m/s^1.75")
+    print(f"  MTVV          {m['mtvv']:.4g} m/s2   ({m['mtvv_window']:.6g} s running RMS, "
+          f"window ending at {m['mtvv_time']:.6g} s)")
+    print(f"  crest factor  {m['crest_factor']:.3g}   (peak {m['peak']:.4g} m/s2)")
+    print(f"  comfort       {' / '.join(m['comfort'])}   (ISO 2631-1 Annex C)")
+    for note in m["notes"]:
+        print(f"  note: {note}")
+    for warning in m["warnings"]:
+        print(f"  warning: {warning}")
+    return 0

@@ -1,0 +1,97 @@
+"""Ride metrics of a run (SPEC section 3).
+
+All metrics are computed over a window that starts when the wheel meets the
+profile (``RoadSpec.t_enter``) and ends at the end of the run (by default 3 s
+after the wheel leaves the profile); the window is returned with the figures.
+Time integrals use the trapezoidal rule on the (uniform) output grid, so
+``rms(x) = sqrt((1/T) * integral of x(t)^2 dt``.
+
+- ``rms_a_h``, ``rms_a_b``, ``rms_a_s``, ``rms_a_u`` [m/s2]: RMS vertical
+  acceleration of head, lower body, sprung mass, wheel.  The head's is the
+  headline ride-comfort figure.
+- ``max_abs_z_h`` [m]: largest head displacement from equilibrium, either sign.
+- ``rms_tire_deflection``, ``max_abs_tire_deflection`` [m]: dynamic tire
+  deflection z_y - z_u (road holding; smaller is better).
+- ``min_tire_force`` [N]: smallest road force on the wheel, static load
+  included; negative means the (linear) tire pulled, i.e. the wheel left the road.
+- ``contact_lost_s`` [s]: total time with tire_force < 0, crossings located
+  by linear interpolation between samples; ``contact_lost`` is whether it is > 0.
+- ``max_abs_suspension_travel`` [m]: largest |z_s - z_u|.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .results import Result
+
+_trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 has only trapz
+
+METRIC_NAMES = ("rms_a_h", "rms_a_b", "rms_a_s", "rms_a_u", "max_abs_z_h",
+                "rms_tire_deflection", "max_abs_tire_deflection", "min_tire_force",
+                "contact_lost_s", "max_abs_suspension_travel")
+
+METRIC_UNITS = {"rms_a_h": "m/s2", "rms_a_b": "m/s2", "rms_a_s": "m/s2", "rms_a_u": "m/s2",
+                "max_abs_z_h": "m", "rms_tire_deflection": "m", "max_abs_tire_deflection": "m",
+                "min_tire_force": "N", "contact_lost_s": "s", "max_abs_suspension_travel": "m"}
+
+
+def rms(t: np.ndarray, x: np.ndarray) -> float:
+    """sqrt(1/T integral x^2 dt) by the trapezoidal rule; T = t[-1] - t[0] > 0."""
+    T = float(t[-1] - t[0])
+    if not T > 0:
+        raise ValueError("RMS needs a window of positive length")
+    return math.sqrt(float(_trapezoid(x * x, t)) / T)
+
+
+def time_below_zero(t: np.ndarray, x: np.ndarray) -> float:
+    """Total time [s] with x < 0, crossings by linear interpolation."""
+    total = 0.0
+    neg = x < 0
+    for i in range(len(t) - 1):
+        a, b = x[i], x[i + 1]
+        dt = t[i + 1] - t[i]
+        if neg[i] and neg[i + 1]:
+            total += dt
+        elif neg[i] != neg[i + 1]:
+            frac = a / (a - b)  # where the segment crosses zero
+            total += dt * (frac if neg[i] else 1.0 - frac)
+    return total
+
+
+def window(result: Result, t_from: float | None = None, t_to: float | None = None):
+    """Boolean mask of samples in [t_from, t_to] (default: the road's t_enter to the end)."""
+    t = result.time
+    if t_from is None:
+        road = result.meta.get("road")
+        t_from = road.t_enter if road is not None else float(t[0])
+    if t_to is None:
+        t_to = float(t[-1])
+    m = (t >= t_from - 1e-12) & (t <= t_to + 1e-12)
+    if m.sum() < 2:
+        raise ValueError(f"metric window [{t_from:g}, {t_to:g}] s holds fewer than 2 samples")
+    return m, float(t[m][0]), float(t[m][-1])
+
+
+def ride_metrics(result: Result, t_from: float | None = None, t_to: float | None = None) -> dict:
+    """All METRIC_NAMES of ``result`` plus ``window_start``/``window_end`` [s]."""
+    m, t0, t1 = window(result, t_from, t_to)
+    t = result.time[m]
+    s = {k: result[k][m] for k in ("a_h", "a_b", "a_s", "a_u", "z_h", "tire_deflection",
+                                    "tire_force", "suspension_travel")}
+    lost = time_below_zero(t, s["tire_force"])
+    out = {
+        "rms_a_h": rms(t, s["a_h"]), "rms_a_b": rms(t, s["a_b"]),
+        "rms_a_s": rms(t, s["a_s"]), "rms_a_u": rms(t, s["a_u"]),
+        "max_abs_z_h": float(np.abs(s["z_h"]).max()),
+        "rms_tire_deflection": rms(t, s["tire_deflection"]),
+        "max_abs_tire_deflection": float(np.abs(s["tire_deflection"]).max()),
+        "min_tire_force": float(s["tire_force"].min()),
+        "contact_lost_s": lost,
+        "max_abs_suspension_travel": float(np.abs(s["suspension_travel"]).max()),
+    }
+    out["contact_lost"] = bool(lost > 0)
+    out["window_start"], out["window_end"] = t0, t1
+    return out

@@ -1,0 +1,77 @@
+"""Figures (matplotlib, Agg backend; PNG files).
+
+Every function takes data already computed (results, reports) and a path,
+and returns the path it wrote.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+_STYLE = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
+          "axes.spines.top": False, "axes.spines.right": False}
+
+
+def _save(fig, path) -> Path:
+    path = Path(path)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def validation_timeseries(sim, ref, title: str, path) -> Path:
+    """Co-simulation (markers) over the reference (line), and their difference."""
+    with plt.rc_context(_STYLE):
+        fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True,
+                                 gridspec_kw={"height_ratios": [2, 2, 2, 1.4]})
+        t = sim.time
+        every = max(1, len(t) // 120)
+        for ax, names, unit in ((axes[0], ("z_y", "z_u", "z_s", "z_h"), "m"),
+                                (axes[1], ("a_h", "a_s"), "m/s²"),
+                                (axes[2], ("tire_deflection", "suspension_travel"), "m")):
+            for n in names:
+                line, = ax.plot(ref.time, ref[n], lw=1.2, label=f"{n} reference")
+                ax.plot(t[::every], sim[n][::every], "o", ms=2.5, mfc="none",
+                        color=line.get_color(), label=f"{n} co-simulation")
+            ax.set_ylabel(unit)
+            ax.legend(fontsize=7, ncol=2, loc="upper right")
+        for n in ("z_h", "z_s", "z_u"):
+            axes[3].semilogy(t, np.abs(sim[n] - ref[n]) + 1e-18, lw=0.8, label=f"|Δ{n}|")
+        axes[3].axhline(1e-6, color="k", ls="--", lw=0.8, label="tolerance 1 µm")
+        axes[3].set_ylabel("|error| m")
+        axes[3].set_xlabel("time [s]")
+        axes[3].legend(fontsize=7, ncol=4)
+        axes[0].set_title(f"Co-simulation of the two FMUs against the exact reference: {title}")
+        return _save(fig, path)
+
+
+def convergence(report, path) -> Path:
+    """Max displacement error against communication step (log-log), with slopes 2 and 3."""
+    with plt.rc_context(_STYLE):
+        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        hs_all = []
+        for r in report.results:
+            if not r.orders:
+                continue
+            hs = np.array(sorted(r.orders))
+            es = np.array([r.orders[h] for h in hs])
+            hs_all += list(hs)
+            ax.loglog(hs * 1e3, es, "o-", ms=3, lw=1,
+                      label=f"{r.case.name} (p = {r.observed_order:.2f})")
+        if hs_all:
+            h = np.array(sorted(set(hs_all)))
+            top = max(max(r.orders.values()) for r in report.results if r.orders)
+            for p, ls in ((2, ":"), (3, "--")):
+                ax.loglog(h * 1e3, top * (h / h.max()) ** p, "k" + ls, lw=0.8, label=f"slope {p}")
+        ax.axhline(1e-6, color="r", lw=0.8, ls="-.", label="tolerance 1 µm")
+        ax.set_xlabel("communication step [ms]")
+        ax.set_ylabel("max |displacement error| [m]")
+        ax.set_title("Convergence of the co-simulation (second-order hold)")
+        ax.legend(fontsize=6.5)
+        return _save(fig, path)

@@ -1,0 +1,192 @@
+"""Validation of the co-simulation against the exact reference (SPEC section 5).
+
+For each case the two FMUs are co-simulated (qcfmu.cosim) and the reference
+(qcfmu.reference) is evaluated on the same grid.  Reported per signal: the
+max and RMS error; per case: the relative error of the headline metrics (RMS
+a_h, max |z_h|, max |tire deflection|); and, for the cases on smooth road
+pieces, the observed order of convergence log2(e(2h) / e(h)) of the max
+displacement error as the communication step h halves.
+
+Tolerances (at the default 1 ms step): max |error| <= 1e-6 m on every
+displacement signal; <= 1e-4 relative on the headline metrics; observed order
+>= 2 (the second-order hold gives 3 on smooth pieces; polynomial pieces are
+integrated exactly, so their error is rounding and no order is computed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import cosim, metrics, reference
+from .parameters import DEFAULT_STEP
+from .road import RoadSpec
+
+DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
+SIGNALS = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_u", "a_h", "a_b", "a_s", "a_u",
+           "tire_deflection", "tire_force", "suspension_travel")
+HEADLINE = ("rms_a_h", "max_abs_z_h", "max_abs_tire_deflection")
+TOL_DISPLACEMENT = 1e-6      # m
+TOL_METRIC = 1e-4            # relative
+MIN_ORDER = 2.0
+ORDER_STEPS = (4e-3, 2e-3, 1e-3, 5e-4)
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    road: RoadSpec
+    params: dict = field(default_factory=dict)
+    smooth: bool = True       # has a sine piece: order of convergence is meaningful
+
+
+def default_cases(quick: bool = False) -> list[Case]:
+    """Every paper bump at 10 and 40 km/h, step, pothole, trapezoid, off-grid breakpoints."""
+    cases = []
+    for L in (3.7, 2.0, 1.0):
+        for kmh in ((10.0,) if quick else (10.0, 40.0)):
+            cases.append(Case(f"bump L={L:g} m {kmh:g} km/h", RoadSpec.from_kmh(kmh, length=L)))
+    if quick:
+        cases.append(Case("bump L=1 m 40 km/h", RoadSpec.from_kmh(40.0, length=1.0)))
+    cases += [
+        Case("step 10 km/h", RoadSpec.from_kmh(10.0, profile="step"), smooth=False),
+        Case("pothole L=1 m 20 km/h", RoadSpec.from_kmh(20.0, profile="pothole")),
+        Case("trapezoid L=2 m 15 km/h", RoadSpec.from_kmh(15.0, profile="trapezoid", length=2.0),
+             smooth=False),
+        Case("bump off-grid L=1.37 m 33.3 km/h d=1.2345 m",
+             RoadSpec.from_kmh(33.3, length=1.37, distance=1.2345)),
+        Case("trapezoid off-grid L=1.1 m 27.7 km/h d=0.777 m ramp 0.3 m",
+             RoadSpec.from_kmh(27.7, profile="trapezoid", length=1.1, distance=0.777, ramp=0.3),
+             smooth=False),
+    ]
+    if not quick:
+        cases.append(Case("bump K_s=2500 C_s=500 L=1 m 10 km/h", RoadSpec.from_kmh(10.0),
+                          {"K_s": 2500.0, "C_s": 500.0}))
+    return cases
+
+
+@dataclass
+class CaseResult:
+    case: Case
+    max_error: dict
+    rms_error: dict
+    metric_rel_error: dict
+    orders: dict              # comm step -> max displacement error
+    observed_order: float | None
+    passed: bool
+    failures: list
+
+
+@dataclass
+class ValidationReport:
+    results: list
+    comm_step: float
+    files: list = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(r.passed for r in self.results)
+
+    def text(self) -> str:
+        lines = [f"Validation of the co-simulation against the exact reference "
+                 f"(comm step {self.comm_step * 1e3:g} ms)",
+                 f"{'case':<58} {'max|dz| m':>10} {'max|da_h|':>10} {'rel RMS a_h':>11} "
+                 f"{'order':>6}  ok"]
+        for r in self.results:
+            dz = max(r.max_error[s] for s in DISPLACEMENTS)
+            order = "exact" if r.observed_order is None else f"{r.observed_order:.2f}"
+            lines.append(f"{r.case.name:<58} {dz:10.2e} {r.max_error['a_h']:10.2e} "
+                         f"{r.metric_rel_error['rms_a_h']:11.2e} {order:>6}  "
+                         f"{'yes' if r.passed else 'NO'}")
+            lines += [f"    FAIL: {f}" for f in r.failures]
+        lines.append(f"tolerances: displacement {TOL_DISPLACEMENT:g} m, metrics "
+                     f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g}")
+        lines.append("PASSED" if self.passed else "FAILED")
+        lines += [f"wrote {f}" for f in self.files]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        return {"comm_step": self.comm_step, "passed": self.passed, "cases": [
+            {"name": r.case.name, "max_error": r.max_error, "rms_error": r.rms_error,
+             "metric_rel_error": r.metric_rel_error,
+             "step_errors": {str(k): v for k, v in r.orders.items()},
+             "observed_order": r.observed_order, "passed": r.passed, "failures": r.failures}
+            for r in self.results]}
+
+
+def compare(sim, ref) -> tuple[dict, dict]:
+    """Per-signal max and RMS absolute errors of sim against ref (same grid)."""
+    mx, rm = {}, {}
+    for s in SIGNALS:
+        e = sim[s] - ref[s]
+        mx[s] = float(np.max(np.abs(e)))
+        rm[s] = float(np.sqrt(np.mean(e * e)))
+    return mx, rm
+
+
+def validate_case(case: Case, comm_step: float = DEFAULT_STEP, order_steps=ORDER_STEPS,
+                  **fmu) -> tuple[CaseResult, object, object]:
+    sess = cosim.session(**fmu)
+    sim = sess.run(case.road, case.params, comm_step=comm_step)
+    ref = reference.solve(case.road, sim.time, case.params)
+    mx, rm = compare(sim, ref)
+    ms, mr = metrics.ride_metrics(sim), metrics.ride_metrics(ref)
+    rel = {k: abs(ms[k] - mr[k]) / max(abs(mr[k]), 1e-300) for k in HEADLINE}
+    errs = {}
+    order = None
+    if case.smooth and order_steps:
+        for h in order_steps:
+            s = sess.run(case.road, case.params, comm_step=h)
+            r = reference.solve(case.road, s.time, case.params)
+            errs[h] = max(float(np.max(np.abs(s[k] - r[k]))) for k in DISPLACEMENTS)
+        hs = sorted(errs, reverse=True)
+        ratios = [math.log2(errs[a] / errs[b]) for a, b in zip(hs, hs[1:])
+                  if errs[b] > 0 and errs[a] > 0]
+        order = min(ratios) if ratios else None
+    failures = []
+    for s in DISPLACEMENTS:
+        if not mx[s] <= TOL_DISPLACEMENT:
+            failures.append(f"max |error| of {s} = {mx[s]:.3e} m > {TOL_DISPLACEMENT:g} m")
+    for k in HEADLINE:
+        if not rel[k] <= TOL_METRIC:
+            failures.append(f"relative error of {k} = {rel[k]:.3e} > {TOL_METRIC:g}")
+    if order is not None and not order >= MIN_ORDER:
+        failures.append(f"observed order {order:.2f} < {MIN_ORDER:g}")
+    return (CaseResult(case, mx, rm, rel, errs, order, not failures, failures), sim, ref)
+
+
+def run_validation(out_dir: str | Path | None = None, quick: bool = False,
+                   comm_step: float = DEFAULT_STEP, cases=None, progress: bool = True,
+                   **fmu) -> ValidationReport:
+    """Validate every case; with ``out_dir``, write validation.json and the plots there."""
+    fmu = {k: v for k, v in fmu.items() if v is not None}
+    cases = default_cases(quick) if cases is None else cases
+    out = None
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+    results, first = [], None
+    steps = ORDER_STEPS[1:] if quick else ORDER_STEPS
+    iterator = cases
+    if progress:
+        from tqdm import tqdm
+        iterator = tqdm(cases, desc="validate", unit="case", leave=False)
+    for case in iterator:
+        res, sim, ref = validate_case(case, comm_step, steps, **fmu)
+        results.append(res)
+        if first is None:
+            first = (case, sim, ref)
+    report = ValidationReport(results, comm_step)
+    if out is not None:
+        from . import plots
+
+        (out / "validation.json").write_text(json.dumps(report.to_dict(), indent=2))
+        report.files.append(str(out / "validation.json"))
+        report.files.append(str(plots.validation_timeseries(first[1], first[2], first[0].name,
+                                                            out / "validation_timeseries.png")))
+        report.files.append(str(plots.convergence(report, out / "validation_convergence.png")))
+    return report
