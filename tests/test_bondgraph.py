@@ -43,8 +43,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-sp = pytest.importorskip("sympy")
-bg_core = pytest.importorskip("bondgraph.core")
+# Test dependencies (pyproject's `test` extra): a missing one fails, never skips.
+import bondgraph.core as bg_core  # noqa: E402
+import sympy as sp  # noqa: E402
 from bondgraph.elements import Element_C, Element_I, Element_R, Source_flow  # noqa: E402
 from bondgraph.junctions import JunctionEqualEffort, JunctionEqualFlow  # noqa: E402
 from scipy.optimize import linear_sum_assignment  # noqa: E402

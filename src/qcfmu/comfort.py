@@ -46,14 +46,14 @@ magnitude is within 0.022 % (0.0019 dB) of the analog cascade from 0.5 to
 rate :func:`min_sample_rate` (500 Hz = 5 f2) within 0.36 % (0.031 dB) to
 80 Hz and 1.2 % to 100 Hz.  The tests check these bounds against the analog
 cascade.  Above about fs/4 the mapping compresses: the Nyquist frequency shows
-the analog magnitude at ``F = sqrt(6)/pi fs = 0.78 fs/2``, where every
-weighting is below 0.03.
+the analog magnitude at ``F = sqrt(1.5)/pi fs = 0.39 fs``, where every
+weighting is below 0.03 for fs >= 500 Hz.
 
 Phase: the minimum-phase digital filter runs about 1.15 samples *ahead* of the
 analog one (1.2 samples as fs grows); a one-sample delay is part of the
 filter, so the digital phase is the analog phase to within a lead of about
-0.15-0.2 samples: within 5 degrees from 0.5 to 80 Hz at fs = 1000 Hz.  The
-comfort metrics do not depend on a constant time shift.
+0.15-0.2 samples: within 5 degrees from 0.5 to 80 Hz at fs = 1000 Hz (6 degrees
+at 500 Hz).  The comfort metrics do not depend on a constant time shift.
 
 The filter starts from rest (zero state): the signal is taken as zero before
 the first sample, so a record that starts with a non-zero or moving
@@ -297,8 +297,8 @@ def sample_rate(time: Sequence[float] | np.ndarray) -> float:
     dt_all = np.diff(t)
     if np.any(dt_all <= 0):
         i = int(np.argmax(dt_all <= 0))
-        raise ValueError(f"time must be strictly increasing; it goes from {t[i]!r} to {t[i + 1]!r} "
-                         f"at index {i + 1}")
+        raise ValueError(f"time must be strictly increasing; it goes from {t[i]:.9g} s to "
+                         f"{t[i + 1]:.9g} s at index {i + 1}")
     dt = (t[-1] - t[0]) / (t.size - 1)
     jitter = np.abs(dt_all - dt) / dt
     i = int(np.argmax(jitter))
@@ -323,7 +323,7 @@ def _check_finite(what: str, x: np.ndarray, t: np.ndarray) -> None:
     bad = ~np.isfinite(x)
     if bad.any():
         i = int(np.argmax(bad))
-        where = f" (time {t[i]!r} s)" if what != "time" and np.isfinite(t[i]) else ""
+        where = f" (time {t[i]:.9g} s)" if what != "time" and np.isfinite(t[i]) else ""
         raise ValueError(f"{what} contains {np.count_nonzero(bad)} non-finite value(s) (NaN or inf); "
                          f"first at index {i}{where}")
 

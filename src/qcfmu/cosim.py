@@ -23,6 +23,7 @@ The hot loop calls fmpy's raw ctypes functions with preallocated arrays.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
 import os
 import threading
@@ -57,6 +58,24 @@ class FmuError(RuntimeError):
         super().__init__(f"{fmu}: {call} returned {_STATUS.get(status, status)}: {text}")
 
 
+_LOG_ROUTES: dict[str, list[str]] = {}
+_instance_counter = itertools.count(1)
+
+
+def _route_log(env, instance, status, category, message):
+    name = instance.decode("utf-8", "replace") if instance else ""
+    text = message.decode("utf-8", "replace") if message else ""
+    messages = _LOG_ROUTES.get(name)
+    if messages is None:
+        return
+    messages.append(text)
+    if len(messages) > 1000:
+        del messages[:500]
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_route_log)
+
+
 class _Instance:
     """One FMU2Slave with its value references, a message log and raw fast calls."""
 
@@ -73,7 +92,7 @@ class _Instance:
         self.name = name
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
-                               instanceName=name)
+                               instanceName=f"{name}#{next(_instance_counter)}")
         self._callbacks = self._make_callbacks()
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
         f = self.slave._functions
@@ -83,25 +102,17 @@ class _Instance:
         self.c = self.slave.component
 
     def _make_callbacks(self):
-        messages = self.messages
-
-        def logger(env, instance, status, category, message):
-            text = message.decode("utf-8", "replace") if message else ""
-            messages.append(text)
-            if len(messages) > 1000:
-                del messages[:500]
-
+        # fmpy's native logger proxy (which formats the variadic message) keeps ONE
+        # global Python logger, so every instance shares _route_log and messages are
+        # routed by instance name.
+        _LOG_ROUTES[self.slave.instanceName] = self.messages
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.logger = _LOGGER
         from fmpy import calloc, free
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(ctypes.byref(cb))
-        except Exception:  # pragma: no cover - proxy is optional
-            pass
-        self._logger_ref = logger
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(ctypes.byref(cb))
         return cb
 
     def refs(self, names: Sequence[str]):
@@ -135,6 +146,7 @@ class _Instance:
                 self.call("setReal", [self.vr[name]], [float(value)])
 
     def close(self):
+        _LOG_ROUTES.pop(self.slave.instanceName, None)
         try:
             self.slave.terminate()
         except Exception:
