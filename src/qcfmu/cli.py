@@ -127,6 +127,14 @@ def _cmd_validate(args) -> int:
     return 0 if report.passed else 1
 
 
+def _cmd_modes(args) -> int:
+    from .reference import modes_markdown
+
+    overrides = dict(parse_assignment(a) for a in args.param)
+    print(modes_markdown(car_parameters(overrides)))
+    return 0
+
+
 def _cmd_build(args) -> int:
     from .fmi.build import build_all
 
@@ -169,6 +177,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer cases and step sizes")
     fmu_options(p)
     p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("modes", help="natural frequencies and damping ratios of the car",
+                       epilog=parameter_table(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a car parameter (repeatable)")
+    p.set_defaults(func=_cmd_modes)
 
     p = sub.add_parser("build", help="build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu")
     p.add_argument("--dest", default=str(DEFAULT_DEST), metavar="DIR", help="output folder")

@@ -43,9 +43,12 @@ class ParameterSpec:
     max: float
     tunable: bool = False
     display_unit: str | None = None
+    integer: bool = False      # an FMU Integer: check() returns an int
 
     def range_text(self) -> str:
         lo = "[" if self.min_inclusive else "("
+        if self.integer:
+            return f"{lo}{int(self.min)}, {int(self.max)}]" + (f" {self.unit}" if self.unit else "")
         return f"{lo}{self.min:g}, {self.max:g}] {self.unit}"
 
     def check(self, value: object) -> float:
@@ -61,6 +64,12 @@ class ParameterSpec:
             raise ParameterError(
                 f"parameter {self.name} = {x!r} is outside its allowed range "
                 f"{self.range_text()} ({self.description})")
+        if self.integer:
+            if isinstance(value, bool) or x != int(x):
+                raise ParameterError(
+                    f"parameter {self.name} = {value!r} is not an integer; allowed range "
+                    f"{self.range_text()} ({self.description})")
+            return int(x)  # type: ignore[return-value]
         return x
 
 
@@ -97,7 +106,7 @@ CAR_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in CAR_PARAMETERS)
 _CAR_BY_NAME = {p.name: p for p in CAR_PARAMETERS}
 
 #: Road profile kinds, in the order of their FMU integer codes (1-based).
-PROFILES: tuple[str, ...] = ("bump", "step", "pothole", "trapezoid")
+PROFILES: tuple[str, ...] = ("bump", "step", "pothole", "trapezoid", "iso8608")
 
 
 def profile_code(profile: str) -> int:
@@ -133,7 +142,24 @@ ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("ramp", "m", "trapezoid ramp length on each side (<= length/2)",
                   0.25, 0.0, False, 500.0),
 )
-_ROAD_BY_NAME = {p.name: p for p in ROAD_PARAMETERS}
+
+#: Parameters of the ``iso8608`` random road (ISO 8608 class, seed, waves, band;
+#: see qcfmu.iso8608).  The other profiles ignore them.  In RoadProfile.fmu they
+#: follow the outputs, so the value references of the older variables are unchanged.
+ISO8608_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("roughness", "", "ISO 8608 road class: 1=A, 2=B, ..., 8=H "
+                  "(Gd(0.1 cycles/m) = 16e-6 * 4**(roughness-1) m^3)",
+                  3, 1, True, 8, integer=True),
+    ParameterSpec("seed", "", "seed of the random phases (numpy PCG64; same seed, same road)",
+                  0, 0, True, 2 ** 31 - 1, integer=True),
+    ParameterSpec("waves", "", "number of cosine waves of the random road", 1000, 1, True,
+                  100000, integer=True),
+    ParameterSpec("n_min", "1/m", "lowest spatial frequency of the random road [cycles/m]",
+                  0.011, 0.0, False, 100.0),
+    ParameterSpec("n_max", "1/m", "highest spatial frequency of the random road [cycles/m] "
+                  "(> n_min)", 2.83, 0.0, False, 100.0),
+)
+_ROAD_BY_NAME = {p.name: p for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)}
 
 #: Time after the wheel leaves the profile (or meets the step) at which a run stops [s].
 SETTLE_TIME = 3.0

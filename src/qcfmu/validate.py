@@ -86,6 +86,7 @@ class ValidationReport:
     results: list
     comm_step: float
     files: list = field(default_factory=list)
+    engine: str = "fmpy"
 
     @property
     def passed(self) -> bool:
@@ -93,7 +94,7 @@ class ValidationReport:
 
     def text(self) -> str:
         lines = [f"Validation of the co-simulation against the exact reference "
-                 f"(comm step {self.comm_step * 1e3:g} ms)",
+                 f"(engine {self.engine}, comm step {self.comm_step * 1e3:g} ms)",
                  f"{'case':<58} {'max|dz| m':>10} {'max|da_h|':>10} {'rel RMS a_h':>11} "
                  f"{'order':>6}  ok"]
         for r in self.results:
@@ -105,12 +106,15 @@ class ValidationReport:
             lines += [f"    FAIL: {f}" for f in r.failures]
         lines.append(f"tolerances: displacement {TOL_DISPLACEMENT:g} m, metrics "
                      f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g}")
+        if self.engine == "libcosim":
+            lines += ENGINE_NOTES["libcosim"]
         lines.append("PASSED" if self.passed else "FAILED")
         lines += [f"wrote {f}" for f in self.files]
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        return {"comm_step": self.comm_step, "passed": self.passed, "cases": [
+        return {"engine": self.engine, "comm_step": self.comm_step, "passed": self.passed,
+                "notes": ENGINE_NOTES.get(self.engine, []), "cases": [
             {"name": r.case.name, "max_error": r.max_error, "rms_error": r.rms_error,
              "metric_rel_error": r.metric_rel_error,
              "step_errors": {str(k): v for k, v in r.orders.items()},
@@ -128,9 +132,35 @@ def compare(sim, ref) -> tuple[dict, dict]:
     return mx, rm
 
 
+ENGINES = ("fmpy", "libcosim")
+
+#: What the report says about an engine whose algorithm differs from the fmpy master's.
+ENGINE_NOTES = {"libcosim": [
+    "note (libcosim): fixed-step Jacobi on an integer-nanosecond clock. It cannot shorten a",
+    "  step to land on the road's next_break, so a case whose breakpoints are off the step grid",
+    "  (the 'off-grid' cases; the 40 km/h cases at the 4 ms step of the order study) holds the",
+    "  road's polynomial across the breakpoint: errors of 1e-6..1e-5 m and a lower order.",
+    "  Its observer reads the car's outputs right after the car's doStep, before the new road",
+    "  inputs are set, so the feedthrough outputs (a_s, a_u, tire_deflection, tire_force) are",
+    "  left-hand values from the car's second-order hold: about 1e-8 m of tire_deflection on",
+    "  smooth pieces, and the whole jump (0.1 m) at the step profile's edge. These FAILs are",
+    "  properties of the engine's algorithm, not of the FMUs; states on grid-aligned cases",
+    "  agree with the fmpy master to rounding.",
+]}
+
+
+def _runner(engine: str, fmu: dict):
+    if engine == "fmpy":
+        return cosim.session(**fmu)
+    if engine == "libcosim":
+        from . import libcosim_engine
+        return libcosim_engine.Runner(**fmu)
+    raise ValueError(f"engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
+
+
 def validate_case(case: Case, comm_step: float = DEFAULT_STEP, order_steps=ORDER_STEPS,
-                  **fmu) -> tuple[CaseResult, object, object]:
-    sess = cosim.session(**fmu)
+                  engine: str = "fmpy", **fmu) -> tuple[CaseResult, object, object]:
+    sess = _runner(engine, fmu)
     sim = sess.run(case.road, case.params, comm_step=comm_step)
     ref = reference.solve(case.road, sim.time, case.params)
     mx, rm = compare(sim, ref)
@@ -161,9 +191,14 @@ def validate_case(case: Case, comm_step: float = DEFAULT_STEP, order_steps=ORDER
 
 def run_validation(out_dir: str | Path | None = None, quick: bool = False,
                    comm_step: float = DEFAULT_STEP, cases=None, progress: bool = True,
-                   **fmu) -> ValidationReport:
-    """Validate every case; with ``out_dir``, write validation.json and the plots there."""
+                   engine: str = "fmpy", **fmu) -> ValidationReport:
+    """Validate every case; with ``out_dir``, write validation.json and the plots there.
+
+    ``engine``: "fmpy" (the qcfmu.cosim master) or "libcosim" (qcfmu.libcosim_engine).
+    """
     fmu = {k: v for k, v in fmu.items() if v is not None}
+    if engine not in ENGINES:
+        raise ValueError(f"engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
     cases = default_cases(quick) if cases is None else cases
     out = None
     if out_dir is not None:
@@ -176,11 +211,11 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
         from tqdm import tqdm
         iterator = tqdm(cases, desc="validate", unit="case", leave=False)
     for case in iterator:
-        res, sim, ref = validate_case(case, comm_step, steps, **fmu)
+        res, sim, ref = validate_case(case, comm_step, steps, engine, **fmu)
         results.append(res)
         if first is None:
             first = (case, sim, ref)
-    report = ValidationReport(results, comm_step)
+    report = ValidationReport(results, comm_step, engine=engine)
     if out is not None:
         from . import plots
 

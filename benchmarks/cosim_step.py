@@ -1,0 +1,76 @@
+#!/usr/bin/env python3
+"""Cost of one coupled communication step, against the same arithmetic without FMI.
+
+Measured in the same run:
+  - coupled loop: qcfmu.cosim.Session.run (road FMU -> car FMU through fmpy), per step;
+  - no-FMI loop: the same arithmetic (Road.at, CarModel.step, CarModel.outputs) in Python;
+  - load + instantiate time per FMU (fresh extraction each time).
+Prints both step costs and their ratio; targets: <= 15 us per step and <= 2x.
+Usage: python benchmarks/cosim_step.py [--seconds 20] [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from qcfmu import cosim
+from qcfmu.model import CarModel
+from qcfmu.parameters import car_parameters
+from qcfmu.road import Road, RoadSpec
+
+
+def coupled(session, road, seconds):
+    t0 = time.perf_counter()
+    r = session.run(road, stop_time=seconds)
+    return (time.perf_counter() - t0) / (len(r.time) - 1)
+
+
+def no_fmi(road, seconds, h=1e-3):
+    rd, car = Road(road), CarModel(car_parameters())
+    n = int(round(seconds / h))
+    rows = []
+    t0 = time.perf_counter()
+    t = 0.0
+    z, v, a = rd.at(t)
+    for k in range(1, n + 1):
+        car.step(h, z, v, a, 0.0)
+        t = k * h
+        z, v, a = rd.at(t)
+        rd.next_break(t)
+        rows.append(car.outputs(z, 0.0))
+    return (time.perf_counter() - t0) / n
+
+
+def load_time(path, name):
+    t0 = time.perf_counter()
+    inst = cosim._Instance(path, name)
+    dt = time.perf_counter() - t0
+    inst.close()
+    return dt
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="simulated time per repeat [s]")
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    road = RoadSpec.from_kmh(40.0, length=1.0)
+    session = cosim.Session()
+    coupled(session, road, 1.0)  # warm-up: caches, first reset
+    c = [coupled(session, road, args.seconds) for _ in range(args.repeat)]
+    b = [no_fmi(road, args.seconds) for _ in range(args.repeat)]
+    lc = [load_time(cosim.CAR_FMU, "car") for _ in range(args.repeat)]
+    lr = [load_time(cosim.ROAD_FMU, "road") for _ in range(args.repeat)]
+    cm, bm = min(c), min(b)
+    print(f"coupled step (fmpy + 2 FMUs): {cm * 1e6:8.2f} us  (median {statistics.median(c) * 1e6:.2f}; target <= 15)")
+    print(f"same arithmetic, no FMI:      {bm * 1e6:8.2f} us  (median {statistics.median(b) * 1e6:.2f})")
+    print(f"ratio coupled / no-FMI:       {cm / bm:8.2f} x   (target <= 2)")
+    print(f"load + instantiate QuarterCar: {min(lc) * 1e3:7.1f} ms  (target <= 100)")
+    print(f"load + instantiate RoadProfile:{min(lr) * 1e3:7.1f} ms  (target <= 100)")
+    session.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,263 @@
+"""A second co-simulation engine: OSP libcosim (PyPI ``libcosimpy``) runs the two FMUs.
+
+``simulate(road, params, stop_time, comm_step)`` builds a libcosim execution with
+its fixed-step algorithm, loads ``fmus/QuarterCar.fmu`` and ``fmus/RoadProfile.fmu``
+as local slaves, connects ``road.z -> car.z_y``, ``road.v -> car.v_y``,
+``road.a -> car.a_y``, sets the parameters as initial values, records every car
+output and the road's outputs with a time-series observer and returns a
+:class:`qcfmu.results.Result` with the columns of :mod:`qcfmu.cosim`.
+
+What libcosim does (libcosim 0.10 as shipped in libcosimpy 0.0.6; see
+``fixed_step_algorithm.cpp`` and ``slave_simulator.cpp``):
+
+- Time is an integer number of nanoseconds; the communication step must be a
+  whole number of nanoseconds (1 ms = 1 000 000 ns).
+- Jacobi stepping: every slave steps ``[t_k, t_k + h]`` in parallel with the
+  inputs it was given at ``t_k``; after all steps the outputs are transferred
+  to the connected inputs, which the slaves receive just before their next
+  ``fmi2DoStep``.  The road has no inputs, so this is exactly what the fmpy
+  master does -- except that libcosim **cannot shorten a step** to land on the
+  road's ``next_break``.  When every breakpoint is a multiple of the step
+  (the paper's default case: the wheel meets the 1 m bump at 0.36 s and leaves
+  it at 0.72 s), the car's states agree with the fmpy master to rounding.
+  Otherwise the car holds the road's polynomial over the breakpoint for the
+  rest of that step, and the error is of the order of the step's jump in the
+  road's second derivative times h^2.
+- The observer reads a slave's outputs right after its ``fmi2DoStep``
+  (``slave_simulator::do_step``: set inputs, doStep, get outputs) and *before*
+  the new inputs are set.  So the car's direct-feedthrough outputs -- the
+  accelerations ``a_s``, ``a_u`` and ``tire_deflection``, ``tire_force`` (the
+  outputs whose ModelStructure dependencies list ``z_y`` or ``F_act``) -- are
+  reported as the car computes them from its own second-order hold of the road
+  at ``t_{k+1}``, i.e. the left-hand limit.  On smooth road pieces that differs
+  from the road's value by the hold error (|z'''| h^3 / 6, about 1e-8 m for the
+  city bump at 10 km/h); at a breakpoint where z_y jumps (the step) it is the
+  value before the jump.  The fmpy master sets the new inputs first and reads
+  the right-hand limits.  ``a_h``, ``a_b`` and every state are unaffected.
+  At t = 0 libcosim sets the inputs before reading (initialisation
+  iterations), so row 0 is the right-hand value.
+- The car's input variables as seen by the observer lag one step (they are
+  read back from the car after its step); the ``z_y, v_y, a_y`` columns are
+  therefore taken from the road's outputs at the same time point, which are
+  the values the car receives for the step starting there (as in cosim).
+
+``Result.meta["feedthrough"]`` records this ("left-hand: read after doStep,
+before the new inputs").
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from .parameters import DEFAULT_STEP, car_parameters, profile_code
+from .results import COLUMNS, Result
+from .road import RoadSpec
+
+FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
+CAR_FMU = Path(os.environ.get("QCFMU_CAR_FMU", FMU_DIR / "QuarterCar.fmu"))
+ROAD_FMU = Path(os.environ.get("QCFMU_ROAD_FMU", FMU_DIR / "RoadProfile.fmu"))
+
+#: Road output -> car input connections (the coupled system).
+CONNECTIONS = (("z", "z_y"), ("v", "v_y"), ("a", "a_y"))
+#: Car outputs that depend directly on an input (read as left-hand limits by libcosim).
+FEEDTHROUGH = ("a_s", "a_u", "tire_deflection", "tire_force")
+_CAR_OUTPUTS = tuple(c for c in COLUMNS if c not in ("z_y", "v_y", "a_y"))
+_NS = 1_000_000_000
+
+
+class LibcosimError(RuntimeError):
+    """libcosim refused a call or a step; the message carries libcosim's last error."""
+
+
+def _lib():
+    from libcosimpy._internal import libcosimc
+
+    return libcosimc()
+
+
+def last_error() -> str:
+    from libcosimpy._internal import get_last_error_message
+
+    try:
+        return get_last_error_message() or "no message"
+    except Exception:  # pragma: no cover - defensive
+        return "no message"
+
+
+def quiet_logging() -> None:
+    """libcosim logs every warning to stderr by default; keep errors only."""
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.ERROR)
+
+
+def to_nanoseconds(seconds: float, what: str) -> int:
+    """``seconds`` as an integer number of ns; ValueError if it is not one (within 1e-6 ns)."""
+    if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"{what} = {seconds!r} s is outside its allowed range (0, inf) s")
+    ns = round(seconds * _NS)
+    if ns < 1 or abs(ns - seconds * _NS) > 1e-6 * max(1.0, abs(ns)):
+        raise ValueError(f"{what} = {seconds!r} s is not a whole number of nanoseconds; "
+                         f"libcosim counts time in integer ns (allowed: multiples of 1e-9 s)")
+    return ns
+
+
+def real_samples(observer, slave: int, vr: int, n: int):
+    """(time points [ns], step numbers, values) of a time-series observer, all n of them.
+
+    libcosimpy's ``time_series_real_samples`` trims its result by counting zero
+    step numbers, which drops a sample when the first one is step 0; this
+    calls libcosimc directly and trusts its returned count.
+    """
+    f = _lib().cosim_observer_slave_get_real_samples
+    f.restype = ctypes.c_int64
+    f.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint32, ctypes.c_int64, ctypes.c_size_t,
+                  ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int64),
+                  ctypes.POINTER(ctypes.c_int64)]
+    values = (ctypes.c_double * n)()
+    steps = (ctypes.c_int64 * n)()
+    times = (ctypes.c_int64 * n)()
+    ptr = ctypes.cast(observer.ptr(), ctypes.c_void_p)
+    got = f(ptr, slave, vr, 0, n, values, steps, times)
+    if got < 0:
+        raise LibcosimError(f"reading samples of variable {vr} of slave {slave}: {last_error()}")
+    return (np.frombuffer(times, dtype=np.int64)[:got].copy(),
+            np.frombuffer(steps, dtype=np.int64)[:got].copy(),
+            np.frombuffer(values, dtype=np.float64)[:got].copy())
+
+
+def variable_refs(execution, slave: int) -> dict[str, int]:
+    return {v.name.decode(): v.reference for v in execution.slave_variables(slave)}
+
+
+def record(execution, observer, car: int, road: int, n_steps: int, h_ns: int, every: int = 1,
+           t_start: float = 0.0, meta: dict | None = None) -> Result:
+    """Collect a finished run's samples (observer started on every output) into a Result."""
+    cv, rv = variable_refs(execution, car), variable_refs(execution, road)
+    n = n_steps + 1
+    sig = {}
+    times = None
+    for name in _CAR_OUTPUTS:
+        t, steps, vals = real_samples(observer, car, cv[name], n)
+        if len(vals) != n:
+            raise LibcosimError(f"libcosim observer returned {len(vals)} samples of car.{name}, "
+                                f"expected {n}")
+        sig[name] = vals
+        times = t
+    for out, inp in CONNECTIONS:
+        t, steps, vals = real_samples(observer, road, rv[out], n)
+        if len(vals) != n:
+            raise LibcosimError(f"libcosim observer returned {len(vals)} samples of road.{out}, "
+                                f"expected {n}")
+        sig[inp] = vals
+    expected = np.arange(n, dtype=np.int64) * h_ns
+    if not np.array_equal(times - times[0], expected):
+        raise LibcosimError("libcosim observer time points are not the fixed step grid")
+    sel = slice(None, None, every)
+    time = t_start + (h_ns / _NS) * every * np.arange(len(range(0, n, every)))
+    return Result(time=time, signals={c: sig[c][sel].copy() for c in COLUMNS},
+                  meta={"source": "libcosim", "comm_step": h_ns / _NS,
+                        "feedthrough": "left-hand: read after doStep, before the new inputs",
+                        **(meta or {})})
+
+
+def start_observing(observer, execution, car: int, road: int) -> None:
+    from libcosimpy.CosimEnums import CosimVariableType
+
+    cv, rv = variable_refs(execution, car), variable_refs(execution, road)
+    for name in _CAR_OUTPUTS:
+        if not observer.start_time_series(car, cv[name], CosimVariableType.REAL):
+            raise LibcosimError(f"observing car.{name}: {last_error()}")
+    for out, _ in CONNECTIONS:
+        if not observer.start_time_series(road, rv[out], CosimVariableType.REAL):
+            raise LibcosimError(f"observing road.{out}: {last_error()}")
+
+
+def run_to(execution, stop_ns: int) -> None:
+    """Simulate until stop_ns; LibcosimError with libcosim's message on failure."""
+    ok = execution.simulate_until(stop_ns)
+    status = execution.status()
+    if not ok or status.error_code != 0 or status.current_time != stop_ns:
+        raise LibcosimError(f"libcosim simulation stopped at t = {status.current_time / _NS:g} s "
+                            f"(target {stop_ns / _NS:g} s): {last_error()}")
+
+
+def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
+             stop_time: float | None = None, comm_step: float = DEFAULT_STEP,
+             output_every: int = 1, F_act: float = 0.0,
+             car_fmu: str | Path | None = None, road_fmu: str | Path | None = None) -> Result:
+    """Co-simulate ``road`` -> car in libcosim from 0 to ``stop_time`` [s].
+
+    Same arguments and Result columns as :func:`qcfmu.cosim.simulate` (start
+    time 0).  ``comm_step`` must be a whole number of nanoseconds.
+    """
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    p = car_parameters(params)
+    h_ns = to_nanoseconds(comm_step, "communication step")
+    stop = road.default_stop_time if stop_time is None else float(stop_time)
+    if not (math.isfinite(stop) and stop > 0):
+        raise ValueError(f"stop time = {stop_time!r} s must be finite and > start time 0 s")
+    if not (isinstance(output_every, int) and output_every >= 1):
+        raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
+    if not math.isfinite(F_act):
+        raise ValueError(f"F_act = {F_act!r} N is outside its allowed range (-inf, inf) N")
+    h = h_ns / _NS
+    n_steps = int(math.floor(stop / h + 1e-9))
+    car_path = Path(car_fmu if car_fmu is not None else CAR_FMU)
+    road_path = Path(road_fmu if road_fmu is not None else ROAD_FMU)
+    for path in (car_path, road_path):
+        if not path.is_file():
+            raise FileNotFoundError(f"FMU file {str(path)!r} does not exist (run `qcfmu build` "
+                                    f"or python build_fmu.py)")
+    quiet_logging()
+    execution = CosimExecution.from_step_size(h_ns)
+    car = execution.add_local_slave(CosimLocalSlave(str(car_path.resolve()), "car"))
+    rd = execution.add_local_slave(CosimLocalSlave(str(road_path.resolve()), "road"))
+    if car < 0 or rd < 0:
+        raise LibcosimError(f"libcosim could not load the FMUs: {last_error()}")
+    cv, rv = variable_refs(execution, car), variable_refs(execution, rd)
+    for name, value in p.items():
+        if not execution.real_initial_value(car, cv[name], float(value)):
+            raise LibcosimError(f"setting car.{name} = {value!r}: {last_error()}")
+    if F_act:
+        if not execution.real_initial_value(car, cv["F_act"], float(F_act)):
+            raise LibcosimError(f"setting car.F_act = {F_act!r}: {last_error()}")
+    if not execution.integer_initial_value(rd, rv["profile"], profile_code(road.profile)):
+        raise LibcosimError(f"setting road.profile: {last_error()}")
+    for name in ("height", "length", "speed", "distance", "ramp"):
+        if not execution.real_initial_value(rd, rv[name], float(getattr(road, name))):
+            raise LibcosimError(f"setting road.{name}: {last_error()}")
+    for out, inp in CONNECTIONS:
+        if execution.connect_real_variables(rd, rv[out], car, cv[inp]) != 0:
+            raise LibcosimError(f"connecting road.{out} -> car.{inp}: {last_error()}")
+    observer = CosimObserver.create_time_series()
+    execution.add_observer(observer)
+    start_observing(observer, execution, car, rd)
+    run_to(execution, n_steps * h_ns)
+    return record(execution, observer, car, rd, n_steps, h_ns, output_every,
+                  meta={"road": road, "params": dict(p), "engine": "libcosim"})
+
+
+class Runner:
+    """``run(road, params, stop_time, comm_step)`` like :meth:`qcfmu.cosim.Session.run`.
+
+    A libcosim execution cannot be reset or rewound, so every run builds a new
+    one (loading both FMUs again, about 0.1 s).
+    """
+
+    def __init__(self, car_fmu: str | Path | None = None, road_fmu: str | Path | None = None):
+        self.car_fmu, self.road_fmu = car_fmu, road_fmu
+
+    def run(self, road: RoadSpec, params: Mapping[str, float] | None = None,
+            stop_time: float | None = None, comm_step: float = DEFAULT_STEP, **kw) -> Result:
+        return simulate(road, params, stop_time, comm_step, car_fmu=self.car_fmu,
+                        road_fmu=self.road_fmu, **kw)
