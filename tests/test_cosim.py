@@ -113,3 +113,52 @@ def test_fmu_errors_carry_the_fmus_message():
             car.refs(["Z_h"])
     finally:
         s.close()
+
+
+def _init_car(s):
+    car = s.car
+    car.call("setupExperiment", None, 0.0)
+    car.call("enterInitializationMode")
+    car.call("exitInitializationMode")
+    return car
+
+
+def test_tunable_C_s_takes_effect_between_steps():
+    """C_s is tunable: a controller may change it mid-run; the FMU follows the model exactly."""
+    from qcfmu.model import CarModel
+    from qcfmu.parameters import car_parameters
+
+    s = cosim.Session()
+    try:
+        car = _init_car(s)
+        car.set_values({"z_y": 0.05})
+        model = CarModel(car_parameters())
+        t, h = 0.0, 1e-3
+        for k in range(600):
+            if k == 300:
+                car.set_values({"C_s": 500.0})
+                model.set_parameters(car_parameters({"C_s": 500.0}))
+            assert car._doStep(car.c, t, h, 1) == 0
+            model.step(h, 0.05, 0.0, 0.0)
+            t += h
+        got = car.slave.getReal([car.vr[n] for n in ("z_h", "z_s", "z_u")])
+        assert np.allclose(got, model.x[[0, 2, 3]], rtol=0, atol=1e-15)
+        # and it differs from a run that kept the default C_s
+        ref = CarModel(car_parameters())
+        for _ in range(600):
+            ref.step(h, 0.05, 0.0, 0.0)
+        assert abs(ref.x[0] - got[0]) > 1e-4
+    finally:
+        s.close()
+
+
+def test_fixed_parameter_change_after_init_is_refused_with_a_message():
+    s = cosim.Session()
+    try:
+        car = _init_car(s)
+        car.set_values({"K_s": 1000.0})
+        st = car._doStep(car.c, 0.0, 1e-3, 1)
+        assert st == 2  # fmi2Discard
+        assert any("K_s is fixed" in m for m in car.messages)
+    finally:
+        s.close()

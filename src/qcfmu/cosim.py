@@ -95,10 +95,15 @@ class _Instance:
                                instanceName=f"{name}#{next(_instance_counter)}")
         self._callbacks = self._make_callbacks()
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        # Hot-loop entry points through ctypes.PyDLL: same library (dlopen returns the
+        # same handle), but the GIL is not released and re-acquired around each call
+        # (pythonfmu takes it again at once), which saves ~0.5 us per call.
         f = self.slave._functions
-        self._doStep = f["fmi2DoStep"]
-        self._getReal = f["fmi2GetReal"]
-        self._setReal = f["fmi2SetReal"]
+        fast = ctypes.PyDLL(self.slave.dll._name)
+        for name in ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal"):
+            fn = getattr(fast, name)
+            fn.argtypes, fn.restype = f[name].argtypes, f[name].restype
+            setattr(self, "_" + name[4].lower() + name[5:], fn)
         self.c = self.slave.component
 
     def _make_callbacks(self):
