@@ -7,3 +7,16 @@ Importing this package is cheap: submodules load on demand.
 """
 
 __version__ = "0.1.0"
+
+
+def _release_pythonfmu_states_at_exit():
+    """pythonfmu 0.7.0 binaries corrupt the heap at exit unless released first (qcfmu.fmu_exit)."""
+    from .fmu_exit import release_pythonfmu_states
+
+    release_pythonfmu_states()
+
+
+import atexit as _atexit  # noqa: E402
+
+_atexit.register(_release_pythonfmu_states_at_exit)
+del _atexit

@@ -13,6 +13,7 @@ tolerance exceeded), 2 bad usage or bad input.  Errors are one line on stderr;
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -46,6 +47,16 @@ def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) ->
     g.add_argument("--ramp", type=float, default=None, metavar="M",
                    help="trapezoid ramp length on each side [m] (default length/4; allowed "
                         "(0, length/2])")
+    iso = parser.add_argument_group("ISO 8608 random road (--road iso8608; see qcfmu.iso8608)")
+    iso.add_argument("--roughness", default="C", metavar="CLASS",
+                     help="road class A..H (or 1..8): Gd(0.1 cycles/m) = 16e-6 * 4**(k-1) m^3, "
+                          "k = 1..8 (default C)")
+    for name, typ, meta in (("seed", int, "N"), ("waves", int, "N"), ("n_min", float, "1/M"),
+                            ("n_max", float, "1/M")):
+        spec = road_spec(name)
+        iso.add_argument("--" + name.replace("_", "-"), type=typ, metavar=meta, default=spec.default,
+                         help=f"{spec.description} (default {spec.default:g}; allowed "
+                              f"{spec.range_text()})")
     c = parser.add_argument_group("car parameters")
     c.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a car parameter, e.g. --param K_s=15000 (repeatable; the "
@@ -75,17 +86,21 @@ def case_from_args(args):
 
     overrides = dict(parse_assignment(a) for a in args.param)
     params = car_parameters(overrides)
+    iso = {k: getattr(args, k) for k in ("roughness", "seed", "waves", "n_min", "n_max")
+           if hasattr(args, k)}
     road = RoadSpec.from_kmh(args.speed_kmh, profile=args.road, height=args.height,
-                             length=args.length, distance=args.distance, ramp=args.ramp)
+                             length=args.length, distance=args.distance, ramp=args.ramp, **iso)
     return road, params
 
 
 def _check_out(path: str) -> Path:
-    out = Path(path)
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise UsageError(f"--out {path}: directory {str(parent)!r} does not exist")
-    return out
+    """--out FILE: its directory exists and is writable, and it is not a directory."""
+    from .results import check_writable_file
+
+    try:
+        return check_writable_file(path, "--out")
+    except OSError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _cmd_reference(args) -> int:
@@ -107,22 +122,38 @@ def _cmd_simulate(args) -> int:
     road, params = case_from_args(args)
     out = _check_out(args.out)
     h = args.comm_step
+    for opt, value, what in (("--comm-step", h, "communication step"),
+                             ("--step", args.step, "output interval")):
+        if not (math.isfinite(value) and value > 0):
+            raise UsageError(f"{opt}: {what} = {value!r} s is outside its allowed range "
+                             f"(0, inf) s")
     ratio = args.step / h
     every = int(round(ratio))
     if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
         raise UsageError(f"--step {args.step:g} must be a whole multiple of --comm-step {h:g}")
-    res = cosim.simulate(road, params, args.stop_time, h, output_every=every,
-                         car_fmu=args.car_fmu, road_fmu=args.road_fmu)
+    engine = cosim
+    if args.engine == "libcosim":
+        from . import libcosim_engine as engine
+    res = engine.simulate(road, params, args.stop_time, h, output_every=every,
+                          car_fmu=args.car_fmu, road_fmu=args.road_fmu)
     res.to_csv(out)
-    print(f"wrote {out} ({len(res.time)} rows, co-simulation, comm step {h:g} s)")
+    print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step "
+          f"{h:g} s)")
     return 0
 
 
 def _cmd_validate(args) -> int:
     from . import validate
 
+    from .results import check_writable_dir
+
+    try:   # before the (long) validation, not after it
+        check_writable_dir(args.out, "--out", create=True)
+    except OSError as exc:
+        raise UsageError(str(exc)) from None
     report = validate.run_validation(out_dir=Path(args.out), quick=args.quick,
-                                     car_fmu=args.car_fmu, road_fmu=args.road_fmu)
+                                     engine=args.engine, car_fmu=args.car_fmu,
+                                     road_fmu=args.road_fmu)
     print(report.text())
     return 0 if report.passed else 1
 
@@ -162,6 +193,9 @@ def build_parser() -> argparse.ArgumentParser:
     def fmu_options(q):
         q.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
         q.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
+        q.add_argument("--engine", choices=("fmpy", "libcosim"), default="fmpy",
+                       help="co-simulation master: fmpy (qcfmu.cosim, lands steps on the road's "
+                            "breakpoints) or libcosim (OSP, fixed-step Jacobi; default fmpy)")
 
     p = sub.add_parser("simulate", help="co-simulate RoadProfile.fmu -> QuarterCar.fmu to CSV")
     add_case_options(p)
@@ -213,11 +247,13 @@ def main(argv: list[str] | None = None) -> int:
 
         status = 1 if isinstance(exc, FmuError) else 2
         if isinstance(exc, (ParameterError, UsageError, FileNotFoundError, KeyError,
-                            ValueError, FmuError, PermissionError, IsADirectoryError)):
+                            ValueError, FmuError, PermissionError, IsADirectoryError,
+                            NotADirectoryError)):
             msg = exc.args[0] if (isinstance(exc, KeyError) and exc.args) else str(exc)
         else:
             status = 1
             msg = f"{type(exc).__name__}: {exc}"
+        msg = " ".join(str(msg).split())     # one line, whatever the FMU's messages hold
         print(f"qcfmu {args.command}: error: {msg}", file=sys.stderr)
         return status
 

@@ -37,9 +37,12 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference,
                        fmi2Integer, fmi2True, fmi2False)
 
+from .fmu_exit import pin_installed_pythonfmu
 from .parameters import DEFAULT_STEP, car_parameters, profile_code, unknown_name_message
-from .results import COLUMNS, Result
+from .results import COLUMNS, Result, check_rows
 from .road import NO_BREAK, SNAP, RoadSpec
+
+pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu_exit)
 
 FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
 CAR_FMU = Path(os.environ.get("QCFMU_CAR_FMU", FMU_DIR / "QuarterCar.fmu"))
@@ -47,6 +50,8 @@ ROAD_FMU = Path(os.environ.get("QCFMU_ROAD_FMU", FMU_DIR / "RoadProfile.fmu"))
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 _CAR_OUTPUTS = tuple(c for c in COLUMNS if c not in ("z_y", "v_y", "a_y"))
+_CAR_INPUTS = ("z_y", "v_y", "a_y", "F_act")
+_ROAD_OUTPUTS = ("z", "v", "a", "next_break")
 
 
 class FmuError(RuntimeError):
@@ -84,7 +89,11 @@ class _Instance:
             raise FileNotFoundError(f"FMU file {str(path)!r} does not exist (run `qcfmu build` "
                                     f"or python build_fmu.py)")
         self.path = Path(path)
-        self.md = read_model_description(str(path))
+        try:
+            self.md = read_model_description(str(path))
+        except Exception as exc:  # not a zip, no modelDescription.xml, bad XML, ...
+            raise ValueError(f"FMU file {str(path)!r} is not a usable FMU "
+                             f"({type(exc).__name__}: {exc})") from None
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
         self.unzipdir = extract(str(path))
@@ -94,7 +103,11 @@ class _Instance:
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=f"{name}#{next(_instance_counter)}")
         self._callbacks = self._make_callbacks()
-        self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        try:
+            self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        except Exception:  # fmpy: "Failed to instantiate model"; the FMU's log says why
+            _LOG_ROUTES.pop(self.slave.instanceName, None)
+            raise FmuError(f"{name} ({self.path})", "fmi2Instantiate", 4, self.messages) from None
         # Hot-loop entry points through ctypes.PyDLL: same library (dlopen returns the
         # same handle), but the GIL is not released and re-acquired around each call
         # (pythonfmu takes it again at once), which saves ~0.5 us per call.
@@ -167,7 +180,19 @@ class Session:
 
     def __init__(self, car_fmu: str | Path = CAR_FMU, road_fmu: str | Path = ROAD_FMU):
         self.car = _Instance(Path(car_fmu), "car")
-        self.road = _Instance(Path(road_fmu), "road")
+        try:
+            self.road = _Instance(Path(road_fmu), "road")
+        except BaseException:
+            self.car.close()
+            raise
+        for inst, kind, needed in ((self.car, "QuarterCar", (*_CAR_INPUTS, *_CAR_OUTPUTS)),
+                                   (self.road, "RoadProfile", _ROAD_OUTPUTS)):
+            missing = [n for n in needed if n not in inst.vr]
+            if missing:
+                self.close()
+                raise ValueError(f"FMU file {str(inst.path)!r} (model "
+                                 f"{inst.md.coSimulation.modelIdentifier}) is not a {kind} FMU: "
+                                 f"it has no variable {missing[0]!r}")
         self._used = False
         self._lock = threading.Lock()
 
@@ -190,7 +215,18 @@ class Session:
         Returns a Result on the grid t_start + k * comm_step * output_every with
         every column of results.COLUMNS.  ``params``: car parameter overrides.
         """
+        if not isinstance(road, RoadSpec):
+            raise TypeError(f"road must be a qcfmu.road.RoadSpec, not {type(road).__name__}")
         p = car_parameters(params)
+        if not (isinstance(start_time, (int, float)) and math.isfinite(start_time)):
+            raise ValueError(f"start time = {start_time!r} s is outside its allowed range: a "
+                             f"finite time")
+        try:
+            F_act = float(F_act)
+        except (TypeError, ValueError):
+            raise ValueError(f"F_act = {F_act!r} N is not a number") from None
+        if not math.isfinite(F_act):
+            raise ValueError(f"F_act = {F_act!r} N is outside its allowed range: a finite force")
         if not (isinstance(comm_step, (int, float)) and math.isfinite(comm_step) and comm_step > 0):
             raise ValueError(f"communication step = {comm_step!r} s is outside its allowed "
                              f"range (0, inf) s")
@@ -201,6 +237,8 @@ class Session:
         if not (isinstance(output_every, int) and output_every >= 1):
             raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
         n_steps = int(math.floor((stop - start_time) / comm_step + 1e-9))
+        check_rows(n_steps // output_every + 1, f"stop time {stop:g} s, communication step "
+                   f"{comm_step:g} s, output every {output_every} step(s)")
         with self._lock:
             return self._run(road, p, start_time, comm_step, n_steps, output_every, float(F_act))
 
@@ -211,9 +249,7 @@ class Session:
             rd.call("reset")
         self._used = True
         car.set_values(p)
-        rd.set_values({"profile": profile_code(road.profile), "height": road.height,
-                       "length": road.length, "speed": road.speed, "distance": road.distance,
-                       "ramp": road.ramp})
+        rd.set_values(road.fmu_parameters())   # profile code + every road parameter, by name
         for inst in (car, rd):
             inst.call("setupExperiment", None, start_time)
             inst.call("enterInitializationMode")

@@ -55,9 +55,13 @@ from typing import Mapping
 
 import numpy as np
 
-from .parameters import DEFAULT_STEP, car_parameters, profile_code
+from .fmi.interface import ROAD_PROFILE
+from .fmu_exit import pin_installed_pythonfmu
+from .parameters import DEFAULT_STEP, car_parameters
 from .results import COLUMNS, Result
 from .road import RoadSpec
+
+pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu_exit)
 
 FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
 CAR_FMU = Path(os.environ.get("QCFMU_CAR_FMU", FMU_DIR / "QuarterCar.fmu"))
@@ -231,11 +235,13 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
     if F_act:
         if not execution.real_initial_value(car, cv["F_act"], float(F_act)):
             raise LibcosimError(f"setting car.F_act = {F_act!r}: {last_error()}")
-    if not execution.integer_initial_value(rd, rv["profile"], profile_code(road.profile)):
-        raise LibcosimError(f"setting road.profile: {last_error()}")
-    for name in ("height", "length", "speed", "distance", "ramp"):
-        if not execution.real_initial_value(rd, rv[name], float(getattr(road, name))):
-            raise LibcosimError(f"setting road.{name}: {last_error()}")
+    kinds = {v.name: v.kind for v in ROAD_PROFILE}
+    for name, value in road.fmu_parameters().items():
+        ok = (execution.integer_initial_value(rd, rv[name], int(value))
+              if kinds[name] == "Integer" else
+              execution.real_initial_value(rd, rv[name], float(value)))
+        if not ok:
+            raise LibcosimError(f"setting road.{name} = {value!r}: {last_error()}")
     for out, inp in CONNECTIONS:
         if execution.connect_real_variables(rd, rv[out], car, cv[inp]) != 0:
             raise LibcosimError(f"connecting road.{out} -> car.{inp}: {last_error()}")

@@ -62,8 +62,8 @@ class ParameterSpec:
         ok_lo = x >= self.min if self.min_inclusive else x > self.min
         if not math.isfinite(x) or not ok_lo or x > self.max:
             raise ParameterError(
-                f"parameter {self.name} = {x!r} is outside its allowed range "
-                f"{self.range_text()} ({self.description})")
+                f"parameter {self.name} = {value if self.integer else x!r} is outside its "
+                f"allowed range {self.range_text()} ({self.description})")
         if self.integer:
             if isinstance(value, bool) or x != int(x):
                 raise ParameterError(
@@ -134,13 +134,13 @@ ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("height", "m", "bump height, step height or pothole depth (>= 0)",
                   0.1, 0.0, True, 1.0),
     ParameterSpec("length", "m", "profile length along the road (ignored by the step)",
-                  1.0, 0.0, False, 1000.0),
+                  1.0, 0.0, False, 1.0e5),
     ParameterSpec("speed", "m/s", "vehicle forward speed", 10.0 / 3.6, 0.0, False, 100.0,
                   display_unit="km/h"),
     ParameterSpec("distance", "m", "distance from the wheel to the profile's start at t = 0",
                   1.0, 0.0, True, 1.0e4),
     ParameterSpec("ramp", "m", "trapezoid ramp length on each side (<= length/2)",
-                  0.25, 0.0, False, 500.0),
+                  0.25, 0.0, False, 5.0e4),
 )
 
 #: Parameters of the ``iso8608`` random road (ISO 8608 class, seed, waves, band;

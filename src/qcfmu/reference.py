@@ -16,6 +16,13 @@ honoured exactly: the state is carried to each piece's end and the next piece
 starts from it.  A time within 1 ns before a breakpoint counts as the
 breakpoint (the same convention as the road FMU: right-hand limits).
 
+The ISO 8608 random road (profile ``iso8608``) is, on its section, a sum of
+many cosines plus a constant; its wave table comes from
+:func:`qcfmu.iso8608.wave_table` (the shared definition of the input).  The
+response there is the sum of the exact responses: each wave's steady state
+from the car's frequency response, plus the transient and the constant's
+response by the matrix exponential (see :func:`_cosine_sum_response`).
+
 Accuracy: limited by rounding only (about 1e-13 m for the paper's cases).
 """
 
@@ -93,6 +100,89 @@ def modes(p: Mapping[str, float] | None = None):
     return sorted(out, key=lambda r: r[0])
 
 
+class _CosineSum:
+    """z_y = offset + sum_i amp_i cos(omega_i tau + phase_i) on a piece (tau = t - start)."""
+
+    def __init__(self, amp, omega, phase, offset):
+        self.amp, self.omega, self.phase, self.offset = amp, omega, phase, float(offset)
+
+
+#: A wave whose frequency lies this close (relative) to an eigenvalue of the car
+#: is integrated with the augmented matrix exponential instead of its
+#: frequency response (only possible for an (almost) undamped car).
+_RESONANCE = 1.0e-6
+
+
+def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end):
+    """Exact response to a sum of cosines from state x0 at tau = 0.
+
+    Returns (states at taus, road (z, z', z'') at taus, state at tau_end).
+    Superposition: each wave i has the particular solution
+    x_p,i(tau) = Re(P_i exp(j omega_i tau)), P_i = amp_i exp(j phase_i)
+    (j omega_i I - A)^-1 b; the rest -- the homogeneous part
+    exp(A tau) (x0 - sum_i x_p,i(0)), the constant offset and any wave near
+    resonance -- is one small autonomous system (state, a constant, [sin, cos]
+    oscillators) advanced exactly by its matrix exponential.
+    """
+    n = A.shape[0]
+    amp, om, ph = waves.amp, waves.omega, waves.phase
+    ca = amp * np.exp(1j * ph)
+    lam = np.linalg.eigvals(A)
+    dist = np.min(np.abs(lam[None, :] - 1j * om[:, None]), axis=1) / np.maximum(om, 1.0)
+    reg = dist > _RESONANCE
+    irr = np.nonzero(~reg)[0]
+    # Q: per wave, the complex amplitudes of [x (n), z, z', z''] multiplying exp(j om tau).
+    Q = np.zeros((om.size, n + 3), dtype=complex)
+    if reg.any():
+        lhs = 1j * om[reg, None, None] * np.eye(n) - A[None, :, :]
+        rhs = ca[reg, None] * b[None, :]
+        Q[reg, :n] = np.linalg.solve(lhs, rhs[..., None])[..., 0]
+    Q[:, n] = ca
+    Q[:, n + 1] = 1j * om * ca
+    Q[:, n + 2] = -om * om * ca
+    m = 1 + 2 * irr.size
+    G = np.zeros((m, m))
+    c = np.zeros(m)
+    w0 = np.zeros(m)
+    c[0], w0[0] = 1.0, waves.offset
+    for j, i in enumerate(irr):           # [s, c]' = om [c, -s];  z = amp c
+        G[1 + 2 * j, 2 + 2 * j], G[2 + 2 * j, 1 + 2 * j] = om[i], -om[i]
+        c[2 + 2 * j] = amp[i]
+        w0[1 + 2 * j], w0[2 + 2 * j] = math.sin(ph[i]), math.cos(ph[i])
+    Aaug = np.zeros((n + m, n + m))
+    Aaug[:n, :n] = A
+    Aaug[:n, n:] = np.outer(b, c)
+    Aaug[n:, n:] = G
+    y0 = np.concatenate([x0 - Q[:, :n].sum(axis=0).real, w0])
+
+    def particular(tt):
+        out = np.empty((tt.size, n + 3))
+        for j in range(0, tt.size, 1024):   # bounded (1024 x waves) temporaries
+            e = np.exp(1j * np.outer(tt[j:j + 1024], om))
+            out[j:j + 1024] = (e @ Q).real
+        return out
+
+    taus = np.asarray(taus, dtype=float)
+    states = np.zeros((taus.size, n))
+    y, tau_now, cache = y0, 0.0, {}
+    for k, tau in enumerate(taus):
+        dt = tau - tau_now
+        if dt != 0.0:
+            key = round(dt * 1e13)
+            Phi = cache.get(key)
+            if Phi is None:
+                Phi = cache[key] = expm(Aaug * dt)
+            y = Phi @ y
+            tau_now = tau
+        states[k] = y[:n]
+    part = particular(taus)
+    states += part[:, :n]
+    road = part[:, n:]
+    road[:, 0] += waves.offset
+    x_end = (expm(Aaug * tau_end) @ y0)[:n] + particular(np.array([tau_end]))[0, :n]
+    return states, road, x_end
+
+
 def _road_generator(spec: RoadSpec):
     """The road as [(start, end, G, c, w0)]: z_y = c w, w' = G w on [start, end)."""
     h, L, v, t0 = spec.height, spec.length, spec.speed, spec.distance / spec.speed
@@ -115,6 +205,17 @@ def _road_generator(spec: RoadSpec):
         t1 = t0 + L / v
         amp = h if kind == "bump" else -h
         table = [(-inf, t0, const(0.0)), (t0, t1, sine(amp, math.pi * v / L)), (t1, inf, const(0.0))]
+    elif kind == "iso8608":
+        # The wave table defines the input (qcfmu.iso8608, shared with the road
+        # FMU); its evaluation below is this module's own.
+        tab = spec.wave_table()
+        k = 2.0 * math.pi * tab.n                        # rad/m
+        amp, phase = np.array(tab.amplitude), np.array(tab.phase)
+        s0 = float(np.sum(amp * np.cos(phase)))          # S(x = 0)
+        s_end = float(np.sum(amp * np.cos(k * L + phase)))
+        t1 = t0 + L / v
+        waves = (None, _CosineSum(amp, k * v, phase, -s0), None)
+        table = [(-inf, t0, const(0.0)), (t0, t1, waves), (t1, inf, const(s_end - s0))]
     elif kind == "trapezoid":
         t_up, t_top, t_down, t_end = t0, t0 + spec.ramp / v, t0 + (L - spec.ramp) / v, t0 + L / v
         rate = h * v / spec.ramp
@@ -133,8 +234,13 @@ def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | 
     The car is at static equilibrium (all zero) before the first road piece
     that is not flat at zero, and at t = min(times, t_enter).
     """
+    if not isinstance(spec, RoadSpec):
+        raise TypeError(f"spec must be a qcfmu.road.RoadSpec, not {type(spec).__name__}")
     p = car_parameters(params)
-    t = np.asarray(times, dtype=float)
+    try:
+        t = np.asarray(times, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("times must be a 1-D sequence of numbers") from None
     if t.ndim != 1 or t.size == 0:
         raise ValueError("times must be a non-empty 1-D sequence")
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
@@ -152,6 +258,10 @@ def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | 
 
     x = np.zeros(n)            # state at the current piece's start
     for k, (start, end, G, c, w0) in enumerate(pieces):
+        if G is None:          # iso8608 section: a sum of cosines (c is a _CosineSum)
+            idx = np.nonzero(which == k)[0]
+            X[idx], road[idx], x = _cosine_sum_response(A, b, x, c, t[idx] - start, end - start)
+            continue
         m = G.shape[0]
         Aaug = np.zeros((n + m, n + m))
         Aaug[:n, :n] = A
@@ -207,9 +317,13 @@ def output_times(stop_time: float, step: float, start: float = 0.0) -> np.ndarra
     """Uniform grid start, start+step, ..., up to stop_time (inclusive within 1e-9 s)."""
     if not (math.isfinite(step) and step > 0):
         raise ValueError(f"step = {step!r} s is outside its allowed range (0, inf)")
+    if not math.isfinite(start):
+        raise ValueError(f"start time = {start!r} s is outside its allowed range: a finite time")
     if not (math.isfinite(stop_time) and stop_time > start):
         raise ValueError(f"stop time = {stop_time!r} s must be finite and > start time {start:g} s")
     n = int(math.floor((stop_time - start) / step + 1e-9))
+    from .results import check_rows
+    check_rows(n + 1, f"stop time {stop_time:g} s and step {step:g} s")
     return start + step * np.arange(n + 1)
 
 

@@ -62,15 +62,75 @@ class Result:
         return write_csv_atomic(path, {"time": self.time, **{c: self[c] for c in columns}})
 
 
+#: Most rows a run may produce (a run beyond it is refused before it starts: at
+#: 18 columns of doubles, 1e7 rows are 1.4 GB in memory and more on disk).
+MAX_ROWS = 10_000_000
+
+
+def check_rows(n_rows: int, what: str) -> None:
+    """ValueError if a run of ``n_rows`` output rows is beyond MAX_ROWS (``what`` says why)."""
+    if not n_rows <= MAX_ROWS:
+        raise ValueError(f"{what} give {n_rows:.3g} output rows; at most {MAX_ROWS:.0e} are "
+                         f"allowed (use a shorter run or a larger output step)")
+
+
+def check_writable_file(path: str | os.PathLike, what: str = "output file") -> Path:
+    """The path of a file that can be written, checked before any work is done.
+
+    FileNotFoundError if its directory does not exist, IsADirectoryError if it
+    is a directory, PermissionError if the directory cannot be written (tried
+    for real with a temporary file: permission bits do not stop root, but a
+    read-only or special file system does).
+    """
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise FileNotFoundError(f"{what} {str(path)!r}: directory {str(parent)!r} does not exist")
+    if path.is_dir():
+        raise IsADirectoryError(f"{what} {str(path)!r} is a directory; give a file name")
+    check_writable_dir(parent, f"{what} {str(path)!r}: directory")
+    return path
+
+
+def check_writable_dir(path: str | os.PathLike, what: str = "output directory",
+                       create: bool = False) -> Path:
+    """A directory that exists (or, with ``create``, is created) and can be written."""
+    path = Path(path)
+    if create:
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except FileExistsError:
+            raise NotADirectoryError(f"{what} {str(path)!r} exists and is not a directory") from None
+        except OSError as exc:
+            raise PermissionError(f"{what} {str(path)!r} cannot be created: "
+                                  f"{exc.strerror or exc}") from None
+    if not path.is_dir():
+        raise FileNotFoundError(f"{what} {str(path)!r} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".qcfmu-write-test.", dir=path)
+    except OSError as exc:
+        raise PermissionError(f"{what} {str(path)!r} is not writable: "
+                              f"{exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(tmp)
+    return path
+
+
 def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -> Path:
     """Write columns to ``path`` as CSV via a temporary file and a rename."""
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise FileNotFoundError(f"output directory {str(parent)!r} does not exist")
+    if path.is_dir():
+        raise IsADirectoryError(f"output file {str(path)!r} is a directory; give a file name")
     names = list(table)
     data = np.column_stack([np.asarray(table[n], dtype=float) for n in names])
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
+    except OSError as exc:
+        raise PermissionError(f"cannot write {str(path)!r}: directory {str(parent)!r} is not "
+                              f"writable ({exc.strerror or exc})") from None
     try:
         with os.fdopen(fd, "w", newline="") as fh:
             fh.write(",".join(names) + "\n")

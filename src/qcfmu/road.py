@@ -19,6 +19,19 @@ Profiles (h = height, L = length, v = speed, d = distance, t0 = d/v):
 - ``pothole``: the bump mirrored, z_y = -h sin(...).
 - ``step``: z_y = h for t >= t0.
 - ``trapezoid``: linear ramp up over ``ramp`` metres, flat top, linear ramp down.
+- ``iso8608``: an ISO 8608 random road of class ``roughness`` (A..H) over a
+  section of ``length`` metres, ``height`` ignored.  With the cosine waves
+  (n_i, A_i, phi_i) of :func:`qcfmu.iso8608.wave_table` (deterministic from
+  roughness, seed, waves, n_min, n_max), x = v (t - t0) and
+  S(x) = sum_i A_i cos(2 pi n_i x + phi_i):
+
+      z_y = 0                   for t < t0           (flat before the section)
+      z_y = S(x) - S(0)         on [t0, t0 + L/v)    (starts at zero: no jump)
+      z_y = S(L) - S(0)         for t >= t0 + L/v    (flat at the final height)
+
+  z_y is continuous; z_y' and z_y'' jump at both ends (breakpoints t0 and
+  t0 + L/v), like a small change of grade.  On the section a piece holds the
+  waves as sines, A_i sin(2 pi n_i v tau + phi_i + pi/2).
 
 This module serves the road FMU; the reference solver builds its own pieces
 from the same :class:`RoadSpec` (it does not call this module's evaluators).
@@ -33,12 +46,20 @@ from typing import Sequence
 
 import numpy as np
 
-from .parameters import ParameterError, PROFILES, SETTLE_TIME, road_spec
+from . import iso8608
+from .parameters import ISO8608_PARAMETERS, ParameterError, PROFILES, SETTLE_TIME, road_spec
 
 #: Snap tolerance at breakpoints [s].
 SNAP = 1.0e-9
 #: ``next_break`` when no breakpoint is left [s].
 NO_BREAK = 1.0e30
+#: Shortest time a profile (or a trapezoid's ramp or top) may take to cross [s].
+MIN_DURATION = 1.0e-6
+#: A piece with more sines than this is evaluated with numpy arrays.
+_MANY = 8
+#: Road.at on such a piece advances the sines by cached rotations for at most
+#: this many calls, then evaluates them afresh (bounds the rounding drift).
+_REANCHOR = 64
 
 
 @dataclass(frozen=True)
@@ -46,7 +67,8 @@ class RoadSpec:
     """A road input: profile kind and how the wheel meets it.
 
     ``speed`` is in m/s (use :meth:`from_kmh` for km/h).  ``ramp`` (trapezoid
-    only) defaults to ``length / 4``.
+    only) defaults to ``length / 4``.  ``roughness`` (1..8 or 'A'..'H'),
+    ``seed``, ``waves``, ``n_min``, ``n_max`` apply to ``iso8608`` only.
     """
 
     profile: str = "bump"
@@ -55,6 +77,11 @@ class RoadSpec:
     speed: float = road_spec("speed").default
     distance: float = road_spec("distance").default
     ramp: float | None = None
+    roughness: int = road_spec("roughness").default
+    seed: int = road_spec("seed").default
+    waves: int = road_spec("waves").default
+    n_min: float = road_spec("n_min").default
+    n_max: float = road_spec("n_max").default
 
     def __post_init__(self):
         if self.profile not in PROFILES:
@@ -62,12 +89,36 @@ class RoadSpec:
                 f"road profile {self.profile!r} is unknown; allowed: {', '.join(PROFILES)}")
         for name in ("height", "length", "speed", "distance"):
             object.__setattr__(self, name, road_spec(name).check(getattr(self, name)))
+        rough = self.roughness
+        if isinstance(rough, str) and rough.strip().upper() in tuple(iso8608.CLASSES):
+            rough = iso8608.class_code(rough)
+        object.__setattr__(self, "roughness", road_spec("roughness").check(rough))
+        for name in ("seed", "waves", "n_min", "n_max"):
+            object.__setattr__(self, name, road_spec(name).check(getattr(self, name)))
+        if not self.n_min < self.n_max:
+            raise ParameterError(
+                f"n_max = {self.n_max!r} cycles/m is outside its allowed range (n_min = "
+                f"{self.n_min:g}, 100] cycles/m")
         ramp = self.length / 4.0 if self.ramp is None else road_spec("ramp").check(self.ramp)
         if self.profile == "trapezoid" and ramp > self.length / 2.0 * (1 + 1e-12):
             raise ParameterError(
                 f"ramp = {ramp!r} m is outside its allowed range (0, length/2 = "
                 f"{self.length / 2.0:g}] m for the trapezoid")
         object.__setattr__(self, "ramp", ramp)
+        self._check_durations()
+
+    def _check_durations(self):
+        """The profile and its ramps must last at least MIN_DURATION (breakpoints >> SNAP apart)."""
+        v = self.speed
+        spans = [] if self.profile == "step" else [("length", self.length)]
+        if self.profile == "trapezoid":
+            spans.append(("ramp", self.ramp))
+        for what, span in spans:
+            if not span / v >= MIN_DURATION:
+                raise ParameterError(
+                    f"the wheel crosses the {self.profile}'s {what} ({span!r} m) in "
+                    f"{span / v:.3g} s at speed = {v!r} m/s; it must take at least "
+                    f"{MIN_DURATION:g} s (a longer profile or a lower speed)")
 
     @classmethod
     def from_kmh(cls, speed_kmh: float, **kw) -> "RoadSpec":
@@ -83,6 +134,18 @@ class RoadSpec:
     @property
     def speed_kmh(self) -> float:
         return self.speed * 3.6
+
+    def wave_table(self) -> "iso8608.WaveTable":
+        """The ISO 8608 cosine waves of this spec (see qcfmu.iso8608)."""
+        return iso8608.wave_table(self.roughness, self.seed, self.waves, self.n_min, self.n_max)
+
+    def fmu_parameters(self) -> dict:
+        """RoadProfile.fmu's parameters {name: value} for this spec (for any master)."""
+        from .parameters import ROAD_PARAMETERS, profile_code
+
+        out = {"profile": profile_code(self.profile)}
+        out.update({p.name: getattr(self, p.name) for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)})
+        return out
 
     @property
     def t_enter(self) -> float:
@@ -119,6 +182,15 @@ def pieces(spec: RoadSpec) -> list[Piece]:
     if spec.profile == "step":
         return [Piece(-inf, t0, (0.0,)), Piece(t0, inf, (h,))]
     t1 = t0 + L / v
+    if spec.profile == "iso8608":
+        tab = spec.wave_table()
+        k = 2.0 * math.pi * tab.n                       # wavenumbers [rad/m]
+        s0 = float(np.sum(tab.amplitude * np.cos(tab.phase)))
+        s_end = float(np.sum(tab.amplitude * np.cos(k * L + tab.phase)))
+        sines = tuple(zip(tab.amplitude.tolist(), (k * v).tolist(),
+                          (tab.phase + 0.5 * math.pi).tolist()))
+        return [Piece(-inf, t0, (0.0,)), Piece(t0, t1, (-s0,), sines),
+                Piece(t1, inf, (s_end - s0,))]
     if spec.profile in ("bump", "pothole"):
         amp = h if spec.profile == "bump" else -h
         return [Piece(-inf, t0, (0.0,)), Piece(t0, t1, (), ((amp, math.pi * v / L, 0.0),)),
@@ -150,6 +222,14 @@ class Road:
         self.breaks = self.starts[1:].copy()
         self._breaks_list = [float(b) for b in self.breaks]
         self._starts_list = [float(s) for s in self.starts]
+        # Many sines (iso8608): numpy arrays (amp, w, phi, amp w, amp w^2).
+        self._arrays = [None] * len(self.pieces)
+        for i, p in enumerate(self.pieces):
+            if len(p.sines) > _MANY:
+                amp, w, phi = (np.array(c, dtype=float) for c in zip(*p.sines))
+                self._arrays[i] = (amp, w, phi, amp * w, amp * w * w)
+        self._last = None        # (piece, tau, exp(j(w tau + phi)), calls since fresh)
+        self._rotations: dict[float, np.ndarray] = {}
 
     def piece_index(self, t: float) -> int:
         """Index of the piece holding t (right-hand at breakpoints, SNAP-tolerant)."""
@@ -162,7 +242,8 @@ class Road:
 
     def at(self, t: float) -> tuple[float, float, float]:
         """(z_y [m], z_y' [m/s], z_y'' [m/s2]) at scalar time t [s]."""
-        p = self.pieces[self.piece_index(t)]
+        i = self.piece_index(t)
+        p = self.pieces[i]
         tau = t - p.start if p.start > -math.inf else 0.0
         z = v = a = 0.0
         c = p.poly
@@ -175,6 +256,15 @@ class Road:
                 z += c[2] * tau * tau
                 v += 2.0 * c[2] * tau
                 a += 2.0 * c[2]
+        arrays = self._arrays[i]
+        if arrays is not None:
+            amp, w, phi, aw, aw2 = arrays
+            e = self._phasors(i, tau, w, phi)
+            s, co = e.imag, e.real
+            z += float(amp @ s)
+            v += float(aw @ co)
+            a -= float(aw2 @ s)
+            return z, v, a
         for amp, w, phi in p.sines:
             arg = w * tau + phi
             s, co = math.sin(arg), math.cos(arg)
@@ -182,6 +272,38 @@ class Road:
             v += amp * w * co
             a -= amp * w * w * s
         return z, v, a
+
+    def _phasors(self, i: int, tau: float, w: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """exp(j (w tau + phi)) of piece i's sines.
+
+        A master steps forward with a few distinct step sizes, so the phasors of
+        the previous call are rotated by a cached exp(j w d) (d = the time since
+        that call) -- a complex product instead of a sine and a cosine per wave.
+        After _REANCHOR rotations, or for a new piece, a step back or an uncached
+        d, they are evaluated afresh; the two agree to ~1e-14 relative.
+        """
+        last = self._last
+        if last is not None and last[0] == i and last[3] < _REANCHOR:
+            d = tau - last[1]
+            if d == 0.0:
+                return last[2]
+            rot = self._rotations.get(d)
+            if rot is None and 0.0 < d <= 1.0:
+                if len(self._rotations) >= 64:
+                    self._rotations.clear()
+                arg = w * d
+                rot = np.empty(w.size, dtype=complex)
+                rot.real, rot.imag = np.cos(arg), np.sin(arg)
+                self._rotations[d] = rot
+            if rot is not None:
+                e = last[2] * rot
+                self._last = (i, tau, e, last[3] + 1)
+                return e
+        arg = w * tau + phi
+        e = np.empty(w.size, dtype=complex)
+        e.real, e.imag = np.cos(arg), np.sin(arg)
+        self._last = (i, tau, e, 0)
+        return e
 
     def evaluate(self, t: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorised (z_y, z_y', z_y'') at the times t [s]."""
@@ -199,6 +321,17 @@ class Road:
                     v[m] += k * ck * tau ** (k - 1)
                 if k >= 2:
                     a[m] += k * (k - 1) * ck * tau ** (k - 2)
+            if self._arrays[i] is not None:
+                amp, w, phi, aw, aw2 = self._arrays[i]
+                where = np.nonzero(m)[0]
+                for j in range(0, where.size, 1024):   # bounded (1024 x waves) temporaries
+                    sel = where[j:j + 1024]
+                    arg = np.outer(tau[j:j + 1024], w) + phi
+                    s = np.sin(arg)
+                    z[sel] += s @ amp
+                    v[sel] += np.cos(arg) @ aw
+                    a[sel] -= s @ aw2
+                continue
             for amp, w, phi in p.sines:
                 arg = w * tau + phi
                 z[m] += amp * np.sin(arg)

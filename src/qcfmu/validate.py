@@ -136,16 +136,18 @@ ENGINES = ("fmpy", "libcosim")
 
 #: What the report says about an engine whose algorithm differs from the fmpy master's.
 ENGINE_NOTES = {"libcosim": [
-    "note (libcosim): fixed-step Jacobi on an integer-nanosecond clock. It cannot shorten a",
-    "  step to land on the road's next_break, so a case whose breakpoints are off the step grid",
-    "  (the 'off-grid' cases; the 40 km/h cases at the 4 ms step of the order study) holds the",
-    "  road's polynomial across the breakpoint: errors of 1e-6..1e-5 m and a lower order.",
-    "  Its observer reads the car's outputs right after the car's doStep, before the new road",
-    "  inputs are set, so the feedthrough outputs (a_s, a_u, tire_deflection, tire_force) are",
-    "  left-hand values from the car's second-order hold: about 1e-8 m of tire_deflection on",
-    "  smooth pieces, and the whole jump (0.1 m) at the step profile's edge. These FAILs are",
-    "  properties of the engine's algorithm, not of the FMUs; states on grid-aligned cases",
-    "  agree with the fmpy master to rounding.",
+    "note (libcosim): fixed-step Jacobi on an integer-nanosecond clock, with the FMUs' own",
+    "  input semantics (inputs at the step's start, the car holds z_y, v_y, a_y to 2nd order).",
+    "  1. It cannot shorten a step to land on the road's next_break: where a breakpoint is off",
+    "     the step grid (the 'off-grid' cases, and 40 km/h cases in the order study, whose 4 ms",
+    "     step misses t0 = 0.09 s) the car holds the old road piece past it -- state errors",
+    "     up to 1e-5 m and order 0..1 instead of 3. On the grid the states agree",
+    "     with the fmpy master to rounding.",
+    "  2. Its observer reads the car's outputs right after the car's doStep, before the next",
+    "     road inputs are set, so the feedthrough outputs (a_s, a_u, tire_deflection,",
+    "     tire_force) are left-hand values of the car's hold: ~1e-8 m of tire_deflection on a",
+    "     smooth piece, up to 1e-3 m past an off-grid bump end, the whole 0.1 m at the step.",
+    "  FAILs above come from these two properties of the engine, not from the FMUs.",
 ]}
 
 
@@ -202,8 +204,9 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
     cases = default_cases(quick) if cases is None else cases
     out = None
     if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+        from .results import check_writable_dir
+
+        out = check_writable_dir(out_dir, "output directory", create=True)  # before the work
     results, first = [], None
     steps = ORDER_STEPS[1:] if quick else ORDER_STEPS
     iterator = cases

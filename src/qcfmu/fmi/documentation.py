@@ -17,7 +17,32 @@ bump:      z = h sin(pi v (t - t0) / L)   on [t0, t0 + L/v), else 0;  t0 = dista
 pothole:   z = -h sin(pi v (t - t0) / L)  on [t0, t0 + L/v), else 0
 step:      z = h for t >= t0
 trapezoid: linear ramp up over `ramp` metres, flat top at h, linear ramp down; 0 outside
+iso8608:   ISO 8608 random road of class `roughness` (1..8 = A..H) over `length` metres:
+           S(x) = sum_i A_i cos(2 pi n_i x + phi_i), x = speed (t - t0), A_i = sqrt(2 Gd(n_i) dn),
+           Gd(n) = Gd(0.1) (n / 0.1)^-2, n_i the mid-points of `waves` bins of [n_min, n_max],
+           phi_i = 2 pi numpy.random.default_rng(seed).random(waves)[i];
+           z = S(x) - S(0) on the section, 0 before, S(length) - S(0) after (height ignored)
 At a breakpoint every output is the right-hand limit (pieces are half-open [start, end))."""
+
+
+_RUNNING = """<h2>Running this FMU</h2>
+<ul>
+<li><b>Python hosts</b> (fmpy, libcosimpy, ...): the host's interpreter runs the model; it needs
+numpy. <code>python -m pythonfmu deploy -f THIS.fmu</code> pip-installs
+resources/requirements.txt into that interpreter. pythonfmu itself is inside the FMU.</li>
+<li><b>Other hosts</b> (C, C++, Java tools): <code>binaries/linux64/*.so</code> does not link
+libpython; load a shared libpython 3 (3.11 tested) into the global namespace first
+(<code>LD_PRELOAD=/path/libpython3.11.so.1.0</code>, or <code>dlopen(..., RTLD_GLOBAL)</code>,
+or link the host with <code>-lpython3.11</code>). Set <code>PYTHONHOME</code> to that Python's
+prefix if it is not where it was built, and <code>PYTHONPATH</code> to a site-packages folder
+holding numpy. The resource location is <code>file:///absolute/path/resources</code>.</li>
+<li><b>Before the host exits</b>, after fmi2FreeInstance of every instance, call the library's
+exported <code>void finalizePythonInterpreter(void)</code> (every pythonfmu FMU library, the one
+loaded first last): pythonfmu 0.7.0 otherwise touches freed memory in its unload handler and the
+process may abort at exit. dlclose is not enough (the library may stay loaded).</li>
+<li>Many instances may live in one process; each has its own state. fmi2Reset returns an
+instance to its start values; FMU states can be got, set and serialised (JSON inside).</li>
+</ul>"""
 
 
 def render(info: FmuInfo) -> dict[str, bytes]:
@@ -37,6 +62,7 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px}}<
 <p>Part of qcfmu: the 4-DOF driver-seat quarter-car model of Mitra &amp; Banerjee (iNaCoMM 2013)
 as FMI 2.0 co-simulation FMUs. Built with pythonfmu; needs a Python 3 interpreter with numpy
 (see resources/requirements.txt).</p>
+{_RUNNING.replace('THIS', info.model_identifier)}
 <h2>{"Equations of motion" if info.model_identifier == "QuarterCar" else "Profiles"}</h2>
 <pre>{html.escape(body)}</pre>
 <h2>Variables</h2>

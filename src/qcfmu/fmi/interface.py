@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..parameters import CAR_PARAMETERS, PROFILES, ROAD_PARAMETERS, DEFAULT_STEP
+from ..parameters import CAR_PARAMETERS, ISO8608_PARAMETERS, PROFILES, ROAD_PARAMETERS, DEFAULT_STEP
 from ..road import RoadSpec
 
 
@@ -40,6 +40,10 @@ class Var:
 
 
 def _param_var(p) -> Var:
+    if p.integer:
+        return Var(p.name, "Integer", "parameter", "fixed",
+                   f"{p.description}; allowed {p.range_text()}", p.unit or None, int(p.default),
+                   None, int(p.min), int(p.max))
     return Var(p.name, "Real", "parameter", "tunable" if p.tunable else "fixed",
                f"{p.description}; allowed {p.range_text()}", p.unit, p.default,
                None, p.min, p.max, p.display_unit)
@@ -86,7 +90,7 @@ QUARTER_CAR: tuple[Var, ...] = (
 
 _ROAD_DEFAULT = RoadSpec()
 _PROFILE_DOC = ", ".join(f"{i + 1}={n}" for i, n in enumerate(PROFILES))
-_ROAD_PARAM_NAMES = ("profile", *(p.name for p in ROAD_PARAMETERS))
+_ROAD_PARAM_NAMES = ("profile", *(p.name for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)))
 
 ROAD_PROFILE: tuple[Var, ...] = (
     Var("profile", "Integer", "parameter", "fixed", f"road profile: {_PROFILE_DOC}",
@@ -103,6 +107,8 @@ ROAD_PROFILE: tuple[Var, ...] = (
         "time of the profile's next breakpoint after the current time (1e30 when none is left); "
         "a master should end a communication step there", "s",
         init_depends=_ROAD_PARAM_NAMES, initial="calculated"),
+    # Added with the iso8608 profile, after the outputs: earlier value references stay.
+    *(_param_var(p) for p in ISO8608_PARAMETERS),
 )
 
 #: Units used by either FMU, for UnitDefinitions: name -> (SI exponents, displayUnits).
@@ -112,6 +118,7 @@ UNIT_DEFINITIONS: dict[str, tuple[dict[str, int], dict[str, tuple[float, float]]
     "s": ({"s": 1}, {}),
     "m/s": ({"m": 1, "s": -1}, {"km/h": (1 / 3.6, 0.0)}),
     "m/s2": ({"m": 1, "s": -2}, {}),
+    "1/m": ({"m": -1}, {}),
     "N": ({"kg": 1, "m": 1, "s": -2}, {}),
     "N/m": ({"kg": 1, "s": -2}, {}),
     "N.s/m": ({"kg": 1, "s": -1}, {}),
@@ -136,8 +143,9 @@ QUARTER_CAR_INFO = FmuInfo(
 
 ROAD_PROFILE_INFO = FmuInfo(
     "RoadProfile",
-    "Road height under a wheel moving at constant speed over a bump, step, pothole or trapezoid, "
-    "with its first two time derivatives and the time of the next breakpoint",
+    "Road height under a wheel moving at constant speed over a bump, step, pothole, trapezoid "
+    "or ISO 8608 random road, with its first two time derivatives and the time of the next "
+    "breakpoint",
     ROAD_PROFILE, _ROAD_DEFAULT.default_stop_time)
 
 

@@ -12,15 +12,28 @@ tunable), inputs z_y v_y a_y F_act, outputs z_* v_* a_* tire_deflection
 tire_force suspension_travel.  Output accelerations and tire signals depend
 directly on z_y and F_act: after a doStep they use the road held to second
 order at the new time until the master sets new inputs, which then take over.
+
+Faults (docs/faults.md): no callback ever raises (pythonfmu would answer
+fmi2Fatal and kill the instance), and pythonfmu 0.7.0 cannot return fmi2Error
+from fmi2SetReal or fmi2ExitInitializationMode.  So a bad parameter (out of
+range, NaN, infinite, or a fixed one changed after initialisation), a bad value
+reference or type, a non-finite start time, a state that diverges or becomes
+non-finite, or an unexpected internal error is logged at fmi2Error status
+(naming the variable, the value and the allowed range) and kept as the fault:
+every later doStep answers fmi2Discard repeating it, until fmi2Reset.  A
+doStep with a bad step size or current time, or with a non-finite input,
+discards that step only (state untouched).
 """
 
 import math
 
+import numpy as np
 from pythonfmu import DefaultExperiment, Fmi2Slave
 
 from qcfmu_fmu.fmi.interface import QUARTER_CAR_INFO
 from qcfmu_fmu.fmi.slave_support import (ValueTable, check_step, fast_get_real, fast_set_real,
-                                         log_error, register_table)
+                                         fault, harden, log_error, refused, register_table,
+                                         unexpected)
 from qcfmu_fmu.model import OUTPUT_NAMES, CarModel
 from qcfmu_fmu.parameters import CAR_PARAMETERS, ParameterError
 
@@ -36,6 +49,9 @@ assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
 assert _OUTPUTS == OUTPUT_NAMES and list(range(_OUT0, _OUT0 + len(_OUTPUTS))) == [
     _VR[n] for n in _OUTPUTS], "outputs must be contiguous and in model.OUTPUT_NAMES order"
 _DIVERGED = 1.0e6  # |state| beyond this [m or m/s] is reported as divergence
+_HUGE = 1.0e50     # inputs or transition entries beyond this take the careful path
+_REST_SHIFT = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # equilibrium for z_y = 1 m
+_MAX_RESIDUAL = 1.0e-6  # allowed equilibrium error of a step's transition matrix [m per m]
 
 
 class QuarterCar(Fmi2Slave):
@@ -57,6 +73,9 @@ class QuarterCar(Fmi2Slave):
         self._time = 0.0
         self._initialized = False
         self._fault = None     # message; while set, doStep discards
+        self._p_stale = False  # parameters set before initialisation, not yet in the outputs
+        self._good_h = set()   # step sizes whose transition passed _check_transition ...
+        self._good_for = None  # ... with the car model's discretisation cache of that time
         self._car = CarModel(self._p)
         self._dirty = True
         self._table = table = ValueTable(_INFO.variables)
@@ -110,7 +129,17 @@ class QuarterCar(Fmi2Slave):
             return
         self._p[name] = value
         self._vals[_VR[name]] = value
+        self._p_stale = True
         self._dirty = True
+
+    def _sync_parameters(self):
+        """Before initialisation: outputs use the parameters set so far, when all are valid."""
+        self._p_stale = False
+        try:
+            checked = {n: _SPECS[n].check(v) for n, v in self._p.items()}
+        except ParameterError:
+            return      # reported at fmi2ExitInitializationMode
+        self._car.set_parameters(checked)
 
     def _set_z_y(self, value):
         self._u["z_y"] = self._vals[_VR_Z_Y] = self._zy_eff = value
@@ -130,8 +159,7 @@ class QuarterCar(Fmi2Slave):
         self._dirty = True
 
     def _fail(self, message):
-        self._fault = message
-        log_error(self, message)
+        fault(self, message)
 
     # -- outputs ----------------------------------------------------------------
     def _output(self, vr):
@@ -140,7 +168,14 @@ class QuarterCar(Fmi2Slave):
         return self._vals[vr]
 
     def _refresh(self):
-        self._vals[_OUT0:_OUT0 + len(_OUTPUTS)] = self._car.outputs(self._zy_eff, self._F_eff)
+        if self._p_stale:
+            self._sync_parameters()
+        z, F = self._zy_eff, self._F_eff
+        if abs(z) + abs(F) < _HUGE:
+            self._vals[_OUT0:_OUT0 + len(_OUTPUTS)] = self._car.outputs(z, F)
+        else:   # absurd inputs (doStep will refuse them): no numpy warning into the host
+            with np.errstate(all="ignore"):
+                self._vals[_OUT0:_OUT0 + len(_OUTPUTS)] = self._car.outputs(z, F)
         self._dirty = False
 
     # -- FMI callbacks ----------------------------------------------------------
@@ -148,72 +183,162 @@ class QuarterCar(Fmi2Slave):
         self._time = float(start_time)
 
     def exit_initialization_mode(self):
-        try:
-            checked = {name: _SPECS[name].check(value) for name, value in self._p.items()}
-        except ParameterError as err:
-            self._fail(str(err))
+        checked, problems = {}, []
+        for name, value in self._p.items():
+            try:
+                checked[name] = _SPECS[name].check(value)
+            except ParameterError as err:
+                problems.append(str(err))
+        for message in problems:    # each bad parameter logged; the first is the fault
+            self._fail(message)
+        if problems:
             return
         self._p = checked
         self._car.set_parameters(checked)
+        if not math.isfinite(float(abs(self._car._M).max())):
+            masses = ", ".join(f"{n} = {checked[n]!r} kg" for n in ("M_h", "M_b", "M_s", "M_u"))
+            self._fail(f"the parameters make the equations of motion overflow (a stiffness or "
+                       f"damping divided by a mass is not finite): {masses} are too small for "
+                       f"the stiffnesses and dampings")
+            return
         self._initialized = True
+        self._p_stale = False
         self._dirty = True
 
     def do_step(self, current_time, step_size):
-        if self._fault is not None:
-            log_error(self, f"doStep refused: {self._fault}; call fmi2Reset to start again")
+        try:    # nothing may reach pythonfmu: an exception there is fmi2Fatal
+            if self._fault is not None:
+                return refused(self)
+            if not self._initialized:
+                log_error(self, "doStep called before fmi2ExitInitializationMode; step "
+                                "discarded")
+                return False
+            problem = check_step(self, self._time, current_time, step_size)
+            if problem is not None:
+                log_error(self, problem)
+                return False
+            u = self._u
+            z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]
+            car = self._car
+            if not abs(z) + abs(v) + abs(a) + abs(F) < _HUGE or step_size != car._last_h:
+                return self._careful_step(current_time, step_size, z, v, a, F)
+            before = car.x
+            after = car.step(step_size, z, v, a, F)
+            # |state before| <= 1e6, |inputs| < 1e50, |transition| < 1e50: no overflow here
+            if not float(after @ after) < _DIVERGED * _DIVERGED:   # also NaN
+                return self._diverged(current_time, step_size, before, after)
+            self._time = current_time + step_size
+            h = step_size
+            self._zy_eff = z + (v + 0.5 * a * h) * h
+            self._F_eff = F
+            self._dirty = True
+            return True
+        except Exception as exc:  # noqa: BLE001
+            unexpected(self, f"fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s)", exc)
             return False
-        if not self._initialized:
-            log_error(self, "doStep called before fmi2ExitInitializationMode")
+
+    def _careful_step(self, t, h, z, v, a, F):
+        """doStep off the fast path: a new step size, or inputs huge or not finite.
+
+        Runs with numpy's floating-point warnings off (they would reach the
+        host, whose interpreter the FMU shares, or raise under ``-W error``):
+        overflow is detected from the values instead.
+        """
+        bad = [n for n in _INPUTS if not math.isfinite(self._u[n])]
+        if bad:
+            log_error(self, "; ".join(
+                f"input {n} = {self._u[n]!r} is outside its allowed range: a finite value"
+                for n in bad) + f"; step from t = {t!r} s discarded")
             return False
-        problem = check_step(self, self._time, current_time, step_size)
-        if problem is not None:
-            log_error(self, problem)
-            return False
-        u = self._u
-        z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]
-        if not math.isfinite(z + v + a + F):
-            for name in _INPUTS:
-                value = u[name]
-                if not math.isfinite(value):
-                    log_error(self, f"input {name} = {value!r} is not finite; allowed range "
-                                    f"(-inf, inf); step discarded")
-                    return False
         car = self._car
         before = car.x
-        after = car.step(step_size, z, v, a, F)
-        norm2 = float(after @ after)
-        if not norm2 < _DIVERGED * _DIVERGED:   # also catches NaN
-            car.x = before
+        with np.errstate(all="ignore"):
+            if self._good_for is not car._cache:   # parameters changed: check again
+                self._good_for, self._good_h = car._cache, set()
+            if h not in self._good_h and not self._check_transition(t, h):
+                return False
+            after = car.step(h, z, v, a, F)
             peak = float(abs(after).max())
-            self._fail(f"state diverged at t = {current_time + step_size!r} s "
-                       f"(max |state| = {peak!r}, allowed <= {_DIVERGED:g}); check parameters "
-                       f"and inputs")
-            return False
-        self._time = current_time + step_size
-        h = step_size
+        if not peak < _DIVERGED:
+            return self._diverged(t, h, before, after)
+        self._time = t + h
         self._zy_eff = z + (v + 0.5 * a * h) * h
         self._F_eff = F
         self._dirty = True
         return True
 
+    def _check_transition(self, t, h):
+        """Is the step's matrix exponential usable?  Else log it and discard this step.
+
+        A road held at z_y = 1 is an equilibrium with every body displaced by 1 m:
+        the exact transition maps it onto itself.  Scaling and squaring loses that
+        (and everything else) when the system is far too stiff for h.
+        """
+        try:
+            T = self._car.transition(h)
+            peak = float(abs(T).max())
+            residual = float(abs(T[:, :4].sum(axis=1) + T[:, 8] - _REST_SHIFT).max())
+        except (ArithmeticError, ValueError):
+            peak = residual = math.inf
+        if peak < _HUGE and residual <= _MAX_RESIDUAL:
+            if len(self._good_h) > 256:
+                self._good_h.clear()
+            self._good_h.add(h)
+            return True
+        masses = ", ".join(f"{n} = {self._p[n]!r} kg" for n in ("M_h", "M_b", "M_s", "M_u"))
+        log_error(self, f"the step from t = {t!r} s with h = {h!r} s cannot be integrated: its "
+                        f"transition matrix fails the equilibrium check by {residual!r} (allowed "
+                        f"<= {_MAX_RESIDUAL:g}; max entry {peak!r}): the car is too stiff for "
+                        f"this step ({masses}); use a smaller step or heavier masses; step "
+                        f"discarded")
+        return False
+
+    def _diverged(self, t, h, before, after):
+        self._car.x = before
+        with np.errstate(all="ignore"):
+            peak = float(abs(after).max())
+        u = self._u
+        inputs = ", ".join(f"{n} = {u[n]!r}" for n in _INPUTS)
+        self._fail(f"state diverged or became non-finite in the step from t = {t!r} s (h = "
+                   f"{h!r} s): max |state| = {peak!r}, allowed <= {_DIVERGED:g} (m, m/s); "
+                   f"inputs {inputs}; check parameters, inputs and the step size")
+        return False
+
     # -- FMU state (internal state included) ---------------------------------------
     def _get_fmu_state(self):
-        return {"p": dict(self._p), "u": dict(self._u), "x": self._car.x.tolist(),
-                "time": self._time, "zy_eff": self._zy_eff, "F_eff": self._F_eff,
+        """Everything that decides this instance's future, as a JSON-able dict.
+
+        pythonfmu keeps the dict as the fmi2FMUstate and serialises it with
+        json (floats round-trip exactly; NaN and +-inf as NaN/Infinity, None as
+        null).  p: the parameters as set (unchecked before initialisation);
+        car_p: those the car model uses (always valid; they lag p before
+        initialisation while p_stale); u: the inputs; x: the 8 car states;
+        zy_eff, F_eff: the road height and force of the feedthrough outputs
+        (after a doStep, the held road at the new time until inputs are set);
+        time, initialized and fault.
+        """
+        return {"p": dict(self._p), "car_p": dict(self._car.params), "p_stale": self._p_stale,
+                "u": dict(self._u), "x": self._car.x.tolist(), "time": self._time,
+                "zy_eff": self._zy_eff, "F_eff": self._F_eff,
                 "initialized": self._initialized, "fault": self._fault}
 
     def _set_fmu_state(self, state):
-        import numpy as np
-
-        self._p = dict(state["p"])
-        self._u = dict(state["u"])
-        for name, value in (*self._p.items(), *self._u.items()):
+        p, car_p, u = dict(state["p"]), dict(state["car_p"]), dict(state["u"])
+        x = np.array(state["x"], dtype=float)
+        if set(p) != set(_SPECS) or set(car_p) != set(_SPECS) or set(u) != set(_INPUTS) \
+                or x.shape != (8,):
+            raise ValueError("parameters, inputs or states do not match this FMU's")
+        time, zy_eff, F_eff = float(state["time"]), float(state["zy_eff"]), float(state["F_eff"])
+        initialized, fault_ = bool(state["initialized"]), state["fault"]
+        self._car.set_parameters(car_p)     # checks done: the instance changes from here on
+        self._car.x = x
+        self._p, self._u = p, u
+        for name, value in (*p.items(), *u.items()):
             self._vals[_VR[name]] = value
-        self._car.set_parameters(self._p)
-        self._car.x = np.array(state["x"], dtype=float)
-        self._time = state["time"]
-        self._zy_eff = state["zy_eff"]
-        self._F_eff = state["F_eff"]
-        self._initialized = state["initialized"]
-        self._fault = state["fault"]
+        self._p_stale = bool(state["p_stale"])
+        self._time, self._zy_eff, self._F_eff = time, zy_eff, F_eff
+        self._initialized = initialized
+        self._fault = fault_
         self._dirty = True
+
+harden(QuarterCar)

@@ -2,15 +2,27 @@
 
 Imports the bundled ``qcfmu_fmu`` copy of qcfmu (see qcfmu_quartercar.py).
 Interface (qcfmu_fmu.fmi.interface.ROAD_PROFILE): parameters profile (1=bump,
-2=step, 3=pothole, 4=trapezoid), height, length, speed, distance, ramp;
-outputs z, v, a (right-hand limits at breakpoints) and next_break.
+2=step, 3=pothole, 4=trapezoid, 5=iso8608), height, length, speed, distance, ramp;
+outputs z, v, a (right-hand limits at breakpoints) and next_break; then the
+iso8608 parameters roughness, seed, waves, n_min, n_max.
+
+Faults (docs/faults.md): no callback ever raises, and pythonfmu 0.7.0 cannot
+return fmi2Error from fmi2SetReal/fmi2SetInteger or
+fmi2ExitInitializationMode.  A bad parameter (checked at
+fmi2ExitInitializationMode, or any change after it), a bad value reference or
+type, a non-finite start time or an unexpected internal error is logged at
+fmi2Error status (naming the variable, the value and the allowed range) and
+kept as the fault: every later doStep answers fmi2Discard repeating it, until
+fmi2Reset.  A doStep with a bad step size or current time discards that step
+only.
 """
 
 from pythonfmu import DefaultExperiment, Fmi2Slave
 
 from qcfmu_fmu.fmi.interface import ROAD_PROFILE_INFO
 from qcfmu_fmu.fmi.slave_support import (ValueTable, check_step, fast_get_real, fast_set_real,
-                                         log_error, register_table)
+                                         fault, harden, log_error, refused, register_table,
+                                         unexpected)
 from qcfmu_fmu.parameters import ParameterError, profile_name
 from qcfmu_fmu.road import NO_BREAK, Road, RoadSpec
 
@@ -66,8 +78,7 @@ class RoadProfile(Fmi2Slave):
         self._dirty = True
 
     def _fail(self, message):
-        self._fault = message
-        log_error(self, message)
+        fault(self, message)
 
     def _build(self):
         """The Road for the current parameters, or an error message."""
@@ -75,7 +86,8 @@ class RoadProfile(Fmi2Slave):
         try:
             spec = RoadSpec(profile=profile_name(p["profile"]), height=p["height"],
                             length=p["length"], speed=p["speed"], distance=p["distance"],
-                            ramp=p["ramp"])
+                            ramp=p["ramp"], roughness=p["roughness"], seed=p["seed"],
+                            waves=p["waves"], n_min=p["n_min"], n_max=p["n_max"])
         except ParameterError as err:
             return None, str(err)
         return Road(spec), None
@@ -112,30 +124,46 @@ class RoadProfile(Fmi2Slave):
         self._dirty = True
 
     def do_step(self, current_time, step_size):
-        if self._fault is not None:
-            log_error(self, f"doStep refused: {self._fault}; call fmi2Reset to start again")
+        try:    # nothing may reach pythonfmu: an exception there is fmi2Fatal
+            if self._fault is not None:
+                return refused(self)
+            if not self._initialized:
+                log_error(self, "doStep called before fmi2ExitInitializationMode; step "
+                                "discarded")
+                return False
+            problem = check_step(self, self._time, current_time, step_size)
+            if problem is not None:
+                log_error(self, problem)
+                return False
+            self._time = current_time + step_size
+            self._dirty = True
+            return True
+        except Exception as exc:  # noqa: BLE001
+            unexpected(self, f"fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s)", exc)
             return False
-        if not self._initialized:
-            log_error(self, "doStep called before fmi2ExitInitializationMode")
-            return False
-        problem = check_step(self, self._time, current_time, step_size)
-        if problem is not None:
-            log_error(self, problem)
-            return False
-        self._time = current_time + step_size
-        self._dirty = True
-        return True
 
     def _get_fmu_state(self):
+        """The whole state as a JSON-able dict (pythonfmu serialises it with json).
+
+        The Road object is not stored: it is a pure function of the
+        parameters and is rebuilt from them when the outputs are next needed.
+        """
         return {"p": dict(self._p), "time": self._time, "initialized": self._initialized,
                 "fault": self._fault}
 
     def _set_fmu_state(self, state):
-        self._p = dict(state["p"])
-        for name, value in self._p.items():
+        p = dict(state["p"])
+        if set(p) != set(_PARAMS):
+            raise ValueError("parameters do not match this FMU's")
+        time, initialized = float(state["time"]), bool(state["initialized"])
+        fault_ = state["fault"]
+        self._p = p
+        for name, value in p.items():
             self._vals[_VR[name]] = value
-        self._time = state["time"]
-        self._initialized = state["initialized"]
-        self._fault = state["fault"]
+        self._time = time
+        self._initialized = initialized
+        self._fault = fault_
         self._road = None
         self._dirty = True
+
+harden(RoadProfile)

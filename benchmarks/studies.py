@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""Wall time of the full ``qcfmu paper`` workload, cases per second, 2-vs-1 worker speed-up.
+
+Measured in the same run, each as a fresh ``python -m qcfmu.cli paper`` process
+into its own empty folder (start-up, imports, figures and report included):
+  - ``--workers 1`` (in-process) and ``--workers 2`` (process pool), and all
+    cores if there are more than 2;
+  - the cost of one case split into co-simulation, exact reference, metrics
+    and comfort, in this process, on a sample of cases.
+Prints the wall times, cases per second, the speed-up 1 -> 2 workers as a
+ratio, and the machine's load average before and after (other processes on
+the machine distort every number here).  Targets: paper <= 20 s wall on
+2 cores, speed-up >= 1.7x.
+Usage: python benchmarks/studies.py [--quick] [--validation full|quick|none]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+QUICK = ["--speeds", "5:40:5", "--dampings", "500:3000:250"]
+
+
+def paper(workers: int, extra: list[str]) -> tuple[float, int, str]:
+    with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
+        out = os.path.join(tmp, "paper")
+        t0 = time.perf_counter()
+        r = subprocess.run([sys.executable, "-m", "qcfmu.cli", "paper", "--out", out,
+                            "--workers", str(workers), "--no-progress", *extra],
+                           capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if r.returncode not in (0, 1):
+            sys.exit(f"qcfmu paper --workers {workers} failed:\n{r.stderr}")
+        n = sum(max(0, len(open(os.path.join(out, f)).read().splitlines()) - 1)
+                for f in ("speed.csv", "damping.csv"))
+    return wall, n, r.stdout.strip().splitlines()[-1]
+
+
+def case_cost(n: int = 12) -> dict:
+    """Mean cost [s] of the parts of one case over a sample of the paper's cases."""
+    import warnings
+
+    from qcfmu import comfort, cosim, metrics, reference, studies
+
+    cases = studies.make_spec("speed", (3.7, 2.0, 1.0), (5.0, 10.0, 20.0, 40.0)).cases(True)
+    sess = cosim.session()
+    parts = {"co-simulation": 0.0, "reference": 0.0, "metrics (both)": 0.0, "comfort": 0.0}
+    for c in cases[:n]:
+        road, p = c.road(), dict(c.params)
+        t = time.perf_counter()
+        sim = sess.run(road, p)
+        parts["co-simulation"] += time.perf_counter() - t
+        t = time.perf_counter()
+        ref = reference.solve(road, sim.time, p)
+        parts["reference"] += time.perf_counter() - t
+        t = time.perf_counter()
+        metrics.ride_metrics(sim), metrics.ride_metrics(ref)
+        parts["metrics (both)"] += time.perf_counter() - t
+        t = time.perf_counter()
+        m, _, _ = metrics.window(sim)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            comfort.comfort_metrics(sim.time[m], sim["a_h"][m])
+        parts["comfort"] += time.perf_counter() - t
+    return {k: v / min(n, len(cases)) for k, v in parts.items()}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="coarser grids (5 km/h, 250 N.s/m)")
+    ap.add_argument("--validation", choices=("full", "quick", "none"), default="full")
+    args = ap.parse_args()
+    extra = (QUICK if args.quick else []) + ["--validation", args.validation]
+    cores = os.cpu_count() or 1
+    print(f"load average before: {os.getloadavg()[0]:.2f} ({cores} cores)")
+    runs = {}
+    for w in sorted({1, 2, cores}):
+        wall, n, last = paper(w, extra)
+        runs[w] = wall
+        print(f"paper, {w} worker(s): {wall:7.2f} s wall, {n} cases, {n / wall:6.2f} cases/s"
+              f"   [{last}]")
+    if 2 in runs:
+        target = " (target <= 20 s)" if not args.quick and args.validation == "full" else ""
+        print(f"wall time, 2 workers:   {runs[2]:7.2f} s{target}")
+        print(f"speed-up 1 -> 2 workers: {runs[1] / runs[2]:6.2f} x (target >= 1.7)")
+    cost = case_cost()
+    total = sum(cost.values())
+    print("one case (mean of 12, in this process): " + ", ".join(
+        f"{k} {v * 1e3:.0f} ms ({v / total:.0%})" for k, v in cost.items())
+        + f"; total {total * 1e3:.0f} ms")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

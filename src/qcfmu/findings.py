@@ -1,0 +1,269 @@
+"""The paper's five findings (SPEC section 4), each decided by a test on study data.
+
+Every decision function takes curves ``{label: (x, y)}`` (x ascending) and
+returns a :class:`Finding`: whether the data show the claim, the exact test,
+and the numbers that decide it.  The thresholds are module constants so the
+report can state them.  Units: speeds km/h, C_s N.s/m, accelerations m/s2,
+displacements m.
+
+1. RMS head acceleration rises with speed, then levels off or falls (fig. 6).
+   Per bump length: the maximum is not at the lowest speed and exceeds the
+   value there; the least-squares slope over the top ``EDGE`` fraction of the
+   speed range is <= ``LEVEL_RATIO`` x the slope over the bottom fraction.
+2. Road holding (max |tire deflection|) worsens with speed, most sharply for
+   the narrowest bump (fig. 7).  Per length: higher at the top speed than at
+   the lowest and rising on >= ``MONOTONE_FRACTION`` of the grid steps; the
+   narrowest bump has the largest rise (top speed minus lowest speed).
+3. Head displacement (max |z_h|) peaks at a moderate speed, then falls; it is
+   larger for narrower bumps at low speed (fig. 8).  Per length: the peak is
+   at an interior speed and the value at the top speed is at least ``FALL``
+   (relative) below it; at the lowest speed the values strictly decrease as
+   the length grows.
+4. Against C_s, the RMS head acceleration of the stiffest spring (20000 N/m)
+   is a bathtub with its minimum in ``BATHTUB_WINDOW`` (near 1500) and both
+   ends >= ``BATHTUB_RISE`` above it; the softest spring (2500 N/m) is below
+   every other curve at every C_s (fig. 9).
+5. Head displacement falls steeply with C_s up to the knee (``KNEE`` = 1500)
+   and then stays nearly flat (fig. 11).  Per spring: the drop from the
+   lowest C_s to the knee is >= ``STEEP_DROP`` of the starting value, and the
+   range (max - min) for C_s >= knee is <= ``FLAT_RATIO`` x that drop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+EDGE = 0.25
+LEVEL_RATIO = 0.25
+MONOTONE_FRACTION = 0.8
+FALL = 0.05
+BATHTUB_WINDOW = (1250.0, 1750.0)
+BATHTUB_RISE = 0.02
+KNEE = 1500.0
+STEEP_DROP = 0.05
+FLAT_RATIO = 0.3
+
+Curves = Mapping[float, tuple]
+
+
+@dataclass
+class Finding:
+    """One claim, its test and the numbers that decide it."""
+
+    number: int
+    claim: str
+    figure: str
+    test: str
+    shown: bool
+    numbers: list = field(default_factory=list)
+    note: str = ""             # e.g. which curves pass when not all do
+
+    @property
+    def verdict(self) -> str:
+        return "shown" if self.shown else "not shown"
+
+
+def _note(per_curve: dict, fmt: str) -> str:
+    """'holds for X only' / 'fails for Y' when the per-curve verdicts differ."""
+    good = [fmt.format(k) for k, v in per_curve.items() if v]
+    bad = [fmt.format(k) for k, v in per_curve.items() if not v]
+    if good and bad:
+        return f"holds for {', '.join(good)}; not for {', '.join(bad)}"
+    return ""
+
+
+def _arrays(curves: Curves) -> dict:
+    out = {}
+    for label, (x, y) in curves.items():
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        order = np.argsort(x)
+        out[label] = (x[order], y[order])
+    return out
+
+
+def _slope(x, y) -> float:
+    return float(np.polyfit(x, y, 1)[0]) if len(x) >= 2 else float("nan")
+
+
+def finding1(curves: Curves) -> Finding:
+    """RMS acceleration vs speed: rises, then levels off or falls (per bump length)."""
+    test = (f"per length: argmax not at the lowest speed and max > value there; LSQ slope over "
+            f"the top {EDGE:.0%} of the speed range <= {LEVEL_RATIO:g} x the slope over the "
+            f"bottom {EDGE:.0%}")
+    nums, ok, per = [], bool(curves), {}
+    for L, (x, y) in _arrays(curves).items():
+        if len(x) < 4:
+            nums.append(f"L={L:g} m: {len(x)} speeds, at least 4 needed")
+            ok = False
+            continue
+        span = x[-1] - x[0]
+        lo, hi = x <= x[0] + EDGE * span, x >= x[-1] - EDGE * span
+        i = int(np.argmax(y))
+        s_lo, s_hi = _slope(x[lo], y[lo]), _slope(x[hi], y[hi])
+        rises = i > 0 and y[i] > y[0] and s_lo > 0
+        levels = s_hi <= LEVEL_RATIO * s_lo
+        ok &= bool(rises and levels)
+        per[L] = bool(rises and levels)
+        nums.append(f"L={L:g} m: max {y[i]:.4g} m/s2 at {x[i]:g} km/h (vs {y[0]:.4g} at "
+                    f"{x[0]:g}); slope bottom {s_lo:.3g}, top {s_hi:.3g} m/s2 per km/h "
+                    f"(ratio {s_hi / s_lo if s_lo else float('nan'):.3g}) -> "
+                    f"{'yes' if rises and levels else 'no'}")
+    return Finding(1, "RMS acceleration rises with speed, then levels off or falls", "fig06",
+                   test, ok, nums, _note(per, "L = {:g} m"))
+
+
+def finding2(curves: Curves) -> Finding:
+    """Road holding vs speed: worsens, most sharply for the narrowest bump."""
+    test = (f"per length: max |tire deflection| higher at the top speed than at the lowest and "
+            f"rising on >= {MONOTONE_FRACTION:.0%} of the speed steps; the narrowest bump has "
+            f"the largest rise (top minus lowest speed)")
+    arr = _arrays(curves)
+    nums, ok, rise, per = [], len(arr) >= 2, {}, {}
+    if len(arr) < 2:
+        nums.append("needs at least 2 bump lengths")
+    for L, (x, y) in arr.items():
+        if len(x) < 2:
+            nums.append(f"L={L:g} m: needs at least 2 speeds")
+            ok = False
+            continue
+        frac = float(np.mean(np.diff(y) > 0))
+        rise[L] = y[-1] - y[0]
+        worse = rise[L] > 0 and frac >= MONOTONE_FRACTION
+        ok &= bool(worse)
+        per[L] = bool(worse)
+        nums.append(f"L={L:g} m: {y[0] * 1e3:.3g} -> {y[-1] * 1e3:.3g} mm ({x[0]:g} -> "
+                    f"{x[-1]:g} km/h), rise {rise[L] * 1e3:.3g} mm, rising on {frac:.0%} of "
+                    f"steps -> {'yes' if worse else 'no'}")
+    if len(rise) >= 2:
+        narrow = min(rise)
+        sharpest = max(rise, key=rise.get)
+        ok &= narrow == sharpest
+        nums.append(f"largest rise: L={sharpest:g} m (narrowest L={narrow:g} m) -> "
+                    f"{'yes' if narrow == sharpest else 'no'}")
+    return Finding(2, "Road holding worsens with speed, most sharply for the 1 m bump", "fig07",
+                   test, bool(ok), nums, _note(per, "L = {:g} m"))
+
+
+def finding3(curves: Curves) -> Finding:
+    """Head displacement vs speed: interior peak then a fall; narrower bumps higher at low speed."""
+    test = (f"per length: the peak of max |z_h| is at an interior speed and the value at the "
+            f"top speed is >= {FALL:.0%} below it; at the lowest speed max |z_h| strictly "
+            f"decreases as the length grows")
+    arr = _arrays(curves)
+    nums, ok, per = [], len(arr) >= 2, {}
+    for L, (x, y) in arr.items():
+        if len(x) < 3:
+            nums.append(f"L={L:g} m: needs at least 3 speeds")
+            ok = False
+            continue
+        i = int(np.argmax(y))
+        fall = 1 - y[-1] / y[i]
+        good = 0 < i < len(x) - 1 and fall >= FALL
+        ok &= bool(good)
+        per[L] = bool(good)
+        nums.append(f"L={L:g} m: peak {y[i] * 1e3:.4g} mm at {x[i]:g} km/h, {fall:.1%} lower at "
+                    f"{x[-1]:g} km/h -> {'yes' if good else 'no'}")
+    if len(arr) >= 2:
+        v0 = max(x[0] for x, _ in arr.values())          # lowest speed every curve has
+        at = {L: float(np.interp(v0, x, y)) for L, (x, y) in sorted(arr.items())}
+        vals = list(at.values())
+        order = all(a > b for a, b in zip(vals, vals[1:]))
+        ok &= order
+        nums.append(f"at {v0:g} km/h: " + ", ".join(f"L={L:g} m {v * 1e3:.4g} mm"
+                                                     for L, v in at.items())
+                    + f" -> {'narrower is larger' if order else 'not ordered'}")
+    else:
+        nums.append("needs at least 2 bump lengths")
+    return Finding(3, "Head displacement peaks at a moderate speed, then falls; larger for "
+                      "narrower bumps at low speed", "fig08", test, bool(ok), nums,
+                   _note(per, "L = {:g} m"))
+
+
+def finding4(curves: Curves) -> Finding:
+    """RMS acceleration vs C_s: bathtub near 1500 for the stiffest spring; softest lowest."""
+    lo_w, hi_w = BATHTUB_WINDOW
+    test = (f"stiffest spring: argmin of RMS a_h over C_s interior and in [{lo_w:g}, {hi_w:g}] "
+            f"N.s/m, both ends >= {BATHTUB_RISE:.0%} above the minimum; softest spring below "
+            f"every other curve at every C_s")
+    arr = _arrays(curves)
+    if len(arr) < 2:
+        return Finding(4, _CLAIM4, "fig09", test, False, ["needs at least 2 spring stiffnesses"])
+    nums = []
+    k_hard, k_soft = max(arr), min(arr)
+    x, y = arr[k_hard]
+    i = int(np.argmin(y))
+    bath = (0 < i < len(x) - 1 and lo_w <= x[i] <= hi_w
+            and min(y[0], y[-1]) >= (1 + BATHTUB_RISE) * y[i])
+    nums.append(f"K_s={k_hard:g} N/m: min {y[i]:.4g} m/s2 at C_s={x[i]:g} N.s/m; ends "
+                f"{y[0]:.4g} (C_s={x[0]:g}) and {y[-1]:.4g} (C_s={x[-1]:g}) -> "
+                f"{'bathtub' if bath else 'no'}")
+    xs, ys = arr[k_soft]
+    below = []
+    for k, (xo, yo) in arr.items():
+        if k == k_soft:
+            continue
+        common = np.intersect1d(xs, xo)
+        a = np.interp(common, xs, ys)
+        b = np.interp(common, xo, yo)
+        below.append((k, int(np.sum(a < b)), len(common), float(np.max(a - b))))
+    lowest = all(n == m and m > 0 for _, n, m, _ in below)
+    nums += [f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values (largest excess "
+             f"{d:.3g} m/s2)" for k, n, m, d in below]
+    return Finding(4, _CLAIM4, "fig09", test, bool(bath and lowest), nums)
+
+
+_CLAIM4 = ("For K_s = 20000 N/m RMS acceleration vs C_s is a bathtub with its minimum near "
+           "1500 N.s/m; the soft spring (2500 N/m) gives the lowest RMS acceleration")
+
+
+def finding5(curves: Curves) -> Finding:
+    """Head displacement vs C_s: steep fall up to the knee, then nearly flat (every spring)."""
+    test = (f"per spring: max |z_h| drops from the lowest C_s to C_s={KNEE:g} by >= "
+            f"{STEEP_DROP:.0%} of its starting value, and for C_s >= {KNEE:g} its range "
+            f"(max - min) is <= {FLAT_RATIO:g} x that drop")
+    arr = _arrays(curves)
+    nums, ok, per = [], bool(arr), {}
+    for k, (x, y) in arr.items():
+        if not (x[0] < KNEE < x[-1]):
+            nums.append(f"K_s={k:g} N/m: the C_s grid must span {KNEE:g} N.s/m")
+            ok = False
+            continue
+        y_knee = float(np.interp(KNEE, x, y))
+        drop = y[0] - y_knee
+        after = np.concatenate(([y_knee], y[x > KNEE]))
+        rng = float(after.max() - after.min())
+        good = drop >= STEEP_DROP * y[0] and rng <= FLAT_RATIO * drop
+        ok &= bool(good)
+        per[k] = bool(good)
+        nums.append(f"K_s={k:g} N/m: {y[0] * 1e3:.4g} mm at C_s={x[0]:g} -> {y_knee * 1e3:.4g} "
+                    f"mm at {KNEE:g} (drop {drop / y[0]:.1%}); range after {rng * 1e3:.3g} mm "
+                    f"({rng / drop if drop > 0 else float('inf'):.2g} x drop) -> "
+                    f"{'yes' if good else 'no'}")
+    return Finding(5, "Head displacement falls steeply with C_s up to about 1500 N.s/m, then "
+                      "stays nearly flat", "fig11", test, bool(ok), nums,
+                   _note(per, "K_s = {:g} N/m"))
+
+
+def curves_of(rows, group: str, x: str, y: str) -> dict:
+    """{group value: (x array, y array)} from study rows, x ascending."""
+    out: dict = {}
+    for r in rows:
+        out.setdefault(r[group], []).append((r[x], r[y]))
+    return {g: tuple(np.array(v) for v in zip(*sorted(pts))) for g, pts in out.items()}
+
+
+def evaluate(speed_rows=None, damping_rows=None) -> list[Finding]:
+    """The findings the given study rows can decide (1-3 from speed, 4-5 from damping)."""
+    out = []
+    if speed_rows:
+        out.append(finding1(curves_of(speed_rows, "length", "speed_kmh", "rms_a_h")))
+        out.append(finding2(curves_of(speed_rows, "length", "speed_kmh",
+                                      "max_abs_tire_deflection")))
+        out.append(finding3(curves_of(speed_rows, "length", "speed_kmh", "max_abs_z_h")))
+    if damping_rows:
+        out.append(finding4(curves_of(damping_rows, "K_s", "C_s", "rms_a_h")))
+        out.append(finding5(curves_of(damping_rows, "K_s", "C_s", "max_abs_z_h")))
+    return out

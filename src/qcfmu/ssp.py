@@ -1,0 +1,405 @@
+"""The coupled system as an SSP 1.0 archive (System Structure and Parameterization).
+
+``qcfmu export-ssp PATH.ssp`` writes one archive holding:
+
+- ``SystemStructure.ssd``: the system ``QuarterCarOn<Profile>`` with two
+  components, ``road`` (resources/RoadProfile.fmu) and ``car``
+  (resources/QuarterCar.fmu), their connectors (with units), the connections
+  ``road.z -> car.z_y``, ``road.v -> car.v_y``, ``road.a -> car.a_y``, the
+  unit definitions, and a DefaultExperiment (start 0, stop = 3 s after the
+  wheel leaves the profile) carrying the OSP annotation
+  ``<osp:FixedStepAlgorithm baseStepSize="0.001"/>`` that libcosim reads.
+- ``resources/road.ssv``, ``resources/car.ssv``: the parameter values (SSP
+  parameter sets, bound to each component by a ParameterBinding).
+- ``resources/QuarterCar.fmu``, ``resources/RoadProfile.fmu``: the FMUs.
+
+The archive is reproducible: entries sorted, fixed timestamps and
+permissions, the same FMU bytes in, the same archive out.  ``fmus/QuarterCarOnBump.ssp``
+(the paper's default case: bump L = 1 m, h = 0.1 m, 10 km/h) is written by
+``python build_fmu.py`` next to the FMUs; tests/test_ssp.py fails when it is stale.
+
+The XML follows the SSP 1.0 schemas (validated with lxml against the XSDs that
+fmpy ships in ``fmpy/ssp/schema``) and uses the literal prefixes ``ssd:``,
+``ssc:``, ``ssv:`` and ``osp:``, because libcosim's SSP parser (boost
+property_tree) matches element names with their prefixes.
+
+Running it:
+
+- libcosim: ``CosimExecution.from_ssp_file(path)`` -- :func:`simulate_libcosim`.
+- fmpy: ``fmpy.ssp.simulate.simulate_ssp`` -- :func:`simulate_fmpy`.  fmpy
+  applies no ParameterBinding by itself (it takes a ``parameter_set``
+  argument with names ``<component>.<variable>``; :func:`fmpy_parameter_set`
+  builds it from the archive), ignores the DefaultExperiment (we pass
+  start/stop/step from it), starts every connector at 0, steps Jacobi-style
+  and stamps each row with the time at the *start* of the step although the
+  values are those at its end.  :func:`simulate_fmpy` reports the rows as fmpy
+  stamps them (``restamp=False``) or moved to the time their values belong to.
+  fmpy also mis-wires an input connector that has no connection (it reuses the
+  previous connection's source), so only connected inputs are declared.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from .parameters import DEFAULT_STEP, car_parameters
+from .results import COLUMNS, Result
+from .road import RoadSpec
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+OSP_ANNOTATION = "com.opensimulationplatform"
+SSD_NAME = "SystemStructure.ssd"
+CAR_SOURCE = "resources/QuarterCar.fmu"
+ROAD_SOURCE = "resources/RoadProfile.fmu"
+CAR_SSV = "resources/car.ssv"
+ROAD_SSV = "resources/road.ssv"
+#: (road output, car input)
+CONNECTIONS = (("z", "z_y"), ("v", "v_y"), ("a", "a_y"))
+DEFAULT_SSP_NAME = "QuarterCarOnBump.ssp"
+_SCHEMA_DIR_HINT = "fmpy/ssp/schema"
+
+
+def _num(x) -> str:
+    """Shortest text that parses back to the same double (or an int)."""
+    if isinstance(x, bool):
+        return str(x).lower()
+    if isinstance(x, int):
+        return str(x)
+    r = repr(float(x))
+    return r[:-2] if r.endswith(".0") else r
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{prefix}:{tag}"
+
+
+def _root(tag: str, prefixes: tuple[str, ...], **attrs) -> ET.Element:
+    el = ET.Element(tag)
+    for p in prefixes:
+        el.set(f"xmlns:{p}", NS[p])
+    for k, v in attrs.items():
+        el.set(k, v)
+    return el
+
+
+def _sub(parent, tag, **attrs) -> ET.Element:
+    return ET.SubElement(parent, tag, {k: v for k, v in attrs.items() if v is not None})
+
+
+def _to_bytes(root: ET.Element) -> bytes:
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def _units(parent, prefix: str, used: set[str]) -> None:
+    from .fmi.interface import UNIT_DEFINITIONS
+
+    if not used:
+        return
+    units = _sub(parent, f"{prefix}:Units")
+    for name in sorted(used):
+        exps, _ = UNIT_DEFINITIONS[name]
+        u = _sub(units, "ssc:Unit", name=name)
+        _sub(u, "ssc:BaseUnit", **{k: str(e) for k, e in exps.items()})
+
+
+def _interface():
+    from .fmi.interface import QUARTER_CAR, ROAD_PROFILE
+
+    return {v.name: v for v in QUARTER_CAR}, {v.name: v for v in ROAD_PROFILE}
+
+
+def system_name(road: RoadSpec) -> str:
+    return f"QuarterCarOn{road.profile.capitalize()}"
+
+
+def ssv_xml(set_name: str, values: list[tuple[str, str, object, str | None]]) -> bytes:
+    """An ssv:ParameterSet of (name, 'Real'|'Integer', value, unit) entries."""
+    root = _root("ssv:ParameterSet", ("ssv", "ssc"), version="1.0", name=set_name)
+    params = _sub(root, "ssv:Parameters")
+    used = set()
+    for name, kind, value, unit in values:
+        p = _sub(params, "ssv:Parameter", name=name)
+        _sub(p, f"ssv:{kind}", value=_num(value), unit=unit)
+        if unit:
+            used.add(unit)
+    _units(root, "ssv", used)
+    return _to_bytes(root)
+
+
+def car_values(params: Mapping[str, float]) -> list:
+    car, _ = _interface()
+    return [(n, "Real", float(v), car[n].unit) for n, v in params.items()]
+
+
+def road_values(road: RoadSpec) -> list:
+    _, rd = _interface()
+    return [(n, rd[n].kind, int(v) if rd[n].kind == "Integer" else float(v), rd[n].unit)
+            for n, v in road.fmu_parameters().items()]
+
+
+def ssd_xml(road: RoadSpec, stop_time: float, step: float) -> bytes:
+    """The SystemStructure.ssd of the coupled system."""
+    car, rd = _interface()
+    name = system_name(road)
+    root = _root("ssd:SystemStructureDescription", ("ssd", "ssc", "ssv", "osp"),
+                 name=name, version="1.0", generationTool="qcfmu",
+                 description="RoadProfile.fmu drives QuarterCar.fmu (Mitra & Banerjee 2013 "
+                             "4-DOF driver-seat quarter car)")
+    system = _sub(root, "ssd:System", name=name,
+                  description=f"{road.profile}: height {_num(road.height)} m, length "
+                              f"{_num(road.length)} m, speed {road.speed_kmh:g} km/h, distance "
+                              f"{_num(road.distance)} m")
+    elements = _sub(system, "ssd:Elements")
+    used = set()
+
+    def component(cname, source, connectors, ssv):
+        c = _sub(elements, "ssd:Component", name=cname, source=source,
+                 type="application/x-fmu-sharedlibrary")
+        cons = _sub(c, "ssd:Connectors")
+        for var in connectors:
+            k = _sub(cons, "ssd:Connector", name=var.name, kind=var.causality)
+            _sub(k, "ssc:Real", unit=var.unit)
+            if var.unit:
+                used.add(var.unit)
+        b = _sub(c, "ssd:ParameterBindings")
+        _sub(b, "ssd:ParameterBinding", source=ssv)
+
+    road_outs = [rd[n] for n in ("z", "v", "a", "next_break")]
+    car_conns = [car[i] for _, i in CONNECTIONS]
+    car_conns += [v for v in car.values() if v.causality == "output"]
+    component("road", ROAD_SOURCE, road_outs, ROAD_SSV)
+    component("car", CAR_SOURCE, car_conns, CAR_SSV)
+    conns = _sub(system, "ssd:Connections")
+    for out, inp in CONNECTIONS:
+        _sub(conns, "ssd:Connection", startElement="road", startConnector=out,
+             endElement="car", endConnector=inp)
+    _units(root, "ssd", used)
+    de = _sub(root, "ssd:DefaultExperiment", startTime="0", stopTime=_num(stop_time))
+    ann = _sub(_sub(de, "ssd:Annotations"), "ssc:Annotation", type=OSP_ANNOTATION)
+    _sub(_sub(ann, "osp:Algorithm"), "osp:FixedStepAlgorithm", baseStepSize=_num(step))
+    return _to_bytes(root)
+
+
+def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = None,
+            stop_time: float | None = None, step: float = DEFAULT_STEP,
+            car_fmu: str | Path | None = None, road_fmu: str | Path | None = None) -> dict:
+    """{archive name: bytes} of the SSP."""
+    from .cosim import CAR_FMU, ROAD_FMU
+
+    road = RoadSpec() if road is None else road
+    p = car_parameters(params)
+    stop = road.default_stop_time if stop_time is None else float(stop_time)
+    if not (math.isfinite(stop) and stop > 0):
+        raise ValueError(f"stop time = {stop_time!r} s must be finite and > 0 s")
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and 0 < step <= stop):
+        raise ValueError(f"step = {step!r} s is outside its allowed range (0, stop time "
+                         f"{stop:g}] s")
+    from .libcosim_engine import to_nanoseconds
+    to_nanoseconds(step, "step")   # libcosim counts in ns; refuse a step it would round
+    files = {}
+    for name, path in ((CAR_SOURCE, car_fmu or CAR_FMU), (ROAD_SOURCE, road_fmu or ROAD_FMU)):
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"FMU file {str(path)!r} does not exist (run `qcfmu build` "
+                                    f"or python build_fmu.py)")
+        files[name] = path.read_bytes()
+    files[SSD_NAME] = ssd_xml(road, stop, step)
+    files[CAR_SSV] = ssv_xml("car", car_values(p))
+    files[ROAD_SSV] = ssv_xml("road", road_values(road))
+    return files
+
+
+def export_ssp(path: str | Path, road: RoadSpec | None = None,
+               params: Mapping[str, float] | None = None, stop_time: float | None = None,
+               step: float = DEFAULT_STEP, car_fmu: str | Path | None = None,
+               road_fmu: str | Path | None = None) -> Path:
+    """Write the SSP archive to ``path`` (atomically, reproducibly); return the path."""
+    from .fmi.build import _write_zip
+
+    path = Path(path)
+    if path.suffix.lower() != ".ssp":
+        raise ValueError(f"SSP file {str(path)!r} must end in .ssp")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise FileNotFoundError(f"output directory {str(parent)!r} does not exist")
+    _write_zip(path, entries(road, params, stop_time, step, car_fmu, road_fmu))
+    return path
+
+
+def export_default(dest: str | Path | None = None) -> Path:
+    """dest/QuarterCarOnBump.ssp for the paper's default case, from dest's FMUs."""
+    from .fmi.build import DEFAULT_DEST
+
+    dest = Path(DEFAULT_DEST if dest is None else dest)
+    return export_ssp(dest / DEFAULT_SSP_NAME, car_fmu=dest / "QuarterCar.fmu",
+                      road_fmu=dest / "RoadProfile.fmu")
+
+
+# -- checking ----------------------------------------------------------------------
+
+def schema_dir() -> Path:
+    import fmpy.ssp
+
+    return Path(fmpy.ssp.__file__).resolve().parent / "schema"
+
+
+def validate_ssp(path: str | Path) -> list[str]:
+    """Problems found by the SSP 1.0 XSDs (SSD and every .ssv in the archive); [] if none."""
+    from lxml import etree
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"SSP file {str(path)!r} does not exist")
+    schemas = {".ssd": "SystemStructureDescription.xsd",
+               ".ssv": "SystemStructureParameterValues.xsd"}
+    problems = []
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+        if SSD_NAME not in names:
+            return [f"{path.name}: no {SSD_NAME} in the archive"]
+        for name in names:
+            suffix = Path(name).suffix
+            if suffix not in schemas:
+                continue
+            schema = etree.XMLSchema(file=str(schema_dir() / schemas[suffix]))
+            doc = etree.fromstring(zf.read(name))
+            if not schema.validate(doc):
+                problems += [f"{name}:{e.line}: {e.message}" for e in schema.error_log]
+        for sources in _component_sources(zf.read(SSD_NAME)):
+            for s in sources:
+                if s not in names:
+                    problems.append(f"{SSD_NAME}: {s} is referenced but not in the archive")
+    return problems
+
+
+def _component_sources(ssd: bytes):
+    root = ET.fromstring(ssd)
+    for c in root.iter(f"{{{NS['ssd']}}}Component"):
+        yield [c.get("source")] + [b.get("source") for b in
+                                   c.iter(f"{{{NS['ssd']}}}ParameterBinding") if b.get("source")]
+
+
+def read_experiment(path: str | Path) -> tuple[float, float, float]:
+    """(start, stop, base step) [s] from the SSD's DefaultExperiment and its OSP annotation."""
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read(SSD_NAME))
+    de = root.find("ssd:DefaultExperiment", NS)
+    if de is None:
+        raise ValueError(f"{path}: {SSD_NAME} has no DefaultExperiment")
+    alg = de.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
+    if alg is None:
+        raise ValueError(f"{path}: DefaultExperiment has no osp:FixedStepAlgorithm annotation")
+    return (float(de.get("startTime", "0")), float(de.get("stopTime")),
+            float(alg.get("baseStepSize")))
+
+
+def simulate_libcosim(path: str | Path) -> Result:
+    """Run the archive in libcosim (``CosimExecution.from_ssp_file``) over its DefaultExperiment."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+
+    from . import libcosim_engine as le
+
+    path = Path(path)
+    start, stop, step = read_experiment(path)
+    if start != 0.0:
+        raise ValueError(f"{path}: startTime = {start!r} s; only 0 is supported")
+    h_ns = le.to_nanoseconds(step, "baseStepSize")
+    n_steps = int(math.floor(stop / (h_ns / 1e9) + 1e-9))
+    le.quiet_logging()
+    try:
+        execution = CosimExecution.from_ssp_file(str(path.resolve()))
+    except AssertionError:
+        raise le.LibcosimError(f"libcosim could not load {path}: {le.last_error()}") from None
+    car = execution.slave_index_from_instance_name("car")
+    road = execution.slave_index_from_instance_name("road")
+    if car is None or road is None:
+        raise le.LibcosimError(f"{path}: components 'car' and 'road' expected")
+    observer = CosimObserver.create_time_series()
+    execution.add_observer(observer)
+    le.start_observing(observer, execution, car, road)
+    le.run_to(execution, n_steps * h_ns)
+    return le.record(execution, observer, car, road, n_steps, h_ns,
+                     meta={"source": "libcosim-ssp", "ssp": str(path)})
+
+
+def fmpy_parameter_set(path: str | Path):
+    """The archive's ParameterBindings as one fmpy ParameterSet named <component>.<variable>."""
+    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
+
+    ssd = read_ssd(str(path))
+    out = ParameterSet(name="bindings")
+    for comp in ssd.system.elements:
+        for binding in comp.parameterBindings:
+            for pset in binding.parameterValues:
+                for p in pset.parameters:
+                    out.parameters.append(Parameter(name=f"{comp.name}.{p.name}", type=p.type,
+                                                    value=p.value, unit=p.unit))
+    return out
+
+
+def simulate_fmpy(path: str | Path, restamp: bool = False) -> Result:
+    """Run the archive with fmpy's ``simulate_ssp`` over its DefaultExperiment.
+
+    fmpy stamps each row with the time at the start of the step whose end
+    values it holds, and has no row for t = 0.  ``restamp=False`` returns the
+    rows as fmpy stamps them; ``restamp=True`` moves each row to the time its
+    values belong to (start + (k + 1) h).
+    """
+    from fmpy.ssp.simulation import simulate_ssp
+
+    start, stop, step = read_experiment(path)
+    rows = simulate_ssp(str(path), start_time=start, stop_time=stop, step_size=step,
+                        parameter_set=fmpy_parameter_set(path))
+    time = np.asarray(rows["time"], dtype=float)
+    if restamp:
+        time = start + step * np.arange(1, len(time) + 1)
+    sig = {}
+    for c in COLUMNS:
+        sig[c] = np.asarray(rows[f"car.{c}"], dtype=float)
+    return Result(time=time, signals=sig,
+                  meta={"source": "fmpy-ssp", "ssp": str(path), "comm_step": step,
+                        "restamped": restamp})
+
+
+# -- command line ------------------------------------------------------------------
+
+def _cmd_export(args) -> int:
+    from .cli import case_from_args
+
+    road, params = case_from_args(args)
+    out = export_ssp(args.path, road, params, args.stop_time, args.step)
+    problems = validate_ssp(out)
+    if problems:
+        raise ValueError(f"{out} does not validate against the SSP 1.0 schema: "
+                         + "; ".join(problems[:5]))
+    start, stop, step = read_experiment(out)
+    print(f"wrote {out} (SSP 1.0, validated; system {system_name(road)}, 0 to {stop:g} s, "
+          f"step {step:g} s)")
+    return 0
+
+
+def register_cli(subparsers) -> None:
+    """Add ``export-ssp PATH.ssp`` to the qcfmu command line."""
+    from .cli import add_case_options
+
+    p = subparsers.add_parser("export-ssp", help="write the coupled system (both FMUs, "
+                              "connections, parameters) as an SSP 1.0 archive")
+    p.add_argument("path", metavar="PATH.ssp", help="output archive")
+    add_case_options(p, with_step=False)
+    p.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
+                   help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
+                        f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)")
+    p.set_defaults(func=_cmd_export)

@@ -1,0 +1,217 @@
+"""Command line of the studies: ``qcfmu study speed|damping`` and ``qcfmu paper``.
+
+``study speed`` writes ``speed.csv`` and figs. 6-8, ``study damping`` writes
+``damping.csv`` and figs. 9-11 into ``--out``; both print the findings their
+data decide.  ``paper`` runs both and the validation and writes ``report.md``.
+Grids are ``START:STOP:STEP`` (inclusive), ``a,b,c`` or one value; speeds in
+km/h, lengths and heights in m, K_s in N/m, C_s in N.s/m.  Exit status 0 when
+every case ran and the validation passed, 1 otherwise, 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from .parameters import DEFAULT_STEP, car_spec, parse_assignment, road_spec
+
+SPEED_DEFAULTS = {"speeds": "5:40:1", "lengths": "3.7,2,1"}
+DAMPING_DEFAULTS = {"dampings": "500:3000:50", "stiffnesses": "2500,10000,20000",
+                    "speed_kmh": 10.0, "length": 1.0}
+
+
+def _common(p: argparse.ArgumentParser, out_default: str) -> None:
+    from .cosim import CAR_FMU, ROAD_FMU
+
+    p.add_argument("--out", default=out_default, metavar="DIR",
+                   help=f"output folder, created if its parent exists (default {out_default})")
+    r = p.add_argument_group("running")
+    r.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: all cores; 1 = in this process)")
+    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the cases on the Dask scheduler at ADDRESS (host:port), or "
+                        "'local' to start a local Dask cluster of --workers processes")
+    r.add_argument("--restart", action="store_true",
+                   help="discard the rows of an earlier run in --out instead of resuming")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.add_argument("--start-method", choices=("forkserver", "spawn"), default=None,
+                   help="how worker processes start (default forkserver where available)")
+    b = p.add_argument_group("bump and car")
+    b.add_argument("--height", type=float, default=road_spec("height").default, metavar="M",
+                   help=f"bump height [m] (default 0.1; allowed {road_spec('height').range_text()})")
+    b.add_argument("--distance", type=float, default=road_spec("distance").default, metavar="M",
+                   help=f"distance of the wheel before the bump at t = 0 [m] (default 1; "
+                        f"allowed {road_spec('distance').range_text()})")
+    b.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a fixed car parameter, e.g. --param M_s=250 (repeatable)")
+    b.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
+                   help=f"communication and output step [s] (default {DEFAULT_STEP:g}; "
+                        f"allowed (0, 0.1])")
+    b.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
+    b.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
+
+
+def _speed_grid(p):
+    g = p.add_argument_group("speed study (figs. 6-8)")
+    g.add_argument("--speeds", default=SPEED_DEFAULTS["speeds"], metavar="GRID",
+                   help="speeds [km/h] (default 5:40:1; allowed (0, 360])")
+    g.add_argument("--lengths", default=SPEED_DEFAULTS["lengths"], metavar="GRID",
+                   help=f"bump lengths [m] (default 3.7,2,1; allowed "
+                        f"{road_spec('length').range_text()})")
+
+
+def _damping_grid(p, prefix=""):
+    g = p.add_argument_group("damping study (figs. 9-11)")
+    g.add_argument("--dampings", default=DAMPING_DEFAULTS["dampings"], metavar="GRID",
+                   help=f"suspension damping C_s [N.s/m] (default 500:3000:50; allowed "
+                        f"{car_spec('C_s').range_text()})")
+    g.add_argument("--stiffnesses", default=DAMPING_DEFAULTS["stiffnesses"], metavar="GRID",
+                   help=f"suspension stiffness K_s [N/m] (default 2500,10000,20000; allowed "
+                        f"{car_spec('K_s').range_text()})")
+    g.add_argument(f"--{prefix}speed-kmh", dest="damping_speed_kmh", type=float,
+                   default=DAMPING_DEFAULTS["speed_kmh"], metavar="KMH",
+                   help="speed of the damping study [km/h] (default 10)")
+    g.add_argument(f"--{prefix}length", dest="damping_length", type=float,
+                   default=DAMPING_DEFAULTS["length"], metavar="M",
+                   help="bump length of the damping study [m] (default 1, the city bump)")
+
+
+def register(subparsers) -> None:
+    """Add ``study`` (with ``speed``, ``damping``) and ``paper`` to ``subparsers``."""
+    fmt = argparse.RawDescriptionHelpFormatter
+    study = subparsers.add_parser("study", help="a parameter study of the paper through the "
+                                  "FMUs (speed: figs. 6-8, damping: figs. 9-11)",
+                                  description=__doc__, formatter_class=fmt)
+    kinds = study.add_subparsers(dest="study", metavar="STUDY")
+    kinds.required = True
+    p = kinds.add_parser("speed", help="figs. 6-8: speed x bump length",
+                         description="Ride comfort, road holding and head displacement against "
+                         "speed, one curve per bump length (paper figs. 6-8).")
+    _speed_grid(p)
+    _common(p, "results/study")
+    p.set_defaults(func=_cmd_study)
+    p = kinds.add_parser("damping", help="figs. 9-11: C_s x K_s",
+                         description="Ride comfort, road holding and head displacement against "
+                         "suspension damping, one curve per spring stiffness (figs. 9-11).")
+    _damping_grid(p)
+    _common(p, "results/study")
+    p.set_defaults(func=_cmd_study)
+    p = subparsers.add_parser("paper", help="both studies, the validation and report.md",
+                              description="Reproduce the paper's figs. 6-11 through the FMUs, "
+                              "validate the co-simulation against the exact reference, test the "
+                              "paper's five findings on the data and write report.md.",
+                              formatter_class=fmt)
+    _speed_grid(p)
+    _damping_grid(p, prefix="damping-")
+    p.add_argument("--validation", choices=("full", "quick", "none"), default="full",
+                   help="validation cases and step sizes (default full)")
+    _common(p, "results/paper")
+    p.set_defaults(func=_cmd_paper)
+
+
+def specs_from_args(args, which) -> list:
+    """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input."""
+    from .studies import check_speed_kmh, make_spec, parse_grid
+
+    params = dict(parse_assignment(a) for a in args.param)
+    common = dict(height=args.height, distance=args.distance, comm_step=args.comm_step,
+                  car_fmu=args.car_fmu, road_fmu=args.road_fmu)
+    specs = []
+    if "speed" in which:
+        specs.append(make_spec(
+            "speed", parse_grid(args.lengths, "--lengths", road_spec("length").check),
+            parse_grid(args.speeds, "--speeds", check_speed_kmh), params=params, **common))
+    if "damping" in which:
+        dparams = {k: v for k, v in params.items() if k not in ("K_s", "C_s")} \
+            if "speed" in which else params
+        specs.append(make_spec(
+            "damping", (args.damping_length,), (args.damping_speed_kmh,),
+            parse_grid(args.stiffnesses, "--stiffnesses", car_spec("K_s").check),
+            parse_grid(args.dampings, "--dampings", car_spec("C_s").check),
+            params=dparams, **common))
+    for name in ("car_fmu", "road_fmu"):
+        if not Path(getattr(args, name)).is_file():
+            raise FileNotFoundError(f"--{name.replace('_', '-')} {getattr(args, name)!r}: "
+                                    f"file does not exist (run `qcfmu build`)")
+    return specs
+
+
+def _run(args, which, validation):
+    from . import studies
+
+    specs = specs_from_args(args, which)
+    summary = studies.run(specs, args.out, workers=args.workers, scheduler=args.scheduler,
+                          restart=args.restart, progress=not args.no_progress,
+                          validation=validation, start_method=args.start_method)
+    return specs, summary
+
+
+def _finish(specs, summary, out: Path) -> list[Path]:
+    from .parameters import car_parameters, static_tire_deflection
+    from .study_plots import study_figures
+
+    files = []
+    for s in specs:
+        store = summary.stores[s.name]
+        rows = store.sorted_rows()
+        note = ("metrics averaged from the wheel meeting the bump to 3 s after it leaves it "
+                f"(window {min(r['window_start'] for r in rows):.2f}–"
+                f"{max(r['window_end'] for r in rows):.2f} s)") if rows else ""
+        files += [store.path] + study_figures(
+            s.name, rows, out, note, static_tire_deflection(car_parameters(s.params)))
+        n = summary.reused[s.name], summary.computed[s.name], summary.failed[s.name]
+        print(f"{s.name}: {len(rows)} rows in {store.path} ({n[0]} reused, {n[1]} computed, "
+              f"{n[2]} failed)")
+        if store.failures:
+            print(f"  failed cases listed in {store.failures_path}")
+    return files
+
+
+def _print_findings(found) -> None:
+    for f in found:
+        print(f"finding {f.number} ({f.figure}): {f.verdict.upper()} - {f.claim}")
+        for n in f.numbers:
+            print(f"    {n}")
+
+
+def _cmd_study(args) -> int:
+    from .findings import evaluate
+
+    specs, summary = _run(args, (args.study,), None)
+    out = Path(args.out)
+    files = _finish(specs, summary, out)
+    rows = summary.stores[args.study].sorted_rows()
+    _print_findings(evaluate(rows, None) if args.study == "speed" else evaluate(None, rows))
+    for f in files[1:]:
+        print(f"wrote {f}")
+    print(f"{sum(summary.computed.values())} cases in {summary.wall_s:.1f} s "
+          f"({summary.backend}, {summary.workers} worker(s))")
+    return 0 if summary.ok else 1
+
+
+def _cmd_paper(args) -> int:
+    from .findings import evaluate
+    from .study_report import write_report
+
+    validation = None if args.validation == "none" else args.validation
+    specs, summary = _run(args, ("speed", "damping"), validation)
+    out = Path(args.out)
+    files = _finish(specs, summary, out)
+    command = "qcfmu " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
+        if sys.argv[1:2] == ["paper"] else "qcfmu paper"
+    report = write_report(out, specs, summary, command)
+    rows = {s: summary.stores[s].sorted_rows() for s in summary.stores}
+    _print_findings(evaluate(rows.get("speed"), rows.get("damping")))
+    if summary.validation is not None:
+        print(f"validation: {'PASSED' if summary.validation.passed else 'FAILED'} "
+              f"({out / 'validation'})")
+    for f in files:
+        if f.suffix == ".png":
+            print(f"wrote {f}")
+    print(f"wrote {report}")
+    print(f"{sum(summary.computed.values())} cases + "
+          f"{'validation' if validation else 'no validation'} in {summary.wall_s:.1f} s "
+          f"({summary.backend}, {summary.workers} worker(s))")
+    return 0 if summary.ok else 1

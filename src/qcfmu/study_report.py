@@ -1,0 +1,196 @@
+"""``report.md`` of ``qcfmu paper``: settings, window, validation, figures, findings.
+
+Every number in the report comes from the run's own CSV rows and validation;
+the findings are decided by :mod:`qcfmu.findings` and the report states each
+test with the numbers that decide it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+
+from . import findings as _findings
+from .studies import file_digest
+from .study_plots import FIGURES, max_rel_gap
+
+_GAP_METRICS = ("rms_a_h", "rms_a_b", "rms_a_s", "max_abs_z_h", "rms_tire_deflection",
+                "max_abs_tire_deflection", "min_tire_force")
+
+
+def _fmt_grid(values, unit: str) -> str:
+    v = list(values)
+    if len(v) > 4:
+        steps = {round(b - a, 9) for a, b in zip(v, v[1:])}
+        if len(steps) == 1:
+            return f"{v[0]:g} to {v[-1]:g} {unit} every {steps.pop():g} ({len(v)} values)"
+    return ", ".join(f"{x:g}" for x in v) + f" {unit}"
+
+
+def _settings_section(specs, summary, command: str) -> list[str]:
+    lines = ["## Settings", "", f"Command: `{command}`", "",
+             f"Run: {summary.backend}, {summary.workers} worker(s); wall time "
+             f"{summary.wall_s:.1f} s for the cases"
+             + (" and the validation" if summary.validation is not None else "") + ".", "",
+             "| study | grid | fixed | cases (reused / computed / failed) |",
+             "|---|---|---|---|"]
+    for s in specs:
+        if s.name == "speed":
+            grid = (f"v: {_fmt_grid(s.speeds_kmh, 'km/h')}; L: "
+                    f"{_fmt_grid(s.lengths, 'm')}")
+            fixed = f"K_s = {s.stiffnesses[0]:g} N/m, C_s = {s.dampings[0]:g} N·s/m"
+        else:
+            grid = (f"C_s: {_fmt_grid(s.dampings, 'N·s/m')}; K_s: "
+                    f"{_fmt_grid(s.stiffnesses, 'N/m')}")
+            fixed = f"v = {s.speeds_kmh[0]:g} km/h, L = {s.lengths[0]:g} m"
+        n = (f"{summary.reused[s.name]} / {summary.computed[s.name]} / "
+             f"{summary.failed[s.name]}")
+        lines.append(f"| {s.name} | {grid} | {fixed} | {n} |")
+    s0 = specs[0]
+    p = s0.params
+    lines += ["", f"Road: half-sine bump, height h = {s0.height:g} m, the wheel starts "
+                  f"d = {s0.distance:g} m before it.  Communication and output step "
+                  f"{s0.comm_step * 1e3:g} ms.", "",
+              "Car parameters (other than the study variables): "
+              + ", ".join(f"{k} = {p[k]:g}" for k in ("M_h", "M_b", "M_s", "M_u", "K_p", "C_p",
+                                                      "K_c", "C_c", "K_t")) + " (SI units).",
+              "", f"FMUs: `{Path(s0.car_fmu).name}` (sha256 {file_digest(s0.car_fmu)}…), "
+                  f"`{Path(s0.road_fmu).name}` (sha256 {file_digest(s0.road_fmu)}…).", ""]
+    return lines
+
+
+def _window_section(rows_by_study) -> list[str]:
+    lines = ["## Metric averaging window (SPEC section 3)", "",
+             "Every RMS value (and max, min, contact time) is taken over the window from the "
+             "moment the wheel meets the bump, t0 = d/v, to the end of the run, which is "
+             "3 s after the wheel leaves the bump (t0 + L/v + 3 s).  The window therefore "
+             "depends on the case; each CSV row records it (`window_start`, `window_end`, "
+             "in s).  A longer window lowers the RMS of the same transient.", ""]
+    for name, rows in rows_by_study.items():
+        if not rows:
+            continue
+        lengths = [r["window_end"] - r["window_start"] for r in rows]
+        lo = min(rows, key=lambda r: r["window_end"] - r["window_start"])
+        hi = max(rows, key=lambda r: r["window_end"] - r["window_start"])
+        if (lo["window_start"], lo["window_end"]) == (hi["window_start"], hi["window_end"]):
+            lines.append(f"- {name} study: the same window for every case, "
+                         f"[{lo['window_start']:.3f}, {lo['window_end']:.3f}] s "
+                         f"({lengths[0]:.3f} s)")
+            continue
+        lines.append(f"- {name} study: window length {min(lengths):.3f} s to "
+                     f"{max(lengths):.3f} s (e.g. L = {lo['length']:g} m at "
+                     f"{lo['speed_kmh']:g} km/h: [{lo['window_start']:.3f}, "
+                     f"{lo['window_end']:.3f}] s; L = {hi['length']:g} m at "
+                     f"{hi['speed_kmh']:g} km/h: [{hi['window_start']:.3f}, "
+                     f"{hi['window_end']:.3f}] s)")
+    return lines + [""]
+
+
+def _validation_section(report, out_dir: Path) -> list[str]:
+    if report is None:
+        return ["## Validation", "", "Not run (`--validation none`).", ""]
+    lines = ["## Validation", "",
+             f"Co-simulation of the two FMUs against the exact reference on "
+             f"{len(report.results)} cases: **{'PASSED' if report.passed else 'FAILED'}**.", "",
+             "```", report.text(), "```", ""]
+    for f in report.files:
+        p = Path(f)
+        if p.suffix == ".png":
+            lines.append(f"![{p.stem}]({p.relative_to(out_dir) if p.is_relative_to(out_dir) else p})")
+    return lines + [""]
+
+
+def _gap_section(rows_by_study) -> list[str]:
+    lines = ["## Co-simulation against the reference, case by case", "",
+             "Each case is also solved exactly (`ref_*` columns).  Largest relative gap "
+             "|co-sim − reference| / |reference| over the study:", "",
+             "| metric | " + " | ".join(rows_by_study) + " |",
+             "|---|" + "---|" * len(rows_by_study)]
+    for m in _GAP_METRICS:
+        lines.append(f"| {m} | " + " | ".join(f"{max_rel_gap(r, m):.2e}" if r else "–"
+                                               for r in rows_by_study.values()) + " |")
+    return lines + [""]
+
+
+def _figures_section(rows_by_study) -> list[str]:
+    lines = ["## Figures", "", "Open markers: FMU co-simulation; line of the same colour: "
+             "exact reference.", ""]
+    for study, figs in FIGURES.items():
+        if not rows_by_study.get(study):
+            continue
+        for number, _, _, _, caption in figs:
+            lines += [f"**Fig. {number}** {caption}", "", f"![fig{number:02d}](fig{number:02d}.png)",
+                      ""]
+    return lines
+
+
+def _findings_section(found) -> list[str]:
+    lines = ["## The paper's findings (SPEC section 4), tested on this run's data", "",
+             "| # | finding | figure | verdict |", "|---|---|---|---|"]
+    for f in found:
+        part = f" ({f.note})" if f.note else ""
+        lines.append(f"| {f.number} | {f.claim} | {f.figure} | **{f.verdict}**{part} |")
+    lines.append("")
+    for f in found:
+        lines += [f"### Finding {f.number}: {f.verdict}", "", f"*Claim*: {f.claim}.", "",
+                  f"*Test* (`qcfmu.findings.finding{f.number}`): {f.test}.", "",
+                  "*Numbers*:", ""] + [f"- {n}" for n in f.numbers] + [""]
+    return lines
+
+
+def _comfort_section(rows_by_study) -> list[str]:
+    rows_any = [r for rows in rows_by_study.values() for r in rows]
+    if not rows_any or "aw_h" not in rows_any[0]:
+        return []
+    lines = ["## ISO 2631-1 ride comfort of the head (Wk weighting)", "",
+             "`aw_h`: frequency-weighted (Wk) RMS head acceleration over the same window; "
+             "`vdv_h`: vibration dose value [m/s^1.75]; `comfort_h`: the ISO 2631-1 Annex C "
+             "reaction(s) whose range holds aw_h (`qcfmu.comfort.comfort_metrics`).", "",
+             "| study | case | RMS a_h [m/s²] | aw_h [m/s²] | vdv_h | comfort_h |",
+             "|---|---|---|---|---|---|"]
+    picks = {"speed": ("length", "speed_kmh", (10.0, 20.0, 30.0, 40.0)),
+             "damping": ("K_s", "C_s", (500.0, 1500.0, 3000.0))}
+    for study, rows in rows_by_study.items():
+        group, x, at = picks[study]
+        for r in rows:
+            if r[x] in at:
+                case = (f"L = {r['length']:g} m, {r['speed_kmh']:g} km/h" if study == "speed"
+                        else f"K_s = {r['K_s']:g}, C_s = {r['C_s']:g}")
+                lines.append(f"| {study} | {case} | {r['rms_a_h']:.3f} | {r['aw_h']:.3f} | "
+                             f"{r['vdv_h']:.3f} | {r['comfort_h']} |")
+    return lines + ["", "All rows are in the CSV files.", ""]
+
+
+def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
+    """Write ``out_dir/report.md`` for a finished run; returns its path."""
+    out = Path(out_dir)
+    rows_by_study = {s.name: summary.stores[s.name].sorted_rows() for s in specs}
+    found = _findings.evaluate(rows_by_study.get("speed"), rows_by_study.get("damping"))
+    failures = [f for s in summary.stores.values() for f in s.failures]
+    lines = ["# Ride comfort and road holding of the 4-DOF quarter car: the paper's studies "
+             "through the FMUs", "",
+             f"Generated {_dt.datetime.now().isoformat(timespec='seconds')} by qcfmu.  "
+             "Mitra & Banerjee (iNaCoMM 2013), figs. 6–11, reproduced by co-simulating "
+             "`QuarterCar.fmu` and `RoadProfile.fmu` (FMI 2.0 co-simulation, fmpy master) and "
+             "checked case by case against the exact reference solution.", ""]
+    shown = sum(f.shown for f in found)
+    lines += [f"**Summary**: {shown} of {len(found)} findings shown by the data; validation "
+              + ("not run" if summary.validation is None else
+                 "passed" if summary.validation.passed else "FAILED")
+              + f"; {sum(summary.failed.values())} failed case(s).", ""]
+    lines += _settings_section(specs, summary, command)
+    lines += _window_section(rows_by_study)
+    lines += _validation_section(summary.validation, out)
+    lines += _findings_section(found)
+    lines += _figures_section(rows_by_study)
+    lines += _gap_section(rows_by_study)
+    lines += _comfort_section(rows_by_study)
+    if failures:
+        lines += ["## Failed cases", ""] + [
+            f"- {f['study']} L={f['length']:g} m, v={f['speed_kmh']:g} km/h, K_s={f['K_s']:g}, "
+            f"C_s={f['C_s']:g}: {f['error']}" for f in failures] + [""]
+    lines += ["## Files", ""] + [f"- `{s.path.name}` ({len(s.rows)} rows), settings in "
+                                 f"`{s.settings_path.name}`" for s in summary.stores.values()]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

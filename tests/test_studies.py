@@ -1,0 +1,397 @@
+"""The parameter studies: CSV rows, resume, failures, parallel backends, findings, outputs."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from qcfmu import cli, findings, studies, study_exec
+from qcfmu.cosim import FmuError
+from qcfmu.parameters import ParameterError
+from qcfmu.study_store import RowStore, read_rows
+
+REQUIRED = ("length speed_kmh K_s C_s rms_a_h rms_a_b rms_a_s max_abs_z_h rms_tire_deflection "
+            "max_abs_tire_deflection min_tire_force contact_lost_s").split()
+NUMERIC_SKIP = {"comfort_h"}
+
+
+def speed_spec(speeds=(10.0, 30.0), lengths=(2.0, 1.0), **kw):
+    return studies.make_spec("speed", lengths, speeds, **kw)
+
+
+def damping_spec(dampings=(600.0, 1500.0), stiffnesses=(2500.0, 20000.0), **kw):
+    return studies.make_spec("damping", (1.0,), (10.0,), stiffnesses, dampings, **kw)
+
+
+def run(specs, out, **kw):
+    kw.setdefault("workers", 1)
+    kw.setdefault("progress", False)
+    return studies.run(specs, out, **kw)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """A 2x2 speed study and a 2x2 damping study, run in this process."""
+    out = tmp_path_factory.mktemp("small")
+    summary = run([speed_spec(), damping_spec()], out)
+    return out, summary
+
+
+# ------------------------------------------------------------------ grids
+
+def test_parse_grid_forms_and_errors():
+    chk = studies.check_speed_kmh
+    assert studies.parse_grid("5:40:1", "--speeds", chk) == tuple(float(v) for v in range(5, 41))
+    assert studies.parse_grid("0.5:1.5:0.25", "--x", float) == (0.5, 0.75, 1.0, 1.25, 1.5)
+    assert studies.parse_grid("3.7,2,1", "--lengths", float) == (3.7, 2.0, 1.0)
+    assert studies.parse_grid("10", "--speeds", chk) == (10.0,)
+    with pytest.raises(ParameterError, match=r"--speeds.*speed = -5.0 km/h.*\(0, 360\] km/h"):
+        studies.parse_grid("-5:10:5", "--speeds", chk)
+    with pytest.raises(ParameterError, match="--speeds '5:1:1'.*START <= STOP"):
+        studies.parse_grid("5:1:1", "--speeds", chk)
+    with pytest.raises(ParameterError, match="--lengths 'abc' is not a grid"):
+        studies.parse_grid("abc", "--lengths", float)
+
+
+def test_bad_input_is_one_line_exit_2(capsys, tmp_path):
+    assert cli.main(["study", "damping", "--dampings", "500:3000:50", "--param", "C_s=10",
+                     "--out", str(tmp_path / "x")]) == 2
+    assert "grid variable of the damping study" in capsys.readouterr().err
+    assert cli.main(["study", "speed", "--lengths", "1,-2", "--out", str(tmp_path / "y")]) == 2
+    err = capsys.readouterr().err
+    assert "--lengths" in err and "length" in err and "allowed range" in err
+    assert cli.main(["study", "speed", "--workers", "0", "--out", str(tmp_path / "z")]) == 2
+    assert "--workers" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------- rows
+
+def test_csv_columns_and_values(small):
+    out, summary = small
+    for name, n in (("speed", 4), ("damping", 4)):
+        header, rows, dropped = read_rows(out / f"{name}.csv")
+        assert dropped == 0 and len(rows) == n
+        assert set(REQUIRED) <= set(header)
+        assert {"rms_a_u", "max_abs_suspension_travel", "window_start", "window_end",
+                "ref_rms_a_h", "ref_max_abs_z_h", "ref_max_abs_tire_deflection"} <= set(header)
+        keys = [(r["length"], r["speed_kmh"], r["K_s"], r["C_s"]) for r in rows]
+        assert keys == sorted(keys)                                  # rewritten sorted
+        for r in rows:
+            for c in header:
+                if c not in NUMERIC_SKIP:
+                    assert np.isfinite(r[c]), c
+            assert r["window_start"] == pytest.approx(1.0 / (r["speed_kmh"] / 3.6))
+            assert r["window_end"] == pytest.approx(
+                (1.0 + r["length"]) / (r["speed_kmh"] / 3.6) + 3.0, abs=1.5e-3)
+    assert summary.ok and summary.computed == {"speed": 4, "damping": 4}
+
+
+def test_comfort_columns_when_module_exists(small):
+    out, _ = small
+    if studies.comfort_function() is None:
+        pytest.skip("qcfmu.comfort is not there")
+    header, rows, _ = read_rows(out / "speed.csv")
+    assert {"aw_h", "vdv_h", "comfort_h"} <= set(header)
+    for r in rows:
+        assert 0 < r["aw_h"] < r["rms_a_h"] * 2 and r["vdv_h"] > 0 and r["comfort_h"]
+
+
+def test_cosim_curves_lie_on_reference_curves(small):
+    out, _ = small
+    for name in ("speed", "damping"):
+        _, rows, _ = read_rows(out / f"{name}.csv")
+        for r in rows:
+            for m in studies.GAP_METRICS:
+                assert abs(r[m] - r[f"ref_{m}"]) <= 1e-4 * abs(r[f"ref_{m}"]), (m, r)
+            assert r["max_rel_gap"] <= 1e-4
+
+
+# ----------------------------------------------------------------- resume
+
+def _counting(monkeypatch):
+    calls = []
+    real = studies.evaluate_case
+
+    def counted(case):
+        calls.append(case.key)
+        return real(case)
+
+    monkeypatch.setattr(studies, "evaluate_case", counted)
+    return calls
+
+
+def test_resume_recomputes_only_missing_rows(tmp_path, monkeypatch):
+    calls = _counting(monkeypatch)
+    spec = speed_spec(speeds=(10.0, 20.0, 30.0), lengths=(1.0,))
+    run([spec], tmp_path)
+    assert len(calls) == 3
+    csv = tmp_path / "speed.csv"
+    before = read_rows(csv)[1]
+    lines = csv.read_text().splitlines(keepends=True)
+    # Drop the 20 km/h row and leave half a row at the end, as a killed writer would.
+    csv.write_text(lines[0] + lines[1] + lines[3] + lines[2][: len(lines[2]) // 2])
+    summary = run([spec], tmp_path)
+    assert calls[3:] == [(1.0, 20.0, 20000.0, 1649.03)]            # only the missing case
+    assert summary.reused["speed"] == 2 and summary.computed["speed"] == 1
+    assert read_rows(csv)[1] == before                              # bit for bit
+    run([spec], tmp_path)
+    assert len(calls) == 4                                          # all done: nothing runs
+
+
+def test_resume_refuses_other_settings_unless_restart(tmp_path, monkeypatch):
+    calls = _counting(monkeypatch)
+    run([speed_spec(speeds=(10.0,), lengths=(1.0,))], tmp_path)
+    with pytest.raises(ValueError, match=r"other settings \(height_m: file has 0.1, this run "
+                                         r"has 0.05\).*--restart"):
+        run([speed_spec(speeds=(10.0,), lengths=(1.0,), height=0.05)], tmp_path)
+    s = run([speed_spec(speeds=(10.0,), lengths=(1.0,), height=0.05)], tmp_path, restart=True)
+    assert s.computed["speed"] == 1 and len(calls) == 2
+    assert json.loads((tmp_path / "speed.settings.json").read_text())["height_m"] == 0.05
+
+
+def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    args = ["study", "speed", "--lengths", "1", "--speeds", "5:12:1", "--out", str(out),
+            "--no-progress"]
+    proc = subprocess.Popen([sys.executable, "-m", "qcfmu.cli", *args, "--workers", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv = out / "speed.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if csv.exists() and len(read_rows(csv)[1]) >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)                                  # Ctrl-C
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "rerun the same command to resume" in err
+    kept = {r["speed_kmh"] for r in read_rows(csv)[1]}
+    assert 2 <= len(kept) < 8
+    calls = _counting(monkeypatch)
+    assert cli.main([*args, "--workers", "1"]) == 0
+    assert {k[1] for k in calls} == set(np.arange(5.0, 13.0)) - kept   # no recomputation
+    assert len(read_rows(csv)[1]) == 8
+
+
+def _die_on_three(x):
+    if x == 3:
+        os._exit(7)              # the worker process dies, as if killed
+    return x * x
+
+
+def test_killed_worker_loses_nothing_else():
+    got = dict(study_exec.execute(_die_on_three, list(range(8)), workers=2))
+    assert {k: v for k, v in got.items() if k != 3} == {k: k * k for k in range(8) if k != 3}
+    assert isinstance(got[3], study_exec.WorkerDied)
+
+
+# --------------------------------------------------------------- failures
+
+def test_failed_case_is_reported_and_others_complete(tmp_path, monkeypatch, capsys):
+    real = studies.simulate_case
+
+    def flaky(case):
+        if case.speed_kmh == 20.0:
+            raise FmuError("car", "fmi2DoStep(t=0.5, h=0.001)", 3, ["state is not finite"])
+        return real(case)
+
+    monkeypatch.setattr(studies, "simulate_case", flaky)
+    code = cli.main(["study", "speed", "--lengths", "1", "--speeds", "10,20,30", "--workers",
+                     "1", "--no-progress", "--out", str(tmp_path)])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "case failed: speed L=1 m, v=20 km/h" in err and "state is not finite" in err
+    failures = json.loads((tmp_path / "speed.failures.json").read_text())
+    assert len(failures) == 1
+    f = failures[0]
+    assert (f["length"], f["speed_kmh"], f["K_s"], f["C_s"]) == (1.0, 20.0, 20000.0, 1649.03)
+    assert f["type"] == "FmuError" and f["messages"] == ["state is not finite"]
+    assert "fmi2DoStep" in f["error"]
+    assert sorted(r["speed_kmh"] for r in read_rows(tmp_path / "speed.csv")[1]) == [10.0, 30.0]
+    monkeypatch.setattr(studies, "simulate_case", real)               # rerun: the failed case
+    s = run([speed_spec(speeds=(10.0, 20.0, 30.0), lengths=(1.0,))], tmp_path)
+    assert s.computed["speed"] == 1 and s.ok
+    assert not (tmp_path / "speed.failures.json").exists()
+
+
+# ---------------------------------------------------------------- backends
+
+def _numeric(rows):
+    return [{k: v for k, v in r.items() if k not in NUMERIC_SKIP} for r in rows]
+
+
+def test_process_pool_and_dask_local_cluster_equal_serial(tmp_path):
+    pytest.importorskip("distributed")
+    specs = [speed_spec(speeds=(10.0, 30.0), lengths=(1.0,)),
+             damping_spec(dampings=(1500.0,), stiffnesses=(2500.0,))]
+    ser = run(specs, tmp_path / "serial")
+    serial = {n: _numeric(ser.stores[n].sorted_rows()) for n in ("speed", "damping")}
+    pool = run(specs, tmp_path / "pool", workers=2)
+    dask = run(specs, tmp_path / "dask", workers=2, scheduler="local")
+    for got in (pool, dask):
+        for n in serial:
+            rows = _numeric(got.stores[n].sorted_rows())
+            assert len(rows) == len(serial[n])
+            for a, b in zip(rows, serial[n]):
+                for k in a:
+                    assert a[k] == b[k] or abs(a[k] - b[k]) <= 1e-12 * abs(b[k]), (n, k)
+    assert "dask" in dask.backend and pool.backend == "process pool"
+
+
+# ---------------------------------------------------------------- findings
+
+def _speed_curves(f):
+    v = np.arange(5.0, 41.0)
+    return {L: (v, f(v, L)) for L in (3.7, 2.0, 1.0)}
+
+
+def test_finding1_decision():
+    levels_off = _speed_curves(lambda v, L: np.tanh(v / (4 * L)))
+    assert findings.finding1(levels_off).shown
+    rise_fall = _speed_curves(lambda v, L: np.tanh(v / (4 * L)) - 0.01 * v)
+    assert findings.finding1(rise_fall).shown
+    keeps_rising = _speed_curves(lambda v, L: v / L)
+    f = findings.finding1(keeps_rising)
+    assert not f.shown and "ratio 1" in f.numbers[0]
+    falls = _speed_curves(lambda v, L: 50 - v)
+    assert not findings.finding1(falls).shown
+
+
+def test_finding2_decision():
+    assert findings.finding2(_speed_curves(lambda v, L: v / L)).shown
+    widest_sharpest = _speed_curves(lambda v, L: v * L)
+    f = findings.finding2(widest_sharpest)
+    assert not f.shown and "largest rise: L=3.7 m" in f.numbers[-1]
+    improves = _speed_curves(lambda v, L: 1 / (v * L))
+    assert not findings.finding2(improves).shown
+
+
+def test_finding3_decision():
+    peaks = _speed_curves(lambda v, L: np.exp(-((v - 5 - 5 * L) / 10) ** 2) / L)
+    assert findings.finding3(peaks).shown
+    wide_high = _speed_curves(lambda v, L: np.exp(-((v - 15) / 10) ** 2) * L)
+    f = findings.finding3(wide_high)
+    assert not f.shown and f.numbers[-1].endswith("not ordered")
+    monotone = _speed_curves(lambda v, L: v / L)
+    assert not findings.finding3(monotone).shown
+
+
+def _damping_curves(f):
+    c = np.arange(500.0, 3001.0, 50.0)
+    return {k: (c, f(c, k)) for k in (2500.0, 10000.0, 20000.0)}
+
+
+def test_finding4_decision():
+    ok = _damping_curves(lambda c, k: k / 1e4 * (1 + ((c - 1500) / 1500) ** 2))
+    assert findings.finding4(ok).shown
+    min_at_ends = _damping_curves(lambda c, k: k / 1e4 * (1 + c / 3000))
+    assert not findings.finding4(min_at_ends).shown
+    min_off = _damping_curves(lambda c, k: k / 1e4 * (1 + ((c - 2400) / 1500) ** 2))
+    assert not findings.finding4(min_off).shown
+    soft_not_lowest = _damping_curves(lambda c, k: (1 + ((c - 1500) / 1500) ** 2)
+                                      * (3 if k == 2500 else k / 1e4))
+    f = findings.finding4(soft_not_lowest)
+    assert not f.shown and "at 0/51" in " ".join(f.numbers)
+
+
+def test_finding5_decision():
+    knee = _damping_curves(lambda c, k: k * (1 + 0.4 * np.exp(-(c - 500) / 300)))
+    assert findings.finding5(knee).shown
+    rising = _damping_curves(lambda c, k: k * (1 + c / 3000))
+    assert not findings.finding5(rising).shown
+    steady_fall = _damping_curves(lambda c, k: k * (2 - c / 3000))
+    f = findings.finding5(steady_fall)
+    assert not f.shown and "x drop" in f.numbers[0]
+    mixed = dict(knee)
+    mixed[2500.0] = rising[2500.0]
+    f = findings.finding5(mixed)
+    assert not f.shown and f.note.startswith("holds for K_s = 10000 N/m, K_s = 20000 N/m")
+
+
+# ------------------------------------------------------------------ outputs
+
+def test_figures_written(small, tmp_path):
+    from qcfmu.study_plots import study_figures
+
+    out, summary = small
+    paths = []
+    for name in ("speed", "damping"):
+        paths += study_figures(name, summary.stores[name].sorted_rows(), tmp_path, "note",
+                               0.0209)
+    assert [p.name for p in paths] == [f"fig{n:02d}.png" for n in range(6, 12)]
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+
+
+def test_paper_writes_report_figures_and_csvs(tmp_path, capsys):
+    out = tmp_path / "paper"
+    code = cli.main(["paper", "--lengths", "2,1", "--speeds", "10,30", "--dampings",
+                     "600,2400", "--stiffnesses", "2500,20000", "--validation", "none",
+                     "--workers", "1", "--no-progress", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    names = {p.name for p in out.iterdir()}
+    assert {"speed.csv", "damping.csv", "report.md"} | {f"fig{n:02d}.png"
+                                                        for n in range(6, 12)} <= names
+    text = (out / "report.md").read_text()
+    for needle in ("## Settings", "## Metric averaging window", "## Validation",
+                   "### Finding 1", "### Finding 5", "![fig06](fig06.png)",
+                   "![fig11](fig11.png)", "window"):
+        assert needle in text, needle
+    assert text.count("**shown**") + text.count("**not shown**") == 5
+    if studies.comfort_function() is not None:
+        assert "aw_h" in text and "Wk" in text
+
+
+def test_report_validation_section(small, tmp_path):
+    from qcfmu.study_report import write_report
+
+    class FakeValidation:
+        passed = True
+        results = [object()] * 3
+        files = [str(tmp_path / "validation" / "validation_convergence.png")]
+
+        def text(self):
+            return "PASSED"
+
+    out, summary = small
+    summary.validation = FakeValidation()
+    try:
+        path = write_report(tmp_path, [speed_spec(), damping_spec()], summary)
+    finally:
+        summary.validation = None
+    text = path.read_text()
+    assert "on 3 cases: **PASSED**" in text
+    assert "![validation_convergence](validation/validation_convergence.png)" in text
+
+
+def test_store_roundtrip_is_exact(tmp_path):
+    cols = ["length", "speed_kmh", "K_s", "C_s", "x", "contact_lost", "comfort_h"]
+    s = RowStore(tmp_path, "t", cols, {"a": 1})
+    row = {"length": 1.0, "speed_kmh": 10.0, "K_s": 2.0, "C_s": 3.0, "x": 0.1 + 0.2,
+           "contact_lost": 1, "comfort_h": "a little uncomfortable / fairly uncomfortable"}
+    s.append(row)
+    s.finalize()
+    assert read_rows(tmp_path / "t.csv")[1] == [row]
+    assert (1.0, 10.0, 2.0, 3.0) in RowStore(tmp_path, "t", cols, {"a": 1})
+    with pytest.raises(ValueError, match="a: file has 1, this run has 2"):
+        RowStore(tmp_path, "t", cols, {"a": 2})
+
+
+def test_validation_error_is_reported_not_raised(tmp_path, monkeypatch):
+    from qcfmu import validate
+
+    def broken(**kw):
+        raise FmuError("road", "fmi2DoStep", 3, ["bad road"])
+
+    monkeypatch.setattr(validate, "run_validation", broken)
+    s = run([speed_spec(speeds=(10.0,), lengths=(1.0,))], tmp_path, validation="quick")
+    assert s.computed["speed"] == 1 and not s.ok
+    assert "bad road" in s.validation.text() and s.validation.passed is False
