@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu reproducibly.
+"""Build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu reproducibly (then, from them,
+fmus/QuarterCarOnBump.ssp: the coupled system for the paper's default case, see qcfmu.ssp).
 
 Usage: python build_fmu.py [DEST_DIR]      (same as: qcfmu build [--dest DEST_DIR])
 """

@@ -49,6 +49,7 @@ def case_cost(n: int = 12) -> dict:
 
     cases = studies.make_spec("speed", (3.7, 2.0, 1.0), (5.0, 10.0, 20.0, 40.0)).cases(True)
     sess = cosim.session()
+    studies.evaluate_case(cases[0])          # warm-up: first-call imports (scipy.signal ...)
     parts = {"co-simulation": 0.0, "reference": 0.0, "metrics (both)": 0.0, "comfort": 0.0}
     for c in cases[:n]:
         road, p = c.road(), dict(c.params)

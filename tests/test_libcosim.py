@@ -118,3 +118,11 @@ def test_bad_arguments_are_named():
         libcosim_engine.simulate(RoadSpec(), stop_time=0.1, car_fmu="nope.fmu")
     with pytest.raises(ValueError, match="engine 'x' is unknown"):
         validate.run_validation(cases=[], engine="x", progress=False)
+
+
+def test_long_runs_keep_every_sample():
+    """libcosim's time-series observer keeps 10000 samples unless told otherwise."""
+    lc = libcosim_engine.simulate(RoadSpec(), stop_time=10.2)
+    assert len(lc.time) == 10201 and lc.time[-1] == pytest.approx(10.2)
+    fm = cosim.simulate(RoadSpec(), stop_time=10.2)
+    assert np.max(np.abs(lc["z_h"] - fm["z_h"])) < 1e-14

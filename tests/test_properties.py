@@ -24,7 +24,7 @@ Tolerances, and why:
 * Outside the ranges: always a ParameterError naming the parameter and the
   range, at the API and (as a logged error + fmi2Discard) at the FMU.
 
-Bounded: max_examples 15..40 per property, no deadline (runs vary); the file
+Bounded: max_examples 25..60 per property, no deadline (runs vary); the file
 runs in well under a minute on an idle machine.
 """
 
@@ -35,7 +35,7 @@ import math
 import numpy as np
 import pytest
 from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from qcfmu import cosim, reference
@@ -44,11 +44,18 @@ from qcfmu.parameters import (CAR_PARAMETERS, ROAD_PARAMETERS, ParameterError, c
 from qcfmu.results import COLUMNS
 from qcfmu.road import RoadSpec
 
+# A numpy warning inside an FMU (it shares this interpreter) is a failure here: under this
+# filter it would surface as an "internal error" fault instead of a clear message.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 H = 1e-3
-SETTINGS = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                          HealthCheck.function_scoped_fixture],
-                    derandomize=False)
+_BASE = settings(deadline=None, database=None,
+                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+
+
+def examples(n: int) -> settings:
+    return settings(_BASE, max_examples=n)
 
 
 def max_error(sim, ref):
@@ -61,7 +68,7 @@ def assert_finite(res):
 
 
 def log_uniform(lo, hi):
-    return st.floats(math.log(lo), math.log(hi)).map(math.exp)
+    return st.floats(math.log(lo), math.log(hi)).map(lambda x: min(max(math.exp(x), lo), hi))
 
 
 # -- 1. the paper's range: the validation tolerance ------------------------------------------
@@ -78,8 +85,7 @@ def paper_cases(draw):
     return road, params
 
 
-@SETTINGS
-@settings(max_examples=30)
+@examples(30)
 @given(paper_cases())
 def test_paper_range_agrees_with_the_reference_within_1e6_m(case):
     road, params = case
@@ -110,8 +116,7 @@ def wide_cases(draw):
     return road, params
 
 
-@SETTINGS
-@settings(max_examples=25)
+@examples(25)
 @given(wide_cases())
 def test_wide_range_agrees_within_a_relative_tolerance(case):
     road, params = case
@@ -150,27 +155,32 @@ def any_allowed_case(draw):
     return params, road_kw
 
 
-@SETTINGS
-@settings(max_examples=40)
+@examples(60)
 @given(any_allowed_case())
 def test_anywhere_in_range_gives_finite_values_or_a_clear_error(case):
     params, road_kw = case
     try:
         road = RoadSpec(**road_kw)
-    except ParameterError as exc:             # e.g. a profile crossed in under 1 us
-        assert "it must take at least" in str(exc)
+    except ParameterError as exc:             # crossed in under 1 us, never, or ramp rounds to 0
+        assert any(k in str(exc) for k in ("it must take at least", "too low",
+                                           "is outside its allowed range")), exc
+        event("road refused")
         return
-    stop = min(road.default_stop_time, road.t_enter + 0.5)
-    if not stop > 0:
-        stop = 0.5
+    # the car rests until the wheel meets the profile: start just before (bounded run time)
+    start = road.t_enter - 0.05 if 0.05 < road.t_enter < 1e6 else 0.0
     try:
-        sim = cosim.simulate(road, params, stop_time=stop, comm_step=H)
+        params = car_parameters(params)
+    except ParameterError as exc:             # in range one by one, but overflowing together
+        assert "overflow" in str(exc), exc
+        event("car refused")
+        return
+    try:
+        sim = cosim.simulate(road, params, stop_time=start + 0.5, comm_step=H, start_time=start)
     except cosim.FmuError as exc:
         assert any(k in str(exc) for k in ("too stiff", "overflow", "diverged")), exc
+        event("FMU refused")
         return
-    except ValueError as exc:                 # a run too long to hold (checked before work)
-        assert "output rows" in str(exc), exc
-        return
+    event("ran")
     assert_finite(sim)
 
 
@@ -191,8 +201,7 @@ def bad_parameter(draw):
     return spec, draw(out_of_range(spec))
 
 
-@SETTINGS
-@settings(max_examples=40)
+@examples(40)
 @given(bad_parameter())
 def test_out_of_range_car_parameter_is_always_a_clear_error(bad):
     spec, value = bad
@@ -208,8 +217,7 @@ def bad_road_parameter(draw):
     return spec, draw(out_of_range(spec))
 
 
-@SETTINGS
-@settings(max_examples=30)
+@examples(30)
 @given(bad_road_parameter())
 def test_out_of_range_road_parameter_is_always_a_clear_error(bad):
     spec, value = bad
@@ -258,8 +266,7 @@ def _good_run(inst):
     assert math.isfinite(out[0]) and out[0] != 0.0 and not inst.messages
 
 
-@SETTINGS
-@settings(max_examples=30)
+@examples(30)
 @given(bad_parameter())
 def test_fmu_refuses_out_of_range_parameters_with_a_message(car, bad):
     spec, value = bad
@@ -289,8 +296,7 @@ call = st.one_of(
 )
 
 
-@SETTINGS
-@settings(max_examples=40)
+@examples(40)
 @given(st.lists(call, min_size=1, max_size=25))
 def test_random_call_sequences_never_kill_the_fmu(car, calls):
     """Any sequence of calls with any values: never fmi2Error/fmi2Fatal; fmi2Reset recovers."""

@@ -222,13 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dest", default=str(DEFAULT_DEST), metavar="DIR", help="output folder")
     p.set_defaults(func=_cmd_build)
 
-    for module in ("comfort", "studies", "ssp"):
-        try:
-            mod = __import__(f"qcfmu.{module}", fromlist=["register_cli"])
-        except ImportError:
-            continue
-        if hasattr(mod, "register_cli"):
-            mod.register_cli(sub)
+    # Subcommands defined next to their code; "roughness" adds to "study", so it comes after.
+    import importlib
+
+    for module in ("comfort", "studies", "roughness", "ssp"):
+        importlib.import_module(f"qcfmu.{module}").register_cli(sub)
     return parser
 
 

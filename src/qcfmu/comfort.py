@@ -90,9 +90,15 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy import signal as _signal
 
 from .parameters import ParameterError, unknown_name_message
+
+
+def _scipy_signal():
+    """scipy.signal, imported on first use (it takes ~1 s; the CLI should start fast)."""
+    from scipy import signal
+
+    return signal
 
 __all__ = [
     "Weighting", "WEIGHTINGS", "COMFORT_BANDS", "CREST_FACTOR_LIMIT", "MTVV_WINDOW",
@@ -271,7 +277,7 @@ def digital_filter(weighting: str | Weighting, fs: float) -> np.ndarray:
     e = np.exp(2j * math.pi * f_ref / fs)
     h_unit = np.abs(np.prod(1.0 - zeros / e) / np.prod(1.0 - poles / e))
     gain = float(analog_magnitude(w, mapped_frequency(f_ref, fs))) / h_unit
-    sos = _signal.zpk2sos(zeros, poles, gain)
+    sos = _scipy_signal().zpk2sos(zeros, poles, gain)
     delay = np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]])     # z^-1
     return np.vstack([sos, delay])
 
@@ -279,7 +285,7 @@ def digital_filter(weighting: str | Weighting, fs: float) -> np.ndarray:
 def digital_response(weighting: str | Weighting, fs: float, f: np.ndarray | float) -> np.ndarray:
     """Complex response of :func:`digital_filter` at frequencies ``f`` [Hz]."""
     f = np.asarray(f, dtype=float)
-    _, h = _signal.sosfreqz(digital_filter(weighting, fs), worN=np.atleast_1d(f), fs=fs)
+    _, h = _scipy_signal().sosfreqz(digital_filter(weighting, fs), worN=np.atleast_1d(f), fs=fs)
     return h.reshape(f.shape)
 
 
@@ -345,7 +351,7 @@ def weighted(time, accel, weighting: str | Weighting = "Wk") -> np.ndarray:
     """
     w = get_weighting(weighting)
     a, fs = _validate(time, accel)
-    return _signal.sosfilt(digital_filter(w, fs), a)
+    return _scipy_signal().sosfilt(digital_filter(w, fs), a)
 
 
 def comfort_bands(a_w: float) -> list[str]:
@@ -433,7 +439,7 @@ def comfort_metrics(time, accel, weighting: str | Weighting = "Wk") -> dict:
     """
     w = get_weighting(weighting)
     a, fs = _validate(time, accel)
-    out = weighted_metrics(_signal.sosfilt(digital_filter(w, fs), a), fs)
+    out = weighted_metrics(_scipy_signal().sosfilt(digital_filter(w, fs), a), fs)
     out["weighting"] = w.name
     return out
 

@@ -232,7 +232,7 @@ class Session:
                              f"range (0, inf) s")
         stop = road.default_stop_time if stop_time is None else float(stop_time)
         if not (math.isfinite(stop) and stop > start_time):
-            raise ValueError(f"stop time = {stop_time!r} s must be finite and > start time "
+            raise ValueError(f"stop time = {stop!r} s must be finite and > start time "
                              f"{start_time:g} s")
         if not (isinstance(output_every, int) and output_every >= 1):
             raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")

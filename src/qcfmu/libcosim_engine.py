@@ -7,7 +7,7 @@ as local slaves, connects ``road.z -> car.z_y``, ``road.v -> car.v_y``,
 output and the road's outputs with a time-series observer and returns a
 :class:`qcfmu.results.Result` with the columns of :mod:`qcfmu.cosim`.
 
-What libcosim does (libcosim 0.10 as shipped in libcosimpy 0.0.6; see
+What libcosim does (libcosim 0.11.2 as shipped in libcosimpy 0.0.6; see
 ``fixed_step_algorithm.cpp`` and ``slave_simulator.cpp``):
 
 - Time is an integer number of nanoseconds; the communication step must be a
@@ -20,9 +20,10 @@ What libcosim does (libcosim 0.10 as shipped in libcosimpy 0.0.6; see
   road's ``next_break``.  When every breakpoint is a multiple of the step
   (the paper's default case: the wheel meets the 1 m bump at 0.36 s and leaves
   it at 0.72 s), the car's states agree with the fmpy master to rounding.
-  Otherwise the car holds the road's polynomial over the breakpoint for the
-  rest of that step, and the error is of the order of the step's jump in the
-  road's second derivative times h^2.
+  Otherwise the car holds the old road piece's polynomial across the
+  breakpoint for the rest of that step: for validate's off-grid bump (L =
+  1.37 m, 33.3 km/h, d = 1.2345 m) 1.3e-5 m in z_u and 3e-6 m in z_h at 1 ms,
+  against 4e-8 m with the fmpy master, and no convergence order to speak of.
 - The observer reads a slave's outputs right after its ``fmi2DoStep``
   (``slave_simulator::do_step``: set inputs, doStep, get outputs) and *before*
   the new inputs are set.  So the car's direct-feedthrough outputs -- the
@@ -245,7 +246,7 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
     for out, inp in CONNECTIONS:
         if execution.connect_real_variables(rd, rv[out], car, cv[inp]) != 0:
             raise LibcosimError(f"connecting road.{out} -> car.{inp}: {last_error()}")
-    observer = CosimObserver.create_time_series()
+    observer = CosimObserver.create_time_series(buffer_size=n_steps + 1)  # default: 10000
     execution.add_observer(observer)
     start_observing(observer, execution, car, rd)
     run_to(execution, n_steps * h_ns)

@@ -208,13 +208,44 @@ def car_parameters(overrides: Mapping[str, object] | None = None, **kw: object) 
 
     Every value is checked against its allowed range; an unknown name or a bad
     value raises ParameterError naming the parameter, the value and the range.
+    Then the values are checked together (check_combination).
     """
     values = {p.name: p.default for p in CAR_PARAMETERS}
     merged = dict(overrides or {})
     merged.update(kw)
     for name, value in merged.items():
         values[name] = car_spec(name).check(value)
+    check_combination(values)
     return values
+
+
+#: The links acting on each body (a stiffness and damping sum divides by its mass).
+_BODY_LINKS = {"M_h": ("K_p", "C_p"), "M_b": ("K_p", "C_p", "K_c", "C_c"),
+               "M_s": ("K_c", "C_c", "K_s", "C_s"), "M_u": ("K_s", "C_s", "K_t")}
+
+
+def check_combination(values: Mapping[str, float]) -> None:
+    """ParameterError if in-range car parameters cannot be computed together.
+
+    Each range is wide (a mass may be 1e-300 kg, a spring 1e9 N/m), so a
+    stiffness over a mass, or the weight over K_t (the static tire
+    deflection), can overflow to infinity.  Used by car_parameters and by
+    QuarterCar.fmu at fmi2ExitInitializationMode.
+    """
+    for mass, links in _BODY_LINKS.items():
+        m = values[mass]
+        load = max(sum(values[k] for k in links), 1.0)     # 1.0: the actuator's 1 N / mass
+        if not math.isfinite(load / m):
+            raise ParameterError(
+                f"{mass} = {m!r} kg is too small: the equations of motion overflow "
+                f"(({' + '.join(links)}) / {mass} = {load:g} / {m!r} is not a finite number)")
+    delta = static_tire_deflection(values)
+    if not math.isfinite(delta):
+        total = sum(values[m] for m in _BODY_LINKS)
+        raise ParameterError(
+            f"K_t = {values['K_t']!r} N/m is too soft: the static tire deflection "
+            f"(M_h + M_b + M_s + M_u) g / K_t = {total:g} kg * g / {values['K_t']!r} N/m "
+            f"overflows")
 
 
 def static_tire_deflection(params: Mapping[str, float]) -> float:

@@ -99,7 +99,9 @@ class RoadSpec:
             raise ParameterError(
                 f"n_max = {self.n_max!r} cycles/m is outside its allowed range (n_min = "
                 f"{self.n_min:g}, 100] cycles/m")
-        ramp = self.length / 4.0 if self.ramp is None else road_spec("ramp").check(self.ramp)
+        # (the default never rounds to 0: the FMU checks ramp > 0 for every profile)
+        ramp = (max(self.length / 4.0, 5e-324) if self.ramp is None
+                else road_spec("ramp").check(self.ramp))
         if self.profile == "trapezoid" and ramp > self.length / 2.0 * (1 + 1e-12):
             raise ParameterError(
                 f"ramp = {ramp!r} m is outside its allowed range (0, length/2 = "
@@ -113,6 +115,11 @@ class RoadSpec:
         spans = [] if self.profile == "step" else [("length", self.length)]
         if self.profile == "trapezoid":
             spans.append(("ramp", self.ramp))
+        if not math.isfinite(self.default_stop_time):
+            raise ParameterError(
+                f"speed = {v!r} m/s is too low for distance = {self.distance!r} m and length = "
+                f"{self.length!r} m: the wheel would take {self.t_leave!r} s to pass the profile, "
+                f"not a finite time")
         for what, span in spans:
             if not span / v >= MIN_DURATION:
                 raise ParameterError(

@@ -327,7 +327,7 @@ def simulate_libcosim(path: str | Path) -> Result:
     road = execution.slave_index_from_instance_name("road")
     if car is None or road is None:
         raise le.LibcosimError(f"{path}: components 'car' and 'road' expected")
-    observer = CosimObserver.create_time_series()
+    observer = CosimObserver.create_time_series(buffer_size=n_steps + 1)  # default: 10000
     execution.add_observer(observer)
     le.start_observing(observer, execution, car, road)
     le.run_to(execution, n_steps * h_ns)
@@ -360,6 +360,9 @@ def simulate_fmpy(path: str | Path, restamp: bool = False) -> Result:
     """
     from fmpy.ssp.simulation import simulate_ssp
 
+    from .fmu_exit import pin_installed_pythonfmu
+
+    pin_installed_pythonfmu()
     start, stop, step = read_experiment(path)
     rows = simulate_ssp(str(path), start_time=start, stop_time=stop, step_size=step,
                         parameter_set=fmpy_parameter_set(path))

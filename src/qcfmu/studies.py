@@ -342,9 +342,14 @@ def work(task):
 
 
 def init_worker(car_fmu: str, road_fmu: str) -> None:
-    """Load the FMUs once per worker process (later runs fmi2Reset them)."""
-    from . import cosim
+    """Load the FMUs once per worker process (later runs fmi2Reset them).
 
+    Also imports what a case needs (scipy.signal for the comfort filter takes
+    about a second), so the first case does not pay for it.
+    """
+    from . import cosim, metrics, reference  # noqa: F401
+
+    comfort_function()
     cosim.session(car_fmu, road_fmu)
 
 

@@ -20,7 +20,8 @@ restarted and the unfinished tasks resubmitted, at most ``MAX_POOL_RESTARTS``
 times; what is still unfinished after that is yielded as
 ``(task, WorkerDied(...))``.  A pool that breaks before finishing any task
 (workers dying at start-up) raises RuntimeError instead.  On KeyboardInterrupt the workers are stopped
-and the interrupt re-raised; what finished has been yielded already.
+and the interrupt re-raised; what finished has been yielded already.  A
+worker whose parent dies (killed with SIGKILL) exits by itself.
 """
 
 from __future__ import annotations
@@ -73,8 +74,31 @@ def mp_context(method: str | None = None):
 def _worker_start(initializer, initargs):
     # Ctrl-C goes to the whole process group; only the parent handles it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent()
     if initializer is not None:
         initializer(*initargs)
+
+
+def _exit_with_parent() -> None:
+    """End this worker when the process that started the pool dies (even by SIGKILL).
+
+    A pool worker waits on its task queue forever once its parent is gone (it
+    holds the queue's write end itself), keeping the parent's stdout/stderr
+    open.  The parent-process sentinel (spawn and forkserver keep its write
+    end open in the parent) becomes readable when the parent dies.
+    """
+    from multiprocessing.connection import wait
+
+    parent = multiprocessing.parent_process()
+    sentinel = getattr(parent, "sentinel", None)
+    if sentinel is None:
+        return
+
+    def watch():
+        wait([sentinel])
+        os._exit(3)
+
+    threading.Thread(target=watch, name="qcfmu-parent-watch", daemon=True).start()
 
 
 def execute(fn: Callable, tasks: Sequence, workers: int = 1, scheduler: str | None = None,
@@ -93,11 +117,18 @@ def execute(fn: Callable, tasks: Sequence, workers: int = 1, scheduler: str | No
         yield from _pool(fn, tasks, workers, initializer, initargs, start_method)
 
 
+#: Imported by the forkserver before it forks workers.  Kept light on purpose:
+#: the heavy imports (numpy, scipy, fmpy) then happen in the workers' initializer,
+#: in parallel.  Measured on 2 cores, pool start + FMU load to the first
+#: result: forkserver with this preload 0.65-1.2 s, spawn 0.75-1.4 s,
+#: forkserver preloading numpy/scipy/fmpy/qcfmu 1.2-1.6 s (serial imports).
+PRELOAD = ["qcfmu.studies"]
+
+
 def _pool(fn, tasks, workers, initializer, initargs, start_method):
     ctx = mp_context(start_method)
     if ctx.get_start_method() == "forkserver":
-        # The server imports these once; every worker forks from it ready to run.
-        ctx.set_forkserver_preload(["numpy", "scipy.linalg", "fmpy", "qcfmu.studies"])
+        ctx.set_forkserver_preload(PRELOAD)
     pending = list(range(len(tasks)))
     restarts = finished = 0
     while pending:

@@ -45,7 +45,8 @@ class Case:
 
 
 def default_cases(quick: bool = False) -> list[Case]:
-    """Every paper bump at 10 and 40 km/h, step, pothole, trapezoid, off-grid breakpoints."""
+    """Every paper bump at 10 and 40 km/h, step, pothole, trapezoid, off-grid breakpoints,
+    an ISO 8608 class C random road."""
     cases = []
     for L in (3.7, 2.0, 1.0):
         for kmh in ((10.0,) if quick else (10.0, 40.0)):
@@ -63,6 +64,9 @@ def default_cases(quick: bool = False) -> list[Case]:
              RoadSpec.from_kmh(27.7, profile="trapezoid", length=1.1, distance=0.777, ramp=0.3),
              smooth=False),
     ]
+    cases.append(Case("ISO 8608 class C 36 km/h, 50 m, seed 1",
+                      RoadSpec.from_kmh(36.0, profile="iso8608", roughness="C", seed=1,
+                                        length=50.0, distance=1.0)))
     if not quick:
         cases.append(Case("bump K_s=2500 C_s=500 L=1 m 10 km/h", RoadSpec.from_kmh(10.0),
                           {"K_s": 2500.0, "C_s": 500.0}))

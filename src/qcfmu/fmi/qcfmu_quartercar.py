@@ -35,7 +35,7 @@ from qcfmu_fmu.fmi.slave_support import (ValueTable, check_step, fast_get_real, 
                                          fault, harden, log_error, refused, register_table,
                                          unexpected)
 from qcfmu_fmu.model import OUTPUT_NAMES, CarModel
-from qcfmu_fmu.parameters import CAR_PARAMETERS, ParameterError
+from qcfmu_fmu.parameters import CAR_PARAMETERS, ParameterError, check_combination
 
 _INFO = QUARTER_CAR_INFO
 _SPECS = {p.name: p for p in CAR_PARAMETERS}
@@ -52,6 +52,13 @@ _DIVERGED = 1.0e6  # |state| beyond this [m or m/s] is reported as divergence
 _HUGE = 1.0e50     # inputs or transition entries beyond this take the careful path
 _REST_SHIFT = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # equilibrium for z_y = 1 m
 _MAX_RESIDUAL = 1.0e-6  # allowed equilibrium error of a step's transition matrix [m per m]
+
+
+def _overflow_message(p):
+    masses = ", ".join(f"{n} = {p[n]!r} kg" for n in ("M_h", "M_b", "M_s", "M_u"))
+    return (f"the parameters make the equations of motion overflow (a stiffness or damping "
+            f"divided by a mass is not finite): {masses} are too small for the stiffnesses and "
+            f"dampings")
 
 
 class QuarterCar(Fmi2Slave):
@@ -121,7 +128,8 @@ class QuarterCar(Fmi2Slave):
                     return
                 self._p[name] = checked
                 self._vals[_VR[name]] = checked
-                self._car.set_parameters(self._p)
+                if not self._use_parameters(self._p):
+                    self._fail(_overflow_message(self._p))
                 self._dirty = True
             else:
                 self._fail(f"parameter {name} is fixed: it cannot change after initialisation "
@@ -137,9 +145,22 @@ class QuarterCar(Fmi2Slave):
         self._p_stale = False
         try:
             checked = {n: _SPECS[n].check(v) for n, v in self._p.items()}
+            check_combination(checked)
         except ParameterError:
             return      # reported at fmi2ExitInitializationMode
+        self._use_parameters(checked)
+
+    def _use_parameters(self, checked):
+        """Give the car model these (valid) parameters; False, car unchanged, if they overflow.
+
+        In range is not enough: 1e9 N/m over 1e-305 kg is not a finite number.
+        """
+        previous = self._car.params
         self._car.set_parameters(checked)
+        if math.isfinite(float(abs(self._car._M).max())):
+            return True
+        self._car.set_parameters(previous)
+        return False
 
     def _set_z_y(self, value):
         self._u["z_y"] = self._vals[_VR_Z_Y] = self._zy_eff = value
@@ -189,18 +210,19 @@ class QuarterCar(Fmi2Slave):
                 checked[name] = _SPECS[name].check(value)
             except ParameterError as err:
                 problems.append(str(err))
+        if not problems:
+            try:
+                check_combination(checked)
+            except ParameterError as err:
+                problems.append(str(err))
         for message in problems:    # each bad parameter logged; the first is the fault
             self._fail(message)
         if problems:
             return
-        self._p = checked
-        self._car.set_parameters(checked)
-        if not math.isfinite(float(abs(self._car._M).max())):
-            masses = ", ".join(f"{n} = {checked[n]!r} kg" for n in ("M_h", "M_b", "M_s", "M_u"))
-            self._fail(f"the parameters make the equations of motion overflow (a stiffness or "
-                       f"damping divided by a mass is not finite): {masses} are too small for "
-                       f"the stiffnesses and dampings")
+        if not self._use_parameters(checked):
+            self._fail(_overflow_message(checked))
             return
+        self._p = checked
         self._initialized = True
         self._p_stale = False
         self._dirty = True
