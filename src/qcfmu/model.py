@@ -107,6 +107,7 @@ class CarModel:
         self._M = M
         self._cache: dict[int, np.ndarray] = {}
         self._last_h = None
+        self._last_key = None
         self._last_T = None
         self._y = np.zeros(_N_AUG)
         # Outputs as one linear map of [x, z_y, F_act, 1]:
@@ -137,8 +138,13 @@ class CarModel:
                 self._cache.clear()
             T = expm(self._M * h)[:8, :].copy()
             self._cache[key] = T
-        self._last_h, self._last_T = h, T
+        self._last_h, self._last_key, self._last_T = h, key, T
         return T
+
+    @staticmethod
+    def cache_key(h: float) -> int:
+        """The transition cache's key of a step size: h rounded to 1 ps."""
+        return round(h * 1e12)
 
     def step(self, h: float, z: float, v: float, a: float, F: float = 0.0) -> np.ndarray:
         """Advance the state by h [s]; returns the new state (a new array)."""

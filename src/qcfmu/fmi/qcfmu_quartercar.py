@@ -81,7 +81,7 @@ class QuarterCar(Fmi2Slave):
         self._initialized = False
         self._fault = None     # message; while set, doStep discards
         self._p_stale = False  # parameters set before initialisation, not yet in the outputs
-        self._good_h = set()   # step sizes whose transition passed _check_transition ...
+        self._good_h = set()   # cache keys of step sizes whose transition passed _check_transition ...
         self._good_for = None  # ... with the car model's discretisation cache of that time
         self._car = CarModel(self._p)
         self._dirty = True
@@ -242,7 +242,8 @@ class QuarterCar(Fmi2Slave):
             u = self._u
             z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]
             car = self._car
-            if not abs(z) + abs(v) + abs(a) + abs(F) < _HUGE or step_size != car._last_h:
+            if not abs(z) + abs(v) + abs(a) + abs(F) < _HUGE or (
+                    step_size != car._last_h and car.cache_key(step_size) != car._last_key):
                 return self._careful_step(current_time, step_size, z, v, a, F)
             before = car.x
             after = car.step(step_size, z, v, a, F)
@@ -277,7 +278,7 @@ class QuarterCar(Fmi2Slave):
         with np.errstate(all="ignore"):
             if self._good_for is not car._cache:   # parameters changed: check again
                 self._good_for, self._good_h = car._cache, set()
-            if h not in self._good_h and not self._check_transition(t, h):
+            if car.cache_key(h) not in self._good_h and not self._check_transition(t, h):
                 return False
             after = car.step(h, z, v, a, F)
             peak = float(abs(after).max())
@@ -305,7 +306,7 @@ class QuarterCar(Fmi2Slave):
         if peak < _HUGE and residual <= _MAX_RESIDUAL:
             if len(self._good_h) > 256:
                 self._good_h.clear()
-            self._good_h.add(h)
+            self._good_h.add(self._car.cache_key(h))
             return True
         masses = ", ".join(f"{n} = {self._p[n]!r} kg" for n in ("M_h", "M_b", "M_s", "M_u"))
         log_error(self, f"the step from t = {t!r} s with h = {h!r} s cannot be integrated: its "
