@@ -8,8 +8,9 @@ into its own empty folder (start-up, imports, figures and report included):
   - the cost of one case split into co-simulation, exact reference, metrics
     and comfort, in this process, on a sample of cases.
 Prints the wall times, cases per second, the speed-up 1 -> 2 workers as a
-ratio, and the machine's load average before and after (other processes on
-the machine distort every number here).  Targets: paper <= 20 s wall on
+ratio, and, before and after, the load average and the cores two busy
+processes actually get (other processes on the machine distort every number
+here; a speed-up can only be read against that).  Targets: paper <= 20 s wall on
 2 cores, speed-up >= 1.7x.
 Usage: python benchmarks/studies.py [--quick] [--validation full|quick|none]
 """
@@ -39,6 +40,53 @@ def paper(workers: int, extra: list[str]) -> tuple[float, int, str]:
         n = sum(max(0, len(open(os.path.join(out, f)).read().splitlines()) - 1)
                 for f in ("speed.csv", "damping.csv"))
     return wall, n, r.stdout.strip().splitlines()[-1]
+
+
+def _burn(n: int = 10_000_000) -> float:
+    t = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i * i
+    return time.perf_counter() - t
+
+
+def free_cores(workers: int = 2) -> float:
+    """How many cores ``workers`` busy processes get now: workers * t_alone / t_together."""
+    import multiprocessing as mp
+
+    alone = _burn()
+    with mp.get_context("spawn").Pool(workers) as pool:
+        t = time.perf_counter()
+        pool.map(_burn, [10_000_000] * workers)
+        together = time.perf_counter() - t
+    return workers * alone / together
+
+
+def _timed(task):
+    from qcfmu import studies
+
+    t, c = time.perf_counter(), time.process_time()
+    studies.work(task)
+    return time.perf_counter() - t, time.process_time() - c
+
+
+def pool_overhead(workers: int = 2) -> tuple[float, float, float, float]:
+    """(serial wall, serial task CPU, pool wall, pool task CPU) [s] on 40 of the paper's cases.
+
+    Task CPU time does not grow when other processes compete for the cores, so
+    pool CPU / serial CPU shows what the pool itself costs per case.
+    """
+    from qcfmu import studies, study_exec
+
+    spec = studies.make_spec("speed", (2.0, 1.0), tuple(float(v) for v in range(10, 30)))
+    cases, init = spec.cases(True), (spec.car_fmu, spec.road_fmu)
+    out = []
+    for w in (1, workers):
+        t = time.perf_counter()
+        res = [r for _, r in study_exec.execute(_timed, cases, w, None, studies.init_worker,
+                                                init)]
+        out += [time.perf_counter() - t, sum(r[1] for r in res)]
+    return tuple(out)
 
 
 def case_cost(n: int = 12) -> dict:
@@ -78,7 +126,8 @@ def main():
     args = ap.parse_args()
     extra = (QUICK if args.quick else []) + ["--validation", args.validation]
     cores = os.cpu_count() or 1
-    print(f"load average before: {os.getloadavg()[0]:.2f} ({cores} cores)")
+    print(f"load average before: {os.getloadavg()[0]:.2f} ({cores} cores); free cores for 2 "
+          f"busy processes: {free_cores():.2f} (2.00 = an idle machine)")
     runs = {}
     for w in sorted({1, 2, cores}):
         wall, n, last = paper(w, extra)
@@ -89,12 +138,16 @@ def main():
         target = " (target <= 20 s)" if not args.quick and args.validation == "full" else ""
         print(f"wall time, 2 workers:   {runs[2]:7.2f} s{target}")
         print(f"speed-up 1 -> 2 workers: {runs[1] / runs[2]:6.2f} x (target >= 1.7)")
+    sw, sc, pw, pc = pool_overhead()
+    print(f"40 cases in-process: {sw:.2f} s wall, {sc:.2f} s task CPU; 2-worker pool: {pw:.2f} s "
+          f"wall, {pc:.2f} s task CPU (CPU ratio pool/serial {pc / sc:.2f}; wall speed-up "
+          f"{sw / pw:.2f} x)")
     cost = case_cost()
     total = sum(cost.values())
     print("one case (mean of 12, in this process): " + ", ".join(
         f"{k} {v * 1e3:.0f} ms ({v / total:.0%})" for k, v in cost.items())
         + f"; total {total * 1e3:.0f} ms")
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}; free cores: {free_cores():.2f}")
 
 
 if __name__ == "__main__":

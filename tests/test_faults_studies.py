@@ -55,11 +55,11 @@ def _pool_workers(pid):
     try:
         run = psutil.Process(pid)
         kids = run.children(recursive=True)
-    except psutil.NoSuchProcess:
+        direct = {k.pid for k in run.children()}
+        return [k for k in kids if k.pid not in direct] or \
+            [k for k in kids if "resource_tracker" not in " ".join(k.cmdline())]
+    except psutil.Error:          # gone, or a zombie, meanwhile
         return []
-    direct = {k.pid for k in run.children()}
-    return [k for k in kids if k.pid not in direct] or \
-        [k for k in kids if "resource_tracker" not in " ".join(k.cmdline())]
 
 
 def _counting(monkeypatch):
@@ -139,7 +139,7 @@ def test_workers_killed_again_and_again_are_reported_as_failed_cases(tmp_path, m
             for w in _pool_workers(proc.pid):
                 try:
                     w.send_signal(signal.SIGKILL)
-                except psutil.NoSuchProcess:
+                except psutil.Error:
                     pass
             time.sleep(0.05)
 
@@ -178,7 +178,7 @@ def _alive(pids):
         try:
             if psutil.Process(p).status() != psutil.STATUS_ZOMBIE:
                 out.append(p)
-        except psutil.NoSuchProcess:
+        except psutil.Error:
             pass
     return out
 
@@ -206,7 +206,7 @@ def killed_run(tmp_path_factory):
         for p in _alive(family):                                # only what this run started
             try:
                 psutil.Process(p).kill()
-            except psutil.NoSuchProcess:
+            except psutil.Error:
                 pass
     return out, {r["speed_kmh"] for r in _rows(out / "speed.csv")}, survivors
 
@@ -223,9 +223,6 @@ def test_sigkill_of_the_run_keeps_finished_rows_and_rerun_resumes(killed_run, mo
     assert not list(out.glob(".*"))                            # no temporary file left
 
 
-@pytest.mark.xfail(reason="qcfmu.study_exec: after a SIGKILL of the run, its forkserver and pool "
-                          "workers live on (orphans, FMUs loaded) -- see docs/faults.md",
-                   strict=False)
 def test_sigkill_of_the_run_leaves_no_orphan_processes(killed_run):
     _, _, survivors = killed_run
     assert not survivors, f"{len(survivors)} processes of the killed run still alive after 10 s"

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -181,6 +182,48 @@ def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch):
     assert len(read_rows(csv)[1]) == 8
 
 
+def _descendants(pid):
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            continue
+        out += [int(k) for k in kids]
+        todo += [int(k) for k in kids]
+    return out
+
+
+def _running(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_sigkill_of_the_run_leaves_no_workers_behind(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "qcfmu.cli", "study", "speed", "--lengths",
+                             "1", "--speeds", "5:12:1", "--out", str(out), "--no-progress",
+                             "--workers", "2"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    csv = out / "speed.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None and not (
+            csv.exists() and read_rows(csv)[1]):
+        time.sleep(0.05)
+    family = _descendants(proc.pid)
+    assert proc.poll() is None and len(family) >= 3          # forkserver, tracker, workers
+    proc.kill()
+    proc.wait(timeout=30)
+    deadline = time.time() + 20
+    while time.time() < deadline and any(_running(p) for p in family):
+        time.sleep(0.1)
+    assert not [p for p in family if _running(p)]
+
+
 def _die_on_three(x):
     if x == 3:
         os._exit(7)              # the worker process dies, as if killed
@@ -191,6 +234,22 @@ def test_killed_worker_loses_nothing_else():
     got = dict(study_exec.execute(_die_on_three, list(range(8)), workers=2))
     assert {k: v for k, v in got.items() if k != 3} == {k: k * k for k in range(8) if k != 3}
     assert isinstance(got[3], study_exec.WorkerDied)
+    assert "died while running this task, 3 times" in got[3].message
+
+
+def _die_once(arg):
+    x, marker = arg
+    if x == 3 and not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(7)              # killed once, e.g. from outside
+    return x * x
+
+
+def test_case_of_a_worker_killed_once_is_rerun(tmp_path):
+    marker = str(tmp_path / "died")
+    got = dict(study_exec.execute(_die_once, [(x, marker) for x in range(6)], workers=2))
+    assert {k[0]: v for k, v in got.items()} == {x: x * x for x in range(6)}
+    assert os.path.exists(marker)
 
 
 # --------------------------------------------------------------- failures

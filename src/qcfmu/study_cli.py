@@ -107,6 +107,10 @@ def register(subparsers) -> None:
     _damping_grid(p, prefix="damping-")
     p.add_argument("--validation", choices=("full", "quick", "none"), default="full",
                    help="validation cases and step sizes (default full)")
+    p.add_argument("--roughness", choices=("quick", "full", "none"), default="quick",
+                   help="ISO 8608 random-road study in the report (the study the paper did not "
+                        "do): quick = classes A-E at 30, 60, 90 km/h, seeds 0 and 1; full = "
+                        "`qcfmu study roughness` defaults (default quick)")
     _common(p, "results/paper")
     p.set_defaults(func=_cmd_paper)
 
@@ -191,6 +195,25 @@ def _cmd_study(args) -> int:
     return 0 if summary.ok else 1
 
 
+def _roughness_into_report(args, out: Path, report: Path) -> None:
+    """Run the ISO 8608 study into out/roughness and append it to report.md."""
+    from .roughness import run_roughness_study
+
+    kw = {} if args.roughness == "full" else {"speeds_kmh": (30.0, 60.0, 90.0), "seeds": (0, 1)}
+    params = dict(parse_assignment(a) for a in args.param)
+    res = run_roughness_study(out / "roughness", params=params, comm_step=args.comm_step,
+                              car_fmu=args.car_fmu, road_fmu=args.road_fmu,
+                              progress=not getattr(args, "no_progress", False), **kw)
+    fig = Path(res["figure"]).relative_to(out)
+    text = report.read_text()
+    text += ("\n## ISO 8608 random roads: the study the paper did not do\n\n"
+             f"![ISO 8608 roughness study]({fig.as_posix()})\n\n" + res["markdown"].strip()
+             + f"\n\n({res['runs']} co-simulations in {res['runtime_s']:.1f} s; files in "
+             "`roughness/`.)\n")
+    report.write_text(text)
+    print(f"wrote {res['figure']}")
+
+
 def _cmd_paper(args) -> int:
     from .findings import evaluate
     from .study_report import write_report
@@ -202,6 +225,8 @@ def _cmd_paper(args) -> int:
     command = "qcfmu " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv[1:2] == ["paper"] else "qcfmu paper"
     report = write_report(out, specs, summary, command)
+    if args.roughness != "none":
+        _roughness_into_report(args, out, report)
     rows = {s: summary.stores[s].sorted_rows() for s in summary.stores}
     _print_findings(evaluate(rows.get("speed"), rows.get("damping")))
     if summary.validation is not None:

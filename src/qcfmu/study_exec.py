@@ -14,22 +14,29 @@
   run in this process, in a background thread, instead (e.g. one that writes
   files on this machine).
 
+Every backend runs the tasks with single-threaded BLAS
+(:func:`single_threaded_blas`; the parallelism is across processes).
+
 The function should catch its own errors and return them as data: an
-exception escaping it stops the run.  If a worker process dies, the pool is
-restarted and the unfinished tasks resubmitted, at most ``MAX_POOL_RESTARTS``
-times; what is still unfinished after that is yielded as
-``(task, WorkerDied(...))``.  A pool that breaks before finishing any task
-(workers dying at start-up) raises RuntimeError instead.  On KeyboardInterrupt the workers are stopped
-and the interrupt re-raised; what finished has been yielded already.  A
-worker whose parent dies (killed with SIGKILL) exits by itself.
+exception escaping it stops the run.  If a worker process dies, the tasks
+that were under way in its pool are rerun one at a time on a pool of their
+own and the others resubmitted; a task whose worker dies more than
+``MAX_POOL_RESTARTS`` times running it alone is yielded as
+``(task, WorkerDied(...))``.  A pool that breaks before any task has
+finished (workers dying at start-up) raises RuntimeError instead.  On
+KeyboardInterrupt the workers are stopped and the interrupt re-raised; what
+finished has been yielded already.  A worker whose parent dies (killed with
+SIGKILL) exits by itself.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 from typing import Callable, Iterator, Sequence
 
@@ -71,12 +78,69 @@ def mp_context(method: str | None = None):
     return multiprocessing.get_context(method)
 
 
-def _worker_start(initializer, initargs):
+#: Environment variables that fix the BLAS thread count when numpy loads.
+BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+            "VECLIB_MAXIMUM_THREADS")
+_OPENBLAS_GET = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
+                 "openblas_get_num_threads64_", "openblas_get_num_threads")
+
+
+def _openblas_libs() -> list:
+    """(get, set) thread-count functions of every OpenBLAS loaded in this process (Linux)."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({ln.split()[-1] for ln in fh
+                            if "openblas" in ln.lower() and ".so" in ln})
+    except OSError:
+        return []
+    out = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _OPENBLAS_GET:
+            get = getattr(lib, name, None)
+            put = getattr(lib, name.replace("_get_", "_set_"), None)
+            if get is not None and put is not None:
+                out.append((get, put))
+                break
+    return out
+
+
+@contextlib.contextmanager
+def single_threaded_blas():
+    """Run the block with every loaded OpenBLAS on one thread, then restore the counts.
+
+    The cases are many small problems: OpenBLAS threads only spin beside them
+    (measured: 30 % more wall time and twice the CPU time per case), and on a
+    pool they would compete with the other workers.
+    """
+    libs = _openblas_libs()
+    before = [get() for get, _ in libs]
+    for _, put in libs:
+        put(1)
+    try:
+        yield
+    finally:
+        for (_, put), n in zip(libs, before):
+            put(n)
+
+
+def _worker_start(initializer, initargs, state=None):
+    global _STATE
+    _STATE = state
     # Ctrl-C goes to the whole process group; only the parent handles it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for name in BLAS_ENV:            # before numpy loads (the initializer imports it)
+        os.environ[name] = "1"
     _exit_with_parent()
     if initializer is not None:
         initializer(*initargs)
+    for _, put in _openblas_libs():  # in case numpy was loaded already
+        put(1)
 
 
 def _exit_with_parent() -> None:
@@ -111,8 +175,9 @@ def execute(fn: Callable, tasks: Sequence, workers: int = 1, scheduler: str | No
     elif workers == 1 or len(tasks) <= 1:
         if initializer is not None:
             initializer(*initargs)
-        for t in tasks:
-            yield t, fn(t)
+        with single_threaded_blas():
+            for t in tasks:
+                yield t, fn(t)
     else:
         yield from _pool(fn, tasks, workers, initializer, initargs, start_method)
 
@@ -126,49 +191,113 @@ PRELOAD = ["qcfmu.studies"]
 
 
 def _pool(fn, tasks, workers, initializer, initargs, start_method):
+    """Run on a process pool; tasks on a pool that breaks are suspects, rerun alone.
+
+    When a worker dies the pool breaks; the tasks that were running or queued
+    in it become suspects, the others are resubmitted as they were.  Each
+    suspect is then rerun on a pool of its own, so a death there is that
+    task's: after ``MAX_POOL_RESTARTS + 1`` deaths it is given up
+    (``WorkerDied``); a task whose worker was killed from outside completes.
+    """
     ctx = mp_context(start_method)
     if ctx.get_start_method() == "forkserver":
         ctx.set_forkserver_preload(PRELOAD)
-    pending = list(range(len(tasks)))
-    restarts = finished = 0
-    while pending:
-        ex = cf.ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
-                                    initializer=_worker_start, initargs=(initializer, initargs))
-        futures = {ex.submit(fn, tasks[i]): i for i in pending}
-        done: set[int] = set()
-        try:
-            for fut in cf.as_completed(futures):
-                i = futures[fut]
-                try:
-                    result = fut.result()
-                except cf.process.BrokenProcessPool:
-                    break
-                done.add(i)
-                yield tasks[i], result
-            # The pool broke: keep what finished before it did.
-            for fut, i in futures.items():
-                if i not in done and fut.done() and not fut.cancelled() \
-                        and fut.exception() is None:
-                    done.add(i)
-                    yield tasks[i], fut.result()
-        except BaseException:
-            _stop(ex)
-            raise
-        ex.shutdown(wait=True, cancel_futures=True)
-        pending = [i for i in pending if i not in done]
+    state = ctx.RawArray("b", len(tasks))
+    todo = list(range(len(tasks)))
+    suspects: list[int] = []
+    deaths: dict[int, int] = {}
+    finished = anonymous = 0
+    while todo or suspects:
+        if todo:
+            batch, n = todo, workers
+        else:
+            batch, n = suspects[:1], 1
+        done, broken, running = yield from _one_pool(ctx, fn, tasks, batch, n, initializer,
+                                                     initargs, state)
         finished += len(done)
-        if pending and not finished:
+        if broken and finished:
+            # Recovered from, but never silently: say which cases are rerun.
+            lost = [i for i in running if i not in done]
+            print(f"qcfmu: a worker process died; rerunning {len(lost)} case(s) it was "
+                  f"running, each on a fresh worker", file=sys.stderr, flush=True)
+        if broken and not finished:
             raise RuntimeError(
-                "the worker processes died before finishing any task (see the messages above; "
-                "a script that runs studies in parallel needs `if __name__ == '__main__':`)")
-        if pending:
-            restarts += 1
-            if restarts > MAX_POOL_RESTARTS:
-                for i in pending:
+                "the worker processes died before finishing any task (a crash at start-up or "
+                "in the first cases: see the messages above; a script that runs studies in "
+                "parallel needs `if __name__ == '__main__':`)")
+        if batch is todo:
+            todo = [i for i in todo if i not in done and i not in running]
+            suspects += [i for i in running if i not in done]
+            # Workers dying before they run anything (killed at start-up) name no suspect.
+            anonymous = anonymous + 1 if broken and not running else 0
+            if anonymous > MAX_POOL_RESTARTS:
+                for i in todo + suspects:
                     yield tasks[i], WorkerDied(
-                        f"a worker process died while this task was pending, "
-                        f"{restarts} times (killed, or crashed in native code)")
+                        f"a worker process died before this task could run, {anonymous} "
+                        f"times in a row (killed, or crashed at start-up)")
                 return
+        elif batch[0] in done:
+            suspects.pop(0)
+        else:
+            i = suspects[0]
+            deaths[i] = deaths.get(i, 0) + 1
+            if deaths[i] > MAX_POOL_RESTARTS:
+                suspects.pop(0)
+                yield tasks[i], WorkerDied(
+                    f"a worker process died while running this task, {deaths[i]} times "
+                    f"(killed, or crashed in native code)")
+
+
+def _one_pool(ctx, fn, tasks, batch, workers, initializer, initargs, state):
+    """Run ``batch`` (indices) on one pool; yields results, returns (done, broken, suspects).
+
+    ``state`` is shared with the workers: a task's entry is 1 while a worker
+    runs it, so the tasks under way when the pool broke are known exactly.
+    """
+    for i in batch:
+        state[i] = 0
+    ex = cf.ProcessPoolExecutor(max_workers=min(workers, len(batch)), mp_context=ctx,
+                                initializer=_worker_start,
+                                initargs=(initializer, initargs, state))
+    futures = {ex.submit(_marked, fn, i, tasks[i]): i for i in batch}
+    done: set[int] = set()
+    broken = False
+    try:
+        for fut in cf.as_completed(futures):
+            i = futures[fut]
+            try:
+                result = fut.result()
+            except cf.process.BrokenProcessPool:
+                broken = True
+                break
+            done.add(i)
+            yield tasks[i], result
+        # The pool broke: keep what finished before it did; note what was under way.
+        suspects = []
+        for fut, i in futures.items():
+            if i in done or not fut.done() or fut.cancelled():
+                continue
+            if fut.exception() is None:
+                done.add(i)
+                yield tasks[i], fut.result()
+            elif state[i] == 1:
+                suspects.append(i)
+    except BaseException:
+        _stop(ex)
+        raise
+    ex.shutdown(wait=True, cancel_futures=True)
+    return done, broken, suspects
+
+
+_STATE = None      # in a worker: the shared task-state array of its pool
+
+
+def _marked(fn, i, task):
+    """Run ``fn(task)`` in a worker with task ``i`` marked as under way."""
+    _STATE[i] = 1
+    result = fn(task)
+    _STATE[i] = 2
+    return result
 
 
 def _stop(ex: cf.ProcessPoolExecutor) -> None:
@@ -180,6 +309,11 @@ def _stop(ex: cf.ProcessPoolExecutor) -> None:
             p.terminate()
     for p in procs:
         p.join(timeout=5)
+
+
+def _worker_blas_single() -> None:
+    for _, put in _openblas_libs():
+        put(1)
 
 
 def _dask(fn, tasks, workers, scheduler, local, initializer, initargs):
@@ -200,6 +334,12 @@ def _dask(fn, tasks, workers, scheduler, local, initializer, initargs):
             raise ValueError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler "
                              f"there ({exc}); give host:port of a running one, or 'local'") \
                 from None
+    with single_threaded_blas():         # for the tasks run here, in a thread
+        yield from _dask_run(client, cluster, fn, tasks, local, initializer, initargs,
+                             as_completed)
+
+
+def _dask_run(client, cluster, fn, tasks, local, initializer, initargs, as_completed):
     here = [t for t in tasks if local is not None and local(t)]
     remote = [t for t in tasks if not (local is not None and local(t))]
     thread_results: list = []
@@ -214,6 +354,7 @@ def _dask(fn, tasks, workers, scheduler, local, initializer, initargs):
         thread = threading.Thread(target=run_here, name="qcfmu-local-tasks", daemon=True)
         thread.start()
     try:
+        client.run(_worker_blas_single)
         if initializer is not None:
             client.run(initializer, *initargs)
         futures = client.map(fn, remote, pure=False)
