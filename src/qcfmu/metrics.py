@@ -48,16 +48,17 @@ def rms(t: np.ndarray, x: np.ndarray) -> float:
 
 def time_below_zero(t: np.ndarray, x: np.ndarray) -> float:
     """Total time [s] with x < 0, crossings by linear interpolation."""
-    total = 0.0
-    neg = x < 0
-    for i in range(len(t) - 1):
-        a, b = x[i], x[i + 1]
-        dt = t[i + 1] - t[i]
-        if neg[i] and neg[i + 1]:
-            total += dt
-        elif neg[i] != neg[i + 1]:
-            frac = a / (a - b)  # where the segment crosses zero
-            total += dt * (frac if neg[i] else 1.0 - frac)
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if t.size < 2:
+        return 0.0
+    a, b, dt = x[:-1], x[1:], np.diff(t)
+    na, nb = a < 0, b < 0
+    total = float(dt[na & nb].sum())
+    cross = na != nb                       # the segment crosses zero
+    if cross.any():
+        frac = a[cross] / (a[cross] - b[cross])   # where, as a fraction of the segment
+        total += float((dt[cross] * np.where(na[cross], frac, 1.0 - frac)).sum())
     return total
 
 

@@ -268,28 +268,31 @@ def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | 
         Aaug[:n, n:] = np.outer(b, c)
         Aaug[n:, n:] = G
         y = np.concatenate([x, w0])      # augmented state at the piece's start
-        tau_now = 0.0
-        cache: dict[int, np.ndarray] = {}
         idx = np.nonzero(which == k)[0]
-        for i in idx:
-            tau = t[i] - start if math.isfinite(start) else 0.0
-            if not math.isfinite(start):
-                # First piece: zero road, car at rest.
-                X[i] = 0.0
-                road[i] = [c @ w0, 0.0, 0.0]
-                continue
-            dt = tau - tau_now
-            if dt != 0.0:
-                key = round(dt * 1e13)
-                Phi = cache.get(key)
-                if Phi is None:
-                    Phi = expm(Aaug * dt)
-                    cache[key] = Phi
-                y = Phi @ y
-                tau_now = tau
-            X[i] = y[:n]
-            w = y[n:]
-            road[i] = [c @ w, c @ (G @ w), c @ (G @ (G @ w))]
+        if not math.isfinite(start):
+            # First piece: zero road, car at rest.
+            X[idx] = 0.0
+            road[idx] = [c @ w0, 0.0, 0.0]
+        elif idx.size:
+            Y = np.empty((idx.size, n + m))
+            tau_now, last_dt, Phi = 0.0, None, None
+            cache: dict[int, np.ndarray] = {}
+            for j, tau in enumerate((t[idx] - start).tolist()):
+                dt = tau - tau_now
+                if dt != 0.0:
+                    if dt != last_dt:
+                        key = round(dt * 1e13)
+                        Phi = cache.get(key)
+                        if Phi is None:
+                            Phi = cache[key] = expm(Aaug * dt)
+                        last_dt = dt
+                    y = Phi @ y
+                    tau_now = tau
+                Y[j] = y
+            X[idx] = Y[:, :n]
+            W = Y[:, n:]
+            gc = G.T @ c
+            road[idx] = np.column_stack([W @ c, W @ gc, W @ (G.T @ gc)])
         if math.isfinite(end):
             if math.isfinite(start):
                 y = expm(Aaug * (end - start)) @ np.concatenate([x, w0])
