@@ -3,7 +3,7 @@
 
 Measured in the same run:
   - coupled loop: qcfmu.cosim.Session.run (road FMU -> car FMU through fmpy), per step;
-  - no-FMI loop: the same arithmetic (Road.at, CarModel.step, CarModel.outputs) in Python;
+  - no-FMI loop: the same arithmetic (Road.at, Road.next_break, CarModel.advance) in Python;
   - load + instantiate time per FMU (fresh extraction each time).
 Prints both step costs and their ratio; targets: <= 15 us per step and <= 2x.
 Usage: python benchmarks/cosim_step.py [--seconds 20] [--repeat 5]
@@ -35,11 +35,11 @@ def no_fmi(road, seconds, h=1e-3):
     t = 0.0
     z, v, a = rd.at(t)
     for k in range(1, n + 1):
-        car.step(h, z, v, a, 0.0)
+        out = car.advance(h, z, v, a, 0.0)   # the car FMU's doStep arithmetic
         t = k * h
-        z, v, a = rd.at(t)
+        z, v, a = rd.at(t)                   # the road FMU's
         rd.next_break(t)
-        rows.append(car.outputs(z, 0.0))
+        rows.append(out[8:])
     return (time.perf_counter() - t0) / n
 
 

@@ -123,6 +123,12 @@ class CarModel:
         self._C = C
         self._w = np.zeros(11)
         self._w[10] = 1.0
+        self._y13 = np.zeros(13)
+        self._y13[12] = 1.0
+        self._fused: dict[int, np.ndarray] = {}
+        #: d(outputs)/d(z_y) and d(outputs)/d(F_act): the direct feedthrough columns.
+        self.feedthrough_z = C[:, 8].tolist()
+        self.feedthrough_F = C[:, 9].tolist()
 
     def reset(self) -> None:
         self.x = np.zeros(N_STATE)
@@ -157,6 +163,46 @@ class CarModel:
         y[11] = F
         self.x = T @ y
         return self.x
+
+    def fused(self, h: float) -> np.ndarray:
+        """The 23x13 map [x; z; v; a; F; 1] -> [x(t+h); outputs at t+h with the held road].
+
+        The outputs use the road extrapolated by the hold, z + v h + a h^2/2, and F.
+        """
+        key = round(h * 1e12)
+        S = self._fused.get(key)
+        if S is None:
+            if len(self._fused) > 256:
+                self._fused.clear()
+            T13 = np.zeros((8, 13))
+            T13[:, :12] = self.transition(h)
+            hz = np.zeros(13)
+            hz[8], hz[9], hz[10] = 1.0, h, 0.5 * h * h
+            eF, e1 = np.zeros(13), np.zeros(13)
+            eF[11], e1[12] = 1.0, 1.0
+            C = self._C
+            O = C[:, :8] @ T13 + np.outer(C[:, 8], hz) + np.outer(C[:, 9], eF) + np.outer(C[:, 10], e1)
+            S = self._fused[key] = np.vstack([T13, O])
+        return S
+
+    def advance(self, h: float, z: float, v: float, a: float, F: float = 0.0) -> list[float]:
+        """step() and outputs() in one product: returns [x(t+h) (8), OUTPUT_NAMES (15)].
+
+        The outputs assume the held road z + v h + a h^2/2 at t+h; the new state
+        is committed (``self.x``); the previous state array is left untouched.
+        """
+        S = self._fused.get(round(h * 1e12))
+        if S is None:
+            S = self.fused(h)
+        y = self._y13
+        y[:8] = self.x
+        y[8] = z
+        y[9] = v
+        y[10] = a
+        y[11] = F
+        r = S @ y
+        self.x = r[:8]
+        return r.tolist()
 
     def outputs(self, z_y: float, F: float = 0.0) -> list[float]:
         """All OUTPUT_NAMES for the current state, road height z_y [m] and F_act [N]."""

@@ -45,6 +45,8 @@ _VR = {v.name: i for i, v in enumerate(_INFO.variables)}
 _OUT0 = _VR[_OUTPUTS[0]]
 _VR_Z_Y, _VR_F_ACT = _VR["z_y"], _VR["F_act"]
 _INPUT_VRS = [_VR[n] for n in _INPUTS]
+#: Outputs with direct feedthrough from z_y or F_act (indices into OUTPUT_NAMES).
+_FEEDTHROUGH = tuple(OUTPUT_NAMES.index(n) for n in ("a_s", "a_u", "tire_deflection", "tire_force"))
 assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
 assert _OUTPUTS == OUTPUT_NAMES and list(range(_OUT0, _OUT0 + len(_OUTPUTS))) == [
     _VR[n] for n in _OUTPUTS], "outputs must be contiguous and in model.OUTPUT_NAMES order"
@@ -111,9 +113,17 @@ class QuarterCar(Fmi2Slave):
             z, v, a, F = values
             u = self._u
             u["z_y"], u["v_y"], u["a_y"], u["F_act"] = z, v, a, F
-            self._vals[_VR_Z_Y:_VR_Z_Y + 4] = values
+            vals = self._vals
+            vals[_VR_Z_Y:_VR_Z_Y + 4] = values
+            dz, dF = z - self._zy_eff, F - self._F_eff
             self._zy_eff, self._F_eff = z, F
-            self._dirty = True
+            if (dz or dF) and not self._dirty:
+                if abs(dz) + abs(dF) < _HUGE:   # outputs are linear in z_y and F_act
+                    car = self._car
+                    for i in _FEEDTHROUGH:
+                        vals[_OUT0 + i] += car.feedthrough_z[i] * dz + car.feedthrough_F[i] * dF
+                else:
+                    self._dirty = True
             return
         fast_set_real(self, vrs, values)
 
@@ -246,15 +256,19 @@ class QuarterCar(Fmi2Slave):
                     step_size != car._last_h and car.cache_key(step_size) != car._last_key):
                 return self._careful_step(current_time, step_size, z, v, a, F)
             before = car.x
-            after = car.step(step_size, z, v, a, F)
+            r = car.advance(step_size, z, v, a, F)   # new state and outputs, held road
             # |state before| <= 1e6, |inputs| < 1e50, |transition| < 1e50: no overflow here
-            if not float(after @ after) < _DIVERGED * _DIVERGED:   # also NaN
-                return self._diverged(current_time, step_size, before, after)
+            if not sum(map(abs, r[:8])) < _DIVERGED:   # also NaN
+                return self._diverged(current_time, step_size, before, car.x)
             self._time = current_time + step_size
             h = step_size
             self._zy_eff = z + (v + 0.5 * a * h) * h
             self._F_eff = F
-            self._dirty = True
+            if self._p_stale:
+                self._dirty = True
+            else:
+                self._vals[_OUT0:_OUT0 + len(_OUTPUTS)] = r[8:]
+                self._dirty = False
             return True
         except Exception as exc:  # noqa: BLE001
             unexpected(self, f"fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s)", exc)
