@@ -32,7 +32,8 @@ def paper(workers: int, extra: list[str]) -> tuple[float, int, str]:
         out = os.path.join(tmp, "paper")
         t0 = time.perf_counter()
         r = subprocess.run([sys.executable, "-m", "qcfmu.cli", "paper", "--out", out,
-                            "--workers", str(workers), "--no-progress", *extra],
+                            "--workers", str(workers), "--no-progress", "--roughness", "none",
+                            *extra],
                            capture_output=True, text=True)
         wall = time.perf_counter() - t0
         if r.returncode not in (0, 1):
