@@ -48,6 +48,7 @@ from typing import Mapping
 
 import numpy as np
 
+from .fmi.model_description import _num
 from .parameters import DEFAULT_STEP, car_parameters
 from .results import COLUMNS, Result
 from .road import RoadSpec
@@ -68,16 +69,6 @@ ROAD_SSV = "resources/road.ssv"
 CONNECTIONS = (("z", "z_y"), ("v", "v_y"), ("a", "a_y"))
 DEFAULT_SSP_NAME = "QuarterCarOnBump.ssp"
 _SCHEMA_DIR_HINT = "fmpy/ssp/schema"
-
-
-def _num(x) -> str:
-    """Shortest text that parses back to the same double (or an int)."""
-    if isinstance(x, bool):
-        return str(x).lower()
-    if isinstance(x, int):
-        return str(x)
-    r = repr(float(x))
-    return r[:-2] if r.endswith(".0") else r
 
 
 def _q(prefix: str, tag: str) -> str:

@@ -31,8 +31,8 @@ import numpy as np
 from pythonfmu import DefaultExperiment, Fmi2Slave
 
 from qcfmu_fmu.fmi.interface import QUARTER_CAR_INFO
-from qcfmu_fmu.fmi.slave_support import (ValueTable, check_step, fast_get_real, fast_set_real,
-                                         fault, harden, log_error, refused, register_table,
+from qcfmu_fmu.fmi.slave_support import (ValueTable, fast_get_real, fast_set_real, fault,
+                                         harden, log_error, register_table, step_refusal,
                                          unexpected)
 from qcfmu_fmu.model import OUTPUT_NAMES, CarModel
 from qcfmu_fmu.parameters import CAR_PARAMETERS, ParameterError, check_combination
@@ -239,15 +239,7 @@ class QuarterCar(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         try:    # nothing may reach pythonfmu: an exception there is fmi2Fatal
-            if self._fault is not None:
-                return refused(self)
-            if not self._initialized:
-                log_error(self, "doStep called before fmi2ExitInitializationMode; step "
-                                "discarded")
-                return False
-            problem = check_step(self, self._time, current_time, step_size)
-            if problem is not None:
-                log_error(self, problem)
+            if step_refusal(self, current_time, step_size):
                 return False
             u = self._u
             z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]

@@ -20,9 +20,8 @@ only.
 from pythonfmu import DefaultExperiment, Fmi2Slave
 
 from qcfmu_fmu.fmi.interface import ROAD_PROFILE_INFO
-from qcfmu_fmu.fmi.slave_support import (ValueTable, check_step, fast_get_real, fast_set_real,
-                                         fault, harden, log_error, refused, register_table,
-                                         unexpected)
+from qcfmu_fmu.fmi.slave_support import (ValueTable, fast_get_real, fast_set_real, fault,
+                                         harden, register_table, step_refusal, unexpected)
 from qcfmu_fmu.parameters import ParameterError, profile_name
 from qcfmu_fmu.road import NO_BREAK, Road, RoadSpec
 
@@ -125,15 +124,7 @@ class RoadProfile(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         try:    # nothing may reach pythonfmu: an exception there is fmi2Fatal
-            if self._fault is not None:
-                return refused(self)
-            if not self._initialized:
-                log_error(self, "doStep called before fmi2ExitInitializationMode; step "
-                                "discarded")
-                return False
-            problem = check_step(self, self._time, current_time, step_size)
-            if problem is not None:
-                log_error(self, problem)
+            if step_refusal(self, current_time, step_size):
                 return False
             self._time = current_time + step_size
             self._dirty = True

@@ -132,6 +132,24 @@ def unexpected(slave, where: str, exc: BaseException) -> None:
                  f"refuses to step until fmi2Reset")
 
 
+def step_refusal(slave, current_time, step_size) -> bool:
+    """The checks every doStep starts with; True when this step must be discarded.
+
+    Refuses (and logs why) a step while the instance holds a fault, before
+    initialisation, or with a bad step size or current time.
+    """
+    if slave._fault is not None:
+        return not refused(slave)
+    if not slave._initialized:
+        log_error(slave, "doStep called before fmi2ExitInitializationMode; step discarded")
+        return True
+    problem = check_step(slave, slave._time, current_time, step_size)
+    if problem is not None:
+        log_error(slave, problem)
+        return True
+    return False
+
+
 def refused(slave) -> bool:
     """The doStep refusal: log it; False (fmi2Discard)."""
     slave.log(f"doStep refused: {slave._fault}; call fmi2Reset to start again", Fmi2Status.error)
