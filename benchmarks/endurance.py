@@ -29,7 +29,6 @@ Usage: python benchmarks/endurance.py [--count 10000] [--warmup 200] [--steps 50
 from __future__ import annotations
 
 import argparse
-import ctypes
 import gc
 import sys
 import time

@@ -24,7 +24,7 @@ from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2String, fmi2ValueR
 from qcfmu import cosim
 from qcfmu.fmi.interface import QUARTER_CAR, ROAD_PROFILE
 from qcfmu.model import CarModel
-from qcfmu.parameters import CAR_PARAMETERS, car_parameters
+from qcfmu.parameters import car_parameters
 from qcfmu.road import Road, RoadSpec
 
 OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4

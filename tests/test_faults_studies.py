@@ -62,16 +62,6 @@ def _pool_workers(pid):
         return []
 
 
-def _counting(monkeypatch):
-    calls = []
-    real = studies.evaluate_case
-
-    def counted(case):
-        calls.append(case.key)
-        return real(case)
-
-    monkeypatch.setattr(studies, "evaluate_case", counted)
-    return calls
 
 
 # -- a case the FMU refuses ------------------------------------------------------------------
@@ -95,14 +85,14 @@ def test_failing_case_is_reported_with_its_parameters_and_the_fmu_message(tmp_pa
 
 
 def test_failing_case_through_the_cli_exits_1_and_resume_keeps_the_good_row(tmp_path, capsys,
-                                                                             monkeypatch):
+                                                                             monkeypatch, count_cases):
     args = ["study", "damping", "--stiffnesses", "20000", "--dampings", "1500,1e7", "--param",
             "M_u=1e-4", "--param", "M_s=1e-4", "--workers", "1", "--no-progress", "--out",
             str(tmp_path)]
     assert cli.main(args) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err and "too stiff" in err and "C_s=1e+07" in err
-    calls = _counting(monkeypatch)
+    calls = count_cases()
     assert cli.main(args) == 1                                   # still failing, but...
     assert calls == [(1.0, 10.0, 20000.0, 1e7)]                   # ...only that case reran
 
@@ -128,7 +118,8 @@ def test_a_killed_worker_s_case_is_rerun_and_the_run_completes(tmp_path):
     assert "Traceback" not in err
 
 
-def test_workers_killed_again_and_again_are_reported_as_failed_cases(tmp_path, monkeypatch):
+def test_workers_killed_again_and_again_are_reported_as_failed_cases(tmp_path, monkeypatch,
+                                                                     count_cases):
     """After MAX_POOL_RESTARTS pool restarts the unfinished cases are failures, with parameters."""
     out = tmp_path / "run"
     proc = subprocess.Popen(_cli(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -162,7 +153,7 @@ def test_workers_killed_again_and_again_are_reported_as_failed_cases(tmp_path, m
         assert f["length"] == 1.0 and f["speed_kmh"] not in done
     assert "case failed: speed L=1 m" in err and "worker process died" in err
     # the rerun (no killing) computes exactly the failed cases
-    calls = _counting(monkeypatch)
+    calls = count_cases()
     assert cli.main(["study", "speed", "--lengths", "1", "--speeds", SPEEDS, "--out", str(out),
                      "--no-progress", "--workers", "1"]) == 0
     assert sorted(k[1] for k in calls) == sorted(f["speed_kmh"] for f in failures)
@@ -211,10 +202,11 @@ def killed_run(tmp_path_factory):
     return out, {r["speed_kmh"] for r in _rows(out / "speed.csv")}, survivors
 
 
-def test_sigkill_of_the_run_keeps_finished_rows_and_rerun_resumes(killed_run, monkeypatch):
+def test_sigkill_of_the_run_keeps_finished_rows_and_rerun_resumes(killed_run, monkeypatch,
+                                                                  count_cases):
     out, kept, _ = killed_run
     assert 2 <= len(kept) < N_CASES                             # a partial line is dropped
-    calls = _counting(monkeypatch)
+    calls = count_cases()
     assert cli.main(["study", "speed", "--lengths", "1", "--speeds", SPEEDS, "--out", str(out),
                      "--no-progress", "--workers", "1"]) == 0
     assert {k[1] for k in calls} == {float(v) for v in range(5, 13)} - kept

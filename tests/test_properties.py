@@ -39,7 +39,7 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from qcfmu import cosim, reference
-from qcfmu.fmi.interface import QUARTER_CAR, ROAD_PROFILE
+from qcfmu.fmi.interface import QUARTER_CAR
 from qcfmu.parameters import (CAR_PARAMETERS, ROAD_PARAMETERS, ParameterError, car_parameters)
 from qcfmu.results import COLUMNS
 from qcfmu.road import RoadSpec

@@ -21,7 +21,7 @@ import scipy.linalg
 from qcfmu import model as qmodel
 from qcfmu import reference
 from qcfmu.parameters import car_parameters
-from qcfmu.road import Road, RoadSpec, SNAP, NO_BREAK
+from qcfmu.road import Road, RoadSpec, SNAP
 
 KMH = 1 / 3.6
 G = 9.80665
@@ -500,15 +500,21 @@ def test_car_model_closed_interval_road_value_would_fail():
 
 
 def test_car_model_accelerations_and_tire_force():
+    """The FMU's outputs (CarModel.outputs) against the SPEC equations."""
     p = car_parameters(SOFT)
     car = qmodel.CarModel(p)
     rng = np.random.default_rng(3)
     car.x = rng.normal(scale=0.01, size=8)
     z_y, F = 0.03, 120.0
+    out = dict(zip(qmodel.OUTPUT_NAMES, car.outputs(z_y, F)))
     want = spec_accelerations(p, car.x[:4], car.x[4:], z_y, F)
-    np.testing.assert_allclose(car.accelerations(z_y, F), want, rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose([out[n] for n in ("a_h", "a_b", "a_s", "a_u")], want,
+                               rtol=1e-13, atol=1e-12)
     delta = sum(p[m] for m in ("M_h", "M_b", "M_s", "M_u")) * G / p["K_t"]
-    assert car.tire_force(z_y) == pytest.approx(p["K_t"] * (delta + z_y - car.x[3]), rel=1e-14)
+    assert out["tire_force"] == pytest.approx(p["K_t"] * (delta + z_y - car.x[3]), rel=1e-14)
+    assert out["tire_deflection"] == pytest.approx(z_y - car.x[3], rel=1e-14)
+    assert out["suspension_travel"] == pytest.approx(car.x[2] - car.x[3], rel=1e-14)
+    np.testing.assert_array_equal([out[n] for n in qmodel.STATE_NAMES], car.x)
 
 
 def test_car_model_actuator_force_static_deflection():

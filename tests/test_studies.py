@@ -116,20 +116,10 @@ def test_cosim_curves_lie_on_reference_curves(small):
 
 # ----------------------------------------------------------------- resume
 
-def _counting(monkeypatch):
-    calls = []
-    real = studies.evaluate_case
-
-    def counted(case):
-        calls.append(case.key)
-        return real(case)
-
-    monkeypatch.setattr(studies, "evaluate_case", counted)
-    return calls
 
 
-def test_resume_recomputes_only_missing_rows(tmp_path, monkeypatch):
-    calls = _counting(monkeypatch)
+def test_resume_recomputes_only_missing_rows(tmp_path, monkeypatch, count_cases):
+    calls = count_cases()
     spec = speed_spec(speeds=(10.0, 20.0, 30.0), lengths=(1.0,))
     run([spec], tmp_path)
     assert len(calls) == 3
@@ -146,8 +136,8 @@ def test_resume_recomputes_only_missing_rows(tmp_path, monkeypatch):
     assert len(calls) == 4                                          # all done: nothing runs
 
 
-def test_resume_refuses_other_settings_unless_restart(tmp_path, monkeypatch):
-    calls = _counting(monkeypatch)
+def test_resume_refuses_other_settings_unless_restart(tmp_path, monkeypatch, count_cases):
+    calls = count_cases()
     run([speed_spec(speeds=(10.0,), lengths=(1.0,))], tmp_path)
     with pytest.raises(ValueError, match=r"other settings \(height_m: file has 0.1, this run "
                                          r"has 0.05\).*--restart"):
@@ -157,7 +147,7 @@ def test_resume_refuses_other_settings_unless_restart(tmp_path, monkeypatch):
     assert json.loads((tmp_path / "speed.settings.json").read_text())["height_m"] == 0.05
 
 
-def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch):
+def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch, count_cases):
     out = tmp_path / "run"
     args = ["study", "speed", "--lengths", "1", "--speeds", "5:12:1", "--out", str(out),
             "--no-progress"]
@@ -176,7 +166,7 @@ def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch):
     assert "rerun the same command to resume" in err
     kept = {r["speed_kmh"] for r in read_rows(csv)[1]}
     assert 2 <= len(kept) < 8
-    calls = _counting(monkeypatch)
+    calls = count_cases()
     assert cli.main([*args, "--workers", "1"]) == 0
     assert {k[1] for k in calls} == set(np.arange(5.0, 13.0)) - kept   # no recomputation
     assert len(read_rows(csv)[1]) == 8

@@ -17,7 +17,7 @@ import math
 import sys
 from pathlib import Path
 
-from .parameters import (CAR_PARAMETERS, DEFAULT_STEP, PROFILES, ROAD_PARAMETERS, SETTLE_TIME,
+from .parameters import (CAR_PARAMETERS, DEFAULT_STEP, PROFILES, SETTLE_TIME,
                          ParameterError, car_parameters, parse_assignment, road_spec)
 
 

@@ -27,7 +27,6 @@ import itertools
 import math
 import os
 import threading
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -35,12 +34,12 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference,
-                       fmi2Integer, fmi2True, fmi2False)
+                       fmi2True)
 
 from .fmu_exit import pin_installed_pythonfmu
-from .parameters import DEFAULT_STEP, car_parameters, profile_code, unknown_name_message
+from .parameters import DEFAULT_STEP, car_parameters, unknown_name_message
 from .results import COLUMNS, Result, check_rows
-from .road import NO_BREAK, SNAP, RoadSpec
+from .road import SNAP, RoadSpec
 
 pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu_exit)
 
@@ -308,13 +307,7 @@ class Session:
                 if s != 0:
                     rd.fail(f"fmi2DoStep(t={t!r}, h={dt!r})", s)
                 t = t_end
-                s = get(rc, road_vr, 4, road_val)
-                if s > 1:
-                    rd.fail("fmi2GetReal", s)
-                in_val[0], in_val[1], in_val[2] = road_val[0], road_val[1], road_val[2]
-                s = set_(cc, in_vr, 4, in_val)
-                if s > 1:
-                    car.fail("fmi2SetReal", s)
+                road_to_car()
             if k % every == 0:
                 record(row)
                 row += 1

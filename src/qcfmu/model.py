@@ -137,7 +137,7 @@ class CarModel:
         """The 8x12 map [x; z; v; a; F] -> x(t + h), cached per h rounded to 1 ps."""
         if h == self._last_h:
             return self._last_T
-        key = round(h * 1e12)
+        key = self.cache_key(h)
         T = self._cache.get(key)
         if T is None:
             if len(self._cache) > 256:
@@ -169,7 +169,7 @@ class CarModel:
 
         The outputs use the road extrapolated by the hold, z + v h + a h^2/2, and F.
         """
-        key = round(h * 1e12)
+        key = self.cache_key(h)
         S = self._fused.get(key)
         if S is None:
             if len(self._fused) > 256:
@@ -191,9 +191,7 @@ class CarModel:
         The outputs assume the held road z + v h + a h^2/2 at t+h; the new state
         is committed (``self.x``); the previous state array is left untouched.
         """
-        S = self._fused.get(round(h * 1e12))
-        if S is None:
-            S = self.fused(h)
+        S = self.fused(h)
         y = self._y13
         y[:8] = self.x
         y[8] = z
@@ -211,11 +209,3 @@ class CarModel:
         w[8] = z_y
         w[9] = F
         return (self._C @ w).tolist()
-
-    def accelerations(self, z_y: float, F: float = 0.0) -> np.ndarray:
-        """[a_h, a_b, a_s, a_u] [m/s2] for the current state and road height z_y."""
-        return self.A[4:] @ self.x + self.B[4:] @ np.array((z_y, F))
-
-    def tire_force(self, z_y: float) -> float:
-        """Tire force on the wheel [N], static load included; < 0 means lift-off."""
-        return self.params["K_t"] * (self.delta_static + z_y - self.x[3])

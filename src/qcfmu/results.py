@@ -82,14 +82,20 @@ def check_writable_file(path: str | os.PathLike, what: str = "output file") -> P
     for real with a temporary file: permission bits do not stop root, but a
     read-only or special file system does).
     """
+    path, parent = _file_target(path, what)
+    check_writable_dir(parent, f"{what} {str(path)!r}: directory")
+    return path
+
+
+def _file_target(path: str | os.PathLike, what: str) -> tuple[Path, Path]:
+    """(path, its directory); FileNotFoundError / IsADirectoryError as check_writable_file."""
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise FileNotFoundError(f"{what} {str(path)!r}: directory {str(parent)!r} does not exist")
     if path.is_dir():
         raise IsADirectoryError(f"{what} {str(path)!r} is a directory; give a file name")
-    check_writable_dir(parent, f"{what} {str(path)!r}: directory")
-    return path
+    return path, parent
 
 
 def check_writable_dir(path: str | os.PathLike, what: str = "output directory",
@@ -118,12 +124,7 @@ def check_writable_dir(path: str | os.PathLike, what: str = "output directory",
 
 def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -> Path:
     """Write columns to ``path`` as CSV via a temporary file and a rename."""
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise FileNotFoundError(f"output directory {str(parent)!r} does not exist")
-    if path.is_dir():
-        raise IsADirectoryError(f"output file {str(path)!r} is a directory; give a file name")
+    path, parent = _file_target(path, "output file")
     names = list(table)
     data = np.column_stack([np.asarray(table[n], dtype=float) for n in names])
     try:
