@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu reproducibly (then, from them,
-fmus/QuarterCarOnBump.ssp: the coupled system for the paper's default case, see qcfmu.ssp).
+fmus/QuarterCarOnBump.ssp: the coupled system for the paper's default case, see qcfmu.cosim.ssp).
 
 Usage: python build_fmu.py [DEST_DIR]      (same as: qcfmu build [--dest DEST_DIR])
 """
@@ -10,7 +10,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
 
-from qcfmu.fmi.build import DEFAULT_DEST, build_all  # noqa: E402
+from qcfmu.fmu.build import DEFAULT_DEST, build_all  # noqa: E402
 
 if __name__ == "__main__":
     dest = Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT_DEST

@@ -2,7 +2,7 @@
 """Cost of one coupled communication step, against the same arithmetic without FMI.
 
 Measured in the same run:
-  - coupled loop: qcfmu.cosim.Session.run (road FMU -> car FMU through fmpy), per step;
+  - coupled loop: qcfmu.cosim.master.Session.run (road FMU -> car FMU through fmpy), per step;
   - no-FMI loop: the same arithmetic (Road.at, Road.next_break, CarModel.advance) in Python;
   - load + instantiate time per FMU (fresh extraction each time).
 Prints both step costs and their ratio; targets: <= 15 us per step and <= 2x.
@@ -15,10 +15,10 @@ import argparse
 import statistics
 import time
 
-from qcfmu import cosim
-from qcfmu.model import CarModel
-from qcfmu.parameters import car_parameters
-from qcfmu.road import Road, RoadSpec
+from qcfmu.cosim import master as cosim
+from qcfmu.core.car import CarModel
+from qcfmu.core.parameters import car_parameters
+from qcfmu.core.road import Road, RoadSpec
 
 
 def coupled(session, road, seconds):

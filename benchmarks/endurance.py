@@ -13,14 +13,14 @@ samples (less sensitive to noise), extrapolated to 10,000 cycles.
 Known floor (pythonfmu 0.7.0, not this project): its fmi2Instantiate re-reads
 and re-runs the FMU's entry module and leaks ~1 kB per call in its own C++
 (an unreleased MRO list, repr strings and a sys.path entry string per call;
-see qcfmu.fmi.build.ENTRY, which keeps the rest -- ~49 kB per call with the
+see qcfmu.fmu.build.ENTRY, which keeps the rest -- ~49 kB per call with the
 slave class in the entry module -- out).
 
 --reload also measures full load cycles (extract + dlopen + instantiate + run +
 free) for a smaller count: each load maps a new copy of the shared library,
 which is never unmapped (pythonfmu keeps a thread in it), so that figure is
 MBs per cycle by construction -- load an FMU once per process and reuse it
-(fmi2Reset), as qcfmu.cosim.Session does.
+(fmi2Reset), as qcfmu.cosim.master.Session does.
 
 Usage: python benchmarks/endurance.py [--count 10000] [--warmup 200] [--steps 50]
                                       [--fmu QuarterCar RoadProfile] [--reload 0]
@@ -42,8 +42,8 @@ from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from qcfmu import cosim  # noqa: E402
-from qcfmu.road import Road, RoadSpec  # noqa: E402
+from qcfmu.cosim import master as cosim  # noqa: E402
+from qcfmu.core.road import Road, RoadSpec  # noqa: E402
 
 H = 1e-3
 

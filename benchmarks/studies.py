@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Wall time of the full ``qcfmu paper`` workload, cases per second, 2-vs-1 worker speed-up.
 
-Measured in the same run, each as a fresh ``python -m qcfmu.cli paper`` process
+Measured in the same run, each as a fresh ``python -m qcfmu paper`` process
 into its own empty folder (start-up, imports, figures and report included):
   - ``--workers 1`` (in-process) and ``--workers 2`` (process pool), and all
     cores if there are more than 2;
@@ -31,7 +31,7 @@ def paper(workers: int, extra: list[str]) -> tuple[float, int, str]:
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
         out = os.path.join(tmp, "paper")
         t0 = time.perf_counter()
-        r = subprocess.run([sys.executable, "-m", "qcfmu.cli", "paper", "--out", out,
+        r = subprocess.run([sys.executable, "-m", "qcfmu", "paper", "--out", out,
                             "--workers", str(workers), "--no-progress", "--roughness", "none",
                             *extra],
                            capture_output=True, text=True)
@@ -64,7 +64,7 @@ def free_cores(workers: int = 2) -> float:
 
 
 def _timed(task):
-    from qcfmu import studies
+    from qcfmu.studies import cases as studies
 
     t, c = time.perf_counter(), time.process_time()
     studies.work(task)
@@ -77,7 +77,8 @@ def pool_overhead(workers: int = 2) -> tuple[float, float, float, float]:
     Task CPU time does not grow when other processes compete for the cores, so
     pool CPU / serial CPU shows what the pool itself costs per case.
     """
-    from qcfmu import studies, study_exec
+    from qcfmu.studies import cases as studies
+    from qcfmu.studies import executor as study_exec
 
     spec = studies.make_spec("speed", (2.0, 1.0), tuple(float(v) for v in range(10, 30)))
     cases, init = spec.cases(True), (spec.car_fmu, spec.road_fmu)
@@ -94,7 +95,11 @@ def case_cost(n: int = 12) -> dict:
     """Mean cost [s] of the parts of one case over a sample of the paper's cases."""
     import warnings
 
-    from qcfmu import comfort, cosim, metrics, reference, studies
+    from qcfmu import comfort
+    from qcfmu.cosim import master as cosim
+    from qcfmu import metrics
+    from qcfmu import reference
+    from qcfmu.studies import cases as studies
 
     cases = studies.make_spec("speed", (3.7, 2.0, 1.0), (5.0, 10.0, 20.0, 40.0)).cases(True)
     sess = cosim.session()

@@ -11,7 +11,7 @@ def count_cases(monkeypatch):
 
     It returns the list the keys of the computed cases are appended to.
     """
-    from qcfmu import studies
+    from qcfmu.studies import cases as studies
 
     def start():
         calls = []

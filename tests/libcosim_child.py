@@ -28,7 +28,7 @@ from libcosimpy._internal import get_last_error_message
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
-from qcfmu.fmi.interface import QUARTER_CAR, ROAD_PROFILE  # noqa: E402
+from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE  # noqa: E402
 
 CAR = str(ROOT / "fmus" / "QuarterCar.fmu")
 ROAD = str(ROOT / "fmus" / "RoadProfile.fmu")

@@ -51,7 +51,7 @@ from bondgraph.junctions import JunctionEqualEffort, JunctionEqualFlow  # noqa: 
 from scipy.optimize import linear_sum_assignment  # noqa: E402
 
 from qcfmu import reference  # noqa: E402
-from qcfmu.parameters import CAR_PARAMETER_NAMES, car_parameters  # noqa: E402
+from qcfmu.core.parameters import CAR_PARAMETER_NAMES, car_parameters  # noqa: E402
 
 EIG_RTOL = 1.0e-9
 

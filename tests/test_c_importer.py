@@ -6,7 +6,7 @@ RTLD_GLOBAL (QCFMU_LIBPYTHON here); PYTHONHOME and PYTHONPATH let the embedded
 interpreter find its standard library and numpy.  The run is checked against
 the exact reference, and the process must exit cleanly: pythonfmu 0.7.0 frees
 its interpreter state twice at exit unless the host calls each library's
-finalizePythonInterpreter() first (qcfmu.fmu_exit explains).
+finalizePythonInterpreter() first (qcfmu.fmu.teardown explains).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import numpy as np
 import pytest
 
 from qcfmu import reference
-from qcfmu.cosim import CAR_FMU, ROAD_FMU
-from qcfmu.road import RoadSpec
+from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+from qcfmu.core.road import RoadSpec
 
 SOURCE = Path(__file__).resolve().parent / "c" / "importer.c"
 STEPS, H = 800, 1e-3
@@ -116,8 +116,8 @@ def test_without_libpython_the_fmu_does_not_load(host):
 
 
 def test_a_python_host_releases_the_pythonfmu_states_at_exit(tmp_path):
-    code = ("import qcfmu.cosim as c, qcfmu.fmu_exit as x\n"
-            "from qcfmu.road import RoadSpec\n"
+    code = ("import qcfmu.cosim.master as c, qcfmu.fmu.teardown as x\n"
+            "from qcfmu.core.road import RoadSpec\n"
             "c.simulate(RoadSpec(), stop_time=0.01)\n"
             "libs = x.pythonfmu_libraries()\n"
             "assert sorted(p.rsplit('/', 1)[1] for p in libs) == "

@@ -8,14 +8,15 @@ import sys
 import numpy as np
 import pytest
 
-from qcfmu import cli, reference
-from qcfmu.parameters import CAR_PARAMETERS
+from qcfmu.cli import app as cli
+from qcfmu import reference
+from qcfmu.core.parameters import CAR_PARAMETERS
 from qcfmu.results import COLUMNS, read_csv
-from qcfmu.road import RoadSpec
+from qcfmu.core.road import RoadSpec
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "qcfmu.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "qcfmu", *args], capture_output=True,
                           text=True, timeout=300)
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import subprocess
@@ -15,7 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from qcfmu import comfort
-from qcfmu.parameters import ParameterError
+from qcfmu.cli.app import build_parser
+from qcfmu.core.parameters import ParameterError
 from qcfmu.results import write_csv_atomic
 
 FS = 1000.0
@@ -352,9 +352,7 @@ def test_unknown_weighting_suggests_nearest():
 # ------------------------------------------------------------ CLI
 
 def _parser():
-    parser = argparse.ArgumentParser(prog="qcfmu")
-    comfort.register_cli(parser.add_subparsers(dest="command", required=True))
-    return parser
+    return build_parser()
 
 
 def _run(argv):
@@ -431,10 +429,7 @@ def test_cli_errors(run_csv, tmp_path):
 
 def test_cli_subprocess(run_csv):
     path, t, a = run_csv
-    code = ("import argparse, sys; from qcfmu import comfort; "
-            "p = argparse.ArgumentParser(prog='qcfmu'); comfort.register_cli(p.add_subparsers()); "
-            "a = p.parse_args(sys.argv[1:]); sys.exit(a.func(a))")
-    r = subprocess.run([sys.executable, "-c", code, "comfort", str(path), "--signal", "a_h", "--json"],
+    r = subprocess.run([sys.executable, "-m", "qcfmu", "comfort", str(path), "--signal", "a_h", "--json"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     obj = json.loads(r.stdout)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qcfmu import cosim, reference
-from qcfmu.road import RoadSpec
+from qcfmu.cosim import master as cosim
+from qcfmu import reference
+from qcfmu.core.road import RoadSpec
 
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 
@@ -125,8 +126,8 @@ def _init_car(s):
 
 def test_tunable_C_s_takes_effect_between_steps():
     """C_s is tunable: a controller may change it mid-run; the FMU follows the model exactly."""
-    from qcfmu.model import CarModel
-    from qcfmu.parameters import car_parameters
+    from qcfmu.core.car import CarModel
+    from qcfmu.core.parameters import car_parameters
 
     s = cosim.Session()
     try:

@@ -1,7 +1,7 @@
 """Endurance smoke test: instantiate/run/free each FMU a few hundred times, memory stays flat.
 
 The full run is benchmarks/endurance.py (10,000 cycles per FMU).  Only memory
-is asserted here (after a warm-up), never speed.  Before qcfmu.fmi.build's
+is asserted here (after a warm-up), never speed.  Before qcfmu.fmu.build's
 ENTRY, pythonfmu 0.7.0 leaked ~49 kB per fmi2Instantiate of QuarterCar.fmu:
 200 cycles were ~10 MB.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from qcfmu import cosim
+from qcfmu.cosim import master as cosim
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "endurance.py"
 

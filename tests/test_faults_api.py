@@ -12,11 +12,14 @@ import time
 import numpy as np
 import pytest
 
-from qcfmu import cosim, metrics, reference, validate
-from qcfmu.fmi.interface import QUARTER_CAR, value_reference
-from qcfmu.parameters import ParameterError, car_parameters, parse_assignment, unknown_name_message
+from qcfmu.cosim import master as cosim
+from qcfmu import metrics
+from qcfmu import reference
+from qcfmu import validate
+from qcfmu.fmu.interface import QUARTER_CAR, value_reference
+from qcfmu.core.parameters import ParameterError, car_parameters, parse_assignment, unknown_name_message
 from qcfmu.results import MAX_ROWS, Result, read_csv, write_csv_atomic
-from qcfmu.road import MIN_DURATION, RoadSpec
+from qcfmu.core.road import MIN_DURATION, RoadSpec
 
 NAN, INF = math.nan, math.inf
 
@@ -111,7 +114,7 @@ def test_road_spec_from_kmh(kmh, needle):
 # -- the co-simulation --------------------------------------------------------------------
 
 @pytest.mark.parametrize("kw, exc, needle", [
-    ({"road": {"profile": "bump"}}, TypeError, "road must be a qcfmu.road.RoadSpec, not dict"),
+    ({"road": {"profile": "bump"}}, TypeError, "road must be a qcfmu.core.road.RoadSpec, not dict"),
     ({"params": {"M_h": -1.0}}, ParameterError, "M_h = -1.0"),
     ({"params": {"kt": 1.0}}, ParameterError, "did you mean K_t?"),
     ({"comm_step": 0.0}, ValueError, "communication step = 0.0 s is outside"),
@@ -168,7 +171,7 @@ def test_in_range_but_too_stiff_is_an_fmu_error_with_the_fmus_message():
 # -- the reference ------------------------------------------------------------------------
 
 @pytest.mark.parametrize("spec, times, needle", [
-    ("bump", [0.0, 1.0], "spec must be a qcfmu.road.RoadSpec, not str"),
+    ("bump", [0.0, 1.0], "spec must be a qcfmu.core.road.RoadSpec, not str"),
     (RoadSpec(), [], "times must be a non-empty 1-D sequence"),
     (RoadSpec(), [[0.0, 1.0]], "times must be a non-empty 1-D sequence"),
     (RoadSpec(), [1.0, 0.5], "times must be finite and sorted ascending"),

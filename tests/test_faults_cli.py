@@ -1,8 +1,8 @@
 """Bad command lines (issue 6): exit 2 for bad usage, 1 for a failed run, one clear line.
 
-Every case runs in-process through ``qcfmu.cli.main`` (fast; argparse's usage
+Every case runs in-process through ``qcfmu.cli.app.main`` (fast; argparse's usage
 errors are its SystemExit(2)), and a representative subset (SUBPROCESS: one or
-more of each kind) also as a real ``python -m qcfmu.cli`` process, run
+more of each kind) also as a real ``python -m qcfmu`` process, run
 concurrently.  Each checks: the exit status, no "Traceback" unless --debug, a
 single line on stderr (argparse's own usage errors print the usage too:
 allowed), the offending thing named, and no output file left behind.
@@ -17,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from qcfmu import cli, cosim
+from qcfmu.cli import app as cli
+from qcfmu.cosim import master as cosim
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -115,7 +116,7 @@ def cases(tmp_cli):
 @pytest.fixture(scope="module")
 def processes(tmp_cli, cases):
     def run(case_id):
-        p = subprocess.run([sys.executable, "-m", "qcfmu.cli", *cases[case_id][1]],
+        p = subprocess.run([sys.executable, "-m", "qcfmu", *cases[case_id][1]],
                            capture_output=True, text=True, timeout=300, cwd=tmp_cli)
         return case_id, (p.returncode, p.stdout, p.stderr)
 
@@ -159,7 +160,7 @@ def test_bad_command_line_as_a_process(case_id, cases, processes, tmp_cli):
 
 
 def test_debug_shows_the_traceback(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "qcfmu.cli", "--debug", "reference", "--param",
+    p = subprocess.run([sys.executable, "-m", "qcfmu", "--debug", "reference", "--param",
                         "M_h=0", "--out", str(tmp_path / "x.csv")], capture_output=True, text=True,
                        timeout=300)
     assert p.returncode == 1 and "Traceback" in p.stderr and "ParameterError" in p.stderr

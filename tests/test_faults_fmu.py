@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
 
-from qcfmu import cosim
-from qcfmu.fmi.interface import QUARTER_CAR, ROAD_PROFILE
-from qcfmu.model import CarModel
-from qcfmu.parameters import car_parameters
-from qcfmu.road import Road, RoadSpec
+from qcfmu.cosim import master as cosim
+from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE
+from qcfmu.core.car import CarModel
+from qcfmu.core.parameters import car_parameters
+from qcfmu.core.road import Road, RoadSpec
 
 OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 CAR_VR = {v.name: i for i, v in enumerate(QUARTER_CAR)}

@@ -1,4 +1,4 @@
-"""Faults in the parameter studies (issue 6 on top of issue 4's qcfmu.studies).
+"""Faults in the parameter studies (issue 6 on top of issue 4's qcfmu.studies.cases).
 
 Real faults, not mocks: worker processes killed with SIGKILL from outside, a
 case the FMU itself refuses (in range, but too stiff for the 1 ms step), the
@@ -21,15 +21,17 @@ import time
 import psutil
 import pytest
 
-from qcfmu import cli, studies, study_store
-from qcfmu.study_store import read_rows
+from qcfmu.cli import app as cli
+from qcfmu.studies import cases as studies
+from qcfmu.studies import store as study_store
+from qcfmu.studies.store import read_rows
 
 SPEEDS = "5:12:1"                      # 8 cases of about half a second each
 N_CASES = 8
 
 
 def _cli(out, *extra, workers=2):
-    return [sys.executable, "-m", "qcfmu.cli", "study", "speed", "--lengths", "1", "--speeds",
+    return [sys.executable, "-m", "qcfmu", "study", "speed", "--lengths", "1", "--speeds",
             SPEEDS, "--out", str(out), "--no-progress", "--workers", str(workers), *extra]
 
 

@@ -10,9 +10,9 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from qcfmu.fmi import interface
-from qcfmu.fmi.build import DEFAULT_DEST, FMUS, build_all
-from qcfmu.parameters import CAR_PARAMETERS, ROAD_PARAMETERS
+from qcfmu.fmu import interface
+from qcfmu.fmu.build import DEFAULT_DEST, FMUS, build_all
+from qcfmu.core.parameters import CAR_PARAMETERS, ROAD_PARAMETERS
 
 FMU_FILES = {name: DEFAULT_DEST / f"{name}.fmu" for name in FMUS}
 
@@ -96,7 +96,7 @@ def test_feedthrough_dependencies_are_declared():
 def test_fmu_bundles_its_own_code_and_requirements():
     with zipfile.ZipFile(FMU_FILES["QuarterCar"]) as zf:
         names = set(zf.namelist())
-        assert "resources/qcfmu_fmu/model.py" in names
+        assert "resources/qcfmu_fmu/core/car.py" in names
         assert "resources/requirements.txt" in names
         assert "documentation/index.html" in names
         assert "binaries/linux64/QuarterCar.so" in names

@@ -17,8 +17,8 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from qcfmu.cosim import CAR_FMU, ROAD_FMU
-from qcfmu.parameters import CAR_PARAMETERS
+from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+from qcfmu.core.parameters import CAR_PARAMETERS
 
 H = 1e-3
 CAR_OUT = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u", "a_h", "a_b", "a_s", "a_u",

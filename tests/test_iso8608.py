@@ -6,7 +6,7 @@ Expected numbers are ISO 8608's, written out here:
     Gd(n0) [1e-6 m^3] = A 16, B 64, C 256, D 1024, E 4096, F 16384, G 65536, H 262144
 
 (the classes' geometric means; the class limits are a factor 2 either side), and
-the generator's contract of qcfmu.iso8608: dn = (n_max - n_min) / N,
+the generator's contract of qcfmu.core.iso8608: dn = (n_max - n_min) / N,
 n_i = n_min + (i + 1/2) dn, A_i = sqrt(2 Gd(n_i) dn), phi_i = 2 pi u_i with
 u = numpy.random.default_rng(seed).random(N); road z_y = S(x) - S(0) on the
 section, S(x) = sum A_i cos(2 pi n_i x + phi_i), x = v (t - t0); 0 before, and
@@ -34,9 +34,11 @@ import pytest
 import scipy.integrate
 import scipy.signal
 
-from qcfmu import cosim, iso8608, reference
-from qcfmu.parameters import ParameterError, car_parameters, profile_code
-from qcfmu.road import Road, RoadSpec, SNAP
+from qcfmu.cosim import master as cosim
+from qcfmu.core import iso8608
+from qcfmu import reference
+from qcfmu.core.parameters import ParameterError, car_parameters, profile_code
+from qcfmu.core.road import Road, RoadSpec, SNAP
 
 KMH = 1 / 3.6
 ISO_GD0 = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6, "F": 16384e-6,

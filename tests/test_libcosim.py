@@ -15,10 +15,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qcfmu import cli, cosim, libcosim_engine, reference, validate
-from qcfmu.parameters import car_parameters, static_tire_deflection
+from qcfmu.cli import app as cli
+from qcfmu.cosim import master as cosim
+from qcfmu.cosim import libcosim as libcosim_engine
+from qcfmu import reference
+from qcfmu import validate
+from qcfmu.core.parameters import car_parameters, static_tire_deflection
 from qcfmu.results import COLUMNS, read_csv
-from qcfmu.road import RoadSpec
+from qcfmu.core.road import RoadSpec
 
 H = 1e-3
 STATES = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u", "suspension_travel")

@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from qcfmu import metrics, reference
+from qcfmu import metrics
+from qcfmu import reference
 from qcfmu.results import Result
-from qcfmu.road import RoadSpec
+from qcfmu.core.road import RoadSpec
 
 
 def test_rms_of_a_sine_is_amplitude_over_root_two():

@@ -1,4 +1,4 @@
-"""Parameters (qcfmu.parameters): defaults from SPEC section 1, validation, name hints.
+"""Parameters (qcfmu.core.parameters): defaults from SPEC section 1, validation, name hints.
 
 Expected numbers are the literal values of the SPEC table, not the code's output.
 """
@@ -10,8 +10,8 @@ import re
 
 import pytest
 
-from qcfmu import parameters as P
-from qcfmu.parameters import ParameterError
+from qcfmu.core import parameters as P
+from qcfmu.core.parameters import ParameterError
 
 #: SPEC section 1, the table and "the model's defaults" paragraph, copied literally.
 SPEC_DEFAULTS = {

@@ -38,11 +38,12 @@ from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from qcfmu import cosim, reference
-from qcfmu.fmi.interface import QUARTER_CAR
-from qcfmu.parameters import (CAR_PARAMETERS, ROAD_PARAMETERS, ParameterError, car_parameters)
+from qcfmu.cosim import master as cosim
+from qcfmu import reference
+from qcfmu.fmu.interface import QUARTER_CAR
+from qcfmu.core.parameters import (CAR_PARAMETERS, ROAD_PARAMETERS, ParameterError, car_parameters)
 from qcfmu.results import COLUMNS
-from qcfmu.road import RoadSpec
+from qcfmu.core.road import RoadSpec
 
 # A numpy warning inside an FMU (it shares this interpreter) is a failure here: under this
 # filter it would surface as an "internal error" fault instead of a clear message.

@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 
 from qcfmu import reference
-from qcfmu.parameters import CAR_PARAMETERS
+from qcfmu.core.parameters import CAR_PARAMETERS
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

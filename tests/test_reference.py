@@ -1,4 +1,4 @@
-"""The reference solver (qcfmu.reference) and the FMU's car model (qcfmu.model).
+"""The reference solver (qcfmu.reference) and the FMU's car model (qcfmu.core.car).
 
 Everything is checked against SPEC section 1's equations of motion and
 section 2's road formulas, written out again in this file:
@@ -18,10 +18,10 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 
-from qcfmu import model as qmodel
+from qcfmu.core import car as qmodel
 from qcfmu import reference
-from qcfmu.parameters import car_parameters
-from qcfmu.road import Road, RoadSpec, SNAP
+from qcfmu.core.parameters import car_parameters
+from qcfmu.core.road import Road, RoadSpec, SNAP
 
 KMH = 1 / 3.6
 G = 9.80665

@@ -1,4 +1,4 @@
-"""Road inputs (qcfmu.road) against SPEC section 2, written out independently here.
+"""Road inputs (qcfmu.core.road) against SPEC section 2, written out independently here.
 
 Every expectation is computed from the SPEC formulas in this file:
 
@@ -18,8 +18,8 @@ import math
 import numpy as np
 import pytest
 
-from qcfmu.parameters import ParameterError
-from qcfmu.road import NO_BREAK, SNAP, Road, RoadSpec, breakpoints
+from qcfmu.core.parameters import ParameterError
+from qcfmu.core.road import NO_BREAK, SNAP, Road, RoadSpec, breakpoints
 
 KMH = 1 / 3.6
 

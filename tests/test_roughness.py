@@ -1,14 +1,15 @@
-"""``qcfmu study roughness`` (qcfmu.roughness) on a small grid."""
+"""``qcfmu study roughness`` (qcfmu.studies.roughness) on a small grid."""
 
 from __future__ import annotations
 
-import argparse
 
 import numpy as np
 import pytest
 
-from qcfmu import roughness
-from qcfmu.parameters import ParameterError
+from qcfmu.cli import study as study_cli
+from qcfmu.cli.app import build_parser
+from qcfmu.studies import roughness
+from qcfmu.core.parameters import ParameterError
 from qcfmu.results import read_csv
 
 
@@ -63,19 +64,11 @@ def test_bad_grid_raises(tmp_path):
 
 
 def test_cli_registers_under_study():
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers(dest="command")
-    study = sub.add_parser("study")
-    kinds = study.add_subparsers(dest="study")
-    kinds.add_parser("speed")
-    roughness.register_cli(sub)
+    parser = build_parser()
     args = parser.parse_args(["study", "roughness", "--classes", "A-C", "--seeds", "0:2:1",
                               "--speeds", "20,40"])
-    assert args.func is roughness._cmd_roughness
+    assert args.func is study_cli._cmd_roughness
     assert roughness._classes(args.classes) == ["A", "B", "C"]
     assert roughness._grid(args.seeds, "--seeds", int) == [0, 1, 2]
     assert roughness._grid("20:100:10", "--speeds") == [20.0 + 10 * i for i in range(9)]
-    # without an existing 'study' command it makes one
-    parser2 = argparse.ArgumentParser()
-    roughness.register_cli(parser2.add_subparsers(dest="command"))
-    assert parser2.parse_args(["study", "roughness"]).study == "roughness"
+    assert parser.parse_args(["study", "roughness"]).study == "roughness"

@@ -21,12 +21,14 @@ import zipfile
 import numpy as np
 import pytest
 
-from qcfmu import cli, reference, ssp
-from qcfmu.cosim import CAR_FMU, ROAD_FMU
-from qcfmu.fmi.build import DEFAULT_DEST
-from qcfmu.parameters import car_parameters
+from qcfmu.cli import app as cli
+from qcfmu import reference
+from qcfmu.cosim import ssp
+from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+from qcfmu.fmu.build import DEFAULT_DEST
+from qcfmu.core.parameters import car_parameters
 from qcfmu.results import Result
-from qcfmu.road import RoadSpec
+from qcfmu.core.road import RoadSpec
 
 COMMITTED = DEFAULT_DEST / ssp.DEFAULT_SSP_NAME
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u")

@@ -13,10 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qcfmu import cli, findings, studies, study_exec
-from qcfmu.cosim import FmuError
-from qcfmu.parameters import ParameterError
-from qcfmu.study_store import RowStore, read_rows
+from qcfmu.cli import app as cli
+from qcfmu.studies import findings
+from qcfmu.studies import cases as studies
+from qcfmu.studies import executor as study_exec
+from qcfmu.cosim.master import FmuError
+from qcfmu.core.parameters import ParameterError
+from qcfmu.studies.store import RowStore, read_rows
 
 REQUIRED = ("length speed_kmh K_s C_s rms_a_h rms_a_b rms_a_s max_abs_z_h rms_tire_deflection "
             "max_abs_tire_deflection min_tire_force contact_lost_s").split()
@@ -151,7 +154,7 @@ def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch, count
     out = tmp_path / "run"
     args = ["study", "speed", "--lengths", "1", "--speeds", "5:12:1", "--out", str(out),
             "--no-progress"]
-    proc = subprocess.Popen([sys.executable, "-m", "qcfmu.cli", *args, "--workers", "2"],
+    proc = subprocess.Popen([sys.executable, "-m", "qcfmu", *args, "--workers", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     csv = out / "speed.csv"
     deadline = time.time() + 120
@@ -195,7 +198,7 @@ def _running(pid):
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
 def test_sigkill_of_the_run_leaves_no_workers_behind(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "qcfmu.cli", "study", "speed", "--lengths",
+    proc = subprocess.Popen([sys.executable, "-m", "qcfmu", "study", "speed", "--lengths",
                              "1", "--speeds", "5:12:1", "--out", str(out), "--no-progress",
                              "--workers", "2"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
@@ -368,7 +371,7 @@ def test_finding5_decision():
 # ------------------------------------------------------------------ outputs
 
 def test_figures_written(small, tmp_path):
-    from qcfmu.study_plots import study_figures
+    from qcfmu.studies.figures import study_figures
 
     out, summary = small
     paths = []
@@ -400,7 +403,7 @@ def test_paper_writes_report_figures_and_csvs(tmp_path, capsys):
 
 
 def test_report_validation_section(small, tmp_path):
-    from qcfmu.study_report import write_report
+    from qcfmu.studies.report import write_report
 
     class FakeValidation:
         passed = True

@@ -10,8 +10,8 @@ __version__ = "0.1.0"
 
 
 def _release_pythonfmu_states_at_exit():
-    """pythonfmu 0.7.0 binaries corrupt the heap at exit unless released first (qcfmu.fmu_exit)."""
-    from .fmu_exit import release_pythonfmu_states
+    """pythonfmu 0.7.0 binaries corrupt the heap at exit unless released first (qcfmu.fmu.teardown)."""
+    from qcfmu.fmu.teardown import release_pythonfmu_states
 
     release_pythonfmu_states()
 

@@ -82,8 +82,6 @@ duration T = N / fs).
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import warnings
 from dataclasses import dataclass
@@ -91,7 +89,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .parameters import ParameterError, unknown_name_message
+from qcfmu.core.parameters import ParameterError, unknown_name_message
 
 
 def _scipy_signal():
@@ -105,7 +103,7 @@ __all__ = [
     "MAX_JITTER", "MIN_SAMPLES", "MAX_SAMPLE_RATE", "CrestFactorWarning",
     "get_weighting", "analog_response", "analog_magnitude", "mapped_frequency",
     "min_sample_rate", "digital_filter", "digital_response", "sample_rate",
-    "weighted", "weighted_metrics", "comfort_bands", "comfort_metrics", "register_cli",
+    "weighted", "weighted_metrics", "comfort_bands", "comfort_metrics",
 ]
 
 _Q_BUTTER = 1.0 / math.sqrt(2.0)
@@ -445,65 +443,3 @@ def comfort_metrics(time, accel, weighting: str | Weighting = "Wk") -> dict:
 
 
 # --------------------------------------------------------------------- CLI
-
-def register_cli(subparsers) -> argparse.ArgumentParser:
-    """Add the ``comfort`` subcommand to an argparse ``subparsers`` object."""
-    p = subparsers.add_parser(
-        "comfort",
-        help="ISO 2631-1 ride comfort (a_w, VDV, MTVV, crest factor) of a CSV signal",
-        description="Frequency-weight one acceleration column of a CSV file (with a 'time' "
-                    "column, uniformly sampled, fs >= 500 Hz) and print ISO 2631-1 comfort "
-                    "metrics: weighted RMS a_w, VDV, MTVV, crest factor, comfort reaction.")
-    p.add_argument("file", metavar="FILE.csv", help="CSV with a header row and a 'time' column [s]")
-    p.add_argument("--signal", required=True,
-                   help="acceleration column [m/s2] to evaluate, e.g. a_h (head) or a_b (seat)")
-    p.add_argument("--weighting", default="Wk",
-                   help=f"frequency weighting: {', '.join(WEIGHTINGS)} (default Wk, vertical)")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    p.set_defaults(func=_cli_comfort)
-    return p
-
-
-def _json_value(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
-def _cli_comfort(args) -> int:
-    from .results import UNITS, read_csv
-
-    table = read_csv(args.file)
-    if "time" not in table:
-        raise ValueError(f"CSV file {str(args.file)!r} has no 'time' column "
-                         f"(columns: {', '.join(table)})")
-    if args.signal not in table or args.signal == "time":
-        raise ValueError(unknown_name_message("signal", args.signal, [c for c in table if c != "time"])
-                         + f" in CSV file {str(args.file)!r}")
-    unit = UNITS.get(args.signal)
-    if unit is not None and unit != "m/s2":
-        accels = [c for c in table if UNITS.get(c) == "m/s2"]
-        raise ValueError(f"signal {args.signal} is in {unit}, not an acceleration [m/s2]; "
-                         f"choose one of: {', '.join(accels) or 'a_h, a_b, a_s, a_u'}")
-    w = get_weighting(args.weighting)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", CrestFactorWarning)   # reported below instead
-        m = comfort_metrics(table["time"], table[args.signal], w)
-    if args.json:
-        out = {"file": str(args.file), "signal": args.signal, **m}
-        print(json.dumps({k: _json_value(v) for k, v in out.items()}))
-        return 0
-    print(f"ride comfort of {args.signal} in {args.file} (ISO 2631-1, weighting {w.name}: "
-          f"{w.description})")
-    print(f"  record        {m['duration']:.6g} s, {m['n_samples']} samples at {m['fs']:.6g} Hz")
-    print(f"  a_w           {m['a_w']:.4g} m/s2   (weighted RMS)")
-    print(f"  VDV           {m['vdv']:.4g} m/s^1.75")
-    print(f"  MTVV          {m['mtvv']:.4g} m/s2   ({m['mtvv_window']:.6g} s running RMS, "
-          f"window ending at {m['mtvv_time']:.6g} s)")
-    print(f"  crest factor  {m['crest_factor']:.3g}   (peak {m['peak']:.4g} m/s2)")
-    print(f"  comfort       {' / '.join(m['comfort'])}   (ISO 2631-1 Annex C)")
-    for note in m["notes"]:
-        print(f"  note: {note}")
-    for warning in m["warnings"]:
-        print(f"  warning: {warning}")
-    return 0

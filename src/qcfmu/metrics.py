@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from .results import Result
+from qcfmu.results import Result
 
 _trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 has only trapz
 

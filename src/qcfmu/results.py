@@ -54,7 +54,7 @@ class Result:
         try:
             return self.signals[name]
         except KeyError:
-            from .parameters import unknown_name_message
+            from qcfmu.core.parameters import unknown_name_message
             raise KeyError(unknown_name_message("signal", name, ("time", *self.signals))) from None
 
     def to_csv(self, path: str | os.PathLike, columns: tuple[str, ...] = COLUMNS) -> Path:

@@ -1,6 +1,6 @@
 """Validation of the co-simulation against the exact reference (SPEC section 5).
 
-For each case the two FMUs are co-simulated (qcfmu.cosim) and the reference
+For each case the two FMUs are co-simulated (qcfmu.cosim.master) and the reference
 (qcfmu.reference) is evaluated on the same grid.  Reported per signal: the
 max and RMS error; per case: the relative error of the headline metrics (RMS
 a_h, max |z_h|, max |tire deflection|); and, for the cases on smooth road
@@ -22,9 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cosim, metrics, reference
-from .parameters import DEFAULT_STEP
-from .road import RoadSpec
+from qcfmu.cosim import master as cosim
+from qcfmu import metrics
+from qcfmu import reference
+from qcfmu.core.parameters import DEFAULT_STEP
+from qcfmu.core.road import RoadSpec
 
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 SIGNALS = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_u", "a_h", "a_b", "a_s", "a_u",
@@ -159,7 +161,7 @@ def _runner(engine: str, fmu: dict):
     if engine == "fmpy":
         return cosim.session(**fmu)
     if engine == "libcosim":
-        from . import libcosim_engine
+        from qcfmu.cosim import libcosim as libcosim_engine
         return libcosim_engine.Runner(**fmu)
     raise ValueError(f"engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
 
@@ -200,7 +202,7 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
                    engine: str = "fmpy", **fmu) -> ValidationReport:
     """Validate every case; with ``out_dir``, write validation.json and the plots there.
 
-    ``engine``: "fmpy" (the qcfmu.cosim master) or "libcosim" (qcfmu.libcosim_engine).
+    ``engine``: "fmpy" (the qcfmu.cosim.master master) or "libcosim" (qcfmu.cosim.libcosim).
     """
     fmu = {k: v for k, v in fmu.items() if v is not None}
     if engine not in ENGINES:
@@ -208,7 +210,7 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
     cases = default_cases(quick) if cases is None else cases
     out = None
     if out_dir is not None:
-        from .results import check_writable_dir
+        from qcfmu.results import check_writable_dir
 
         out = check_writable_dir(out_dir, "output directory", create=True)  # before the work
     results, first = [], None
@@ -224,7 +226,7 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
             first = (case, sim, ref)
     report = ValidationReport(results, comm_step, engine=engine)
     if out is not None:
-        from . import plots
+        from qcfmu import plots
 
         (out / "validation.json").write_text(json.dumps(report.to_dict(), indent=2))
         report.files.append(str(out / "validation.json"))

@@ -144,7 +144,7 @@ ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
 )
 
 #: Parameters of the ``iso8608`` random road (ISO 8608 class, seed, waves, band;
-#: see qcfmu.iso8608).  The other profiles ignore them.  In RoadProfile.fmu they
+#: see qcfmu.core.iso8608).  The other profiles ignore them.  In RoadProfile.fmu they
 #: follow the outputs, so the value references of the older variables are unchanged.
 ISO8608_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("roughness", "", "ISO 8608 road class: 1=A, 2=B, ..., 8=H "

@@ -187,7 +187,7 @@ def execute(fn: Callable, tasks: Sequence, workers: int = 1, scheduler: str | No
 #: in parallel.  Measured on 2 cores, pool start + FMU load to the first
 #: result: forkserver with this preload 0.65-1.2 s, spawn 0.75-1.4 s,
 #: forkserver preloading numpy/scipy/fmpy/qcfmu 1.2-1.6 s (serial imports).
-PRELOAD = ["qcfmu.studies"]
+PRELOAD = ["qcfmu.studies.cases"]
 
 
 def _pool(fn, tasks, workers, initializer, initargs, start_method):

@@ -1,7 +1,7 @@
 """``report.md`` of ``qcfmu paper``: settings, window, validation, figures, findings.
 
 Every number in the report comes from the run's own CSV rows and validation;
-the findings are decided by :mod:`qcfmu.findings` and the report states each
+the findings are decided by :mod:`qcfmu.studies.findings` and the report states each
 test with the numbers that decide it.
 """
 
@@ -10,9 +10,9 @@ from __future__ import annotations
 import datetime as _dt
 from pathlib import Path
 
-from . import findings as _findings
-from .studies import file_digest
-from .study_plots import FIGURES, max_rel_gap
+from qcfmu.studies import findings as _findings
+from qcfmu.studies.cases import file_digest
+from qcfmu.studies.figures import FIGURES, max_rel_gap
 
 _GAP_METRICS = ("rms_a_h", "rms_a_b", "rms_a_s", "max_abs_z_h", "rms_tire_deflection",
                 "max_abs_tire_deflection", "min_tire_force")
@@ -133,7 +133,7 @@ def _findings_section(found) -> list[str]:
     lines.append("")
     for f in found:
         lines += [f"### Finding {f.number}: {f.verdict}", "", f"*Claim*: {f.claim}.", "",
-                  f"*Test* (`qcfmu.findings.finding{f.number}`): {f.test}.", "",
+                  f"*Test* (`qcfmu.studies.findings.finding{f.number}`): {f.test}.", "",
                   "*Numbers*:", ""] + [f"- {n}" for n in f.numbers] + [""]
     return lines
 

@@ -7,7 +7,7 @@
    process afterwards makes other FMU bytes (test_fmu_build's staleness test
    failed after any test that had loaded an FMU).  Importing the installed
    pythonfmu first makes every slave use it (same version: pinned in
-   pyproject.toml).  :mod:`qcfmu.cosim` and :mod:`qcfmu.libcosim_engine` call it.
+   pyproject.toml).  :mod:`qcfmu.cosim.master` and :mod:`qcfmu.cosim.libcosim` call it.
 2. :func:`release_pythonfmu_states`, below.
 
 The use-after-free at process exit:

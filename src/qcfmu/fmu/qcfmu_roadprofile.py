@@ -1,7 +1,7 @@
 """pythonfmu slave script of RoadProfile.fmu (an FMU source, not a package module).
 
 Imports the bundled ``qcfmu_fmu`` copy of qcfmu (see qcfmu_quartercar.py).
-Interface (qcfmu_fmu.fmi.interface.ROAD_PROFILE): parameters profile (1=bump,
+Interface (qcfmu_fmu.fmu.interface.ROAD_PROFILE): parameters profile (1=bump,
 2=step, 3=pothole, 4=trapezoid, 5=iso8608), height, length, speed, distance, ramp;
 outputs z, v, a (right-hand limits at breakpoints) and next_break; then the
 iso8608 parameters roughness, seed, waves, n_min, n_max.
@@ -19,11 +19,11 @@ only.
 
 from pythonfmu import DefaultExperiment, Fmi2Slave
 
-from qcfmu_fmu.fmi.interface import ROAD_PROFILE_INFO
-from qcfmu_fmu.fmi.slave_support import (ValueTable, fast_get_real, fast_set_real, fault,
+from qcfmu_fmu.fmu.interface import ROAD_PROFILE_INFO
+from qcfmu_fmu.fmu.slave import (ValueTable, fast_get_real, fast_set_real, fault,
                                          harden, register_table, step_refusal, unexpected)
-from qcfmu_fmu.parameters import ParameterError, profile_name
-from qcfmu_fmu.road import NO_BREAK, Road, RoadSpec
+from qcfmu_fmu.core.parameters import ParameterError, profile_name
+from qcfmu_fmu.core.road import NO_BREAK, Road, RoadSpec
 
 _INFO = ROAD_PROFILE_INFO
 _PARAMS = tuple(v.name for v in _INFO.variables if v.causality == "parameter")

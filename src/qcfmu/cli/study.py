@@ -15,7 +15,8 @@ import shlex
 import sys
 from pathlib import Path
 
-from .parameters import DEFAULT_STEP, car_spec, parse_assignment, road_spec
+from qcfmu.core.parameters import DEFAULT_STEP, car_spec, parse_assignment, road_spec
+from qcfmu.studies import roughness
 
 SPEED_DEFAULTS = {"speeds": "5:40:1", "lengths": "3.7,2,1"}
 DAMPING_DEFAULTS = {"dampings": "500:3000:50", "stiffnesses": "2500,10000,20000",
@@ -23,7 +24,7 @@ DAMPING_DEFAULTS = {"dampings": "500:3000:50", "stiffnesses": "2500,10000,20000"
 
 
 def _common(p: argparse.ArgumentParser, out_default: str) -> None:
-    from .cosim import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
 
     p.add_argument("--out", default=out_default, metavar="DIR",
                    help=f"output folder, created if its parent exists (default {out_default})")
@@ -98,6 +99,7 @@ def register(subparsers) -> None:
     _damping_grid(p)
     _common(p, "results/study")
     p.set_defaults(func=_cmd_study)
+    register_roughness(kinds)
     p = subparsers.add_parser("paper", help="both studies, the validation and report.md",
                               description="Reproduce the paper's figs. 6-11 through the FMUs, "
                               "validate the co-simulation against the exact reference, test the "
@@ -117,7 +119,7 @@ def register(subparsers) -> None:
 
 def specs_from_args(args, which) -> list:
     """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input."""
-    from .studies import check_speed_kmh, make_spec, parse_grid
+    from qcfmu.studies.cases import check_speed_kmh, make_spec, parse_grid
 
     params = dict(parse_assignment(a) for a in args.param)
     common = dict(height=args.height, distance=args.distance, comm_step=args.comm_step,
@@ -143,7 +145,7 @@ def specs_from_args(args, which) -> list:
 
 
 def _run(args, which, validation):
-    from . import studies
+    from qcfmu.studies import cases as studies
 
     specs = specs_from_args(args, which)
     summary = studies.run(specs, args.out, workers=args.workers, scheduler=args.scheduler,
@@ -153,8 +155,8 @@ def _run(args, which, validation):
 
 
 def _finish(specs, summary, out: Path) -> list[Path]:
-    from .parameters import car_parameters, static_tire_deflection
-    from .study_plots import study_figures
+    from qcfmu.core.parameters import car_parameters, static_tire_deflection
+    from qcfmu.studies.figures import study_figures
 
     files = []
     for s in specs:
@@ -181,7 +183,7 @@ def _print_findings(found) -> None:
 
 
 def _cmd_study(args) -> int:
-    from .findings import evaluate
+    from qcfmu.studies.findings import evaluate
 
     specs, summary = _run(args, (args.study,), None)
     out = Path(args.out)
@@ -197,7 +199,7 @@ def _cmd_study(args) -> int:
 
 def _roughness_into_report(args, out: Path, report: Path) -> None:
     """Run the ISO 8608 study into out/roughness and append it to report.md."""
-    from .roughness import run_roughness_study
+    from qcfmu.studies.roughness import run_roughness_study
 
     kw = {} if args.roughness == "full" else {"speeds_kmh": (30.0, 60.0, 90.0), "seeds": (0, 1)}
     params = dict(parse_assignment(a) for a in args.param)
@@ -215,8 +217,8 @@ def _roughness_into_report(args, out: Path, report: Path) -> None:
 
 
 def _cmd_paper(args) -> int:
-    from .findings import evaluate
-    from .study_report import write_report
+    from qcfmu.studies.findings import evaluate
+    from qcfmu.studies.report import write_report
 
     validation = None if args.validation == "none" else args.validation
     specs, summary = _run(args, ("speed", "damping"), validation)
@@ -240,3 +242,52 @@ def _cmd_paper(args) -> int:
           f"{'validation' if validation else 'no validation'} in {summary.wall_s:.1f} s "
           f"({summary.backend}, {summary.workers} worker(s))")
     return 0 if summary.ok else 1
+
+
+def register_roughness(kinds):
+    """Add ``study roughness`` to the ``study`` subcommands ``kinds``."""
+    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+
+    p = kinds.add_parser("roughness", help="ISO 8608 random roads: comfort and road holding "
+                         "against speed, classes A-E",
+                         description=roughness.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="results/roughness", metavar="DIR",
+                   help="output folder, created if its parent exists (default results/roughness)")
+    p.add_argument("--speeds", default="20:100:10", metavar="GRID",
+                   help="speeds [km/h] (START:STOP:STEP, a,b,c or one value; default 20:100:10)")
+    p.add_argument("--classes", default="A-E", metavar="CLASSES",
+                   help="ISO 8608 classes, e.g. A-E, ABC or A,C,E (default A-E)")
+    p.add_argument("--seeds", default="0,1,2", metavar="GRID",
+                   help="random-phase seeds (default 0,1,2)")
+    p.add_argument("--duration", type=float, default=roughness.DEFAULT_DURATION, metavar="S",
+                   help=f"seconds of road at each speed (default {roughness.DEFAULT_DURATION:g})")
+    p.add_argument("--warmup", type=float, default=roughness.DEFAULT_WARMUP, metavar="S",
+                   help=f"start-up transient left out of the metrics [s] (default "
+                        f"{roughness.DEFAULT_WARMUP:g})")
+    p.add_argument("--waves", type=int, default=None, metavar="N",
+                   help="cosine waves of the road (default 1000)")
+    p.add_argument("--n-max", type=float, default=None, metavar="1/M",
+                   help="highest spatial frequency [cycles/m] (default 2.83)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a car parameter, e.g. --param C_s=1200 (repeatable)")
+    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
+                   help=f"communication and output step [s] (default {DEFAULT_STEP:g})")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
+    p.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
+    p.set_defaults(func=_cmd_roughness)
+    return p
+
+
+def _cmd_roughness(args) -> int:
+    extra = {k: v for k, v in (("waves", args.waves), ("n_max", args.n_max)) if v is not None}
+    res = roughness.run_roughness_study(
+        args.out, speeds_kmh=roughness._grid(args.speeds, "--speeds"), classes=roughness._classes(args.classes),
+        seeds=roughness._grid(args.seeds, "--seeds", int), duration=args.duration, warmup=args.warmup,
+        params=dict(parse_assignment(a) for a in args.param), comm_step=args.comm_step,
+        progress=not args.no_progress, car_fmu=args.car_fmu, road_fmu=args.road_fmu,
+        road_options=extra)
+    print(res["markdown"])
+    for k in ("csv", "summary_csv", "figure", "markdown_file"):
+        print(f"wrote {res[k]}")
+    return 0

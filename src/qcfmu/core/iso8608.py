@@ -2,7 +2,7 @@
 
 This module defines the *input* of the ``iso8608`` road profile: which cosine
 waves make up the road.  It does not evaluate the road; the road FMU
-(:mod:`qcfmu.road`) and the exact reference (:mod:`qcfmu.reference`) each
+(:mod:`qcfmu.core.road`) and the exact reference (:mod:`qcfmu.reference`) each
 evaluate the same wave table their own way.  It is bundled into
 RoadProfile.fmu.
 
@@ -34,7 +34,7 @@ sqrt(GD0[k] / GD0[A]) = 2**(k-1); amplitudes depend on (class, band, N).
 
 The raw profile is ``z(x) = sum_i A_i cos(2 pi n_i x + phi_i)``; its variance
 is ``sum_i A_i**2 / 2 = sum_i Gd(n_i) dn``, the mid-point rule for the integral
-of Gd over the band.  The road profile of :mod:`qcfmu.road` starts it at zero
+of Gd over the band.  The road profile of :mod:`qcfmu.core.road` starts it at zero
 (``z(x) - z(0)``); see there.
 
 The default band is ISO 8608's, 0.011 to 2.83 cycles/m (wavelengths 91 m to
@@ -62,7 +62,7 @@ WAVINESS = 2.0
 #: Geometric-mean Gd(n0) of each class [m^3]: 16e-6 * 4**(k-1).
 GD0: dict[str, float] = {c: 16.0e-6 * 4.0 ** i for i, c in enumerate(CLASSES)}
 #: ISO 8608's spatial band [cycles/m] and the default number of waves (the
-#: defaults of the road parameters n_min, n_max, waves in qcfmu.parameters).
+#: defaults of the road parameters n_min, n_max, waves in qcfmu.core.parameters).
 N_MIN = road_spec("n_min").default
 N_MAX = road_spec("n_max").default
 WAVES = road_spec("waves").default

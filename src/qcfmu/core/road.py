@@ -21,7 +21,7 @@ Profiles (h = height, L = length, v = speed, d = distance, t0 = d/v):
 - ``trapezoid``: linear ramp up over ``ramp`` metres, flat top, linear ramp down.
 - ``iso8608``: an ISO 8608 random road of class ``roughness`` (A..H) over a
   section of ``length`` metres, ``height`` ignored.  With the cosine waves
-  (n_i, A_i, phi_i) of :func:`qcfmu.iso8608.wave_table` (deterministic from
+  (n_i, A_i, phi_i) of :func:`qcfmu.core.iso8608.wave_table` (deterministic from
   roughness, seed, waves, n_min, n_max), x = v (t - t0) and
   S(x) = sum_i A_i cos(2 pi n_i x + phi_i):
 
@@ -143,7 +143,7 @@ class RoadSpec:
         return self.speed * 3.6
 
     def wave_table(self) -> "iso8608.WaveTable":
-        """The ISO 8608 cosine waves of this spec (see qcfmu.iso8608)."""
+        """The ISO 8608 cosine waves of this spec (see qcfmu.core.iso8608)."""
         return iso8608.wave_table(self.roughness, self.seed, self.waves, self.n_min, self.n_max)
 
     def fmu_parameters(self) -> dict:

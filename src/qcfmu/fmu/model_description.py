@@ -2,7 +2,7 @@
 
 pythonfmu 0.7 writes each variable's ``start`` only and a ModelStructure
 without dependencies or InitialUnknowns.  :func:`complete` adds, from
-:mod:`qcfmu.fmi.interface`: units, display units, min/max, UnitDefinitions,
+:mod:`qcfmu.fmu.interface`: units, display units, min/max, UnitDefinitions,
 the Outputs with their direct dependencies, the InitialUnknowns, start values
 written to round-trip exactly, the capability flags, and a GUID and generation
 date that do not depend on when the FMU was built.
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from .interface import UNIT_DEFINITIONS, FmuInfo
+from qcfmu.fmu.interface import UNIT_DEFINITIONS, FmuInfo
 
 #: Fixed generation date (the build must not depend on the clock).
 GENERATION_DATE = "2026-01-01T00:00:00Z"

@@ -8,16 +8,16 @@ A study is a grid of cases ``length [m] x speed [km/h] x K_s [N/m] x C_s
 - ``damping`` (figs. 9-11): C_s 500..3000 N.s/m every 50, K_s in {2500,
   10000, 20000} N/m, 10 km/h on the city bump (L = 1 m).
 
-Each case is co-simulated through the two FMUs (``qcfmu.cosim``, 1 ms
+Each case is co-simulated through the two FMUs (``qcfmu.cosim.master``, 1 ms
 communication and output step) and evaluated exactly by ``qcfmu.reference``
 on the same grid; the row holds the ride metrics of both (``ref_*``), see
 :data:`qcfmu.metrics.METRIC_NAMES` and :func:`columns`.  The metrics are
 averaged over the window from the wheel meeting the bump (t0 = d/v) to the end
 of the run (3 s after it leaves the bump); each row records it.
 
-Cases run in parallel (:mod:`qcfmu.study_exec`), rows are stored as they
-finish and reused on a rerun (:mod:`qcfmu.study_store`).  The CLI
-(``qcfmu study speed|damping``, ``qcfmu paper``) is in :mod:`qcfmu.study_cli`.
+Cases run in parallel (:mod:`qcfmu.studies.executor`), rows are stored as they
+finish and reused on a rerun (:mod:`qcfmu.studies.store`).  The CLI
+(``qcfmu study speed|damping``, ``qcfmu paper``) is in :mod:`qcfmu.cli.study`.
 """
 
 from __future__ import annotations
@@ -32,9 +32,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from .parameters import DEFAULT_STEP, SETTLE_TIME, ParameterError, car_parameters, car_spec, \
+from qcfmu.core.parameters import DEFAULT_STEP, SETTLE_TIME, ParameterError, car_parameters, car_spec, \
     road_spec
-from .study_store import KEY, RowStore
+from qcfmu.studies.store import KEY, RowStore
 
 STUDIES = ("speed", "damping")
 #: The varied axes of each study (the others are fixed and part of its settings).
@@ -50,7 +50,7 @@ MAX_PRINTED_FAILURES = 5
 def comfort_function():
     """``qcfmu.comfort.comfort_metrics`` if that module exists, else None."""
     try:
-        from .comfort import comfort_metrics
+        from qcfmu.comfort import comfort_metrics
     except ImportError:
         return None
     return comfort_metrics
@@ -58,7 +58,7 @@ def comfort_function():
 
 def columns(with_comfort: bool | None = None) -> list[str]:
     """CSV columns of a study row (comfort columns if ``qcfmu.comfort`` is there)."""
-    from .metrics import METRIC_NAMES
+    from qcfmu.metrics import METRIC_NAMES
 
     if with_comfort is None:
         with_comfort = comfort_function() is not None
@@ -89,7 +89,7 @@ class StudyCase:
         return (self.length, self.speed_kmh, self.K_s, self.C_s)
 
     def road(self):
-        from .road import RoadSpec
+        from qcfmu.core.road import RoadSpec
 
         return RoadSpec.from_kmh(self.speed_kmh, profile="bump", height=self.height,
                                  length=self.length, distance=self.distance)
@@ -216,7 +216,7 @@ def make_spec(name: str, lengths, speeds_kmh, stiffnesses=None, dampings=None,
               height: float = 0.1, distance: float = 1.0, params: Mapping | None = None,
               comm_step: float = DEFAULT_STEP, car_fmu=None, road_fmu=None) -> StudySpec:
     """A checked StudySpec; for ``speed`` K_s/C_s default to ``params`` (the model defaults)."""
-    from .cosim import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
 
     if name not in STUDIES:
         raise ParameterError(f"study {name!r} is unknown; allowed: {', '.join(STUDIES)}")
@@ -250,7 +250,7 @@ def make_spec(name: str, lengths, speeds_kmh, stiffnesses=None, dampings=None,
 
 def simulate_case(case: StudyCase):
     """The co-simulation of one case (a separate function so tests can replace it)."""
-    from . import cosim
+    from qcfmu.cosim import master as cosim
 
     return cosim.session(case.car_fmu, case.road_fmu).run(
         case.road(), dict(case.params), comm_step=case.comm_step)
@@ -258,7 +258,8 @@ def simulate_case(case: StudyCase):
 
 def evaluate_case(case: StudyCase) -> dict:
     """Co-simulate one case and evaluate it exactly: the row of the study CSV."""
-    from . import metrics, reference
+    from qcfmu import metrics
+    from qcfmu import reference
 
     road, params = case.road(), dict(case.params)
     sim = simulate_case(case)
@@ -325,7 +326,7 @@ class ValidationFailed:
 
 
 def _validate(task: ValidationTask):
-    from . import validate
+    from qcfmu import validate
 
     try:
         return validate.run_validation(out_dir=task.out_dir, quick=task.quick, progress=False,
@@ -347,7 +348,9 @@ def init_worker(car_fmu: str, road_fmu: str) -> None:
     Also imports what a case needs (scipy.signal for the comfort filter takes
     about a second), so the first case does not pay for it.
     """
-    from . import cosim, metrics, reference  # noqa: F401
+    from qcfmu.cosim import master as cosim  # noqa: F401
+    from qcfmu import metrics  # noqa: F401
+    from qcfmu import reference  # noqa: F401
 
     comfort_function()
     cosim.session(car_fmu, road_fmu)
@@ -385,7 +388,7 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
     to a coarser one; figures and findings use every row of the file.
     Returns a :class:`RunSummary`.
     """
-    from .study_exec import WorkerDied, check_workers, execute
+    from qcfmu.studies.executor import WorkerDied, check_workers, execute
 
     t_start = time.perf_counter()
     workers = check_workers(workers)
@@ -481,10 +484,3 @@ def _progress(total: int, enabled: bool, desc: str):
 
     return tqdm(total=total, desc=desc, unit="case", disable=not enabled, file=sys.stderr,
                 dynamic_ncols=True, smoothing=0.1)
-
-
-def register_cli(subparsers) -> None:
-    """Add ``study`` and ``paper`` to the qcfmu command line (see qcfmu.study_cli)."""
-    from .study_cli import register
-
-    register(subparsers)

@@ -36,14 +36,14 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference,
                        fmi2True)
 
-from .fmu_exit import pin_installed_pythonfmu
-from .parameters import DEFAULT_STEP, car_parameters, unknown_name_message
-from .results import COLUMNS, Result, check_rows
-from .road import SNAP, RoadSpec
+from qcfmu.fmu.teardown import pin_installed_pythonfmu
+from qcfmu.core.parameters import DEFAULT_STEP, car_parameters, unknown_name_message
+from qcfmu.results import COLUMNS, Result, check_rows
+from qcfmu.core.road import SNAP, RoadSpec
 
-pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu_exit)
+pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu.teardown)
 
-FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
+FMU_DIR = Path(__file__).resolve().parents[3] / "fmus"
 CAR_FMU = Path(os.environ.get("QCFMU_CAR_FMU", FMU_DIR / "QuarterCar.fmu"))
 ROAD_FMU = Path(os.environ.get("QCFMU_ROAD_FMU", FMU_DIR / "RoadProfile.fmu"))
 
@@ -215,7 +215,7 @@ class Session:
         every column of results.COLUMNS.  ``params``: car parameter overrides.
         """
         if not isinstance(road, RoadSpec):
-            raise TypeError(f"road must be a qcfmu.road.RoadSpec, not {type(road).__name__}")
+            raise TypeError(f"road must be a qcfmu.core.road.RoadSpec, not {type(road).__name__}")
         p = car_parameters(params)
         if not (isinstance(start_time, (int, float)) and math.isfinite(start_time)):
             raise ValueError(f"start time = {start_time!r} s is outside its allowed range: a "

@@ -2,7 +2,7 @@
 
 Value references are the position in these tables (pythonfmu numbers variables
 in registration order), so the slaves register them in exactly this order.
-Names, units and defaults of parameters come from :mod:`qcfmu.parameters`.
+Names, units and defaults of parameters come from :mod:`qcfmu.core.parameters`.
 
 These names are a contract with users; keep them.
 """
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..parameters import CAR_PARAMETERS, ISO8608_PARAMETERS, PROFILES, ROAD_PARAMETERS, DEFAULT_STEP
-from ..road import RoadSpec
+from ..core.parameters import CAR_PARAMETERS, ISO8608_PARAMETERS, PROFILES, ROAD_PARAMETERS, DEFAULT_STEP
+from ..core.road import RoadSpec
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,7 @@ def value_reference(variables: tuple[Var, ...], name: str) -> int:
     for i, v in enumerate(variables):
         if v.name == name:
             return i
-    from ..parameters import unknown_name_message
+    from ..core.parameters import unknown_name_message
     raise KeyError(unknown_name_message("FMU variable", name, (v.name for v in variables)))
 
 

@@ -17,85 +17,16 @@ import math
 import sys
 from pathlib import Path
 
-from .parameters import (CAR_PARAMETERS, DEFAULT_STEP, PROFILES, SETTLE_TIME,
-                         ParameterError, car_parameters, parse_assignment, road_spec)
-
-
-class UsageError(ValueError):
-    """Bad command-line usage (exit status 2)."""
-
-
-def _road_help(name: str) -> str:
-    p = road_spec(name)
-    return f"{p.description} [{p.unit}] (default {p.default:g}; allowed {p.range_text()})"
-
-
-def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) -> None:
-    """The road/parameter/time options shared by reference, simulate and validate."""
-    g = parser.add_argument_group("road")
-    g.add_argument("--road", choices=PROFILES, default="bump", help="road profile (default bump)")
-    g.add_argument("--height", type=float, default=road_spec("height").default, metavar="M",
-                   help=_road_help("height"))
-    g.add_argument("--length", type=float, default=road_spec("length").default, metavar="M",
-                   help=_road_help("length"))
-    sp = road_spec("speed")
-    g.add_argument("--speed-kmh", type=float, default=sp.default * 3.6, metavar="KMH",
-                   help=f"vehicle speed [km/h] (default {sp.default * 3.6:g}; allowed "
-                        f"(0, {sp.max * 3.6:g}] km/h)")
-    g.add_argument("--distance", type=float, default=road_spec("distance").default, metavar="M",
-                   help=_road_help("distance"))
-    g.add_argument("--ramp", type=float, default=None, metavar="M",
-                   help="trapezoid ramp length on each side [m] (default length/4; allowed "
-                        "(0, length/2])")
-    iso = parser.add_argument_group("ISO 8608 random road (--road iso8608; see qcfmu.iso8608)")
-    iso.add_argument("--roughness", default="C", metavar="CLASS",
-                     help="road class A..H (or 1..8): Gd(0.1 cycles/m) = 16e-6 * 4**(k-1) m^3, "
-                          "k = 1..8 (default C)")
-    for name, typ, meta in (("seed", int, "N"), ("waves", int, "N"), ("n_min", float, "1/M"),
-                            ("n_max", float, "1/M")):
-        spec = road_spec(name)
-        iso.add_argument("--" + name.replace("_", "-"), type=typ, metavar=meta, default=spec.default,
-                         help=f"{spec.description} (default {spec.default:g}; allowed "
-                              f"{spec.range_text()})")
-    c = parser.add_argument_group("car parameters")
-    c.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a car parameter, e.g. --param K_s=15000 (repeatable; the "
-                        "parameters, units and defaults are listed below)")
-    parser.epilog = parameter_table()
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
-    t = parser.add_argument_group("time")
-    t.add_argument("--stop-time", type=float, default=None, metavar="S",
-                   help=f"end of the run [s] (default: {SETTLE_TIME:g} s after the wheel leaves "
-                        f"the profile; for the step, {SETTLE_TIME:g} s after it meets it)")
-    if with_step:
-        t.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
-                       help=f"output interval [s] (default {DEFAULT_STEP:g})")
-
-
-def parameter_table() -> str:
-    """The car parameters as a text table (for --help)."""
-    rows = [f"  {p.name:<5} {p.default:>10g} {p.unit:<6} {p.range_text():<22} {p.description}"
-            for p in CAR_PARAMETERS]
-    head = f"  {'name':<5} {'default':>10} {'unit':<6} {'allowed':<22} meaning"
-    return "car parameters (--param NAME=VALUE):\n" + "\n".join([head, *rows])
-
-
-def case_from_args(args):
-    """(RoadSpec, params dict) from parsed options; ParameterError on bad values."""
-    from .road import RoadSpec
-
-    overrides = dict(parse_assignment(a) for a in args.param)
-    params = car_parameters(overrides)
-    iso = {k: getattr(args, k) for k in ("roughness", "seed", "waves", "n_min", "n_max")
-           if hasattr(args, k)}
-    road = RoadSpec.from_kmh(args.speed_kmh, profile=args.road, height=args.height,
-                             length=args.length, distance=args.distance, ramp=args.ramp, **iso)
-    return road, params
+from qcfmu.cli import comfort as comfort_cli
+from qcfmu.cli import ssp as ssp_cli
+from qcfmu.cli import study as study_cli
+from qcfmu.cli.options import UsageError, add_case_options, case_from_args, parameter_table
+from qcfmu.core.parameters import DEFAULT_STEP, ParameterError, car_parameters, parse_assignment
 
 
 def _check_out(path: str) -> Path:
     """--out FILE: its directory exists and is writable, and it is not a directory."""
-    from .results import check_writable_file
+    from qcfmu.results import check_writable_file
 
     try:
         return check_writable_file(path, "--out")
@@ -104,7 +35,7 @@ def _check_out(path: str) -> Path:
 
 
 def _cmd_reference(args) -> int:
-    from . import reference
+    from qcfmu import reference
 
     road, params = case_from_args(args)
     out = _check_out(args.out)
@@ -117,7 +48,7 @@ def _cmd_reference(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from . import cosim
+    from qcfmu.cosim import master as cosim
 
     road, params = case_from_args(args)
     out = _check_out(args.out)
@@ -133,7 +64,7 @@ def _cmd_simulate(args) -> int:
         raise UsageError(f"--step {args.step:g} must be a whole multiple of --comm-step {h:g}")
     engine = cosim
     if args.engine == "libcosim":
-        from . import libcosim_engine as engine
+        from qcfmu.cosim import libcosim as engine
     res = engine.simulate(road, params, args.stop_time, h, output_every=every,
                           car_fmu=args.car_fmu, road_fmu=args.road_fmu)
     res.to_csv(out)
@@ -143,9 +74,9 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from . import validate
+    from qcfmu import validate
 
-    from .results import check_writable_dir
+    from qcfmu.results import check_writable_dir
 
     try:   # before the (long) validation, not after it
         check_writable_dir(args.out, "--out", create=True)
@@ -159,7 +90,7 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_modes(args) -> int:
-    from .reference import modes_markdown
+    from qcfmu.reference import modes_markdown
 
     overrides = dict(parse_assignment(a) for a in args.param)
     print(modes_markdown(car_parameters(overrides)))
@@ -167,7 +98,7 @@ def _cmd_modes(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    from .fmi.build import build_all
+    from qcfmu.fmu.build import build_all
 
     for path in build_all(args.dest):
         print(f"built {path}")
@@ -175,8 +106,8 @@ def _cmd_build(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .cosim import CAR_FMU, ROAD_FMU
-    from .fmi.build import DEFAULT_DEST
+    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.fmu.build import DEFAULT_DEST
 
     parser = argparse.ArgumentParser(
         prog="qcfmu", description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
@@ -194,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
         q.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
         q.add_argument("--engine", choices=("fmpy", "libcosim"), default="fmpy",
-                       help="co-simulation master: fmpy (qcfmu.cosim, lands steps on the road's "
+                       help="co-simulation master: fmpy (qcfmu.cosim.master, lands steps on the road's "
                             "breakpoints) or libcosim (OSP, fixed-step Jacobi; default fmpy)")
 
     p = sub.add_parser("simulate", help="co-simulate RoadProfile.fmu -> QuarterCar.fmu to CSV")
@@ -222,11 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dest", default=str(DEFAULT_DEST), metavar="DIR", help="output folder")
     p.set_defaults(func=_cmd_build)
 
-    # Subcommands defined next to their code; "roughness" adds to "study", so it comes after.
-    import importlib
-
-    for module in ("comfort", "studies", "roughness", "ssp"):
-        importlib.import_module(f"qcfmu.{module}").register_cli(sub)
+    comfort_cli.register(sub)
+    study_cli.register(sub)
+    ssp_cli.register(sub)
     return parser
 
 
@@ -241,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # one clear line, no traceback unless --debug
         if args.debug:
             raise
-        from .cosim import FmuError
+        from qcfmu.cosim.master import FmuError
 
         status = 1 if isinstance(exc, FmuError) else 2
         if isinstance(exc, (ParameterError, UsageError, FileNotFoundError, KeyError,

@@ -5,7 +5,7 @@ its fixed-step algorithm, loads ``fmus/QuarterCar.fmu`` and ``fmus/RoadProfile.f
 as local slaves, connects ``road.z -> car.z_y``, ``road.v -> car.v_y``,
 ``road.a -> car.a_y``, sets the parameters as initial values, records every car
 output and the road's outputs with a time-series observer and returns a
-:class:`qcfmu.results.Result` with the columns of :mod:`qcfmu.cosim`.
+:class:`qcfmu.results.Result` with the columns of :mod:`qcfmu.cosim.master`.
 
 What libcosim does (libcosim 0.11.2 as shipped in libcosimpy 0.0.6; see
 ``fixed_step_algorithm.cpp`` and ``slave_simulator.cpp``):
@@ -56,15 +56,15 @@ from typing import Mapping
 
 import numpy as np
 
-from .fmi.interface import ROAD_PROFILE
-from .fmu_exit import pin_installed_pythonfmu
-from .parameters import DEFAULT_STEP, car_parameters
-from .results import COLUMNS, Result
-from .road import RoadSpec
+from qcfmu.fmu.interface import ROAD_PROFILE
+from qcfmu.fmu.teardown import pin_installed_pythonfmu
+from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
+from qcfmu.results import COLUMNS, Result
+from qcfmu.core.road import RoadSpec
 
-pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu_exit)
+pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu.teardown)
 
-FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
+FMU_DIR = Path(__file__).resolve().parents[3] / "fmus"
 CAR_FMU = Path(os.environ.get("QCFMU_CAR_FMU", FMU_DIR / "QuarterCar.fmu"))
 ROAD_FMU = Path(os.environ.get("QCFMU_ROAD_FMU", FMU_DIR / "RoadProfile.fmu"))
 
@@ -199,7 +199,7 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
              car_fmu: str | Path | None = None, road_fmu: str | Path | None = None) -> Result:
     """Co-simulate ``road`` -> car in libcosim from 0 to ``stop_time`` [s].
 
-    Same arguments and Result columns as :func:`qcfmu.cosim.simulate` (start
+    Same arguments and Result columns as :func:`qcfmu.cosim.master.simulate` (start
     time 0).  ``comm_step`` must be a whole number of nanoseconds.
     """
     from libcosimpy.CosimExecution import CosimExecution
@@ -255,7 +255,7 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
 
 
 class Runner:
-    """``run(road, params, stop_time, comm_step)`` like :meth:`qcfmu.cosim.Session.run`.
+    """``run(road, params, stop_time, comm_step)`` like :meth:`qcfmu.cosim.master.Session.run`.
 
     A libcosim execution cannot be reset or rewound, so every run builds a new
     one (loading both FMUs again, about 0.1 s).

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import html
 
-from .interface import FmuInfo
+from qcfmu.fmu.interface import FmuInfo
 
 _EQUATIONS = """\
 M_h z_h'' = - C_p (z_h' - z_b') - K_p (z_h - z_b)

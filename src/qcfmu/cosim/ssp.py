@@ -48,10 +48,10 @@ from typing import Mapping
 
 import numpy as np
 
-from .fmi.model_description import _num
-from .parameters import DEFAULT_STEP, car_parameters
-from .results import COLUMNS, Result
-from .road import RoadSpec
+from qcfmu.fmu.model_description import _num
+from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
+from qcfmu.results import COLUMNS, Result
+from qcfmu.core.road import RoadSpec
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -94,7 +94,7 @@ def _to_bytes(root: ET.Element) -> bytes:
 
 
 def _units(parent, prefix: str, used: set[str]) -> None:
-    from .fmi.interface import UNIT_DEFINITIONS
+    from qcfmu.fmu.interface import UNIT_DEFINITIONS
 
     if not used:
         return
@@ -106,7 +106,7 @@ def _units(parent, prefix: str, used: set[str]) -> None:
 
 
 def _interface():
-    from .fmi.interface import QUARTER_CAR, ROAD_PROFILE
+    from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE
 
     return {v.name: v for v in QUARTER_CAR}, {v.name: v for v in ROAD_PROFILE}
 
@@ -187,7 +187,7 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
             stop_time: float | None = None, step: float = DEFAULT_STEP,
             car_fmu: str | Path | None = None, road_fmu: str | Path | None = None) -> dict:
     """{archive name: bytes} of the SSP."""
-    from .cosim import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
 
     road = RoadSpec() if road is None else road
     p = car_parameters(params)
@@ -197,7 +197,7 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
     if not (isinstance(step, (int, float)) and math.isfinite(step) and 0 < step <= stop):
         raise ValueError(f"step = {step!r} s is outside its allowed range (0, stop time "
                          f"{stop:g}] s")
-    from .libcosim_engine import to_nanoseconds
+    from qcfmu.cosim.libcosim import to_nanoseconds
     to_nanoseconds(step, "step")   # libcosim counts in ns; refuse a step it would round
     files = {}
     for name, path in ((CAR_SOURCE, car_fmu or CAR_FMU), (ROAD_SOURCE, road_fmu or ROAD_FMU)):
@@ -217,7 +217,7 @@ def export_ssp(path: str | Path, road: RoadSpec | None = None,
                step: float = DEFAULT_STEP, car_fmu: str | Path | None = None,
                road_fmu: str | Path | None = None) -> Path:
     """Write the SSP archive to ``path`` (atomically, reproducibly); return the path."""
-    from .fmi.build import _write_zip
+    from qcfmu.fmu.build import _write_zip
 
     path = Path(path)
     if path.suffix.lower() != ".ssp":
@@ -231,7 +231,7 @@ def export_ssp(path: str | Path, road: RoadSpec | None = None,
 
 def export_default(dest: str | Path | None = None) -> Path:
     """dest/QuarterCarOnBump.ssp for the paper's default case, from dest's FMUs."""
-    from .fmi.build import DEFAULT_DEST
+    from qcfmu.fmu.build import DEFAULT_DEST
 
     dest = Path(DEFAULT_DEST if dest is None else dest)
     return export_ssp(dest / DEFAULT_SSP_NAME, car_fmu=dest / "QuarterCar.fmu",
@@ -301,7 +301,7 @@ def simulate_libcosim(path: str | Path) -> Result:
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
 
-    from . import libcosim_engine as le
+    from qcfmu.cosim import libcosim as le
 
     path = Path(path)
     start, stop, step = read_experiment(path)
@@ -351,7 +351,7 @@ def simulate_fmpy(path: str | Path, restamp: bool = False) -> Result:
     """
     from fmpy.ssp.simulation import simulate_ssp
 
-    from .fmu_exit import pin_installed_pythonfmu
+    from qcfmu.fmu.teardown import pin_installed_pythonfmu
 
     pin_installed_pythonfmu()
     start, stop, step = read_experiment(path)
@@ -369,31 +369,3 @@ def simulate_fmpy(path: str | Path, restamp: bool = False) -> Result:
 
 
 # -- command line ------------------------------------------------------------------
-
-def _cmd_export(args) -> int:
-    from .cli import case_from_args
-
-    road, params = case_from_args(args)
-    out = export_ssp(args.path, road, params, args.stop_time, args.step)
-    problems = validate_ssp(out)
-    if problems:
-        raise ValueError(f"{out} does not validate against the SSP 1.0 schema: "
-                         + "; ".join(problems[:5]))
-    start, stop, step = read_experiment(out)
-    print(f"wrote {out} (SSP 1.0, validated; system {system_name(road)}, 0 to {stop:g} s, "
-          f"step {step:g} s)")
-    return 0
-
-
-def register_cli(subparsers) -> None:
-    """Add ``export-ssp PATH.ssp`` to the qcfmu command line."""
-    from .cli import add_case_options
-
-    p = subparsers.add_parser("export-ssp", help="write the coupled system (both FMUs, "
-                              "connections, parameters) as an SSP 1.0 archive")
-    p.add_argument("path", metavar="PATH.ssp", help="output archive")
-    add_case_options(p, with_step=False)
-    p.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
-                        f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)")
-    p.set_defaults(func=_cmd_export)

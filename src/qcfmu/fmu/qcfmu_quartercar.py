@@ -7,7 +7,7 @@ code even in a process that has another qcfmu imported.  The module file name
 is unique (``qcfmu_quartercar``) because pythonfmu FMUs share the host's
 module namespace.
 
-Interface (qcfmu_fmu.fmi.interface.QUARTER_CAR): the 11 car parameters (C_s
+Interface (qcfmu_fmu.fmu.interface.QUARTER_CAR): the 11 car parameters (C_s
 tunable), inputs z_y v_y a_y F_act, outputs z_* v_* a_* tire_deflection
 tire_force suspension_travel.  Output accelerations and tire signals depend
 directly on z_y and F_act: after a doStep they use the road held to second
@@ -30,12 +30,12 @@ import math
 import numpy as np
 from pythonfmu import DefaultExperiment, Fmi2Slave
 
-from qcfmu_fmu.fmi.interface import QUARTER_CAR_INFO
-from qcfmu_fmu.fmi.slave_support import (ValueTable, fast_get_real, fast_set_real, fault,
+from qcfmu_fmu.fmu.interface import QUARTER_CAR_INFO
+from qcfmu_fmu.fmu.slave import (ValueTable, fast_get_real, fast_set_real, fault,
                                          harden, log_error, register_table, step_refusal,
                                          unexpected)
-from qcfmu_fmu.model import OUTPUT_NAMES, CarModel
-from qcfmu_fmu.parameters import CAR_PARAMETERS, ParameterError, check_combination
+from qcfmu_fmu.core.car import OUTPUT_NAMES, CarModel
+from qcfmu_fmu.core.parameters import CAR_PARAMETERS, ParameterError, check_combination
 
 _INFO = QUARTER_CAR_INFO
 _SPECS = {p.name: p for p in CAR_PARAMETERS}

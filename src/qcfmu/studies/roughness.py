@@ -2,9 +2,9 @@
 
 For each road class (default A..E), speed (default 20..100 km/h every 10) and
 seed (default 0, 1, 2) the two FMUs are co-simulated (the process-wide
-:func:`qcfmu.cosim.session`) over a random road section of ``duration`` seconds
+:func:`qcfmu.cosim.master.session`) over a random road section of ``duration`` seconds
 (default 10 s, i.e. length = speed x duration; ISO 8608 band 0.011..2.83
-cycles/m, 1000 waves, see :mod:`qcfmu.iso8608`), and the run stops when the
+cycles/m, 1000 waves, see :mod:`qcfmu.core.iso8608`), and the run stops when the
 wheel leaves the section.  Metrics are taken over the *stationary window*
 [t0 + warmup, t0 + duration] (default warm-up 2 s: the car starts at rest, its
 slowest mode decays with a 0.47 s time constant, so the start-up transient is
@@ -33,7 +33,6 @@ finding; the seeds give the realisation-to-realisation spread.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time
@@ -42,8 +41,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .parameters import DEFAULT_STEP, ParameterError, car_parameters, parse_assignment, \
-    static_tire_deflection
+from qcfmu.core.parameters import DEFAULT_STEP, ParameterError, car_parameters, static_tire_deflection
 
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = tuple(float(v) for v in range(20, 101, 10))
 DEFAULT_CLASSES = "ABCDE"
@@ -60,7 +58,7 @@ UNITS = {"a_w_head": "m/s2", "rms_a_head": "m/s2", "rms_tire_deflection": "m",
 def _weighting():
     """(function(time, accel) -> weighted accel, label); plain RMS if qcfmu.comfort is missing."""
     try:
-        from .comfort import weighted
+        from qcfmu.comfort import weighted
     except ImportError:  # pragma: no cover - comfort.py is part of the package
         return (lambda t, a: np.asarray(a, dtype=float)), "unweighted (qcfmu.comfort missing)"
     return (lambda t, a: weighted(t, a, "Wk")), "Wk (ISO 2631-1)"
@@ -68,7 +66,7 @@ def _weighting():
 
 def case_metrics(result, t_from: float, t_to: float, weigh=None) -> dict:
     """The METRICS of one run over [t_from, t_to] [s]."""
-    from .metrics import time_below_zero
+    from qcfmu.metrics import time_below_zero
 
     weigh = weigh or _weighting()[0]
     t = result.time
@@ -88,7 +86,7 @@ def case_metrics(result, t_from: float, t_to: float, weigh=None) -> dict:
 
 
 def _check_grid(speeds_kmh, classes, seeds, duration, warmup):
-    from . import iso8608
+    from qcfmu.core import iso8608
 
     speeds = [float(v) for v in speeds_kmh]
     if not speeds or any(not (math.isfinite(v) and 0 < v <= 360) for v in speeds):
@@ -123,9 +121,10 @@ def run_roughness_study(out_dir: str | Path, speeds_kmh: Sequence[float] = DEFAU
     Returns {"csv", "summary_csv", "figure", "markdown_file": paths (str), "markdown":
     the summary text, "runtime_s", "runs", "weighting"}.
     """
-    from . import cosim, iso8608
-    from .results import write_csv_atomic
-    from .road import RoadSpec
+    from qcfmu.cosim import master as cosim
+    from qcfmu.core import iso8608
+    from qcfmu.results import write_csv_atomic
+    from qcfmu.core.road import RoadSpec
 
     speeds, codes, seeds = _check_grid(speeds_kmh, classes, seeds, float(duration), float(warmup))
     p = car_parameters(params)
@@ -197,7 +196,7 @@ def _figure(summary, codes, path: Path, weighting: str, n_seeds: int) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from . import iso8608
+    from qcfmu.core import iso8608
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
     panels = (("a_w_head", f"head acceleration, {weighting} RMS [m/s$^2$]"),
@@ -225,10 +224,10 @@ def _figure(summary, codes, path: Path, weighting: str, n_seeds: int) -> Path:
 
 
 def _markdown(summary, codes, speeds, setup, p) -> str:
-    from . import iso8608
+    from qcfmu.core import iso8608
 
     try:
-        from .comfort import comfort_bands
+        from qcfmu.comfort import comfort_bands
     except ImportError:  # pragma: no cover
         comfort_bands = None
     letters = [iso8608.CLASSES[c - 1] for c in codes]
@@ -316,70 +315,10 @@ def _grid(text: str, option: str, cast=float) -> list:
 def _classes(text: str) -> list[str]:
     s = text.replace(",", "").replace(" ", "").upper()
     if "-" in s and len(s) == 3:          # A-E
-        from .iso8608 import CLASSES
+        from qcfmu.core.iso8608 import CLASSES
 
         i, j = CLASSES.find(s[0]), CLASSES.find(s[2])
         if i < 0 or j < i:
             raise ParameterError(f"--classes {text!r}: use e.g. A-E or ABCDE or A,C,E")
         return list(CLASSES[i:j + 1])
     return list(s)
-
-
-def register_cli(subparsers) -> argparse.ArgumentParser:
-    """Add ``study roughness`` (under an existing ``study`` command, else a new one)."""
-    from .cosim import CAR_FMU, ROAD_FMU
-
-    study = subparsers.choices.get("study")
-    kinds = None
-    if study is not None:
-        kinds = next((a for a in study._actions if isinstance(a, argparse._SubParsersAction)),
-                     None)
-    if kinds is None:
-        if study is not None:       # pragma: no cover - a 'study' without subcommands
-            raise RuntimeError("qcfmu.roughness: the 'study' command takes no subcommands")
-        study = subparsers.add_parser("study", help="parameter studies through the FMUs")
-        kinds = study.add_subparsers(dest="study", metavar="STUDY")
-        kinds.required = True
-    p = kinds.add_parser("roughness", help="ISO 8608 random roads: comfort and road holding "
-                         "against speed, classes A-E",
-                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="results/roughness", metavar="DIR",
-                   help="output folder, created if its parent exists (default results/roughness)")
-    p.add_argument("--speeds", default="20:100:10", metavar="GRID",
-                   help="speeds [km/h] (START:STOP:STEP, a,b,c or one value; default 20:100:10)")
-    p.add_argument("--classes", default="A-E", metavar="CLASSES",
-                   help="ISO 8608 classes, e.g. A-E, ABC or A,C,E (default A-E)")
-    p.add_argument("--seeds", default="0,1,2", metavar="GRID",
-                   help="random-phase seeds (default 0,1,2)")
-    p.add_argument("--duration", type=float, default=DEFAULT_DURATION, metavar="S",
-                   help=f"seconds of road at each speed (default {DEFAULT_DURATION:g})")
-    p.add_argument("--warmup", type=float, default=DEFAULT_WARMUP, metavar="S",
-                   help=f"start-up transient left out of the metrics [s] (default "
-                        f"{DEFAULT_WARMUP:g})")
-    p.add_argument("--waves", type=int, default=None, metavar="N",
-                   help="cosine waves of the road (default 1000)")
-    p.add_argument("--n-max", type=float, default=None, metavar="1/M",
-                   help="highest spatial frequency [cycles/m] (default 2.83)")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a car parameter, e.g. --param C_s=1200 (repeatable)")
-    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication and output step [s] (default {DEFAULT_STEP:g})")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
-    p.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
-    p.set_defaults(func=_cmd_roughness)
-    return p
-
-
-def _cmd_roughness(args) -> int:
-    extra = {k: v for k, v in (("waves", args.waves), ("n_max", args.n_max)) if v is not None}
-    res = run_roughness_study(
-        args.out, speeds_kmh=_grid(args.speeds, "--speeds"), classes=_classes(args.classes),
-        seeds=_grid(args.seeds, "--seeds", int), duration=args.duration, warmup=args.warmup,
-        params=dict(parse_assignment(a) for a in args.param), comm_step=args.comm_step,
-        progress=not args.no_progress, car_fmu=args.car_fmu, road_fmu=args.road_fmu,
-        road_options=extra)
-    print(res["markdown"])
-    for k in ("csv", "summary_csv", "figure", "markdown_file"):
-        print(f"wrote {res[k]}")
-    return 0

@@ -1,0 +1,1 @@
+"""The ``qcfmu`` command line (entry point :func:`qcfmu.cli.app.main`). Nothing in the package imports it."""

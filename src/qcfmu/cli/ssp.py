@@ -1,0 +1,32 @@
+"""``qcfmu export-ssp PATH.ssp``: the coupled system as an SSP 1.0 archive."""
+
+from __future__ import annotations
+
+from qcfmu.cli.options import add_case_options, case_from_args
+from qcfmu.core.parameters import DEFAULT_STEP
+from qcfmu.cosim import ssp
+
+
+def _cmd_export(args) -> int:
+    road, params = case_from_args(args)
+    out = ssp.export_ssp(args.path, road, params, args.stop_time, args.step)
+    problems = ssp.validate_ssp(out)
+    if problems:
+        raise ValueError(f"{out} does not validate against the SSP 1.0 schema: "
+                         + "; ".join(problems[:5]))
+    start, stop, step = ssp.read_experiment(out)
+    print(f"wrote {out} (SSP 1.0, validated; system {ssp.system_name(road)}, 0 to {stop:g} s, "
+          f"step {step:g} s)")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add ``export-ssp PATH.ssp`` to the qcfmu command line."""
+    p = subparsers.add_parser("export-ssp", help="write the coupled system (both FMUs, "
+                              "connections, parameters) as an SSP 1.0 archive")
+    p.add_argument("path", metavar="PATH.ssp", help="output archive")
+    add_case_options(p, with_step=False)
+    p.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
+                   help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
+                        f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)")
+    p.set_defaults(func=_cmd_export)
