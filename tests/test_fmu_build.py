@@ -10,9 +10,10 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from qcfmu.fmu import interface
-from qcfmu.fmu.build import DEFAULT_DEST, FMUS, build_all
 from qcfmu.core.parameters import CAR_PARAMETERS, ROAD_PARAMETERS
+from qcfmu.cosim.artefacts import build_all
+from qcfmu.fmu import interface
+from qcfmu.fmu.build import DEFAULT_DEST, FMUS
 
 FMU_FILES = {name: DEFAULT_DEST / f"{name}.fmu" for name in FMUS}
 

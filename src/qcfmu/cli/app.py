@@ -75,7 +75,6 @@ def _cmd_simulate(args) -> int:
 
 def _cmd_validate(args) -> int:
     from qcfmu import validate
-
     from qcfmu.results import check_writable_dir
 
     try:   # before the (long) validation, not after it
@@ -98,7 +97,7 @@ def _cmd_modes(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    from qcfmu.fmu.build import build_all
+    from qcfmu.cosim.artefacts import build_all
 
     for path in build_all(args.dest):
         print(f"built {path}")

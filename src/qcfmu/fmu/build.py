@@ -183,10 +183,7 @@ def build_one(identifier: str, dest: Path) -> Path:
     return out
 
 
-def build_all(dest: str | Path = DEFAULT_DEST) -> list[Path]:
-    """Build both FMUs into ``dest`` (default: the repository's fmus/), then the SSP
-    of the paper's default case from them (dest/QuarterCarOnBump.ssp, see qcfmu.cosim.ssp)."""
+def build_fmus(dest: str | Path = DEFAULT_DEST) -> list[Path]:
+    """Build every FMU of :data:`FMUS` into ``dest`` (default: the repository's fmus/)."""
     dest = Path(dest)
-    built = [build_one(name, dest) for name in FMUS]
-    from qcfmu.cosim.ssp import export_default
-    return built + [export_default(dest)]
+    return [build_one(name, dest) for name in FMUS]

@@ -4,13 +4,8 @@ from __future__ import annotations
 
 import html
 
+from qcfmu.core.equations import EQUATIONS
 from qcfmu.fmu.interface import FmuInfo
-
-_EQUATIONS = """\
-M_h z_h'' = - C_p (z_h' - z_b') - K_p (z_h - z_b)
-M_b z_b'' =   C_p (z_h' - z_b') + K_p (z_h - z_b) - C_c (z_b' - z_s') - K_c (z_b - z_s)
-M_s z_s'' =   C_c (z_b' - z_s') + K_c (z_b - z_s) - C_s (z_s' - z_u') - K_s (z_s - z_u) + F_act
-M_u z_u'' =   C_s (z_s' - z_u') + K_s (z_s - z_u) - K_t (z_u - z_y) - F_act"""
 
 _ROAD = """\
 bump:      z = h sin(pi v (t - t0) / L)   on [t0, t0 + L/v), else 0;  t0 = distance / speed
@@ -52,7 +47,7 @@ def render(info: FmuInfo) -> dict[str, bytes]:
         rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in (
             v.name, vr, v.causality, v.variability, v.unit or "", "" if v.start is None else v.start,
             "" if v.min is None else v.min, "" if v.max is None else v.max, v.description)) + "</tr>")
-    body = _EQUATIONS if info.model_identifier == "QuarterCar" else _ROAD
+    body = EQUATIONS if info.model_identifier == "QuarterCar" else _ROAD
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{info.model_identifier}</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
