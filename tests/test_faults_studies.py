@@ -49,21 +49,29 @@ def _wait_rows(csv, n, proc, timeout=180):
 
 
 def _pool_workers(pid):
-    """Pool worker processes of the run ``pid``: children of its forkserver (or spawn) helper.
+    """Pool worker processes of the run ``pid``: the children of its forkserver.
 
-    With forkserver, workers are forked by the forkserver (a child of the run);
-    the run's other children (forkserver, resource tracker) are not workers.
+    Only real workers: the run's own children (the forkserver, the resource
+    tracker) are never returned, so killing what this returns cannot kill the
+    forkserver.  [] while no worker exists.
     """
     try:
-        run = psutil.Process(pid)
-        kids = run.children(recursive=True)
-        direct = {k.pid for k in run.children()}
-        return [k for k in kids if k.pid not in direct] or \
-            [k for k in kids if "resource_tracker" not in " ".join(k.cmdline())]
+        servers = [k for k in psutil.Process(pid).children()
+                   if "forkserver" in " ".join(k.cmdline())]
+        return [w for s in servers for w in s.children()]
     except psutil.Error:          # gone, or a zombie, meanwhile
         return []
 
 
+def _wait_workers(pid, proc, timeout=120):
+    """The pool workers of ``pid`` once at least one exists ([] if the run ended first)."""
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        workers = _pool_workers(pid)
+        if workers:
+            return workers
+        time.sleep(0.02)
+    return []
 
 
 # -- a case the FMU refuses ------------------------------------------------------------------
@@ -106,7 +114,7 @@ def test_a_killed_worker_s_case_is_rerun_and_the_run_completes(tmp_path):
     proc = subprocess.Popen(_cli(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert _wait_rows(out / "speed.csv", 1, proc), proc.communicate()
-        victims = _pool_workers(proc.pid)
+        victims = _wait_workers(proc.pid, proc)
         assert victims, "no pool worker found"
         victims[0].send_signal(signal.SIGKILL)                    # one worker dies mid-run
         _, err = proc.communicate(timeout=300)

@@ -388,7 +388,7 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
     to a coarser one; figures and findings use every row of the file.
     Returns a :class:`RunSummary`.
     """
-    from qcfmu.studies.executor import WorkerDied, check_workers, execute
+    from qcfmu.studies.executor import PoolFailed, WorkerDied, check_workers, execute
 
     t_start = time.perf_counter()
     workers = check_workers(workers)
@@ -465,10 +465,11 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
                     bar.write(f"more cases failed; all are listed in {store.failures_path}",
                               file=sys.stderr)
             bar.update(1)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, PoolFailed) as exc:
         bar.close()
         saved = ", ".join(f"{len(s.rows)} rows in {s.path}" for s in stores.values())
-        print(f"interrupted: {saved} are kept; rerun the same command to resume",
+        what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "stopped"
+        print(f"{what}: {saved} are kept; rerun the same command to resume",
               file=sys.stderr)
         raise
     finally:

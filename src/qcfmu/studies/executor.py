@@ -22,8 +22,12 @@ exception escaping it stops the run.  If a worker process dies, the tasks
 that were under way in its pool are rerun one at a time on a pool of their
 own and the others resubmitted; a task whose worker dies more than
 ``MAX_POOL_RESTARTS`` times running it alone is yielded as
-``(task, WorkerDied(...))``.  A pool that breaks before any task has
-finished (workers dying at start-up) raises RuntimeError instead.  On
+``(task, WorkerDied(...))``.  A pool that cannot start its workers (the
+forkserver died: ``EOFError``, ``BrokenPipeError`` or another ``OSError`` from
+``submit``) is replaced by a new one; after ``MAX_POOL_RESTARTS`` such
+restarts in a row, or when workers keep dying before any task has finished
+(a crash at start-up), :class:`PoolFailed` (a RuntimeError) is raised; what
+finished has been yielded already.  On
 KeyboardInterrupt the workers are stopped and the interrupt re-raised; what
 finished has been yielded already.  A worker whose parent dies (killed with
 SIGKILL) exits by itself.
@@ -32,6 +36,7 @@ SIGKILL) exits by itself.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import concurrent.futures.process  # noqa: F401  (cf.process.BrokenProcessPool)
 import contextlib
 import multiprocessing
 import os
@@ -41,6 +46,16 @@ import threading
 from typing import Callable, Iterator, Sequence
 
 MAX_POOL_RESTARTS = 2
+
+
+class PoolFailed(RuntimeError):
+    """Worker processes could not be started or kept alive; the run stops."""
+
+
+#: What ``ProcessPoolExecutor.submit`` raises when the pool cannot start a worker: the
+#: forkserver died (EOFError "unexpected EOF" reading the new worker's pid, a broken pipe,
+#: a refused connection) or a worker died meanwhile (BrokenProcessPool).
+_START_ERRORS = (cf.process.BrokenProcessPool, EOFError, OSError)
 
 
 class WorkerDied:
@@ -206,31 +221,42 @@ def _pool(fn, tasks, workers, initializer, initargs, start_method):
     todo = list(range(len(tasks)))
     suspects: list[int] = []
     deaths: dict[int, int] = {}
-    finished = anonymous = 0
+    finished = anonymous = start_failures = 0
     while todo or suspects:
         if todo:
             batch, n = todo, workers
         else:
             batch, n = suspects[:1], 1
-        done, broken, running = yield from _one_pool(ctx, fn, tasks, batch, n, initializer,
-                                                     initargs, state)
+        done, broken, running, start_error = yield from _one_pool(
+            ctx, fn, tasks, batch, n, initializer, initargs, state)
         finished += len(done)
+        if start_error is not None and not done:
+            start_failures += 1
+            if start_failures > MAX_POOL_RESTARTS:
+                raise PoolFailed(
+                    f"worker processes could not be started {start_failures} times in a row "
+                    f"({start_error}); {finished} of {len(tasks)} tasks finished before that")
+            print(f"qcfmu: worker processes could not be started ({start_error}); starting "
+                  f"a new pool", file=sys.stderr, flush=True)
+            continue
+        start_failures = 0
         if broken and finished:
             # Recovered from, but never silently: say which cases are rerun.
             lost = [i for i in running if i not in done]
             print(f"qcfmu: a worker process died; rerunning {len(lost)} case(s) it was "
                   f"running, each on a fresh worker", file=sys.stderr, flush=True)
-        if broken and not finished:
-            raise RuntimeError(
-                "the worker processes died before finishing any task (a crash at start-up or "
-                "in the first cases: see the messages above; a script that runs studies in "
-                "parallel needs `if __name__ == '__main__':`)")
         if batch is todo:
             todo = [i for i in todo if i not in done and i not in running]
             suspects += [i for i in running if i not in done]
             # Workers dying before they run anything (killed at start-up) name no suspect.
             anonymous = anonymous + 1 if broken and not running else 0
             if anonymous > MAX_POOL_RESTARTS:
+                if not finished:
+                    raise PoolFailed(
+                        "the worker processes died before finishing any task, "
+                        f"{anonymous} times in a row (a crash at start-up: see the messages "
+                        "above; a script that runs studies in parallel needs "
+                        "`if __name__ == '__main__':`)")
                 for i in todo + suspects:
                     yield tasks[i], WorkerDied(
                         f"a worker process died before this task could run, {anonymous} "
@@ -249,29 +275,41 @@ def _pool(fn, tasks, workers, initializer, initargs, start_method):
 
 
 def _one_pool(ctx, fn, tasks, batch, workers, initializer, initargs, state):
-    """Run ``batch`` (indices) on one pool; yields results, returns (done, broken, suspects).
+    """Run ``batch`` (indices) on one pool; yields results.
 
-    ``state`` is shared with the workers: a task's entry is 1 while a worker
-    runs it, so the tasks under way when the pool broke are known exactly.
+    Returns ``(done, broken, suspects, start_error)``.  ``state`` is shared
+    with the workers: a task's entry is 1 while a worker runs it, so the tasks
+    under way when the pool broke are known exactly.  ``start_error`` is the
+    text of the exception ``submit`` raised (the pool could not start a worker),
+    else None.
     """
     for i in batch:
         state[i] = 0
     ex = cf.ProcessPoolExecutor(max_workers=min(workers, len(batch)), mp_context=ctx,
                                 initializer=_worker_start,
                                 initargs=(initializer, initargs, state))
-    futures = {ex.submit(_marked, fn, i, tasks[i]): i for i in batch}
+    futures: dict = {}
     done: set[int] = set()
     broken = False
+    start_error = None
     try:
-        for fut in cf.as_completed(futures):
-            i = futures[fut]
-            try:
-                result = fut.result()
-            except cf.process.BrokenProcessPool:
-                broken = True
-                break
-            done.add(i)
-            yield tasks[i], result
+        try:
+            for i in batch:
+                futures[ex.submit(_marked, fn, i, tasks[i])] = i
+        except _START_ERRORS as exc:
+            broken = True
+            start_error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            _stop(ex)
+        if not broken:
+            for fut in cf.as_completed(futures):
+                i = futures[fut]
+                try:
+                    result = fut.result()
+                except cf.process.BrokenProcessPool:
+                    broken = True
+                    break
+                done.add(i)
+                yield tasks[i], result
         # The pool broke: keep what finished before it did; note what was under way.
         suspects = []
         for fut, i in futures.items():
@@ -282,11 +320,14 @@ def _one_pool(ctx, fn, tasks, batch, workers, initializer, initargs, state):
                 yield tasks[i], fut.result()
             elif state[i] == 1:
                 suspects.append(i)
+        if start_error is not None:
+            suspects += [i for i in batch if state[i] == 1 and i not in done
+                         and i not in suspects]
     except BaseException:
         _stop(ex)
         raise
     ex.shutdown(wait=True, cancel_futures=True)
-    return done, broken, suspects
+    return done, broken, suspects, start_error
 
 
 _STATE = None      # in a worker: the shared task-state array of its pool
