@@ -266,6 +266,9 @@ def test_a_failing_rewrite_leaves_the_old_file_whole(tmp_path, monkeypatch):
     (["study", "speed", "--param", "M_h=0"], "M_h = 0.0 is outside"),
     (["study", "speed", "--param", "Ks=1"], "did you mean K_s?"),
     (["study", "speed", "--comm-step", "0"], "--comm-step"),
+    (["study", "speed", "--comm-step", "0.005"], "the largest step is 0.002 s"),
+    (["study", "roughness", "--comm-step", "0.005"], "the largest step is 0.002 s"),
+    (["paper", "--comm-step", "0.004"], "the largest step is 0.002 s"),
     (["study", "damping", "--dampings=-1,100"], "C_s = -1.0 is outside"),
     (["study", "speed", "--car-fmu", "/nonexistent.fmu"], "does not exist"),
 ])

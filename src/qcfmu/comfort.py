@@ -102,7 +102,7 @@ __all__ = [
     "Weighting", "WEIGHTINGS", "COMFORT_BANDS", "CREST_FACTOR_LIMIT", "MTVV_WINDOW",
     "MAX_JITTER", "MIN_SAMPLES", "MAX_SAMPLE_RATE", "CrestFactorWarning",
     "get_weighting", "analog_response", "analog_magnitude", "mapped_frequency",
-    "min_sample_rate", "digital_filter", "digital_response", "sample_rate",
+    "min_sample_rate", "max_sample_interval", "check_sample_interval", "digital_filter", "digital_response", "sample_rate",
     "weighted", "weighted_metrics", "comfort_bands", "comfort_metrics",
 ]
 
@@ -226,6 +226,27 @@ def min_sample_rate(weighting: str | Weighting) -> float:
     """Lowest accepted sample rate [Hz]: 5 f2 (500 Hz), so the digital magnitude is
     within 0.4 % of the analog one up to 80 Hz (and 1.2 % up to f2 = 100 Hz)."""
     return _MIN_FS_FACTOR * get_weighting(weighting).f2
+
+
+def max_sample_interval(weighting: str | Weighting = "Wk") -> float:
+    """Largest sampling interval [s] the weighting accepts: 1 / :func:`min_sample_rate`."""
+    return 1.0 / min_sample_rate(weighting)
+
+
+def check_sample_interval(h: float, option: str = "--comm-step",
+                          weighting: str | Weighting = "Wk") -> float:
+    """``h`` [s] if a signal sampled every ``h`` can be weighted, else ParameterError.
+
+    The message names ``option``, the value and the largest allowed interval.
+    """
+    w = get_weighting(weighting)
+    top = max_sample_interval(w)
+    if not (isinstance(h, (int, float)) and math.isfinite(h) and 0 < h <= top * (1 + 1e-12)):
+        raise ParameterError(
+            f"{option} = {h!r} s is outside its allowed range (0, {top:g}] s: the comfort "
+            f"columns (ISO 2631-1 weighting {w.name}) need a sample rate of at least "
+            f"{min_sample_rate(w):g} Hz, so the largest step is {top:g} s")
+    return float(h)
 
 
 def _check_fs(w: Weighting, fs: float) -> float:

@@ -234,6 +234,10 @@ def make_spec(name: str, lengths, speeds_kmh, stiffnesses=None, dampings=None,
             and 0 < comm_step <= 0.1):
         raise ParameterError(f"--comm-step = {comm_step!r} s is outside its allowed range "
                              f"(0, 0.1] s")
+    if comfort_function() is not None:     # the aw_h/vdv_h columns: a weighted a_h
+        from qcfmu.comfort import check_sample_interval  # numpy: not in the forkserver preload
+
+        check_sample_interval(comm_step)
     spec = StudySpec(
         name, tuple(road_spec("length").check(x) for x in lengths),
         tuple(check_speed_kmh(x) for x in speeds_kmh),

@@ -41,6 +41,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from qcfmu.comfort import check_sample_interval
 from qcfmu.core.parameters import DEFAULT_STEP, ParameterError, car_parameters, static_tire_deflection
 
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = tuple(float(v) for v in range(20, 101, 10))
@@ -127,6 +128,7 @@ def run_roughness_study(out_dir: str | Path, speeds_kmh: Sequence[float] = DEFAU
     from qcfmu.core.road import RoadSpec
 
     speeds, codes, seeds = _check_grid(speeds_kmh, classes, seeds, float(duration), float(warmup))
+    check_sample_interval(comm_step)       # a_w_head: the Wk-weighted head acceleration
     p = car_parameters(params)
     out = Path(out_dir)
     if not out.parent.is_dir():
