@@ -221,13 +221,14 @@ def test_parse_assignment_errors(text, words):
 # --------------------------------------------------------------------------- profile codes
 
 def test_profile_codes_roundtrip():
-    for name in ("bump", "step", "pothole", "trapezoid", "iso8608"):
+    for name in ("bump", "step", "pothole", "trapezoid", "iso8608", "sine"):
         assert P.profile_name(P.profile_code(name)) == name
     assert P.profile_code("bump") == 1
     assert P.profile_code("iso8608") == 5
+    assert P.profile_code("sine") == 6
 
 
-@pytest.mark.parametrize("code", [0, 6, -1, True, 1.0, "1"])
+@pytest.mark.parametrize("code", [0, 7, -1, True, 1.0, "1"])
 def test_profile_name_rejects_bad_codes(code):
     with pytest.raises(ParameterError, match="profile"):
         P.profile_name(code)

@@ -75,3 +75,40 @@ def convergence(report, path) -> Path:
         ax.set_title("Convergence of the co-simulation (second-order hold)")
         ax.legend(fontsize=6.5)
         return _save(fig, path)
+
+
+def frequency_response(fr, path) -> Path:
+    """Gain (log-log) and phase of every body from the road, natural frequencies marked.
+
+    ``fr`` is a :class:`qcfmu.frequency.FrequencyResponse`.  Top: the displacement
+    transmissibilities z/z_y; middle: their phases; bottom: the head
+    acceleration a_h/z_y, raw and ISO 2631-1 Wk-weighted.
+    """
+    f = fr.frequency
+    names = {"z_h": "head z_h", "z_b": "lower body z_b", "z_s": "sprung mass z_s",
+             "z_u": "wheel z_u"}
+    with plt.rc_context(_STYLE):
+        fig, axes = plt.subplots(3, 1, figsize=(8, 9.5), sharex=True,
+                                 gridspec_kw={"height_ratios": [2.2, 1.5, 2]})
+        for s, label in names.items():
+            axes[0].loglog(f, fr.gain(s), lw=1.3, label=label)
+            axes[1].semilogx(f, fr.phase(s), lw=1.1, label=label)
+        axes[0].axhline(1.0, color="k", lw=0.6)
+        axes[0].set_ylabel("transmissibility |z / z_y| [m/m]")
+        axes[1].set_ylabel("phase [deg]")
+        axes[2].loglog(f, fr.gain("a_h"), lw=1.3, label="head acceleration |a_h / z_y|")
+        axes[2].loglog(f, fr.weighted_head(), lw=1.3, ls="--",
+                       label="Wk-weighted head acceleration |Wk| |a_h / z_y| (ISO 2631-1)")
+        axes[2].set_ylabel("[(m/s²) per m of road]")
+        axes[2].set_xlabel("frequency [Hz]")
+        for i, (fn, zeta) in enumerate(fr.natural_frequencies()):
+            for k, ax in enumerate(axes):
+                ax.axvline(fn, color="0.4", lw=0.8, ls=":",
+                           label="natural frequencies" if (i == 0 and k != 1) else None)
+            axes[0].annotate(f"{fn:.2f} Hz\nζ = {zeta:.2f}", (fn, 1.0), xytext=(3, 6),
+                             textcoords="offset points", fontsize=7)
+        axes[0].legend(fontsize=7, loc="lower left")
+        axes[1].legend(fontsize=7, loc="lower left")
+        axes[2].legend(fontsize=7, loc="lower center")
+        axes[0].set_title("Frequency response of the quarter car from the road (exact state space)")
+        return _save(fig, path)

@@ -205,6 +205,8 @@ def _road_generator(spec: RoadSpec):
         t1 = t0 + L / v
         amp = h if kind == "bump" else -h
         table = [(-inf, t0, const(0.0)), (t0, t1, sine(amp, math.pi * v / L)), (t1, inf, const(0.0))]
+    elif kind == "sine":
+        table = [(-inf, t0, const(0.0)), (t0, inf, sine(h, 2.0 * math.pi * v / L))]
     elif kind == "iso8608":
         # The wave table defines the input (qcfmu.core.iso8608, shared with the road
         # FMU); its evaluation below is this module's own.

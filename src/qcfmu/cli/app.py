@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from qcfmu.cli import comfort as comfort_cli
+from qcfmu.cli import frequency as frequency_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
 from qcfmu.cli.options import UsageError, add_case_options, case_from_args, parameter_table
@@ -154,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_build)
 
     comfort_cli.register(sub)
+    frequency_cli.register(sub)
     study_cli.register(sub)
     ssp_cli.register(sub)
     return parser

@@ -106,7 +106,7 @@ CAR_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in CAR_PARAMETERS)
 _CAR_BY_NAME = {p.name: p for p in CAR_PARAMETERS}
 
 #: Road profile kinds, in the order of their FMU integer codes (1-based).
-PROFILES: tuple[str, ...] = ("bump", "step", "pothole", "trapezoid", "iso8608")
+PROFILES: tuple[str, ...] = ("bump", "step", "pothole", "trapezoid", "iso8608", "sine")
 
 
 def profile_code(profile: str) -> int:
@@ -131,9 +131,11 @@ def profile_name(code: int) -> str:
 #: its default is a quarter of the default length (the CLI and Python API use
 #: length/4 when no ramp is given).
 ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("height", "m", "bump height, step height or pothole depth (>= 0)",
+    ParameterSpec("height", "m", "bump height, step height, pothole depth or sine amplitude "
+                  "(>= 0)",
                   0.1, 0.0, True, 1.0),
-    ParameterSpec("length", "m", "profile length along the road (ignored by the step)",
+    ParameterSpec("length", "m", "profile length along the road (ignored by the step; the "
+                  "sine's wavelength)",
                   1.0, 0.0, False, 1.0e5),
     ParameterSpec("speed", "m/s", "vehicle forward speed", 10.0 / 3.6, 0.0, False, 100.0,
                   display_unit="km/h"),

@@ -32,6 +32,10 @@ Profiles (h = height, L = length, v = speed, d = distance, t0 = d/v):
   z_y is continuous; z_y' and z_y'' jump at both ends (breakpoints t0 and
   t0 + L/v), like a small change of grade.  On the section a piece holds the
   waves as sines, A_i sin(2 pi n_i v tau + phi_i + pi/2).
+- ``sine``: an endless sinusoidal road of wavelength L and amplitude h from the
+  profile's start, z_y = h sin(2 pi v (t - t0) / L) for t >= t0, else 0 (a
+  sine dwell at the frequency v / L; the frequency response is measured with
+  it).  Like the step, the wheel never leaves it: t_leave = t_enter.
 
 This module serves the road FMU; the reference solver builds its own pieces
 from the same :class:`RoadSpec` (it does not call this module's evaluators).
@@ -161,8 +165,8 @@ class RoadSpec:
 
     @property
     def t_leave(self) -> float:
-        """Time the wheel leaves the profile [s] (meets it, for the step)."""
-        if self.profile == "step":
+        """Time the wheel leaves the profile [s] (meets it, for the step and the sine)."""
+        if self.profile in ("step", "sine"):
             return self.t_enter
         return self.t_enter + self.length / self.speed
 
@@ -188,6 +192,8 @@ def pieces(spec: RoadSpec) -> list[Piece]:
     inf = math.inf
     if spec.profile == "step":
         return [Piece(-inf, t0, (0.0,)), Piece(t0, inf, (h,))]
+    if spec.profile == "sine":
+        return [Piece(-inf, t0, (0.0,)), Piece(t0, inf, (), ((h, 2.0 * math.pi * v / L, 0.0),))]
     t1 = t0 + L / v
     if spec.profile == "iso8608":
         tab = spec.wave_table()

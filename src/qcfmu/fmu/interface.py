@@ -143,8 +143,8 @@ QUARTER_CAR_INFO = FmuInfo(
 
 ROAD_PROFILE_INFO = FmuInfo(
     "RoadProfile",
-    "Road height under a wheel moving at constant speed over a bump, step, pothole, trapezoid "
-    "or ISO 8608 random road, with its first two time derivatives and the time of the next "
+    "Road height under a wheel moving at constant speed over a bump, step, pothole, trapezoid, "
+    "ISO 8608 random road or sine, with its first two time derivatives and the time of the next "
     "breakpoint",
     ROAD_PROFILE, _ROAD_DEFAULT.default_stop_time)
 

@@ -2,7 +2,7 @@
 
 Imports the bundled ``qcfmu_fmu`` copy of qcfmu (see qcfmu_quartercar.py).
 Interface (qcfmu_fmu.fmu.interface.ROAD_PROFILE): parameters profile (1=bump,
-2=step, 3=pothole, 4=trapezoid, 5=iso8608), height, length, speed, distance, ramp;
+2=step, 3=pothole, 4=trapezoid, 5=iso8608, 6=sine), height, length, speed, distance, ramp;
 outputs z, v, a (right-hand limits at breakpoints) and next_break; then the
 iso8608 parameters roughness, seed, waves, n_min, n_max.
 

@@ -1,0 +1,71 @@
+"""``qcfmu frf --out DIR``: the car's frequency response from the road (CSV and plot)."""
+
+from __future__ import annotations
+
+import argparse
+
+from qcfmu.cli.options import UsageError, parameter_table
+from qcfmu.core.parameters import car_parameters, parse_assignment
+
+
+def register(subparsers):
+    """Add the ``frf`` subcommand to an argparse ``subparsers`` object."""
+    p = subparsers.add_parser(
+        "frf", help="frequency response (transmissibility, gain and phase) of every body from "
+                    "the road, to CSV and a plot",
+        description="Transmissibility of head, lower body, sprung mass and wheel (m per m of "
+                    "road) and of the head acceleration ((m/s2) per m) from the exact state "
+                    "space, with the natural frequencies and the ISO 2631-1 Wk-weighted head "
+                    "transmissibility. Writes DIR/frf.csv (frequency [Hz], <signal>_gain, "
+                    "<signal>_phase [deg]) and DIR/frf.png.",
+        epilog=parameter_table(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="results/frf", metavar="DIR",
+                   help="output folder (created; default results/frf)")
+    p.add_argument("--frequencies", default=None, metavar="FMIN:FMAX[:N] | F1,F2,...",
+                   help="log-spaced band FMIN to FMAX Hz with N points (default 0.1:80:400), "
+                        "or a comma-separated list of frequencies [Hz]")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a car parameter, e.g. --param K_s=15000 (repeatable)")
+    p.set_defaults(func=_cli_frf)
+    return p
+
+
+def parse_frequencies(text: str | None):
+    """The --frequencies value as an array [Hz]; UsageError naming the option."""
+    from qcfmu import frequency
+
+    if text is None:
+        return frequency.frequencies()
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            if len(parts) not in (2, 3):
+                raise ValueError("expected FMIN:FMAX or FMIN:FMAX:N")
+            n = int(parts[2]) if len(parts) == 3 else frequency.N_FREQUENCIES
+            return frequency.frequencies(float(parts[0]), float(parts[1]), n)
+        return frequency.check_frequencies([float(x) for x in text.split(",") if x.strip()])
+    except ValueError as exc:
+        raise UsageError(f"--frequencies {text!r}: {exc}") from None
+
+
+def _cli_frf(args) -> int:
+    from qcfmu import frequency
+    from qcfmu.plots import frequency_response as plot_frf
+    from qcfmu.results import check_writable_dir
+
+    params = car_parameters(dict(parse_assignment(a) for a in args.param))
+    freqs = parse_frequencies(args.frequencies)
+    try:
+        out = check_writable_dir(args.out, "--out", create=True)
+    except OSError as exc:
+        raise UsageError(str(exc)) from None
+    fr = frequency.response(params, freqs)
+    csv = fr.to_csv(out / "frf.csv")
+    png = plot_frf(fr, out / "frf.png")
+    modes = ", ".join(f"{f:.3f} Hz (ζ {z:.2f})" for f, z in fr.natural_frequencies())
+    i = int(fr.gain("z_h").argmax())
+    print(f"wrote {csv} ({freqs.size} frequencies, {freqs[0]:g}-{freqs[-1]:g} Hz) and {png}")
+    print(f"natural frequencies: {modes}")
+    print(f"peak head transmissibility |z_h/z_y| = {fr.gain('z_h')[i]:.3f} at "
+          f"{fr.frequency[i]:.3f} Hz")
+    return 0
