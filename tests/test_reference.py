@@ -575,7 +575,7 @@ def test_expm_matches_scipy(norm, seed):
 @pytest.mark.parametrize("h", [1e-4, 1e-3, 5e-3, 2e-2])
 def test_expm_on_the_car_system(h):
     car = qmodel.CarModel(car_parameters())
-    M = car._M * h
+    M = car.generator * h
     rel = (np.linalg.norm(qmodel.expm(M) - scipy.linalg.expm(M), 1)
            / np.linalg.norm(scipy.linalg.expm(M), 1))
     assert rel <= 1e-13, rel

@@ -39,30 +39,86 @@ ACCEL_NAMES = ("a_h", "a_b", "a_s", "a_u")
 OUTPUT_NAMES = (*STATE_NAMES, *ACCEL_NAMES, "tire_deflection", "tire_force", "suspension_travel")
 N_STATE = 8
 _N_AUG = 12  # state + [z, v, a] road hold + F_act
+#: What every force and output is a linear function of: the state, the road height
+#: under the tire, the actuator force and a constant.
+SIGNALS = (*STATE_NAMES, "z_y", "F_act", "one")
+
+
+def _signals() -> dict[str, np.ndarray]:
+    """Each signal as a linear form over SIGNALS (a unit row vector)."""
+    eye = np.eye(len(SIGNALS))
+    return {name: eye[i] for i, name in enumerate(SIGNALS)}
+
+
+def link_forces(p: Mapping[str, float]) -> dict[str, np.ndarray]:
+    """The force of each link [N] from static equilibrium, as a linear form over SIGNALS.
+
+    Each is the force the link exerts on the body above it, positive up (the
+    body below feels its opposite):
+
+    - ``thorax_pelvis`` on the head:          K_p (z_b - z_h) + C_p (v_b - v_h)
+    - ``seat_cushion`` on the lower body:     K_c (z_s - z_b) + C_c (v_s - v_b)
+    - ``suspension`` on the sprung mass:      K_s (z_u - z_s) + C_s (v_u - v_s)
+    - ``tire`` (a pure spring) on the wheel:  K_t (z_y - z_u)
+    - ``actuator`` on the sprung mass:        F_act (and -F_act on the wheel)
+    """
+    s = _signals()
+    z_h, z_b, z_s, z_u = s["z_h"], s["z_b"], s["z_s"], s["z_u"]
+    v_h, v_b, v_s, v_u = s["v_h"], s["v_b"], s["v_s"], s["v_u"]
+    return {
+        "thorax_pelvis": p["K_p"] * (z_b - z_h) + p["C_p"] * (v_b - v_h),
+        "seat_cushion": p["K_c"] * (z_s - z_b) + p["C_c"] * (v_s - v_b),
+        "suspension": p["K_s"] * (z_u - z_s) + p["C_s"] * (v_u - v_s),
+        "tire": p["K_t"] * (s["z_y"] - z_u),
+        "actuator": s["F_act"],
+    }
+
+
+def accelerations(p: Mapping[str, float]) -> dict[str, np.ndarray]:
+    """Newton's law for each body [m/s2], as linear forms over SIGNALS.
+
+        M_h a_h = F_thorax_pelvis
+        M_b a_b = F_seat_cushion - F_thorax_pelvis
+        M_s a_s = F_suspension - F_seat_cushion + F_act
+        M_u a_u = F_tire - F_suspension - F_act
+    """
+    F = link_forces(p)
+    return {
+        "a_h": F["thorax_pelvis"] / p["M_h"],
+        "a_b": (F["seat_cushion"] - F["thorax_pelvis"]) / p["M_b"],
+        "a_s": (F["suspension"] - F["seat_cushion"] + F["actuator"]) / p["M_s"],
+        "a_u": (F["tire"] - F["suspension"] - F["actuator"]) / p["M_u"],
+    }
+
+
+def output_equations(p: Mapping[str, float]) -> dict[str, np.ndarray]:
+    """Every output of OUTPUT_NAMES as a linear form over SIGNALS.
+
+    The states themselves; the accelerations; ``tire_deflection`` = z_y - z_u
+    (positive = compressed beyond static); ``tire_force`` = K_t (delta_st + z_y
+    - z_u), the road's push on the wheel with the static load included
+    (negative = the wheel has left the road); ``suspension_travel`` = z_s - z_u
+    (positive = extended).
+    """
+    s = _signals()
+    delta_st = static_tire_deflection(p)
+    out = {name: s[name] for name in STATE_NAMES}
+    out.update(accelerations(p))
+    out["tire_deflection"] = s["z_y"] - s["z_u"]
+    out["tire_force"] = p["K_t"] * delta_st * s["one"] + link_forces(p)["tire"]
+    out["suspension_travel"] = s["z_s"] - s["z_u"]
+    return out
+
+
+def _matrix(forms: Mapping[str, np.ndarray], names: tuple[str, ...]) -> np.ndarray:
+    return np.array([forms[n] for n in names])
 
 
 def system_matrices(p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
     """A (8x8) and B (8x2, columns z_y and F_act) of x' = A x + B u."""
-    Mh, Mb, Ms, Mu = p["M_h"], p["M_b"], p["M_s"], p["M_u"]
-    Kp, Cp, Kc, Cc = p["K_p"], p["C_p"], p["K_c"], p["C_c"]
-    Ks, Cs, Kt = p["K_s"], p["C_s"], p["K_t"]
-    A = np.zeros((8, 8))
-    B = np.zeros((8, 2))
-    A[0:4, 4:8] = np.eye(4)
-    # head: Mh zh'' = -Cp (vh - vb) - Kp (zh - zb)
-    A[4, [0, 1, 4, 5]] = [-Kp / Mh, Kp / Mh, -Cp / Mh, Cp / Mh]
-    # lower body + seat
-    A[5, [0, 1, 2, 4, 5, 6]] = [Kp / Mb, -(Kp + Kc) / Mb, Kc / Mb,
-                                Cp / Mb, -(Cp + Cc) / Mb, Cc / Mb]
-    # sprung mass (+F_act)
-    A[6, [1, 2, 3, 5, 6, 7]] = [Kc / Ms, -(Kc + Ks) / Ms, Ks / Ms,
-                                Cc / Ms, -(Cc + Cs) / Ms, Cs / Ms]
-    B[6, 1] = 1.0 / Ms
-    # wheel (-F_act), tire spring to the road
-    A[7, [2, 3, 6, 7]] = [Ks / Mu, -(Ks + Kt) / Mu, Cs / Mu, -Cs / Mu]
-    B[7, 0] = Kt / Mu
-    B[7, 1] = -1.0 / Mu
-    return A, B
+    rows = _matrix({**{f"z_{b}": _signals()[f"v_{b}"] for b in "hbsu"}, **accelerations(p)},
+                   ("z_h", "z_b", "z_s", "z_u", *ACCEL_NAMES))
+    return rows[:, :N_STATE].copy(), rows[:, N_STATE:N_STATE + 2].copy()
 
 
 def expm(M: np.ndarray) -> np.ndarray:
@@ -81,6 +137,14 @@ def expm(M: np.ndarray) -> np.ndarray:
     return E
 
 
+#: Inputs or transition entries beyond this are treated as absurd.
+HUGE = 1.0e50
+#: Allowed equilibrium error of a step's transition matrix [m per m] (see CarModel.integrable).
+MAX_RESIDUAL = 1.0e-6
+#: An equilibrium of the car: the road held at z_y = 1 m with every body displaced by 1 m.
+_REST_SHIFT = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+
+
 class CarModel:
     """The car's state and its exact second-order-hold step.
 
@@ -88,6 +152,13 @@ class CarModel:
     (z [m], v [m/s], a [m/s2]) and actuator force F [N] given at the step's
     start.  Parameters are a full mapping of the 11 car parameters
     (see parameters.car_parameters).
+
+    Public attributes: ``x`` (the state), ``params``, ``A`` and ``B``,
+    ``generator`` (the 12x12 generator of the state with the road hold and
+    F_act appended), ``delta_static`` [m], ``feedthrough_z`` and
+    ``feedthrough_F`` (d outputs / d z_y and d F_act), ``last_h`` (the step
+    size of the last transition computed: a step of that size needs no new
+    matrix exponential).
     """
 
     def __init__(self, params: Mapping[str, float]):
@@ -104,53 +175,92 @@ class CarModel:
         M[:8, 11] = self.B[:, 1]  # F_act
         M[8, 9] = 1.0             # z' = v
         M[9, 10] = 1.0            # v' = a
-        self._M = M
+        self.generator = M
         self._cache: dict[int, np.ndarray] = {}
-        self._last_h = None
-        self._last_key = None
-        self._last_T = None
+        self._integrable: set[int] = set()
+        self.last_h: float | None = None
+        self._last_key: int | None = None
+        self._last_T = np.zeros((N_STATE, _N_AUG))
         self._y = np.zeros(_N_AUG)
-        # Outputs as one linear map of [x, z_y, F_act, 1]:
-        # x (8), accelerations (4), tire deflection, tire force, suspension travel.
-        C = np.zeros((len(OUTPUT_NAMES), 11))
-        C[:8, :8] = np.eye(8)
-        C[8:12, :8] = self.A[4:]
-        C[8:12, 8:10] = self.B[4:]
-        C[12, 8], C[12, 3] = 1.0, -1.0
-        Kt = self.params["K_t"]
-        C[13, 8], C[13, 3], C[13, 10] = Kt, -Kt, Kt * self.delta_static
-        C[14, 2], C[14, 3] = 1.0, -1.0
+        # Outputs as one linear map of [x, z_y, F_act, 1] (the SIGNALS).
+        C = _matrix(output_equations(self.params), OUTPUT_NAMES)
         self._C = C
-        self._w = np.zeros(11)
-        self._w[10] = 1.0
+        self._w = np.zeros(len(SIGNALS))
+        self._w[-1] = 1.0
         self._y13 = np.zeros(13)
         self._y13[12] = 1.0
         self._fused: dict[int, np.ndarray] = {}
         #: d(outputs)/d(z_y) and d(outputs)/d(F_act): the direct feedthrough columns.
-        self.feedthrough_z = C[:, 8].tolist()
-        self.feedthrough_F = C[:, 9].tolist()
+        self.feedthrough_z: list[float] = C[:, SIGNALS.index("z_y")].tolist()
+        self.feedthrough_F: list[float] = C[:, SIGNALS.index("F_act")].tolist()
+
+    def try_parameters(self, params: Mapping[str, float]) -> bool:
+        """Use these (in-range) parameters if the equations of motion stay finite.
+
+        In range is not enough: 1e9 N/m over 1e-305 kg is not a finite number.
+        Returns False, and keeps the previous parameters, when they overflow.
+        """
+        previous = self.params
+        with np.errstate(over="ignore", invalid="ignore"):
+            self.set_parameters(params)
+        if math.isfinite(float(abs(self.generator).max())) and math.isfinite(self.delta_static):
+            return True
+        self.set_parameters(previous)
+        return False
 
     def reset(self) -> None:
         self.x = np.zeros(N_STATE)
 
     def transition(self, h: float) -> np.ndarray:
         """The 8x12 map [x; z; v; a; F] -> x(t + h), cached per h rounded to 1 ps."""
-        if h == self._last_h:
+        if h == self.last_h:
             return self._last_T
         key = self.cache_key(h)
         T = self._cache.get(key)
         if T is None:
             if len(self._cache) > 256:
                 self._cache.clear()
-            T = expm(self._M * h)[:8, :].copy()
+            T = expm(self.generator * h)[:8, :].copy()
             self._cache[key] = T
-        self._last_h, self._last_key, self._last_T = h, key, T
+        self.last_h, self._last_key, self._last_T = h, key, T
         return T
 
     @staticmethod
     def cache_key(h: float) -> int:
         """The transition cache's key of a step size: h rounded to 1 ps."""
         return round(h * 1e12)
+
+    def prepared(self, h: float) -> bool:
+        """Is the transition of step size h (to 1 ps) the last one computed?"""
+        return h == self.last_h or self.cache_key(h) == self._last_key
+
+    def integrable(self, h: float) -> tuple[bool, float, float]:
+        """Is the step's transition matrix usable?  (ok, residual, peak).
+
+        A road held at z_y = 1 is an equilibrium with every body displaced by
+        1 m: the exact transition maps it onto itself, so ``residual`` (the
+        largest error of that map [m per m]) is ~1e-15 for a good matrix.
+        Scaling and squaring loses that (and everything else) when the system
+        is far too stiff for h (tiny masses).  ``peak``: the largest entry.
+        ok: residual <= MAX_RESIDUAL and peak < HUGE; a passed step size is
+        remembered until the parameters change.  Call under
+        ``np.errstate(all="ignore")`` for absurd parameters.
+        """
+        key = self.cache_key(h)
+        if key in self._integrable:
+            return True, 0.0, 0.0
+        try:
+            T = self.transition(h)
+            peak = float(abs(T).max())
+            residual = float(abs(T[:, :4].sum(axis=1) + T[:, 8] - _REST_SHIFT).max())
+        except (ArithmeticError, ValueError):
+            return False, math.inf, math.inf
+        ok = peak < HUGE and residual <= MAX_RESIDUAL
+        if ok:
+            if len(self._integrable) > 256:
+                self._integrable.clear()
+            self._integrable.add(key)
+        return ok, residual, peak
 
     def step(self, h: float, z: float, v: float, a: float, F: float = 0.0) -> np.ndarray:
         """Advance the state by h [s]; returns the new state (a new array)."""

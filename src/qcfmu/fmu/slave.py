@@ -1,394 +1,491 @@
-"""Helpers shared by the two pythonfmu slaves (bundled into both FMUs).
+"""The base class of qcfmu's pythonfmu slaves (bundled into both FMUs).
 
-pythonfmu turns any Python exception into fmi2Fatal and destroys the instance,
-and it only listens to ``do_step``'s return value (it cannot return fmi2Error
-from any other callback).  So the slaves never raise: a bad value is stored,
-the error is logged through the FMI logger at fmi2Error status (naming the
-variable, the value and the allowed range) and kept as the instance's fault,
-and every later ``do_step`` answers fmi2Discard, until fmi2Reset.  The importer
-sees the messages when it instantiates with logging on.  See "fault handling"
-below and docs/faults.md.
+:class:`Slave` holds what the two FMUs share: the value table (every variable
+of an :class:`~qcfmu.fmu.interface.FmuInfo` by value reference), the lifecycle
+state checked at every FMI call, the fault policy and the FMU-state save and
+restore.  A slave subclasses it, names its interface (``info``) and binds it
+to the code in ``core/`` through a few hooks (``compute_outputs``, ``advance``,
+``check_parameters``, ``save``/``restore`` ...).
+
+Lifecycle (FMI 2.0 co-simulation, in the manner of the Reference FMUs'
+per-function state mask): every callback lists the states it is allowed in
+(:data:`ALLOWED`).  A call in any other state is refused: it is logged at
+fmi2Error status naming the call and the state, and the instance enters
+``ERROR``.  pythonfmu 0.7.0 turns a Python exception into fmi2Fatal and only
+listens to ``do_step``'s return value, so no callback ever raises, and the
+refusal a master sees is fmi2Discard from every later doStep, until fmi2Reset
+(which builds a fresh instance).  docs/faults.md states the whole policy.
 """
 
 from __future__ import annotations
 
+import enum
 import math
+from typing import Any, Callable, ClassVar
 
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Variability, Integer, Real
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
+from pythonfmu import Integer, Real
 from pythonfmu.enums import Fmi2Status
 
-from .interface import Var
-
-_CAUSALITY = {c.name: c for c in Fmi2Causality}
-_VARIABILITY = {v.name: v for v in Fmi2Variability}
-_INITIAL = {i.name: i for i in Fmi2Initial}
+from .interface import FmuInfo, Var
 
 #: Tolerance on a doStep's currentTime against the expected time [s].
 TIME_TOLERANCE = 1.0e-9
-
-
-def register_table(slave, table: tuple[Var, ...], getters: dict, setters: dict) -> None:
-    """Register every variable of ``table`` on ``slave`` in table order.
-
-    ``getters[name]`` / ``setters[name]`` are callables; a variable without a
-    setter is read-only (outputs).
-    """
-    for var in table:
-        cls = Real if var.kind == "Real" else Integer
-        kw = dict(causality=_CAUSALITY[var.causality], variability=_VARIABILITY[var.variability],
-                  description=var.description, getter=getters[var.name],
-                  setter=setters.get(var.name))
-        if var.initial is not None:
-            kw["initial"] = _INITIAL[var.initial]
-        if var.start is not None:
-            kw["start"] = var.start
-        slave.register_variable(cls(var.name, **kw))
-
-
-def log_error(slave, message: str) -> None:
-    slave.log(message, Fmi2Status.error)
-
-
-def check_step(slave, expected_time: float, current_time: float, step_size: float) -> str | None:
-    """A message if the doStep arguments are invalid, else None (the step is then discarded)."""
-    tol = TIME_TOLERANCE + 1e-12 * abs(expected_time)
-    if 0.0 < step_size <= MAX_STEP and abs(current_time - expected_time) <= tol:
-        return None
-    if not 0.0 < step_size <= MAX_STEP:    # also NaN
-        return (f"doStep: communicationStepSize = {step_size!r} s is outside its allowed "
-                f"range (0, {MAX_STEP:g}] s; step discarded")
-    if not math.isfinite(current_time):
-        return (f"doStep: currentCommunicationPoint = {current_time!r} s is not finite; "
-                f"step discarded")
-    return (f"doStep: currentCommunicationPoint = {current_time!r} s, but the FMU is at "
-            f"t = {expected_time!r} s (allowed mismatch {tol:g} s); this FMU cannot "
-            f"rewind or skip time (use fmi2Reset or fmi2SetFMUstate); step discarded")
-
-
-class ValueTable:
-    """Values of a slave's variables by value reference, with fast get/set.
-
-    ``vals[vr]`` holds every variable's current value; outputs are rewritten
-    by the slave's ``_refresh`` when ``slave._dirty`` is set.  ``setters[vr]``
-    is None for read-only variables.
-    """
-
-    def __init__(self, table: tuple[Var, ...]):
-        self.vals = [float(v.start) if v.start is not None else 0.0 for v in table]
-        self.real = frozenset(i for i, v in enumerate(table) if v.kind == "Real")
-        self.integer = frozenset(i for i, v in enumerate(table) if v.kind == "Integer")
-        self.names = [v.name for v in table]
-        self.kinds = [v.kind for v in table]
-        self.causality = [v.causality for v in table]
-        self.setters: list = [None] * len(table)
-
-
-
-# -- fault handling (docs/faults.md) --------------------------------------------------------
-#
-# What pythonfmu 0.7.0 does with a slave's callbacks (pythonfmu-export
-# PySlaveInstance.cpp and cppfmu fmi_functions.cpp):
-#
-# - A callback that raises: handle_py_exception logs "Fatal py exception
-#   encountered", releases the Python instance *and class*, and throws
-#   cppfmu::FatalError, so the FMI function returns fmi2Fatal.  The instance is
-#   dead: only fmi2FreeInstance is safe (even fmi2Reset would re-create it from
-#   the released class).  Messages the callback queued are still delivered.
-# - No Python-level way leads to fmi2Error: Python errors only ever become
-#   FatalError.  Every callback except do_step has its return value ignored, so
-#   fmi2SetReal, fmi2ExitInitializationMode, ... answer fmi2OK or fmi2Fatal.
-#   do_step's truth value gives fmi2OK or fmi2Discard.
-# - Value references arrive as C int (Py_BuildValue("i")): 4294967295 arrives
-#   as -1.  A get_* callback must return a list with one item per reference.
-# - Messages queued with Fmi2Slave.log reach the importer's logger (with the
-#   status given) after the callback returns; fmi2Reset re-creates the Python
-#   object (a fresh __init__, so a fresh, fault-free instance).
-#
-# Hence the rule of both slaves: no exception ever leaves a callback.  An error
-# is logged at fmi2Error status naming the callback, the variable, the value
-# and the allowed range, and is remembered as the instance's *fault*; every
-# later doStep answers fmi2Discard and repeats it, until fmi2Reset (or an
-# fmi2SetFMUstate of a state taken before the fault).  A problem with one
-# doStep's own arguments or inputs (step size, current time, a non-finite
-# input) discards that step only: the state is untouched and the master may
-# retry.
-
 #: Largest communication step a doStep accepts [s].
 MAX_STEP = 1.0e6
 #: Key of the placeholder state returned when a state cannot be (de)serialised.
 BAD_STATE = "__qcfmu_invalid_state__"
 
 
-def fault(slave, message: str) -> None:
-    """Log ``message`` at fmi2Error and keep the first fault (doStep then discards)."""
-    if slave._fault is None:
-        slave._fault = message
-    slave.log(message, Fmi2Status.error)
+class State(enum.Flag):
+    """Where an instance is in the FMI 2.0 co-simulation call sequence."""
+
+    INSTANTIATED = enum.auto()         #: after fmi2Instantiate or fmi2Reset
+    INITIALIZATION_MODE = enum.auto()  #: between fmi2Enter- and fmi2ExitInitializationMode
+    STEP_COMPLETE = enum.auto()        #: initialised; doStep allowed
+    TERMINATED = enum.auto()           #: after fmi2Terminate
+    ERROR = enum.auto()                #: holds a fault: only gets, states, terminate, reset
 
 
-def unexpected(slave, where: str, exc: BaseException) -> None:
-    """A fault for an exception that no check caught (a bug or a numerical accident)."""
-    fault(slave, f"{where}: internal error {type(exc).__name__}: {exc}; the instance "
-                 f"refuses to step until fmi2Reset")
+_ANY = (State.INSTANTIATED | State.INITIALIZATION_MODE | State.STEP_COMPLETE | State.TERMINATED
+        | State.ERROR)
+_SETTABLE = State.INSTANTIATED | State.INITIALIZATION_MODE | State.STEP_COMPLETE
+_STEP_COMPLETE = State.STEP_COMPLETE
+
+#: The states each FMI function may be called in (fmi2Reset and fmi2FreeInstance are
+#: handled by pythonfmu itself: always allowed).
+ALLOWED: dict[str, State] = {
+    "fmi2SetupExperiment": State.INSTANTIATED,
+    "fmi2EnterInitializationMode": State.INSTANTIATED,
+    "fmi2ExitInitializationMode": State.INITIALIZATION_MODE,
+    "fmi2DoStep": State.STEP_COMPLETE,
+    "fmi2Terminate": State.STEP_COMPLETE | State.ERROR,
+    "fmi2SetReal": _SETTABLE, "fmi2SetInteger": _SETTABLE,
+    "fmi2SetBoolean": _SETTABLE, "fmi2SetString": _SETTABLE,
+    "fmi2GetReal": _ANY, "fmi2GetInteger": _ANY, "fmi2GetBoolean": _ANY, "fmi2GetString": _ANY,
+    "fmi2GetFMUstate": _ANY, "fmi2SetFMUstate": _ANY,
+}
+
+_CAUSALITY = {c.name: c for c in Fmi2Causality}
+_VARIABILITY = {v.name: v for v in Fmi2Variability}
+_INITIAL = {i.name: i for i in Fmi2Initial}
 
 
-def step_refusal(slave, current_time, step_size) -> bool:
-    """The checks every doStep starts with; True when this step must be discarded.
+def _state_names(states: State) -> str:
+    return ", ".join(s.name for s in State if s in states and s.name)
 
-    Refuses (and logs why) a step while the instance holds a fault, before
-    initialisation, or with a bad step size or current time.
+
+class ValueTable:
+    """The current value of every variable of an interface, by value reference.
+
+    ``vals[vr]`` holds each variable's value (outputs are rewritten by the
+    slave's refresh); ``setters[vr]`` is None for read-only variables.
     """
-    if slave._fault is not None:
-        return not refused(slave)
-    if not slave._initialized:
-        log_error(slave, "doStep called before fmi2ExitInitializationMode; step discarded")
-        return True
-    problem = check_step(slave, slave._time, current_time, step_size)
-    if problem is not None:
-        log_error(slave, problem)
-        return True
-    return False
+
+    def __init__(self, table: tuple[Var, ...]):
+        self.vals: list[Any] = [v.start if v.start is not None else 0.0 for v in table]
+        self.real = frozenset(i for i, v in enumerate(table) if v.kind == "Real")
+        self.integer = frozenset(i for i, v in enumerate(table) if v.kind == "Integer")
+        self.names = [v.name for v in table]
+        self.kinds = [v.kind for v in table]
+        self.causality = [v.causality for v in table]
+        self.vr = {v.name: i for i, v in enumerate(table)}
+        self.setters: list[Callable[[Any], None] | None] = [None] * len(table)
+
+    def describe(self, vr: int) -> str:
+        """'name (value reference n)', or why ``vr`` does not exist."""
+        if 0 <= vr < len(self.names):
+            return f"{self.names[vr]} (value reference {vr})"
+        return (f"value reference {vr & 0xFFFFFFFF}, which does not exist (this FMU's value "
+                f"references are 0..{len(self.names) - 1})")
+
+    def why_not(self, vr: int, kind: str, setting: bool) -> str:
+        """Why ``vr`` cannot be got or set as a ``kind``."""
+        if not 0 <= vr < len(self.names):
+            return self.describe(vr)
+        actual = self.kinds[vr]
+        if actual != kind:
+            return (f"{self.describe(vr)} is of type {actual}, not {kind}; use "
+                    f"fmi2{'Set' if setting else 'Get'}{actual}")
+        return f"{self.describe(vr)} is an {self.causality[vr]}; it cannot be set"
 
 
-def refused(slave) -> bool:
-    """The doStep refusal: log it; False (fmi2Discard)."""
-    slave.log(f"doStep refused: {slave._fault}; call fmi2Reset to start again", Fmi2Status.error)
-    return False
+class Slave(Fmi2Slave):
+    """An FMU slave with a value table, a checked lifecycle and a fault policy.
 
+    Subclasses set ``info`` and implement :meth:`compute_outputs` and
+    :meth:`advance`; the other hooks have defaults.  Attributes a subclass
+    uses: ``p`` (parameters by name, as set), ``u`` (inputs by name), ``time``
+    [s], ``state``, ``fault`` (the first fault's message, or None), ``vals``
+    (the value table's values) and ``dirty`` (outputs must be recomputed).
+    """
 
-def _vr_text(table: ValueTable, vr: int) -> str:
-    if 0 <= vr < len(table.names):
-        return f"{table.names[vr]} (value reference {vr})"
-    return (f"value reference {vr & 0xFFFFFFFF}, which does not exist (this FMU's value "
-            f"references are 0..{len(table.names) - 1})")
+    info: ClassVar[FmuInfo]
+    author = "qcfmu"
+    license = "MIT"
+    version = "0.1.0"
 
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        info = self.info
+        self.modelName = info.model_identifier
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=info.stop_time,
+                                                    step_size=info.step_size)
+        self.state = State.INSTANTIATED
+        self.fault: str | None = None
+        self.time = 0.0
+        self.dirty = True
+        self.table = table = ValueTable(info.variables)
+        self.vals = table.vals
+        variables = info.variables
+        self.p: dict[str, Any] = {v.name: v.start for v in variables if v.causality == "parameter"}
+        self.u: dict[str, Any] = {v.name: v.start for v in variables if v.causality == "input"}
+        self.tunable = tuple(v.name for v in variables
+                             if v.causality == "parameter" and v.variability == "tunable")
+        outputs = [i for i, v in enumerate(variables) if v.causality == "output"]
+        self.out0, self.n_out = outputs[0], len(outputs)
+        assert outputs == list(range(self.out0, self.out0 + self.n_out)), "outputs contiguous"
+        for vr, var in enumerate(variables):
+            setter: Callable[[Any], None] | None = None
+            if var.causality == "parameter":
+                setter = (lambda value, n=var.name: self._set_parameter(n, value))
+            elif var.causality == "input":
+                setter = (lambda value, n=var.name: self._set_input(n, value))
+            table.setters[vr] = setter
+            self._register(var, (lambda i=vr: self._value(i)), setter)
 
-def _why_not(table: ValueTable, vr: int, kind: str, setting: bool) -> str:
-    """Why ``vr`` cannot be got/set as ``kind``."""
-    if not 0 <= vr < len(table.names):
-        return _vr_text(table, vr)
-    actual = table.kinds[vr]
-    if actual != kind:
-        return (f"{_vr_text(table, vr)} is of type {actual}, not {kind}; use "
-                f"fmi2{'Set' if setting else 'Get'}{actual}")
-    return f"{_vr_text(table, vr)} is an {table.causality[vr]}; it cannot be set"
+    def _register(self, var: Var, getter, setter) -> None:
+        cls = Real if var.kind == "Real" else Integer
+        kw: dict[str, Any] = dict(causality=_CAUSALITY[var.causality],
+                                  variability=_VARIABILITY[var.variability],
+                                  description=var.description, getter=getter, setter=setter)
+        if var.initial is not None:
+            kw["initial"] = _INITIAL[var.initial]
+        if var.start is not None:
+            kw["start"] = var.start
+        self.register_variable(cls(var.name, **kw))
 
+    # -- hooks for subclasses --------------------------------------------------------------
+    def compute_outputs(self) -> list[float]:
+        """Every output, in table order, for the current values."""
+        raise NotImplementedError
 
-def _bad_get(slave, call: str, kind: str, vrs, default):
-    t = slave._table
-    bad = next(vr for vr in vrs if not (0 <= vr < len(t.kinds) and t.kinds[vr] == kind))
-    fault(slave, f"{call}: {_why_not(t, bad, kind, False)}; {default!r} returned for it")
+    def advance(self, t: float, h: float) -> bool:
+        """Step from ``t`` by ``h`` (arguments already checked); False discards the step."""
+        raise NotImplementedError
 
+    def check_parameters(self) -> list[str]:
+        """At fmi2ExitInitializationMode: one message per unusable parameter ([] = fine)."""
+        return []
 
-def fast_get_real(slave, vrs):
-    """Fmi2Slave.get_real without per-variable getter calls (never raises)."""
-    try:
-        if slave._dirty:
-            slave._refresh()
-        t = slave._table
-        vals = t.vals
-        if t.real.issuperset(vrs):
-            return [vals[vr] for vr in vrs]
-        _bad_get(slave, "fmi2GetReal", "Real", vrs, math.nan)
-        return [vals[vr] if vr in t.real else math.nan for vr in vrs]
-    except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu
-        unexpected(slave, "fmi2GetReal", exc)
-        return [math.nan] * len(vrs)
+    def parameter_changed(self, name: str) -> None:
+        """A parameter was set before initialisation (``self.p[name]`` is the new value)."""
 
+    def tune(self, name: str, value: Any) -> None:
+        """A tunable parameter set after initialisation: check, apply or ``fail``."""
 
-def fast_set_real(slave, vrs, values):
-    """Fmi2Slave.set_real through the table's setters (never raises)."""
-    try:
-        t = slave._table
-        setters = t.setters
-        for vr, value in zip(vrs, values):
-            f = setters[vr] if (vr in t.real) else None
-            if f is None:
-                fault(slave, f"fmi2SetReal: {_why_not(t, vr, 'Real', True)} (value {value!r} "
-                             f"ignored)")
-                continue
-            f(value)
-    except Exception as exc:  # noqa: BLE001
-        unexpected(slave, "fmi2SetReal", exc)
+    def input_changed(self, name: str) -> None:
+        """An input was set (``self.u[name]`` is the new value)."""
 
+    def save(self) -> dict[str, Any]:
+        """The subclass's part of the FMU state, JSON-able."""
+        return {}
 
-def safe_get_integer(slave, vrs):
-    try:
-        t = slave._table
-        if not t.integer.issuperset(vrs):
-            _bad_get(slave, "fmi2GetInteger", "Integer", vrs, 0)
-        return [int(slave.vars[vr].getter()) if vr in t.integer else 0 for vr in vrs]
-    except Exception as exc:  # noqa: BLE001
-        unexpected(slave, "fmi2GetInteger", exc)
-        return [0] * len(vrs)
+    def restore(self, state: dict[str, Any]) -> None:
+        """Check and apply the subclass's part of ``state`` (raise ValueError if not ours)."""
 
+    # -- fault policy (docs/faults.md) ------------------------------------------------------
+    def log_error(self, message: str) -> None:
+        """Log at fmi2Error without a fault (a step discarded, the instance goes on)."""
+        self.log(message, Fmi2Status.error)
 
-def safe_set_integer(slave, vrs, values):
-    try:
-        t = slave._table
-        for vr, value in zip(vrs, values):
-            f = t.setters[vr] if vr in t.integer else None
-            if f is None:
-                fault(slave, f"fmi2SetInteger: {_why_not(t, vr, 'Integer', True)} (value "
-                             f"{value!r} ignored)")
-                continue
-            f(value)
-    except Exception as exc:  # noqa: BLE001
-        unexpected(slave, "fmi2SetInteger", exc)
+    def fail(self, message: str) -> None:
+        """Log ``message`` at fmi2Error and enter ERROR (the first fault is kept)."""
+        if self.fault is None:
+            self.fault = message
+        self.state = State.ERROR
+        self.log(message, Fmi2Status.error)
 
+    def unexpected(self, where: str, exc: BaseException) -> None:
+        """A fault for an exception no check caught (a bug or a numerical accident)."""
+        self.fail(f"{where}: internal error {type(exc).__name__}: {exc}; the instance "
+                  f"refuses to step until fmi2Reset")
 
-def _no_such_kind(kind: str, default):
-    def get(slave, vrs):
+    def allowed(self, call: str) -> bool:
+        """Is ``call`` allowed in the current state?  If not, refuse it (ERROR)."""
+        if self.state in ALLOWED[call]:
+            return True
+        self.refuse(call)
+        return False
+
+    def refuse(self, call: str) -> None:
+        """Log why ``call`` is not allowed now; the instance enters ERROR.
+
+        Except a doStep before initialisation, which discards that step only.
+        """
+        name = "doStep" if call == "fmi2DoStep" else call
+        if self.state is State.ERROR:
+            self.log_error(f"{name} refused: {self.fault}; call fmi2Reset to start again")
+            return
+        if self.state is State.TERMINATED:
+            self.fault = "the instance is terminated (fmi2Terminate was called)"
+            self.state = State.ERROR
+            self.log_error(f"{name} refused: {self.fault}; call fmi2Reset to start again")
+            return
+        if call == "fmi2DoStep":   # before initialisation: that step only (the state stays)
+            self.log_error("doStep called before fmi2ExitInitializationMode; step discarded")
+            return
+        self.fail(f"{call}: illegal call sequence: not allowed in state {self.state.name} "
+                  f"(allowed in {_state_names(ALLOWED[call])}); the instance refuses to step "
+                  f"until fmi2Reset")
+
+    # -- values --------------------------------------------------------------------------
+    def _value(self, vr: int):
+        if self.dirty:
+            self.refresh()
+        return self.vals[vr]
+
+    def refresh(self) -> None:
+        """Recompute the outputs into the value table."""
+        self.vals[self.out0:self.out0 + self.n_out] = self.compute_outputs()
+        self.dirty = False
+
+    def _set_parameter(self, name: str, value: Any) -> None:
+        if self.state is _STEP_COMPLETE:
+            if name in self.tunable:
+                self.tune(name, value)
+            else:
+                only = ""
+                if self.tunable:
+                    verb = "is" if len(self.tunable) == 1 else "are"
+                    only = f"; only {', '.join(self.tunable)} {verb} tunable"
+                self.fail(f"parameter {name} is fixed: it cannot change after initialisation "
+                          f"(value {value!r} ignored){only}")
+            return
+        self.p[name] = value
+        self.vals[self.table.vr[name]] = value
+        self.parameter_changed(name)
+        self.dirty = True
+
+    def _set_input(self, name: str, value: Any) -> None:
+        self.u[name] = value
+        self.vals[self.table.vr[name]] = value
+        self.input_changed(name)
+        self.dirty = True
+
+    def _bad_get(self, call: str, kind: str, vrs, default) -> None:
+        t = self.table
+        bad = next(vr for vr in vrs if not (0 <= vr < len(t.kinds) and t.kinds[vr] == kind))
+        self.fail(f"{call}: {t.why_not(bad, kind, False)}; {default!r} returned for it")
+
+    def get_real(self, vrs):
+        try:
+            if self.dirty:
+                self.refresh()
+            t = self.table
+            vals = self.vals
+            if t.real.issuperset(vrs):
+                return [vals[vr] for vr in vrs]
+            self._bad_get("fmi2GetReal", "Real", vrs, math.nan)
+            return [vals[vr] if vr in t.real else math.nan for vr in vrs]
+        except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu
+            self.unexpected("fmi2GetReal", exc)
+            return [math.nan] * len(vrs)
+
+    def get_integer(self, vrs):
+        try:
+            t = self.table
+            if not t.integer.issuperset(vrs):
+                self._bad_get("fmi2GetInteger", "Integer", vrs, 0)
+            return [int(self.vals[vr]) if vr in t.integer else 0 for vr in vrs]
+        except Exception as exc:  # noqa: BLE001
+            self.unexpected("fmi2GetInteger", exc)
+            return [0] * len(vrs)
+
+    def _set(self, call: str, kind: str, kinds: frozenset, vrs, values) -> None:
+        try:
+            settable = self.state in ALLOWED[call]
+            if not settable and self.state is not State.ERROR:
+                self.refuse(call)
+                return
+            setters = self.table.setters
+            for vr, value in zip(vrs, values):
+                f = setters[vr] if vr in kinds else None
+                if f is None:
+                    self.fail(f"{call}: {self.table.why_not(vr, kind, True)} (value {value!r} "
+                              f"ignored)")
+                elif settable:
+                    f(value)
+                else:   # ERROR: checked as always, but not applied
+                    self.log_error(f"{call} refused: {self.table.describe(vr)} = {value!r} "
+                                   f"ignored: {self.fault}; call fmi2Reset to start again")
+        except Exception as exc:  # noqa: BLE001
+            self.unexpected(call, exc)
+
+    def set_real(self, vrs, values):
+        self._set("fmi2SetReal", "Real", self.table.real, vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set("fmi2SetInteger", "Integer", self.table.integer, vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set("fmi2SetBoolean", "Boolean", frozenset(), vrs, values)
+
+    def set_string(self, vrs, values):
+        self._set("fmi2SetString", "String", frozenset(), vrs, values)
+
+    def get_boolean(self, vrs):
+        return self._no_such_kind("Boolean", False, vrs)
+
+    def get_string(self, vrs):
+        return self._no_such_kind("String", "", vrs)
+
+    def _no_such_kind(self, kind: str, default, vrs):
         try:
             if len(vrs):
-                _bad_get(slave, f"fmi2Get{kind}", kind, vrs, default)
+                self._bad_get(f"fmi2Get{kind}", kind, vrs, default)
         except Exception as exc:  # noqa: BLE001
-            unexpected(slave, f"fmi2Get{kind}", exc)
+            self.unexpected(f"fmi2Get{kind}", exc)
         return [default] * len(vrs)
 
-    def set_(slave, vrs, values):
-        try:
-            for vr, value in zip(vrs, values):
-                fault(slave, f"fmi2Set{kind}: {_why_not(slave._table, vr, kind, True)} (value "
-                             f"{value!r} ignored)")
-        except Exception as exc:  # noqa: BLE001
-            unexpected(slave, f"fmi2Set{kind}", exc)
-
-    return get, set_
-
-
-safe_get_boolean, safe_set_boolean = _no_such_kind("Boolean", False)
-safe_get_string, safe_set_string = _no_such_kind("String", "")
-
-
-def _guard(method, call: str):
-    def guarded(self, *args):
-        try:
-            return method(self, *args)
-        except Exception as exc:  # noqa: BLE001
-            unexpected(self, call, exc)
-            return None
-
-    guarded.__name__ = method.__name__
-    guarded.__doc__ = method.__doc__
-    guarded._qcfmu_guarded = True
-    return guarded
-
-
-def _guard_setup(method):
+    # -- the call sequence -------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         try:
-            if not math.isfinite(start_time):
-                fault(self, f"fmi2SetupExperiment: startTime = {start_time!r} s is outside "
-                            f"its allowed range: a finite time")
+            if not self.allowed("fmi2SetupExperiment"):
                 return
-            method(self, start_time, stop_time, tolerance)
+            if not math.isfinite(start_time):
+                self.fail(f"fmi2SetupExperiment: startTime = {start_time!r} s is outside its "
+                          f"allowed range: a finite time")
+                return
+            self.time = float(start_time)
+            self.dirty = True
         except Exception as exc:  # noqa: BLE001
-            unexpected(self, "fmi2SetupExperiment", exc)
+            self.unexpected("fmi2SetupExperiment", exc)
 
-    setup_experiment._qcfmu_guarded = True
-    return setup_experiment
+    def enter_initialization_mode(self):
+        try:
+            if self.allowed("fmi2EnterInitializationMode"):
+                self.state = State.INITIALIZATION_MODE
+        except Exception as exc:  # noqa: BLE001
+            self.unexpected("fmi2EnterInitializationMode", exc)
 
+    def exit_initialization_mode(self):
+        try:
+            if not self.allowed("fmi2ExitInitializationMode"):
+                return
+            problems = self.check_parameters()
+            for message in problems:    # each logged; the first is the fault
+                self.fail(message)
+            if not problems:
+                self.state = State.STEP_COMPLETE
+                self.dirty = True
+        except Exception as exc:  # noqa: BLE001
+            self.unexpected("fmi2ExitInitializationMode", exc)
 
-def _guard_terminate(method):
+    def do_step(self, current_time, step_size):
+        try:    # nothing may reach pythonfmu: an exception there is fmi2Fatal
+            t = self.time
+            if (self.state is not _STEP_COMPLETE or not 0.0 < step_size <= MAX_STEP
+                    or not abs(current_time - t) <= TIME_TOLERANCE + 1e-12 * abs(t)):
+                return self._refuse_step(current_time, step_size)
+            if self.advance(current_time, step_size):
+                self.time = current_time + step_size
+                return True
+            return False
+        except Exception as exc:  # noqa: BLE001
+            self.unexpected(f"fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s)", exc)
+            return False
+
+    def _refuse_step(self, current_time, step_size) -> bool:
+        """Log why this doStep is refused; False (fmi2Discard).
+
+        A bad step size or current time discards this step only; a doStep in a
+        state other than STEP_COMPLETE is an illegal call (ERROR).
+        """
+        if self.state is not _STEP_COMPLETE:
+            self.refuse("fmi2DoStep")
+            return False
+        expected = self.time
+        tol = TIME_TOLERANCE + 1e-12 * abs(expected)
+        if not 0.0 < step_size <= MAX_STEP:    # also NaN
+            self.log_error(f"doStep: communicationStepSize = {step_size!r} s is outside its "
+                           f"allowed range (0, {MAX_STEP:g}] s; step discarded")
+        elif not math.isfinite(current_time):
+            self.log_error(f"doStep: currentCommunicationPoint = {current_time!r} s is not "
+                           f"finite; step discarded")
+        else:
+            self.log_error(f"doStep: currentCommunicationPoint = {current_time!r} s, but the FMU "
+                           f"is at t = {expected!r} s (allowed mismatch {tol:g} s); this FMU "
+                           f"cannot rewind or skip time (use fmi2Reset or fmi2SetFMUstate); "
+                           f"step discarded")
+        return False
+
     def terminate(self):
         try:
-            method(self)
+            if self.allowed("fmi2Terminate") and self.state is _STEP_COMPLETE:
+                self.state = State.TERMINATED
         except Exception as exc:  # noqa: BLE001
-            unexpected(self, "fmi2Terminate", exc)
-        if self._fault is None:     # not an error: doStep after fmi2Terminate is refused
-            self._fault = "the instance is terminated (fmi2Terminate was called)"
+            self.unexpected("fmi2Terminate", exc)
 
-    terminate._qcfmu_guarded = True
-    return terminate
-
-
-def _guard_get_state(method):
+    # -- FMU state ---------------------------------------------------------------------------
     def _get_fmu_state(self):
+        """Everything that decides this instance's future, as a JSON-able dict.
+
+        pythonfmu keeps the dict as the fmi2FMUstate and serialises it with
+        json (floats round-trip exactly; NaN and +-inf as NaN/Infinity, None as
+        null).  p: the parameters as set; time; state (the lifecycle state's
+        name), initialized and fault; then the subclass's :meth:`save`.
+        """
         try:
-            return method(self)
+            return {"p": dict(self.p), "time": self.time, "state": self.state.name,
+                    "initialized": self.state in State.STEP_COMPLETE | State.TERMINATED,
+                    "fault": self.fault, **self.save()}
         except Exception as exc:  # noqa: BLE001
-            unexpected(self, "fmi2GetFMUstate", exc)
+            self.unexpected("fmi2GetFMUstate", exc)
             return {BAD_STATE: f"fmi2GetFMUstate failed ({type(exc).__name__}: {exc})"}
 
-    _get_fmu_state._qcfmu_guarded = True
-    return _get_fmu_state
-
-
-def _guard_set_state(method):
     def _set_fmu_state(self, state):
         try:
             if isinstance(state, dict) and BAD_STATE in state:
-                fault(self, f"fmi2SetFMUstate: not a usable state: {state[BAD_STATE]}; "
-                            f"state not restored")
+                self.fail(f"fmi2SetFMUstate: not a usable state: {state[BAD_STATE]}; state not "
+                          f"restored")
                 return
-            method(self, state)
+            p = dict(state["p"])
+            if set(p) != set(self.p):
+                raise ValueError("parameters do not match this FMU's")
+            time, fault = float(state["time"]), state["fault"]
+            if fault is not None and not isinstance(fault, str):
+                raise ValueError("the fault is not a message")
+            if "state" in state:
+                lifecycle = State[state["state"]]
+            else:
+                lifecycle = (State.ERROR if fault is not None else State.STEP_COMPLETE
+                             if state["initialized"] else State.INSTANTIATED)
+            self.restore(state)       # checked first, then applied: the instance changes here
+            self.p = p
+            for name, value in p.items():
+                self.vals[self.table.vr[name]] = value
+            self.time, self.state, self.fault = time, lifecycle, fault
+            self.dirty = True
         except Exception as exc:  # noqa: BLE001
-            fault(self, f"fmi2SetFMUstate: the state is not a state of this FMU "
-                        f"({type(exc).__name__}: {exc}); the instance may be partly restored: "
-                        f"set a valid state or call fmi2Reset")
+            self.fail(f"fmi2SetFMUstate: the state is not a state of this FMU "
+                      f"({type(exc).__name__}: {exc}); the instance may be partly restored: "
+                      f"set a valid state or call fmi2Reset")
 
-    _set_fmu_state._qcfmu_guarded = True
-    return _set_fmu_state
-
-
-def _guard_to_bytes(func):
-    # A staticmethod (called on the class, no instance to log through): a state
-    # that cannot be serialised becomes a placeholder that fmi2SetFMUstate reports.
-    def to_bytes(state):
+    @staticmethod
+    def _fmu_state_to_bytes(state):
+        # A staticmethod (no instance to log through): a state that cannot be
+        # serialised becomes a placeholder that fmi2SetFMUstate reports.
         try:
-            return func(state)
+            return Fmi2Slave._fmu_state_to_bytes(state)
         except Exception as exc:  # noqa: BLE001
-            return func({BAD_STATE: f"fmi2SerializeFMUstate failed ({type(exc).__name__}: "
-                                    f"{exc})"})
+            return Fmi2Slave._fmu_state_to_bytes(
+                {BAD_STATE: f"fmi2SerializeFMUstate failed ({type(exc).__name__}: {exc})"})
 
-    to_bytes._qcfmu_guarded = True
-    return staticmethod(to_bytes)
-
-
-def _guard_from_bytes(func):
-    def from_bytes(data):
+    @staticmethod
+    def _fmu_state_from_bytes(data):
         try:
-            return func(data)
+            return Fmi2Slave._fmu_state_from_bytes(data)
         except Exception as exc:  # noqa: BLE001
             return {BAD_STATE: f"fmi2DeSerializeFMUstate: these {len(data)} bytes are not a "
                                f"serialised state of this FMU ({type(exc).__name__}: {exc})"}
-
-    from_bytes._qcfmu_guarded = True
-    return staticmethod(from_bytes)
-
-
-def harden(cls):
-    """Make every FMI callback of slave class ``cls`` exception-safe; returns ``cls``.
-
-    The per-step callbacks (do_step, get_real, set_real) are not wrapped (a
-    wrapper costs a call per step): the slaves catch inside them, and
-    fast_get_real / fast_set_real do so too.  Everything else is wrapped here:
-    an exception becomes a logged fault; get_integer/boolean/string and
-    set_integer/boolean/string check kinds and value references; state
-    (de)serialisation of garbage gives a placeholder that fmi2SetFMUstate
-    reports instead of applying.
-    """
-    for name, call in (("enter_initialization_mode", "fmi2EnterInitializationMode"),
-                       ("exit_initialization_mode", "fmi2ExitInitializationMode")):
-        method = getattr(cls, name)
-        if not getattr(method, "_qcfmu_guarded", False):
-            setattr(cls, name, _guard(method, call))
-    wrappers = {"setup_experiment": _guard_setup, "terminate": _guard_terminate,
-                "_get_fmu_state": _guard_get_state, "_set_fmu_state": _guard_set_state}
-    for name, wrap in wrappers.items():
-        method = getattr(cls, name)
-        if not getattr(method, "_qcfmu_guarded", False):
-            setattr(cls, name, wrap(method))
-    for name, wrap in (("_fmu_state_to_bytes", _guard_to_bytes),
-                       ("_fmu_state_from_bytes", _guard_from_bytes)):
-        func = getattr(cls, name)   # a staticmethod read through the class: the function
-        if not getattr(func, "_qcfmu_guarded", False):
-            setattr(cls, name, wrap(func))
-    safe = {"get_integer": safe_get_integer, "set_integer": safe_set_integer,
-            "get_boolean": safe_get_boolean, "set_boolean": safe_set_boolean,
-            "get_string": safe_get_string, "set_string": safe_set_string}
-    for name, func in safe.items():
-        if name not in cls.__dict__:
-            setattr(cls, name, func)
-    return cls
