@@ -163,6 +163,106 @@ ISO8608_PARAMETERS: tuple[ParameterSpec, ...] = (
 )
 _ROAD_BY_NAME = {p.name: p for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)}
 
+#: Suspension control laws, in the order of their FMU integer codes (1-based); see
+#: qcfmu.core.controller and docs/control.md.
+LAWS: tuple[str, ...] = ("passive", "skyhook-active", "groundhook-active", "hybrid-active",
+                         "skyhook-semi", "skyhook-semi-continuous", "lqr-active")
+#: The laws whose force is a controlled damper's (dissipative by construction).
+SEMI_ACTIVE_LAWS: tuple[str, ...] = ("skyhook-semi", "skyhook-semi-continuous")
+
+
+def law_code(law: str) -> int:
+    """FMU integer code of a control law name (passive=1, skyhook-active=2, ...)."""
+    try:
+        return LAWS.index(law) + 1
+    except ValueError:
+        raise ParameterError(unknown_name_message("control law", law, LAWS)) from None
+
+
+def law_name(code: int) -> str:
+    """Control law name of an FMU integer code; ParameterError if out of range."""
+    if isinstance(code, bool) or not isinstance(code, int) or not 1 <= code <= len(LAWS):
+        raise ParameterError(
+            f"law = {code!r} is outside its allowed range [1, {len(LAWS)}] "
+            f"({', '.join(f'{i + 1}={n}' for i, n in enumerate(LAWS))})")
+    return LAWS[code - 1]
+
+
+_LAW_DOC = ", ".join(f"{i + 1}={n}" for i, n in enumerate(LAWS))
+#: Gains of the given lqr-active feedback F = -sum(g_x x) (lqr_gains = 1), by state.
+LQR_GAIN_STATES: tuple[str, ...] = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u")
+
+#: The suspension controller's parameters (SuspensionController.fmu).  The names
+#: differ from every car and road parameter, so one ``--param NAME=VALUE`` reaches
+#: either.  lqr-active also reads the car parameters (its design model), under the
+#: car's own names.
+CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("law", "", f"control law: {_LAW_DOC}", 1, 1, True, len(LAWS), integer=True),
+    ParameterSpec("c_sky", "N.s/m", "skyhook damping (force -c_sky v_s)", 2500.0, 0.0, True,
+                  1.0e7),
+    ParameterSpec("c_gnd", "N.s/m", "groundhook damping (force +c_gnd v_u on M_s, -c_gnd v_u "
+                  "on M_u)", 1500.0, 0.0, True, 1.0e7),
+    ParameterSpec("alpha", "1", "hybrid blend: alpha * skyhook + (1 - alpha) * groundhook",
+                  0.5, 0.0, True, 1.0),
+    ParameterSpec("c_min", "N.s/m", "controlled damper's lowest damping (semi-active)", 300.0,
+                  0.0, True, 1.0e7),
+    ParameterSpec("c_max", "N.s/m", "controlled damper's highest damping (semi-active; "
+                  ">= c_min)", 4000.0, 0.0, True, 1.0e7),
+    ParameterSpec("F_max", "N", "actuator saturation: |F_act| <= F_max", 5000.0, 0.0, False,
+                  1.0e7),
+    ParameterSpec("w_comfort", "kg2", "LQR weight on the sprung-mass acceleration a_s^2 "
+                  "(cost w_comfort a_s^2 + w_road (z_u - z_y)^2 + w_travel (z_s - z_u)^2 + "
+                  "F_act^2)", 1.0e4, 0.0, True, 1.0e15),
+    ParameterSpec("w_road", "N2/m2", "LQR weight on the tire deflection (z_u - z_y)^2",
+                  1.0e9, 0.0, True, 1.0e20),
+    ParameterSpec("w_travel", "N2/m2", "LQR weight on the suspension travel (z_s - z_u)^2",
+                  1.0e7, 0.0, True, 1.0e20),
+    ParameterSpec("lqr_gains", "", "lqr-active gains: 0 = computed from the weights at "
+                  "initialisation, 1 = the given g_* gains", 0, 0, True, 1, integer=True),
+    *(ParameterSpec(f"g_{s}", "N/m" if s.startswith("z") else "N.s/m",
+                    f"given lqr-active gain on {s} (F_act = -sum g_x x; lqr_gains = 1)",
+                    0.0, -1.0e9, True, 1.0e9) for s in LQR_GAIN_STATES),
+)
+CONTROLLER_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in CONTROLLER_PARAMETERS)
+_CONTROLLER_BY_NAME = {p.name: p for p in CONTROLLER_PARAMETERS}
+
+
+def controller_spec(name: str) -> ParameterSpec:
+    """The spec of controller parameter ``name``; the error suggests the nearest name."""
+    try:
+        return _CONTROLLER_BY_NAME[name]
+    except KeyError:
+        raise ParameterError(unknown_name_message("controller parameter", name,
+                                                  CONTROLLER_PARAMETER_NAMES)) from None
+
+
+def controller_parameters(overrides: Mapping[str, object] | None = None,
+                          **kw: object) -> dict[str, float]:
+    """Every controller parameter: defaults updated by ``overrides`` and ``kw``, checked.
+
+    ``law`` may be given by name or code; the result holds its code.  Raises
+    ParameterError naming the parameter and its allowed range, also for
+    c_min > c_max.
+    """
+    values: dict[str, float] = {p.name: p.default for p in CONTROLLER_PARAMETERS}
+    merged = dict(overrides or {})
+    merged.update(kw)
+    for name, value in merged.items():
+        if name == "law" and isinstance(value, str) and not value.strip().lstrip("-").isdigit():
+            value = law_code(value)
+        values[name] = controller_spec(name).check(value)
+    check_controller_combination(values)
+    return values
+
+
+def check_controller_combination(values: Mapping[str, float]) -> None:
+    """ParameterError if in-range controller parameters contradict each other."""
+    if values["c_min"] > values["c_max"]:
+        raise ParameterError(
+            f"c_min = {values['c_min']!r} N.s/m is above c_max = {values['c_max']!r} N.s/m: the "
+            f"controlled damper's range [c_min, c_max] must not be empty")
+
+
 #: Time after the wheel leaves the profile (or meets the step) at which a run stops [s].
 SETTLE_TIME = 3.0
 #: Default communication step / output interval [s].
@@ -262,4 +362,11 @@ def parse_assignment(text: str) -> tuple[str, float]:
         raise ParameterError(f"--param {text!r} must have the form NAME=VALUE, e.g. K_s=15000")
     name, _, value = text.partition("=")
     name = name.strip()
+    if name in _CONTROLLER_BY_NAME:
+        if name == "law" and not value.strip().lstrip("-").isdigit():
+            return name, law_code(value.strip())
+        return name, _CONTROLLER_BY_NAME[name].check(value.strip())
+    if name not in _CAR_BY_NAME:
+        raise ParameterError(unknown_name_message(   # the car's first: most --param are
+            "car parameter", name, (*CAR_PARAMETER_NAMES, *CONTROLLER_PARAMETER_NAMES)))
     return name, car_spec(name).check(value.strip())

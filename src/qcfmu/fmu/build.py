@@ -32,7 +32,8 @@ import zipfile
 from pathlib import Path
 
 from qcfmu.fmu import model_description
-from qcfmu.fmu.interface import QUARTER_CAR_INFO, ROAD_PROFILE_INFO, FmuInfo
+from qcfmu.fmu.interface import (QUARTER_CAR_INFO, ROAD_PROFILE_INFO,
+                                 SUSPENSION_CONTROLLER_INFO, FmuInfo)
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]       # src/qcfmu
 FMU_SRC_DIR = PACKAGE_DIR / "fmu"
@@ -40,7 +41,7 @@ DEFAULT_DEST = PACKAGE_DIR.parents[1] / "fmus"           # repo/fmus
 
 #: Modules of qcfmu bundled into each FMU (as package qcfmu_fmu).
 BUNDLED = ("core/__init__.py", "core/parameters.py", "core/road.py", "core/iso8608.py",
-           "core/car.py", "fmu/interface.py", "fmu/slave.py")
+           "core/car.py", "core/controller.py", "fmu/interface.py", "fmu/slave.py")
 RUNTIME_PACKAGE = "qcfmu_fmu"
 REQUIREMENTS = "numpy>=1.24\n"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -91,6 +92,7 @@ _IMPL_SUFFIX = "_slave"
 FMUS: dict[str, tuple[FmuInfo, str]] = {
     "QuarterCar": (QUARTER_CAR_INFO, "qcfmu_quartercar.py"),
     "RoadProfile": (ROAD_PROFILE_INFO, "qcfmu_roadprofile.py"),
+    "SuspensionController": (SUSPENSION_CONTROLLER_INFO, "qcfmu_controller.py"),
 }
 
 

@@ -40,6 +40,25 @@ instance to its start values; FMU states can be got, set and serialised (JSON in
 </ul>"""
 
 
+_CONTROL = """\
+v_r = v_s - v_u (suspension extending when > 0); F_act pushes M_s up and M_u down.
+1 passive:                 F = 0
+2 skyhook-active:          F = -c_sky v_s
+3 groundhook-active:       F = +c_gnd v_u
+4 hybrid-active:           F = alpha (-c_sky v_s) + (1 - alpha) (c_gnd v_u)
+5 skyhook-semi:            F = -c v_r,  c = c_max if v_s v_r > 0 else c_min
+6 skyhook-semi-continuous: F = -c v_r,  c = clip(c_sky v_s / v_r, c_min, c_max) if v_s v_r > 0
+                                         else c_min
+7 lqr-active:              F = -sum_x g_x x; g minimises the integral of
+                           w_comfort a_s^2 + w_road (z_u - z_y)^2 + w_travel (z_s - z_u)^2 + F^2
+                           (Riccati equation solved at initialisation from the car parameters),
+                           or the given g_* (lqr_gains = 1)
+then |F| <= F_max.  damper_c = c (semi-active laws, else 0); power = F v_r.
+Zero-order hold: the outputs are a function of the inputs; a master sets the car's state at a
+communication point, reads F_act and holds it over the step.  For the semi-active laws the
+controller is the whole damper: set the car's C_s to 0 (F v_r <= 0: dissipative)."""
+
+
 def render(info: FmuInfo) -> dict[str, bytes]:
     """{file name: bytes} of the FMU's documentation folder."""
     rows = []
@@ -47,7 +66,8 @@ def render(info: FmuInfo) -> dict[str, bytes]:
         rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in (
             v.name, vr, v.causality, v.variability, v.unit or "", "" if v.start is None else v.start,
             "" if v.min is None else v.min, "" if v.max is None else v.max, v.description)) + "</tr>")
-    body = EQUATIONS if info.model_identifier == "QuarterCar" else _ROAD
+    body = {"QuarterCar": EQUATIONS, "SuspensionController": _CONTROL}.get(
+        info.model_identifier, _ROAD)
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{info.model_identifier}</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
@@ -58,7 +78,8 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px}}<
 as FMI 2.0 co-simulation FMUs. Built with pythonfmu; needs a Python 3 interpreter with numpy
 (see resources/requirements.txt).</p>
 {_RUNNING.replace('THIS', info.model_identifier)}
-<h2>{"Equations of motion" if info.model_identifier == "QuarterCar" else "Profiles"}</h2>
+<h2>{ {"QuarterCar": "Equations of motion", "SuspensionController": "Control laws"}.get(
+    info.model_identifier, "Profiles")}</h2>
 <pre>{html.escape(body)}</pre>
 <h2>Variables</h2>
 <table><tr><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>unit</th>

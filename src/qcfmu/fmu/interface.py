@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..core.parameters import CAR_PARAMETERS, ISO8608_PARAMETERS, PROFILES, ROAD_PARAMETERS, DEFAULT_STEP
+from ..core.parameters import (CAR_PARAMETERS, CONTROLLER_PARAMETERS, DEFAULT_STEP,
+                               ISO8608_PARAMETERS, LAWS, PROFILES, ROAD_PARAMETERS)
 from ..core.road import RoadSpec
 
 
@@ -111,6 +112,30 @@ ROAD_PROFILE: tuple[Var, ...] = (
     *(_param_var(p) for p in ISO8608_PARAMETERS),
 )
 
+_STATE_DOC = {"z": "displacement from static equilibrium, positive up", "v": "velocity"}
+_BODY_DOC = {"h": "head", "b": "lower body", "s": "sprung mass", "u": "wheel"}
+_CONTROLLER_INPUTS = tuple(
+    Var(f"{q}_{b}", "Real", "input", "continuous", f"{_BODY_DOC[b]} {_STATE_DOC[q]} (the car's "
+        f"output {q}_{b}), sampled at each communication point", "m" if q == "z" else "m/s", 0.0)
+    for q in ("z", "v") for b in ("h", "b", "s", "u"))
+_ALL_INPUTS = tuple(v.name for v in _CONTROLLER_INPUTS)
+_LAW_CODES = ", ".join(f"{i + 1}={n}" for i, n in enumerate(LAWS))
+
+#: SuspensionController.fmu: the control law's parameters, then the car's (the design
+#: model of lqr-active, under the car's names), the car's state as inputs, the force.
+SUSPENSION_CONTROLLER: tuple[Var, ...] = (
+    *(_param_var(p) for p in CONTROLLER_PARAMETERS),
+    *_CAR_PARAMS,
+    *_CONTROLLER_INPUTS,
+    _out("F_act", "N", f"actuator force for the car's F_act input (+ on M_s, - on M_u), from "
+         f"the inputs at the step's start and held over the step (zero-order hold); law "
+         f"{_LAW_CODES}; |F_act| <= F_max", _ALL_INPUTS, _ALL_INPUTS),
+    _out("damper_c", "N.s/m", "controlled damping of the semi-active laws (F_act = -damper_c "
+         "(v_s - v_u) before saturation); 0 for the other laws", ("v_s", "v_u"), ("v_s", "v_u")),
+    _out("power", "W", "F_act (v_s - v_u): power into the suspension (<= 0 for the semi-active "
+         "laws: dissipated)", _ALL_INPUTS, _ALL_INPUTS),
+)
+
 #: Units used by either FMU, for UnitDefinitions: name -> (SI exponents, displayUnits).
 UNIT_DEFINITIONS: dict[str, tuple[dict[str, int], dict[str, tuple[float, float]]]] = {
     "kg": ({"kg": 1}, {}),
@@ -122,6 +147,10 @@ UNIT_DEFINITIONS: dict[str, tuple[dict[str, int], dict[str, tuple[float, float]]
     "N": ({"kg": 1, "m": 1, "s": -2}, {}),
     "N/m": ({"kg": 1, "s": -2}, {}),
     "N.s/m": ({"kg": 1, "s": -1}, {}),
+    "W": ({"kg": 1, "m": 2, "s": -3}, {}),
+    "1": ({}, {}),
+    "kg2": ({"kg": 2}, {}),
+    "N2/m2": ({"kg": 2, "s": -4}, {}),
 }
 
 
@@ -147,6 +176,14 @@ ROAD_PROFILE_INFO = FmuInfo(
     "ISO 8608 random road or sine, with its first two time derivatives and the time of the next "
     "breakpoint",
     ROAD_PROFILE, _ROAD_DEFAULT.default_stop_time)
+
+
+SUSPENSION_CONTROLLER_INFO = FmuInfo(
+    "SuspensionController",
+    "Sampled-data suspension controller for QuarterCar.fmu: reads the car's state at each "
+    "communication point and holds the actuator force F_act over the step (zero-order hold); "
+    f"laws {_LAW_CODES}",
+    SUSPENSION_CONTROLLER, _ROAD_DEFAULT.default_stop_time)
 
 
 def value_reference(variables: tuple[Var, ...], name: str) -> int:

@@ -1,0 +1,561 @@
+"""The exact closed-loop reference: the car with a suspension controller in the loop.
+
+Independent of the FMUs' code: the car's matrices come from
+:mod:`qcfmu.reference` (its own table of links), the control laws are
+written here again from the parameter table (as gain vectors for the linear
+laws), and the LQR gains are scipy's CARE solution of this module's own cost
+matrices.  It imports neither :mod:`qcfmu.core.car` nor
+:mod:`qcfmu.core.controller`.
+
+The plant is linear, ``x' = A x + b_z z_y + b_F F`` (x as in
+:data:`qcfmu.results.COLUMNS`, +F on the sprung mass, -F on the wheel), so:
+
+- :func:`continuous`: a linear law F = -k x closes the loop as
+  ``x' = (A - b_F k) x + b_z z_y``, solved exactly piece by piece (matrix
+  exponential, the road's own generators), like the open-loop reference.
+- :func:`sampled`: the sampled-data loop of a co-simulation -- the controller
+  samples the state at each communication point ``s_j`` (the uniform grid and
+  the road's breakpoints, where the master lands) and its force is held over
+  ``[s_j, s_j+1)``.  Exact for *every* law (the switching and saturating ones
+  too), since F is constant between samples: ``road_hold="exact"`` integrates
+  the true road (superposition: the open-loop exact response plus the exact
+  response to the held forces); ``road_hold="second-order"`` samples the road
+  the way the car FMU does (value, slope and curvature at s_j held as a
+  polynomial), which is the co-simulation's discretisation exactly.
+- :func:`switching`: the continuous-time loop of the semi-active laws, a
+  piecewise-linear system; see the function.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+from scipy.linalg import expm
+
+from qcfmu import reference
+from qcfmu.core.parameters import (GRAVITY, LAWS, SEMI_ACTIVE_LAWS, car_parameters,
+                                   controller_parameters, law_name)
+from qcfmu.core.road import RoadSpec
+from qcfmu.results import COLUMNS, Result
+
+#: Laws for which the continuous closed loop is linear (without saturation).
+LINEAR_LAWS = ("passive", "skyhook-active", "groundhook-active", "hybrid-active", "lqr-active")
+_STATES = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u")
+_ZS, _ZU, _VS, _VU = 2, 3, 6, 7
+#: Columns of a closed-loop result, after COLUMNS.
+CONTROL_COLUMNS = ("F_act", "damper_c", "power")
+_SNAP = 1.0e-9
+
+
+def plant(p: Mapping[str, float]):
+    """(A, b_z, b_F, M, C, K, f): the car's state space with the actuator input."""
+    M, C, K, f = reference.mechanical_matrices(p)
+    A, b_z = reference.state_space(p)
+    Minv = np.linalg.inv(M)
+    actuator = np.array([0.0, 0.0, 1.0, -1.0])   # +F on the sprung mass, -F on the wheel
+    b_F = np.concatenate([np.zeros(4), Minv @ actuator])
+    return A, b_z, b_F, M, C, K, f
+
+
+def lqr_gain(p: Mapping[str, float], w_comfort: float, w_road: float, w_travel: float):
+    """k (F = -k x) minimising  w_comfort a_s^2 + w_road (z_u - z_y)^2 +
+    w_travel (z_s - z_u)^2 + F^2  (road z_y = 0), by scipy's CARE."""
+    from scipy.linalg import solve_continuous_are
+
+    A, _, b_F, *_ = plant(p)
+    rows = np.zeros((3, 8))
+    d = np.zeros(3)
+    rows[0] = A[_VS]                  # a_s = A[v_s] x + b_F[v_s] F
+    d[0] = b_F[_VS]
+    rows[1, _ZU] = 1.0                # tire deflection (road at 0)
+    rows[2, _ZS], rows[2, _ZU] = 1.0, -1.0
+    W = np.diag([w_comfort, w_road, w_travel])
+    Q = rows.T @ W @ rows
+    N = rows.T @ W @ d
+    R = 1.0 + d @ W @ d
+    P = solve_continuous_are(A, b_F[:, None], Q, np.array([[R]]), s=N[:, None])
+    return (b_F @ P + N) / R
+
+
+def linear_gain(law: str, ctrl: Mapping[str, float], p: Mapping[str, float]) -> np.ndarray:
+    """k of a linear law, F = -k x (before saturation)."""
+    k = np.zeros(8)
+    c_sky, c_gnd, alpha = ctrl["c_sky"], ctrl["c_gnd"], ctrl["alpha"]
+    if law == "skyhook-active":
+        k[_VS] = c_sky
+    elif law == "groundhook-active":
+        k[_VU] = -c_gnd
+    elif law == "hybrid-active":
+        k[_VS] = alpha * c_sky
+        k[_VU] = -(1.0 - alpha) * c_gnd
+    elif law == "lqr-active":
+        if int(ctrl["lqr_gains"]) == 1:
+            k = np.array([ctrl[f"g_{s}"] for s in _STATES])
+        else:
+            k = lqr_gain(p, ctrl["w_comfort"], ctrl["w_road"], ctrl["w_travel"])
+    elif law != "passive":
+        raise ValueError(f"law {law!r} is not linear; linear laws: {', '.join(LINEAR_LAWS)}")
+    return k
+
+
+def surfaces(law: str, ctrl: Mapping[str, float], k: np.ndarray, x: np.ndarray,
+             sig=None) -> list[float]:
+    """The switching functions of a law at x: the law is linear where none changes sign.
+
+    For the semi-active laws v_s and v_r = v_s - v_u; for skyhook-semi-continuous also c_sky v_s - c v_r
+    (c = c_min, c_max); for every law F_lin -+ F_max (F_lin: the force before
+    saturation, itself linear within a mode of the other functions; ``sig``:
+    that mode's signs, default those at x).
+    """
+    v_s, v_r = x[_VS], x[_VS] - x[_VU]
+    g = [v_s, v_r] if law in SEMI_ACTIVE_LAWS else []
+    if law == "skyhook-semi-continuous":
+        g += [ctrl["c_sky"] * v_s - ctrl["c_min"] * v_r, ctrl["c_sky"] * v_s - ctrl["c_max"] * v_r]
+    F_lin = _mode_force(law, ctrl, k, x, np.sign(g) if sig is None else sig)[0]
+    return g + [F_lin - ctrl["F_max"], F_lin + ctrl["F_max"]]
+
+
+def _mode_force(law, ctrl, k, x, sig):
+    """(F before saturation, damper_c) with the law's switching decided by the signs ``sig``
+    of its switching functions (not by x): within a mode, F is linear in x."""
+    v_r = x[_VS] - x[_VU]
+    if law not in SEMI_ACTIVE_LAWS:
+        return -float(k @ x), 0.0
+    lo, hi = ctrl["c_min"], ctrl["c_max"]
+    if sig[0] * sig[1] <= 0:                   # v_s v_r <= 0: the damper cannot help
+        return -lo * v_r, lo
+    if law == "skyhook-semi":
+        return -hi * v_r, hi
+    if sig[3] * sig[1] > 0:                    # c_sky v_s / v_r > c_max
+        return -hi * v_r, hi
+    if sig[2] * sig[1] < 0:                    # c_sky v_s / v_r < c_min
+        return -lo * v_r, lo
+    return -ctrl["c_sky"] * x[_VS], (ctrl["c_sky"] * x[_VS] / v_r if v_r else lo)
+
+
+def mode_force(law, ctrl, k, x, sig):
+    """(F [N], damper_c [N.s/m]) in the mode given by all switching signs ``sig``."""
+    F, c = _mode_force(law, ctrl, k, x, sig)
+    if sig[-2] > 0:
+        return ctrl["F_max"], c
+    if sig[-1] < 0:
+        return -ctrl["F_max"], c
+    return F, c
+
+
+def law_force(law: str, ctrl: Mapping[str, float], k: np.ndarray, x: np.ndarray):
+    """(F [N], damper_c [N.s/m]) of any law at state x, saturated to F_max."""
+    sig = np.sign(surfaces(law, ctrl, k, x))
+    return mode_force(law, ctrl, k, x, sig)
+
+
+def _check(spec, car, ctrl):
+    if not isinstance(spec, RoadSpec):
+        raise TypeError(f"spec must be a qcfmu.core.road.RoadSpec, not {type(spec).__name__}")
+    p = car_parameters(car)
+    c = controller_parameters(ctrl)
+    return p, c, law_name(int(c["law"]))
+
+
+def _result(t, X, z, v, a, F, c, p, meta) -> Result:
+    """A Result with COLUMNS and CONTROL_COLUMNS from states, road and force samples."""
+    _, _, b_F, M, C, K, f = plant(p)
+    q, qd = X[:, :4], X[:, 4:]
+    Minv = np.linalg.inv(M)
+    acc = (-(q @ K.T) - (qd @ C.T) + np.outer(z, f)) @ Minv.T + np.outer(F, b_F[4:])
+    delta = (p["M_h"] + p["M_b"] + p["M_s"] + p["M_u"]) * GRAVITY / p["K_t"]
+    sig = {**{n: X[:, i] for i, n in enumerate(_STATES)},
+           "a_h": acc[:, 0], "a_b": acc[:, 1], "a_s": acc[:, 2], "a_u": acc[:, 3],
+           "z_y": z, "v_y": v, "a_y": a, "tire_deflection": z - q[:, 3],
+           "tire_force": p["K_t"] * (delta + z - q[:, 3]),
+           "suspension_travel": q[:, 2] - q[:, 3]}
+    sig = {n: np.asarray(sig[n], dtype=float) for n in COLUMNS}
+    sig.update(F_act=np.asarray(F, float), damper_c=np.asarray(c, float),
+               power=np.asarray(F, float) * (X[:, _VS] - X[:, _VU]))
+    return Result(time=np.asarray(t, float), signals=sig, meta=meta)
+
+
+# -- continuous-time loop, linear laws ------------------------------------------------
+
+def continuous(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] | None = None,
+               ctrl: Mapping[str, object] | None = None) -> Result:
+    """Exact continuous-time closed loop of a linear law at ``times`` [s] (from rest).
+
+    ValueError for a semi-active law (see :func:`switching`) and when the
+    force exceeds F_max (the loop would not be linear).
+    """
+    p, c, law = _check(spec, car, ctrl)
+    if law not in LINEAR_LAWS:
+        raise ValueError(f"continuous(): law {law!r} is not linear (use switching()); linear "
+                         f"laws: {', '.join(LINEAR_LAWS)}")
+    A, b_z, b_F, *_ = plant(p)
+    k = linear_gain(law, c, p)
+    Acl = A - np.outer(b_F, k)
+    t = np.asarray(times, dtype=float)
+    X, road = _exact_response(Acl, b_z, spec, t)
+    F = -(X @ k)
+    peak = float(np.abs(F).max())
+    if peak > c["F_max"]:
+        raise ValueError(f"continuous(): the {law} force reaches {peak:.6g} N > F_max = "
+                         f"{c['F_max']:g} N: the loop saturates and is not linear (raise F_max)")
+    return _result(t, X, road[:, 0], road[:, 1], road[:, 2], F, np.zeros_like(F), p,
+                   {"source": "closed-loop continuous", "law": law, "road": spec, "params": p,
+                    "controller": c})
+
+
+def _exact_response(A, b, spec, t):
+    """States and road (z, z', z'') at times t of x' = A x + b z_y(t) from rest (exact)."""
+    n = A.shape[0]
+    X = np.zeros((t.size, n))
+    road = np.zeros((t.size, 3))
+    pieces = reference._road_generator(spec)
+    starts = np.array([pc[0] for pc in pieces])
+    which = np.searchsorted(starts, t + _SNAP, side="right") - 1
+    x = np.zeros(n)
+    for j, (start, end, G, cvec, w0) in enumerate(pieces):
+        idx = np.nonzero(which == j)[0]
+        if G is None:      # iso8608 section: a sum of cosines
+            X[idx], road[idx], x = reference._cosine_sum_response(A, b, x, cvec, t[idx] - start,
+                                                                  end - start)
+            continue
+        if not math.isfinite(start):
+            road[idx] = [cvec @ w0, 0.0, 0.0]
+            continue
+        m = G.shape[0]
+        Aaug = np.zeros((n + m, n + m))
+        Aaug[:n, :n], Aaug[:n, n:], Aaug[n:, n:] = A, np.outer(b, cvec), G
+        y0 = np.concatenate([x, w0])
+        cache: dict[int, np.ndarray] = {}
+        y, tau_now = y0, 0.0
+        gc = G.T @ cvec
+        for i in idx:
+            dt = t[i] - start - tau_now
+            if dt != 0.0:
+                key = round(dt * 1e13)
+                Phi = cache.get(key)
+                if Phi is None:
+                    Phi = cache[key] = expm(Aaug * dt)
+                y = Phi @ y
+                tau_now += dt
+            X[i] = y[:n]
+            w = y[n:]
+            road[i] = [w @ cvec, w @ gc, w @ (G.T @ gc)]
+        if math.isfinite(end):
+            x = (expm(Aaug * (end - start)) @ y0)[:n]
+    return X, road
+
+
+# -- sampled-data loop ------------------------------------------------------------------
+
+def sample_times(spec: RoadSpec, stop: float, h: float, start: float = 0.0) -> np.ndarray:
+    """The communication points of a master on the grid start + k h that also lands on
+    every road breakpoint strictly inside a step (further than 1 ns from its ends)."""
+    n = int(math.floor((stop - start) / h + 1e-9))
+    grid = start + h * np.arange(n + 1)
+    breaks = [pc[0] for pc in reference._road_generator(spec) if math.isfinite(pc[0])]
+    extra = []
+    for b in breaks:
+        k = math.floor((b - start) / h)
+        if 0 <= k < n and grid[k] + _SNAP < b < grid[k + 1] - _SNAP:
+            extra.append(b)
+    return np.unique(np.concatenate([grid, extra]))
+
+
+def sampled(spec: RoadSpec, stop_time: float | None = None, comm_step: float = 1.0e-3,
+            car: Mapping[str, float] | None = None, ctrl: Mapping[str, object] | None = None,
+            road_hold: str = "second-order") -> Result:
+    """The sampled-data closed loop, exact, on the grid k * comm_step (any law).
+
+    The controller's force, computed from the state at each communication point,
+    is held until the next one.  ``road_hold``: ``"exact"`` (the true road) or
+    ``"second-order"`` (the road's value, slope and curvature at each
+    communication point held as a polynomial, as the car FMU integrates it).
+    """
+    if road_hold not in ("exact", "second-order"):
+        raise ValueError(f"road_hold = {road_hold!r}; allowed: 'exact', 'second-order'")
+    p, c, law = _check(spec, car, ctrl)
+    stop = spec.default_stop_time if stop_time is None else float(stop_time)
+    h = float(comm_step)
+    s = sample_times(spec, stop, h)
+    A, b_z, b_F, *_ = plant(p)
+    k = linear_gain(law, c, p) if law in LINEAR_LAWS else np.zeros(8)
+    open_loop = reference.solve(spec, s, p)     # exact open-loop states and road at samples
+    z, v, a = open_loop["z_y"], open_loop["v_y"], open_loop["a_y"]
+    x_open = np.column_stack([open_loop[n] for n in _STATES])
+    # One augmented system [x, z, v, a, F]' for a held polynomial road and held F.
+    Maug = np.zeros((13, 13))
+    Maug[:8, :8], Maug[:8, 8], Maug[:8, 12] = A, b_z, b_F
+    Maug[8, 9] = Maug[9, 10] = 1.0
+    cache: dict[int, np.ndarray] = {}
+    X = np.zeros((s.size, 8))
+    Fs, cs = np.zeros(s.size), np.zeros(s.size)
+    x = np.zeros(8)         # closed-loop state (second-order) or the forced part (exact)
+    for j in range(s.size):
+        xj = x if road_hold == "second-order" else x_open[j] + x
+        X[j] = xj
+        Fs[j], cs[j] = law_force(law, c, k, xj)
+        if j + 1 < s.size:
+            dt = s[j + 1] - s[j]
+            key = round(dt * 1e13)
+            Phi = cache.get(key)
+            if Phi is None:
+                Phi = cache[key] = expm(Maug * dt)[:8]
+            if road_hold == "second-order":
+                x = Phi @ np.concatenate([x, [z[j], v[j], a[j], Fs[j]]])
+            else:
+                x = Phi[:, :8] @ x + Phi[:, 12] * Fs[j]
+    keep = np.isin(s, sample_times_grid(stop, h))
+    return _result(s[keep], X[keep], z[keep], v[keep], a[keep], Fs[keep], cs[keep], p,
+                   {"source": f"closed-loop sampled ({road_hold} road)", "law": law,
+                    "road": spec, "params": p, "controller": c, "comm_step": h})
+
+
+def sample_times_grid(stop: float, h: float, start: float = 0.0) -> np.ndarray:
+    n = int(math.floor((stop - start) / h + 1e-9))
+    return start + h * np.arange(n + 1)
+
+
+# -- continuous-time loop, switching laws -------------------------------------------------
+
+def _mode_affine(law, ctrl, k, sig):
+    """(kvec, f0): in the mode ``sig`` the saturated force is F = kvec . x + f0 exactly."""
+    f0 = mode_force(law, ctrl, k, np.zeros(8), sig)[0]
+    kvec = np.array([mode_force(law, ctrl, k, e, sig)[0] - f0 for e in np.eye(8)])
+    return kvec, f0
+
+
+def _start_mode(law, ctrl, k, x, A_of, sig_prev=None, flipped=()):
+    """The mode the flow takes from x: the signs of the switching functions at x; those
+    at zero (or just crossed: ``flipped``) take the side the new mode's flow goes to."""
+    g = np.array(surfaces(law, ctrl, k, x))
+    sig = np.sign(g) if sig_prev is None else sig_prev.copy()
+    for i in flipped:
+        sig[i] = -sig_prev[i]
+    sig[sig == 0] = 1.0
+    for _ in range(3):
+        kvec, f0 = _mode_affine(law, ctrl, k, sig)
+        dx = A_of(kvec, f0, x)
+        dg = np.array(surfaces(law, ctrl, k, x + 1e-6 * dx, sig)) - np.array(
+            surfaces(law, ctrl, k, x, sig))
+        changed = False
+        for i in sorted(set(flipped) | set(np.nonzero(g == 0)[0].tolist())):
+            if dg[i] != 0 and np.sign(dg[i]) != sig[i]:
+                sig[i] = np.sign(dg[i])
+                changed = True
+        if not changed:
+            return sig
+    return sig
+
+
+def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] | None = None,
+              ctrl: Mapping[str, object] | None = None, method: str = "exact") -> Result:
+    """Continuous-time closed loop of any law (semi-active, saturated), from rest.
+
+    The force is piecewise linear: within a *mode* (the signs of the law's
+    :func:`surfaces`) it is F = kvec . x + f0, and the loop is linear.
+
+    - ``method="exact"`` (event-exact): on each road piece (polynomial or sine,
+      appended to the state as its generator) the mode's loop is advanced by
+      its matrix exponential; the switching functions are scanned on the exact
+      solution every 0.1 ms and each sign change is located by Brent's method
+      on the exact solution (to 1e-15 s); the mode flips there.
+    - ``method="dop853"``: scipy's DOP853 (rtol 1e-12, atol 1e-14) with the mode
+      frozen, stopped by terminal events at each zero of a switching function.
+
+    The two are cross-checked against each other in the tests.  A sliding mode
+    (both sides of a surface pushing into it) is refused with ValueError; the
+    ISO 8608 road (a cosine sum) is supported by ``dop853`` only.
+    """
+    if method not in ("exact", "dop853"):
+        raise ValueError(f"method = {method!r}; allowed: 'exact', 'dop853'")
+    p, c, law = _check(spec, car, ctrl)
+    A, b_z, b_F, *_ = plant(p)
+    k = linear_gain(law, c, p) if law in LINEAR_LAWS else np.zeros(8)
+    t = np.asarray(times, dtype=float)
+    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)):
+        raise ValueError("times must be a non-empty, finite, ascending 1-D sequence")
+    pieces = reference._road_generator(spec)
+    if method == "exact" and any(pc[2] is None for pc in pieces):
+        raise ValueError("switching(method='exact') does not take the iso8608 road; use "
+                         "method='dop853'")
+    X = np.zeros((t.size, 8))
+    Z = np.zeros(t.size)
+    n_events = 0
+    x = np.zeros(8)
+    sig = None
+    t_first = float(t[0])
+    for start, end, G, cvec, w0 in pieces:
+        lo, hi = max(start, t_first), min(end, float(t[-1]))
+        if end <= t_first:
+            continue
+        if lo > float(t[-1]):
+            break
+        if G is None:
+            def road_fn(tt, cv=cvec, s0=start):
+                return cv.offset + float(np.sum(cv.amp * np.cos(cv.omega * (tt - s0) + cv.phase)))
+            G_, c_, w_ = np.zeros((0, 0)), np.zeros(0), np.zeros(0)
+        else:
+            tau0 = lo - start if math.isfinite(start) else 0.0
+            G_, c_ = (np.zeros((1, 1)), np.array([1.0])) if not math.isfinite(start) else (G, cvec)
+            w_ = np.array([float(cvec @ w0)]) if not math.isfinite(start) else expm(G * tau0) @ w0
+            road_fn = None
+        m = G_.shape[0]
+
+        def A_of(kvec, f0, xx, tt=lo, w=w_):
+            zy = road_fn(tt) if road_fn is not None else float(c_ @ w)
+            return (A + np.outer(b_F, kvec)) @ xx + b_z * zy + b_F * f0
+
+        if sig is None:
+            sig = _start_mode(law, c, k, x, A_of)
+        sel = np.nonzero((t >= lo - 1e-15) & ((t < hi) | (hi == float(t[-1]))))[0]
+        if method == "exact":
+            x, sig, ne = _piece_exact(law, c, k, A, b_z, b_F, G_, c_, w_, x, sig, lo, hi,
+                                      t[sel], X, Z, sel)
+        else:
+            x, sig, ne = _piece_dop853(law, c, k, A, b_z, b_F, G_, c_, w_, road_fn, x, sig, lo,
+                                       hi, t[sel], X, Z, sel)
+        n_events += ne
+    F = np.zeros(t.size)
+    cc = np.zeros(t.size)
+    for i in range(t.size):
+        F[i], cc[i] = law_force(law, c, k, X[i])
+    return _result(t, X, Z, np.full(t.size, np.nan), np.full(t.size, np.nan), F, cc, p,
+                   {"source": f"closed-loop switching ({method})", "law": law, "road": spec,
+                    "params": p, "controller": c, "events": n_events})
+
+
+def _aug(A, b_z, b_F, G, cvec, kvec, f0):
+    """Matrix of y = [x, w, 1]' in a mode: x' = (A + b_F kvec) x + b_z c.w + b_F f0, w' = G w."""
+    m = G.shape[0]
+    M = np.zeros((9 + m, 9 + m))
+    M[:8, :8] = A + np.outer(b_F, kvec)
+    M[:8, 8:8 + m] = np.outer(b_z, cvec)
+    M[:8, 8 + m] = b_F * f0
+    M[8:8 + m, 8:8 + m] = G
+    return M
+
+
+_SCAN = 1.0e-4   # [s] scan interval of the event-exact solver
+
+
+def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, sig, lo, hi, t_out, X, Z, sel):
+    """Event-exact integration over one road piece [lo, hi]; fills X, Z at t_out."""
+    from scipy.optimize import brentq
+
+    m = G.shape[0]
+    y = np.concatenate([x, w, [1.0]])
+    t_now = lo
+    n_events = 0
+    n_scan = max(1, int(math.ceil((hi - lo) / _SCAN)))
+    scan = np.unique(np.concatenate([lo + (hi - lo) * np.arange(1, n_scan + 1) / n_scan,
+                                     t_out[t_out > lo]]))
+    done = np.zeros(t_out.size, dtype=bool)
+
+    def store(tt, yy):
+        hit = (~done) & (np.abs(t_out - tt) <= 1e-13)
+        for jj in np.nonzero(hit)[0]:
+            X[sel[jj]], Z[sel[jj]] = yy[:8], float(cvec @ yy[8:8 + m]) if m else 0.0
+        done[hit] = True
+
+    store(t_now, y)
+    while True:
+        kvec, f0 = _mode_affine(law, c, k, sig)
+        M = _aug(A, b_z, b_F, G, cvec, kvec, f0)
+        cache: dict[int, np.ndarray] = {}
+
+        def phi(dt):
+            key = round(dt * 1e14)
+            P = cache.get(key)
+            if P is None:
+                P = cache[key] = expm(M * dt)
+            return P
+
+        def g_at(yy):
+            return np.array(surfaces(law, c, k, yy[:8], sig))
+
+        t_a, y_a = t_now, y
+        event = None
+        for t_b in scan[scan > t_now + 1e-15]:
+            dt = t_b - t_a
+            y_b = phi(dt) @ y_a
+            g_b = g_at(y_b)
+            crossed = np.nonzero((np.sign(g_b) != sig) & (g_b != 0))[0]
+            if crossed.size:
+                best = None
+                for i in crossed:
+                    def f(tau, i=i, ya=y_a):
+                        return g_at(expm(M * tau) @ ya)[i]
+                    fa = f(0.0)
+                    tau = 0.0 if (fa == 0.0 or np.sign(fa) != sig[i]) else brentq(
+                        f, 0.0, dt, xtol=1e-15, rtol=1e-15)
+                    if best is None or tau < best[0]:
+                        best = (tau, i)
+                event = (t_a + best[0], best[1], expm(M * best[0]) @ y_a)
+                break
+            store(t_b, y_b)
+            t_a, y_a = t_b, y_b
+        if event is None:
+            return y_a[:8], sig, n_events
+        t_now, i, y = event
+        store(t_now, y)
+        new = _start_mode(law, c, k, y[:8],
+                          lambda kv, f, xx, yy=y: (_aug(A, b_z, b_F, G, cvec, kv, f) @ np.concatenate(
+                              [xx, yy[8:]]))[:8], sig, (i,))
+        if np.array_equal(new, sig):
+            raise ValueError(f"switching(): a sliding mode of {law} at t = {t_now:.9g} s "
+                             f"(switching function {i}); not supported")
+        sig = new
+        n_events += 1
+
+
+def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, sig, lo, hi, t_out, X, Z,
+                  sel):
+    from scipy.integrate import solve_ivp
+
+    m = G.shape[0]
+    y = np.concatenate([x, w, [1.0]])
+    t_now = lo
+    n_events = 0
+    n_g = len(sig)
+    while t_now < hi - 1e-15:
+        kvec, f0 = _mode_affine(law, c, k, sig)
+        M = _aug(A, b_z, b_F, G, cvec, kvec, f0)
+        if road_fn is None:
+            fun = (lambda tt, yy, M=M: M @ yy)
+        else:
+            fun = (lambda tt, yy, M=M: M @ yy + np.concatenate([b_z * road_fn(tt), [0.0]]))
+
+        def event(i, s=sig):
+            def g(tt, yy):
+                return surfaces(law, c, k, yy[:8], s)[i]
+            g.terminal = True
+            g.direction = -s[i]
+            return g
+
+        sol = solve_ivp(fun, (t_now, hi), y, method="DOP853", rtol=1e-12, atol=1e-14,
+                        dense_output=True, events=[event(i) for i in range(n_g)])
+        t_end = float(sol.t[-1])
+        mask = (t_out >= t_now) & ((t_out <= t_end) if sol.status == 1 else (t_out <= hi))
+        for j, tj in zip(sel[mask].tolist(), t_out[mask].tolist()):
+            yj = sol.sol(min(tj, t_end))
+            X[j] = yj[:8]
+            Z[j] = road_fn(tj) if road_fn is not None else (float(cvec @ yj[8:8 + m]) if m else 0.0)
+        y = sol.y[:, -1].copy()
+        if sol.status == 1:
+            i = next(i for i in range(n_g) if sol.t_events[i].size)
+            new = _start_mode(law, c, k, y[:8],
+                              lambda kv, f, xx, yy=y: (_aug(A, b_z, b_F, G, cvec, kv, f) @
+                                                        np.concatenate([xx, yy[8:]]))[:8], sig,
+                              (i,))
+            if np.array_equal(new, sig):
+                raise ValueError(f"switching(): a sliding mode of {law} at t = {t_end:.9g} s "
+                                 f"(switching function {i}); not supported")
+            sig = new
+            n_events += 1
+        t_now = t_end
+    return y[:8], sig, n_events
+
+
+assert set(LINEAR_LAWS) | set(SEMI_ACTIVE_LAWS) == set(LAWS)

@@ -1,0 +1,96 @@
+"""pythonfmu slave script of SuspensionController.fmu (an FMU source, not a package module).
+
+Imports the bundled ``qcfmu_fmu`` copy of qcfmu (see qcfmu_quartercar.py); the
+module name is unique because pythonfmu FMUs share the host's namespace.
+
+Interface (qcfmu_fmu.fmu.interface.SUSPENSION_CONTROLLER): the controller's
+parameters (``law`` as an Integer code: 1=passive, 2=skyhook-active,
+3=groundhook-active, 4=hybrid-active, 5=skyhook-semi, 6=skyhook-semi-continuous,
+7=lqr-active; c_sky, c_gnd, alpha, c_min, c_max, F_max, the LQR weights or
+gains), the car's 11 parameters (lqr-active's design model), inputs
+z_h z_b z_s z_u v_h v_b v_s v_u (the car's state), outputs F_act, damper_c,
+power.
+
+Timing: a sampled-data controller.  Its outputs are a function of its inputs
+(direct feedthrough, declared in the model description): the master sets the
+car's state at a communication point, reads F_act and holds it over the next
+step, since inputs only change at communication points (zero-order hold).
+doStep only advances time.  The law and its LQR gains are fixed at
+fmi2ExitInitializationMode (the Riccati equation is solved there).
+
+The lifecycle, the value table, the fault policy and the FMU state are the
+base class's (qcfmu_fmu.fmu.slave.Slave, docs/faults.md).
+"""
+
+import math
+
+from qcfmu_fmu.core.controller import INPUT_NAMES, OUTPUT_NAMES, Controller
+from qcfmu_fmu.core.parameters import CAR_PARAMETERS, CONTROLLER_PARAMETERS, ParameterError
+from qcfmu_fmu.fmu.interface import SUSPENSION_CONTROLLER_INFO
+from qcfmu_fmu.fmu.slave import Slave
+
+_INFO = SUSPENSION_CONTROLLER_INFO
+_CAR = tuple(p.name for p in CAR_PARAMETERS)
+_CTRL = tuple(p.name for p in CONTROLLER_PARAMETERS)
+assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUT_NAMES
+
+
+class SuspensionController(Slave):
+
+    info = _INFO
+    description = _INFO.description
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.controller = None      # built at fmi2ExitInitializationMode
+
+    def _build(self):
+        """(Controller, None) for the current parameters, or (None, message)."""
+        try:
+            ctrl = {n: self.p[n] for n in _CTRL}
+            car = {n: self.p[n] for n in _CAR}
+            return Controller(ctrl, car), None
+        except ParameterError as err:
+            return None, str(err)
+
+    def parameter_changed(self, name):
+        self.controller = None
+
+    def check_parameters(self):
+        controller, problem = self._build()
+        if problem is not None:
+            return [problem]
+        self.controller = controller
+        return []
+
+    def compute_outputs(self):
+        if self.controller is None:
+            self.controller, _ = self._build()
+        if self.controller is None:
+            return [0.0, 0.0, 0.0]
+        x = [self.u[n] for n in INPUT_NAMES]
+        if not all(math.isfinite(v) for v in x):
+            return [math.nan, math.nan, math.nan]
+        return list(self.controller.outputs(x))
+
+    def advance(self, t, h):
+        bad = [n for n in INPUT_NAMES if not math.isfinite(self.u[n])]
+        if bad:
+            self.log_error("; ".join(f"input {n} = {self.u[n]!r} is outside its allowed range: "
+                                     f"a finite value" for n in bad)
+                           + f"; step from t = {t!r} s discarded")
+            return False
+        return True
+
+    def save(self):
+        """The inputs (the outputs are a function of them and of the parameters)."""
+        return {"u": dict(self.u)}
+
+    def restore(self, state):
+        u = {n: float(v) for n, v in dict(state["u"]).items()}
+        if set(u) != set(INPUT_NAMES):
+            raise ValueError("inputs do not match this FMU's")
+        self.u = u
+        for name, value in u.items():
+            self.vals[self.table.vr[name]] = value
+        self.controller = None   # a pure function of the parameters: rebuilt when needed
