@@ -106,7 +106,7 @@ def _cmd_build(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
     from qcfmu.fmu.build import DEFAULT_DEST
 
     parser = argparse.ArgumentParser(

@@ -24,7 +24,7 @@ DAMPING_DEFAULTS = {"dampings": "500:3000:50", "stiffnesses": "2500,10000,20000"
 
 
 def _common(p: argparse.ArgumentParser, out_default: str) -> None:
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     p.add_argument("--out", default=out_default, metavar="DIR",
                    help=f"output folder, created if its parent exists (default {out_default})")
@@ -246,7 +246,7 @@ def _cmd_paper(args) -> int:
 
 def register_roughness(kinds):
     """Add ``study roughness`` to the ``study`` subcommands ``kinds``."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     p = kinds.add_parser("roughness", help="ISO 8608 random roads: comfort and road holding "
                          "against speed, classes A-E",

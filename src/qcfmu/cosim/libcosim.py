@@ -1,7 +1,7 @@
 """A second co-simulation engine: OSP libcosim (PyPI ``libcosimpy``) runs the two FMUs.
 
 ``simulate(road, params, stop_time, comm_step)`` builds a libcosim execution with
-its fixed-step algorithm, loads ``fmus/QuarterCar.fmu`` and ``fmus/RoadProfile.fmu``
+its fixed-step algorithm, loads the FMUs of :mod:`qcfmu.cosim.system`
 as local slaves, connects ``road.z -> car.z_y``, ``road.v -> car.v_y``,
 ``road.a -> car.a_y``, sets the parameters as initial values, records every car
 output and the road's outputs with a time-series observer and returns a
@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 from pathlib import Path
 from typing import Mapping
 
@@ -61,18 +60,10 @@ from qcfmu.fmu.teardown import pin_installed_pythonfmu
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
 from qcfmu.results import COLUMNS, Result
 from qcfmu.core.road import RoadSpec
+from qcfmu.cosim.system import CAR, CAR_FMU, CAR_OUTPUTS, CONNECTIONS, ROAD, ROAD_FMU
 
 pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu.teardown)
 
-FMU_DIR = Path(__file__).resolve().parents[3] / "fmus"
-CAR_FMU = Path(os.environ.get("QCFMU_CAR_FMU", FMU_DIR / "QuarterCar.fmu"))
-ROAD_FMU = Path(os.environ.get("QCFMU_ROAD_FMU", FMU_DIR / "RoadProfile.fmu"))
-
-#: Road output -> car input connections (the coupled system).
-CONNECTIONS = (("z", "z_y"), ("v", "v_y"), ("a", "a_y"))
-#: Car outputs that depend directly on an input (read as left-hand limits by libcosim).
-FEEDTHROUGH = ("a_s", "a_u", "tire_deflection", "tire_force")
-_CAR_OUTPUTS = tuple(c for c in COLUMNS if c not in ("z_y", "v_y", "a_y"))
 _NS = 1_000_000_000
 
 
@@ -148,7 +139,7 @@ def record(execution, observer, car: int, road: int, n_steps: int, h_ns: int, ev
     n = n_steps + 1
     sig = {}
     times = None
-    for name in _CAR_OUTPUTS:
+    for name in CAR_OUTPUTS:
         t, steps, vals = real_samples(observer, car, cv[name], n)
         if len(vals) != n:
             raise LibcosimError(f"libcosim observer returned {len(vals)} samples of car.{name}, "
@@ -176,7 +167,7 @@ def start_observing(observer, execution, car: int, road: int) -> None:
     from libcosimpy.CosimEnums import CosimVariableType
 
     cv, rv = variable_refs(execution, car), variable_refs(execution, road)
-    for name in _CAR_OUTPUTS:
+    for name in CAR_OUTPUTS:
         if not observer.start_time_series(car, cv[name], CosimVariableType.REAL):
             raise LibcosimError(f"observing car.{name}: {last_error()}")
     for out, _ in CONNECTIONS:
@@ -225,8 +216,8 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
                                     f"or python build_fmu.py)")
     quiet_logging()
     execution = CosimExecution.from_step_size(h_ns)
-    car = execution.add_local_slave(CosimLocalSlave(str(car_path.resolve()), "car"))
-    rd = execution.add_local_slave(CosimLocalSlave(str(road_path.resolve()), "road"))
+    car = execution.add_local_slave(CosimLocalSlave(str(car_path.resolve()), CAR.name))
+    rd = execution.add_local_slave(CosimLocalSlave(str(road_path.resolve()), ROAD.name))
     if car < 0 or rd < 0:
         raise LibcosimError(f"libcosim could not load the FMUs: {last_error()}")
     cv, rv = variable_refs(execution, car), variable_refs(execution, rd)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import ctypes
 import itertools
 import math
-import os
 import threading
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -40,17 +39,16 @@ from qcfmu.fmu.teardown import pin_installed_pythonfmu
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters, unknown_name_message
 from qcfmu.results import COLUMNS, Result, check_rows
 from qcfmu.core.road import SNAP, RoadSpec
+from qcfmu.cosim.system import (CAR, CAR_FMU, CAR_INPUTS, CAR_OUTPUTS, CONNECTIONS, ROAD, ROAD_FMU,
+                                 ROAD_OUTPUTS)
 
 pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu.teardown)
 
-FMU_DIR = Path(__file__).resolve().parents[3] / "fmus"
-CAR_FMU = Path(os.environ.get("QCFMU_CAR_FMU", FMU_DIR / "QuarterCar.fmu"))
-ROAD_FMU = Path(os.environ.get("QCFMU_ROAD_FMU", FMU_DIR / "RoadProfile.fmu"))
-
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
-_CAR_OUTPUTS = tuple(c for c in COLUMNS if c not in ("z_y", "v_y", "a_y"))
-_CAR_INPUTS = ("z_y", "v_y", "a_y", "F_act")
-_ROAD_OUTPUTS = ("z", "v", "a", "next_break")
+_ROAD_COLUMNS = tuple(inp for _, inp in CONNECTIONS)    # the car's connected inputs
+assert set(COLUMNS) == {*CAR_OUTPUTS, *_ROAD_COLUMNS}, "results.COLUMNS != the system's signals"
+# The hot loop copies road outputs 0..2 to car inputs 0..2 by position:
+assert CONNECTIONS == tuple(zip(ROAD_OUTPUTS[:3], CAR_INPUTS[:3])), "connections by position"
 
 
 class FmuError(RuntimeError):
@@ -178,14 +176,14 @@ class Session:
     """Both FMUs loaded and instantiated once; :meth:`run` resets and reuses them."""
 
     def __init__(self, car_fmu: str | Path = CAR_FMU, road_fmu: str | Path = ROAD_FMU):
-        self.car = _Instance(Path(car_fmu), "car")
+        self.car = _Instance(Path(car_fmu), CAR.name)
         try:
-            self.road = _Instance(Path(road_fmu), "road")
+            self.road = _Instance(Path(road_fmu), ROAD.name)
         except BaseException:
             self.car.close()
             raise
-        for inst, kind, needed in ((self.car, "QuarterCar", (*_CAR_INPUTS, *_CAR_OUTPUTS)),
-                                   (self.road, "RoadProfile", _ROAD_OUTPUTS)):
+        for inst, kind, needed in ((self.car, "QuarterCar", (*CAR_INPUTS, *CAR_OUTPUTS)),
+                                   (self.road, "RoadProfile", ROAD_OUTPUTS)):
             missing = [n for n in needed if n not in inst.vr]
             if missing:
                 self.close()
@@ -257,12 +255,12 @@ class Session:
     def _run(self, road, p, t_start, h, n_steps, every, F_act) -> Result:
         self._initialise(road, p, t_start)
         car, rd = self.car, self.road
-        road_vr = rd.refs(("z", "v", "a", "next_break"))
+        road_vr = rd.refs(ROAD_OUTPUTS)
         road_val = (fmi2Real * 4)()
-        in_vr = car.refs(("z_y", "v_y", "a_y", "F_act"))
+        in_vr = car.refs(CAR_INPUTS)
         in_val = (fmi2Real * 4)()
-        out_vr = car.refs(_CAR_OUTPUTS)
-        n_out = len(_CAR_OUTPUTS)
+        out_vr = car.refs(CAR_OUTPUTS)
+        n_out = len(CAR_OUTPUTS)
         out_val = (fmi2Real * n_out)()
         doStep_car, doStep_road = car._doStep, rd._doStep
         get, set_ = rd._getReal, car._setReal
@@ -312,7 +310,7 @@ class Session:
                 record(row)
                 row += 1
         time = t_start + h * every * np.arange(n_rows)
-        names = (*_CAR_OUTPUTS, "z_y", "v_y", "a_y")
+        names = (*CAR_OUTPUTS, *_ROAD_COLUMNS)
         sig = {n: table[:, i].copy() for i, n in enumerate(names)}
         sig = {c: sig[c] for c in COLUMNS}
         return Result(time=time, signals=sig,

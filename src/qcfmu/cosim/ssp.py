@@ -52,6 +52,8 @@ from qcfmu.fmu.model_description import _num
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
 from qcfmu.results import COLUMNS, Result
 from qcfmu.core.road import RoadSpec
+from qcfmu.cosim.system import (CAR, CAR_FMU, CAR_OUTPUTS, CONNECTIONS, QUARTER_CAR_ON_ROAD, ROAD,
+                                 ROAD_FMU, ROAD_OUTPUTS)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -61,12 +63,10 @@ NS = {
 }
 OSP_ANNOTATION = "com.opensimulationplatform"
 SSD_NAME = "SystemStructure.ssd"
-CAR_SOURCE = "resources/QuarterCar.fmu"
-ROAD_SOURCE = "resources/RoadProfile.fmu"
-CAR_SSV = "resources/car.ssv"
-ROAD_SSV = "resources/road.ssv"
-#: (road output, car input)
-CONNECTIONS = (("z", "z_y"), ("v", "v_y"), ("a", "a_y"))
+CAR_SOURCE = f"resources/{CAR.fmu}"
+ROAD_SOURCE = f"resources/{ROAD.fmu}"
+CAR_SSV = f"resources/{CAR.name}.ssv"
+ROAD_SSV = f"resources/{ROAD.name}.ssv"
 DEFAULT_SSP_NAME = "QuarterCarOnBump.ssp"
 _SCHEMA_DIR_HINT = "fmpy/ssp/schema"
 
@@ -106,9 +106,7 @@ def _units(parent, prefix: str, used: set[str]) -> None:
 
 
 def _interface():
-    from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE
-
-    return {v.name: v for v in QUARTER_CAR}, {v.name: v for v in ROAD_PROFILE}
+    return ({v.name: v for v in CAR.info.variables}, {v.name: v for v in ROAD.info.variables})
 
 
 def system_name(road: RoadSpec) -> str:
@@ -167,15 +165,15 @@ def ssd_xml(road: RoadSpec, stop_time: float, step: float) -> bytes:
         b = _sub(c, "ssd:ParameterBindings")
         _sub(b, "ssd:ParameterBinding", source=ssv)
 
-    road_outs = [rd[n] for n in ("z", "v", "a", "next_break")]
+    road_outs = [rd[n] for n in ROAD_OUTPUTS]
     car_conns = [car[i] for _, i in CONNECTIONS]
-    car_conns += [v for v in car.values() if v.causality == "output"]
-    component("road", ROAD_SOURCE, road_outs, ROAD_SSV)
-    component("car", CAR_SOURCE, car_conns, CAR_SSV)
+    car_conns += [car[n] for n in CAR_OUTPUTS]
+    component(ROAD.name, ROAD_SOURCE, road_outs, ROAD_SSV)
+    component(CAR.name, CAR_SOURCE, car_conns, CAR_SSV)
     conns = _sub(system, "ssd:Connections")
-    for out, inp in CONNECTIONS:
-        _sub(conns, "ssd:Connection", startElement="road", startConnector=out,
-             endElement="car", endConnector=inp)
+    for c in QUARTER_CAR_ON_ROAD.connections:
+        _sub(conns, "ssd:Connection", startElement=c.source_component, startConnector=c.source,
+             endElement=c.target_component, endConnector=c.target)
     _units(root, "ssd", used)
     de = _sub(root, "ssd:DefaultExperiment", startTime="0", stopTime=_num(stop_time))
     ann = _sub(_sub(de, "ssd:Annotations"), "ssc:Annotation", type=OSP_ANNOTATION)
@@ -187,8 +185,6 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
             stop_time: float | None = None, step: float = DEFAULT_STEP,
             car_fmu: str | Path | None = None, road_fmu: str | Path | None = None) -> dict:
     """{archive name: bytes} of the SSP."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
-
     road = RoadSpec() if road is None else road
     p = car_parameters(params)
     stop = road.default_stop_time if stop_time is None else float(stop_time)
@@ -207,8 +203,8 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
                                     f"or python build_fmu.py)")
         files[name] = path.read_bytes()
     files[SSD_NAME] = ssd_xml(road, stop, step)
-    files[CAR_SSV] = ssv_xml("car", car_values(p))
-    files[ROAD_SSV] = ssv_xml("road", road_values(road))
+    files[CAR_SSV] = ssv_xml(CAR.name, car_values(p))
+    files[ROAD_SSV] = ssv_xml(ROAD.name, road_values(road))
     return files
 
 
@@ -234,8 +230,7 @@ def export_default(dest: str | Path | None = None) -> Path:
     from qcfmu.fmu.build import DEFAULT_DEST
 
     dest = Path(DEFAULT_DEST if dest is None else dest)
-    return export_ssp(dest / DEFAULT_SSP_NAME, car_fmu=dest / "QuarterCar.fmu",
-                      road_fmu=dest / "RoadProfile.fmu")
+    return export_ssp(dest / DEFAULT_SSP_NAME, car_fmu=dest / CAR.fmu, road_fmu=dest / ROAD.fmu)
 
 
 # -- checking ----------------------------------------------------------------------
@@ -314,10 +309,10 @@ def simulate_libcosim(path: str | Path) -> Result:
         execution = CosimExecution.from_ssp_file(str(path.resolve()))
     except AssertionError:
         raise le.LibcosimError(f"libcosim could not load {path}: {le.last_error()}") from None
-    car = execution.slave_index_from_instance_name("car")
-    road = execution.slave_index_from_instance_name("road")
+    car = execution.slave_index_from_instance_name(CAR.name)
+    road = execution.slave_index_from_instance_name(ROAD.name)
     if car is None or road is None:
-        raise le.LibcosimError(f"{path}: components 'car' and 'road' expected")
+        raise le.LibcosimError(f"{path}: components {CAR.name!r} and {ROAD.name!r} expected")
     observer = CosimObserver.create_time_series(buffer_size=n_steps + 1)  # default: 10000
     execution.add_observer(observer)
     le.start_observing(observer, execution, car, road)

@@ -35,7 +35,8 @@ _OUT0 = _VR[OUTPUT_NAMES[0]]
 _VR_Z_Y = _VR["z_y"]
 _INPUT_VRS = [_VR[n] for n in _INPUTS]
 #: Outputs with direct feedthrough from z_y or F_act (indices into OUTPUT_NAMES).
-_FEEDTHROUGH = tuple(OUTPUT_NAMES.index(n) for n in ("a_s", "a_u", "tire_deflection", "tire_force"))
+_FEEDTHROUGH = tuple(OUTPUT_NAMES.index(v.name) for v in _INFO.variables
+                     if v.causality == "output" and v.depends)
 assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
 assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUT_NAMES
 _READY = State.STEP_COMPLETE

@@ -216,7 +216,7 @@ def make_spec(name: str, lengths, speeds_kmh, stiffnesses=None, dampings=None,
               height: float = 0.1, distance: float = 1.0, params: Mapping | None = None,
               comm_step: float = DEFAULT_STEP, car_fmu=None, road_fmu=None) -> StudySpec:
     """A checked StudySpec; for ``speed`` K_s/C_s default to ``params`` (the model defaults)."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     if name not in STUDIES:
         raise ParameterError(f"study {name!r} is unknown; allowed: {', '.join(STUDIES)}")
