@@ -94,6 +94,7 @@ def test_both_fmus_run_in_a_c_host_and_match_the_reference(host):
 
 @pytest.mark.parametrize("options", [("--finalize",), ("--finalize", "--free", "road-first"),
                                      ("--finalize", "--dlclose")])
+@pytest.mark.slow
 def test_the_host_exits_cleanly(host, options):
     for _ in range(3):
         proc = run(host, *options, steps=20)

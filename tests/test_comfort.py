@@ -427,6 +427,7 @@ def test_cli_errors(run_csv, tmp_path):
         _parser().parse_args(["comfort", str(path)])
 
 
+@pytest.mark.slow
 def test_cli_subprocess(run_csv):
     path, t, a = run_csv
     r = subprocess.run([sys.executable, "-m", "qcfmu", "comfort", str(path), "--signal", "a_h", "--json"],

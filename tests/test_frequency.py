@@ -91,6 +91,7 @@ DWELL = (0.5, 1.2, 2.0, 3.4, 6.0, 10.9, 20.0, 30.0)
 SETTLE = 9.0
 
 
+@pytest.mark.slow
 def test_fmu_sine_dwell_matches_exact_curve():
     """Co-simulation of the two FMUs on a sine road: steady-state gain and phase of
     every body within 1e-4 relative of the exact transfer function, at 8 frequencies.

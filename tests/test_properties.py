@@ -88,6 +88,7 @@ def paper_cases(draw):
 
 @examples(30)
 @given(paper_cases())
+@pytest.mark.slow
 def test_paper_range_agrees_with_the_reference_within_1e6_m(case):
     road, params = case
     sim = cosim.simulate(road, params, stop_time=road.t_leave + 1.0)
@@ -119,6 +120,7 @@ def wide_cases(draw):
 
 @examples(25)
 @given(wide_cases())
+@pytest.mark.slow
 def test_wide_range_agrees_within_a_relative_tolerance(case):
     road, params = case
     try:
@@ -158,6 +160,7 @@ def any_allowed_case(draw):
 
 @examples(60)
 @given(any_allowed_case())
+@pytest.mark.slow
 def test_anywhere_in_range_gives_finite_values_or_a_clear_error(case):
     params, road_kw = case
     try:

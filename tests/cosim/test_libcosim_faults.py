@@ -1,7 +1,7 @@
 """Faults at the FMU layer, through libcosim (libcosimpy), each case in its own process.
 
 libcosim aborts the process on some errors (an fmi2Error/fmi2Fatal during
-initialisation, for one), so every case runs in tests/libcosim_child.py, in a
+initialisation, for one), so every case runs in tests/cosim/libcosim_child.py, in a
 subprocess.  Each test asserts: the child exits normally (libcosim did not
 abort, nothing crashed), the simulation reports failure, the FMU's own
 message (variable, value, allowed range) reaches libcosim's log, and a fresh
@@ -52,6 +52,7 @@ def check_failed_and_recovered(result, log, needles, who="car"):
     ({"C_s": -1e-3, "M_b": 0.0}, ["C_s = -0.001", "M_b = 0.0"]),
     ({"M_u": 1e-305}, ["overflow", "M_u = 1e-305 kg"]),
 ])
+@pytest.mark.slow
 def test_bad_car_parameters(car, needles):
     result, log = run_child({"car": car})
     check_failed_and_recovered(result, log, ["doStep refused", *needles])
@@ -65,6 +66,7 @@ def test_bad_car_parameters(car, needles):
     ({"a_y": 1e300}, ["state diverged", "a_y = 1e+300"]),
     ({"M_u": 1e-20, "M_s": 1e-20}, ["cannot be integrated", "too stiff"]),
 ])
+@pytest.mark.slow
 def test_bad_car_inputs_and_divergence(car, needles):
     result, log = run_child({"car": car})
     check_failed_and_recovered(result, log, needles)
@@ -84,6 +86,7 @@ def test_nan_input_in_the_middle_of_a_run():
     ({"length": NAN}, ["length = nan is outside"]),
     ({"profile": 4, "length": 1.0, "ramp": 0.8}, ["ramp = 0.8"]),
 ])
+@pytest.mark.slow
 def test_bad_road_parameters_with_both_fmus(road, needles):
     result, log = run_child({"car": {}, "road": road})
     check_failed_and_recovered(result, log, ["doStep refused", *needles], who="road")
@@ -96,6 +99,7 @@ def test_non_positive_step_is_refused_by_libcosim(step_ns):
     assert "baseStepSize.count() > 0" in result["last_error"]
 
 
+@pytest.mark.slow
 def test_valid_coupled_run_agrees_with_the_fmpy_master():
     result, log = run_child({"car": {}, "road": {}, "until_s": 2.0})
     assert result["ok"] is True and result["state"] == "STOPPED", log[-2000:]

@@ -21,6 +21,7 @@ def study(tmp_path_factory):
                                               progress=False)
 
 
+@pytest.mark.slow
 def test_files_and_rows(study):
     out, res = study
     for key in ("csv", "summary_csv", "figure", "markdown_file"):

@@ -20,7 +20,7 @@ import pytest
 from qcfmu.cli import app as cli
 from qcfmu.cosim import master as cosim
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cases(tmp: Path):
@@ -154,11 +154,13 @@ def test_bad_command_line_in_process(case_id, cases, tmp_cli, capsys, monkeypatc
 
 
 @pytest.mark.parametrize("case_id", SUBPROCESS)
+@pytest.mark.slow
 def test_bad_command_line_as_a_process(case_id, cases, processes, tmp_cli):
     status, out, err = processes[case_id]
     _check(cases[case_id], status, out, err, tmp_cli)
 
 
+@pytest.mark.slow
 def test_debug_shows_the_traceback(tmp_path):
     p = subprocess.run([sys.executable, "-m", "qcfmu", "--debug", "reference", "--param",
                         "M_h=0", "--out", str(tmp_path / "x.csv")], capture_output=True, text=True,
@@ -166,6 +168,7 @@ def test_debug_shows_the_traceback(tmp_path):
     assert p.returncode == 1 and "Traceback" in p.stderr and "ParameterError" in p.stderr
 
 
+@pytest.mark.slow
 def test_installed_entry_point_behaves_the_same(tmp_path):
     exe = Path(sys.executable).with_name("qcfmu")
     if not exe.exists():

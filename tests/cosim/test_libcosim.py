@@ -42,6 +42,7 @@ def test_breakpoints_of_the_default_case_are_on_the_grid():
         assert abs(t / H - round(t / H)) < 1e-9
 
 
+@pytest.mark.slow
 def test_default_case_agrees_with_the_fmpy_master(default_runs):
     road, lc, fm = default_runs
     assert lc.meta["source"] == "libcosim" and tuple(lc.signals) == COLUMNS
@@ -84,6 +85,7 @@ def test_step_profile_states_identical_feedthrough_left_hand_at_the_jump():
     assert d[k] == pytest.approx(road.height) and np.max(np.delete(d, k)) < 1e-15
 
 
+@pytest.mark.slow
 def test_off_grid_breakpoints_cost_accuracy_and_validation_says_so():
     lc = libcosim_engine.simulate(OFF_GRID)
     fm = cosim.simulate(OFF_GRID)
@@ -124,6 +126,7 @@ def test_bad_arguments_are_named():
         validate.run_validation(cases=[], engine="x", progress=False)
 
 
+@pytest.mark.slow
 def test_long_runs_keep_every_sample():
     """libcosim's time-series observer keeps 10000 samples unless told otherwise."""
     lc = libcosim_engine.simulate(RoadSpec(), stop_time=10.2)

@@ -140,6 +140,7 @@ def test_table_is_read_only_and_cached():
 # --------------------------------------------------------------------------- PSD
 
 @pytest.mark.parametrize("cls, seed", [("A", 7), ("C", 0), ("E", 12345)])
+@pytest.mark.slow
 def test_psd_matches_iso8608_over_octave_bands(cls, seed):
     tab = iso8608.wave_table(cls, seed)          # default band 0.011..2.83, 1000 waves
     dx = 0.15                                    # Nyquist 3.33 cycles/m > n_max
@@ -189,6 +190,7 @@ def test_roadspec_parameters_and_validation():
 
 
 @pytest.mark.parametrize("kmh, cls, seed", [(36.0, "C", 0), (100.0, "E", 3), (20.0, "A", 99)])
+@pytest.mark.slow
 def test_road_matches_formulas(kmh, cls, seed):
     spec = iso_spec(kmh, roughness=cls, seed=seed)
     road = Road(spec)
@@ -232,6 +234,7 @@ def test_road_start_and_end():
     assert road.next_break(0.0) == t0 and road.next_break(t0) == t1
 
 
+@pytest.mark.slow
 def test_same_seed_same_road_other_seed_other_road():
     t = np.linspace(0.0, 40.0, 4001)
     a = Road(iso_spec(kmh=3.6, length=355.0, seed=11, distance=0.0)).evaluate(t)
@@ -275,6 +278,7 @@ def dop853_iso(spec, times, p):
 
 
 @pytest.mark.parametrize("params", [{}, {"K_s": 15000.0, "C_s": 800.0}], ids=["default", "soft"])
+@pytest.mark.slow
 def test_reference_agrees_with_dop853(params):
     spec = iso_spec(36.0, length=20.0, waves=200, seed=4)
     p = car_parameters(params)
@@ -330,6 +334,7 @@ np.save(sys.argv[3], np.column_stack([res[k] for k in ("time", "z", "v", "a")]))
 """
 
 
+@pytest.mark.slow
 def test_road_fmu_alone_under_fmpy_simulate(tmp_path):
     """A generic master (fmpy.simulate_fmu) gets the same road from the FMU.
 
@@ -356,6 +361,7 @@ def test_road_fmu_alone_under_fmpy_simulate(tmp_path):
 
 
 @pytest.mark.parametrize("kmh", [36.0, 100.0])
+@pytest.mark.slow
 def test_cosim_class_c_agrees_with_reference(kmh):
     """Class C, the full ISO band (to 2.83 cycles/m), 10 s of road, 1 ms steps.
 

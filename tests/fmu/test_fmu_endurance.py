@@ -15,7 +15,7 @@ import pytest
 
 from qcfmu.cosim import master as cosim
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "endurance.py"
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "endurance.py"
 
 
 @pytest.fixture(scope="module")
@@ -27,6 +27,7 @@ def endurance():
 
 
 @pytest.mark.parametrize("path", [cosim.CAR_FMU, cosim.ROAD_FMU], ids=["QuarterCar", "RoadProfile"])
+@pytest.mark.slow
 def test_instantiate_run_free_cycles_do_not_grow_memory(endurance, path):
     r = endurance.endurance(Path(path), count=300, warmup=50, steps=20, sample=50)
     assert r["growth_mb"] < 2.0, r

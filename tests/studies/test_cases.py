@@ -77,6 +77,7 @@ def test_bad_input_is_one_line_exit_2(capsys, tmp_path):
 
 # ------------------------------------------------------------------- rows
 
+@pytest.mark.slow
 def test_csv_columns_and_values(small):
     out, summary = small
     for name, n in (("speed", 4), ("damping", 4)):
@@ -150,6 +151,7 @@ def test_resume_refuses_other_settings_unless_restart(tmp_path, monkeypatch, cou
     assert json.loads((tmp_path / "speed.settings.json").read_text())["height_m"] == 0.05
 
 
+@pytest.mark.slow
 def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch, count_cases):
     out = tmp_path / "run"
     args = ["study", "speed", "--lengths", "1", "--speeds", "5:12:1", "--out", str(out),
@@ -196,6 +198,7 @@ def _running(pid):
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+@pytest.mark.slow
 def test_sigkill_of_the_run_leaves_no_workers_behind(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "qcfmu", "study", "speed", "--lengths",
@@ -223,6 +226,7 @@ def _die_on_three(x):
     return x * x
 
 
+@pytest.mark.slow
 def test_killed_worker_loses_nothing_else():
     got = dict(study_exec.execute(_die_on_three, list(range(8)), workers=2))
     assert {k: v for k, v in got.items() if k != 3} == {k: k * k for k in range(8) if k != 3}
@@ -238,6 +242,7 @@ def _die_once(arg):
     return x * x
 
 
+@pytest.mark.slow
 def test_case_of_a_worker_killed_once_is_rerun(tmp_path):
     marker = str(tmp_path / "died")
     got = dict(study_exec.execute(_die_once, [(x, marker) for x in range(6)], workers=2))
@@ -247,6 +252,7 @@ def test_case_of_a_worker_killed_once_is_rerun(tmp_path):
 
 # --------------------------------------------------------------- failures
 
+@pytest.mark.slow
 def test_failed_case_is_reported_and_others_complete(tmp_path, monkeypatch, capsys):
     real = studies.simulate_case
 
@@ -280,6 +286,7 @@ def _numeric(rows):
     return [{k: v for k, v in r.items() if k not in NUMERIC_SKIP} for r in rows]
 
 
+@pytest.mark.slow
 def test_process_pool_and_dask_local_cluster_equal_serial(tmp_path):
     pytest.importorskip("distributed")
     specs = [speed_spec(speeds=(10.0, 30.0), lengths=(1.0,)),
@@ -370,6 +377,7 @@ def test_finding5_decision():
 
 # ------------------------------------------------------------------ outputs
 
+@pytest.mark.slow
 def test_figures_written(small, tmp_path):
     from qcfmu.studies.figures import study_figures
 
@@ -383,6 +391,7 @@ def test_figures_written(small, tmp_path):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_paper_writes_report_figures_and_csvs(tmp_path, capsys):
     out = tmp_path / "paper"
     code = cli.main(["paper", "--lengths", "2,1", "--speeds", "10,30", "--dampings",

@@ -1,4 +1,4 @@
-"""Child process of tests/test_faults_libcosim.py: one bad case through libcosim.
+"""Child process of tests/cosim/test_libcosim_faults.py: one bad case through libcosim.
 
 libcosim aborts the whole process on some errors, so each case runs here, in
 its own process.  Usage: python libcosim_child.py CASE_JSON.  CASE_JSON holds
@@ -26,7 +26,7 @@ from libcosimpy.CosimObserver import CosimObserver
 from libcosimpy.CosimSlave import CosimLocalSlave
 from libcosimpy._internal import get_last_error_message
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "src"))
 from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE  # noqa: E402
 

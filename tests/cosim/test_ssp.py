@@ -119,6 +119,7 @@ def fmpy_rows():
     return ssp.simulate_fmpy(COMMITTED)
 
 
+@pytest.mark.slow
 def test_runs_in_libcosim_with_the_fixed_step_master_error(fmpy_rows):
     lc = ssp.simulate_libcosim(COMMITTED)
     n = int(round(RoadSpec().default_stop_time / 1e-3))

@@ -68,6 +68,7 @@ def test_help_lists_every_parameter_with_unit_and_default():
     (["reference", "--out", "/nonexistent-dir/x.csv"], "does not exist"),
     (["simulate", "--comm-step", "0.001", "--step", "0.0015"], "whole multiple"),
 ])
+@pytest.mark.slow
 def test_bad_input_exits_2_with_one_clear_line(args, needle):
     r = run_cli(*args)
     assert r.returncode == 2, r.stderr

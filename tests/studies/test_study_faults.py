@@ -76,6 +76,7 @@ def _wait_workers(pid, proc, timeout=120):
 
 # -- a case the FMU refuses ------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_failing_case_is_reported_with_its_parameters_and_the_fmu_message(tmp_path, capsys):
     """M_u = M_s = 0.1 g is in range; with C_s = 1e7 N.s/m the car is too stiff for 1 ms."""
     spec = studies.make_spec("damping", (1.0,), (10.0,), (20000.0,), (1500.0, 1e7),
@@ -94,6 +95,7 @@ def test_failing_case_is_reported_with_its_parameters_and_the_fmu_message(tmp_pa
     assert [r["C_s"] for r in rows] == [1500.0]                     # the other case completed
 
 
+@pytest.mark.slow
 def test_failing_case_through_the_cli_exits_1_and_resume_keeps_the_good_row(tmp_path, capsys,
                                                                              monkeypatch, count_cases):
     args = ["study", "damping", "--stiffnesses", "20000", "--dampings", "1500,1e7", "--param",
@@ -109,6 +111,7 @@ def test_failing_case_through_the_cli_exits_1_and_resume_keeps_the_good_row(tmp_
 
 # -- killed workers ----------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_killed_worker_s_case_is_rerun_and_the_run_completes(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(_cli(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -128,6 +131,7 @@ def test_a_killed_worker_s_case_is_rerun_and_the_run_completes(tmp_path):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_workers_killed_again_and_again_are_reported_as_failed_cases(tmp_path, monkeypatch,
                                                                      count_cases):
     """After MAX_POOL_RESTARTS pool restarts the unfinished cases are failures, with parameters."""
@@ -212,6 +216,7 @@ def killed_run(tmp_path_factory):
     return out, {r["speed_kmh"] for r in _rows(out / "speed.csv")}, survivors
 
 
+@pytest.mark.slow
 def test_sigkill_of_the_run_keeps_finished_rows_and_rerun_resumes(killed_run, monkeypatch,
                                                                   count_cases):
     out, kept, _ = killed_run
