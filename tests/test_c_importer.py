@@ -1,12 +1,12 @@
 """A C program (tests/c/importer.c, built with gcc) imports both FMUs through dlopen.
 
-It shows what a non-Python FMI host needs (docs/non-python-importers.md): the
-pythonfmu binaries do not link libpython, so the host loads it with
-RTLD_GLOBAL (QCFMU_LIBPYTHON here); PYTHONHOME and PYTHONPATH let the embedded
-interpreter find its standard library and numpy.  The run is checked against
-the exact reference, and the process must exit cleanly: pythonfmu 0.7.0 frees
-its interpreter state twice at exit unless the host calls each library's
-finalizePythonInterpreter() first (qcfmu.fmu.teardown explains).
+It is the plainest FMI host there is: it preloads nothing, sets no PYTHONPATH and calls
+nothing of qcfmu's, at any time.  The FMU binary (qcfmu's native loader,
+src/qcfmu/fmu/loader/loader.c) finds a Python with numpy itself -- here the one this
+test runs in, first as ``python3`` on PATH, then through ``QCFMU_PYTHON``.  Checked:
+the results against the exact reference, a clean exit whether or not the instances are
+freed (and under valgrind), ten load-free-unload-load cycles in one process, and that a
+missing Python, numpy or resource makes fmi2Instantiate fail with a message, not a crash.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import os
 import shutil
 import subprocess
 import sys
-import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -23,29 +22,22 @@ import numpy as np
 import pytest
 
 from qcfmu import reference
-from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
 from qcfmu.core.road import RoadSpec
+from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
 
 SOURCE = Path(__file__).resolve().parent / "c" / "importer.c"
+SUPPRESSIONS = SOURCE.with_name("valgrind.supp")
 STEPS, H = 800, 1e-3
 COLUMNS = ("time", "z_h", "z_b", "z_s", "z_u", "a_h", "tire_deflection", "z_y")
 
 
-def libpython() -> str:
-    libdir = sysconfig.get_config_var("LIBDIR") or ""
-    for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
-        if name and (Path(libdir) / name).is_file():
-            return str(Path(libdir) / name)
-    pytest.fail(f"this Python has no shared libpython in {libdir!r} (built without "
-                f"--enable-shared): a C host cannot run pythonfmu FMUs with it")
-
-
-def host_environment() -> dict:
-    """PYTHONHOME: the interpreter's prefix; PYTHONPATH: where numpy (the FMUs' need) lives."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
-    env["QCFMU_LIBPYTHON"] = libpython()
-    env["PYTHONHOME"] = sys.base_prefix
-    env["PYTHONPATH"] = str(Path(np.__file__).resolve().parents[1])
+def host_environment(**extra: str) -> dict:
+    """The environment of a plain C host: no PYTHON* variables, no LD_PRELOAD; this
+    test's Python (which has numpy) is the first ``python3`` on PATH."""
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith(("PYTHON", "QCFMU_")) and k != "LD_PRELOAD"}
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    env.update(extra)
     return env
 
 
@@ -63,27 +55,41 @@ def host(tmp_path_factory):
         d = tmp / fmu.stem
         with zipfile.ZipFile(fmu) as zf:
             zf.extractall(d)
-        dirs.append(str(d))
+        dirs.append(d)
     return exe, dirs
 
 
-def run(host, *options, steps=STEPS, env=None):
-    exe, (car, road) = host
-    return subprocess.run([str(exe), car, road, str(steps), repr(H), *options], text=True,
-                          capture_output=True, env=env or host_environment(), timeout=120)
+def run(host, *options, steps=STEPS, env=None, car=None, wrapper=(), timeout=180):
+    exe, (car_dir, road_dir) = host
+    return subprocess.run([*wrapper, str(exe), str(car or car_dir), str(road_dir), str(steps),
+                           repr(H), *options], text=True, capture_output=True,
+                          env=env or host_environment(), timeout=timeout)
 
 
-def test_both_fmus_run_in_a_c_host_and_match_the_reference(host):
-    proc = run(host, "--finalize")
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stderr.rstrip().endswith("importer: done")
+def rows(proc, steps=STEPS) -> dict[str, np.ndarray]:
     data = np.loadtxt(proc.stdout.splitlines(), ndmin=2)
-    assert data.shape == (STEPS + 1, len(COLUMNS))
-    out = dict(zip(COLUMNS, data.T))
+    assert data.shape == (steps + 1, len(COLUMNS))
+    return dict(zip(COLUMNS, data.T))
+
+
+def assert_clean(proc):
+    assert proc.returncode == 0, proc.stderr
+    assert "corrupted" not in proc.stderr and "free()" not in proc.stderr
+    assert proc.stderr.rstrip().endswith("importer: done"), proc.stderr
+
+
+@pytest.mark.subprocess
+@pytest.mark.parametrize("how", ["python3 on PATH", "QCFMU_PYTHON"])
+def test_both_fmus_run_in_a_c_host_and_match_the_reference(host, how):
+    env = host_environment() if how == "python3 on PATH" else host_environment(
+        QCFMU_PYTHON=sys.executable, PATH="/usr/bin:/bin")
+    proc = run(host, env=env)
+    assert_clean(proc)
+    out = rows(proc)
     assert np.allclose(out["time"], H * np.arange(STEPS + 1), rtol=0, atol=1e-15)
     ref = reference.solve(RoadSpec(), out["time"], {"C_s": 1500.0})   # the C_s the host sets
     for s in ("z_h", "z_b", "z_s", "z_u", "tire_deflection"):
-        assert np.max(np.abs(out[s] - ref[s])) < 1e-6, s       # the issue's bound; ~3e-9 here
+        assert np.max(np.abs(out[s] - ref[s])) < 1e-6, s       # ~3e-9 here
     assert np.max(np.abs(out["z_y"] - ref["z_y"])) < 1e-12
     assert np.max(np.abs(out["a_h"] - ref["a_h"])) < 1e-4
     assert np.max(np.abs(out["z_h"])) > 1e-3                   # the bump was driven over
@@ -92,36 +98,99 @@ def test_both_fmus_run_in_a_c_host_and_match_the_reference(host):
     assert np.max(np.abs(out["z_h"] - default["z_h"])) > 1e-4
 
 
-@pytest.mark.parametrize("options", [("--finalize",), ("--finalize", "--free", "road-first"),
-                                     ("--finalize", "--dlclose")])
-def test_the_host_exits_cleanly(host, options):
-    for _ in range(3):
-        proc = run(host, *options, steps=20)
-        assert proc.returncode == 0, proc.stderr
-        assert "corrupted" not in proc.stderr and "free()" not in proc.stderr
-        assert proc.stderr.rstrip().endswith("importer: done")
+@pytest.mark.slow
+@pytest.mark.subprocess
+def test_twenty_runs_each_exit_cleanly(host):
+    """Instances freed car first, road first, never freed, libraries dlclosed: 20 runs."""
+    variants = [(), ("--free", "road-first"), ("--no-free",), ("--dlclose",)]
+    for i in range(20):
+        proc = run(host, *variants[i % len(variants)], steps=50)
+        assert_clean(proc)
 
 
-def test_dlclose_cannot_unload_the_library_that_others_bound_to(host):
-    """Both binaries define the same STB_GNU_UNIQUE symbols: the first one loaded stays."""
-    proc = run(host, "--dlclose", "--finalize", steps=5)
+@pytest.mark.subprocess
+def test_ten_load_free_unload_load_cycles_in_one_process(host):
+    steps = 100
+    proc = run(host, "--cycles", "10", steps=steps)
+    assert_clean(proc)
+    data = np.loadtxt(proc.stdout.splitlines(), ndmin=2)
+    assert data.shape == (10 * (steps + 1), len(COLUMNS))
+    blocks = data.reshape(10, steps + 1, len(COLUMNS))
+    for block in blocks[1:]:
+        assert np.array_equal(block, blocks[0])
+    assert proc.stderr.count("importer: cycle") == 10
+    single = rows(run(host, steps=steps), steps)
+    assert np.array_equal(blocks[0][:, 1], single["z_h"])
+
+
+@pytest.mark.subprocess
+def test_the_fmu_libraries_stay_loaded_after_dlclose(host):
+    """The loader is linked -z nodelete: a later dlopen finds the running interpreter."""
+    proc = run(host, "--dlclose", steps=5)
+    assert_clean(proc)
+    assert "after dlclose: road still loaded, car still loaded" in proc.stderr
+
+
+def assert_refused(proc, *needles):
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)       # not a signal
+    assert "fmi2Instantiate of car failed" in proc.stderr
+    assert "qcfmu FMU cannot be instantiated" in proc.stderr
+    for needle in needles:
+        assert needle in proc.stderr, proc.stderr
+
+
+@pytest.mark.subprocess
+def test_no_python_found_gives_null_and_a_message(host):
+    proc = run(host, steps=5, env=host_environment(QCFMU_PYTHON="/nonexistent/python3"))
+    assert_refused(proc, "/nonexistent/python3: cannot run it", "set QCFMU_PYTHON")
+
+
+@pytest.mark.subprocess
+def test_a_python_without_numpy_gives_null_and_a_message(host, tmp_path):
+    venv = tmp_path / "bare"
+    base = getattr(sys, "_base_executable", sys.executable)
+    subprocess.run([base, "-m", "venv", "--without-pip", str(venv)], check=True,
+                   capture_output=True)
+    proc = run(host, steps=5, env=host_environment(QCFMU_PYTHON=str(venv / "bin" / "python")))
+    assert_refused(proc, "has no numpy: ModuleNotFoundError", "install numpy>=1.24")
+
+
+@pytest.mark.subprocess
+def test_a_broken_resource_gives_null_and_a_message(host, tmp_path):
+    _, (car, _) = host
+    broken = tmp_path / "car"
+    shutil.copytree(car, broken)
+    (broken / "resources" / "qcfmu_fmu" / "core" / "car.py").write_text("def broken(:\n")
+    proc = run(host, steps=5, car=broken)
+    assert_refused(proc, "cannot be imported: SyntaxError")
+    (broken / "resources" / "slavemodule.txt").unlink()
+    proc = run(host, steps=5, car=broken)
+    assert_refused(proc, "has no slavemodule.txt")
+
+
+@pytest.mark.slow
+@pytest.mark.subprocess
+@pytest.mark.parametrize("options", [(), ("--no-free",)])
+def test_valgrind_finds_no_invalid_access(host, options):
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        pytest.fail("valgrind not found: install it (.ci/run does: apt-get install valgrind)")
+    proc = run(host, *options, steps=20, timeout=900,
+               wrapper=(valgrind, "--error-exitcode=99", f"--suppressions={SUPPRESSIONS}"))
     assert proc.returncode == 0, proc.stderr
-    assert "after dlclose: road unloaded, car still loaded" in proc.stderr
+    assert "importer: done" in proc.stderr
+    assert "Invalid read" not in proc.stderr and "Invalid write" not in proc.stderr
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr
 
 
-def test_without_libpython_the_fmu_does_not_load(host):
-    proc = run(host, "--no-libpython", steps=5)
-    assert proc.returncode == 2
-    assert "undefined symbol" in proc.stderr and "Py" in proc.stderr
-
-
+@pytest.mark.subprocess
 def test_a_python_host_releases_the_pythonfmu_states_at_exit(tmp_path):
     code = ("import qcfmu.cosim.master as c, qcfmu.fmu.teardown as x\n"
             "from qcfmu.core.road import RoadSpec\n"
             "c.simulate(RoadSpec(), stop_time=0.01)\n"
             "libs = x.pythonfmu_libraries()\n"
             "assert sorted(p.rsplit('/', 1)[1] for p in libs) == "
-            "['QuarterCar.so', 'RoadProfile.so'], libs\n"
+            "['libpythonfmu-export.so'] * 2, libs\n"
             "print('ok')\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)

@@ -16,15 +16,14 @@
  * Options:
  *   --C_s VALUE          suspension damping to set (default 1500)
  *   --free road-first    free the road instance first (default: car first)
+ *   --no-free            leave both instances alive at exit (no fmi2Terminate/FreeInstance)
+ *   --height-only        connect only z -> z_y (v_y, a_y are never set)
  *   --dlclose            dlclose both libraries after freeing the instances
- *   --finalize           call each library's finalizePythonInterpreter() after freeing the
- *                        instances (the work-around for pythonfmu's crash at exit, see below)
- *   --no-libpython       do not preload $QCFMU_LIBPYTHON (to show the failure)
+ *   --cycles N           N times in one process: dlopen, instantiate, run, free, dlclose
+ *                        (the rows of every cycle go to stdout, one block after another)
  *
- * The .so files of pythonfmu 0.7.0 do not link libpython: they use the Py*
- * symbols of the process.  So this program first dlopens the library named by
- * the environment variable QCFMU_LIBPYTHON with RTLD_GLOBAL (any host can do the
- * same with LD_PRELOAD, or by linking -lpython3.x).
+ * The program preloads nothing and calls nothing of qcfmu's: the FMU binary (qcfmu's
+ * native loader) finds a Python itself ($QCFMU_PYTHON, or python3 on PATH).
  *
  * Exit status: 0 success, 1 an FMI call failed, 2 usage or loading error.
  */
@@ -206,49 +205,32 @@ static void initialise(Fmu* fmu) {
     check(fmu->exitInitializationMode(fmu->c), fmu, "fmi2ExitInitializationMode");
 }
 
-int main(int argc, char** argv) {
+typedef struct {
+    int steps, road_first, no_free, height_only, do_dlclose;
+    double h, C_s;
+} Options;
+
+static void run(const char* car_dir, const char* road_dir, const Options* o) {
     Fmu car = {0}, road = {0};
-    const char* libpython = getenv("QCFMU_LIBPYTHON");
-    int steps, k, i, road_first = 0, do_dlclose = 0, do_finalize = 0, preload = 1;
-    double h, C_s = 1500.0;
+    int k, i, n_in;
     fmi2ValueReference road_out[3], car_in[3], car_out[7], vr;
     fmi2Real values[7];
     fmi2Integer profile = 1;
     static const char* out_names[] = {"z_h", "z_b", "z_s", "z_u", "a_h", "tire_deflection", "z_y"};
 
-    if (argc < 5) {
-        fprintf(stderr, "usage: %s CAR_DIR ROAD_DIR STEPS STEP_SIZE [--C_s V] "
-                        "[--free road-first] [--dlclose] [--no-libpython]\n", argv[0]);
-        return 2;
-    }
-    steps = atoi(argv[3]);
-    h = atof(argv[4]);
-    for (i = 5; i < argc; i++) {
-        if (strcmp(argv[i], "--C_s") == 0 && i + 1 < argc) C_s = atof(argv[++i]);
-        else if (strcmp(argv[i], "--free") == 0 && i + 1 < argc) road_first = !strcmp(argv[++i], "road-first");
-        else if (strcmp(argv[i], "--dlclose") == 0) do_dlclose = 1;
-        else if (strcmp(argv[i], "--finalize") == 0) do_finalize = 1;
-        else if (strcmp(argv[i], "--no-libpython") == 0) preload = 0;
-        else { fprintf(stderr, "importer: unknown option %s\n", argv[i]); return 2; }
-    }
-    if (steps < 1 || !(h > 0)) { fprintf(stderr, "importer: STEPS >= 1 and STEP_SIZE > 0\n"); return 2; }
-    if (preload && libpython && *libpython && !dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)) {
-        fprintf(stderr, "importer: dlopen %s: %s\n", libpython, dlerror());
-        return 2;
-    }
-
-    load(&car, argv[1]);
-    load(&road, argv[2]);
+    load(&car, car_dir);
+    load(&road, road_dir);
     for (i = 0; i < 3; i++) {
         road_out[i] = vr_of(&road, (const char*[]){"z", "v", "a"}[i]);
         car_in[i] = vr_of(&car, (const char*[]){"z_y", "v_y", "a_y"}[i]);
     }
     for (i = 0; i < 7; i++) car_out[i] = vr_of(&car, out_names[i]);
+    n_in = o->height_only ? 1 : 3;
 
     instantiate(&car, "car");
     instantiate(&road, "road");
     vr = vr_of(&car, "C_s");
-    check(car.setReal(car.c, &vr, 1, &C_s), &car, "fmi2SetReal(C_s)");
+    check(car.setReal(car.c, &vr, 1, &o->C_s), &car, "fmi2SetReal(C_s)");
     vr = vr_of(&road, "profile");
     check(road.setInteger(road.c, &vr, 1, &profile), &road, "fmi2SetInteger(profile)");
     vr = vr_of(&road, "speed");
@@ -257,38 +239,32 @@ int main(int argc, char** argv) {
     initialise(&car);
     initialise(&road);
 
-    for (k = 0; k <= steps; k++) {
-        double t = k * h;
+    for (k = 0; k <= o->steps; k++) {
+        double t = k * o->h;
         check(road.getReal(road.c, road_out, 3, values), &road, "fmi2GetReal");
-        check(car.setReal(car.c, car_in, 3, values), &car, "fmi2SetReal");
+        check(car.setReal(car.c, car_in, (size_t)n_in, values), &car, "fmi2SetReal");
         check(car.getReal(car.c, car_out, 7, values), &car, "fmi2GetReal");
         printf("%.17g", t);
         for (i = 0; i < 7; i++) printf(" %.17g", values[i]);
         printf("\n");
-        if (k == steps) break;
-        check(car.doStep(car.c, t, h, 1), &car, "fmi2DoStep");
-        check(road.doStep(road.c, t, h, 1), &road, "fmi2DoStep");
+        if (k == o->steps) break;
+        check(car.doStep(car.c, t, o->h, 1), &car, "fmi2DoStep");
+        check(road.doStep(road.c, t, o->h, 1), &road, "fmi2DoStep");
     }
-
-    check(car.terminate(car.c), &car, "fmi2Terminate");
-    check(road.terminate(road.c), &road, "fmi2Terminate");
-    if (road_first) {
-        road.freeInstance(road.c);
-        car.freeInstance(car.c);
+    if (o->no_free) {
+        fprintf(stderr, "importer: instances left alive\n");
     } else {
-        car.freeInstance(car.c);
-        road.freeInstance(road.c);
+        check(car.terminate(car.c), &car, "fmi2Terminate");
+        check(road.terminate(road.c), &road, "fmi2Terminate");
+        if (o->road_first) {
+            road.freeInstance(road.c);
+            car.freeInstance(car.c);
+        } else {
+            car.freeInstance(car.c);
+            road.freeInstance(road.c);
+        }
     }
-    if (do_finalize) {
-        /* Release each library's PyState now, while it is alive: the library loaded
-           second never owned the interpreter (nothing happens), the first one started
-           it and finalizes it here (Py_Finalize on its own thread). */
-        ((void (*)(void))symbol(&road, "finalizePythonInterpreter"))();
-        ((void (*)(void))symbol(&car, "finalizePythonInterpreter"))();
-    }
-    if (do_dlclose) {
-        /* The library that was loaded first started the interpreter (Py_Initialize);
-           its destructor finalizes it.  Close the other one first. */
+    if (o->do_dlclose) {
         if (dlclose(road.lib) != 0) fprintf(stderr, "importer: dlclose road: %s\n", dlerror());
         if (dlclose(car.lib) != 0) fprintf(stderr, "importer: dlclose car: %s\n", dlerror());
         fprintf(stderr, "importer: after dlclose: road %s, car %s\n",
@@ -297,6 +273,40 @@ int main(int argc, char** argv) {
     }
     free(car.md);
     free(road.md);
+}
+
+int main(int argc, char** argv) {
+    Options o = {0, 0, 0, 0, 0, 0.0, 1500.0};
+    int i, cycles = 1;
+
+    if (argc < 5) {
+        fprintf(stderr, "usage: %s CAR_DIR ROAD_DIR STEPS STEP_SIZE [--C_s V] [--free road-first] "
+                        "[--no-free] [--height-only] [--dlclose] [--cycles N]\n", argv[0]);
+        return 2;
+    }
+    o.steps = atoi(argv[3]);
+    o.h = atof(argv[4]);
+    for (i = 5; i < argc; i++) {
+        if (strcmp(argv[i], "--C_s") == 0 && i + 1 < argc) o.C_s = atof(argv[++i]);
+        else if (strcmp(argv[i], "--free") == 0 && i + 1 < argc) o.road_first = !strcmp(argv[++i], "road-first");
+        else if (strcmp(argv[i], "--no-free") == 0) o.no_free = 1;
+        else if (strcmp(argv[i], "--height-only") == 0) o.height_only = 1;
+        else if (strcmp(argv[i], "--dlclose") == 0) o.do_dlclose = 1;
+        else if (strcmp(argv[i], "--cycles") == 0 && i + 1 < argc) cycles = atoi(argv[++i]);
+        else { fprintf(stderr, "importer: unknown option %s\n", argv[i]); return 2; }
+    }
+    if (o.steps < 1 || !(o.h > 0) || cycles < 1) {
+        fprintf(stderr, "importer: STEPS >= 1, STEP_SIZE > 0, --cycles >= 1\n");
+        return 2;
+    }
+    if (cycles > 1) {
+        if (o.no_free) { fprintf(stderr, "importer: --cycles needs the instances freed\n"); return 2; }
+        o.do_dlclose = 1;
+    }
+    for (i = 0; i < cycles; i++) {
+        run(argv[1], argv[2], &o);
+        if (cycles > 1) fprintf(stderr, "importer: cycle %d done\n", i + 1);
+    }
     fflush(stdout);
     fprintf(stderr, "importer: done\n");
     return 0;

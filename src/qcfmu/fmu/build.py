@@ -9,7 +9,9 @@ Steps for each FMU:
    it (see ENTRY: pythonfmu 0.7.0 re-runs that module at every
    fmi2Instantiate and leaks what it defines).
 2. Let pythonfmu's FmuBuilder build a first FMU from it (it adds its own
-   Python support package and the platform binaries).
+   Python support package and the platform binaries), then put qcfmu's native
+   loader in as ``binaries/linux64/<id>.so`` with pythonfmu's library beside it
+   (:mod:`qcfmu.fmu.native`: no preloading of libpython, a clean exit, reload).
 3. Rewrite the archive deterministically: complete the model description
    (model_description.complete), derive the GUID from the content, add
    ``resources/requirements.txt`` (what ``pythonfmu deploy`` installs) and the
@@ -31,7 +33,7 @@ import uuid
 import zipfile
 from pathlib import Path
 
-from qcfmu.fmu import model_description
+from qcfmu.fmu import model_description, native
 from qcfmu.fmu.interface import QUARTER_CAR_INFO, ROAD_PROFILE_INFO, FmuInfo
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]       # src/qcfmu
@@ -168,6 +170,7 @@ def build_one(identifier: str, dest: Path) -> Path:
         with zipfile.ZipFile(raw) as zf:
             entries = {n: zf.read(n) for n in zf.namelist() if not n.endswith("/")}
     md = entries.pop("modelDescription.xml")
+    native.install(entries, identifier)
     entries["resources/requirements.txt"] = REQUIREMENTS.encode()
     entries.update(_documentation(info))
     draft = model_description.complete(md, info)
