@@ -195,3 +195,18 @@ def test_a_python_host_releases_the_pythonfmu_states_at_exit(tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+
+
+@pytest.mark.subprocess
+def test_the_python_recorded_at_build_time_is_used(host, tmp_path, monkeypatch):
+    from qcfmu.fmu.build import build_fmus
+
+    monkeypatch.setenv("QCFMU_RECORD_PYTHON", sys.executable)
+    (car_fmu, _) = build_fmus(tmp_path / "fmus")
+    car = tmp_path / "car"
+    with zipfile.ZipFile(car_fmu) as zf:
+        zf.extractall(car)
+    assert (car / "resources" / "qcfmu_python.txt").read_text().strip() == str(
+        Path(sys.executable).absolute())
+    env = host_environment(PATH="/nonexistent")            # no python3 on PATH at all
+    assert_clean(run(host, steps=5, car=car, env=env))

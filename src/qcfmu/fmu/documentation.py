@@ -25,16 +25,19 @@ _RUNNING = """<h2>Running this FMU</h2>
 <li><b>Python hosts</b> (fmpy, libcosimpy, ...): the host's interpreter runs the model; it needs
 numpy. <code>python -m pythonfmu deploy -f THIS.fmu</code> pip-installs
 resources/requirements.txt into that interpreter. pythonfmu itself is inside the FMU.</li>
-<li><b>Other hosts</b> (C, C++, Java tools): <code>binaries/linux64/*.so</code> does not link
-libpython; load a shared libpython 3 (3.11 tested) into the global namespace first
-(<code>LD_PRELOAD=/path/libpython3.11.so.1.0</code>, or <code>dlopen(..., RTLD_GLOBAL)</code>,
-or link the host with <code>-lpython3.11</code>). Set <code>PYTHONHOME</code> to that Python's
-prefix if it is not where it was built, and <code>PYTHONPATH</code> to a site-packages folder
-holding numpy. The resource location is <code>file:///absolute/path/resources</code>.</li>
-<li><b>Before the host exits</b>, after fmi2FreeInstance of every instance, call the library's
-exported <code>void finalizePythonInterpreter(void)</code> (every pythonfmu FMU library, the one
-loaded first last): pythonfmu 0.7.0 otherwise touches freed memory in its unload handler and the
-process may abort at exit. dlclose is not enough (the library may stay loaded).</li>
+<li><b>Other hosts</b> (C, C++, Java tools) on Linux: nothing to preload.
+<code>binaries/linux64/THIS.so</code> is qcfmu's loader: at the first fmi2Instantiate it finds a
+Python 3.11+ with numpy (<code>$QCFMU_PYTHON</code> if set, else the one recorded at build time in
+resources/qcfmu_python.txt, else <code>python3</code> on PATH), loads its libpython, starts it with
+that Python's sys.path and forwards every FMI call to pythonfmu's library
+(<code>libpythonfmu-export.so</code> beside it). If anything is missing (no Python, no numpy, a
+broken resources folder) fmi2Instantiate returns NULL and the logger says what. The resource
+location is <code>file:///absolute/path/resources</code>.</li>
+<li><b>Exit and reload</b>: the host needs to call nothing at exit, whether or not it freed its
+instances; it may dlclose and dlopen the FMU again in the same process (the interpreter stays
+alive until the process ends).</li>
+<li><b>Windows</b>: <code>binaries/win64</code> is pythonfmu's own binary, carried unchanged and
+untested; there a host must provide Python as pythonfmu describes.</li>
 <li>Many instances may live in one process; each has its own state. fmi2Reset returns an
 instance to its start values; FMU states can be got, set and serialised (JSON inside).</li>
 </ul>"""
