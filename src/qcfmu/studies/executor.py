@@ -371,3 +371,29 @@ def _dask_run(client, cluster, fn, tasks, local, initializer, initargs, as_compl
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def open_pool(workers: int, initializer: Callable | None = None, initargs: tuple = (),
+              start_method: str | None = None) -> cf.ProcessPoolExecutor:
+    """A process pool set up as :func:`execute`'s, for a caller that runs many batches on it.
+
+    Its workers start as execute's (forkserver, single-threaded BLAS, Ctrl-C
+    left to the parent, exit with the parent, ``initializer`` once), so a
+    run of many short batches (the generations of an optimisation) pays the
+    start-up once.  It does not rerun the tasks of a dead worker: the caller
+    gets ``BrokenProcessPool`` and can hand the batch to :func:`execute`.
+    Close it with :func:`close_pool`.
+    """
+    ctx = mp_context(start_method)
+    if ctx.get_start_method() == "forkserver":
+        ctx.set_forkserver_preload(PRELOAD)
+    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                  initializer=_worker_start, initargs=(initializer, initargs))
+
+
+def close_pool(ex: cf.ProcessPoolExecutor, now: bool = False) -> None:
+    """Shut a pool of :func:`open_pool` down; ``now``: cancel its queue, stop its workers."""
+    if now:
+        _stop(ex)
+    else:
+        ex.shutdown(wait=True, cancel_futures=True)

@@ -1,0 +1,981 @@
+"""Multi-objective design of the suspension and seat: NSGA-II through the FMUs.
+
+A *design* sets some car parameters (the design variables, each between two
+bounds in the units of :mod:`qcfmu.core.parameters`; default ``K_s``, ``C_s``,
+``K_c``, ``C_c`` with :data:`DEFAULT_BOUNDS`), the others keep their values.
+Each design is evaluated on one or more *load cases* (a road: by default the
+paper's city bump, height 0.1 m and length 1 m, at 10 and at 40 km/h): every
+case is a co-simulation of the two FMUs (``engine="fmpy"``, the studies'
+master, 1 ms communication step) or its exact reference solution
+(``engine="reference"``), and its metrics are those of the studies: the
+:data:`qcfmu.metrics.METRIC_NAMES` and the ISO 2631-1 Wk-weighted RMS head
+acceleration ``a_w_h`` [m/s2] (and its VDV ``vdv_h``), over the studies'
+window (from the wheel meeting the profile to the end of the run, 3 s after
+it leaves it).
+
+*Objectives* (all minimised): any of :data:`OBJECTIVES`, default ``a_w_h``
+(ride comfort), ``rms_tire_deflection`` (road holding) and
+``max_abs_suspension_travel`` (working space), as Gündoğdu (2007) for this
+model.  Each is aggregated over the load cases by the stated rule: the
+``mean`` (default) or the ``worst`` (largest) value.
+
+*Constraints* (pymoo's ``g <= 0``; they must hold on every load case):
+
+- no loss of tire contact (on by default): the smallest tire force must stay
+  >= 0, ``g = -min_tire_force / (total weight)``, on every load case that
+  does not allow lift-off.  The default 40 km/h case allows it: on the 0.1 m
+  bump the (linear) tire leaves the road at 40 km/h for every design of the
+  default bounds (the smallest tire force there is below -3.5 kN), so the
+  constraint would leave nothing to choose from;
+- any ``NAME<=VALUE`` or ``NAME>=VALUE`` on a metric or on the design's
+  engineering figures: ``f_body`` [Hz], the natural frequency of the body
+  mode (the undamped mode in which the sprung mass carries the largest share
+  of the kinetic energy), and ``static_deflection`` [m], the static
+  suspension deflection (M_h + M_b + M_s) g / K_s.
+
+The NSGA-II of ``pymoo`` runs ask-and-tell: each generation's designs are
+independent tasks on :func:`qcfmu.studies.executor.execute` (in-process,
+process pool or Dask).  Every evaluation is appended to ``evaluations.csv``
+as it finishes, and the algorithm (with its random generator) is checkpointed
+after each generation, so the same command continues an interrupted run:
+finished generations come from the checkpoint, finished evaluations of the
+interrupted one from the CSV; the result equals an uninterrupted run's with
+the same ``seed``.  The front (``pareto.csv``) is the set of feasible,
+non-dominated designs among all evaluations; the knee point is the front
+design nearest the ideal point once each objective is scaled to [0, 1] over
+the front.  The front is re-evaluated by the other engine (the reference
+for a co-simulated run, the FMUs for a reference run) and the largest
+relative gap of its objectives is reported.
+
+The CLI is ``qcfmu optimize`` (:mod:`qcfmu.cli.optimize`); figures and
+``report.md`` are written by :mod:`qcfmu.studies.optimize_report`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import pickle
+import sys
+import time
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from qcfmu.core.parameters import (
+    CAR_PARAMETER_NAMES,
+    DEFAULT_STEP,
+    GRAVITY,
+    ParameterError,
+    car_parameters,
+    car_spec,
+    unknown_name_message,
+)
+from qcfmu.metrics import METRIC_NAMES, METRIC_UNITS
+
+#: Default design variables and their bounds (units of the parameter table).
+DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
+    "K_s": (2500.0, 40000.0),    # N/m: the paper's damping study spans 2500-20000
+    "C_s": (500.0, 4000.0),      # N.s/m
+    "K_c": (5000.0, 60000.0),    # N/m: seat cushion
+    "C_c": (200.0, 4000.0),      # N.s/m
+}
+DEFAULT_OBJECTIVES = ("a_w_h", "rms_tire_deflection", "max_abs_suspension_travel")
+#: Per-case figures: the studies' metrics plus ISO 2631-1 Wk a_w and VDV of the head.
+CASE_METRICS = (*METRIC_NAMES, "a_w_h", "vdv_h")
+UNITS = dict(METRIC_UNITS, a_w_h="m/s2", vdv_h="m/s1.75", f_body="Hz", static_deflection="m")
+#: Metrics that can be minimised (min_tire_force is a constraint: larger is better).
+OBJECTIVES = tuple(m for m in CASE_METRICS if m != "min_tire_force")
+#: Figures of a design that do not need a simulation.
+DESIGN_FIGURES = ("f_body", "static_deflection")
+AGGREGATES = ("mean", "worst")
+ENGINES = ("fmpy", "reference")
+DEFAULT_POP = 24
+DEFAULT_GENERATIONS = 12
+#: The paper's recommended suspension (its conclusion: the softest spring with C_s = 1500).
+PAPER_DESIGN = {"K_s": 2500.0, "C_s": 1500.0}
+PAPER_LABEL = "paper: K_s = 2500 N/m, C_s = 1500 N·s/m"
+#: Relative gap between the engines above which a front point is reported as not matching.
+MATCH_TOL = 1e-6
+
+
+# ------------------------------------------------------------------ inputs
+
+@dataclass(frozen=True)
+class Variable:
+    """One design variable: a car parameter between ``lo`` and ``hi`` (its units)."""
+
+    name: str
+    lo: float
+    hi: float
+
+    @property
+    def unit(self) -> str:
+        return car_spec(self.name).unit
+
+
+def parse_variable(text: str) -> Variable:
+    """'NAME=LO:HI' (e.g. 'K_s=5000:40000') as a checked Variable; ParameterError otherwise."""
+    name, sep, rng = str(text).partition("=")
+    name = name.strip()
+    if not sep or ":" not in rng:
+        raise ParameterError(f"--var {text!r} must have the form NAME=LO:HI, e.g. K_s=5000:40000")
+    if name not in CAR_PARAMETER_NAMES:
+        raise ParameterError("--var: " + unknown_name_message("car parameter", name,
+                                                            CAR_PARAMETER_NAMES))
+    lo_t, _, hi_t = rng.partition(":")
+    spec = car_spec(name)
+    try:
+        lo, hi = spec.check(lo_t.strip()), spec.check(hi_t.strip())
+    except ParameterError as exc:
+        raise ParameterError(f"--var {text!r}: {exc}") from None
+    if not lo < hi:
+        raise ParameterError(f"--var {text!r}: the bound range is empty; need LO < HI "
+                             f"(allowed {spec.range_text()})")
+    return Variable(name, lo, hi)
+
+
+def default_variables() -> list[Variable]:
+    return [Variable(k, lo, hi) for k, (lo, hi) in DEFAULT_BOUNDS.items()]
+
+
+def parse_objectives(text: str | Sequence[str]) -> tuple[str, ...]:
+    """'a,b,c' (or a sequence) of OBJECTIVES; at least one, no repeats."""
+    names = [s.strip() for s in (text.split(",") if isinstance(text, str) else text)
+             if s.strip()]
+    if not names:
+        raise ParameterError("--objectives: give at least one objective, e.g. "
+                             + ",".join(DEFAULT_OBJECTIVES))
+    for n in names:
+        if n not in OBJECTIVES:
+            extra = " (it is a constraint: larger is better)" if n == "min_tire_force" else ""
+            raise ParameterError("--objectives: " + unknown_name_message(
+                "objective", n, OBJECTIVES) + extra)
+    if len(set(names)) != len(names):
+        raise ParameterError(f"--objectives {','.join(names)}: an objective is repeated")
+    return tuple(names)
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """``name <= bound`` (``upper``) or ``name >= bound``; holds on every load case."""
+
+    name: str
+    upper: bool
+    bound: float
+
+    @property
+    def label(self) -> str:
+        return f"{self.name}{'<=' if self.upper else '>='}{self.bound:g}"
+
+    def g(self, value: float) -> float:
+        """pymoo's constraint value (<= 0 when met), scaled by |bound|."""
+        scale = abs(self.bound) if self.bound != 0 else 1.0
+        return (value - self.bound) / scale if self.upper else (self.bound - value) / scale
+
+
+def parse_constraint(text: str) -> Constraint:
+    """'NAME<=VALUE' or 'NAME>=VALUE' on CASE_METRICS or DESIGN_FIGURES."""
+    s = str(text).replace(" ", "")
+    for op in ("<=", ">="):
+        if op in s:
+            name, _, value = s.partition(op)
+            break
+    else:
+        raise ParameterError(f"--constraint {text!r} must have the form NAME<=VALUE or "
+                             f"NAME>=VALUE, e.g. max_abs_suspension_travel<=0.1")
+    valid = (*CASE_METRICS, *DESIGN_FIGURES)
+    if name not in valid:
+        raise ParameterError("--constraint: " + unknown_name_message("metric", name, valid))
+    try:
+        bound = float(value)
+    except ValueError:
+        bound = math.nan
+    if not math.isfinite(bound):
+        raise ParameterError(f"--constraint {text!r}: {value!r} is not a finite number")
+    return Constraint(name, op == "<=", bound)
+
+
+@dataclass(frozen=True)
+class LoadCase:
+    """A road the design is evaluated on; ``liftoff_allowed`` exempts it from no-liftoff."""
+
+    name: str
+    road: object              # qcfmu.core.road.RoadSpec
+    liftoff_allowed: bool = False
+
+    def describe(self) -> str:
+        r = self.road
+        if r.profile == "iso8608":
+            cls = "ABCDEFGH"[r.roughness - 1]
+            return f"ISO 8608 class {cls} road, {r.length:g} m, seed {r.seed}, {r.speed_kmh:g} km/h"
+        return (f"{r.profile}, height {r.height:g} m, length {r.length:g} m, "
+                f"{r.speed_kmh:g} km/h")
+
+
+def bump_case(speed_kmh: float, height: float = 0.1, length: float = 1.0,
+              liftoff_allowed: bool = False) -> LoadCase:
+    from qcfmu.core.road import RoadSpec
+
+    road = RoadSpec.from_kmh(speed_kmh, profile="bump", height=height, length=length)
+    return LoadCase(f"bump_{speed_kmh:g}kmh", road, liftoff_allowed)
+
+
+def default_cases() -> list[LoadCase]:
+    """The paper's city bump (0.1 m x 1 m) at 10 km/h and at 40 km/h (lift-off allowed there)."""
+    return [bump_case(10.0), bump_case(40.0, liftoff_allowed=True)]
+
+
+_CASE_KEYS = ("name", "road", "height", "length", "speed_kmh", "distance", "ramp", "roughness",
+              "seed", "seeds", "waves", "n_min", "n_max", "liftoff")
+
+
+def read_cases_file(path: str | Path) -> tuple[list[LoadCase], str | None]:
+    """Load cases from a JSON file; returns (cases, aggregate rule or None).
+
+    ``{"aggregate": "mean"|"worst", "cases": [{"road": "bump", "height": 0.1,
+    "length": 1, "speed_kmh": 10}, {"road": "iso8608", "roughness": "C",
+    "length": 200, "speed_kmh": 60, "seeds": [0, 1]}, ...]}``; per case
+    also ``name``, ``distance``, ``ramp``, ``waves``, ``n_min``, ``n_max`` and
+    ``"liftoff": "allowed"``.  ``seeds`` makes one case per seed.
+    """
+    from qcfmu.core.road import RoadSpec
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"--cases {str(p)!r}: file does not exist")
+    try:
+        data = json.loads(p.read_text())
+    except json.JSONDecodeError as exc:
+        raise ParameterError(f"--cases {str(p)!r}: not valid JSON ({exc})") from None
+    if isinstance(data, list):
+        data = {"cases": data}
+    if not isinstance(data, dict) or not isinstance(data.get("cases"), list) or not data["cases"]:
+        raise ParameterError(f"--cases {str(p)!r}: needs a non-empty list \"cases\"")
+    agg = data.get("aggregate")
+    if agg is not None and agg not in AGGREGATES:
+        raise ParameterError(f"--cases {str(p)!r}: aggregate {agg!r} is not allowed: "
+                             f"{' or '.join(AGGREGATES)}")
+    out: list[LoadCase] = []
+    for i, c in enumerate(data["cases"], 1):
+        where = f"--cases {p.name} case {i}"
+        if not isinstance(c, dict):
+            raise ParameterError(f"{where}: must be an object")
+        bad = [k for k in c if k not in _CASE_KEYS]
+        if bad:
+            raise ParameterError(f"{where}: " + unknown_name_message("key", bad[0], _CASE_KEYS))
+        if "speed_kmh" not in c:
+            raise ParameterError(f"{where}: needs speed_kmh")
+        lift = c.get("liftoff", "forbidden")
+        if lift not in ("allowed", "forbidden"):
+            raise ParameterError(f"{where}: liftoff {lift!r} is not allowed: allowed or forbidden")
+        kw = {k: c[k] for k in ("height", "length", "distance", "ramp", "roughness", "waves",
+                                "n_min", "n_max") if k in c}
+        seeds = c.get("seeds", [c.get("seed", 0)])
+        for seed in seeds:
+            try:
+                road = RoadSpec.from_kmh(c["speed_kmh"], profile=c.get("road", "bump"),
+                                         seed=seed, **kw)
+            except (ParameterError, TypeError) as exc:
+                raise ParameterError(f"{where}: {exc}") from None
+            name = c.get("name") or (f"{road.profile}_{road.speed_kmh:g}kmh")
+            if len(seeds) > 1 or "seed" in c:
+                name += f"_seed{seed}"
+            out.append(LoadCase(name, road, lift == "allowed"))
+    names = [c.name for c in out]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ParameterError(f"--cases {p.name}: case name {dup[0]!r} is used twice; give "
+                             f"each case its own \"name\"")
+    return out, agg
+
+
+# --------------------------------------------------- engineering figures
+
+def body_frequency(params: Mapping[str, float]) -> float:
+    """Natural frequency [Hz] of the body mode (undamped; largest sprung-mass kinetic share)."""
+    from scipy.linalg import eigh
+
+    from qcfmu.reference import mechanical_matrices
+
+    M, _, K, _ = mechanical_matrices(car_parameters(params))
+    w2, phi = eigh(K, M)
+    share = (np.diag(M)[:, None] * phi ** 2)
+    share = share[2] / share.sum(axis=0)          # sprung mass = row 2 (z_s)
+    return float(math.sqrt(max(w2[int(np.argmax(share))], 0.0)) / (2 * math.pi))
+
+
+def static_deflection(params: Mapping[str, float]) -> float:
+    """Static suspension deflection (M_h + M_b + M_s) g / K_s [m]."""
+    p = car_parameters(params)
+    return (p["M_h"] + p["M_b"] + p["M_s"]) * GRAVITY / p["K_s"]
+
+
+# ------------------------------------------------------------ evaluation
+
+@dataclass(frozen=True)
+class DesignTask:
+    """Everything a worker needs to evaluate one design on every load case."""
+
+    index: int
+    x: tuple                   # design variable values, in Setup.variables order
+    params: tuple              # ((name, value), ...) all 11 car parameters
+    cases: tuple               # LoadCase, ...
+    engine: str
+    comm_step: float
+    car_fmu: str
+    road_fmu: str
+    cost: float = 1.0
+
+
+def run_case(case: LoadCase, params: Mapping[str, float], engine: str, comm_step: float,
+             car_fmu: str, road_fmu: str):
+    """The time histories of one load case (co-simulation or exact reference)."""
+    if engine == "reference":
+        from qcfmu import reference
+
+        times = reference.output_times(case.road.default_stop_time, comm_step)
+        return reference.solve(case.road, times, params)
+    from qcfmu.cosim import master as cosim
+
+    return cosim.session(car_fmu, road_fmu).run(case.road, dict(params), comm_step=comm_step)
+
+
+def case_metrics(result) -> dict:
+    """CASE_METRICS of one run over the studies' window (a_w_h as the studies' aw_h)."""
+    from qcfmu import metrics
+    from qcfmu.comfort import comfort_metrics
+
+    out = metrics.ride_metrics(result)
+    m, _, _ = metrics.window(result)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # crest-factor warnings: a_w is still right
+        c = comfort_metrics(result.time[m], result["a_h"][m], weighting="Wk")
+    out["a_w_h"], out["vdv_h"] = float(c["a_w"]), float(c["vdv"])
+    return {k: float(out[k]) for k in CASE_METRICS}
+
+
+def evaluate_design(task: DesignTask) -> dict:
+    """{'ok': True, 'metrics': {case: {metric: value}}} or {'ok': False, 'error': ...}."""
+    try:
+        params = dict(task.params)
+        per = {c.name: case_metrics(run_case(c, params, task.engine, task.comm_step,
+                                             task.car_fmu, task.road_fmu))
+               for c in task.cases}
+        return {"ok": True, "metrics": per}
+    except Exception as exc:        # an FmuError above all: as data (it does not pickle)
+        return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+
+
+# ----------------------------------------------------------------- setup
+
+@dataclass
+class Setup:
+    """A checked optimisation problem and its run settings."""
+
+    variables: list
+    objectives: tuple = DEFAULT_OBJECTIVES
+    constraints: list = field(default_factory=list)
+    no_liftoff: bool = True
+    cases: list = field(default_factory=default_cases)
+    aggregate: str = "mean"
+    engine: str = "fmpy"
+    pop_size: int = DEFAULT_POP
+    generations: int = DEFAULT_GENERATIONS
+    seed: int = 1
+    params: dict = field(default_factory=dict)     # fixed car parameters (overrides)
+    comm_step: float = DEFAULT_STEP
+    car_fmu: str = ""
+    road_fmu: str = ""
+
+    def __post_init__(self):
+        from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+
+        self.car_fmu = str(self.car_fmu or CAR_FMU)
+        self.road_fmu = str(self.road_fmu or ROAD_FMU)
+        if not self.variables:
+            raise ParameterError("--var: give at least one design variable")
+        names = [v.name for v in self.variables]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ParameterError(f"--var {dup[0]} is given twice")
+        for n in names:
+            if n in self.params:
+                raise ParameterError(f"--param {n} is a design variable; drop one of "
+                                     f"--param {n} and --var {n}")
+        self.params = car_parameters(self.params)
+        self.objectives = parse_objectives(self.objectives)
+        if self.aggregate not in AGGREGATES:
+            raise ParameterError(f"--aggregate {self.aggregate!r} is not allowed: "
+                                 f"{' or '.join(AGGREGATES)}")
+        if self.engine not in ENGINES:
+            raise ParameterError(f"--engine {self.engine!r} is not allowed: {', '.join(ENGINES)}")
+        for opt, v, lo in (("--pop", self.pop_size, 4), ("--generations", self.generations, 1)):
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= 100000:
+                raise ParameterError(f"{opt} = {v!r} is outside its allowed range: an integer "
+                                     f"in [{lo}, 100000]")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) \
+                or not 0 <= self.seed < 2 ** 32:
+            raise ParameterError(f"--seed = {self.seed!r} is outside its allowed range: an "
+                                 f"integer in [0, 2**32)")
+        if not (isinstance(self.comm_step, (int, float)) and math.isfinite(self.comm_step)
+                and 0 < self.comm_step <= 0.1):
+            raise ParameterError(f"--comm-step = {self.comm_step!r} s is outside its allowed "
+                                 f"range (0, 0.1] s")
+        if not self.cases:
+            raise ParameterError("at least one load case is needed")
+        for x in (self.lower, self.upper):      # both corners are computable designs
+            self.design(x)
+
+    @property
+    def names(self) -> list[str]:
+        return [v.name for v in self.variables]
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array([v.lo for v in self.variables])
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array([v.hi for v in self.variables])
+
+    def design(self, x) -> dict:
+        """All 11 car parameters of design ``x`` (checked)."""
+        return car_parameters(dict(self.params, **dict(zip(self.names, map(float, x)))))
+
+    def task(self, index: int, x) -> DesignTask:
+        p = self.design(x)
+        return DesignTask(index, tuple(float(v) for v in x), tuple(sorted(p.items())),
+                          tuple(self.cases), self.engine, self.comm_step, self.car_fmu,
+                          self.road_fmu)
+
+    @property
+    def constraint_labels(self) -> list[str]:
+        return (["no_liftoff"] if self.no_liftoff and self.liftoff_cases else []) + \
+            [c.label for c in self.constraints]
+
+    @property
+    def liftoff_cases(self) -> list:
+        return [c for c in self.cases if not c.liftoff_allowed]
+
+    def case_columns(self) -> list[str]:
+        """The per-case metrics kept in evaluations.csv."""
+        keep = list(dict.fromkeys([*self.objectives, "min_tire_force", "contact_lost_s",
+                                   "rms_a_h", "a_w_h",
+                                   *(c.name for c in self.constraints
+                                     if c.name in CASE_METRICS)]))
+        return [f"{m}[{c.name}]" for c in self.cases for m in keep]
+
+    def columns(self) -> list[str]:
+        return (["eval", "generation", "source", *self.names, *self.objectives,
+                 *DESIGN_FIGURES, *(f"g:{g}" for g in self.constraint_labels), "feasible"]
+                + self.case_columns() + ["error"])
+
+    def settings(self) -> dict:
+        """What a stored evaluation depends on: rows and checkpoints are reused only if equal."""
+        from qcfmu.studies.cases import file_digest
+
+        digests = ({"car": file_digest(self.car_fmu), "road": file_digest(self.road_fmu)}
+                   if self.engine == "fmpy" else {})
+        return json.loads(json.dumps({
+            "variables": [[v.name, v.lo, v.hi] for v in self.variables],
+            "objectives": list(self.objectives), "aggregate": self.aggregate,
+            "constraints": self.constraint_labels,
+            "cases": [[c.name, c.describe(), c.liftoff_allowed, repr(c.road)]
+                      for c in self.cases],
+            "engine": self.engine, "pop_size": self.pop_size, "seed": self.seed,
+            "car_parameters": self.params, "comm_step_s": self.comm_step,
+            "metric_window": "from the wheel meeting the profile to the end of the run "
+                             "(3 s after it leaves it)",
+            "fmu_sha256": digests, "columns": self.columns(),
+        }))
+
+    # -------------------------------------------------------- one design row
+
+    def row(self, index: int, generation: int, source: str, x, result: dict) -> dict:
+        """The evaluations.csv row of a finished design (objectives, constraints, per case)."""
+        p = self.design(x)
+        row = {"eval": index, "generation": generation, "source": source,
+               **dict(zip(self.names, map(float, x))),
+               "f_body": body_frequency(p), "static_deflection": static_deflection(p)}
+        if not result.get("ok"):
+            row.update({k: math.nan for k in self.columns() if k not in row})
+            row.update(feasible=0, error=result.get("error", "failed"))
+            return row
+        per = result["metrics"]
+        agg = np.mean if self.aggregate == "mean" else np.max
+        for o in self.objectives:
+            row[o] = float(agg([per[c.name][o] for c in self.cases]))
+        weight = sum(p[m] for m in ("M_h", "M_b", "M_s", "M_u")) * GRAVITY
+        g = {}
+        if "no_liftoff" in self.constraint_labels:
+            g["no_liftoff"] = max(-per[c.name]["min_tire_force"] / weight
+                                  for c in self.liftoff_cases)
+        for c in self.constraints:
+            vals = [row[c.name]] if c.name in DESIGN_FIGURES else \
+                [per[k.name][c.name] for k in self.cases]
+            g[c.label] = max(c.g(v) for v in vals)
+        for k, v in g.items():
+            row[f"g:{k}"] = float(v)
+        row["feasible"] = int(all(v <= 0 for v in g.values()))
+        for col in self.case_columns():
+            m, _, rest = col.partition("[")
+            row[col] = per[rest[:-1]][m]
+        row["error"] = ""
+        return row
+
+
+# --------------------------------------------------------- the row store
+
+_STR = frozenset({"source", "error"})
+_INT = frozenset({"eval", "generation", "feasible"})
+
+
+def _fmt(v) -> str:
+    if isinstance(v, str):
+        return v
+    if isinstance(v, (bool, int, np.integer)):
+        return str(int(v))
+    return repr(float(v))
+
+
+def _parse(col: str, text: str):
+    if col in _STR:
+        return text
+    if col in _INT:
+        return int(float(text))
+    return float(text)
+
+
+def write_csv(path: Path, columns: Sequence[str], rows: Sequence[Mapping]) -> Path:
+    """All ``rows`` to ``path`` atomically (floats with repr: they read back bit for bit)."""
+    from qcfmu.studies.store import _atomic_write
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow([_fmt(r[c]) for c in columns])
+    _atomic_write(Path(path), buf.getvalue())
+    return Path(path)
+
+
+def read_csv(path: Path) -> tuple[list[str], list[dict]]:
+    """(header, rows) of a CSV written here; a partial or unparsable line is dropped."""
+    text = Path(path).read_text()
+    lines = text.splitlines(keepends=True)
+    if not lines:
+        return [], []
+    header = next(csv.reader([lines[0]]))
+    rows = []
+    for line in lines[1:]:
+        fields = next(csv.reader([line]), [])
+        if not line.endswith("\n") or len(fields) != len(header):
+            continue
+        try:
+            rows.append({c: _parse(c, f) for c, f in zip(header, fields)})
+        except ValueError:
+            continue
+    return header, rows
+
+
+class EvaluationStore:
+    """``evaluations.csv`` (+ ``evaluations.settings.json``): every design, appended as it ends.
+
+    A design already stored (the same variable values, bit for bit) is not
+    evaluated again; the file is reused only if the settings are equal.
+    """
+
+    def __init__(self, out: Path, setup: Setup, restart: bool = False):
+        from qcfmu.studies.store import _atomic_write, settings_diff
+
+        self.path = out / "evaluations.csv"
+        self.settings_path = out / "evaluations.settings.json"
+        self.checkpoint_path = out / "checkpoint.pkl"
+        self.columns = setup.columns()
+        self.names = setup.names
+        settings = setup.settings()
+        if restart:
+            for p in (self.path, self.settings_path, self.checkpoint_path):
+                if p.exists():
+                    p.unlink()
+        self.rows: list[dict] = []
+        if self.path.exists() or self.checkpoint_path.exists():
+            if not self.settings_path.is_file():
+                raise ValueError(f"{self.path} exists but {self.settings_path.name} does not, so "
+                                 f"its rows cannot be checked; rerun with --restart or choose "
+                                 f"another --out")
+            diff = settings_diff(json.loads(self.settings_path.read_text()), settings)
+            if diff:
+                raise ValueError(f"{self.path} was made with other settings "
+                                 f"({'; '.join(diff[:3])}{'; ...' if len(diff) > 3 else ''}); "
+                                 f"rerun with --restart to start again, or choose another --out")
+            if self.path.exists():
+                _, self.rows = read_csv(self.path)
+        else:
+            _atomic_write(self.settings_path, json.dumps(settings, indent=2) + "\n")
+        write_csv(self.path, self.columns, self.rows)     # drops a partial last line
+        self.by_x = {self.key(r): r for r in self.rows}
+        self._fh = open(self.path, "a", newline="")
+
+    def key(self, row_or_x) -> tuple:
+        if isinstance(row_or_x, Mapping):
+            return tuple(float(row_or_x[n]) for n in self.names)
+        return tuple(float(v) for v in row_or_x)
+
+    def get(self, x, source: str = "ga"):
+        r = self.by_x.get(self.key(x))
+        return r if r is not None and (r["source"] == source or source == "any") else None
+
+    def append(self, row: Mapping) -> None:
+        w = csv.writer(self._fh, lineterminator="\n")
+        w.writerow([_fmt(row[c]) for c in self.columns])
+        self._fh.flush()
+        parsed = {c: _parse(c, _fmt(row[c])) for c in self.columns}
+        self.rows.append(parsed)
+        self.by_x.setdefault(self.key(parsed), parsed)
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+
+# ------------------------------------------------------------- the run
+
+_ENGINE_TEXT = {"fmpy": "co-simulation of the two FMUs", "reference": "exact reference"}
+
+
+@dataclass
+class OptimizationResult:
+    """What :func:`optimize` found: every row, the front, the knee and the references."""
+
+    setup: Setup
+    out: Path
+    rows: list                 # every GA evaluation (evaluations.csv order)
+    front: list                # feasible non-dominated GA rows, sorted by the first objective
+    knee: dict | None
+    references: dict           # label -> row ('default car', 'paper ...')
+    check: list                # per front row: the other engine's objectives and the gap
+    generations_done: int
+    resumed_generations: int
+    reused_evaluations: int
+    computed_evaluations: int
+    wall_s: float
+    backend: str
+    workers: int
+    files: list = field(default_factory=list)
+
+    @property
+    def check_engine(self) -> str:
+        return "reference" if self.setup.engine == "fmpy" else "fmpy"
+
+    def engine_text(self) -> str:
+        return _ENGINE_TEXT[self.setup.engine]
+
+    def check_engine_text(self) -> str:
+        return _ENGINE_TEXT[self.check_engine]
+
+    @property
+    def max_gap(self) -> float:
+        gaps = [c["max_rel_gap"] for c in self.check]
+        return max(gaps) if gaps else math.nan
+
+    @property
+    def infeasible(self) -> bool:
+        return not self.front
+
+
+def _make_algorithm(setup: Setup):
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.core.problem import Problem
+
+    problem = Problem(n_var=len(setup.variables), n_obj=len(setup.objectives),
+                      n_ieq_constr=max(len(setup.constraint_labels), 0),
+                      xl=setup.lower, xu=setup.upper)
+    algo = NSGA2(pop_size=setup.pop_size, eliminate_duplicates=True)
+    algo.setup(problem, termination=("n_gen", setup.generations), seed=setup.seed,
+               verbose=False)
+    return algo, problem
+
+
+def _save_checkpoint(path: Path, algo, generation: int) -> None:
+    """Pickle the algorithm (population, random generator) atomically: temporary file, rename."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            pickle.dump({"generation": generation, "algorithm": algo}, fh)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _load_checkpoint(path: Path, setup: Setup):
+    """(algorithm, generations done) from a checkpoint, with the run's termination."""
+    from pymoo.termination import get_termination
+
+    data = pickle.loads(path.read_bytes())
+    algo = data["algorithm"]
+    algo.termination = get_termination("n_gen", setup.generations)
+    algo.termination.update(algo)
+    return algo, int(data["generation"])
+
+
+def optimize(setup: Setup, out_dir: str | Path, workers: int | None = None,
+             scheduler: str | None = None, restart: bool = False, progress: bool = True,
+             start_method: str | None = None, log=None) -> OptimizationResult:
+    """Run (or continue) the NSGA-II; write evaluations.csv and pareto.csv; see the module doc."""
+    from pymoo.core.evaluator import Evaluator
+    from pymoo.problems.static import StaticProblem
+
+    from qcfmu.studies.executor import check_workers
+
+    t0 = time.perf_counter()
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    workers = check_workers(workers)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"--out {str(out)!r}: directory {str(out.parent)!r} does not "
+                                f"exist")
+    out.mkdir(exist_ok=True)
+    store = EvaluationStore(out, setup, restart)
+    backend = (f"dask ({scheduler})" if scheduler else
+               "in-process" if workers == 1 else "process pool")
+    resumed = 0
+    if store.checkpoint_path.exists():
+        algo, resumed = _load_checkpoint(store.checkpoint_path, setup)
+        problem = algo.problem
+    else:
+        algo, problem = _make_algorithm(setup)
+    reused = computed = 0
+    bar = _progress(setup.pop_size * (setup.generations - min(resumed, setup.generations)) + 2,
+                    progress)
+    generation = saved = resumed
+
+    def run_tasks(tasks, generation, source):
+        """Evaluate tasks (reusing stored rows); returns rows in task order."""
+        nonlocal reused, computed
+        rows: dict[int, dict] = {}
+        todo = []
+        for t in tasks:
+            r = store.get(t.x, source)
+            if r is not None:
+                rows[t.index] = r
+                reused += 1
+            else:
+                todo.append(t)
+        bar.update(len(tasks) - len(todo))
+        for task, res in runner.run(todo):
+            row = setup.row(len(store.rows), generation, source, task.x, res)
+            if not res["ok"]:
+                bar.write(f"design failed: {dict(zip(setup.names, task.x))}: {res['error']}",
+                          file=sys.stderr)
+            store.append(row)
+            rows[task.index] = row
+            computed += 1
+            bar.update(1)
+        return [rows[t.index] for t in tasks]
+
+    runner = Runner(setup, workers, scheduler, start_method)
+    try:
+        # The two reference designs first (generation 0): the default car and the paper's.
+        ref_x = {"default car": [setup.params[n] for n in setup.names]}
+        if set(PAPER_DESIGN) & set(setup.names):
+            ref_x[PAPER_LABEL] = [PAPER_DESIGN.get(n, setup.params[n]) for n in setup.names]
+        ref_tasks = [setup.task(i, x) for i, x in enumerate(ref_x.values())]
+        ref_rows = run_tasks(ref_tasks, 0, "reference-design")
+        references = dict(zip(ref_x, ref_rows))
+        while algo.has_next():
+            generation += 1
+            pop = algo.ask()
+            X = pop.get("X")
+            rows = run_tasks([setup.task(i, x) for i, x in enumerate(X)], generation, "ga")
+            F = np.array([[_penalised(r[o]) for o in setup.objectives] for r in rows])
+            kw = {"F": F}
+            if setup.constraint_labels:
+                kw["G"] = np.array([[_penalised(r[f"g:{g}"]) for g in setup.constraint_labels]
+                                    for r in rows])
+            Evaluator().eval(StaticProblem(problem, **kw), pop)
+            algo.tell(infills=pop)
+            _save_checkpoint(store.checkpoint_path, algo, generation)
+            saved = generation
+            bar.set_postfix_str(f"generation {generation}/{setup.generations}")
+        ga_rows = [r for r in store.rows if r["source"] == "ga"]
+        front = pareto_front(ga_rows, setup.objectives)
+        knee = knee_point(front, setup.objectives)
+        check = recheck_front(setup, front, runner)
+    except KeyboardInterrupt:
+        runner.close(now=True)
+        bar.close()
+        store.close()
+        log(f"interrupted: {len(store.rows)} evaluations in {store.path} and the population "
+            f"of generation {saved} in "
+            f"{store.checkpoint_path.name} are kept; rerun the same command to continue")
+        raise
+    finally:
+        runner.close()
+        bar.close()
+        store.close()
+    res = OptimizationResult(setup, out, ga_rows, front, knee, references, check, generation,
+                             resumed, reused, computed, time.perf_counter() - t0, backend,
+                             workers)
+    res.files.append(store.path)
+    res.files.append(write_pareto(res))
+    return res
+
+
+class Runner:
+    """Evaluates batches of DesignTasks, yielding (task, result) as each finishes.
+
+    With more than one worker and no scheduler, one process pool
+    (:func:`qcfmu.studies.executor.open_pool`) serves every generation; a
+    batch whose pool breaks (a worker died) is finished by
+    :func:`~qcfmu.studies.executor.execute`, which reruns the tasks it lost,
+    and the next batch gets a fresh pool.  Otherwise each batch goes to
+    ``execute`` (in this process, or on Dask).
+    """
+
+    def __init__(self, setup: Setup, workers: int, scheduler: str | None = None,
+                 start_method: str | None = None):
+        self.initargs = (setup.car_fmu, setup.road_fmu)
+        self.workers, self.scheduler, self.start_method = workers, scheduler, start_method
+        self.pool = None
+
+    def run(self, tasks: Sequence[DesignTask]):
+        import concurrent.futures as cf
+
+        from qcfmu.studies.cases import init_worker
+        from qcfmu.studies.executor import WorkerDied, execute, open_pool
+
+        tasks = list(tasks)
+        if self.scheduler is None and self.workers > 1 and len(tasks) > 1:
+            if self.pool is None:
+                self.pool = open_pool(self.workers, init_worker, self.initargs,
+                                      self.start_method)
+            futures = {self.pool.submit(evaluate_design, t): t for t in tasks}
+            left = dict((id(t), t) for t in tasks)
+            try:
+                for fut in cf.as_completed(futures):
+                    res = fut.result()
+                    t = futures[fut]
+                    del left[id(t)]
+                    yield t, res
+                return
+            except cf.process.BrokenProcessPool:
+                self.close(now=True)
+                tasks = list(left.values())
+        for t, res in execute(evaluate_design, tasks, self.workers, self.scheduler,
+                              init_worker, self.initargs, start_method=self.start_method):
+            yield t, ({"ok": False, "error": res.message} if isinstance(res, WorkerDied)
+                      else res)
+
+    def close(self, now: bool = False) -> None:
+        from qcfmu.studies.executor import close_pool
+
+        if self.pool is not None:
+            pool, self.pool = self.pool, None
+            close_pool(pool, now)
+
+
+def _penalised(v: float) -> float:
+    """A failed evaluation (NaN) is the worst possible value for the GA."""
+    return 1e300 if not math.isfinite(v) else float(v)
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="optimize", unit="design", disable=not enabled,
+                file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+
+
+# ----------------------------------------------------------- the front
+
+def nondominated(F: np.ndarray) -> np.ndarray:
+    """Indices of the non-dominated rows of F (minimisation; duplicates kept once)."""
+    F = np.asarray(F, dtype=float)
+    if len(F) == 0:
+        return np.array([], dtype=int)
+    keep = []
+    for i in range(len(F)):
+        dominated = np.all(F <= F[i], axis=1) & np.any(F < F[i], axis=1)
+        if not dominated.any() and not any(np.array_equal(F[i], F[j]) for j in keep):
+            keep.append(i)
+    return np.array(keep, dtype=int)
+
+
+def pareto_front(rows: Sequence[Mapping], objectives: Sequence[str]) -> list[dict]:
+    """Feasible, non-dominated rows, sorted by the first objective."""
+    feas = [r for r in rows if r["feasible"] == 1 and all(math.isfinite(r[o]) for o in objectives)]
+    if not feas:
+        return []
+    F = np.array([[r[o] for o in objectives] for r in feas])
+    front = [feas[i] for i in nondominated(F)]
+    return sorted(front, key=lambda r: tuple(r[o] for o in objectives))
+
+
+def knee_point(front: Sequence[Mapping], objectives: Sequence[str]) -> dict | None:
+    """The front row nearest the ideal point, each objective scaled to [0, 1] over the front."""
+    if not front:
+        return None
+    F = np.array([[r[o] for o in objectives] for r in front])
+    lo, hi = F.min(axis=0), F.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    d = np.linalg.norm((F - lo) / span, axis=1)
+    return front[int(np.argmin(d))]
+
+
+def hypervolume(F: np.ndarray, ideal: np.ndarray, nadir: np.ndarray,
+                margin: float = 0.1) -> float:
+    """Hypervolume of F (minimisation) scaled by [ideal, nadir] to [0, 1], reference 1 + margin."""
+    from pymoo.indicators.hv import HV
+
+    F = np.asarray(F, dtype=float)
+    span = np.where(nadir > ideal, nadir - ideal, 1.0)
+    ind = HV(ref_point=np.full(F.shape[1], 1.0 + margin))
+    return float(ind((F - ideal) / span))
+
+
+def recheck_front(setup: Setup, front: Sequence[Mapping], runner: Runner) -> list[dict]:
+    """Each front design re-evaluated by the other engine: its objectives and the gap."""
+    if not front:
+        return []
+    other = "reference" if setup.engine == "fmpy" else "fmpy"
+    tasks = [DesignTask(i, tuple(r[n] for n in setup.names),
+                        tuple(sorted(setup.design([r[n] for n in setup.names]).items())),
+                        tuple(setup.cases), other, setup.comm_step, setup.car_fmu,
+                        setup.road_fmu) for i, r in enumerate(front)]
+    out: list[dict] = [{} for _ in front]
+    for task, res in runner.run(tasks):
+        row = setup.row(task.index, 0, other, task.x, res)
+        r = front[task.index]
+        gaps = [abs(r[o] - row[o]) / max(abs(row[o]), 1e-300) for o in setup.objectives]
+        out[task.index] = {**{f"{other}:{o}": row[o] for o in setup.objectives},
+                           f"{other}:feasible": row["feasible"],
+                           "max_rel_gap": max(gaps) if res["ok"] else math.nan}
+    return out
+
+
+def pareto_columns(setup: Setup, check_engine: str) -> list[str]:
+    return (["eval", "generation", "knee", *setup.names, *setup.objectives, *DESIGN_FIGURES,
+             *(f"g:{g}" for g in setup.constraint_labels),
+             *(f"{check_engine}:{o}" for o in setup.objectives), f"{check_engine}:feasible",
+             "max_rel_gap"])
+
+
+def write_pareto(res: OptimizationResult) -> Path:
+    cols = pareto_columns(res.setup, res.check_engine)
+    rows = [dict(r, **c, knee=int(r is res.knee)) for r, c in zip(res.front, res.check)]
+    return write_csv(res.out / "pareto.csv", cols, rows)
