@@ -331,20 +331,24 @@ class DesignTask:
     comm_step: float
     car_fmu: str
     road_fmu: str
-    cost: float = 1.0
+    output_every: int = 1
 
 
 def run_case(case: LoadCase, params: Mapping[str, float], engine: str, comm_step: float,
-             car_fmu: str, road_fmu: str):
-    """The time histories of one load case (co-simulation or exact reference)."""
+             car_fmu: str, road_fmu: str, output_every: int = 1):
+    """The time histories of one load case (co-simulation or exact reference).
+
+    Output every ``output_every`` communication steps; the reference on the same grid.
+    """
     if engine == "reference":
         from qcfmu import reference
 
-        times = reference.output_times(case.road.default_stop_time, comm_step)
+        times = reference.output_times(case.road.default_stop_time, comm_step * output_every)
         return reference.solve(case.road, times, params)
     from qcfmu.cosim import master as cosim
 
-    return cosim.session(car_fmu, road_fmu).run(case.road, dict(params), comm_step=comm_step)
+    return cosim.session(car_fmu, road_fmu).run(case.road, dict(params), comm_step=comm_step,
+                                                output_every=output_every)
 
 
 def case_metrics(result) -> dict:
@@ -366,7 +370,7 @@ def evaluate_design(task: DesignTask) -> dict:
     try:
         params = dict(task.params)
         per = {c.name: case_metrics(run_case(c, params, task.engine, task.comm_step,
-                                             task.car_fmu, task.road_fmu))
+                                             task.car_fmu, task.road_fmu, task.output_every))
                for c in task.cases}
         return {"ok": True, "metrics": per}
     except Exception as exc:        # an FmuError above all: as data (it does not pickle)
@@ -393,6 +397,7 @@ class Setup:
     comm_step: float = DEFAULT_STEP
     car_fmu: str = ""
     road_fmu: str = ""
+    output_every: int = 1       # metrics on the grid of every n-th communication step
 
     def __post_init__(self):
         from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
@@ -428,6 +433,10 @@ class Setup:
                 and 0 < self.comm_step <= 0.1):
             raise ParameterError(f"--comm-step = {self.comm_step!r} s is outside its allowed "
                                  f"range (0, 0.1] s")
+        if isinstance(self.output_every, bool) or not isinstance(self.output_every, int) \
+                or self.output_every < 1:
+            raise ParameterError(f"output_every = {self.output_every!r} is outside its allowed "
+                                 f"range: an integer >= 1")
         if not self.cases:
             raise ParameterError("at least one load case is needed")
         for x in (self.lower, self.upper):      # both corners are computable designs
@@ -453,7 +462,7 @@ class Setup:
         p = self.design(x)
         return DesignTask(index, tuple(float(v) for v in x), tuple(sorted(p.items())),
                           tuple(self.cases), self.engine, self.comm_step, self.car_fmu,
-                          self.road_fmu)
+                          self.road_fmu, self.output_every)
 
     @property
     def constraint_labels(self) -> list[str]:
@@ -491,6 +500,7 @@ class Setup:
                       for c in self.cases],
             "engine": self.engine, "pop_size": self.pop_size, "seed": self.seed,
             "car_parameters": self.params, "comm_step_s": self.comm_step,
+            "output_step_s": self.comm_step * self.output_every,
             "metric_window": "from the wheel meeting the profile to the end of the run "
                              "(3 s after it leaves it)",
             "fmu_sha256": digests, "columns": self.columns(),
@@ -956,7 +966,7 @@ def recheck_front(setup: Setup, front: Sequence[Mapping], runner: Runner) -> lis
     tasks = [DesignTask(i, tuple(r[n] for n in setup.names),
                         tuple(sorted(setup.design([r[n] for n in setup.names]).items())),
                         tuple(setup.cases), other, setup.comm_step, setup.car_fmu,
-                        setup.road_fmu) for i, r in enumerate(front)]
+                        setup.road_fmu, setup.output_every) for i, r in enumerate(front)]
     out: list[dict] = [{} for _ in front]
     for task, res in runner.run(tasks):
         row = setup.row(task.index, 0, other, task.x, res)

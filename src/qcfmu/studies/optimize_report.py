@@ -173,7 +173,8 @@ def knee_figure(res: OptimizationResult, path: Path, max_cases: int = 3) -> Path
                                  squeeze=False, sharex="col")
         for j, case in enumerate(cases):
             for lab, p in designs.items():
-                r = run_case(case, p, "fmpy", setup.comm_step, setup.car_fmu, setup.road_fmu)
+                r = run_case(case, p, "fmpy", setup.comm_step, setup.car_fmu, setup.road_fmu,
+                             setup.output_every)
                 style = dict(color="tab:red", lw=1.3) if lab == "knee point" else \
                     dict(color="k", lw=1.0, ls="--")
                 for i, (sig, ylab, scale) in enumerate(signals):
