@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from qcfmu.cli import comfort as comfort_cli
+from qcfmu.cli import optimize as optimize_cli
 from qcfmu.cli import frequency as frequency_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
@@ -157,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     frequency_cli.register(sub)
     study_cli.register(sub)
     ssp_cli.register(sub)
+    optimize_cli.register(sub)
     return parser
 
 
