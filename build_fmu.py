@@ -11,9 +11,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
 
 from qcfmu.cosim.artefacts import build_all  # noqa: E402
-from qcfmu.fmu.build import DEFAULT_DEST  # noqa: E402
 
 if __name__ == "__main__":
-    dest = Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT_DEST
+    dest = Path(sys.argv[1]) if len(sys.argv) > 1 else None   # None: this checkout's fmus/
     for path in build_all(dest):
         print(f"built {path}")

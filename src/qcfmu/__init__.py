@@ -6,7 +6,29 @@ is the independent witness the co-simulation is validated against.
 Importing this package is cheap: submodules load on demand.
 """
 
-__version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    """``qcfmu.__version__``: the installed distribution's version (pyproject.toml's)."""
+    if name == "__version__":
+        return _version()
+    raise AttributeError(f"module 'qcfmu' has no attribute {name!r}")
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("qcfmu")
+    except PackageNotFoundError:    # a checkout used without installing it (build_fmu.py)
+        import re
+        from pathlib import Path
+
+        pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
+        found = re.search(r'^version = "([^"]+)"', pyproject.read_text(), re.M)
+        if found is None:
+            raise RuntimeError(f"no version in {pyproject}") from None
+        return found.group(1)
 
 
 def _release_pythonfmu_states_at_exit():

@@ -108,12 +108,13 @@ def _cmd_build(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
-    from qcfmu.fmu.build import DEFAULT_DEST
+    from qcfmu import __version__
 
     parser = argparse.ArgumentParser(
         prog="qcfmu", description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
         "FMUs, fmpy co-simulation, exact reference and the paper's studies.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("--version", action="version", version=f"qcfmu {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -151,7 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_modes)
 
     p = sub.add_parser("build", help="build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu")
-    p.add_argument("--dest", default=str(DEFAULT_DEST), metavar="DIR", help="output folder")
+    p.add_argument("--dest", default=None, metavar="DIR",
+                   help="output folder (default: fmus/ of the source checkout qcfmu runs from; "
+                        "required when qcfmu is installed)")
     p.set_defaults(func=_cmd_build)
 
     comfort_cli.register(sub)

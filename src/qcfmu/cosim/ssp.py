@@ -227,9 +227,9 @@ def export_ssp(path: str | Path, road: RoadSpec | None = None,
 
 def export_default(dest: str | Path | None = None) -> Path:
     """dest/QuarterCarOnBump.ssp for the paper's default case, from dest's FMUs."""
-    from qcfmu.fmu.build import DEFAULT_DEST
+    from qcfmu.fmu.build import default_dest
 
-    dest = Path(DEFAULT_DEST if dest is None else dest)
+    dest = default_dest() if dest is None else Path(dest)
     return export_ssp(dest / DEFAULT_SSP_NAME, car_fmu=dest / CAR.fmu, road_fmu=dest / ROAD.fmu)
 
 

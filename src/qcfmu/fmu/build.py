@@ -38,7 +38,10 @@ from qcfmu.fmu.interface import QUARTER_CAR_INFO, ROAD_PROFILE_INFO, FmuInfo
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]       # src/qcfmu
 FMU_SRC_DIR = PACKAGE_DIR / "fmu"
-DEFAULT_DEST = PACKAGE_DIR.parents[1] / "fmus"           # repo/fmus
+_CHECKOUT = PACKAGE_DIR.parents[1]                        # repo (when run from a checkout)
+#: The source checkout's fmus/ folder; None when qcfmu runs from an installed package.
+DEFAULT_DEST: Path | None = (_CHECKOUT / "fmus" if (_CHECKOUT / "pyproject.toml").is_file()
+                             and (_CHECKOUT / "build_fmu.py").is_file() else None)
 
 #: Modules of qcfmu bundled into each FMU (as package qcfmu_fmu).
 BUNDLED = ("core/__init__.py", "core/parameters.py", "core/road.py", "core/iso8608.py",
@@ -82,6 +85,12 @@ _g["{cls}"] = _g[""] = _importlib.import_module("{impl}").{cls}
 '''
 
 
+def _version() -> str:
+    from qcfmu import __version__
+
+    return __version__
+
+
 def _entry_template() -> str:
     import pythonfmu
 
@@ -105,7 +114,8 @@ def _stage(folder: Path, script: str, identifier: str) -> Path:
     (pkg / "core").mkdir(parents=True)
     (pkg / "fmu").mkdir()
     (pkg / "__init__.py").write_text(
-        '"""Copy of the qcfmu modules this FMU runs (see qcfmu.fmu.build)."""\n')
+        '"""Copy of the qcfmu modules this FMU runs (see qcfmu.fmu.build)."""\n\n'
+        f'__version__ = {_version()!r}\n')
     (pkg / "fmu" / "__init__.py").write_text("")
     for rel in BUNDLED:
         shutil.copyfile(PACKAGE_DIR / rel, pkg / rel)
@@ -157,6 +167,9 @@ def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
             zi.external_attr = (0o644 << 16)
             zi.create_system = 3
             zf.writestr(zi, entries[name], compresslevel=9)
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o666 & ~umask)   # mkstemp's 0600 would make installed FMUs unreadable to others
     tmp.replace(path)
 
 
@@ -186,7 +199,16 @@ def build_one(identifier: str, dest: Path) -> Path:
     return out
 
 
-def build_fmus(dest: str | Path = DEFAULT_DEST) -> list[Path]:
-    """Build every FMU of :data:`FMUS` into ``dest`` (default: the repository's fmus/)."""
-    dest = Path(dest)
+def default_dest() -> Path:
+    """The checkout's fmus/; ValueError when qcfmu is installed (never write into it)."""
+    if DEFAULT_DEST is None:
+        raise ValueError(f"qcfmu runs from an installed package ({PACKAGE_DIR}), not from a "
+                         f"source checkout: building will not write into the installed package; "
+                         f"give a destination folder (qcfmu build --dest DIR)")
+    return DEFAULT_DEST
+
+
+def build_fmus(dest: str | Path | None = None) -> list[Path]:
+    """Build every FMU of :data:`FMUS` into ``dest`` (default: the checkout's fmus/)."""
+    dest = default_dest() if dest is None else Path(dest)
     return [build_one(name, dest) for name in FMUS]

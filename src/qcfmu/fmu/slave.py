@@ -27,6 +27,7 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, 
 from pythonfmu import Integer, Real
 from pythonfmu.enums import Fmi2Status
 
+from .. import __version__
 from .interface import FmuInfo, Var
 
 #: Tolerance on a doStep's currentTime against the expected time [s].
@@ -123,7 +124,7 @@ class Slave(Fmi2Slave):
     info: ClassVar[FmuInfo]
     author = "qcfmu"
     license = "MIT"
-    version = "0.1.0"
+    version = __version__
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
