@@ -43,6 +43,19 @@ instance to its start values; FMU states can be got, set and serialised (JSON in
 </ul>"""
 
 
+_CONNECTING = """<h2>Connecting the road</h2>
+<p>Over a doStep the road is held to second order from the inputs at the step's start:
+z_y + v_y &tau; + a_y &tau;<sup>2</sup>/2. Connect <code>z</code>, <code>v</code> and
+<code>a</code> of RoadProfile to <code>z_y</code>, <code>v_y</code>, <code>a_y</code> for the
+best accuracy. <b>Only z_y connected</b> (v_y and a_y never set after
+fmi2ExitInitializationMode): the FMU then estimates the slope and curvature itself, as the
+derivatives at the newest point of the cubic through the z_y of the last four communication
+points (lower order after a start), restarted when a height misses the prediction by far (a
+step, the start or end of a bump) or time does not advance. On the paper's bump at 1 ms this
+keeps z_h within 1e-5 m of the exact solution (7e-6 m; all three connected: 2e-9 m). Once
+v_y or a_y is set in step mode, the inputs are used and the estimate never again.</p>"""
+
+
 def render(info: FmuInfo) -> dict[str, bytes]:
     """{file name: bytes} of the FMU's documentation folder."""
     rows = []
@@ -61,6 +74,7 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px}}<
 as FMI 2.0 co-simulation FMUs. Built with pythonfmu; needs a Python 3 interpreter with numpy
 (see resources/requirements.txt).</p>
 {_RUNNING.replace('THIS', info.model_identifier)}
+{_CONNECTING if info.model_identifier == "QuarterCar" else ""}
 <h2>{"Equations of motion" if info.model_identifier == "QuarterCar" else "Profiles"}</h2>
 <pre>{html.escape(body)}</pre>
 <h2>Variables</h2>

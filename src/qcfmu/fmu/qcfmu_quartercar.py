@@ -12,6 +12,8 @@ tunable), inputs z_y v_y a_y F_act, outputs z_* v_* a_* tire_deflection
 tire_force suspension_travel.  Output accelerations and tire signals depend
 directly on z_y and F_act: after a doStep they use the road held to second
 order at the new time until the master sets new inputs, which then take over.
+Only z_y connected (v_y and a_y never set after fmi2ExitInitializationMode): the
+car estimates v_y and a_y from its z_y history (qcfmu_fmu.core.road_estimate).
 
 Faults (docs/faults.md): no callback ever raises (pythonfmu would answer
 fmi2Fatal and kill the instance), and pythonfmu 0.7.0 cannot return fmi2Error
@@ -36,6 +38,7 @@ from qcfmu_fmu.fmu.slave import (ValueTable, fast_get_real, fast_set_real, fault
                                          unexpected)
 from qcfmu_fmu.core.car import OUTPUT_NAMES, CarModel
 from qcfmu_fmu.core.parameters import CAR_PARAMETERS, ParameterError, check_combination
+from qcfmu_fmu.core.road_estimate import RoadEstimate
 
 _INFO = QUARTER_CAR_INFO
 _SPECS = {p.name: p for p in CAR_PARAMETERS}
@@ -86,6 +89,8 @@ class QuarterCar(Fmi2Slave):
         self._good_h = set()   # cache keys of step sizes whose transition passed _check_transition ...
         self._good_for = None  # ... with the car model's discretisation cache of that time
         self._car = CarModel(self._p)
+        self._road = RoadEstimate()     # used while v_y and a_y are not connected
+        self._slope_connected = False  # v_y or a_y set after initialisation
         self._dirty = True
         self._table = table = ValueTable(_INFO.variables)
         vals = table.vals
@@ -112,6 +117,7 @@ class QuarterCar(Fmi2Slave):
         if vrs == _INPUT_VRS:   # the master's per-step call: all four inputs at once
             z, v, a, F = values
             u = self._u
+            self._slope_connected = self._slope_connected or self._initialized
             u["z_y"], u["v_y"], u["a_y"], u["F_act"] = z, v, a, F
             vals = self._vals
             vals[_VR_Z_Y:_VR_Z_Y + 4] = values
@@ -182,6 +188,8 @@ class QuarterCar(Fmi2Slave):
 
     def _set_input(self, name, value):
         self._u[name] = value
+        if name in ("v_y", "a_y") and self._initialized:
+            self._slope_connected = True
         self._vals[_VR[name]] = value
         if name == "z_y":
             self._zy_eff = value
@@ -243,28 +251,42 @@ class QuarterCar(Fmi2Slave):
                 return False
             u = self._u
             z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]
-            car = self._car
-            if not abs(z) + abs(v) + abs(a) + abs(F) < _HUGE or (
-                    step_size != car._last_h and car.cache_key(step_size) != car._last_key):
-                return self._careful_step(current_time, step_size, z, v, a, F)
-            before = car.x
-            r = car.advance(step_size, z, v, a, F)   # new state and outputs, held road
-            # |state before| <= 1e6, |inputs| < 1e50, |transition| < 1e50: no overflow here
-            if not sum(map(abs, r[:8])) < _DIVERGED:   # also NaN
-                return self._diverged(current_time, step_size, before, car.x)
-            self._time = current_time + step_size
-            h = step_size
-            self._zy_eff = z + (v + 0.5 * a * h) * h
-            self._F_eff = F
-            if self._p_stale:
-                self._dirty = True
-            else:
-                self._vals[_OUT0:_OUT0 + len(_OUTPUTS)] = r[8:]
-                self._dirty = False
-            return True
+            if not self._slope_connected:
+                return self._estimated_step(current_time, step_size, z, F)
+            return self._step(current_time, step_size, z, v, a, F)
         except Exception as exc:  # noqa: BLE001
             unexpected(self, f"fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s)", exc)
             return False
+
+    def _estimated_step(self, current_time, step_size, z, F):
+        """doStep with only z_y connected: v and a from the z_y history (kept if it fails)."""
+        before = self._road.state()
+        v, a = self._road.update(current_time, z)
+        if self._step(current_time, step_size, z, v, a, F):
+            return True
+        self._road.set_state(before)
+        return False
+
+    def _step(self, current_time, step_size, z, v, a, F):
+        car = self._car
+        if not abs(z) + abs(v) + abs(a) + abs(F) < _HUGE or (
+                step_size != car._last_h and car.cache_key(step_size) != car._last_key):
+            return self._careful_step(current_time, step_size, z, v, a, F)
+        before = car.x
+        r = car.advance(step_size, z, v, a, F)   # new state and outputs, held road
+        # |state before| <= 1e6, |inputs| < 1e50, |transition| < 1e50: no overflow here
+        if not sum(map(abs, r[:8])) < _DIVERGED:   # also NaN
+            return self._diverged(current_time, step_size, before, car.x)
+        self._time = current_time + step_size
+        h = step_size
+        self._zy_eff = z + (v + 0.5 * a * h) * h
+        self._F_eff = F
+        if self._p_stale:
+            self._dirty = True
+        else:
+            self._vals[_OUT0:_OUT0 + len(_OUTPUTS)] = r[8:]
+            self._dirty = False
+        return True
 
     def _careful_step(self, t, h, z, v, a, F):
         """doStep off the fast path: a new step size, or inputs huge or not finite.
@@ -274,6 +296,11 @@ class QuarterCar(Fmi2Slave):
         overflow is detected from the values instead.
         """
         bad = [n for n in _INPUTS if not math.isfinite(self._u[n])]
+        if not bad and not (math.isfinite(v) and math.isfinite(a)):   # estimated from z_y
+            log_error(self, f"the road slope and curvature estimated from the z_y history are "
+                            f"not finite (v = {v!r} m/s, a = {a!r} m/s2): z_y jumps too far for "
+                            f"its time step; step from t = {t!r} s discarded")
+            return False
         if bad:
             log_error(self, "; ".join(
                 f"input {n} = {self._u[n]!r} is outside its allowed range: a finite value"
@@ -349,7 +376,8 @@ class QuarterCar(Fmi2Slave):
         return {"p": dict(self._p), "car_p": dict(self._car.params), "p_stale": self._p_stale,
                 "u": dict(self._u), "x": self._car.x.tolist(), "time": self._time,
                 "zy_eff": self._zy_eff, "F_eff": self._F_eff,
-                "initialized": self._initialized, "fault": self._fault}
+                "initialized": self._initialized, "fault": self._fault,
+                "slope_connected": self._slope_connected, "road": self._road.state()}
 
     def _set_fmu_state(self, state):
         p, car_p, u = dict(state["p"]), dict(state["car_p"]), dict(state["u"])
@@ -368,6 +396,8 @@ class QuarterCar(Fmi2Slave):
         self._time, self._zy_eff, self._F_eff = time, zy_eff, F_eff
         self._initialized = initialized
         self._fault = fault_
+        self._slope_connected = bool(state.get("slope_connected", True))
+        self._road.set_state(state.get("road", {"t": [], "z": [], "restarts": 0}))
         self._dirty = True
 
 harden(QuarterCar)
