@@ -36,6 +36,10 @@ Running it:
   stamps them (``restamp=False``) or moved to the time their values belong to.
   fmpy also mis-wires an input connector that has no connection (it reuses the
   previous connection's source), so only connected inputs are declared.
+- Ecos (``ecos simulate --path X.ssp --stepSize 0.001 --parameterSet case``):
+  Ecos applies no ParameterBinding unless a parameter set is named, and then only
+  the ssv:ParameterSets of that name; both components' sets are named
+  :data:`PARAMETER_SET` so that one name applies the whole case.
 """
 
 from __future__ import annotations
@@ -64,6 +68,9 @@ SSD_NAME = "SystemStructure.ssd"
 CAR_SOURCE = "resources/QuarterCar.fmu"
 ROAD_SOURCE = "resources/RoadProfile.fmu"
 CAR_SSV = "resources/car.ssv"
+#: The name of both components' ssv:ParameterSet: one name, so that a tool applying one
+#: parameter set per run by name (Ecos: ``--parameterSet case``) gets the whole case.
+PARAMETER_SET = "case"
 ROAD_SSV = "resources/road.ssv"
 #: (road output, car input)
 CONNECTIONS = (("z", "z_y"), ("v", "v_y"), ("a", "a_y"))
@@ -207,8 +214,8 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
                                     f"or python build_fmu.py)")
         files[name] = path.read_bytes()
     files[SSD_NAME] = ssd_xml(road, stop, step)
-    files[CAR_SSV] = ssv_xml("car", car_values(p))
-    files[ROAD_SSV] = ssv_xml("road", road_values(road))
+    files[CAR_SSV] = ssv_xml(PARAMETER_SET, car_values(p))
+    files[ROAD_SSV] = ssv_xml(PARAMETER_SET, road_values(road))
     return files
 
 
