@@ -36,6 +36,10 @@ Running it:
   stamps them (``restamp=False``) or moved to the time their values belong to.
   fmpy also mis-wires an input connector that has no connection (it reuses the
   previous connection's source), so only connected inputs are declared.
+- Ecos (``ecos simulate --path X.ssp --stepSize 0.001 --parameterSet case``):
+  Ecos applies no ParameterBinding unless a parameter set is named, and then only
+  the ssv:ParameterSets of that name; both components' sets are named
+  :data:`PARAMETER_SET` so that one name applies the whole case.
 """
 
 from __future__ import annotations
@@ -67,6 +71,9 @@ CAR_SOURCE = f"resources/{CAR.fmu}"
 ROAD_SOURCE = f"resources/{ROAD.fmu}"
 CAR_SSV = f"resources/{CAR.name}.ssv"
 ROAD_SSV = f"resources/{ROAD.name}.ssv"
+#: The name of both components' ssv:ParameterSet: one name, so that a tool applying one
+#: parameter set per run by name (Ecos: ``--parameterSet case``) gets the whole case.
+PARAMETER_SET = "case"
 DEFAULT_SSP_NAME = "QuarterCarOnBump.ssp"
 _SCHEMA_DIR_HINT = "fmpy/ssp/schema"
 
@@ -203,8 +210,8 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
                                     f"or python build_fmu.py)")
         files[name] = path.read_bytes()
     files[SSD_NAME] = ssd_xml(road, stop, step)
-    files[CAR_SSV] = ssv_xml(CAR.name, car_values(p))
-    files[ROAD_SSV] = ssv_xml(ROAD.name, road_values(road))
+    files[CAR_SSV] = ssv_xml(PARAMETER_SET, car_values(p))
+    files[ROAD_SSV] = ssv_xml(PARAMETER_SET, road_values(road))
     return files
 
 
