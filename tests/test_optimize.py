@@ -178,3 +178,13 @@ def test_grid_verification_small(tmp_path):
     assert n["grid_front_points"] > 5 and n["ga_front_points"] > 3
     assert math.isfinite(n["hypervolume_rel_diff"]) and n["hypervolume_grid"] > 0
     assert (tmp_path / "verification.png").is_file()
+
+
+def test_paper_section(tmp_path):
+    from qcfmu.studies.optimize_report import paper_section
+
+    text, res = paper_section(tmp_path / "optimize", workers=1, progress=False)
+    assert text.startswith("## Multi-objective design") and "### Knee point" in text
+    assert "![Objective planes](optimize/pareto.png)" in text
+    assert (tmp_path / "optimize" / "pareto.png").is_file() and res.front
+    assert res.check_engine == "fmpy" and res.max_gap < 1e-5    # front through the FMUs

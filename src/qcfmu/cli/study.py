@@ -113,6 +113,9 @@ def register(subparsers) -> None:
                    help="ISO 8608 random-road study in the report (the study the paper did not "
                         "do): quick = classes A-E at 30, 60, 90 km/h, seeds 0 and 1; full = "
                         "`qcfmu study roughness` defaults (default quick)")
+    p.add_argument("--optimize", choices=("quick", "none"), default="quick",
+                   help="a short multi-objective optimisation of suspension and seat in the "
+                        "report (quick: a small NSGA-II budget; `qcfmu optimize` for more)")
     _common(p, "results/paper")
     p.set_defaults(func=_cmd_paper)
 
@@ -216,6 +219,17 @@ def _roughness_into_report(args, out: Path, report: Path) -> None:
     print(f"wrote {res['figure']}")
 
 
+def _optimization_into_report(args, out: Path, report: Path) -> None:
+    """Run the small optimisation into out/optimize and append its section to report.md."""
+    from qcfmu.studies.optimize_report import paper_section
+
+    text, _ = paper_section(out / "optimize", dict(parse_assignment(a) for a in args.param),
+                            workers=args.workers, progress=not args.no_progress,
+                            car_fmu=args.car_fmu, road_fmu=args.road_fmu)
+    report.write_text(report.read_text() + "\n" + text)
+    print(f"wrote {out / 'optimize' / 'report.md'}")
+
+
 def _cmd_paper(args) -> int:
     from qcfmu.studies.findings import evaluate
     from qcfmu.studies.report import write_report
@@ -229,6 +243,8 @@ def _cmd_paper(args) -> int:
     report = write_report(out, specs, summary, command)
     if args.roughness != "none":
         _roughness_into_report(args, out, report)
+    if getattr(args, "optimize", "none") != "none":
+        _optimization_into_report(args, out, report)
     rows = {s: summary.stores[s].sorted_rows() for s in summary.stores}
     _print_findings(evaluate(rows.get("speed"), rows.get("damping")))
     if summary.validation is not None:

@@ -331,3 +331,34 @@ def write_report(res: OptimizationResult, command: str = "qcfmu optimize") -> Pa
     path.write_text("\n".join(lines) + "\n")
     return path
 
+
+
+#: The small budget of the optimisation section of ``qcfmu paper``.
+PAPER_BUDGET = {"pop_size": 8, "generations": 3, "engine": "reference"}
+
+
+def paper_section(out_dir: str | Path, params: Mapping[str, float] | None = None,
+                  workers: int | None = None, progress: bool = True, car_fmu=None,
+                  road_fmu=None) -> tuple[str, OptimizationResult]:
+    """Run a small optimisation into ``out_dir`` (resumable) and return its report section.
+
+    The default problem with :data:`PAPER_BUDGET`: the exact reference evaluates the
+    designs, the front is then re-evaluated through the FMUs.
+    """
+    from qcfmu.studies.optimize import Setup, default_variables, optimize
+
+    names = {v.name for v in default_variables()}
+    setup = Setup(default_variables(), params={k: v for k, v in (params or {}).items()
+                                               if k not in names},
+                  car_fmu=car_fmu, road_fmu=road_fmu, **PAPER_BUDGET)
+    out = Path(out_dir)
+    res = optimize(setup, out, workers=workers, progress=progress)
+    pareto_figure(res, out / "pareto.png")        # the other figures: `qcfmu optimize`
+    write_report(res, "qcfmu paper (optimisation section)")
+    rel = out.name
+    lines = report_lines(res, heading="##", max_rows=8)
+    lines += [f"![Objective planes]({rel}/pareto.png)", "",
+              f"A small budget (population {setup.pop_size}, {setup.generations} generations); "
+              f"`qcfmu optimize` runs the full search (docs/optimize.md).  Files in `{rel}/`.",
+              ""]
+    return "\n".join(lines), res

@@ -1,0 +1,139 @@
+#!/usr/bin/env python3
+"""``qcfmu optimize``: wall time of a fixed budget on 1 and 2 workers, cost per evaluation.
+
+Measured in the same run:
+  - a fixed budget (population 12, 4 generations, the default problem: 4
+    variables, the city bump at 10 and 40 km/h), each as a fresh
+    ``python -m qcfmu optimize`` process into its own empty folder, with
+    ``--workers 1`` and ``--workers 2``: wall time, designs per second and the
+    speed-up (target >= 1.6 x on an idle machine);
+  - in this process: one co-simulation of each load case (the baseline) and
+    one full evaluation of a design (both cases, metrics, ISO 2631 comfort):
+    the cost per evaluation against the co-simulations it contains (target
+    <= 1.25: the optimiser adds at most 25 % to the co-simulations);
+  - with ``--default``: ``qcfmu optimize`` with its defaults on 2 workers,
+    interrupted by SIGINT (Ctrl-C) part-way and run again: the second run must
+    continue (resume) and the total must stay within 3 minutes;
+  - with ``--verify``: the grid verification of
+    :mod:`qcfmu.studies.optimize_verify` (40 x 40 grid, population 40, 25
+    generations): hypervolume within 1 %, engine gap <= 1e-6.
+Other processes on the machine distort every time here: the load average and
+the cores two busy processes get are printed before and after.
+Usage: python benchmarks/optimize.py [--default] [--verify]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from studies import free_cores  # noqa: E402  (the same measure as the studies benchmark)
+
+BUDGET = ["--pop", "12", "--generations", "4"]
+
+
+def verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
+
+
+def run_cli(args: list[str], interrupt_after: float | None = None) -> tuple[float, str, int]:
+    t0 = time.perf_counter()
+    p = subprocess.Popen([sys.executable, "-m", "qcfmu", "optimize", "--no-progress", *args],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if interrupt_after is not None:
+        try:
+            p.wait(timeout=interrupt_after)
+        except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGINT)
+    out, err = p.communicate()
+    return time.perf_counter() - t0, out + err, p.returncode
+
+
+def budget(workers: int) -> tuple[float, int]:
+    with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
+        wall, text, code = run_cli(["--out", os.path.join(tmp, "o"), "--workers", str(workers),
+                                    *BUDGET])
+        if code not in (0, 1):
+            sys.exit(f"qcfmu optimize --workers {workers} failed:\n{text}")
+        n = len((Path(tmp) / "o" / "evaluations.csv").read_text().splitlines()) - 1
+    return wall, n
+
+
+def evaluation_cost(n: int = 6) -> tuple[float, float]:
+    """(mean co-simulation time of one design's cases, mean evaluation time) [s], in-process."""
+    from qcfmu.cosim import master as cosim
+    from qcfmu.studies import optimize as opt
+
+    setup = opt.Setup(opt.default_variables())
+    sess = cosim.session(setup.car_fmu, setup.road_fmu)
+    opt.evaluate_design(setup.task(0, setup.lower))       # warm-up (first-call imports)
+    rng = __import__("numpy").random.default_rng(0)
+    xs = setup.lower + rng.random((n, len(setup.names))) * (setup.upper - setup.lower)
+    cos = ev = 0.0
+    for i, x in enumerate(xs):
+        p = setup.design(x)
+        t = time.perf_counter()
+        for c in setup.cases:
+            sess.run(c.road, p, comm_step=setup.comm_step)
+        cos += time.perf_counter() - t
+        t = time.perf_counter()
+        opt.evaluate_design(setup.task(i, x))
+        ev += time.perf_counter() - t
+    return cos / n, ev / n
+
+
+def default_run() -> None:
+    with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
+        out = ["--out", os.path.join(tmp, "o"), "--workers", "2"]
+        w1, text1, code1 = run_cli(out, interrupt_after=45.0)
+        w2, text2, code2 = run_cli(out)
+        resumed = "resumed" in text2 or "reused" in text2
+        total = w1 + w2
+        print(f"default run, 2 workers: interrupted after {w1:.1f} s (exit {code1}), "
+              f"continued in {w2:.1f} s (exit {code2}); total {total:.1f} s "
+              f"(target <= 180 s: {verdict(total <= 180)}); continued instead of starting "
+              f"over: {verdict(resumed and code1 == 130)}")
+        for line in text2.strip().splitlines()[:3]:
+            print(f"    {line}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--default", action="store_true", help="also the default run with Ctrl-C")
+    ap.add_argument("--verify", action="store_true", help="also the 40 x 40 grid verification")
+    args = ap.parse_args()
+    print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); free cores "
+          f"for 2 busy processes: {free_cores():.2f} (2.00 = an idle machine)")
+    runs = {w: budget(w) for w in (1, 2)}
+    for w, (wall, n) in runs.items():
+        print(f"fixed budget ({' '.join(BUDGET)}), {w} worker(s): {wall:6.1f} s wall, {n} "
+              f"designs, {n / wall:5.2f} designs/s")
+    sp = runs[1][0] / runs[2][0]
+    print(f"speed-up 1 -> 2 workers: {sp:.2f} x (target >= 1.6 on an idle machine: "
+          f"{verdict(sp >= 1.6)})")
+    cos, ev = evaluation_cost()
+    print(f"one design (2 load cases, in-process): co-simulations {cos * 1e3:.0f} ms, full "
+          f"evaluation {ev * 1e3:.0f} ms: cost per evaluation {ev / cos:.2f} x its "
+          f"co-simulations (target <= 1.25: {verdict(ev / cos <= 1.25)})")
+    wall1, n1 = runs[1]
+    print(f"whole run, 1 worker: {wall1 / n1 * 1e3:.0f} ms per design = {wall1 / n1 / cos:.2f} x "
+          f"its co-simulations (start-up, pool, figures, report included)")
+    if args.default:
+        default_run()
+    if args.verify:
+        from qcfmu.studies.optimize_verify import markdown, verify
+
+        with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
+            print(markdown(verify(tmp, workers=2, progress=False)))
+    print(f"load average after: {os.getloadavg()[0]:.2f}; free cores: {free_cores():.2f}")
+
+
+if __name__ == "__main__":
+    main()
