@@ -13,7 +13,6 @@ from qcfmu.core.parameters import GRAVITY, ParameterError
 from qcfmu.studies import optimize as opt
 from qcfmu.studies.optimize_report import where_is
 
-
 # ------------------------------------------------------------------ inputs
 
 def test_parse_variable():

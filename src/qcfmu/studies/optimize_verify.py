@@ -29,8 +29,16 @@ from pathlib import Path
 
 import numpy as np
 
-from qcfmu.studies.optimize import (MATCH_TOL, Runner, Setup, Variable, bump_case, hypervolume,
-                                    nondominated, optimize, write_csv)
+from qcfmu.studies.optimize import (
+    MATCH_TOL,
+    Runner,
+    Setup,
+    Variable,
+    bump_case,
+    hypervolume,
+    optimize,
+    write_csv,
+)
 
 HV_TOL = 0.01
 
