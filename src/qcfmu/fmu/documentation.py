@@ -25,16 +25,19 @@ _RUNNING = """<h2>Running this FMU</h2>
 <li><b>Python hosts</b> (fmpy, libcosimpy, ...): the host's interpreter runs the model; it needs
 numpy. <code>python -m pythonfmu deploy -f THIS.fmu</code> pip-installs
 resources/requirements.txt into that interpreter. pythonfmu itself is inside the FMU.</li>
-<li><b>Other hosts</b> (C, C++, Java tools): <code>binaries/linux64/*.so</code> does not link
-libpython; load a shared libpython 3 (3.11 tested) into the global namespace first
-(<code>LD_PRELOAD=/path/libpython3.11.so.1.0</code>, or <code>dlopen(..., RTLD_GLOBAL)</code>,
-or link the host with <code>-lpython3.11</code>). Set <code>PYTHONHOME</code> to that Python's
-prefix if it is not where it was built, and <code>PYTHONPATH</code> to a site-packages folder
-holding numpy. The resource location is <code>file:///absolute/path/resources</code>.</li>
-<li><b>Before the host exits</b>, after fmi2FreeInstance of every instance, call the library's
-exported <code>void finalizePythonInterpreter(void)</code> (every pythonfmu FMU library, the one
-loaded first last): pythonfmu 0.7.0 otherwise touches freed memory in its unload handler and the
-process may abort at exit. dlclose is not enough (the library may stay loaded).</li>
+<li><b>Other hosts</b> (C, C++, Java tools) on Linux: nothing to preload.
+<code>binaries/linux64/THIS.so</code> is qcfmu's loader: at the first fmi2Instantiate it finds a
+Python 3.11+ with numpy (<code>$QCFMU_PYTHON</code> if set, else the one recorded at build time in
+resources/qcfmu_python.txt, else <code>python3</code> on PATH), loads its libpython, starts it with
+that Python's sys.path and forwards every FMI call to pythonfmu's library
+(<code>libpythonfmu-export.so</code> beside it). If anything is missing (no Python, no numpy, a
+broken resources folder) fmi2Instantiate returns NULL and the logger says what. The resource
+location is <code>file:///absolute/path/resources</code>.</li>
+<li><b>Exit and reload</b>: the host needs to call nothing at exit, whether or not it freed its
+instances; it may dlclose and dlopen the FMU again in the same process (the interpreter stays
+alive until the process ends).</li>
+<li><b>Windows</b>: <code>binaries/win64</code> is pythonfmu's own binary, carried unchanged and
+untested; there a host must provide Python as pythonfmu describes.</li>
 <li>Many instances may live in one process; each has its own state. fmi2Reset returns an
 instance to its start values; FMU states can be got, set and serialised (JSON inside).</li>
 </ul>"""
@@ -59,6 +62,19 @@ communication point, reads F_act and holds it over the step.  For the semi-activ
 controller is the whole damper: set the car's C_s to 0 (F v_r <= 0: dissipative)."""
 
 
+_CONNECTING = """<h2>Connecting the road</h2>
+<p>Over a doStep the road is held to second order from the inputs at the step's start:
+z_y + v_y &tau; + a_y &tau;<sup>2</sup>/2. Connect <code>z</code>, <code>v</code> and
+<code>a</code> of RoadProfile to <code>z_y</code>, <code>v_y</code>, <code>a_y</code> for the
+best accuracy. <b>Only z_y connected</b> (v_y and a_y never set after
+fmi2ExitInitializationMode): the FMU then estimates the slope and curvature itself, as the
+derivatives at the newest point of the cubic through the z_y of the last four communication
+points (lower order after a start), restarted when a height misses the prediction by far (a
+step, the start or end of a bump) or time does not advance. On the paper's bump at 1 ms this
+keeps z_h within 1e-5 m of the exact solution (7e-6 m; all three connected: 2e-9 m). Once
+v_y or a_y is set in step mode, the inputs are used and the estimate never again.</p>"""
+
+
 def render(info: FmuInfo) -> dict[str, bytes]:
     """{file name: bytes} of the FMU's documentation folder."""
     rows = []
@@ -78,6 +94,7 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px}}<
 as FMI 2.0 co-simulation FMUs. Built with pythonfmu; needs a Python 3 interpreter with numpy
 (see resources/requirements.txt).</p>
 {_RUNNING.replace('THIS', info.model_identifier)}
+{_CONNECTING if info.model_identifier == "QuarterCar" else ""}
 <h2>{ {"QuarterCar": "Equations of motion", "SuspensionController": "Control laws"}.get(
     info.model_identifier, "Profiles")}</h2>
 <pre>{html.escape(body)}</pre>

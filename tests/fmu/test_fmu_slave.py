@@ -1,6 +1,6 @@
 """The slave base class (qcfmu.fmu.slave): the lifecycle state checked at every FMI call.
 
-Through the built FMUs with the raw FMI C functions (the driver of test_faults_fmu).
+Through the built FMUs with the raw FMI C functions (the driver of test_fmu_faults).
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import json
 import pytest
 
 from qcfmu.fmu.slave import ALLOWED, State
-from test_faults_fmu import DISCARD, OK, assert_car_recovers, assert_refused
-from test_faults_fmu import car, road  # noqa: F401 - the same raw-FMI fixtures
+from test_fmu_faults import DISCARD, OK, assert_car_recovers, assert_refused
+from test_fmu_faults import car, road  # noqa: F401 - the same raw-FMI fixtures
 
 
 def _state(fmu):
