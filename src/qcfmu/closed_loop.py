@@ -285,8 +285,8 @@ def sampled(spec: RoadSpec, stop_time: float | None = None, comm_step: float = 1
     z, v, a = open_loop["z_y"], open_loop["v_y"], open_loop["a_y"]
     x_open = np.column_stack([open_loop[n] for n in _STATES])
     # One augmented system [x, z, v, a, F]' for a held polynomial road and held F.
-    Maug = np.zeros((13, 13))
-    Maug[:8, :8], Maug[:8, 8], Maug[:8, 12] = A, b_z, b_F
+    Maug = np.zeros((12, 12))
+    Maug[:8, :8], Maug[:8, 8], Maug[:8, 11] = A, b_z, b_F
     Maug[8, 9] = Maug[9, 10] = 1.0
     cache: dict[int, np.ndarray] = {}
     X = np.zeros((s.size, 8))
@@ -305,7 +305,7 @@ def sampled(spec: RoadSpec, stop_time: float | None = None, comm_step: float = 1
             if road_hold == "second-order":
                 x = Phi @ np.concatenate([x, [z[j], v[j], a[j], Fs[j]]])
             else:
-                x = Phi[:, :8] @ x + Phi[:, 12] * Fs[j]
+                x = Phi[:, :8] @ x + Phi[:, 11] * Fs[j]
     keep = np.isin(s, sample_times_grid(stop, h))
     return _result(s[keep], X[keep], z[keep], v[keep], a[keep], Fs[keep], cs[keep], p,
                    {"source": f"closed-loop sampled ({road_hold} road)", "law": law,

@@ -23,7 +23,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from qcfmu.fmu.interface import QUARTER_CAR_INFO, ROAD_PROFILE_INFO, FmuInfo
+from qcfmu.fmu.interface import (QUARTER_CAR_INFO, ROAD_PROFILE_INFO,
+                                 SUSPENSION_CONTROLLER_INFO, FmuInfo)
 
 #: The package-data folder (inside the ``qcfmu`` package) holding the built FMUs and SSP.
 DATA_FOLDER = "fmus"
@@ -102,6 +103,16 @@ QUARTER_CAR_ON_ROAD = System("QuarterCarOnRoad", (ROAD, CAR), (
     Connection("road", "a", "car", "a_y"),
 ))
 
+CONTROLLER = Component("controller", "SuspensionController.fmu", SUSPENSION_CONTROLLER_INFO)
+
+#: The road drives the car; the controller reads the car's state and closes the loop
+#: through the car's F_act (a sampled-data controller: see docs/control.md).
+QUARTER_CAR_CONTROLLED = System("QuarterCarControlled", (ROAD, CAR, CONTROLLER), (
+    *QUARTER_CAR_ON_ROAD.connections,
+    *(Connection("car", s, "controller", s) for s in CONTROLLER.inputs),
+    Connection("controller", "F_act", "car", "F_act"),
+))
+
 #: (road output, car input) pairs of the system's connections.
 CONNECTIONS: tuple[tuple[str, str], ...] = tuple(
     (c.source, c.target) for c in QUARTER_CAR_ON_ROAD.connections)
@@ -128,3 +139,4 @@ def fmu_path(component: Component) -> Path:
 
 CAR_FMU = fmu_path(CAR)
 ROAD_FMU = fmu_path(ROAD)
+CONTROLLER_FMU = fmu_path(CONTROLLER)

@@ -1,0 +1,477 @@
+"""A co-simulation master for any system of FMI 2.0 co-simulation FMUs (through fmpy).
+
+A :class:`Network` is a system to run: named components (an FMU file each),
+connections ``source.output -> target.input``, parameter values per
+component and constant input values.  It comes from a Python structure
+(:func:`from_system`, for :mod:`qcfmu.cosim.system`'s descriptions) or from an
+SSP archive (:func:`read_ssp`: its SystemStructure.ssd, its .ssv parameter
+sets and its FMUs).  :class:`Master` runs it:
+
+1. **Order.**  From each FMU's ModelStructure (an output's declared direct
+   dependencies on inputs) and the connections, the master builds the graph of
+   variables: ``output -> connected input`` and ``input -> output that depends
+   on it directly``.  A cycle is an *algebraic loop*: refused before any step,
+   with a message naming the variables around it.  Otherwise each connection
+   gets the length of the longest path to its source; at every communication
+   point the master transfers values in that order (Gauss-Seidel over the
+   dependency graph: an output is read only after every input it depends on
+   has its new value), then steps every FMU over the next interval.  For a
+   sampled-data controller (outputs a function of its inputs) this is exactly
+   the zero-order hold: its force is computed from the state at t_k and held
+   over [t_k, t_k+1].
+2. **Breakpoints.**  Any FMU with a Real output named ``next_break`` offers
+   the time of its next discontinuity; the master reads it at every
+   communication point and ends the step at the earliest one that falls inside
+   the step (further than 1 ns from either end).  The output grid stays
+   ``t_start + k h``.
+3. **Recording.**  Any variable (``component.variable``) may be recorded, at
+   every ``output_every``-th grid point, after all transfers of that point.
+
+Per communication point the master makes one fmi2GetReal per transfer stage
+(a stage: the connections of one rank from one component to another), one
+fmi2SetReal per stage (covering every input of the target that the master
+sets, in value-reference order), one fmi2GetReal per recorded component and
+one fmi2DoStep per FMU; through ctypes with preallocated arrays.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from fmpy.fmi2 import fmi2Real, fmi2True
+
+from qcfmu.core.road import SNAP
+from qcfmu.cosim.master import FmuError, _Instance
+from qcfmu.results import Result, check_rows
+
+#: Name of the output by which an FMU offers its next breakpoint [s].
+NEXT_BREAK = "next_break"
+
+
+class AlgebraicLoopError(ValueError):
+    """The connections close a loop of direct dependencies (``loop``: its variables)."""
+
+    def __init__(self, loop: Sequence[str]):
+        self.loop = list(loop)
+        super().__init__(
+            "algebraic loop: " + " -> ".join(self.loop) + " (each output depends directly on "
+            "the input before it, through the connections); this master does not iterate: "
+            "break the loop (e.g. connect a state instead of a direct-feedthrough output)")
+
+
+@dataclass
+class Network:
+    """A system to run: components (instance name -> FMU file), connections
+    (source component, output, target component, input), parameter values and
+    constant input values per component."""
+
+    name: str
+    components: dict[str, Path]
+    connections: list[tuple[str, str, str, str]]
+    parameters: dict[str, dict[str, float | int]] = field(default_factory=dict)
+    inputs: dict[str, dict[str, float]] = field(default_factory=dict)
+
+
+def from_system(system, parameters: Mapping[str, Mapping[str, float | int]] | None = None,
+                fmus: Mapping[str, str | Path] | None = None,
+                inputs: Mapping[str, Mapping[str, float]] | None = None) -> Network:
+    """A Network of a :class:`qcfmu.cosim.system.System` (FMU files: ``fmus`` or the
+    package data's)."""
+    from qcfmu.cosim.system import fmu_path
+
+    files = {c.name: Path((fmus or {}).get(c.name) or fmu_path(c)) for c in system.components}
+    conns = [(c.source_component, c.source, c.target_component, c.target)
+             for c in system.connections]
+    return Network(system.name, files, conns,
+                   {k: dict(v) for k, v in (parameters or {}).items()},
+                   {k: dict(v) for k, v in (inputs or {}).items()})
+
+
+class _Stage:
+    """One transfer: get outputs of ``src``, set them (and the target's other set inputs)."""
+
+    def __init__(self, src: _Instance, dst: _Instance, outs, ins, dst_inputs):
+        self.src, self.dst = src, dst
+        self.get_vr = src.refs(outs)
+        self.n_get = len(outs)
+        self.buf = (fmi2Real * self.n_get)()
+        self.slots = [dst_inputs.index(n) for n in ins]
+
+
+class Master:
+    """Loads a Network's FMUs once; :meth:`run` resets and runs them (many times)."""
+
+    def __init__(self, network: Network):
+        self.network = network
+        self.inst: dict[str, _Instance] = {}
+        try:
+            for name, path in network.components.items():
+                self.inst[name] = _Instance(Path(path), name)
+            self._check_connections()
+            self.order = self._plan()
+        except BaseException:
+            self.close()
+            raise
+        self._used = False
+
+    def close(self):
+        for inst in self.inst.values():
+            inst.close()
+        self.inst = {}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- structure -------------------------------------------------------------------------
+    def _causality(self, comp: str, var: str) -> str:
+        inst = self.inst[comp]
+        for v in inst.md.modelVariables:
+            if v.name == var:
+                return v.causality
+        from qcfmu.core.parameters import unknown_name_message
+        raise KeyError(unknown_name_message(f"variable of {comp}", var, inst.vr))
+
+    def _check_connections(self):
+        seen = {}
+        for sc, so, tc, ti in self.network.connections:
+            for comp in (sc, tc):
+                if comp not in self.inst:
+                    raise KeyError(f"connection {sc}.{so} -> {tc}.{ti}: no component {comp!r} "
+                                   f"(components: {', '.join(self.inst)})")
+            if self._causality(sc, so) != "output":
+                raise ValueError(f"connection {sc}.{so} -> {tc}.{ti}: {sc}.{so} is not an output")
+            if self._causality(tc, ti) != "input":
+                raise ValueError(f"connection {sc}.{so} -> {tc}.{ti}: {tc}.{ti} is not an input")
+            if (tc, ti) in seen:
+                raise ValueError(f"input {tc}.{ti} is connected twice (from {seen[(tc, ti)]} and "
+                                 f"{sc}.{so})")
+            seen[(tc, ti)] = f"{sc}.{so}"
+
+    def dependencies(self, comp: str) -> dict[str, list[str]]:
+        """output -> the inputs it depends on directly (the FMU's ModelStructure)."""
+        md = self.inst[comp].md
+        inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+        out = {}
+        for u in md.outputs:
+            deps = u.dependencies
+            # FMI 2.0: no dependencies attribute = depends on every input.
+            out[u.variable.name] = inputs if deps is None else [
+                d.name for d in deps if d.causality == "input"]
+        return out
+
+    def _plan(self) -> list[tuple[str, str, str, str]]:
+        """The connections in transfer order; AlgebraicLoopError on a cycle."""
+        succ: dict[str, list[str]] = {}
+        for sc, so, tc, ti in self.network.connections:
+            succ.setdefault(f"{sc}.{so}", []).append(f"{tc}.{ti}")
+        for comp in self.inst:
+            for out, ins in self.dependencies(comp).items():
+                for i in ins:
+                    succ.setdefault(f"{comp}.{i}", []).append(f"{comp}.{out}")
+        depth: dict[str, int] = {}
+        WHITE, GREY, BLACK = 0, 1, 2
+        color: dict[str, int] = {}
+        stack_path: list[str] = []
+
+        def visit(node: str) -> int:      # longest path from any source to node
+            return depth[node]
+
+        preds: dict[str, list[str]] = {}
+        for a, bs in succ.items():
+            for b in bs:
+                preds.setdefault(b, []).append(a)
+
+        def dfs(node: str):
+            color[node] = GREY
+            stack_path.append(node)
+            d = 0
+            for p in preds.get(node, ()):
+                c = color.get(p, WHITE)
+                if c == GREY:
+                    loop = stack_path[stack_path.index(p):][::-1]
+                    raise AlgebraicLoopError([*loop, loop[0]])
+                if c == WHITE:
+                    dfs(p)
+                d = max(d, depth[p] + 1)
+            depth[node] = d
+            stack_path.pop()
+            color[node] = BLACK
+
+        for node in sorted(set(succ) | set(preds)):
+            if color.get(node, WHITE) == WHITE:
+                dfs(node)
+        return sorted(self.network.connections, key=lambda c: (visit(f"{c[0]}.{c[1]}"), c))
+
+    # -- running ---------------------------------------------------------------------------
+    def _initialise(self, start_time: float):
+        net = self.network
+        for name, inst in self.inst.items():
+            if self._used:
+                inst.call("reset")
+        self._used = True
+        for name, inst in self.inst.items():
+            inst.set_values(net.parameters.get(name, {}))
+            inst.set_values(net.inputs.get(name, {}))
+            inst.call("setupExperiment", None, start_time)
+            inst.call("enterInitializationMode")
+            inst.call("exitInitializationMode")
+
+    def run(self, stop_time: float, comm_step: float, start_time: float = 0.0,
+            record: Mapping[str, str] | Sequence[str] = (), output_every: int = 1,
+            meta: dict | None = None) -> Result:
+        """Run from ``start_time`` to ``stop_time`` [s] on the grid start + k comm_step.
+
+        ``record``: variables ``component.variable`` (a sequence: the column
+        names are those strings) or {column: 'component.variable'}.
+        """
+        for what, value in (("communication step", comm_step), ("start time", start_time),
+                            ("stop time", stop_time)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ValueError(f"{what} = {value!r} s is not a finite number")
+        if not comm_step > 0:
+            raise ValueError(f"communication step = {comm_step!r} s is outside its allowed "
+                             f"range (0, inf) s")
+        if not stop_time > start_time:
+            raise ValueError(f"stop time = {stop_time!r} s must be > start time "
+                             f"{start_time:g} s")
+        if not (isinstance(output_every, int) and output_every >= 1):
+            raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
+        rec = dict(record) if isinstance(record, Mapping) else {r: r for r in record}
+        targets = {}
+        for column, full in rec.items():
+            comp, _, var = full.partition(".")
+            if comp not in self.inst:
+                raise KeyError(f"recorded variable {full!r}: no component {comp!r} (components: "
+                               f"{', '.join(self.inst)})")
+            self._causality(comp, var)     # KeyError naming the variable if it does not exist
+            targets[column] = (comp, var)
+        n_steps = int(math.floor((stop_time - start_time) / comm_step + 1e-9))
+        check_rows(n_steps // output_every + 1, f"stop time {stop_time:g} s, communication "
+                   f"step {comm_step:g} s, output every {output_every} step(s)")
+        self._initialise(start_time)
+        return self._loop(start_time, comm_step, n_steps, output_every, targets, meta or {})
+
+    def _loop(self, t_start, h, n_steps, every, targets, meta) -> Result:
+        inst = self.inst
+        net = self.network
+        # Inputs the master sets, per target component, in value-reference order.
+        set_inputs: dict[str, list[str]] = {}
+        for _, _, tc, ti in net.connections:
+            set_inputs.setdefault(tc, []).append(ti)
+        for comp, values in net.inputs.items():
+            set_inputs.setdefault(comp, []).extend(n for n in values if n not in
+                                                   set_inputs.get(comp, []))
+        for comp in set_inputs:
+            set_inputs[comp].sort(key=lambda n: inst[comp].vr[n])
+        in_buf = {c: (fmi2Real * len(ns))(*[float(net.inputs.get(c, {}).get(n, 0.0)) for n in ns])
+                  for c, ns in set_inputs.items()}
+        in_vr = {c: inst[c].refs(ns) for c, ns in set_inputs.items()}
+        # Stages: consecutive connections of one (rank-ordered) source/target pair.
+        stages: list[_Stage] = []
+        group: list[tuple[str, str, str, str]] = []
+
+        def flush():
+            if group:
+                sc, tc = group[0][0], group[0][2]
+                stages.append(_Stage(inst[sc], inst[tc], [g[1] for g in group],
+                                     [g[3] for g in group], set_inputs[tc]))
+                stages[-1].tc = tc
+                group.clear()
+
+        for conn in self.order:
+            if group and (conn[0], conn[2]) != (group[0][0], group[0][2]):
+                flush()
+            group.append(conn)
+        flush()
+        # Breakpoint offers.
+        breakers = [c for c, i in inst.items() if NEXT_BREAK in i.vr
+                    and i.types.get(NEXT_BREAK) == "Real"
+                    and self._causality(c, NEXT_BREAK) == "output"]
+        nb_vr = {c: inst[c].refs([NEXT_BREAK]) for c in breakers}
+        nb_buf = {c: (fmi2Real * 1)() for c in breakers}
+        # Recording: inputs the master sets are read from its own buffers.
+        columns = list(targets)
+        from_input = {}
+        rec_comp: dict[str, list[tuple[int, str]]] = {}
+        for j, col in enumerate(columns):
+            comp, var = targets[col]
+            if var in set_inputs.get(comp, ()):
+                from_input[j] = (comp, set_inputs[comp].index(var))
+            else:
+                rec_comp.setdefault(comp, []).append((j, var))
+        rec_calls = [(inst[c], inst[c].refs([v for _, v in jv]), [j for j, _ in jv],
+                      (fmi2Real * len(jv))()) for c, jv in rec_comp.items()]
+        n_rows = n_steps // every + 1
+        table = np.empty((n_rows, len(columns)))
+        steppers = [(i, i._doStep, i.c) for i in inst.values()]
+
+        stage_calls = [(s.src, s.src._getReal, s.src.c, s.get_vr, s.n_get, s.buf, s.slots,
+                        s.dst, s.dst._setReal, s.dst.c, in_vr[s.tc], len(set_inputs[s.tc]),
+                        in_buf[s.tc]) for s in stages]
+        nb_calls = [(inst[c], inst[c]._getReal, inst[c].c, nb_vr[c], nb_buf[c]) for c in breakers]
+        # Constant inputs of components no connection targets: set once.
+        for comp, ns in set_inputs.items():
+            if not any(s.tc == comp for s in stages):
+                s = inst[comp]._setReal(inst[comp].c, in_vr[comp], len(ns), in_buf[comp])
+                if s > 1:
+                    inst[comp].fail("fmi2SetReal", s)
+
+        def communicate():
+            for src, get, sc, gvr, ng, buf, slots, dst, set_, dc, svr, ns, ibuf in stage_calls:
+                s = get(sc, gvr, ng, buf)
+                if s > 1:
+                    src.fail("fmi2GetReal", s)
+                for k, slot in enumerate(slots):
+                    ibuf[slot] = buf[k]
+                s = set_(dc, svr, ns, ibuf)
+                if s > 1:
+                    dst.fail("fmi2SetReal", s)
+            nb = math.inf
+            for ins, get, c, vr, buf in nb_calls:
+                s = get(c, vr, 1, buf)
+                if s > 1:
+                    ins.fail("fmi2GetReal", s)
+                if buf[0] < nb:
+                    nb = buf[0]
+            return nb
+
+        def record(row):
+            out = table[row]
+            for ins, vr, js, buf in rec_calls:
+                s = ins._getReal(ins.c, vr, len(js), buf)
+                if s > 1:
+                    ins.fail("fmi2GetReal", s)
+                for k, j in enumerate(js):
+                    out[j] = buf[k]
+            for j, (comp, slot) in from_input.items():
+                out[j] = in_buf[comp][slot]
+
+        nb = communicate()
+        record(0)
+        t = t_start
+        row = 1
+        for k in range(1, n_steps + 1):
+            t_target = t_start + k * h
+            while t < t_target - SNAP:
+                t_end = nb if (t + SNAP < nb < t_target - SNAP) else t_target
+                dt = t_end - t
+                for ins, do_step, c in steppers:
+                    s = do_step(c, t, dt, fmi2True)
+                    if s != 0:
+                        ins.fail(f"fmi2DoStep(t={t!r}, h={dt!r})", s)
+                t = t_end
+                nb = communicate()
+            if k % every == 0:
+                record(row)
+                row += 1
+        time = t_start + h * every * np.arange(n_rows)
+        sig = {col: table[:, j].copy() for j, col in enumerate(columns)}
+        return Result(time=time, signals=sig,
+                      meta={"source": "cosim", "system": net.name, "comm_step": h, **meta})
+
+
+# -- SSP ---------------------------------------------------------------------------------------
+
+_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+       "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+
+
+def read_ssp(path: str | Path, folder: str | Path) -> tuple[Network, tuple[float, float, float]]:
+    """The Network of an SSP archive (its FMUs extracted into ``folder``) and its
+    DefaultExperiment (start, stop, base step [s], the step from the OSP annotation).
+
+    Reads the SystemStructure.ssd's components (FMU sources inside the archive),
+    connections and ParameterBindings (.ssv files inside the archive).
+    """
+    path, folder = Path(path), Path(folder)
+    if not path.is_file():
+        raise FileNotFoundError(f"SSP file {str(path)!r} does not exist")
+    try:
+        zf = zipfile.ZipFile(path)
+    except zipfile.BadZipFile:
+        raise ValueError(f"SSP file {str(path)!r} is not a zip archive") from None
+    with zf:
+        names = set(zf.namelist())
+        if "SystemStructure.ssd" not in names:
+            raise ValueError(f"{path}: no SystemStructure.ssd in the archive")
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+        system = root.find("ssd:System", _NS)
+        if system is None:
+            raise ValueError(f"{path}: SystemStructure.ssd has no ssd:System")
+        components, params = {}, {}
+        for comp in system.iterfind("ssd:Elements/ssd:Component", _NS):
+            name, source = comp.get("name"), comp.get("source")
+            if source not in names:
+                raise ValueError(f"{path}: component {name!r}: {source} is not in the archive")
+            target = folder / f"{name}.fmu"
+            target.write_bytes(zf.read(source))
+            components[name] = target
+            values: dict[str, float | int] = {}
+            for binding in comp.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", _NS):
+                src = binding.get("source")
+                if src is None:
+                    continue
+                if src not in names:
+                    raise ValueError(f"{path}: component {name!r}: parameter set {src} is not "
+                                     f"in the archive")
+                pset = ET.fromstring(zf.read(src))
+                for par in pset.iterfind("ssv:Parameters/ssv:Parameter", _NS):
+                    for kind, cast in (("Real", float), ("Integer", int)):
+                        el = par.find(f"ssv:{kind}", _NS)
+                        if el is not None:
+                            values[par.get("name")] = cast(el.get("value"))
+            params[name] = values
+        conns = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+                  c.get("endConnector"))
+                 for c in system.iterfind("ssd:Connections/ssd:Connection", _NS)]
+        de = root.find("ssd:DefaultExperiment", _NS)
+        if de is None:
+            raise ValueError(f"{path}: SystemStructure.ssd has no DefaultExperiment")
+        alg = de.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", _NS)
+        if alg is None or de.get("stopTime") is None:
+            raise ValueError(f"{path}: the DefaultExperiment needs a stopTime and an "
+                             f"osp:FixedStepAlgorithm baseStepSize")
+        experiment = (float(de.get("startTime", "0")), float(de.get("stopTime")),
+                      float(alg.get("baseStepSize")))
+    return Network(system.get("name") or path.stem, components, conns, params), experiment
+
+
+def run_ssp(path: str | Path, record: Sequence[str] | None = None,
+            stop_time: float | None = None, comm_step: float | None = None) -> Result:
+    """Run an SSP archive with :class:`Master` over its DefaultExperiment.
+
+    ``record``: ``component.variable`` names; default every output of every
+    component.  The FMUs are extracted into a temporary folder, removed after.
+    """
+    folder = Path(tempfile.mkdtemp(prefix="qcfmu_ssp_"))
+    try:
+        net, (start, stop, step) = read_ssp(path, folder)
+        master = Master(net)
+        try:
+            if record is None:
+                record = [f"{c}.{u.variable.name}" for c, i in master.inst.items()
+                          for u in i.md.outputs]
+            return master.run(stop if stop_time is None else stop_time,
+                              step if comm_step is None else comm_step, start, record,
+                              meta={"ssp": str(path)})
+        finally:
+            master.close()
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+__all__ = ["AlgebraicLoopError", "FmuError", "Master", "Network", "from_system", "read_ssp",
+           "run_ssp"]
