@@ -104,6 +104,7 @@ class _Stage:
         self.n_get = len(outs)
         self.buf = (fmi2Real * self.n_get)()
         self.slots = [dst_inputs.index(n) for n in ins]
+        self.outs = list(outs)
 
 
 class Master:
@@ -266,15 +267,17 @@ class Master:
         inst = self.inst
         net = self.network
         # Inputs the master sets, per target component, in value-reference order.
+        # A target of a connection gets all its Real inputs in one call (the unconnected
+        # ones at their constant value: given, else the start value).
         set_inputs: dict[str, list[str]] = {}
-        for _, _, tc, ti in net.connections:
-            set_inputs.setdefault(tc, []).append(ti)
-        for comp, values in net.inputs.items():
-            set_inputs.setdefault(comp, []).extend(n for n in values if n not in
-                                                   set_inputs.get(comp, []))
-        for comp in set_inputs:
-            set_inputs[comp].sort(key=lambda n: inst[comp].vr[n])
-        in_buf = {c: (fmi2Real * len(ns))(*[float(net.inputs.get(c, {}).get(n, 0.0)) for n in ns])
+        start: dict[str, dict[str, float]] = {}
+        for comp in {tc for _, _, tc, _ in net.connections} | set(net.inputs):
+            reals = [v for v in inst[comp].md.modelVariables
+                     if v.causality == "input" and v.type == "Real"]
+            set_inputs[comp] = [v.name for v in sorted(reals, key=lambda v: v.valueReference)]
+            start[comp] = {v.name: float(v.start or 0.0) for v in reals}
+            start[comp].update(net.inputs.get(comp, {}))
+        in_buf = {c: (fmi2Real * len(ns))(*[float(start[c][n]) for n in ns])
                   for c, ns in set_inputs.items()}
         in_vr = {c: inst[c].refs(ns) for c, ns in set_inputs.items()}
         # Stages: consecutive connections of one (rank-ordered) source/target pair.
@@ -298,29 +301,76 @@ class Master:
         breakers = [c for c, i in inst.items() if NEXT_BREAK in i.vr
                     and i.types.get(NEXT_BREAK) == "Real"
                     and self._causality(c, NEXT_BREAK) == "output"]
-        nb_vr = {c: inst[c].refs([NEXT_BREAK]) for c in breakers}
-        nb_buf = {c: (fmi2Real * 1)() for c in breakers}
-        # Recording: inputs the master sets are read from its own buffers.
         columns = list(targets)
-        from_input = {}
+        # The schedule of one communication point: a get per stage (with the source's
+        # next_break), and each target's set as late as possible -- just before the first
+        # get from it, or at the end -- so a component gets one set per point.
+        gets: list[dict] = []
+        ops: list[tuple[str, object]] = []
+        pending: list[str] = []
+        for st in stages:
+            if st.src.name in pending:
+                pending.remove(st.src.name)
+                ops.append(("set", st.src.name))
+            g = {"comp": st.src.name, "names": list(st.outs),
+                 "copy": [(st.tc, slot, k) for k, slot in enumerate(st.slots)]}
+            gets.append(g)
+            ops.append(("get", g))
+            if st.tc not in pending:
+                pending.append(st.tc)
+        for comp in breakers:
+            if not any(g["comp"] == comp for g in gets):
+                g = {"comp": comp, "names": [], "copy": []}
+                gets.append(g)
+                ops.append(("get", g))
+        ops += [("set", comp) for comp in pending]
+        for g in gets:
+            if g["comp"] in breakers:
+                g["names"].append(NEXT_BREAK)
+        # Recording: inputs the master sets come from its buffers; outputs of a component
+        # not set after its last get ride on that get; the rest get one call per component.
+        last_get = {}
+        for i, (kind, obj) in enumerate(ops):
+            if kind == "get":
+                last_get[obj["comp"]] = i
+        fresh = {c: ops[i][1] for c, i in last_get.items()
+                 if not any(k == "set" and o == c for k, o in ops[i + 1:])}
+        from_input, from_get = {}, {}
         rec_comp: dict[str, list[tuple[int, str]]] = {}
         for j, col in enumerate(columns):
             comp, var = targets[col]
             if var in set_inputs.get(comp, ()):
                 from_input[j] = (comp, set_inputs[comp].index(var))
+            elif comp in fresh and self._causality(comp, var) == "output":
+                g = fresh[comp]
+                if var not in g["names"]:
+                    g["names"].append(var)
+                from_get[j] = (g, var)
             else:
                 rec_comp.setdefault(comp, []).append((j, var))
+        for g in gets:
+            ins = inst[g["comp"]]
+            g["inst"], g["vr"], g["n"] = ins, ins.refs(g["names"]), len(g["names"])
+            g["buf"] = (fmi2Real * g["n"])()
+            g["nb"] = g["names"].index(NEXT_BREAK) if NEXT_BREAK in g["names"] else -1
         rec_calls = [(inst[c], inst[c].refs([v for _, v in jv]), [j for j, _ in jv],
                       (fmi2Real * len(jv))()) for c, jv in rec_comp.items()]
+        rec_gets = [(j, g["buf"], g["names"].index(var)) for j, (g, var) in from_get.items()]
         n_rows = n_steps // every + 1
         table = np.empty((n_rows, len(columns)))
         steppers = [(i, i._doStep, i.c) for i in inst.values()]
-
-        stage_calls = [(s.src, s.src._getReal, s.src.c, s.get_vr, s.n_get, s.buf, s.slots,
-                        s.dst, s.dst._setReal, s.dst.c, in_vr[s.tc], len(set_inputs[s.tc]),
-                        in_buf[s.tc]) for s in stages]
-        nb_calls = [(inst[c], inst[c]._getReal, inst[c].c, nb_vr[c], nb_buf[c]) for c in breakers]
-        # Constant inputs of components no connection targets: set once.
+        schedule = []
+        for kind, obj in ops:
+            if kind == "get":
+                g = obj
+                copies = [(in_buf[tc], slot, k) for tc, slot, k in g["copy"]]
+                schedule.append((True, g["inst"], g["inst"]._getReal, g["inst"].c, g["vr"],
+                                 g["n"], g["buf"], copies, g["nb"]))
+            else:
+                ins = inst[obj]
+                schedule.append((False, ins, ins._setReal, ins.c, in_vr[obj],
+                                 len(set_inputs[obj]), in_buf[obj], (), -1))
+        # Inputs of components no connection targets: set once.
         for comp, ns in set_inputs.items():
             if not any(s.tc == comp for s in stages):
                 s = inst[comp]._setReal(inst[comp].c, in_vr[comp], len(ns), in_buf[comp])
@@ -328,22 +378,15 @@ class Master:
                     inst[comp].fail("fmi2SetReal", s)
 
         def communicate():
-            for src, get, sc, gvr, ng, buf, slots, dst, set_, dc, svr, ns, ibuf in stage_calls:
-                s = get(sc, gvr, ng, buf)
-                if s > 1:
-                    src.fail("fmi2GetReal", s)
-                for k, slot in enumerate(slots):
-                    ibuf[slot] = buf[k]
-                s = set_(dc, svr, ns, ibuf)
-                if s > 1:
-                    dst.fail("fmi2SetReal", s)
             nb = math.inf
-            for ins, get, c, vr, buf in nb_calls:
-                s = get(c, vr, 1, buf)
+            for is_get, ins, call, c, vr, n, buf, copies, i_nb in schedule:
+                s = call(c, vr, n, buf)
                 if s > 1:
-                    ins.fail("fmi2GetReal", s)
-                if buf[0] < nb:
-                    nb = buf[0]
+                    ins.fail("fmi2GetReal" if is_get else "fmi2SetReal", s)
+                for target, slot, k in copies:
+                    target[slot] = buf[k]
+                if i_nb >= 0 and buf[i_nb] < nb:
+                    nb = buf[i_nb]
             return nb
 
         def record(row):
@@ -356,6 +399,8 @@ class Master:
                     out[j] = buf[k]
             for j, (comp, slot) in from_input.items():
                 out[j] = in_buf[comp][slot]
+            for j, buf, k in rec_gets:
+                out[j] = buf[k]
 
         nb = communicate()
         record(0)

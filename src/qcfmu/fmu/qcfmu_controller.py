@@ -27,9 +27,14 @@ import math
 from qcfmu_fmu.core.controller import INPUT_NAMES, OUTPUT_NAMES, Controller
 from qcfmu_fmu.core.parameters import CAR_PARAMETERS, CONTROLLER_PARAMETERS, ParameterError
 from qcfmu_fmu.fmu.interface import SUSPENSION_CONTROLLER_INFO
-from qcfmu_fmu.fmu.slave import Slave
+from qcfmu_fmu.fmu.slave import Slave, State
 
 _INFO = SUSPENSION_CONTROLLER_INFO
+_VR = {v.name: i for i, v in enumerate(_INFO.variables)}
+_INPUT_VRS = [_VR[n] for n in INPUT_NAMES]
+_IN0, _OUT0 = _INPUT_VRS[0], _VR[OUTPUT_NAMES[0]]
+assert _INPUT_VRS == list(range(_IN0, _IN0 + len(INPUT_NAMES)))
+_READY = State.STEP_COMPLETE
 _CAR = tuple(p.name for p in CAR_PARAMETERS)
 _CTRL = tuple(p.name for p in CONTROLLER_PARAMETERS)
 assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUT_NAMES
@@ -43,6 +48,20 @@ class SuspensionController(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.controller = None      # built at fmi2ExitInitializationMode
+
+    def set_real(self, vrs, values):
+        """The master's per-step call (the whole state at once) computes the outputs here."""
+        if vrs != _INPUT_VRS or self.state is not _READY or self.controller is None:
+            return super().set_real(vrs, values)
+        try:
+            u, vals = self.u, self.vals
+            for name, value in zip(INPUT_NAMES, values):
+                u[name] = value
+            vals[_IN0:_IN0 + len(INPUT_NAMES)] = values
+            vals[_OUT0:_OUT0 + 3] = self.compute_outputs()
+            self.dirty = False
+        except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu
+            self.unexpected("fmi2SetReal", exc)
 
     def _build(self):
         """(Controller, None) for the current parameters, or (None, message)."""
@@ -69,9 +88,8 @@ class SuspensionController(Slave):
         if self.controller is None:
             return [0.0, 0.0, 0.0]
         x = [self.u[n] for n in INPUT_NAMES]
-        if not all(math.isfinite(v) for v in x):
-            return [math.nan, math.nan, math.nan]
-        return list(self.controller.outputs(x))
+        F, c, power = self.controller.outputs(x)
+        return [F, c, power]     # NaN for a non-finite input (doStep then refuses it)
 
     def advance(self, t, h):
         bad = [n for n in INPUT_NAMES if not math.isfinite(self.u[n])]

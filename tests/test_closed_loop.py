@@ -1,0 +1,96 @@
+"""The exact closed-loop reference and the three-FMU co-simulation against it."""
+
+import math
+
+import numpy as np
+import pytest
+
+from qcfmu import closed_loop as cl
+from qcfmu import reference
+from qcfmu.core.parameters import car_parameters, controller_parameters
+from qcfmu.core.road import RoadSpec
+from qcfmu.cosim import network as nw
+from qcfmu.cosim import system as S
+
+DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u")
+BUMP = RoadSpec.from_kmh(10, profile="bump", height=0.1, length=1.0)
+
+
+def worst(a, b, names=DISPLACEMENTS):
+    return max(float(np.max(np.abs(a[n] - b[n]))) for n in names)
+
+
+def cosim(road, law, car=None, h=1e-3, stop=None, **ctrl):
+    car = car_parameters(car)
+    c = controller_parameters({"law": law, **ctrl})
+    net = nw.from_system(S.QUARTER_CAR_CONTROLLED, {"car": car, "road": road.fmu_parameters(),
+                                                    "controller": {**c, **car}})
+    record = {n: f"car.{n}" for n in (*DISPLACEMENTS, "a_s", "v_s", "v_u")}
+    record.update(F_act="controller.F_act", damper_c="controller.damper_c")
+    with nw.Master(net) as m:
+        return m.run(road.default_stop_time if stop is None else stop, h, record=record)
+
+
+def test_skyhook_cosim_equals_the_sampled_data_loop_to_round_off():
+    r = cosim(BUMP, "skyhook-active")
+    sd = cl.sampled(BUMP, BUMP.default_stop_time, 1e-3, None, {"law": "skyhook-active"})
+    assert worst(r, sd) <= 1e-9
+    assert float(np.max(np.abs(r["F_act"] - sd["F_act"]))) <= 1e-6   # N
+    # The true road (not sampled) differs by the car's road hold only: O(h^3), small.
+    sde = cl.sampled(BUMP, BUMP.default_stop_time, 1e-3, None, {"law": "skyhook-active"},
+                     road_hold="exact")
+    assert 1e-10 < worst(r, sde) < 1e-7
+
+
+@pytest.mark.parametrize("law, car", [("skyhook-semi", {"C_s": 0.0}), ("lqr-active", None)])
+def test_other_laws_equal_their_sampled_data_loop(law, car):
+    stop = 1.5
+    r = cosim(BUMP, law, car, stop=stop)
+    sd = cl.sampled(BUMP, stop, 1e-3, car, {"law": law})
+    assert worst(r, sd) <= 1e-9
+
+
+def test_sampled_data_loop_converges_to_the_continuous_loop_at_first_order():
+    stop = 1.5
+    errors = []
+    for h in (1e-3, 5e-4, 2.5e-4):
+        sd = cl.sampled(BUMP, stop, h, None, {"law": "skyhook-active"}, road_hold="exact")
+        errors.append(worst(sd, cl.continuous(BUMP, sd.time, None, {"law": "skyhook-active"})))
+    orders = [math.log2(errors[i] / errors[i + 1]) for i in range(2)]
+    assert all(0.95 < p < 1.05 for p in orders), orders
+    # at h -> 0 the zero-order hold's force lag is h/2: the error is ~1e-4 m at 1 ms here
+    assert 1e-5 < errors[0] < 1e-3
+
+
+def test_continuous_loop_refuses_switching_laws_and_saturation():
+    t = reference.output_times(1.0, 1e-3)
+    with pytest.raises(ValueError, match="not linear"):
+        cl.continuous(BUMP, t, None, {"law": "skyhook-semi"})
+    with pytest.raises(ValueError, match="F_max"):
+        cl.continuous(BUMP, t, None, {"law": "skyhook-active", "F_max": 10.0})
+
+
+def test_switching_solvers_agree_and_match_the_linear_loop():
+    t = reference.output_times(1.2, 1e-3)
+    lin = cl.continuous(BUMP, t, None, {"law": "skyhook-active"})
+    ex = cl.switching(BUMP, t, None, {"law": "skyhook-active"})
+    assert worst(ex, lin) <= 1e-12
+    sat = {"law": "skyhook-active", "F_max": 400.0}     # saturates: events at +-F_max
+    a = cl.switching(BUMP, t, None, sat)
+    b = cl.switching(BUMP, t, None, sat, method="dop853")
+    assert a.meta["events"] >= 2 and worst(a, b) <= 1e-10
+    assert float(np.max(np.abs(a["F_act"]))) == pytest.approx(400.0)
+
+
+@pytest.mark.slow
+def test_continuous_semi_active_loop_is_the_limit_of_the_sampled_data_loop():
+    car, ctrl = {"C_s": 0.0}, {"law": "skyhook-semi-continuous"}
+    t = reference.output_times(1.0, 1e-3)
+    ex = cl.switching(BUMP, t, car, ctrl)
+    assert ex.meta["events"] > 5
+    errs = []
+    for h in (1e-3, 1e-4):
+        sd = cl.sampled(BUMP, 1.0, h, car, ctrl, road_hold="exact")
+        keep = np.isin(np.round(sd.time, 9), np.round(t, 9))
+        errs.append(max(float(np.max(np.abs(sd[n][keep] - ex[n]))) for n in DISPLACEMENTS))
+    assert errs[1] < errs[0] / 5
