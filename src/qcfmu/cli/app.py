@@ -22,7 +22,8 @@ from qcfmu.cli import optimize as optimize_cli
 from qcfmu.cli import frequency as frequency_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
-from qcfmu.cli.options import UsageError, add_case_options, case_from_args, parameter_table
+from qcfmu.cli.options import (UsageError, add_case_options, case_from_args,
+                               controller_from_args, parameter_table)
 from qcfmu.core.parameters import DEFAULT_STEP, ParameterError, car_parameters, parse_assignment
 
 
@@ -64,6 +65,26 @@ def _cmd_simulate(args) -> int:
     every = int(round(ratio))
     if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
         raise UsageError(f"--step {args.step:g} must be a whole multiple of --comm-step {h:g}")
+    ctl = controller_from_args(args)
+    if args.controller is None and ctl:
+        raise UsageError(f"--param {next(iter(ctl))}: a controller parameter needs "
+                         f"--controller LAW")
+    if args.controller is not None:
+        from qcfmu.cosim import network
+        from qcfmu.results import COLUMNS
+
+        if args.engine != "fmpy":
+            raise UsageError("--controller runs with --engine fmpy (libcosim: export the "
+                             "system with qcfmu export-ssp --controller and run it there)")
+        explicit = {n for n, _ in (parse_assignment(a) for a in args.param)}
+        car = {n: v for n, v in params.items() if n in explicit}
+        res = network.simulate_controlled(
+            road, car, {**ctl, "law": args.controller}, args.stop_time, h, every,
+            {"car": args.car_fmu, "road": args.road_fmu, "controller": args.controller_fmu})
+        res.to_csv(out, columns=(*COLUMNS, *network.CONTROL_COLUMNS))
+        print(f"wrote {out} ({len(res.time)} rows, co-simulation road -> car <-> controller "
+              f"({args.controller}), comm step {h:g} s)")
+        return 0
     engine = cosim
     if args.engine == "libcosim":
         from qcfmu.cosim import libcosim as engine
@@ -72,6 +93,17 @@ def _cmd_simulate(args) -> int:
     res.to_csv(out)
     print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step "
           f"{h:g} s)")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from qcfmu.cosim import network
+
+    out = _check_out(args.out)
+    res = network.run_ssp(args.system, args.record or None, args.stop_time, args.comm_step)
+    res.to_csv(out, columns=tuple(res.signals))
+    print(f"wrote {out} ({len(res.time)} rows, {len(res.signals)} variables, system "
+          f"{res.meta.get('system')})")
     return 0
 
 
@@ -136,7 +168,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"communication step [s] (default {DEFAULT_STEP:g})")
     p.add_argument("--out", default="simulate.csv", metavar="FILE.csv", help="output CSV")
     fmu_options(p)
+    from qcfmu.core.parameters import LAWS
+    from qcfmu.cosim.system import CONTROLLER_FMU
+    p.add_argument("--controller", choices=LAWS, default=None, metavar="LAW",
+                   help=f"close the loop with SuspensionController.fmu ({', '.join(LAWS)}); "
+                        f"its parameters go through --param too (c_sky, c_gnd, alpha, c_min, "
+                        f"c_max, F_max, w_comfort, w_road, w_travel, ...); the CSV gains F_act, "
+                        f"damper_c, power; semi-active laws set C_s = 0 unless --param C_s=...")
+    p.add_argument("--controller-fmu", default=str(CONTROLLER_FMU), metavar="FMU",
+                   help="SuspensionController.fmu")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("run", help="run an SSP system of FMUs (any number) with qcfmu's master "
+                       "to CSV")
+    p.add_argument("system", metavar="SYSTEM.ssp", help="SSP 1.0 archive (FMUs inside; its "
+                   "DefaultExperiment with an osp:FixedStepAlgorithm gives the stop time and step)")
+    p.add_argument("--out", default="run.csv", metavar="FILE.csv", help="output CSV")
+    p.add_argument("--record", action="append", default=[], metavar="COMPONENT.VARIABLE",
+                   help="a variable to record (repeatable; default every output)")
+    p.add_argument("--stop-time", type=float, default=None, metavar="S",
+                   help="end of the run [s] (default: the DefaultExperiment's)")
+    p.add_argument("--comm-step", type=float, default=None, metavar="S",
+                   help="communication step [s] (default: the archive's baseStepSize)")
+    p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("validate", help="co-simulation against the exact reference; plots")
     p.add_argument("--out", default="results/validation", metavar="DIR",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from qcfmu.core.parameters import (CAR_PARAMETERS, DEFAULT_STEP, PROFILES, SETTLE_TIME,
+from qcfmu.core.parameters import (CAR_PARAMETERS, CONTROLLER_PARAMETER_NAMES, DEFAULT_STEP, PROFILES, SETTLE_TIME,
                                    car_parameters, parse_assignment, road_spec)
 
 
@@ -67,11 +67,18 @@ def parameter_table() -> str:
     return "car parameters (--param NAME=VALUE):\n" + "\n".join([head, *rows])
 
 
+def controller_from_args(args) -> dict:
+    """The controller's ``--param`` overrides (names of the controller's parameter table)."""
+    return {n: v for n, v in (parse_assignment(a) for a in args.param)
+            if n in CONTROLLER_PARAMETER_NAMES}
+
+
 def case_from_args(args):
     """(RoadSpec, params dict) from parsed options; ParameterError on bad values."""
     from qcfmu.core.road import RoadSpec
 
-    overrides = dict(parse_assignment(a) for a in args.param)
+    overrides = {n: v for n, v in (parse_assignment(a) for a in args.param)
+                 if n not in CONTROLLER_PARAMETER_NAMES}
     params = car_parameters(overrides)
     iso = {k: getattr(args, k) for k in ("roughness", "seed", "waves", "n_min", "n_max")
            if hasattr(args, k)}

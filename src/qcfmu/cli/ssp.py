@@ -2,20 +2,30 @@
 
 from __future__ import annotations
 
-from qcfmu.cli.options import add_case_options, case_from_args
-from qcfmu.core.parameters import DEFAULT_STEP
+from qcfmu.cli.options import UsageError, add_case_options, case_from_args, controller_from_args
+from qcfmu.core.parameters import DEFAULT_STEP, LAWS, SEMI_ACTIVE_LAWS, law_code
 from qcfmu.cosim import ssp
 
 
 def _cmd_export(args) -> int:
     road, params = case_from_args(args)
-    out = ssp.export_ssp(args.path, road, params, args.stop_time, args.step)
+    ctl = controller_from_args(args)
+    if args.controller is None and ctl:
+        raise UsageError(f"--param {next(iter(ctl))}: a controller parameter needs "
+                         f"--controller LAW")
+    controller = None if args.controller is None else {**ctl, "law": args.controller}
+    explicit = {a.partition("=")[0].strip() for a in args.param}
+    if args.controller in SEMI_ACTIVE_LAWS and "C_s" not in explicit:
+        params = {**params, "C_s": 0.0}    # the controlled damper is the whole damper
+    out = ssp.export_ssp(args.path, road, params, args.stop_time, args.step,
+                         controller=controller)
     problems = ssp.validate_ssp(out)
     if problems:
         raise ValueError(f"{out} does not validate against the SSP 1.0 schema: "
                          + "; ".join(problems[:5]))
     start, stop, step = ssp.read_experiment(out)
-    print(f"wrote {out} (SSP 1.0, validated; system {ssp.system_name(road)}, 0 to {stop:g} s, "
+    name = ssp.system_name(road, None if controller is None else {"law": law_code(args.controller)})
+    print(f"wrote {out} (SSP 1.0, validated; system {name}, 0 to {stop:g} s, "
           f"step {step:g} s)")
     return 0
 
@@ -29,4 +39,7 @@ def register(subparsers) -> None:
     p.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
                    help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
                         f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)")
+    p.add_argument("--controller", choices=LAWS, default=None, metavar="LAW",
+                   help="add SuspensionController.fmu with this law: the three-FMU system "
+                        "road -> car <-> controller (controller parameters via --param)")
     p.set_defaults(func=_cmd_export)

@@ -518,5 +518,49 @@ def run_ssp(path: str | Path, record: Sequence[str] | None = None,
         shutil.rmtree(folder, ignore_errors=True)
 
 
+# -- the controlled quarter car ------------------------------------------------------------
+
+_MASTERS: dict[tuple, Master] = {}
+#: Columns a controlled run adds to results.COLUMNS.
+CONTROL_COLUMNS = ("F_act", "damper_c", "power")
+
+
+def simulate_controlled(road, params: Mapping[str, float] | None = None,
+                        controller: Mapping[str, object] | None = None,
+                        stop_time: float | None = None, comm_step: float = 1.0e-3,
+                        output_every: int = 1, fmus: Mapping[str, str | Path] | None = None
+                        ) -> Result:
+    """Co-simulate road -> car <-> controller (three FMUs) and return a Result with
+    results.COLUMNS and F_act, damper_c, power.
+
+    ``params``: car parameters; ``controller``: controller parameters (``law`` by
+    name or code).  For a semi-active law the car's passive C_s is 0 unless
+    ``params`` sets it: the controlled damper is then the whole damper
+    (docs/control.md).  The FMUs are loaded once per process per file set.
+    """
+    from qcfmu.core.parameters import (SEMI_ACTIVE_LAWS, car_parameters, controller_parameters,
+                                       law_name)
+    from qcfmu.cosim.system import QUARTER_CAR_CONTROLLED
+    from qcfmu.results import COLUMNS
+
+    ctl = controller_parameters(controller)
+    overrides = dict(params or {})
+    if law_name(int(ctl["law"])) in SEMI_ACTIVE_LAWS:
+        overrides.setdefault("C_s", 0.0)
+    car = car_parameters(overrides)
+    net = from_system(QUARTER_CAR_CONTROLLED, {"car": car, "road": road.fmu_parameters(),
+                                               "controller": {**ctl, **car}}, fmus)
+    key = tuple(sorted((k, str(Path(v).resolve())) for k, v in net.components.items()))
+    m = _MASTERS.get(key)
+    if m is None:
+        m = _MASTERS[key] = Master(net)
+    m.network.parameters = net.parameters
+    stop = road.default_stop_time if stop_time is None else float(stop_time)
+    record = {c: f"car.{c}" for c in COLUMNS}
+    record.update({c: f"controller.{c}" for c in CONTROL_COLUMNS})
+    return m.run(stop, comm_step, 0.0, record, output_every,
+                 meta={"road": road, "params": car, "controller": ctl})
+
+
 __all__ = ["AlgebraicLoopError", "FmuError", "Master", "Network", "from_system", "read_ssp",
-           "run_ssp"]
+           "run_ssp", "simulate_controlled"]

@@ -56,7 +56,8 @@ from qcfmu.fmu.model_description import _num
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
 from qcfmu.results import COLUMNS, Result
 from qcfmu.core.road import RoadSpec
-from qcfmu.cosim.system import (CAR, CAR_FMU, CAR_OUTPUTS, CONNECTIONS, QUARTER_CAR_ON_ROAD, ROAD,
+from qcfmu.cosim.system import (CAR, CAR_FMU, CAR_OUTPUTS, CONNECTIONS, CONTROLLER,
+                                 CONTROLLER_FMU, QUARTER_CAR_CONTROLLED, QUARTER_CAR_ON_ROAD, ROAD,
                                  ROAD_FMU, ROAD_OUTPUTS)
 
 NS = {
@@ -75,6 +76,10 @@ ROAD_SSV = f"resources/{ROAD.name}.ssv"
 #: parameter set per run by name (Ecos: ``--parameterSet case``) gets the whole case.
 PARAMETER_SET = "case"
 DEFAULT_SSP_NAME = "QuarterCarOnBump.ssp"
+CONTROLLER_SOURCE = f"resources/{CONTROLLER.fmu}"
+CONTROLLER_SSV = f"resources/{CONTROLLER.name}.ssv"
+#: The committed three-FMU system: the default case with skyhook-active control.
+SKYHOOK_SSP_NAME = "QuarterCarSkyhook.ssp"
 _SCHEMA_DIR_HINT = "fmpy/ssp/schema"
 
 
@@ -116,8 +121,20 @@ def _interface():
     return ({v.name: v for v in CAR.info.variables}, {v.name: v for v in ROAD.info.variables})
 
 
-def system_name(road: RoadSpec) -> str:
-    return f"QuarterCarOn{road.profile.capitalize()}"
+def system_name(road: RoadSpec, controller: Mapping[str, float] | None = None) -> str:
+    if controller is None:
+        return f"QuarterCarOn{road.profile.capitalize()}"
+    from qcfmu.core.parameters import law_name
+    law = "".join(w.capitalize() for w in law_name(int(controller["law"])).split("-"))
+    return f"QuarterCar{law}On{road.profile.capitalize()}"
+
+
+def controller_values(controller: Mapping[str, float], params: Mapping[str, float]) -> list:
+    """The controller's parameters and its design model's (the car's) as ssv entries."""
+    ctl = {v.name: v for v in CONTROLLER.info.variables}
+    out = [(n, ctl[n].kind, int(v) if ctl[n].kind == "Integer" else float(v), ctl[n].unit)
+           for n, v in controller.items()]
+    return out + [(n, "Real", float(v), ctl[n].unit) for n, v in params.items()]
 
 
 def ssv_xml(set_name: str, values: list[tuple[str, str, object, str | None]]) -> bytes:
@@ -145,10 +162,12 @@ def road_values(road: RoadSpec) -> list:
             for n, v in road.fmu_parameters().items()]
 
 
-def ssd_xml(road: RoadSpec, stop_time: float, step: float) -> bytes:
-    """The SystemStructure.ssd of the coupled system."""
+def ssd_xml(road: RoadSpec, stop_time: float, step: float,
+            controller: Mapping[str, float] | None = None) -> bytes:
+    """The SystemStructure.ssd of the coupled system (with a controller: three FMUs)."""
     car, rd = _interface()
-    name = system_name(road)
+    name = system_name(road, controller)
+    system_desc = QUARTER_CAR_ON_ROAD if controller is None else QUARTER_CAR_CONTROLLED
     root = _root("ssd:SystemStructureDescription", ("ssd", "ssc", "ssv", "osp"),
                  name=name, version="1.0", generationTool="qcfmu",
                  description="RoadProfile.fmu drives QuarterCar.fmu (Mitra & Banerjee 2013 "
@@ -174,11 +193,16 @@ def ssd_xml(road: RoadSpec, stop_time: float, step: float) -> bytes:
 
     road_outs = [rd[n] for n in ROAD_OUTPUTS]
     car_conns = [car[i] for _, i in CONNECTIONS]
+    if controller is not None:
+        car_conns.append(car["F_act"])
     car_conns += [car[n] for n in CAR_OUTPUTS]
     component(ROAD.name, ROAD_SOURCE, road_outs, ROAD_SSV)
     component(CAR.name, CAR_SOURCE, car_conns, CAR_SSV)
+    if controller is not None:
+        ctl = [v for v in CONTROLLER.info.variables if v.causality in ("input", "output")]
+        component(CONTROLLER.name, CONTROLLER_SOURCE, ctl, CONTROLLER_SSV)
     conns = _sub(system, "ssd:Connections")
-    for c in QUARTER_CAR_ON_ROAD.connections:
+    for c in system_desc.connections:
         _sub(conns, "ssd:Connection", startElement=c.source_component, startConnector=c.source,
              endElement=c.target_component, endConnector=c.target)
     _units(root, "ssd", used)
@@ -190,10 +214,15 @@ def ssd_xml(road: RoadSpec, stop_time: float, step: float) -> bytes:
 
 def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = None,
             stop_time: float | None = None, step: float = DEFAULT_STEP,
-            car_fmu: str | Path | None = None, road_fmu: str | Path | None = None) -> dict:
-    """{archive name: bytes} of the SSP."""
+            car_fmu: str | Path | None = None, road_fmu: str | Path | None = None,
+            controller: Mapping[str, object] | None = None,
+            controller_fmu: str | Path | None = None) -> dict:
+    """{archive name: bytes} of the SSP (``controller``: its parameters, for three FMUs)."""
+    from qcfmu.core.parameters import controller_parameters
+
     road = RoadSpec() if road is None else road
     p = car_parameters(params)
+    ctl = None if controller is None else controller_parameters(controller)
     stop = road.default_stop_time if stop_time is None else float(stop_time)
     if not (math.isfinite(stop) and stop > 0):
         raise ValueError(f"stop time = {stop_time!r} s must be finite and > 0 s")
@@ -203,23 +232,32 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
     from qcfmu.cosim.libcosim import to_nanoseconds
     to_nanoseconds(step, "step")   # libcosim counts in ns; refuse a step it would round
     files = {}
-    for name, path in ((CAR_SOURCE, car_fmu or CAR_FMU), (ROAD_SOURCE, road_fmu or ROAD_FMU)):
+    sources = [(CAR_SOURCE, car_fmu or CAR_FMU), (ROAD_SOURCE, road_fmu or ROAD_FMU)]
+    if ctl is not None:
+        sources.append((CONTROLLER_SOURCE, controller_fmu or CONTROLLER_FMU))
+    for name, path in sources:
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"FMU file {str(path)!r} does not exist (run `qcfmu build` "
                                     f"or python build_fmu.py)")
         files[name] = path.read_bytes()
-    files[SSD_NAME] = ssd_xml(road, stop, step)
+    files[SSD_NAME] = ssd_xml(road, stop, step, ctl)
     files[CAR_SSV] = ssv_xml(PARAMETER_SET, car_values(p))
     files[ROAD_SSV] = ssv_xml(PARAMETER_SET, road_values(road))
+    if ctl is not None:
+        files[CONTROLLER_SSV] = ssv_xml(PARAMETER_SET, controller_values(ctl, p))
     return files
 
 
 def export_ssp(path: str | Path, road: RoadSpec | None = None,
                params: Mapping[str, float] | None = None, stop_time: float | None = None,
                step: float = DEFAULT_STEP, car_fmu: str | Path | None = None,
-               road_fmu: str | Path | None = None) -> Path:
-    """Write the SSP archive to ``path`` (atomically, reproducibly); return the path."""
+               road_fmu: str | Path | None = None, controller: Mapping[str, object] | None = None,
+               controller_fmu: str | Path | None = None) -> Path:
+    """Write the SSP archive to ``path`` (atomically, reproducibly); return the path.
+
+    ``controller``: the controller's parameters (``law`` by name or code): the archive
+    then holds the three-FMU system road -> car <-> controller."""
     from qcfmu.fmu.build import _write_zip
 
     path = Path(path)
@@ -228,7 +266,8 @@ def export_ssp(path: str | Path, road: RoadSpec | None = None,
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise FileNotFoundError(f"output directory {str(parent)!r} does not exist")
-    _write_zip(path, entries(road, params, stop_time, step, car_fmu, road_fmu))
+    _write_zip(path, entries(road, params, stop_time, step, car_fmu, road_fmu, controller,
+                             controller_fmu))
     return path
 
 
@@ -238,6 +277,17 @@ def export_default(dest: str | Path | None = None) -> Path:
 
     dest = default_dest() if dest is None else Path(dest)
     return export_ssp(dest / DEFAULT_SSP_NAME, car_fmu=dest / CAR.fmu, road_fmu=dest / ROAD.fmu)
+
+
+def export_skyhook(dest: str | Path | None = None) -> Path:
+    """dest/QuarterCarSkyhook.ssp: the default case with skyhook-active control, from dest's
+    FMUs (the three-FMU system)."""
+    from qcfmu.fmu.build import default_dest
+
+    dest = default_dest() if dest is None else Path(dest)
+    return export_ssp(dest / SKYHOOK_SSP_NAME, car_fmu=dest / CAR.fmu, road_fmu=dest / ROAD.fmu,
+                      controller={"law": "skyhook-active"},
+                      controller_fmu=dest / CONTROLLER.fmu)
 
 
 # -- checking ----------------------------------------------------------------------
