@@ -31,7 +31,6 @@ the Hamiltonian's stable invariant subspace, then refined by Newton
 
 from __future__ import annotations
 
-import math
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -199,7 +198,8 @@ class Controller:
 
     def _lqr_active(self, x, v_r):
         g = self._gain
-        return -math.fsum(g[i] * x[i] for i in range(8)), 0.0
+        return -(g[0] * x[0] + g[1] * x[1] + g[2] * x[2] + g[3] * x[3] + g[4] * x[4]
+                 + g[5] * x[5] + g[6] * x[6] + g[7] * x[7]), 0.0
 
 
 assert all(hasattr(Controller, "_" + law.replace("-", "_")) for law in LAWS)

@@ -48,18 +48,19 @@ class SuspensionController(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.controller = None      # built at fmi2ExitInitializationMode
+        self._finite = False        # the per-step fmi2SetReal saw finite inputs
 
     def set_real(self, vrs, values):
         """The master's per-step call (the whole state at once) computes the outputs here."""
         if vrs != _INPUT_VRS or self.state is not _READY or self.controller is None:
             return super().set_real(vrs, values)
         try:
-            u, vals = self.u, self.vals
-            for name, value in zip(INPUT_NAMES, values):
-                u[name] = value
+            vals = self.vals
             vals[_IN0:_IN0 + len(INPUT_NAMES)] = values
-            vals[_OUT0:_OUT0 + 3] = self.compute_outputs()
+            self.u = dict(zip(INPUT_NAMES, values))
+            vals[_OUT0:_OUT0 + 3] = self.controller.outputs(values)
             self.dirty = False
+            self._finite = abs(sum(values)) < math.inf
         except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu
             self.unexpected("fmi2SetReal", exc)
 
@@ -90,6 +91,16 @@ class SuspensionController(Slave):
         x = [self.u[n] for n in INPUT_NAMES]
         F, c, power = self.controller.outputs(x)
         return [F, c, power]     # NaN for a non-finite input (doStep then refuses it)
+
+    def do_step(self, current_time, step_size):
+        """The fast path: initialised, the step as expected, finite inputs; else the base's."""
+        t = self.time
+        if (self._finite and self.state is _READY and 0.0 < step_size <= 1.0e6
+                and abs(current_time - t) <= 1e-9 + 1e-12 * abs(t)):
+            self.time = current_time + step_size
+            return True
+        self._finite = False
+        return super().do_step(current_time, step_size)
 
     def advance(self, t, h):
         bad = [n for n in INPUT_NAMES if not math.isfinite(self.u[n])]
