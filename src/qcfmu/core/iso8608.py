@@ -65,7 +65,7 @@ GD0: dict[str, float] = {c: 16.0e-6 * 4.0 ** i for i, c in enumerate(CLASSES)}
 #: defaults of the road parameters n_min, n_max, waves in qcfmu.core.parameters).
 N_MIN = road_spec("n_min").default
 N_MAX = road_spec("n_max").default
-WAVES = road_spec("waves").default
+WAVES = int(road_spec("waves").default)
 
 
 def class_code(roughness: int | str) -> int:

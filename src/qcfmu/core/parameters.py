@@ -69,7 +69,7 @@ class ParameterSpec:
                 raise ParameterError(
                     f"parameter {self.name} = {value!r} is not an integer; allowed range "
                     f"{self.range_text()} ({self.description})")
-            return int(x)  # type: ignore[return-value]
+            return int(x)
         return x
 
 

@@ -81,9 +81,9 @@ class RoadSpec:
     speed: float = road_spec("speed").default
     distance: float = road_spec("distance").default
     ramp: float | None = None
-    roughness: int = road_spec("roughness").default
-    seed: int = road_spec("seed").default
-    waves: int = road_spec("waves").default
+    roughness: int = int(road_spec("roughness").default)
+    seed: int = int(road_spec("seed").default)
+    waves: int = int(road_spec("waves").default)
     n_min: float = road_spec("n_min").default
     n_max: float = road_spec("n_max").default
 
@@ -118,6 +118,7 @@ class RoadSpec:
         v = self.speed
         spans = [] if self.profile == "step" else [("length", self.length)]
         if self.profile == "trapezoid":
+            assert self.ramp is not None     # set by __post_init__
             spans.append(("ramp", self.ramp))
         if not math.isfinite(self.default_stop_time):
             raise ParameterError(
@@ -209,6 +210,7 @@ def pieces(spec: RoadSpec) -> list[Piece]:
         return [Piece(-inf, t0, (0.0,)), Piece(t0, t1, (), ((amp, math.pi * v / L, 0.0),)),
                 Piece(t1, inf, (0.0,))]
     # trapezoid
+    assert spec.ramp is not None     # set by RoadSpec.__post_init__
     tr = spec.ramp / v
     ta, tb = t0 + tr, t1 - tr
     out = [Piece(-inf, t0, (0.0,)), Piece(t0, ta, (0.0, h / tr))]
@@ -236,12 +238,13 @@ class Road:
         self._breaks_list = [float(b) for b in self.breaks]
         self._starts_list = [float(s) for s in self.starts]
         # Many sines (iso8608): numpy arrays (amp, w, phi, amp w, amp w^2).
-        self._arrays = [None] * len(self.pieces)
+        self._arrays: list[tuple[np.ndarray, ...] | None] = [None] * len(self.pieces)
         for i, p in enumerate(self.pieces):
             if len(p.sines) > _MANY:
                 amp, w, phi = (np.array(c, dtype=float) for c in zip(*p.sines))
                 self._arrays[i] = (amp, w, phi, amp * w, amp * w * w)
-        self._last = None        # (piece, tau, exp(j(w tau + phi)), calls since fresh)
+        # (piece, tau, exp(j(w tau + phi)), calls since fresh)
+        self._last: tuple[int, float, np.ndarray, int] | None = None
         self._rotations: dict[float, np.ndarray] = {}
 
     def piece_index(self, t: float) -> int:
@@ -273,17 +276,16 @@ class Road:
         if arrays is not None:
             amp, w, phi, aw, aw2 = arrays
             e = self._phasors(i, tau, w, phi)
-            s, co = e.imag, e.real
-            z += float(amp @ s)
-            v += float(aw @ co)
-            a -= float(aw2 @ s)
+            z += float(amp @ e.imag)
+            v += float(aw @ e.real)
+            a -= float(aw2 @ e.imag)
             return z, v, a
-        for amp, w, phi in p.sines:
-            arg = w * tau + phi
+        for amp_i, w_i, phi_i in p.sines:
+            arg = w_i * tau + phi_i
             s, co = math.sin(arg), math.cos(arg)
-            z += amp * s
-            v += amp * w * co
-            a -= amp * w * w * s
+            z += amp_i * s
+            v += amp_i * w_i * co
+            a -= amp_i * w_i * w_i * s
         return z, v, a
 
     def _phasors(self, i: int, tau: float, w: np.ndarray, phi: np.ndarray) -> np.ndarray:
@@ -334,8 +336,9 @@ class Road:
                     v[m] += k * ck * tau ** (k - 1)
                 if k >= 2:
                     a[m] += k * (k - 1) * ck * tau ** (k - 2)
-            if self._arrays[i] is not None:
-                amp, w, phi, aw, aw2 = self._arrays[i]
+            arrays = self._arrays[i]
+            if arrays is not None:
+                amp, w, phi, aw, aw2 = arrays
                 where = np.nonzero(m)[0]
                 for j in range(0, where.size, 1024):   # bounded (1024 x waves) temporaries
                     sel = where[j:j + 1024]
@@ -345,9 +348,9 @@ class Road:
                     v[sel] += np.cos(arg) @ aw
                     a[sel] -= s @ aw2
                 continue
-            for amp, w, phi in p.sines:
-                arg = w * tau + phi
-                z[m] += amp * np.sin(arg)
-                v[m] += amp * w * np.cos(arg)
-                a[m] -= amp * w * w * np.sin(arg)
+            for amp_i, w_i, phi_i in p.sines:
+                arg = w_i * tau + phi_i
+                z[m] += amp_i * np.sin(arg)
+                v[m] += amp_i * w_i * np.cos(arg)
+                a[m] -= amp_i * w_i * w_i * np.sin(arg)
         return z, v, a

@@ -176,8 +176,8 @@ def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
 def build_one(identifier: str, dest: Path) -> Path:
     """Build fmus/<identifier>.fmu into ``dest``; return its path."""
     info, script = FMUS[identifier]
-    with tempfile.TemporaryDirectory(prefix="qcfmu_build_") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="qcfmu_build_") as tmp_name:
+        tmp = Path(tmp_name)
         staged = _stage(tmp / "src", script, identifier)
         raw = _raw_build(staged, tmp / "out")
         with zipfile.ZipFile(raw) as zf:

@@ -39,13 +39,21 @@ def _num(x) -> str:
     return r[:-2] if r.endswith(".0") else r
 
 
+def _child(root: ET.Element, tag: str) -> ET.Element:
+    """The element ``tag`` under ``root``; RuntimeError if pythonfmu did not write it."""
+    node = root.find(tag)
+    if node is None:
+        raise RuntimeError(f"pythonfmu's model description has no {tag} element")
+    return node
+
+
 def complete(xml_text: bytes, info: FmuInfo, guid: str | None = None) -> bytes:
     """Return the completed model description (UTF-8 bytes)."""
     root = ET.fromstring(xml_text)
     root.set("guid", guid or _GUID_PLACEHOLDER)
     root.set("generationDateAndTime", GENERATION_DATE)
     root.set("description", info.description)
-    cs = root.find("CoSimulation")
+    cs = _child(root, "CoSimulation")
     for key, value in CAPABILITIES.items():
         cs.set(key, value)
 
@@ -63,13 +71,12 @@ def complete(xml_text: bytes, info: FmuInfo, guid: str | None = None) -> bytes:
         root.remove(old)
     root.insert(list(root).index(cs) + 1, units)
 
-    mv = root.find("ModelVariables")
-    svs = list(mv)
+    svs = list(_child(root, "ModelVariables"))
     index = {}
     for i, sv in enumerate(svs):
-        name = sv.get("name")
+        name = sv.get("name", "")
         var = table[name]
-        if int(sv.get("valueReference")) != i or [v.name for v in info.variables][i] != name:
+        if int(sv.get("valueReference", "-1")) != i or [v.name for v in info.variables][i] != name:
             raise RuntimeError(f"value reference of {name} does not match the interface table")
         index[name] = i + 1
         sv.set("description", var.description)
@@ -89,7 +96,7 @@ def complete(xml_text: bytes, info: FmuInfo, guid: str | None = None) -> bytes:
     if len(svs) != len(info.variables):
         raise RuntimeError("model description and interface table differ in length")
 
-    ms = root.find("ModelStructure")
+    ms = _child(root, "ModelStructure")
     for child in list(ms):
         ms.remove(child)
     outputs = [v for v in info.variables if v.causality == "output"]

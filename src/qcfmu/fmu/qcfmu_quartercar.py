@@ -19,13 +19,18 @@ interface to qcfmu_fmu.core.car.CarModel.
 """
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from qcfmu_fmu.core.car import HUGE, MAX_RESIDUAL, OUTPUT_NAMES, CarModel
 from qcfmu_fmu.core.parameters import CAR_PARAMETERS, ParameterError, check_combination
 from qcfmu_fmu.fmu.interface import QUARTER_CAR_INFO
-from qcfmu_fmu.fmu.slave import Slave, State
+
+if TYPE_CHECKING:   # the type checker reads the base class where the FMU's copy comes from
+    from qcfmu.fmu.slave import Slave, State
+else:
+    from qcfmu_fmu.fmu.slave import Slave, State
 
 _INFO = QUARTER_CAR_INFO
 _SPECS = {p.name: p for p in CAR_PARAMETERS}

@@ -11,10 +11,16 @@ base class's (qcfmu_fmu.fmu.slave.Slave, docs/faults.md); this class binds the
 interface to qcfmu_fmu.core.road.Road.
 """
 
+from typing import TYPE_CHECKING
+
 from qcfmu_fmu.core.parameters import ParameterError, profile_name
 from qcfmu_fmu.core.road import NO_BREAK, Road, RoadSpec
 from qcfmu_fmu.fmu.interface import ROAD_PROFILE_INFO
-from qcfmu_fmu.fmu.slave import Slave
+
+if TYPE_CHECKING:   # the type checker reads the base class where the FMU's copy comes from
+    from qcfmu.fmu.slave import Slave
+else:
+    from qcfmu_fmu.fmu.slave import Slave
 
 _INFO = ROAD_PROFILE_INFO
 
