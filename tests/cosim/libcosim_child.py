@@ -28,10 +28,11 @@ from libcosimpy._internal import get_last_error_message
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "src"))
+from qcfmu.cosim.system import CAR_FMU, ROAD_FMU  # noqa: E402
 from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE  # noqa: E402
 
-CAR = str(ROOT / "fmus" / "QuarterCar.fmu")
-ROAD = str(ROOT / "fmus" / "RoadProfile.fmu")
+CAR = str(CAR_FMU)
+ROAD = str(ROAD_FMU)
 CAR_VR = {v.name: i for i, v in enumerate(QUARTER_CAR)}
 ROAD_VR = {v.name: i for i, v in enumerate(ROAD_PROFILE)}
 ROAD_KIND = {v.name: v.kind for v in ROAD_PROFILE}
