@@ -202,3 +202,20 @@ def test_an_fmucontainer_of_both_fmus_runs_in_fmpy(tmp_path):
     ref = reference.solve(RoadSpec(), t)
     assert np.max(np.abs(z_h - ref["z_h"])) < 1e-7                # ~2.5e-9 here
     assert np.max(np.abs(z_h)) > 1e-2
+
+
+SEQUENTIAL = """
+from fmpy import simulate_fmu
+road = simulate_fmu(r"{road}", stop_time=0.5, output_interval=1e-3)
+car = simulate_fmu(r"{car}", stop_time=0.5, output_interval=1e-3)
+print(len(road), len(car))
+"""
+
+
+@pytest.mark.subprocess
+def test_fmpy_runs_one_fmu_after_the_other_in_one_process():
+    """simulate_fmu deletes each FMU's folder afterwards; the modules the first FMU left in
+    the shared interpreter are then stale, and the second FMU must not use them."""
+    proc = run([sys.executable, "-c", SEQUENTIAL.format(road=ROAD_FMU, car=CAR_FMU)])
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["501", "501"]

@@ -15,7 +15,10 @@
  *    such), without signal handlers, and gives it the child's sys.path (numpy).
  * 2. It checks, in Python, what the slave needs (numpy, the resources folder, the
  *    slave module) and only then forwards fmi2Instantiate to pythonfmu: any failure
- *    returns NULL with a log message that names what is missing.
+ *    returns NULL with a log message that names what is missing.  FMUs share the
+ *    interpreter's module table: modules of an earlier copy whose files are gone (a
+ *    host that extracted an FMU to a temporary folder and deleted it, as fmpy's
+ *    simulate_fmu does) are dropped from it first, so they are imported from this copy.
  * 3. It forwards every FMI 2.0 function to pythonfmu's library.
  * 4. The interpreter lives as long as the process; this library (-z nodelete) and
  *    pythonfmu's (RTLD_NODELETE) are never unloaded, so a host may dlclose and
@@ -341,6 +344,12 @@ static const char* CHECK =
     "            if not os.path.isfile(os.path.join(res, name + '.py')):\n"
     "                problem = 'the slave module %s.py is missing in %s' % (name, res)\n"
     "            else:\n"
+    "                mine = {n[:-3] for n in os.listdir(res) if n.endswith('.py')} | {\n"
+    "                    n for n in os.listdir(res) if os.path.isfile(os.path.join(res, n, '__init__.py'))}\n"
+    "                for key, mod in list(sys.modules.items()):\n"
+    "                    f = getattr(mod, '__file__', None)\n"
+    "                    if key.partition('.')[0] in mine and f and not os.path.exists(f):\n"
+    "                        del sys.modules[key]  # an earlier copy, its folder deleted since\n"
     "                if res not in sys.path:\n"
     "                    sys.path.insert(0, res)\n"
     "                try:\n"
