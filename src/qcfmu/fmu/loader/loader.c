@@ -416,8 +416,18 @@ static int start_python(const char* resources, char* why, char** paths) {
     }
     if (!resolve_python(lib, why)) { free(found.paths); return 0; }
     if (!py.IsInitialized()) {
-        program = py.DecodeLocale(found.executable, NULL);
-        if (program && py.SetProgramName) py.SetProgramName(program); /* prefix, venv */
+        /* Without the program name the interpreter would look for its standard library
+           beside the host's executable and abort the host when it is not there. */
+        program = py.SetProgramName ? py.DecodeLocale(found.executable, NULL) : NULL;
+        if (!program) {
+            append(why, "cannot start the Python at %s: its libpython has no usable "
+                        "Py_SetProgramName (tested: Python 3.11 to 3.13); run the FMU from a "
+                        "Python host, or set QCFMU_PYTHON to a Python 3.11 to 3.13",
+                   found.executable);
+            free(found.paths);
+            return 0;
+        }
+        py.SetProgramName(program);               /* sys.prefix, a venv seen as such */
         py.InitializeEx(0);                       /* 0: leave the host's signal handlers */
         py.EvalSaveThread();                      /* release the GIL; calls take it */
         python_started_here = 1;
