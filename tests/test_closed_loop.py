@@ -94,3 +94,15 @@ def test_continuous_semi_active_loop_is_the_limit_of_the_sampled_data_loop():
         keep = np.isin(np.round(sd.time, 9), np.round(t, 9))
         errs.append(max(float(np.max(np.abs(sd[n][keep] - ex[n]))) for n in DISPLACEMENTS))
     assert errs[1] < errs[0] / 5
+
+
+def test_validate_reports_the_closed_loop_order():
+    from qcfmu import validate
+
+    case = validate.closed_loop_cases(quick=True)[0]
+    r = validate.validate_closed_loop(case, steps=(1e-3, 5e-4))
+    assert r.passed and r.sampled_error <= 1e-9
+    assert 0.95 < r.observed_order < 1.05
+    report = validate.ValidationReport([], 1e-3, closed_loop=[r])
+    assert "skyhook-active bump" in report.text() and report.to_dict()["closed_loop"][0][
+        "observed_order"] == r.observed_order

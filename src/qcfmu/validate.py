@@ -87,16 +87,98 @@ class CaseResult:
     failures: list
 
 
+@dataclass(frozen=True)
+class ClosedLoopCase:
+    """A road -> car <-> controller case: a road, a law and its parameters."""
+
+    name: str
+    road: RoadSpec
+    controller: dict
+    params: dict = field(default_factory=dict)
+
+
+def closed_loop_cases(quick: bool = False) -> list[ClosedLoopCase]:
+    """Skyhook-active on the city bump (10 km/h), LQR at 40 km/h; in full, also hybrid-active
+    and the continuous semi-active skyhook (C_s = 0)."""
+    cases = [ClosedLoopCase("skyhook-active bump L=1 m 10 km/h", RoadSpec.from_kmh(10.0),
+                            {"law": "skyhook-active"}),
+             ClosedLoopCase("lqr-active bump L=1 m 40 km/h", RoadSpec.from_kmh(40.0),
+                            {"law": "lqr-active"})]
+    if not quick:
+        cases += [ClosedLoopCase("hybrid-active bump L=2 m 10 km/h",
+                                 RoadSpec.from_kmh(10.0, length=2.0), {"law": "hybrid-active"}),
+                  ClosedLoopCase("skyhook-semi-continuous bump L=1 m 10 km/h C_s=0",
+                                 RoadSpec.from_kmh(10.0), {"law": "skyhook-semi-continuous"},
+                                 {"C_s": 0.0})]
+    return cases
+
+
+#: Closed loop: co-simulation vs the exact sampled-data loop [m], and the least observed
+#: order against the continuous-time loop (the zero-order hold gives 1).
+TOL_SAMPLED = 1e-9
+MIN_ORDER_CLOSED = 0.9
+CLOSED_STEPS = (1e-3, 5e-4, 2.5e-4)
+
+
+@dataclass
+class ClosedLoopResult:
+    case: ClosedLoopCase
+    sampled_error: float            # max displacement error vs the sampled-data loop [m]
+    step_errors: dict               # comm step -> max displacement error vs the continuous loop
+    observed_order: float
+    reference: str                  # which continuous-time reference
+    passed: bool
+    failures: list
+
+
+def validate_closed_loop(case: ClosedLoopCase, steps=CLOSED_STEPS, **fmu) -> ClosedLoopResult:
+    """The three-FMU co-simulation against the sampled-data loop (at the first step) and the
+    continuous-time loop (at every step: observed order)."""
+    from qcfmu import closed_loop
+    from qcfmu.cosim import network
+
+    names = DISPLACEMENTS[:4]
+    law = case.controller["law"]
+    stop = case.road.default_stop_time
+    fmus = {k: fmu.get(f"{k}_fmu") for k in ("car", "road", "controller") if fmu.get(f"{k}_fmu")}
+    errors, sampled_error, which = {}, math.nan, ""
+    for i, h in enumerate(steps):
+        sim = network.simulate_controlled(case.road, case.params, case.controller, stop, h,
+                                          fmus=fmus or None)
+        if i == 0:
+            sd = closed_loop.sampled(case.road, stop, h, sim.meta["params"], case.controller)
+            sampled_error = max(float(np.max(np.abs(sim[n] - sd[n]))) for n in names)
+            grid = sim.time
+            if law in closed_loop.LINEAR_LAWS:
+                cont, which = closed_loop.continuous(case.road, grid, sim.meta["params"],
+                                                     case.controller), "continuous (exact)"
+            else:
+                cont, which = closed_loop.switching(case.road, grid, sim.meta["params"],
+                                                    case.controller), "switching (event-exact)"
+        every = int(round(steps[0] / h))
+        errors[h] = max(float(np.max(np.abs(sim[n][::every] - cont[n]))) for n in names)
+    orders = [math.log2(errors[a] / errors[b]) for a, b in zip(steps, steps[1:])]
+    order = min(orders)
+    failures = []
+    if not sampled_error <= TOL_SAMPLED:
+        failures.append(f"co-simulation vs sampled-data loop {sampled_error:.3g} m > "
+                        f"{TOL_SAMPLED:g} m")
+    if not order >= MIN_ORDER_CLOSED:
+        failures.append(f"observed order {order:.2f} < {MIN_ORDER_CLOSED:g}")
+    return ClosedLoopResult(case, sampled_error, errors, order, which, not failures, failures)
+
+
 @dataclass
 class ValidationReport:
     results: list
     comm_step: float
     files: list = field(default_factory=list)
     engine: str = "fmpy"
+    closed_loop: list = field(default_factory=list)
 
     @property
     def passed(self) -> bool:
-        return all(r.passed for r in self.results)
+        return all(r.passed for r in self.results) and all(r.passed for r in self.closed_loop)
 
     def text(self) -> str:
         lines = [f"Validation of the co-simulation against the exact reference "
@@ -114,6 +196,21 @@ class ValidationReport:
                      f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g}")
         if self.engine == "libcosim":
             lines += ENGINE_NOTES["libcosim"]
+        if self.closed_loop:
+            lines.append("Closed loop road -> car <-> controller (qcfmu.cosim.network) against "
+                         "the exact closed-loop references (qcfmu.closed_loop)")
+            steps = list(self.closed_loop[0].step_errors)
+            lines.append(f"{'case':<58} {'vs sampled':>10} " + " ".join(
+                f"{f'{h * 1e3:g} ms':>9}" for h in steps) + f" {'order':>6}  ok")
+            for r in self.closed_loop:
+                lines.append(f"{r.case.name:<58} {r.sampled_error:10.2e} " + " ".join(
+                    f"{r.step_errors.get(h, math.nan):9.2e}" for h in steps)
+                    + f" {r.observed_order:6.2f}  {'yes' if r.passed else 'NO'}")
+                lines += [f"    FAIL: {f}" for f in r.failures]
+            lines.append(f"  vs sampled: max displacement error against the exact sampled-data "
+                         f"loop at {steps[0] * 1e3:g} ms (tolerance {TOL_SAMPLED:g} m); "
+                         f"per step: against the continuous-time loop; order: observed, "
+                         f">= {MIN_ORDER_CLOSED:g} (zero-order hold: 1)")
         lines.append("PASSED" if self.passed else "FAILED")
         lines += [f"wrote {f}" for f in self.files]
         return "\n".join(lines)
@@ -125,7 +222,11 @@ class ValidationReport:
              "metric_rel_error": r.metric_rel_error,
              "step_errors": {str(k): v for k, v in r.orders.items()},
              "observed_order": r.observed_order, "passed": r.passed, "failures": r.failures}
-            for r in self.results]}
+            for r in self.results], "closed_loop": [
+            {"name": r.case.name, "law": r.case.controller["law"], "sampled_error": r.sampled_error,
+             "step_errors": {str(k): v for k, v in r.step_errors.items()},
+             "observed_order": r.observed_order, "reference": r.reference, "passed": r.passed,
+             "failures": r.failures} for r in self.closed_loop]}
 
 
 def compare(sim, ref) -> tuple[dict, dict]:
@@ -199,14 +300,18 @@ def validate_case(case: Case, comm_step: float = DEFAULT_STEP, order_steps=ORDER
 
 def run_validation(out_dir: str | Path | None = None, quick: bool = False,
                    comm_step: float = DEFAULT_STEP, cases=None, progress: bool = True,
-                   engine: str = "fmpy", **fmu) -> ValidationReport:
+                   engine: str = "fmpy", cases_closed=None, **fmu) -> ValidationReport:
     """Validate every case; with ``out_dir``, write validation.json and the plots there.
+
+    ``cases_closed``: the closed-loop cases (True: :func:`closed_loop_cases`; False: none;
+    default: True unless ``cases`` is given; fmpy engine only: the network master runs them).
 
     ``engine``: "fmpy" (the qcfmu.cosim.master master) or "libcosim" (qcfmu.cosim.libcosim).
     """
     fmu = {k: v for k, v in fmu.items() if v is not None}
     if engine not in ENGINES:
         raise ValueError(f"engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
+    user_cases = cases
     cases = default_cases(quick) if cases is None else cases
     out = None
     if out_dir is not None:
@@ -224,7 +329,14 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
         results.append(res)
         if first is None:
             first = (case, sim, ref)
-    report = ValidationReport(results, comm_step, engine=engine)
+    closed = []
+    if cases_closed is None:          # the default run: with the closed-loop cases
+        cases_closed = user_cases is None
+    if engine == "fmpy" and cases_closed is not False:
+        closed_cases = closed_loop_cases(quick) if cases_closed is True else cases_closed
+        for case in closed_cases:
+            closed.append(validate_closed_loop(case, **fmu))
+    report = ValidationReport(results, comm_step, engine=engine, closed_loop=closed)
     if out is not None:
         from qcfmu import plots
 
