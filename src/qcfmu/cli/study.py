@@ -100,6 +100,7 @@ def register(subparsers) -> None:
     _common(p, "results/study")
     p.set_defaults(func=_cmd_study)
     register_roughness(kinds)
+    register_control(kinds)
     p = subparsers.add_parser("paper", help="both studies, the validation and report.md",
                               description="Reproduce the paper's figs. 6-11 through the FMUs, "
                               "validate the co-simulation against the exact reference, test the "
@@ -113,6 +114,10 @@ def register(subparsers) -> None:
                    help="ISO 8608 random-road study in the report (the study the paper did not "
                         "do): quick = classes A-E at 30, 60, 90 km/h, seeds 0 and 1; full = "
                         "`qcfmu study roughness` defaults (default quick)")
+    p.add_argument("--control", choices=("quick", "full", "none"), default="quick",
+                   help="passive against controlled suspensions (SuspensionController.fmu) in the "
+                        "report: quick = one seed, 5 passive dampings, 5 s of random road; full "
+                        "= `qcfmu study control` defaults (default quick)")
     p.add_argument("--optimize", choices=("quick", "none"), default="quick",
                    help="a short multi-objective optimisation of suspension and seat in the "
                         "report (quick: a small NSGA-II budget; `qcfmu optimize` for more)")
@@ -219,6 +224,74 @@ def _roughness_into_report(args, out: Path, report: Path) -> None:
     print(f"wrote {res['figure']}")
 
 
+def _control_into_report(args, out: Path, report: Path) -> None:
+    """Run the control study into out/control and append its section to report.md."""
+    from qcfmu.studies import control
+
+    kw = {} if args.control == "full" else {"seeds": (0,), "dampings": control.QUICK_DAMPINGS,
+                                            "duration": 5.0}
+    grid = control.cases(comm_step=args.comm_step, **kw)
+    res = control.run(out / "control", grid, workers=args.workers, restart=args.restart,
+                      progress=not args.no_progress)
+    report.write_text(report.read_text() + "\n" + control.markdown(res, out) + "\n")
+    for f in res["figures"]:
+        print(f"wrote {f}")
+
+
+def register_control(kinds):
+    """Add ``study control`` to the ``study`` subcommands ``kinds``."""
+    from qcfmu.studies import control
+
+    p = kinds.add_parser("control", help="passive against active and semi-active suspension "
+                         "(SuspensionController.fmu) on bumps and ISO 8608 roads",
+                         description=control.__doc__,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="results/control", metavar="DIR",
+                   help="output folder, created if its parent exists (default results/control)")
+    p.add_argument("--roads", default="1,2,3,4", metavar="LIST",
+                   help="roads: " + ", ".join(f"{k} = {v}" for k, v in control.ROADS.items())
+                        + " (default 1,2,3,4)")
+    p.add_argument("--seeds", default="0,1,2", metavar="GRID",
+                   help="random-road seeds (default 0,1,2; the bumps run once)")
+    p.add_argument("--dampings", default=",".join(f"{c:g}" for c in control.DEFAULT_DAMPINGS),
+                   metavar="GRID", help="passive C_s sweep [N.s/m], the trade-off curve "
+                   "(START:STOP:STEP, a,b,c or one value)")
+    p.add_argument("--duration", type=float, default=control.DEFAULT_DURATION, metavar="S",
+                   help=f"seconds of random road (default {control.DEFAULT_DURATION:g})")
+    p.add_argument("--warmup", type=float, default=control.DEFAULT_WARMUP, metavar="S",
+                   help=f"start-up transient left out of the random-road metrics [s] (default "
+                        f"{control.DEFAULT_WARMUP:g})")
+    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
+                   help=f"communication and output step [s] (default {DEFAULT_STEP:g})")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: all cores; 1 = in this process)")
+    p.add_argument("--restart", action="store_true",
+                   help="discard the rows of an earlier run in --out instead of resuming")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_control)
+    return p
+
+
+def _cmd_control(args) -> int:
+    from qcfmu.comfort import check_sample_interval
+    from qcfmu.studies import control
+
+    check_sample_interval(args.comm_step)
+    grid = control.cases(roads=roughness._grid(args.roads, "--roads", int),
+                         seeds=roughness._grid(args.seeds, "--seeds", int),
+                         dampings=roughness._grid(args.dampings, "--dampings"),
+                         duration=args.duration, warmup=args.warmup, comm_step=args.comm_step)
+    res = control.run(args.out, grid, workers=args.workers, restart=args.restart,
+                      progress=not args.no_progress)
+    print(res["finding"])
+    print(f"wrote {res['csv']}")
+    for f in res["figures"]:
+        print(f"wrote {f}")
+    print(f"{res['computed']} runs computed, {res['reused']} reused, {res['failed']} failed "
+          f"in {res['wall_s']:.1f} s")
+    return 0 if not res["failed"] else 1
+
+
 def _optimization_into_report(args, out: Path, report: Path) -> None:
     """Run the small optimisation into out/optimize and append its section to report.md."""
     from qcfmu.studies.optimize_report import paper_section
@@ -243,6 +316,8 @@ def _cmd_paper(args) -> int:
     report = write_report(out, specs, summary, command)
     if args.roughness != "none":
         _roughness_into_report(args, out, report)
+    if getattr(args, "control", "none") != "none":
+        _control_into_report(args, out, report)
     if getattr(args, "optimize", "none") != "none":
         _optimization_into_report(args, out, report)
     rows = {s: summary.stores[s].sorted_rows() for s in summary.stores}

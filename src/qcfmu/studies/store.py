@@ -33,9 +33,9 @@ INT_COLUMNS = frozenset({"contact_lost"})
 STR_COLUMNS = frozenset({"comfort_h"})
 
 
-def row_key(row: Mapping) -> tuple[float, ...]:
-    """The case key of a row: (length, speed_kmh, K_s, C_s) as floats."""
-    return tuple(float(row[k]) for k in KEY)
+def row_key(row: Mapping, key: tuple[str, ...] = KEY) -> tuple[float, ...]:
+    """The case key of a row: (length, speed_kmh, K_s, C_s), or the ``key`` columns, as floats."""
+    return tuple(float(row[k]) for k in key)
 
 
 def _format(value) -> str:
@@ -116,15 +116,16 @@ class RowStore:
     """The rows of one study in ``<out>/<name>.csv`` (see the module docstring)."""
 
     def __init__(self, out_dir: str | os.PathLike, name: str, columns: Iterable[str],
-                 settings: Mapping, restart: bool = False):
+                 settings: Mapping, restart: bool = False, key: tuple[str, ...] = KEY):
         self.dir = Path(out_dir)
+        self.key = tuple(key)
         if not self.dir.is_dir():
             raise FileNotFoundError(f"output directory {str(self.dir)!r} does not exist")
         self.name = name
         self.columns = list(columns)
-        missing = [k for k in KEY if k not in self.columns]
+        missing = [k for k in self.key if k not in self.columns]
         if missing:
-            raise ValueError(f"columns must include the key columns {', '.join(KEY)}")
+            raise ValueError(f"columns must include the key columns {', '.join(self.key)}")
         # JSON round trip: tuples become lists, so a reloaded file compares equal.
         self.settings = json.loads(json.dumps(dict(settings)))
         self.path = self.dir / f"{name}.csv"
@@ -158,7 +159,7 @@ class RowStore:
                 raise ValueError(f"{self.path} has columns {header}, expected {self.columns}; "
                                  f"rerun with --restart to start a new file")
             for r in rows:
-                self.rows[row_key(r)] = r
+                self.rows[row_key(r, self.key)] = r
             self._rewrite()                 # drops any partial line before appending
         else:
             _atomic_write(self.settings_path, json.dumps(self.settings, indent=2) + "\n")
@@ -177,7 +178,7 @@ class RowStore:
         full = {c: row[c] for c in self.columns}
         self._fh.write(_line(self.columns, full))
         self._fh.flush()
-        self.rows[row_key(full)] = {c: _parse(c, _format(full[c])) for c in self.columns}
+        self.rows[row_key(full, self.key)] = {c: _parse(c, _format(full[c])) for c in self.columns}
 
     def add_failure(self, failure: Mapping) -> None:
         """Record a failed case (parameters and message); the file is rewritten each time."""
