@@ -404,7 +404,8 @@ def test_paper_writes_report_figures_and_csvs(tmp_path, capsys):
     text = (out / "report.md").read_text()
     for needle in ("## Settings", "## Metric averaging window", "## Validation",
                    "### Finding 1", "### Finding 5", "![fig06](fig06.png)",
-                   "![fig11](fig11.png)", "window"):
+                   "![fig11](fig11.png)", "window",
+                   "## Semi-active and active suspension against the passive one"):
         assert needle in text, needle
     assert text.count("**shown**") + text.count("**not shown**") == 5
     if studies.comfort_function() is not None:
