@@ -83,17 +83,23 @@ def test_switching_solvers_agree_and_match_the_linear_loop():
 
 
 @pytest.mark.slow
-def test_continuous_semi_active_loop_is_the_limit_of_the_sampled_data_loop():
-    car, ctrl = {"C_s": 0.0}, {"law": "skyhook-semi-continuous"}
-    t = reference.output_times(1.0, 1e-3)
+@pytest.mark.parametrize("law", ["skyhook-semi", "skyhook-semi-continuous"])
+def test_event_exact_semi_active_loop_is_the_limit_of_the_sampled_data_loop(law):
+    # Two independent paths: the sampled-data loop (superposition, the law evaluated at
+    # the samples) and the event-exact solver (modes, switching times, the two-state
+    # law's sliding mode on v_s = 0).
+    car, ctrl = {"C_s": 0.0}, {"law": law}
+    t = reference.output_times(1.5, 1e-3)
     ex = cl.switching(BUMP, t, car, ctrl)
     assert ex.meta["events"] > 5
     errs = []
-    for h in (1e-3, 1e-4):
-        sd = cl.sampled(BUMP, 1.0, h, car, ctrl, road_hold="exact")
+    for h in (1e-3, 1e-4, 1e-5):
+        sd = cl.sampled(BUMP, 1.5, h, car, ctrl, road_hold="exact")
         keep = np.isin(np.round(sd.time, 9), np.round(t, 9))
         errs.append(max(float(np.max(np.abs(sd[n][keep] - ex[n]))) for n in DISPLACEMENTS))
-    assert errs[1] < errs[0] / 5
+    assert errs[1] < errs[0] / 4 and errs[2] < errs[1] / 4 and errs[2] < 2e-5, errs
+    with pytest.raises(ValueError, match="use method='exact'"):
+        cl.switching(BUMP, t, car, ctrl, method="dop853")
 
 
 def test_validate_reports_the_closed_loop_order():

@@ -364,13 +364,21 @@ def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] |
     - ``method="dop853"``: scipy's DOP853 (rtol 1e-12, atol 1e-14) with the mode
       frozen, stopped by terminal events at each zero of a switching function.
 
-    The two are cross-checked against each other in the tests.  A sliding mode
-    (both sides of a surface pushing into it) is refused with ValueError; the
-    ISO 8608 road (a cosine sum) is supported by ``dop853`` only.
+    The two agree to 3e-13 m on a saturating skyhook (tests); ``dop853`` refuses the
+    semi-active laws (minutes of tiny steps), whose event-exact solutions the tests
+    cross-check against the sampled-data loop as the step goes to 0.  The two-state
+    skyhook's sliding mode on v_s = 0 (both neighbouring modes pushing into it) is
+    followed with its Filippov equivalent force (see :class:`_Mode`); any other
+    sliding mode is refused with ValueError.  The ISO 8608 road (a cosine sum) is
+    supported by ``dop853`` only.
     """
     if method not in ("exact", "dop853"):
         raise ValueError(f"method = {method!r}; allowed: 'exact', 'dop853'")
     p, c, law = _check(spec, car, ctrl)
+    if method == "dop853" and law in SEMI_ACTIVE_LAWS:
+        raise ValueError(f"switching(method='dop853') does not take {law}: with its many "
+                         f"switchings (and the two-state law's sliding mode) the integrator "
+                         f"takes minutes; use method='exact'")
     A, b_z, b_F, *_ = plant(p)
     k = linear_gain(law, c, p) if law in LINEAR_LAWS else np.zeros(8)
     t = np.asarray(times, dtype=float)
@@ -382,9 +390,16 @@ def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] |
                          "method='dop853'")
     X = np.zeros((t.size, 8))
     Z = np.zeros(t.size)
+    F = np.zeros(t.size)
+    cc = np.zeros(t.size)
+
+    def out(j, xj, zj, force):
+        X[j], Z[j] = xj, zj
+        F[j], cc[j] = force
+
     n_events = 0
     x = np.zeros(8)
-    sig = None
+    mode = None
     t_first = float(t[0])
     for start, end, G, cvec, w0 in pieces:
         lo, hi = max(start, t_first), min(end, float(t[-1]))
@@ -407,20 +422,16 @@ def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] |
             zy = road_fn(tt) if road_fn is not None else float(c_ @ w)
             return (A + np.outer(b_F, kvec)) @ xx + b_z * zy + b_F * f0
 
-        if sig is None:
-            sig = _start_mode(law, c, k, x, A_of)
+        if mode is None:
+            mode = _mode(law, c, k, A, b_F, _start_mode(law, c, k, x, A_of))
         sel = np.nonzero((t >= lo - 1e-15) & ((t < hi) | (hi == float(t[-1]))))[0]
         if method == "exact":
-            x, sig, ne = _piece_exact(law, c, k, A, b_z, b_F, G_, c_, w_, x, sig, lo, hi,
-                                      t[sel], X, Z, sel)
+            x, mode, ne = _piece_exact(law, c, k, A, b_z, b_F, G_, c_, w_, x, mode, lo, hi,
+                                       t[sel], out, sel)
         else:
-            x, sig, ne = _piece_dop853(law, c, k, A, b_z, b_F, G_, c_, w_, road_fn, x, sig, lo,
-                                       hi, t[sel], X, Z, sel)
+            x, mode, ne = _piece_dop853(law, c, k, A, b_z, b_F, G_, c_, w_, road_fn, x, mode,
+                                        lo, hi, t[sel], out, sel)
         n_events += ne
-    F = np.zeros(t.size)
-    cc = np.zeros(t.size)
-    for i in range(t.size):
-        F[i], cc[i] = law_force(law, c, k, X[i])
     return _result(t, X, Z, np.full(t.size, np.nan), np.full(t.size, np.nan), F, cc, p,
                    {"source": f"closed-loop switching ({method})", "law": law, "road": spec,
                     "params": p, "controller": c, "events": n_events})
@@ -440,8 +451,73 @@ def _aug(A, b_z, b_F, G, cvec, kvec, f0):
 _SCAN = 1.0e-4   # [s] scan interval of the event-exact solver
 
 
-def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, sig, lo, hi, t_out, X, Z, sel):
-    """Event-exact integration over one road piece [lo, hi]; fills X, Z at t_out."""
+class _Mode:
+    """A mode of the switching loop: the force F = kvec . x + f0 and the event functions
+    ``g(x)`` whose sign change ends it (``signs``: their signs within the mode).
+
+    A regular mode is given by the signs ``sig`` of the law's switching functions.  A
+    *sliding* mode (Filippov) holds the two-state skyhook on v_s = 0 when the flows of both
+    neighbouring modes push into that surface: the damper then gives the equivalent force
+    F_eq = -M_s (A x)[v_s] (v_s' = 0), which lies between the two modes' forces; the mode
+    ends when F_eq reaches either of them, and the flow leaves on that side.
+    """
+
+    def __init__(self, law, c, k, A, b_F, sig, slide=None):
+        self.law, self.c, self.k, self.sig, self.slide = law, c, k, sig, slide
+        self._A, self._b_F = A, b_F
+        if slide is None:
+            self.kvec, self.f0 = _mode_affine(law, c, k, sig)
+            self.signs = sig
+        else:
+            self.kvec, self.f0 = -A[_VS] / b_F[_VS], 0.0
+            self.signs = slide
+
+    def g(self, x):
+        if self.slide is None:
+            return np.array(surfaces(self.law, self.c, self.k, x, self.sig))
+        F = float(self.kvec @ x)
+        plus, minus = self.sides()
+        return np.array([F - mode_force(self.law, self.c, self.k, x, plus)[0],
+                         F - mode_force(self.law, self.c, self.k, x, minus)[0]])
+
+    def sides(self):
+        plus, minus = self.sig.copy(), self.sig.copy()
+        plus[0], minus[0] = 1.0, -1.0
+        return plus, minus
+
+    def force(self, x):
+        """(F [N], damper_c [N.s/m]) in this mode at x."""
+        if self.slide is None:
+            return mode_force(self.law, self.c, self.k, x, self.sig)
+        F = float(self.kvec @ x)
+        v_r = x[_VS] - x[_VU]
+        return F, (-F / v_r if v_r else self.c["c_min"])
+
+    def next(self, i, x, flow, t):
+        """The mode after event i at x (``flow(kvec, f0, x)``: x' in a mode)."""
+        if self.slide is not None:
+            plus, minus = self.sides()
+            return _Mode(self.law, self.c, self.k, self._A, self._b_F, plus if i == 0 else minus)
+        new = _start_mode(self.law, self.c, self.k, x, flow, self.sig, (i,))
+        if not np.array_equal(new, self.sig):
+            return _Mode(self.law, self.c, self.k, self._A, self._b_F, new)
+        if self.law == "skyhook-semi" and i == 0:
+            m = _Mode(self.law, self.c, self.k, self._A, self._b_F, self.sig,
+                      slide=np.array([1.0, 1.0]))
+            g = m.g(x)
+            if g[0] * g[1] < 0:
+                m.signs = np.sign(g)
+                return m
+        raise ValueError(f"switching(): a sliding mode of {self.law} at t = {t:.9g} s "
+                         f"(switching function {i}) that this solver does not handle")
+
+
+def _mode(law, c, k, A, b_F, sig):
+    return _Mode(law, c, k, A, b_F, sig)
+
+
+def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, mode, lo, hi, t_out, out, sel):
+    """Event-exact integration over one road piece [lo, hi]; fills ``out`` at t_out."""
     from scipy.optimize import brentq
 
     m = G.shape[0]
@@ -453,16 +529,19 @@ def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, sig, lo, hi, t_out, X, Z
                                      t_out[t_out > lo]]))
     done = np.zeros(t_out.size, dtype=bool)
 
-    def store(tt, yy):
+    def store(tt, yy, md):
         hit = (~done) & (np.abs(t_out - tt) <= 1e-13)
         for jj in np.nonzero(hit)[0]:
-            X[sel[jj]], Z[sel[jj]] = yy[:8], float(cvec @ yy[8:8 + m]) if m else 0.0
+            out(sel[jj], yy[:8], float(cvec @ yy[8:8 + m]) if m else 0.0, md.force(yy[:8]))
         done[hit] = True
 
-    store(t_now, y)
+    def flow_of(yy):
+        return lambda kv, f, xx: (_aug(A, b_z, b_F, G, cvec, kv, f) @ np.concatenate(
+            [xx, yy[8:]]))[:8]
+
+    store(t_now, y, mode)
     while True:
-        kvec, f0 = _mode_affine(law, c, k, sig)
-        M = _aug(A, b_z, b_F, G, cvec, kvec, f0)
+        M = _aug(A, b_z, b_F, G, cvec, mode.kvec, mode.f0)
         cache: dict[int, np.ndarray] = {}
 
         def phi(dt):
@@ -472,45 +551,36 @@ def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, sig, lo, hi, t_out, X, Z
                 P = cache[key] = expm(M * dt)
             return P
 
-        def g_at(yy):
-            return np.array(surfaces(law, c, k, yy[:8], sig))
-
         t_a, y_a = t_now, y
         event = None
         for t_b in scan[scan > t_now + 1e-15]:
             dt = t_b - t_a
             y_b = phi(dt) @ y_a
-            g_b = g_at(y_b)
-            crossed = np.nonzero((np.sign(g_b) != sig) & (g_b != 0))[0]
+            g_b = mode.g(y_b[:8])
+            crossed = np.nonzero((np.sign(g_b) != mode.signs) & (g_b != 0))[0]
             if crossed.size:
                 best = None
                 for i in crossed:
                     def f(tau, i=i, ya=y_a):
-                        return g_at(expm(M * tau) @ ya)[i]
+                        return mode.g((expm(M * tau) @ ya)[:8])[i]
                     fa = f(0.0)
-                    tau = 0.0 if (fa == 0.0 or np.sign(fa) != sig[i]) else brentq(
+                    tau = 0.0 if (fa == 0.0 or np.sign(fa) != mode.signs[i]) else brentq(
                         f, 0.0, dt, xtol=1e-15, rtol=1e-15)
                     if best is None or tau < best[0]:
                         best = (tau, i)
                 event = (t_a + best[0], best[1], expm(M * best[0]) @ y_a)
                 break
-            store(t_b, y_b)
+            store(t_b, y_b, mode)
             t_a, y_a = t_b, y_b
         if event is None:
-            return y_a[:8], sig, n_events
+            return y_a[:8], mode, n_events
         t_now, i, y = event
-        store(t_now, y)
-        new = _start_mode(law, c, k, y[:8],
-                          lambda kv, f, xx, yy=y: (_aug(A, b_z, b_F, G, cvec, kv, f) @ np.concatenate(
-                              [xx, yy[8:]]))[:8], sig, (i,))
-        if np.array_equal(new, sig):
-            raise ValueError(f"switching(): a sliding mode of {law} at t = {t_now:.9g} s "
-                             f"(switching function {i}); not supported")
-        sig = new
+        store(t_now, y, mode)
+        mode = mode.next(i, y[:8], flow_of(y), t_now)
         n_events += 1
 
 
-def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, sig, lo, hi, t_out, X, Z,
+def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, mode, lo, hi, t_out, out,
                   sel):
     from scipy.integrate import solve_ivp
 
@@ -518,44 +588,42 @@ def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, sig, lo, hi, t
     y = np.concatenate([x, w, [1.0]])
     t_now = lo
     n_events = 0
-    n_g = len(sig)
     while t_now < hi - 1e-15:
-        kvec, f0 = _mode_affine(law, c, k, sig)
-        M = _aug(A, b_z, b_F, G, cvec, kvec, f0)
+        M = _aug(A, b_z, b_F, G, cvec, mode.kvec, mode.f0)
         if road_fn is None:
             fun = (lambda tt, yy, M=M: M @ yy)
         else:
             fun = (lambda tt, yy, M=M: M @ yy + np.concatenate([b_z * road_fn(tt), [0.0]]))
 
-        def event(i, s=sig):
+        def event(i, md=mode):
             def g(tt, yy):
-                return surfaces(law, c, k, yy[:8], s)[i]
+                return md.g(yy[:8])[i]
             g.terminal = True
-            g.direction = -s[i]
+            g.direction = -md.signs[i]
             return g
 
-        sol = solve_ivp(fun, (t_now, hi), y, method="DOP853", rtol=1e-12, atol=1e-14,
-                        dense_output=True, events=[event(i) for i in range(n_g)])
+        # A switching function exactly 0 at the start (the car at rest) would stop the
+        # integration at once, forever: leave it out for the first microsecond.
+        watch = [i for i, g0 in enumerate(mode.g(y[:8])) if g0 != 0]
+        t_to = hi if len(watch) == len(mode.signs) else min(hi, t_now + 1e-6)
+        sol = solve_ivp(fun, (t_now, t_to), y, method="DOP853", rtol=1e-12, atol=1e-14,
+                        dense_output=True, events=[event(i) for i in watch])
         t_end = float(sol.t[-1])
-        mask = (t_out >= t_now) & ((t_out <= t_end) if sol.status == 1 else (t_out <= hi))
+        mask = (t_out >= t_now) & ((t_out <= t_end) if sol.status == 1 or t_to < hi else (
+            t_out <= hi))
         for j, tj in zip(sel[mask].tolist(), t_out[mask].tolist()):
             yj = sol.sol(min(tj, t_end))
-            X[j] = yj[:8]
-            Z[j] = road_fn(tj) if road_fn is not None else (float(cvec @ yj[8:8 + m]) if m else 0.0)
+            zj = road_fn(tj) if road_fn is not None else (float(cvec @ yj[8:8 + m]) if m else 0.0)
+            out(j, yj[:8], zj, mode.force(yj[:8]))
         y = sol.y[:, -1].copy()
         if sol.status == 1:
-            i = next(i for i in range(n_g) if sol.t_events[i].size)
-            new = _start_mode(law, c, k, y[:8],
-                              lambda kv, f, xx, yy=y: (_aug(A, b_z, b_F, G, cvec, kv, f) @
-                                                        np.concatenate([xx, yy[8:]]))[:8], sig,
-                              (i,))
-            if np.array_equal(new, sig):
-                raise ValueError(f"switching(): a sliding mode of {law} at t = {t_end:.9g} s "
-                                 f"(switching function {i}); not supported")
-            sig = new
+            i = watch[next(j for j in range(len(watch)) if sol.t_events[j].size)]
+            yy = y
+            mode = mode.next(i, y[:8], lambda kv, f, xx: (_aug(A, b_z, b_F, G, cvec, kv, f) @
+                                                          np.concatenate([xx, yy[8:]]))[:8], t_end)
             n_events += 1
         t_now = t_end
-    return y[:8], sig, n_events
+    return y[:8], mode, n_events
 
 
 assert set(LINEAR_LAWS) | set(SEMI_ACTIVE_LAWS) == set(LAWS)
