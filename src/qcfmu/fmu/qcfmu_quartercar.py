@@ -37,7 +37,7 @@ else:
 
 _INFO = QUARTER_CAR_INFO
 _SPECS = {p.name: p for p in CAR_PARAMETERS}
-_INPUTS = ("z_y", "v_y", "a_y", "F_act")
+_INPUTS = tuple(v.name for v in _INFO.variables if v.causality == "input")   # z_y v_y a_y F_act
 _VR = {v.name: i for i, v in enumerate(_INFO.variables)}
 _OUT0 = _VR[OUTPUT_NAMES[0]]
 _VR_Z_Y = _VR["z_y"]
