@@ -56,6 +56,7 @@ from typing import Mapping
 
 import numpy as np
 
+from qcfmu.cosim import scratch
 from qcfmu.fmu.interface import ROAD_PROFILE
 from qcfmu.fmu.teardown import pin_installed_pythonfmu
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
@@ -224,9 +225,10 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
             raise FileNotFoundError(f"FMU file {str(path)!r} does not exist (run `qcfmu build` "
                                     f"or python build_fmu.py)")
     quiet_logging()
-    execution = CosimExecution.from_step_size(h_ns)
-    car = execution.add_local_slave(CosimLocalSlave(str(car_path.resolve()), "car"))
-    rd = execution.add_local_slave(CosimLocalSlave(str(road_path.resolve()), "road"))
+    with scratch.redirect():       # libcosim unpacks the FMUs into $TMPDIR
+        execution = CosimExecution.from_step_size(h_ns)
+        car = execution.add_local_slave(CosimLocalSlave(str(car_path.resolve()), "car"))
+        rd = execution.add_local_slave(CosimLocalSlave(str(road_path.resolve()), "road"))
     if car < 0 or rd < 0:
         raise LibcosimError(f"libcosim could not load the FMUs: {last_error()}")
     cv, rv = variable_refs(execution, car), variable_refs(execution, rd)

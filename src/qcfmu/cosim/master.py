@@ -22,20 +22,23 @@ The hot loop calls fmpy's raw ctypes functions with preallocated arrays.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import itertools
 import math
 import os
+import signal
 import threading
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference,
                        fmi2True)
 
+from qcfmu.cosim import scratch
 from qcfmu.fmu.teardown import pin_installed_pythonfmu
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters, unknown_name_message
 from qcfmu.results import COLUMNS, Result, check_rows
@@ -95,17 +98,24 @@ class _Instance:
                              f"({type(exc).__name__}: {exc})") from None
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
-        self.unzipdir = extract(str(path))
+        self.unzipdir = scratch.extract(path)
         self.messages: list[str] = []
         self.name = name
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                               modelIdentifier=self.md.coSimulation.modelIdentifier,
-                               instanceName=f"{name}#{next(_instance_counter)}")
-        self._callbacks = self._make_callbacks()
+        try:
+            self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                   modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                   instanceName=f"{name}#{next(_instance_counter)}")
+            self._callbacks = self._make_callbacks()
+        except BaseException:
+            scratch.remove(self.unzipdir)
+            raise
         try:
             self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
-        except Exception:  # fmpy: "Failed to instantiate model"; the FMU's log says why
+        except BaseException as exc:  # fmpy: "Failed to instantiate model"; the log says why
             _LOG_ROUTES.pop(self.slave.instanceName, None)
+            scratch.remove(self.unzipdir)
+            if not isinstance(exc, Exception):
+                raise
             raise FmuError(f"{name} ({self.path})", "fmi2Instantiate", 4, self.messages) from None
         # Hot-loop entry points through ctypes.PyDLL: same library (dlopen returns the
         # same handle), but the GIL is not released and re-acquired around each call
@@ -172,6 +182,7 @@ class _Instance:
             self.slave.freeInstance()
         except Exception:
             pass
+        scratch.remove(self.unzipdir)
 
 
 class Session:
@@ -238,8 +249,9 @@ class Session:
         n_steps = int(math.floor((stop - start_time) / comm_step + 1e-9))
         check_rows(n_steps // output_every + 1, f"stop time {stop:g} s, communication step "
                    f"{comm_step:g} s, output every {output_every} step(s)")
-        with self._lock:
-            return self._run(road, p, start_time, comm_step, n_steps, output_every, float(F_act))
+        with self._lock, _deferred_interrupts() as pending:
+            return self._run(road, p, start_time, comm_step, n_steps, output_every, float(F_act),
+                             pending)
 
     def _initialise(self, road: RoadSpec, p: Mapping[str, float], start_time: float):
         car, rd = self.car, self.road
@@ -254,7 +266,7 @@ class Session:
             inst.call("enterInitializationMode")
             inst.call("exitInitializationMode")
 
-    def _run(self, road, p, t_start, h, n_steps, every, F_act) -> Result:
+    def _run(self, road, p, t_start, h, n_steps, every, F_act, pending=()) -> Result:
         self._initialise(road, p, t_start)
         car, rd = self.car, self.road
         road_vr = rd.refs(("z", "v", "a", "next_break"))
@@ -295,6 +307,8 @@ class Session:
         t = t_start
         row = 1
         for k in range(1, n_steps + 1):
+            if pending:
+                raise KeyboardInterrupt
             t_target = t_start + k * h
             while t < t_target - SNAP:
                 nb = road_val[3]
@@ -317,6 +331,37 @@ class Session:
         sig = {c: sig[c] for c in COLUMNS}
         return Result(time=time, signals=sig,
                       meta={"source": "cosim", "road": road, "params": dict(p), "comm_step": h})
+
+
+@contextlib.contextmanager
+def _deferred_interrupts():
+    """Ctrl-C (and a Python SIGTERM handler) during a run append to the yielded list.
+
+    A signal handler runs in whatever Python code runs next, which is mostly an
+    FMU's doStep: pythonfmu runs the slaves in this interpreter and turns the
+    KeyboardInterrupt into fmi2Fatal.  The loop raises it itself instead,
+    between steps.  Only in the main thread, and only for signals with a Python
+    handler (a default or ignored signal keeps its meaning).
+    """
+    pending: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield pending
+        return
+
+    def note(signum, frame):
+        pending.append(signum)
+
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if callable(signal.getsignal(sig)):
+            old[sig] = signal.signal(sig, note)
+    try:
+        yield pending
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    if pending:
+        raise KeyboardInterrupt
 
 
 _SESSIONS: dict[tuple[str, str], Session] = {}

@@ -48,6 +48,7 @@ from typing import Mapping
 
 import numpy as np
 
+from qcfmu.cosim import scratch
 from qcfmu.fmu.model_description import _num
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
 from qcfmu.results import COLUMNS, Result
@@ -311,7 +312,8 @@ def simulate_libcosim(path: str | Path) -> Result:
     n_steps = int(math.floor(stop / (h_ns / 1e9) + 1e-9))
     le.quiet_logging()
     try:
-        execution = CosimExecution.from_ssp_file(str(path.resolve()))
+        with scratch.redirect():   # libcosim unpacks the archive and FMUs into $TMPDIR
+            execution = CosimExecution.from_ssp_file(str(path.resolve()))
     except AssertionError:
         raise le.LibcosimError(f"libcosim could not load {path}: {le.last_error()}") from None
     car = execution.slave_index_from_instance_name("car")
@@ -355,8 +357,10 @@ def simulate_fmpy(path: str | Path, restamp: bool = False) -> Result:
 
     pin_installed_pythonfmu()
     start, stop, step = read_experiment(path)
-    rows = simulate_ssp(str(path), start_time=start, stop_time=stop, step_size=step,
-                        parameter_set=fmpy_parameter_set(path))
+    with scratch.redirect() as tmp:   # fmpy unpacks the archive and FMUs into tempfile's folder
+        rows = simulate_ssp(str(path), start_time=start, stop_time=stop, step_size=step,
+                            parameter_set=fmpy_parameter_set(path))
+        scratch.remove(tmp)
     time = np.asarray(rows["time"], dtype=float)
     if restamp:
         time = start + step * np.arange(1, len(time) + 1)

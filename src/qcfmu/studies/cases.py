@@ -346,13 +346,19 @@ def work(task):
     return run_case_safe(task)
 
 
-def init_worker(car_fmu: str, road_fmu: str) -> None:
+def init_worker(car_fmu: str, road_fmu: str, scratch_dir: str | None = None) -> None:
     """Load the FMUs once per worker process (later runs fmi2Reset them).
+
+    ``scratch_dir``: the parent's temporary folder (``qcfmu.cosim.scratch``): the
+    FMUs are unpacked there, so the parent removes them even if the worker is killed.
 
     Also imports what a case needs (scipy.signal for the comfort filter takes
     about a second), so the first case does not pay for it.
     """
     from qcfmu.cosim import master as cosim  # noqa: F401
+    from qcfmu.cosim import scratch
+
+    scratch.adopt(scratch_dir)
     from qcfmu import metrics  # noqa: F401
     from qcfmu import reference  # noqa: F401
 
@@ -392,6 +398,7 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
     to a coarser one; figures and findings use every row of the file.
     Returns a :class:`RunSummary`.
     """
+    from qcfmu.cosim import scratch
     from qcfmu.studies.executor import PoolFailed, WorkerDied, check_workers, execute
 
     t_start = time.perf_counter()
@@ -439,7 +446,8 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
                "in-process" if workers == 1 else "process pool")
     car, road = (specs[0].car_fmu, specs[0].road_fmu) if specs else ("", "")
     try:
-        for task, result in execute(work, tasks, workers, scheduler, init_worker, (car, road),
+        for task, result in execute(work, tasks, workers, scheduler, init_worker,
+                                    (car, road, str(scratch.root())),
                                     local=lambda t: isinstance(t, ValidationTask),
                                     start_method=start_method):
             if isinstance(task, ValidationTask):

@@ -365,8 +365,11 @@ def _dask(fn, tasks, workers, scheduler, local, initializer, initargs):
             from None
     cluster = None
     if scheduler == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+        from qcfmu.cosim import scratch
+
+        with scratch.redirect() as tmp:   # the workers' scratch space: removed at exit
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, local_directory=tmp)
         client = Client(cluster)
     else:
         try:
