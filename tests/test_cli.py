@@ -74,3 +74,15 @@ def test_bad_input_exits_2_with_one_clear_line(args, needle):
     assert "Traceback" not in r.stderr
     assert needle in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_modes_lists_one_mode_per_body_and_warns_on_a_free_body(capsys):
+    assert cli.main(["modes"]) == 0
+    out, err = capsys.readouterr()
+    rows = [ln for ln in out.splitlines() if ln.startswith("| ") and ln[2].isdigit()]
+    assert len(rows) == 4 and not err                      # 4 degrees of freedom
+    assert "overdamped" in rows[2] and "sprung mass" in rows[0] and "wheel" in rows[3]
+    assert cli.main(["modes", "--param", "K_s=0", "--param", "C_s=0"]) == 0
+    out, err = capsys.readouterr()
+    assert "free body" in out
+    assert err.startswith("qcfmu modes: warning: the car has a free body") and "K_s = 0" in err

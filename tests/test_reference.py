@@ -585,3 +585,36 @@ def test_expm_zero_and_diagonal():
     assert np.array_equal(qmodel.expm(np.zeros((3, 3))), np.eye(3))
     d = np.array([-40.0, 0.5, 3.0])
     np.testing.assert_allclose(qmodel.expm(np.diag(d)), np.diag(np.exp(d)), rtol=1e-13)
+
+
+# --------------------------------------------------------------------------- mode table
+
+def test_mode_table_has_one_mode_per_degree_of_freedom():
+    """Default car: 4 modes; the overdamped pair is one mode with two real poles."""
+    table = reference.mode_table()
+    assert len(table) == 4
+    kinds = [m.kind for m in table]
+    assert kinds.count("oscillatory") == 3 and kinds.count("overdamped") == 1
+    over = table[kinds.index("overdamped")]
+    assert len(over.poles) == 2 and all(p < 0 for p in over.poles)
+    # the second-order factor (s - p1)(s - p2) has these f_n and zeta
+    p1, p2 = over.poles
+    assert over.f_n == pytest.approx(math.sqrt(p1 * p2) / (2 * math.pi), rel=1e-12)
+    assert over.zeta > 1
+    bodies = [reference.BODY_NAMES[m.body] for m in table]
+    assert bodies == ["sprung mass", "lower body and seat", "lower body and seat", "wheel"]
+    for m in table:
+        assert max(abs(x) for x in m.shape) == pytest.approx(1.0)
+        assert sum(m.energy) == pytest.approx(1.0)
+    assert [m.f_n for m in table] == sorted(m.f_n for m in table)
+
+
+def test_a_free_body_is_one_mode_and_warned_about():
+    p = {"K_s": 0.0, "C_s": 0.0}
+    table = reference.mode_table(p)
+    assert len(table) == 4 and table[0].kind == "free" and table[0].f_n == 0.0
+    assert [round(x, 6) for x in table[0].shape] == [1.0, 1.0, 1.0, 0.0]
+    warning = reference.free_body_warning(p)
+    assert "free body" in warning and "K_s = 0" in warning and "sprung mass" in warning
+    assert reference.free_body_warning() is None
+    assert "free body" in reference.modes_markdown(p)

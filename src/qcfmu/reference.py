@@ -29,6 +29,7 @@ Accuracy: limited by rounding only (about 1e-13 m for the paper's cases).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -330,15 +331,137 @@ def output_times(stop_time: float, step: float, start: float = 0.0) -> np.ndarra
     return start + step * np.arange(n + 1)
 
 
+#: Body names for mode tables, in the order of q = [z_h, z_b, z_s, z_u].
+BODY_NAMES = ("head and upper body", "lower body and seat", "sprung mass", "wheel")
+#: The stiffness that holds each body to the one below it (the wheel: the tire).
+_HELD_BY = ("K_p", "K_c", "K_s", "K_t")
+_DAMPED_BY = ("C_p", "C_c", "C_s", None)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One mode of the car: a complex pair, two real poles (overdamped) or a free body.
+
+    ``poles`` [1/s]: one eigenvalue (imag > 0) of an oscillatory pair, two real
+    eigenvalues of an overdamped mode, or zeros of a rigid-body mode.
+    ``f_n`` [Hz] and ``zeta``: of the second-order factor (s - p1)(s - p2) =
+    s^2 + 2 zeta w_n s + w_n^2 (zeta > 1: overdamped, no oscillation).
+    ``shape``: the displacements z_h, z_b, z_s, z_u of the (slowest) eigenvector,
+    scaled so the largest is 1, signed relative to it (in phase +, opposite -).
+    ``energy``: each body's share of the mode's kinetic energy (sums to 1);
+    ``body``: the index of the largest share.
+    """
+
+    kind: str                    # "oscillatory", "overdamped" or "free"
+    poles: tuple
+    f_n: float
+    zeta: float
+    shape: tuple
+    energy: tuple
+
+    @property
+    def body(self) -> int:
+        return int(np.argmax(self.energy))
+
+
+def _shape_and_energy(vec, masses):
+    q = np.asarray(vec[:4])
+    k = int(np.argmax(np.abs(q)))
+    ref = q[k] / abs(q[k]) if abs(q[k]) > 0 else 1.0
+    rot = q / ref                                   # the largest component real, positive
+    shape = tuple(float(np.sign(r.real) * abs(r) / abs(q[k])) if abs(q[k]) > 0 else 0.0
+                  for r in rot)
+    e = masses * np.abs(q) ** 2
+    return shape, tuple(float(x) for x in e / e.sum()) if e.sum() > 0 else (0.25,) * 4
+
+
+def mode_table(p: Mapping[str, float] | None = None) -> list[Mode]:
+    """The car's modes (one per degree of freedom), sorted by natural frequency.
+
+    Complex pairs are oscillatory modes; real eigenvalues are paired into
+    overdamped modes (two real poles each, paired by the body that dominates
+    their eigenvectors); eigenvalues 0 are a free body (``kind == "free"``): a
+    body held to the road by no spring.
+    """
+    params = car_parameters(p)
+    A, _ = state_space(params)
+    lam, vec = np.linalg.eig(A)
+    masses = np.array([params[m] for _, m in _BODIES])
+    scale = max(float(np.max(np.abs(lam))), 1e-300)
+    free = [i for i in range(len(lam)) if abs(lam[i]) <= 1e-6 * scale]
+    real = [i for i in range(len(lam)) if i not in free and abs(lam[i].imag) <= 1e-9 * scale]
+    out = []
+    for i in range(len(lam)):
+        if i in free or i in real or lam[i].imag < 0:
+            continue
+        ev = complex(lam[i])
+        wn = abs(ev)
+        shape, energy = _shape_and_energy(vec[:, i], masses)
+        out.append(Mode("oscillatory", (ev,), wn / (2 * math.pi), -ev.real / wn, shape, energy))
+    # real poles: pair those whose eigenvectors the same body dominates, then the rest by size
+    info = {i: _shape_and_energy(vec[:, i].real, masses) for i in real}
+    order = sorted(real, key=lambda i: (int(np.argmax(info[i][1])), -lam[i].real))
+    pairs, left = [], []
+    for i in order:
+        if left and int(np.argmax(info[left[-1]][1])) == int(np.argmax(info[i][1])):
+            pairs.append((left.pop(), i))
+        else:
+            left.append(i)
+    left.sort(key=lambda i: -lam[i].real)
+    pairs += list(zip(left[0::2], left[1::2]))
+    for a, b in pairs:
+        slow = a if abs(lam[a]) <= abs(lam[b]) else b
+        p1, p2 = float(lam[a].real), float(lam[b].real)
+        wn = math.sqrt(p1 * p2)
+        out.append(Mode("overdamped", tuple(sorted((p1, p2), reverse=True)), wn / (2 * math.pi),
+                        -(p1 + p2) / (2 * wn), *info[slow]))
+    odd = [float(lam[left[-1]].real)] if len(left) % 2 else []
+    if free:      # a body no spring holds: position free (0), its velocity decays (odd pole) or not
+        null = np.linalg.svd(A)[2][-1]               # the rigid-body displacement
+        shape, energy = _shape_and_energy(null, masses)
+        out.append(Mode("free", (0.0,) * len(free) + tuple(odd), 0.0, float("nan"), shape,
+                        energy))
+    elif odd:                                        # not for this chain; shown as it is
+        i = left[-1]
+        out.append(Mode("overdamped", (odd[0],), abs(odd[0]) / (2 * math.pi), 1.0, *info[i]))
+    return sorted(out, key=lambda m: m.f_n)
+
+
+def free_body_warning(p: Mapping[str, float] | None = None) -> str | None:
+    """A sentence naming the bodies no spring holds to the road, or None if every one is held."""
+    params = car_parameters(p)
+    for m in mode_table(params):
+        if m.kind != "free":
+            continue
+        moving = [i for i, x in enumerate(m.shape) if abs(x) > 1e-6]
+        names = ", ".join(BODY_NAMES[i] for i in moving)
+        k, c = _HELD_BY[max(moving)], _DAMPED_BY[max(moving)]
+        held = f"{k} = {params[k]:g}" + (f", {c} = {params[c]:g}" if c else "")
+        return (f"the car has a free body: {names} move as one rigid body that no spring holds "
+                f"to the road ({held}); its natural frequency is 0 and a constant force "
+                f"would make it drift")
+    return None
+
+
 def modes_markdown(p: Mapping[str, float] | None = None) -> str:
     """The car's modes as a Markdown table (the README's table is generated by this)."""
-    rows = ["| mode | natural frequency f_n [Hz] | damping ratio ζ | eigenvalue [1/s] |",
-            "|---|---|---|---|"]
-    for i, (f, zeta, ev) in enumerate(modes(p), 1):
-        if abs(ev.imag) > 0:
-            kind = f"{ev.real:.3f} ± {abs(ev.imag):.3f}j"
-            rows.append(f"| {i} | {f:.3f} | {zeta:.3f} | {kind} |")
+    rows = ["| mode | dominant body (share of kinetic energy) | natural frequency f_n [Hz] | "
+            "damping ratio ζ | eigenvalues [1/s] | shape z_h : z_b : z_s : z_u |",
+            "|---|---|---|---|---|---|"]
+    for i, m in enumerate(mode_table(p), 1):
+        body = f"{BODY_NAMES[m.body]} ({m.energy[m.body] * 100:.0f} %)"
+        shape = " : ".join(f"{x:.2f}" for x in m.shape)
+        if m.kind == "oscillatory":
+            ev = m.poles[0]
+            zeta = m.zeta if abs(m.zeta) >= 5e-4 else 0.0       # no "-0.000"
+            rows.append(f"| {i} | {body} | {m.f_n:.3f} | {zeta:.3f} | "
+                        f"{ev.real:.3f} ± {abs(ev.imag):.3f}j | {shape} |")
+        elif m.kind == "overdamped":
+            tau = " and ".join(f"{1e3 / abs(x):.2f}" for x in m.poles)
+            rows.append(f"| {i} | {body} | {m.f_n:.3f} (overdamped: no oscillation; time "
+                        f"constants {tau} ms) | {m.zeta:.3f} | "
+                        f"{', '.join(f'{x:.3f}' for x in m.poles)} | {shape} |")
         else:
-            rows.append(f"| {i} | — (real pole, time constant {1 / abs(ev.real) * 1e3:.2f} ms) "
-                        f"| > 1 (overdamped) | {ev.real:.3f} |")
+            rows.append(f"| {i} | {body} | 0 (free body: no spring to the road) | — | "
+                        f"{', '.join(f'{x:.3f}' for x in m.poles)} | {shape} |")
     return "\n".join(rows)

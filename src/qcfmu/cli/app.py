@@ -91,10 +91,14 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_modes(args) -> int:
-    from qcfmu.reference import modes_markdown
+    from qcfmu.reference import free_body_warning, modes_markdown
 
     overrides = dict(parse_assignment(a) for a in args.param)
-    print(modes_markdown(car_parameters(overrides)))
+    params = car_parameters(overrides)
+    print(modes_markdown(params))
+    warning = free_body_warning(params)
+    if warning:
+        print(f"qcfmu modes: warning: {warning}", file=sys.stderr)
     return 0
 
 
@@ -144,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     fmu_options(p)
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("modes", help="natural frequencies and damping ratios of the car",
+    p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode shapes of the car",
                        epilog=parameter_table(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a car parameter (repeatable)")
