@@ -86,3 +86,26 @@ def test_modes_lists_one_mode_per_body_and_warns_on_a_free_body(capsys):
     out, err = capsys.readouterr()
     assert "free body" in out
     assert err.startswith("qcfmu modes: warning: the car has a free body") and "K_s = 0" in err
+
+
+@pytest.mark.parametrize("argv, head, needle", [
+    (["simulate", "--speed", "11.1"], "qcfmu simulate: error: unrecognized arguments: --speed 11.1",
+     "did you mean"),                              # no prefix matching: not --speed-kmh
+    (["paper", "--speed", "10"], "qcfmu paper: error: unrecognized arguments: --speed 10",
+     "--speeds"),
+    (["study", "damping", "--speeds", "5"], "qcfmu study damping: error: unrecognized",
+     "--speeds 5"),
+    (["simulate", "--speed-kmh", "abc"], "qcfmu simulate: error: argument --speed-kmh",
+     "invalid float value: 'abc'"),
+    (["study", "speed", "--workers", "x"], "qcfmu study speed: error: argument --workers",
+     "invalid int value"),
+])
+def test_usage_errors_are_one_line_naming_the_subcommand(argv, head, needle, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith(head) and needle in err
+    assert err.rstrip().endswith(f"(see `{head.split(': error')[0]} --help`)")
+    assert "usage:" not in err

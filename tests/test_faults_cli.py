@@ -4,8 +4,8 @@ Every case runs in-process through ``qcfmu.cli.app.main`` (fast; argparse's usag
 errors are its SystemExit(2)), and a representative subset (SUBPROCESS: one or
 more of each kind) also as a real ``python -m qcfmu`` process, run
 concurrently.  Each checks: the exit status, no "Traceback" unless --debug, a
-single line on stderr (argparse's own usage errors print the usage too:
-allowed), the offending thing named, and no output file left behind.
+single line on stderr (usage errors too, naming the subcommand and its --help),
+the offending thing named, and no output file left behind.
 """
 
 from __future__ import annotations
@@ -130,11 +130,10 @@ def _check(case, status, stdout, stderr, tmp):
     assert "Traceback" not in stderr and "Traceback" not in stdout
     assert needle in stderr, (needle, stderr)
     lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, stderr          # usage errors too: no usage block
+    assert lines[0].startswith("qcfmu") and ": error: " in lines[0]
     if argparse_usage:
-        assert lines[0].startswith("usage:") and lines[-1].startswith("qcfmu")
-    else:
-        assert len(lines) == 1, stderr
-        assert lines[0].startswith("qcfmu ") and ": error: " in lines[0]
+        assert lines[0].endswith(" --help`)"), stderr
     assert not (tmp / "out.csv").exists()
     assert not list(tmp.glob(".*.csv.*")) and not list(tmp.glob(".qcfmu-write-test.*"))
 

@@ -110,11 +110,52 @@ def _cmd_build(args) -> int:
     return 0
 
 
+class Parser(argparse.ArgumentParser):
+    """No option prefixes (``--speed`` is not ``--speed-kmh``); errors are one line.
+
+    Subcommand parsers are of the same class (argparse makes them so), so an
+    error names the (sub)command it belongs to and points to its ``--help``.
+    """
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+def _subcommand_parser(parser: argparse.ArgumentParser, args) -> argparse.ArgumentParser:
+    """The parser of the (nested) subcommand ``args`` selected: ``qcfmu study damping``."""
+    for attr in ("command", "study"):
+        name = getattr(args, attr, None)
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if name is None or not subs or name not in subs[0].choices:
+            break
+        parser = subs[0].choices[name]
+    return parser
+
+
+def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
+    """'unrecognized arguments: ...' with the closest options of ``parser`` suggested."""
+    import difflib
+
+    known = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    hints = []
+    for word in extra:
+        if word.startswith("--"):
+            close = difflib.get_close_matches(word.split("=", 1)[0], known, n=2, cutoff=0.6)
+            if close:
+                hints.append(f"{word.split('=', 1)[0]}: did you mean {' or '.join(close)}?")
+    return (f"unrecognized arguments: {' '.join(extra)}"
+            + (f"; {'; '.join(hints)}" if hints else ""))
+
+
 def build_parser() -> argparse.ArgumentParser:
     from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
     from qcfmu.fmu.build import DEFAULT_DEST
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="qcfmu", description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
         "FMUs, fmpy co-simulation, exact reference and the paper's studies.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -171,7 +212,10 @@ def _terminated(signum, frame):
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        _subcommand_parser(parser, args).error(_unknown_options(
+            _subcommand_parser(parser, args), extra))
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminated)
     try:
