@@ -99,6 +99,8 @@ def test_modes_lists_one_mode_per_body_and_warns_on_a_free_body(capsys):
      "invalid float value: 'abc'"),
     (["study", "speed", "--workers", "x"], "qcfmu study speed: error: argument --workers",
      "invalid int value"),
+    (["simulate", "--road", "iso8608", "--roughness", "Z"],
+     "qcfmu simulate: error: argument --roughness", "'Z' is outside its allowed range: 1..8 or A..H"),
 ])
 def test_usage_errors_are_one_line_naming_the_subcommand(argv, head, needle, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -109,3 +111,32 @@ def test_usage_errors_are_one_line_naming_the_subcommand(argv, head, needle, cap
     assert err.startswith(head) and needle in err
     assert err.rstrip().endswith(f"(see `{head.split(': error')[0]} --help`)")
     assert "usage:" not in err
+
+
+def test_a_run_that_ends_before_the_profile_warns_in_simulate_and_comfort(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    assert cli.main(["reference", "--stop-time", "0.2", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "qcfmu reference: warning: the run ends at 0.2 s, before the wheel reaches" in err
+    assert cli.main(["simulate", "--stop-time", "0.2", "--out", str(out)]) == 0
+    assert "qcfmu simulate: warning: the run ends at 0.2 s" in capsys.readouterr().err
+    # comfort needs 500 Hz: the 1 ms default step gives 1 kHz
+    assert cli.main(["comfort", str(out), "--signal", "a_h"]) == 0
+    captured = capsys.readouterr()
+    assert "qcfmu comfort: warning: a_h in" in captured.err and "zero throughout" in captured.err
+    assert cli.main(["simulate", "--out", str(out)]) == 0             # the default: no warning
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_comfort_of_a_study_table_says_it_is_not_a_time_history(tmp_path, capsys):
+    table = tmp_path / "speed.csv"
+    table.write_text("length,speed_kmh,K_s,C_s,rms_a_h,aw_h,vdv_h,comfort_h\n"
+                     "1.0,10.0,20000.0,1649.03,0.5,0.4,0.9,a little uncomfortable\n")
+    assert cli.main(["comfort", str(table), "--signal", "rms_a_h"]) == 2
+    err = capsys.readouterr().err
+    assert "is a study table (one row per case), not a time history" in err
+    assert "aw_h, vdv_h, comfort_h" in err and len(err.strip().splitlines()) == 1
+    other = tmp_path / "text.csv"
+    other.write_text("time,a_h\n0.0,x\n")
+    assert cli.main(["comfort", str(other), "--signal", "a_h"]) == 2
+    assert "holds a value that is not a number" in capsys.readouterr().err

@@ -419,6 +419,10 @@ def weighted_metrics(aw: np.ndarray, fs: float) -> dict:
         mtvv = math.sqrt(max(float(running[k]), 0.0))
         mtvv_window = n_win * dt
         mtvv_time = (k + n_win) * dt            # end of the window, from the first sample
+    if not a_rms > 0:
+        warns.append("the weighted signal is zero throughout (did the run end before the "
+                     "wheel reached the road profile?): a_w, VDV and MTVV are 0 and the crest "
+                     "factor is undefined")
     crest = peak / a_rms if a_rms > 0 else float("nan")
     crest_warning = bool(a_rms > 0 and crest > CREST_FACTOR_LIMIT)
     if crest_warning:

@@ -154,7 +154,12 @@ def read_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
         header = next(csv.reader(fh), None)
     if not header:
         raise ValueError(f"CSV file {str(path)!r} is empty or has no header row")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:     # a text column (e.g. a study table's comfort_h)
+        raise ValueError(f"CSV file {str(path)!r} holds a value that is not a number "
+                         f"({str(exc).splitlines()[0]}); a time history has numbers only") \
+            from None
     if data.shape[1] != len(header):
         raise ValueError(f"CSV file {str(path)!r}: {data.shape[1]} columns but {len(header)} names")
     return {h.strip(): data[:, i] for i, h in enumerate(header)}

@@ -37,12 +37,22 @@ def _check_out(path: str) -> Path:
         raise UsageError(str(exc)) from None
 
 
+def _warn_if_before_profile(command: str, road, stop: float) -> None:
+    """Warn (stderr) when the run ends before the wheel reaches the road profile."""
+    if stop <= road.t_enter:
+        print(f"qcfmu {command}: warning: the run ends at {stop:g} s, before the wheel reaches "
+              f"the road profile at t = {road.t_enter:g} s (--distance {road.distance:g} m at "
+              f"{road.speed_kmh:g} km/h): every output is zero; give a later --stop-time or "
+              f"leave it out", file=sys.stderr)
+
+
 def _cmd_reference(args) -> int:
     from qcfmu import reference
 
     road, params = case_from_args(args)
     out = _check_out(args.out)
     stop = road.default_stop_time if args.stop_time is None else args.stop_time
+    _warn_if_before_profile("reference", road, stop)
     res = reference.solve(road, reference.output_times(stop, args.step), params)
     res.to_csv(out)
     print(f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
@@ -65,6 +75,8 @@ def _cmd_simulate(args) -> int:
     every = int(round(ratio))
     if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
         raise UsageError(f"--step {args.step:g} must be a whole multiple of --comm-step {h:g}")
+    if args.stop_time is not None:
+        _warn_if_before_profile("simulate", road, args.stop_time)
     engine = cosim
     if args.engine == "libcosim":
         from qcfmu.cosim import libcosim as engine

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import warnings
 
 from qcfmu.comfort import WEIGHTINGS, CrestFactorWarning, comfort_metrics, get_weighting
@@ -28,6 +29,25 @@ def register(subparsers):
     return p
 
 
+def _refuse_study_table(path) -> None:
+    """ValueError if ``path`` is a study table (one row per case), not a time history."""
+    import csv
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.is_file():
+        return                                   # read_csv names the missing file
+    with open(p, newline="") as fh:
+        header = next(csv.reader(fh), [])
+    if "time" not in header and {"speed_kmh", "length"} <= set(header):
+        comfort = [c for c in ("aw_h", "vdv_h", "comfort_h") if c in header]
+        raise ValueError(
+            f"{str(path)!r} is a study table (one row per case), not a time history: "
+            f"qcfmu comfort needs a CSV with a 'time' column, as `qcfmu simulate` or "
+            f"`qcfmu reference` write"
+            + (f"; the table's own comfort columns are {', '.join(comfort)}" if comfort else ""))
+
+
 def _json_value(x):
     if isinstance(x, float) and not math.isfinite(x):
         return None
@@ -37,6 +57,7 @@ def _json_value(x):
 def _cli_comfort(args) -> int:
     from qcfmu.results import UNITS, read_csv
 
+    _refuse_study_table(args.file)
     table = read_csv(args.file)
     if "time" not in table:
         raise ValueError(f"CSV file {str(args.file)!r} has no 'time' column "
@@ -53,6 +74,10 @@ def _cli_comfort(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CrestFactorWarning)   # reported below instead
         m = comfort_metrics(table["time"], table[args.signal], w)
+    if not m["a_w"] > 0:
+        print(f"qcfmu comfort: warning: {args.signal} in {args.file} is zero throughout: "
+              f"nothing to evaluate (did the run end before the wheel reached the road "
+              f"profile?); the crest factor is undefined", file=sys.stderr)
     if args.json:
         out = {"file": str(args.file), "signal": args.signal, **m}
         print(json.dumps({k: _json_value(v) for k, v in out.items()}))

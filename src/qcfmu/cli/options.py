@@ -17,6 +17,16 @@ def _road_help(name: str) -> str:
     return f"{p.description} [{p.unit}] (default {p.default:g}; allowed {p.range_text()})"
 
 
+def _road_class(text: str) -> int:
+    """An ISO 8608 class given as A..H or 1..8 (argparse type: the error names both)."""
+    from qcfmu.core import iso8608
+
+    try:
+        return iso8608.class_code(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) -> None:
     """The road/parameter/time options shared by reference, simulate and validate."""
     g = parser.add_argument_group("road")
@@ -35,7 +45,7 @@ def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) ->
                    help="trapezoid ramp length on each side [m] (default length/4; allowed "
                         "(0, length/2])")
     iso = parser.add_argument_group("ISO 8608 random road (--road iso8608; see qcfmu.core.iso8608)")
-    iso.add_argument("--roughness", default="C", metavar="CLASS",
+    iso.add_argument("--roughness", default="C", metavar="CLASS", type=_road_class,
                      help="road class A..H (or 1..8): Gd(0.1 cycles/m) = 16e-6 * 4**(k-1) m^3, "
                           "k = 1..8 (default C)")
     for name, typ, meta in (("seed", int, "N"), ("waves", int, "N"), ("n_min", float, "1/M"),
