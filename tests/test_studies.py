@@ -447,3 +447,25 @@ def test_validation_error_is_reported_not_raised(tmp_path, monkeypatch):
     s = run([speed_spec(speeds=(10.0,), lengths=(1.0,))], tmp_path, validation="quick")
     assert s.computed["speed"] == 1 and not s.ok
     assert "bad road" in s.validation.text() and s.validation.passed is False
+
+
+def test_a_narrower_rerun_reports_and_plots_only_its_own_grid(tmp_path, monkeypatch, capsys):
+    from qcfmu.studies import figures
+
+    base = ["study", "speed", "--lengths", "1", "--workers", "1", "--no-progress", "--out",
+            str(tmp_path)]
+    assert cli.main([*base, "--speeds", "10,20"]) == 0
+    plotted = []
+    real = figures.study_figures
+
+    def spy(study, rows, *a, **kw):
+        plotted.append(sorted(r["speed_kmh"] for r in rows))
+        return real(study, rows, *a, **kw)
+
+    monkeypatch.setattr(figures, "study_figures", spy)
+    capsys.readouterr()
+    assert cli.main([*base, "--speeds", "10"]) == 0
+    out = capsys.readouterr().out
+    assert plotted == [[10.0]]
+    assert "speed: 1 rows" in out and "1 more row(s) of other grids kept in the file" in out
+    assert len(read_rows(tmp_path / "speed.csv")[1]) == 2          # the store keeps both

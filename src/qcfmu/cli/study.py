@@ -161,15 +161,17 @@ def _finish(specs, summary, out: Path) -> list[Path]:
     files = []
     for s in specs:
         store = summary.stores[s.name]
-        rows = store.sorted_rows()
+        rows = summary.rows(s.name)
         note = ("metrics averaged from the wheel meeting the bump to 3 s after it leaves it "
                 f"(window {min(r['window_start'] for r in rows):.2f}–"
                 f"{max(r['window_end'] for r in rows):.2f} s)") if rows else ""
         files += [store.path] + study_figures(
             s.name, rows, out, note, static_tire_deflection(car_parameters(s.params)))
         n = summary.reused[s.name], summary.computed[s.name], summary.failed[s.name]
+        other = len(store.rows) - len(rows)
         print(f"{s.name}: {len(rows)} rows in {store.path} ({n[0]} reused, {n[1]} computed, "
-              f"{n[2]} failed)")
+              f"{n[2]} failed" + (f"; {other} more row(s) of other grids kept in the file, "
+                                  f"not reported" if other else "") + ")")
         if store.failures:
             print(f"  failed cases listed in {store.failures_path}")
     return files
@@ -188,7 +190,7 @@ def _cmd_study(args) -> int:
     specs, summary = _run(args, (args.study,), None)
     out = Path(args.out)
     files = _finish(specs, summary, out)
-    rows = summary.stores[args.study].sorted_rows()
+    rows = summary.rows(args.study)
     _print_findings(evaluate(rows, None) if args.study == "speed" else evaluate(None, rows))
     for f in files[1:]:
         print(f"wrote {f}")
@@ -229,7 +231,7 @@ def _cmd_paper(args) -> int:
     report = write_report(out, specs, summary, command)
     if args.roughness != "none":
         _roughness_into_report(args, out, report)
-    rows = {s: summary.stores[s].sorted_rows() for s in summary.stores}
+    rows = {s: summary.rows(s) for s in summary.stores}
     _print_findings(evaluate(rows.get("speed"), rows.get("damping")))
     if summary.validation is not None:
         print(f"validation: {'PASSED' if summary.validation.passed else 'FAILED'} "

@@ -380,6 +380,16 @@ class RunSummary:
     workers: int
     backend: str
     validation: object = None
+    grids: dict = field(default_factory=dict)     # study -> the case keys of this run's grid
+
+    def rows(self, name: str) -> list[dict]:
+        """The rows of study ``name`` on this run's grid, sorted by key (rows of other
+        grids stay in the store but are not reported)."""
+        store = self.stores[name]
+        keys = self.grids.get(name)
+        if keys is None:
+            return store.sorted_rows()
+        return [store.rows[k] for k in sorted(set(keys)) if k in store.rows]
 
     @property
     def ok(self) -> bool:
@@ -395,7 +405,8 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
     Rows go to ``<out_dir>/<study>.csv`` as they finish; the validation writes
     to ``<out_dir>/validation``.  Rows already there (same settings) are reused,
     and kept even when they lie outside the current grid, so a finer grid adds
-    to a coarser one; figures and findings use every row of the file.
+    to a coarser one; :meth:`RunSummary.rows` (figures, findings, report) gives
+    the rows of the grid asked for only.
     Returns a :class:`RunSummary`.
     """
     from qcfmu.cosim import scratch
@@ -413,13 +424,14 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
                                 f"exist")
     out.mkdir(exist_ok=True)
     with_comfort = comfort_function() is not None
-    stores, todo, reused = {}, [], {}
+    stores, todo, reused, grids = {}, [], {}, {}
     try:
         for spec in specs:
             store = RowStore(out, spec.name, columns(with_comfort), spec.settings(with_comfort),
                              restart)
             stores[spec.name] = store
             cases = spec.cases(with_comfort)
+            grids[spec.name] = [tuple(float(x) for x in c.key) for c in cases]
             missing = [c for c in cases if c.key not in store]
             reused[spec.name] = len(cases) - len(missing)
             todo += missing
@@ -489,7 +501,7 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
         for s in stores.values():
             s.finalize()
     return RunSummary(stores, reused, computed, failed, time.perf_counter() - t_start, workers,
-                      backend, report)
+                      backend, report, grids)
 
 
 def _progress(total: int, enabled: bool, desc: str):

@@ -164,7 +164,7 @@ def _comfort_section(rows_by_study) -> list[str]:
 def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
     """Write ``out_dir/report.md`` for a finished run; returns its path."""
     out = Path(out_dir)
-    rows_by_study = {s.name: summary.stores[s.name].sorted_rows() for s in specs}
+    rows_by_study = {s.name: summary.rows(s.name) for s in specs}
     found = _findings.evaluate(rows_by_study.get("speed"), rows_by_study.get("damping"))
     failures = [f for s in summary.stores.values() for f in s.failures]
     lines = ["# Ride comfort and road holding of the 4-DOF quarter car: the paper's studies "
