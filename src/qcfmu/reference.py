@@ -114,7 +114,7 @@ class _CosineSum:
 _RESONANCE = 1.0e-6
 
 
-def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end):
+def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end, tick=None):
     """Exact response to a sum of cosines from state x0 at tau = 0.
 
     Returns (states at taus, road (z, z', z'') at taus, state at tau_end).
@@ -156,17 +156,21 @@ def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end):
     Aaug[n:, n:] = G
     y0 = np.concatenate([x0 - Q[:, :n].sum(axis=0).real, w0])
 
-    def particular(tt):
+    def particular(tt, count=False):
         out = np.empty((tt.size, n + 3))
         for j in range(0, tt.size, 1024):   # bounded (1024 x waves) temporaries
             e = np.exp(1j * np.outer(tt[j:j + 1024], om))
             out[j:j + 1024] = (e @ Q).real
+            if count and tick is not None:
+                tick(min(1024, tt.size - j))
         return out
 
     taus = np.asarray(taus, dtype=float)
     states = np.zeros((taus.size, n))
     y, tau_now, cache = y0, 0.0, {}
     for k, tau in enumerate(taus):
+        if tick is not None and not (k + 1) & 4095:
+            tick(4096)
         dt = tau - tau_now
         if dt != 0.0:
             key = round(dt * 1e13)
@@ -176,7 +180,7 @@ def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end):
             y = Phi @ y
             tau_now = tau
         states[k] = y[:n]
-    part = particular(taus)
+    part = particular(taus, count=True)
     states += part[:, :n]
     road = part[:, n:]
     road[:, 0] += waves.offset
@@ -231,11 +235,13 @@ def _road_generator(spec: RoadSpec):
     return [(s, e, *gen) for s, e, gen in table]
 
 
-def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | None = None) -> Result:
+def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | None = None,
+          progress=None) -> Result:
     """Exact response at the given times [s] (sorted, ascending) from rest.
 
     The car is at static equilibrium (all zero) before the first road piece
     that is not flat at zero, and at t = min(times, t_enter).
+    ``progress(done, total)``, if given, is called as the samples are computed.
     """
     if not isinstance(spec, RoadSpec):
         raise TypeError(f"spec must be a qcfmu.core.road.RoadSpec, not {type(spec).__name__}")
@@ -259,11 +265,20 @@ def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | 
     starts = np.array([pc[0] for pc in pieces])
     which = np.searchsorted(starts, t + _SNAP, side="right") - 1
 
+    waves = [np.count_nonzero(which == k) for k, pc in enumerate(pieces) if pc[2] is None]
+    done = [0, t.size + sum(waves)]      # samples advanced (+ wave sums evaluated), total
+
+    def tick(n_samples):
+        done[0] += n_samples
+        if progress is not None:
+            progress(done[0], done[1])
+
     x = np.zeros(n)            # state at the current piece's start
     for k, (start, end, G, c, w0) in enumerate(pieces):
         if G is None:          # iso8608 section: a sum of cosines (c is a _CosineSum)
             idx = np.nonzero(which == k)[0]
-            X[idx], road[idx], x = _cosine_sum_response(A, b, x, c, t[idx] - start, end - start)
+            X[idx], road[idx], x = _cosine_sum_response(A, b, x, c, t[idx] - start, end - start,
+                                                        tick)
             continue
         m = G.shape[0]
         Aaug = np.zeros((n + m, n + m))
@@ -281,6 +296,8 @@ def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | 
             tau_now, last_dt, Phi = 0.0, None, None
             cache: dict[int, np.ndarray] = {}
             for j, tau in enumerate((t[idx] - start).tolist()):
+                if not (j + 1) & 4095:
+                    tick(4096)
                 dt = tau - tau_now
                 if dt != 0.0:
                     if dt != last_dt:
@@ -316,6 +333,8 @@ def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | 
         "suspension_travel": q[:, 2] - q[:, 3],
     }
     assert tuple(sig) == COLUMNS
+    if progress is not None:
+        progress(done[1], done[1])
     return Result(time=t, signals=sig, meta={"source": "reference", "road": spec, "params": p})
 
 

@@ -62,6 +62,21 @@ class Result:
         return write_csv_atomic(path, {"time": self.time, **{c: self[c] for c in columns}})
 
 
+def progress_bar(total: float | None = None, desc: str = "", unit: str = "it",
+                 enabled: bool = True, **kw):
+    """A tqdm bar on stderr, shown only when stderr is a terminal (and ``enabled``).
+
+    Nothing is printed when the output goes to a file or a pipe (logs, CI).
+    """
+    import sys
+
+    from tqdm import tqdm   # optional-looking but declared: imported only when a bar is wanted
+
+    kw.setdefault("leave", False)
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True,
+                disable=None if enabled else True, **kw)
+
+
 #: Most rows a run may produce (a run beyond it is refused before it starts: at
 #: 18 columns of doubles, 1e7 rows are 1.4 GB in memory and more on disk).
 MAX_ROWS = 10_000_000

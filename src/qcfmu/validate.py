@@ -217,8 +217,9 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
     steps = ORDER_STEPS[1:] if quick else ORDER_STEPS
     iterator = cases
     if progress:
-        from tqdm import tqdm
-        iterator = tqdm(cases, desc="validate", unit="case", leave=False)
+        from qcfmu.results import progress_bar
+
+        iterator = progress_bar(desc="validate", unit="case", iterable=cases)
     for case in iterator:
         res, sim, ref = validate_case(case, comm_step, steps, engine, **fmu)
         results.append(res)

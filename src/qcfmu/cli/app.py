@@ -13,6 +13,7 @@ tolerance exceeded), 2 bad usage or bad input.  Errors are one line on stderr;
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import signal
 import sys
@@ -37,6 +38,22 @@ def _check_out(path: str) -> Path:
         raise UsageError(str(exc)) from None
 
 
+@contextlib.contextmanager
+def _run_progress(desc: str, unit: str):
+    """A ``progress(done, total)`` callback drawing a bar on a terminal (nothing otherwise)."""
+    from qcfmu.results import progress_bar
+
+    bar = progress_bar(desc=desc, unit=unit, unit_scale=True, mininterval=0.5)
+    try:
+        def progress(done, total):
+            if bar.total != total:
+                bar.total = total
+            bar.update(done - bar.n)
+        yield progress
+    finally:
+        bar.close()
+
+
 def _warn_if_before_profile(command: str, road, stop: float) -> None:
     """Warn (stderr) when the run ends before the wheel reaches the road profile."""
     if stop <= road.t_enter:
@@ -53,7 +70,9 @@ def _cmd_reference(args) -> int:
     out = _check_out(args.out)
     stop = road.default_stop_time if args.stop_time is None else args.stop_time
     _warn_if_before_profile("reference", road, stop)
-    res = reference.solve(road, reference.output_times(stop, args.step), params)
+    with _run_progress("reference", "sample") as progress:
+        res = reference.solve(road, reference.output_times(stop, args.step), params,
+                              progress=progress)
     res.to_csv(out)
     print(f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
           f"{road.speed_kmh:g} km/h)")
@@ -77,11 +96,16 @@ def _cmd_simulate(args) -> int:
         raise UsageError(f"--step {args.step:g} must be a whole multiple of --comm-step {h:g}")
     if args.stop_time is not None:
         _warn_if_before_profile("simulate", road, args.stop_time)
+    stack = contextlib.ExitStack()
     engine = cosim
     if args.engine == "libcosim":
         from qcfmu.cosim import libcosim as engine
-    res = engine.simulate(road, params, args.stop_time, h, output_every=every,
-                          car_fmu=args.car_fmu, road_fmu=args.road_fmu)
+    kw = {}
+    if engine is cosim:            # libcosim runs inside one C call: no progress to show
+        kw["progress"] = stack.enter_context(_run_progress("simulate", "step"))
+    with stack:
+        res = engine.simulate(road, params, args.stop_time, h, output_every=every,
+                              car_fmu=args.car_fmu, road_fmu=args.road_fmu, **kw)
     res.to_csv(out)
     print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step "
           f"{h:g} s)")

@@ -219,11 +219,12 @@ class Session:
     def run(self, road: RoadSpec, params: Mapping[str, float] | None = None,
             stop_time: float | None = None, comm_step: float = DEFAULT_STEP,
             start_time: float = 0.0, output_every: int = 1,
-            F_act: float = 0.0) -> Result:
+            F_act: float = 0.0, progress=None) -> Result:
         """Co-simulate ``road`` from ``start_time`` to ``stop_time`` [s].
 
         Returns a Result on the grid t_start + k * comm_step * output_every with
         every column of results.COLUMNS.  ``params``: car parameter overrides.
+        ``progress(done, total)``, if given, is called every 1024 steps and at the end.
         """
         if not isinstance(road, RoadSpec):
             raise TypeError(f"road must be a qcfmu.core.road.RoadSpec, not {type(road).__name__}")
@@ -251,7 +252,7 @@ class Session:
                    f"{comm_step:g} s, output every {output_every} step(s)")
         with self._lock, _deferred_interrupts() as pending:
             return self._run(road, p, start_time, comm_step, n_steps, output_every, float(F_act),
-                             pending)
+                             pending, progress)
 
     def _initialise(self, road: RoadSpec, p: Mapping[str, float], start_time: float):
         car, rd = self.car, self.road
@@ -266,7 +267,8 @@ class Session:
             inst.call("enterInitializationMode")
             inst.call("exitInitializationMode")
 
-    def _run(self, road, p, t_start, h, n_steps, every, F_act, pending=()) -> Result:
+    def _run(self, road, p, t_start, h, n_steps, every, F_act, pending=(),
+             progress=None) -> Result:
         self._initialise(road, p, t_start)
         car, rd = self.car, self.road
         road_vr = rd.refs(("z", "v", "a", "next_break"))
@@ -307,8 +309,11 @@ class Session:
         t = t_start
         row = 1
         for k in range(1, n_steps + 1):
-            if pending:
-                raise KeyboardInterrupt
+            if not k & 1023:
+                if pending:
+                    raise KeyboardInterrupt
+                if progress is not None:
+                    progress(k, n_steps)
             t_target = t_start + k * h
             while t < t_target - SNAP:
                 nb = road_val[3]
@@ -325,6 +330,8 @@ class Session:
             if k % every == 0:
                 record(row)
                 row += 1
+        if progress is not None:
+            progress(n_steps, n_steps)
         time = t_start + h * every * np.arange(n_rows)
         names = (*_CAR_OUTPUTS, "z_y", "v_y", "a_y")
         sig = {n: table[:, i].copy() for i, n in enumerate(names)}

@@ -505,7 +505,6 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
 
 
 def _progress(total: int, enabled: bool, desc: str):
-    from tqdm import tqdm
+    from qcfmu.results import progress_bar
 
-    return tqdm(total=total, desc=desc, unit="case", disable=not enabled, file=sys.stderr,
-                dynamic_ncols=True, smoothing=0.1)
+    return progress_bar(total, desc, "case", enabled, smoothing=0.1, leave=True)

@@ -144,9 +144,9 @@ def run_roughness_study(out_dir: str | Path, speeds_kmh: Sequence[float] = DEFAU
                                      length=case[1] / 3.6 * duration, **extra) for case in cases}
     t_start = time.perf_counter()
     rows = []
-    from tqdm import tqdm
+    from qcfmu.results import progress_bar
 
-    for case in tqdm(cases, desc="roughness", unit="run", disable=not progress, leave=False):
+    for case in progress_bar(desc="roughness", unit="run", enabled=progress, iterable=cases):
         spec = specs[case]
         res = sess.run(spec, p, stop_time=spec.t_leave, comm_step=comm_step)
         m = case_metrics(res, spec.t_enter + warmup, spec.t_leave, weigh)
