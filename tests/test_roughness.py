@@ -9,8 +9,10 @@ import pytest
 from qcfmu.cli import study as study_cli
 from qcfmu.cli.app import build_parser
 from qcfmu.studies import roughness
-from qcfmu.core.parameters import ParameterError
+from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
+from qcfmu.core.parameters import ParameterError, road_spec
 from qcfmu.results import read_csv
+from helpers import assert_cli_error
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +20,7 @@ def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("roughness") / "out"
     return out, roughness.run_roughness_study(out, speeds_kmh=(30.0, 80.0), classes="BD",
                                               seeds=(0, 5), duration=3.0, warmup=1.0,
-                                              progress=False)
+                                              progress=False, workers=2)
 
 
 def test_files_and_rows(study):
@@ -68,7 +70,56 @@ def test_cli_registers_under_study():
     args = parser.parse_args(["study", "roughness", "--classes", "A-C", "--seeds", "0:2:1",
                               "--speeds", "20,40"])
     assert args.func is study_cli._cmd_roughness
-    assert roughness._classes(args.classes) == ["A", "B", "C"]
-    assert roughness._grid(args.seeds, "--seeds", int) == [0, 1, 2]
-    assert roughness._grid("20:100:10", "--speeds") == [20.0 + 10 * i for i in range(9)]
+    assert list(parse_classes(args.classes)) == ["A", "B", "C"]
+    assert list(seed_grid(args.seeds)) == [0, 1, 2]
+    assert list(speed_grid("20:100:10")) == [20.0 + 10 * i for i in range(9)]
     assert parser.parse_args(["study", "roughness"]).study == "roughness"
+
+
+def test_rerun_resumes_from_the_row_store(study):
+    out, res = study
+    before = read_csv(res["csv"])
+    again = roughness.run_roughness_study(out, speeds_kmh=(30.0, 80.0), classes="BD",
+                                          seeds=(0, 5), duration=3.0, warmup=1.0,
+                                          progress=False, workers=1)
+    run = again["run"]
+    assert (run.reused["roughness"], run.computed["roughness"]) == (8, 0)
+    after = read_csv(again["csv"])
+    assert all(np.array_equal(before[k], after[k]) for k in before)
+    # other fixed settings: the store refuses to mix them with the stored rows
+    with pytest.raises(ValueError, match="duration_s: file has 3.0, this run has 4.0"):
+        roughness.run_roughness_study(out, speeds_kmh=(30.0,), classes="B", seeds=(0,),
+                                      duration=4.0, warmup=1.0, progress=False, workers=1)
+
+
+@pytest.mark.parametrize("grid, message", [
+    ("20:inf:10", "--speeds '20:inf:10': speed = inf km/h is outside its allowed range "
+                  "(0, 360] km/h"),
+    ("0:3e7:1", "--speeds '0:3e7:1': speed = 0.0 km/h is outside its allowed range "
+                "(0, 360] km/h"),
+    ("1:3e2:0.01", "--speeds '1:3e2:0.01' gives 29901 values; at most 10000 are allowed"),
+])
+def test_bad_speed_grid_exits_2_with_the_same_message_in_every_study(grid, message, tmp_path,
+                                                                      capsys):
+    from qcfmu.cli.app import main
+
+    for study_name in ("speed", "roughness"):
+        code = main(["study", study_name, "--speeds", grid, "--out", str(tmp_path / "o"),
+                     "--no-progress"])
+        err = capsys.readouterr().err
+        assert code == 2, err
+        assert assert_cli_error(err, message) == f"qcfmu study: error: {message}", study_name
+    assert not (tmp_path / "o").exists()
+
+
+def test_grids_are_bounded():
+    with pytest.raises(ParameterError, match="--seeds '0:3e7:1' gives 30000001 values"):
+        seed_grid("0:3e7:1")
+    with pytest.raises(ParameterError, match="is not a whole number"):
+        seed_grid("0.5")
+    with pytest.raises(ParameterError, match=r"--lengths 'inf': .* outside its allowed range"):
+        parse_grid("inf", "--lengths", road_spec("length").check)
+    with pytest.raises(ParameterError, match="START <= STOP and a finite STEP > 0"):
+        speed_grid("10:20:inf")
+    with pytest.raises(ParameterError, match="--classes 'AZ'"):
+        parse_classes("AZ")

@@ -383,15 +383,19 @@ def test_figures_written(small, tmp_path):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
 
 
-def test_paper_writes_report_figures_and_csvs(tmp_path, capsys):
+def test_paper_writes_report_figures_and_csvs(tmp_path, capsys, monkeypatch):
+    from qcfmu.studies import roughness
+
+    # the quick roughness grid of the report, smaller: classes A-E at one speed and seed
+    monkeypatch.setattr(roughness, "QUICK", {"speeds_kmh": (60.0,), "seeds": (0,)})
     out = tmp_path / "paper"
     code = cli.main(["paper", "--lengths", "2,1", "--speeds", "10,30", "--dampings",
                      "600,2400", "--stiffnesses", "2500,20000", "--validation", "none",
                      "--workers", "1", "--no-progress", "--out", str(out)])
     assert code == 0, capsys.readouterr().err
     names = {p.name for p in out.iterdir()}
-    assert {"speed.csv", "damping.csv", "report.md"} | {f"fig{n:02d}.png"
-                                                        for n in range(6, 12)} <= names
+    assert {"speed.csv", "damping.csv", "report.md", "roughness"} | {
+        f"fig{n:02d}.png" for n in range(6, 12)} <= names
     text = (out / "report.md").read_text()
     for needle in ("## Settings", "## Metric averaging window", "## Validation",
                    "### Finding 1", "### Finding 5", "![fig06](fig06.png)",
@@ -400,6 +404,29 @@ def test_paper_writes_report_figures_and_csvs(tmp_path, capsys):
     assert text.count("**shown**") + text.count("**not shown**") == 5
     if studies.comfort_function() is not None:
         assert "aw_h" in text and "Wk" in text
+    # the roughness study: its own section, figure and files, run on the same executor
+    for needle in ("## ISO 8608 random roads: the study the paper did not do",
+                   "![ISO 8608 roughness study](roughness/roughness.png)",
+                   "### Ride comfort and road holding on ISO 8608 random roads",
+                   "5 co-simulations through the FMUs: classes A, B, C, D, E x 1 speeds",
+                   "`roughness/roughness.csv` (5 rows)"):
+        assert needle in text, needle
+    rows = read_rows(out / "roughness" / "roughness.csv")[1]
+    assert [r["roughness"] for r in rows] == [1, 2, 3, 4, 5]
+    assert all(r["speed_kmh"] == 60.0 and r["seed"] == 0 for r in rows)
+    for f in ("roughness_summary.csv", "roughness.png", "roughness.md",
+              "roughness.settings.json"):
+        assert (out / "roughness" / f).is_file(), f
+
+
+def test_paper_without_roughness(tmp_path, capsys):
+    out = tmp_path / "paper"
+    code = cli.main(["paper", "--lengths", "1", "--speeds", "10", "--dampings", "600",
+                     "--stiffnesses", "2500", "--validation", "none", "--roughness", "none",
+                     "--workers", "1", "--no-progress", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    assert not (out / "roughness").exists()
+    assert "ISO 8608" not in (out / "report.md").read_text()
 
 
 def test_report_validation_section(small, tmp_path):

@@ -1,10 +1,11 @@
-"""Ride metrics of a run (SPEC section 3).
+"""Ride metrics of a run: the one RMS and metric window of qcfmu (docs/metrics.md).
 
 All metrics are computed over a window that starts when the wheel meets the
 profile (``RoadSpec.t_enter``) and ends at the end of the run (by default 3 s
 after the wheel leaves the profile); the window is returned with the figures.
 Time integrals use the trapezoidal rule on the (uniform) output grid, so
-``rms(x) = sqrt((1/T) * integral of x(t)^2 dt``.
+``rms(x) = sqrt((1/T) * integral of x(t)^2 dt)``; every RMS of the studies
+(bump and ISO 8608) is this one.
 
 - ``rms_a_h``, ``rms_a_b``, ``rms_a_s``, ``rms_a_u`` [m/s2]: RMS vertical
   acceleration of head, lower body, sprung mass, wheel.  The head's is the

@@ -1,7 +1,9 @@
-"""Figures (matplotlib, Agg backend; PNG files).
+"""Figures (matplotlib, Agg backend; PNG files) and the one plot style of qcfmu.
 
-Every function takes data already computed (results, reports) and a path,
-and returns the path it wrote.
+Every figure of the package (validation, study figures, ISO 8608 roughness)
+is drawn inside :func:`style` and written by :func:`save`.  Every function
+takes data already computed (results, reports) and a path, and returns the
+path it wrote.
 """
 
 from __future__ import annotations
@@ -14,11 +16,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-_STYLE = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
-          "axes.spines.top": False, "axes.spines.right": False}
+#: The rc settings of every qcfmu figure.
+STYLE = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
+         "axes.spines.top": False, "axes.spines.right": False}
 
 
-def _save(fig, path) -> Path:
+def style():
+    """Context manager: draw in the qcfmu style (``with style(): fig, ax = plt.subplots()``)."""
+    return plt.rc_context(STYLE)
+
+
+def save(fig, path) -> Path:
+    """Write ``fig`` to ``path`` (PNG, tight bounding box), close it, return the path."""
     path = Path(path)
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
@@ -27,7 +36,7 @@ def _save(fig, path) -> Path:
 
 def validation_timeseries(sim, ref, title: str, path) -> Path:
     """Co-simulation (markers) over the reference (line), and their difference."""
-    with plt.rc_context(_STYLE):
+    with style():
         fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True,
                                  gridspec_kw={"height_ratios": [2, 2, 2, 1.4]})
         t = sim.time
@@ -48,12 +57,12 @@ def validation_timeseries(sim, ref, title: str, path) -> Path:
         axes[3].set_xlabel("time [s]")
         axes[3].legend(fontsize=7, ncol=4)
         axes[0].set_title(f"Co-simulation of the two FMUs against the exact reference: {title}")
-        return _save(fig, path)
+        return save(fig, path)
 
 
 def convergence(report, path) -> Path:
     """Max displacement error against communication step (log-log), with slopes 2 and 3."""
-    with plt.rc_context(_STYLE):
+    with style():
         fig, ax = plt.subplots(figsize=(6.5, 4.5))
         hs_all = []
         for r in report.results:
@@ -74,4 +83,4 @@ def convergence(report, path) -> Path:
         ax.set_ylabel("max |displacement error| [m]")
         ax.set_title("Convergence of the co-simulation (second-order hold)")
         ax.legend(fontsize=6.5)
-        return _save(fig, path)
+        return save(fig, path)

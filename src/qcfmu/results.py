@@ -18,11 +18,12 @@ column order of :data:`COLUMNS` (the CSV layout of ``qcfmu reference`` and
 from __future__ import annotations
 
 import csv
+import itertools
 import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Iterable, Mapping
 
 import numpy as np
 
@@ -122,27 +123,44 @@ def check_writable_dir(path: str | os.PathLike, what: str = "output directory",
     return path
 
 
-def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -> Path:
-    """Write columns to ``path`` as CSV via a temporary file and a rename."""
+def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> Path:
+    """Write ``data`` to ``path`` via a temporary file beside it and a rename.
+
+    ``data``: text, bytes, or an iterable of text chunks (written as they come).
+
+    Readers see the old file or the new one, never a half-written one; on any
+    error the temporary file is removed and the old file is left as it was.
+    PermissionError if the directory is not writable.
+    """
     path, parent = _file_target(path, "output file")
-    names = list(table)
-    data = np.column_stack([np.asarray(table[n], dtype=float) for n in names])
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
     except OSError as exc:
         raise PermissionError(f"cannot write {str(path)!r}: directory {str(parent)!r} is not "
                               f"writable ({exc.strerror or exc})") from None
     try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(",".join(names) + "\n")
-            # repr() is the shortest text that reads back as the same double.
-            fh.writelines(",".join(map(repr, row)) + "\n" for row in data.tolist())
+        if isinstance(data, bytes):
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+        else:
+            with os.fdopen(fd, "w", newline="") as fh:
+                fh.writelines([data] if isinstance(data, str) else data)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -> Path:
+    """Write columns to ``path`` as CSV, atomically (:func:`write_atomic`)."""
+    names = list(table)
+    data = np.column_stack([np.asarray(table[n], dtype=float) for n in names])
+    # repr() is the shortest text that reads back as the same double.
+    lines = itertools.chain([",".join(names) + "\n"],
+                            (",".join(map(repr, row)) + "\n" for row in data.tolist()))
+    return write_atomic(path, lines)
 
 
 def read_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:

@@ -20,8 +20,10 @@ from pathlib import Path
 from qcfmu.cli import comfort as comfort_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
-from qcfmu.cli.options import UsageError, add_case_options, case_from_args, parameter_table
-from qcfmu.core.parameters import DEFAULT_STEP, ParameterError, car_parameters, parse_assignment
+from qcfmu.cli.options import (UsageError, add_case_options, add_comm_step_option,
+                               add_fmu_options, add_out_option, add_param_option, case_from_args,
+                               comm_step_from_args, params_from_args)
+from qcfmu.core.parameters import ParameterError, car_parameters
 
 
 def _check_out(path: str) -> Path:
@@ -52,12 +54,10 @@ def _cmd_simulate(args) -> int:
 
     road, params = case_from_args(args)
     out = _check_out(args.out)
-    h = args.comm_step
-    for opt, value, what in (("--comm-step", h, "communication step"),
-                             ("--step", args.step, "output interval")):
-        if not (math.isfinite(value) and value > 0):
-            raise UsageError(f"{opt}: {what} = {value!r} s is outside its allowed range "
-                             f"(0, inf) s")
+    h = comm_step_from_args(args)
+    if not (math.isfinite(args.step) and args.step > 0):
+        raise UsageError(f"--step: output interval = {args.step!r} s is outside its allowed "
+                         f"range (0, inf) s")
     ratio = args.step / h
     every = int(round(ratio))
     if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
@@ -92,8 +92,7 @@ def _cmd_validate(args) -> int:
 def _cmd_modes(args) -> int:
     from qcfmu.reference import modes_markdown
 
-    overrides = dict(parse_assignment(a) for a in args.param)
-    print(modes_markdown(car_parameters(overrides)))
+    print(modes_markdown(car_parameters(params_from_args(args))))
     return 0
 
 
@@ -106,7 +105,6 @@ def _cmd_build(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
     from qcfmu.fmu.build import DEFAULT_DEST
 
     parser = argparse.ArgumentParser(
@@ -118,35 +116,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reference", help="exact solution of the model to CSV")
     add_case_options(p)
-    p.add_argument("--out", default="reference.csv", metavar="FILE.csv", help="output CSV")
+    add_out_option(p, "reference.csv", kind="file")
     p.set_defaults(func=_cmd_reference)
 
     def fmu_options(q):
-        q.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
-        q.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
+        add_fmu_options(q)
         q.add_argument("--engine", choices=("fmpy", "libcosim"), default="fmpy",
                        help="co-simulation master: fmpy (qcfmu.cosim.master, lands steps on the road's "
                             "breakpoints) or libcosim (OSP, fixed-step Jacobi; default fmpy)")
 
     p = sub.add_parser("simulate", help="co-simulate RoadProfile.fmu -> QuarterCar.fmu to CSV")
     add_case_options(p)
-    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication step [s] (default {DEFAULT_STEP:g})")
-    p.add_argument("--out", default="simulate.csv", metavar="FILE.csv", help="output CSV")
+    add_comm_step_option(p)
+    add_out_option(p, "simulate.csv", kind="file")
     fmu_options(p)
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("validate", help="co-simulation against the exact reference; plots")
-    p.add_argument("--out", default="results/validation", metavar="DIR",
-                   help="folder for the report and plots (created)")
+    add_out_option(p, "results/validation", what="folder for the report and plots (created)")
     p.add_argument("--quick", action="store_true", help="fewer cases and step sizes")
     fmu_options(p)
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("modes", help="natural frequencies and damping ratios of the car",
-                       epilog=parameter_table(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a car parameter (repeatable)")
+    p = sub.add_parser("modes", help="natural frequencies and damping ratios of the car")
+    add_param_option(p)
     p.set_defaults(func=_cmd_modes)
 
     p = sub.add_parser("build", help="build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu")

@@ -1,11 +1,23 @@
-"""Options shared by several subcommands: the road, the car parameters, the time."""
+"""Options shared by the subcommands, each defined once.
+
+- the road, ISO 8608 and time options of ``reference``, ``simulate``,
+  ``validate`` and ``export-ssp`` (:func:`add_case_options`);
+- ``--param NAME=VALUE`` (:func:`add_param_option`, read by :func:`params_from_args`);
+- ``--comm-step`` (:func:`add_comm_step_option`, one limit and one message:
+  :func:`comm_step_from_args`);
+- ``--car-fmu`` / ``--road-fmu`` (:func:`add_fmu_options`);
+- ``--out`` (:func:`add_out_option`);
+- ``--workers``, ``--scheduler``, ``--restart``, ``--no-progress``,
+  ``--start-method`` of the studies (:func:`add_running_options`).
+"""
 
 from __future__ import annotations
 
 import argparse
 
-from qcfmu.core.parameters import (CAR_PARAMETERS, DEFAULT_STEP, PROFILES, SETTLE_TIME,
-                                   car_parameters, parse_assignment, road_spec)
+from qcfmu.core.parameters import (CAR_PARAMETERS, DEFAULT_STEP, MAX_COMM_STEP, PROFILES,
+                                   SETTLE_TIME, ParameterError, car_parameters, check_comm_step,
+                                   parse_assignment, road_spec)
 
 
 class UsageError(ValueError):
@@ -44,12 +56,7 @@ def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) ->
         iso.add_argument("--" + name.replace("_", "-"), type=typ, metavar=meta, default=spec.default,
                          help=f"{spec.description} (default {spec.default:g}; allowed "
                               f"{spec.range_text()})")
-    c = parser.add_argument_group("car parameters")
-    c.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a car parameter, e.g. --param K_s=15000 (repeatable; the "
-                        "parameters, units and defaults are listed below)")
-    parser.epilog = parameter_table()
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    add_param_option(parser, parser.add_argument_group("car parameters"))
     t = parser.add_argument_group("time")
     t.add_argument("--stop-time", type=float, default=None, metavar="S",
                    help=f"end of the run [s] (default: {SETTLE_TIME:g} s after the wheel leaves "
@@ -57,6 +64,73 @@ def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) ->
     if with_step:
         t.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
                        help=f"output interval [s] (default {DEFAULT_STEP:g})")
+
+
+def add_param_option(parser: argparse.ArgumentParser, group=None,
+                     what: str = "a car parameter") -> None:
+    """``--param NAME=VALUE`` (repeatable) in ``group`` (or ``parser``); the table in the epilog.
+
+    Read it with :func:`params_from_args`.
+    """
+    (group or parser).add_argument(
+        "--param", action="append", default=[], metavar="NAME=VALUE",
+        help=f"set {what}, e.g. --param K_s=15000 (repeatable; the parameters, units, "
+             f"defaults and ranges are listed below)")
+    parser.epilog = parameter_table()
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+
+
+def params_from_args(args) -> dict[str, float]:
+    """The ``--param`` overrides as {name: value} (names and values not yet range-checked)."""
+    return dict(parse_assignment(a) for a in args.param)
+
+
+def add_comm_step_option(parser, what: str = "communication step") -> None:
+    """``--comm-step S``; read it with :func:`comm_step_from_args`."""
+    parser.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
+                        help=f"{what} [s] (default {DEFAULT_STEP:g}; allowed "
+                             f"(0, {MAX_COMM_STEP:g}])")
+
+
+def comm_step_from_args(args) -> float:
+    """``--comm-step`` checked against its one allowed range."""
+    try:
+        return check_comm_step(args.comm_step)
+    except ParameterError as exc:
+        raise ParameterError(f"--comm-step: {exc}") from None
+
+
+def add_fmu_options(parser) -> None:
+    """``--car-fmu`` and ``--road-fmu`` (default: the FMUs qcfmu builds)."""
+    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+
+    parser.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU",
+                        help=f"the quarter-car FMU (default {CAR_FMU})")
+    parser.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU",
+                        help=f"the road-profile FMU (default {ROAD_FMU})")
+
+
+def add_out_option(parser, default: str, kind: str = "dir", what: str | None = None) -> None:
+    """``--out``: a folder (``kind="dir"``) or a CSV file (``kind="file"``)."""
+    if what is None:
+        what = "output folder, created if its parent exists" if kind == "dir" else "output CSV"
+    parser.add_argument("--out", default=default, metavar="DIR" if kind == "dir" else "FILE.csv",
+                        help=f"{what} (default {default})")
+
+
+def add_running_options(parser) -> None:
+    """How the cases of a study run: workers, Dask, resume, progress, start method."""
+    r = parser.add_argument_group("running")
+    r.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: all cores; 1 = in this process)")
+    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the cases on the Dask scheduler at ADDRESS (host:port), or "
+                        "'local' to start a local Dask cluster of --workers processes")
+    r.add_argument("--restart", action="store_true",
+                   help="discard the rows of an earlier run in --out instead of resuming")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.add_argument("--start-method", choices=("forkserver", "spawn"), default=None,
+                   help="how worker processes start (default forkserver where available)")
 
 
 def parameter_table() -> str:
@@ -71,8 +145,7 @@ def case_from_args(args):
     """(RoadSpec, params dict) from parsed options; ParameterError on bad values."""
     from qcfmu.core.road import RoadSpec
 
-    overrides = dict(parse_assignment(a) for a in args.param)
-    params = car_parameters(overrides)
+    params = car_parameters(params_from_args(args))
     iso = {k: getattr(args, k) for k in ("roughness", "seed", "waves", "n_min", "n_max")
            if hasattr(args, k)}
     road = RoadSpec.from_kmh(args.speed_kmh, profile=args.road, height=args.height,

@@ -1,10 +1,14 @@
-"""Command line of the studies: ``qcfmu study speed|damping`` and ``qcfmu paper``.
+"""Command line of the studies: ``qcfmu study speed|damping|roughness`` and ``qcfmu paper``.
 
 ``study speed`` writes ``speed.csv`` and figs. 6-8, ``study damping`` writes
-``damping.csv`` and figs. 9-11 into ``--out``; both print the findings their
-data decide.  ``paper`` runs both and the validation and writes ``report.md``.
-Grids are ``START:STOP:STEP`` (inclusive), ``a,b,c`` or one value; speeds in
-km/h, lengths and heights in m, K_s in N/m, C_s in N.s/m.  Exit status 0 when
+``damping.csv`` and figs. 9-11, ``study roughness`` writes ``roughness.csv``,
+its summary, figure and markdown section into ``--out``; the bump studies
+print the findings their data decide.  ``paper`` runs the speed and damping
+studies, the ISO 8608 roughness study (into ``roughness/``) and the validation
+on one pool of workers and writes ``report.md``.  Every study is resumable:
+rows already in ``--out`` with the same settings are reused.  Grids are
+``START:STOP:STEP`` (inclusive), ``a,b,c`` or one value; speeds in km/h,
+lengths and heights in m, K_s in N/m, C_s in N.s/m.  Exit status 0 when
 every case ran and the validation passed, 1 otherwise, 2 for bad input.
 """
 
@@ -15,43 +19,34 @@ import shlex
 import sys
 from pathlib import Path
 
-from qcfmu.core.parameters import DEFAULT_STEP, car_spec, parse_assignment, road_spec
+from qcfmu.cli.options import (add_comm_step_option, add_fmu_options, add_out_option,
+                               add_param_option, add_running_options, comm_step_from_args,
+                               params_from_args)
+from qcfmu.core.parameters import car_spec, road_spec
 from qcfmu.studies import roughness
+from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
 
 SPEED_DEFAULTS = {"speeds": "5:40:1", "lengths": "3.7,2,1"}
 DAMPING_DEFAULTS = {"dampings": "500:3000:50", "stiffnesses": "2500,10000,20000",
                     "speed_kmh": 10.0, "length": 1.0}
+ROUGHNESS_DEFAULTS = {"speeds": "20:100:10", "classes": "A-E", "seeds": "0,1,2"}
 
 
-def _common(p: argparse.ArgumentParser, out_default: str) -> None:
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
-
-    p.add_argument("--out", default=out_default, metavar="DIR",
-                   help=f"output folder, created if its parent exists (default {out_default})")
-    r = p.add_argument_group("running")
-    r.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes (default: all cores; 1 = in this process)")
-    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the cases on the Dask scheduler at ADDRESS (host:port), or "
-                        "'local' to start a local Dask cluster of --workers processes")
-    r.add_argument("--restart", action="store_true",
-                   help="discard the rows of an earlier run in --out instead of resuming")
-    r.add_argument("--no-progress", action="store_true", help="no progress bar")
-    r.add_argument("--start-method", choices=("forkserver", "spawn"), default=None,
-                   help="how worker processes start (default forkserver where available)")
-    b = p.add_argument_group("bump and car")
-    b.add_argument("--height", type=float, default=road_spec("height").default, metavar="M",
-                   help=f"bump height [m] (default 0.1; allowed {road_spec('height').range_text()})")
-    b.add_argument("--distance", type=float, default=road_spec("distance").default, metavar="M",
-                   help=f"distance of the wheel before the bump at t = 0 [m] (default 1; "
-                        f"allowed {road_spec('distance').range_text()})")
-    b.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a fixed car parameter, e.g. --param M_s=250 (repeatable)")
-    b.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication and output step [s] (default {DEFAULT_STEP:g}; "
-                        f"allowed (0, 0.1])")
-    b.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
-    b.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
+def _common(p: argparse.ArgumentParser, out_default: str, bump: bool = True) -> None:
+    """The options every study subcommand shares (and the bump's, with ``bump``)."""
+    add_out_option(p, out_default)
+    add_running_options(p)
+    b = p.add_argument_group("bump and car" if bump else "car")
+    if bump:
+        b.add_argument("--height", type=float, default=road_spec("height").default, metavar="M",
+                       help=f"bump height [m] (default 0.1; allowed "
+                            f"{road_spec('height').range_text()})")
+        b.add_argument("--distance", type=float, default=road_spec("distance").default,
+                       metavar="M", help=f"distance of the wheel before the bump at t = 0 [m] "
+                       f"(default 1; allowed {road_spec('distance').range_text()})")
+    add_param_option(p, b, "a fixed car parameter")
+    add_comm_step_option(b, "communication and output step")
+    add_fmu_options(b)
 
 
 def _speed_grid(p):
@@ -79,11 +74,34 @@ def _damping_grid(p, prefix=""):
                    help="bump length of the damping study [m] (default 1, the city bump)")
 
 
+def _roughness_grid(p, prefix=""):
+    g = p.add_argument_group("ISO 8608 random roads")
+    d = ROUGHNESS_DEFAULTS
+    if not prefix:      # `qcfmu paper` has --roughness quick|full|none instead
+        g.add_argument("--speeds", default=d["speeds"], metavar="GRID",
+                       help=f"speeds [km/h] (default {d['speeds']}; allowed (0, 360])")
+        g.add_argument("--classes", default=d["classes"], metavar="CLASSES",
+                       help=f"ISO 8608 classes, e.g. A-E, ABC or A,C,E (default {d['classes']})")
+        g.add_argument("--seeds", default=d["seeds"], metavar="GRID",
+                       help=f"random-phase seeds (default {d['seeds']}; allowed "
+                            f"{road_spec('seed').range_text()})")
+    g.add_argument("--duration", type=float, default=roughness.DEFAULT_DURATION, metavar="S",
+                   help=f"seconds of road at each speed (default {roughness.DEFAULT_DURATION:g})")
+    g.add_argument("--warmup", type=float, default=roughness.DEFAULT_WARMUP, metavar="S",
+                   help=f"start-up transient left out of the metrics [s] (default "
+                        f"{roughness.DEFAULT_WARMUP:g})")
+    for name, typ, meta in (("waves", int, "N"), ("n_max", float, "1/M")):
+        spec = road_spec(name)
+        g.add_argument("--" + name.replace("_", "-"), type=typ, default=None, metavar=meta,
+                       help=f"{spec.description} (default {spec.default:g}; allowed "
+                            f"{spec.range_text()})")
+
+
 def register(subparsers) -> None:
-    """Add ``study`` (with ``speed``, ``damping``) and ``paper`` to ``subparsers``."""
+    """Add ``study`` (with ``speed``, ``damping``, ``roughness``) and ``paper``."""
     fmt = argparse.RawDescriptionHelpFormatter
-    study = subparsers.add_parser("study", help="a parameter study of the paper through the "
-                                  "FMUs (speed: figs. 6-8, damping: figs. 9-11)",
+    study = subparsers.add_parser("study", help="a parameter study through the FMUs (speed: "
+                                  "figs. 6-8, damping: figs. 9-11, roughness: ISO 8608 roads)",
                                   description=__doc__, formatter_class=fmt)
     kinds = study.add_subparsers(dest="study", metavar="STUDY")
     kinds.required = True
@@ -99,11 +117,17 @@ def register(subparsers) -> None:
     _damping_grid(p)
     _common(p, "results/study")
     p.set_defaults(func=_cmd_study)
-    register_roughness(kinds)
-    p = subparsers.add_parser("paper", help="both studies, the validation and report.md",
+    p = kinds.add_parser("roughness", help="ISO 8608 random roads: comfort and road holding "
+                         "against speed, classes A-E", description=roughness.__doc__,
+                         formatter_class=fmt)
+    _roughness_grid(p)
+    _common(p, "results/roughness", bump=False)
+    p.set_defaults(func=_cmd_roughness)
+    p = subparsers.add_parser("paper", help="the studies, the validation and report.md",
                               description="Reproduce the paper's figs. 6-11 through the FMUs, "
                               "validate the co-simulation against the exact reference, test the "
-                              "paper's five findings on the data and write report.md.",
+                              "paper's five findings on the data, run the ISO 8608 roughness "
+                              "study and write report.md.",
                               formatter_class=fmt)
     _speed_grid(p)
     _damping_grid(p, prefix="damping-")
@@ -117,18 +141,25 @@ def register(subparsers) -> None:
     p.set_defaults(func=_cmd_paper)
 
 
+def _check_fmus(args) -> None:
+    for name in ("car_fmu", "road_fmu"):
+        if not Path(getattr(args, name)).is_file():
+            raise FileNotFoundError(f"--{name.replace('_', '-')} {getattr(args, name)!r}: "
+                                    f"file does not exist (run `qcfmu build`)")
+
+
 def specs_from_args(args, which) -> list:
     """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input."""
-    from qcfmu.studies.cases import check_speed_kmh, make_spec, parse_grid
+    from qcfmu.studies.cases import make_spec
 
-    params = dict(parse_assignment(a) for a in args.param)
-    common = dict(height=args.height, distance=args.distance, comm_step=args.comm_step,
+    params = params_from_args(args)
+    common = dict(height=args.height, distance=args.distance, comm_step=comm_step_from_args(args),
                   car_fmu=args.car_fmu, road_fmu=args.road_fmu)
     specs = []
     if "speed" in which:
         specs.append(make_spec(
             "speed", parse_grid(args.lengths, "--lengths", road_spec("length").check),
-            parse_grid(args.speeds, "--speeds", check_speed_kmh), params=params, **common))
+            speed_grid(args.speeds), params=params, **common))
     if "damping" in which:
         dparams = {k: v for k, v in params.items() if k not in ("K_s", "C_s")} \
             if "speed" in which else params
@@ -137,21 +168,34 @@ def specs_from_args(args, which) -> list:
             parse_grid(args.stiffnesses, "--stiffnesses", car_spec("K_s").check),
             parse_grid(args.dampings, "--dampings", car_spec("C_s").check),
             params=dparams, **common))
-    for name in ("car_fmu", "road_fmu"):
-        if not Path(getattr(args, name)).is_file():
-            raise FileNotFoundError(f"--{name.replace('_', '-')} {getattr(args, name)!r}: "
-                                    f"file does not exist (run `qcfmu build`)")
+    _check_fmus(args)
     return specs
 
 
-def _run(args, which, validation):
+def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
+    """The RoughnessSpec of parsed options; ``grid`` (quick/full) for ``qcfmu paper``."""
+    if grid is None:
+        kw = dict(speeds_kmh=speed_grid(args.speeds), classes=parse_classes(args.classes),
+                  seeds=seed_grid(args.seeds))
+    else:
+        kw = dict(roughness.QUICK) if grid == "quick" else {}
+    # `qcfmu paper` has no --duration, --warmup, --waves, --n-max: the defaults.
+    extra = {k: getattr(args, k) for k in ("waves", "n_max") if getattr(args, k, None) is not None}
+    spec = roughness.make_spec(duration=getattr(args, "duration", roughness.DEFAULT_DURATION),
+                               warmup=getattr(args, "warmup", roughness.DEFAULT_WARMUP),
+                               params=params_from_args(args),
+                               comm_step=comm_step_from_args(args), car_fmu=args.car_fmu,
+                               road_fmu=args.road_fmu, road_options=extra, folder=folder, **kw)
+    _check_fmus(args)
+    return spec
+
+
+def _run(args, specs, validation):
     from qcfmu.studies import cases as studies
 
-    specs = specs_from_args(args, which)
-    summary = studies.run(specs, args.out, workers=args.workers, scheduler=args.scheduler,
-                          restart=args.restart, progress=not args.no_progress,
-                          validation=validation, start_method=args.start_method)
-    return specs, summary
+    return studies.run(specs, args.out, workers=args.workers, scheduler=args.scheduler,
+                       restart=args.restart, progress=not args.no_progress,
+                       validation=validation, start_method=args.start_method)
 
 
 def _finish(specs, summary, out: Path) -> list[Path]:
@@ -167,12 +211,17 @@ def _finish(specs, summary, out: Path) -> list[Path]:
                 f"{max(r['window_end'] for r in rows):.2f} s)") if rows else ""
         files += [store.path] + study_figures(
             s.name, rows, out, note, static_tire_deflection(car_parameters(s.params)))
-        n = summary.reused[s.name], summary.computed[s.name], summary.failed[s.name]
-        print(f"{s.name}: {len(rows)} rows in {store.path} ({n[0]} reused, {n[1]} computed, "
-              f"{n[2]} failed)")
-        if store.failures:
-            print(f"  failed cases listed in {store.failures_path}")
+        _print_rows(s.name, summary)
     return files
+
+
+def _print_rows(name: str, summary) -> None:
+    store = summary.stores[name]
+    n = summary.reused[name], summary.computed[name], summary.failed[name]
+    print(f"{name}: {len(store.rows)} rows in {store.path} ({n[0]} reused, {n[1]} computed, "
+          f"{n[2]} failed)")
+    if store.failures:
+        print(f"  failed cases listed in {store.failures_path}")
 
 
 def _print_findings(found) -> None:
@@ -185,7 +234,8 @@ def _print_findings(found) -> None:
 def _cmd_study(args) -> int:
     from qcfmu.studies.findings import evaluate
 
-    specs, summary = _run(args, (args.study,), None)
+    specs = specs_from_args(args, (args.study,))
+    summary = _run(args, specs, None)
     out = Path(args.out)
     files = _finish(specs, summary, out)
     rows = summary.stores[args.study].sorted_rows()
@@ -197,23 +247,28 @@ def _cmd_study(args) -> int:
     return 0 if summary.ok else 1
 
 
-def _roughness_into_report(args, out: Path, report: Path) -> None:
-    """Run the ISO 8608 study into out/roughness and append it to report.md."""
-    from qcfmu.studies.roughness import run_roughness_study
+def _cmd_roughness(args) -> int:
+    spec = roughness_spec_from_args(args)
+    summary = _run(args, [spec], None)
+    res = roughness.finish(spec, summary, args.out)
+    print(res["markdown"])
+    _print_rows(spec.name, summary)
+    for k in ("summary_csv", "figure", "markdown_file"):
+        print(f"wrote {res[k]}")
+    print(f"{summary.computed[spec.name]} cases in {summary.wall_s:.1f} s "
+          f"({summary.backend}, {summary.workers} worker(s))")
+    return 0 if summary.ok else 1
 
-    kw = {} if args.roughness == "full" else {"speeds_kmh": (30.0, 60.0, 90.0), "seeds": (0, 1)}
-    params = dict(parse_assignment(a) for a in args.param)
-    res = run_roughness_study(out / "roughness", params=params, comm_step=args.comm_step,
-                              car_fmu=args.car_fmu, road_fmu=args.road_fmu,
-                              progress=not getattr(args, "no_progress", False), **kw)
+
+def _roughness_into_report(res: dict, out: Path, report: Path) -> None:
+    """Append the ISO 8608 study's section (``res``: :func:`roughness.finish`) to report.md."""
     fig = Path(res["figure"]).relative_to(out)
     text = report.read_text()
     text += ("\n## ISO 8608 random roads: the study the paper did not do\n\n"
              f"![ISO 8608 roughness study]({fig.as_posix()})\n\n" + res["markdown"].strip()
-             + f"\n\n({res['runs']} co-simulations in {res['runtime_s']:.1f} s; files in "
-             "`roughness/`.)\n")
+             + f"\n\n({res['runs']} co-simulations, run on the same pool as the bump studies; "
+             f"files in `{fig.parent.as_posix()}/`.)\n")
     report.write_text(text)
-    print(f"wrote {res['figure']}")
 
 
 def _cmd_paper(args) -> int:
@@ -221,15 +276,21 @@ def _cmd_paper(args) -> int:
     from qcfmu.studies.report import write_report
 
     validation = None if args.validation == "none" else args.validation
-    specs, summary = _run(args, ("speed", "damping"), validation)
+    specs = specs_from_args(args, ("speed", "damping"))
+    rspec = None if args.roughness == "none" else \
+        roughness_spec_from_args(args, args.roughness, folder="roughness")
+    summary = _run(args, specs + ([rspec] if rspec else []), validation)
     out = Path(args.out)
     files = _finish(specs, summary, out)
     command = "qcfmu " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv[1:2] == ["paper"] else "qcfmu paper"
     report = write_report(out, specs, summary, command)
-    if args.roughness != "none":
-        _roughness_into_report(args, out, report)
-    rows = {s: summary.stores[s].sorted_rows() for s in summary.stores}
+    if rspec is not None:
+        res = roughness.finish(rspec, summary, out)
+        _print_rows(rspec.name, summary)
+        _roughness_into_report(res, out, report)
+        files.append(Path(res["figure"]))
+    rows = {s.name: summary.stores[s.name].sorted_rows() for s in specs}
     _print_findings(evaluate(rows.get("speed"), rows.get("damping")))
     if summary.validation is not None:
         print(f"validation: {'PASSED' if summary.validation.passed else 'FAILED'} "
@@ -242,52 +303,3 @@ def _cmd_paper(args) -> int:
           f"{'validation' if validation else 'no validation'} in {summary.wall_s:.1f} s "
           f"({summary.backend}, {summary.workers} worker(s))")
     return 0 if summary.ok else 1
-
-
-def register_roughness(kinds):
-    """Add ``study roughness`` to the ``study`` subcommands ``kinds``."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
-
-    p = kinds.add_parser("roughness", help="ISO 8608 random roads: comfort and road holding "
-                         "against speed, classes A-E",
-                         description=roughness.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="results/roughness", metavar="DIR",
-                   help="output folder, created if its parent exists (default results/roughness)")
-    p.add_argument("--speeds", default="20:100:10", metavar="GRID",
-                   help="speeds [km/h] (START:STOP:STEP, a,b,c or one value; default 20:100:10)")
-    p.add_argument("--classes", default="A-E", metavar="CLASSES",
-                   help="ISO 8608 classes, e.g. A-E, ABC or A,C,E (default A-E)")
-    p.add_argument("--seeds", default="0,1,2", metavar="GRID",
-                   help="random-phase seeds (default 0,1,2)")
-    p.add_argument("--duration", type=float, default=roughness.DEFAULT_DURATION, metavar="S",
-                   help=f"seconds of road at each speed (default {roughness.DEFAULT_DURATION:g})")
-    p.add_argument("--warmup", type=float, default=roughness.DEFAULT_WARMUP, metavar="S",
-                   help=f"start-up transient left out of the metrics [s] (default "
-                        f"{roughness.DEFAULT_WARMUP:g})")
-    p.add_argument("--waves", type=int, default=None, metavar="N",
-                   help="cosine waves of the road (default 1000)")
-    p.add_argument("--n-max", type=float, default=None, metavar="1/M",
-                   help="highest spatial frequency [cycles/m] (default 2.83)")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a car parameter, e.g. --param C_s=1200 (repeatable)")
-    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication and output step [s] (default {DEFAULT_STEP:g})")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
-    p.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
-    p.set_defaults(func=_cmd_roughness)
-    return p
-
-
-def _cmd_roughness(args) -> int:
-    extra = {k: v for k, v in (("waves", args.waves), ("n_max", args.n_max)) if v is not None}
-    res = roughness.run_roughness_study(
-        args.out, speeds_kmh=roughness._grid(args.speeds, "--speeds"), classes=roughness._classes(args.classes),
-        seeds=roughness._grid(args.seeds, "--seeds", int), duration=args.duration, warmup=args.warmup,
-        params=dict(parse_assignment(a) for a in args.param), comm_step=args.comm_step,
-        progress=not args.no_progress, car_fmu=args.car_fmu, road_fmu=args.road_fmu,
-        road_options=extra)
-    print(res["markdown"])
-    for k in ("csv", "summary_csv", "figure", "markdown_file"):
-        print(f"wrote {res[k]}")
-    return 0

@@ -165,6 +165,18 @@ _ROAD_BY_NAME = {p.name: p for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)}
 SETTLE_TIME = 3.0
 #: Default communication step / output interval [s].
 DEFAULT_STEP = 1.0e-3
+#: Largest communication step of a run [s] (the car's fastest mode has a period of ~0.1 s).
+MAX_COMM_STEP = 0.1
+
+
+def check_comm_step(value: object) -> float:
+    """A communication step [s] in (0, MAX_COMM_STEP]; ParameterError names the range."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    x = float(value) if ok else math.nan  # type: ignore[arg-type]
+    if not (math.isfinite(x) and 0 < x <= MAX_COMM_STEP):
+        raise ParameterError(f"communication step = {value!r} s is outside its allowed range "
+                             f"(0, {MAX_COMM_STEP:g}] s")
+    return x
 
 
 def car_spec(name: str) -> ParameterSpec:
@@ -180,6 +192,27 @@ def road_spec(name: str) -> ParameterSpec:
         return _ROAD_BY_NAME[name]
     except KeyError:
         raise ParameterError(unknown_name_message("road parameter", name, _ROAD_BY_NAME)) from None
+
+
+def check_speed_kmh(value: object) -> float:
+    """A vehicle speed in km/h inside the road speed's range, (0, 360] km/h.
+
+    The one speed-range check of the command line, the studies and
+    ``RoadSpec.from_kmh``; ParameterError names the range.
+    """
+    sp = road_spec("speed")
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ParameterError(f"speed = {value!r} km/h is not a number; allowed range "
+                             f"(0, {sp.max * 3.6:g}] km/h") from None
+    if not (math.isfinite(x) and sp.min * 3.6 < x):
+        raise ParameterError(f"speed = {x!r} km/h is outside its allowed range "
+                             f"(0, {sp.max * 3.6:g}] km/h")
+    if not x <= sp.max * 3.6:
+        raise ParameterError(f"speed = {x / 3.6!r} m/s ({x:g} km/h) is outside its allowed "
+                             f"range (0, {sp.max:g}] m/s = (0, {sp.max * 3.6:g}] km/h")
+    return x
 
 
 def unknown_name_message(kind: str, name: str, valid: Iterable[str]) -> str:

@@ -47,7 +47,8 @@ from typing import Sequence
 import numpy as np
 
 from . import iso8608
-from .parameters import ISO8608_PARAMETERS, ParameterError, PROFILES, SETTLE_TIME, road_spec
+from .parameters import (ISO8608_PARAMETERS, PROFILES, SETTLE_TIME, ParameterError,
+                         check_speed_kmh, road_spec)
 
 #: Snap tolerance at breakpoints [s].
 SNAP = 1.0e-9
@@ -129,14 +130,7 @@ class RoadSpec:
 
     @classmethod
     def from_kmh(cls, speed_kmh: float, **kw) -> "RoadSpec":
-        try:
-            v = float(speed_kmh) / 3.6
-        except (TypeError, ValueError):
-            raise ParameterError(f"speed = {speed_kmh!r} km/h is not a number") from None
-        if not math.isfinite(v) or v <= 0:
-            raise ParameterError(
-                f"speed = {speed_kmh!r} km/h is outside its allowed range (0, 360] km/h")
-        return cls(speed=v, **kw)
+        return cls(speed=check_speed_kmh(speed_kmh) / 3.6, **kw)
 
     @property
     def speed_kmh(self) -> float:

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import math
 import sys
 import time
 import warnings
@@ -32,8 +31,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from qcfmu.core.parameters import DEFAULT_STEP, SETTLE_TIME, ParameterError, car_parameters, car_spec, \
-    road_spec
+from qcfmu.core.parameters import (DEFAULT_STEP, SETTLE_TIME, ParameterError, car_parameters,
+                                   car_spec, check_comm_step, check_speed_kmh, road_spec)
+from qcfmu.studies.grid import parse_grid  # noqa: F401  (the grids of these studies)
 from qcfmu.studies.store import KEY, RowStore
 
 STUDIES = ("speed", "damping")
@@ -84,6 +84,8 @@ class StudyCase:
     road_fmu: str
     with_comfort: bool = True
 
+    key_columns = KEY
+
     @property
     def key(self) -> tuple[float, float, float, float]:
         return (self.length, self.speed_kmh, self.K_s, self.C_s)
@@ -104,6 +106,9 @@ class StudyCase:
         return (f"L={self.length:g} m, v={self.speed_kmh:g} km/h, K_s={self.K_s:g} N/m, "
                 f"C_s={self.C_s:g} N.s/m")
 
+    def evaluate(self) -> dict:
+        return evaluate_case(self)
+
 
 @dataclass(frozen=True)
 class StudySpec:
@@ -120,6 +125,12 @@ class StudySpec:
     comm_step: float = DEFAULT_STEP
     car_fmu: str = ""
     road_fmu: str = ""
+    folder: str = ""       # where its files go, relative to the run's output folder
+
+    key_columns = KEY
+
+    def columns(self, with_comfort: bool) -> list[str]:
+        return columns(with_comfort)
 
     def cases(self, with_comfort: bool) -> list[StudyCase]:
         out = []
@@ -158,60 +169,6 @@ def file_digest(path: str | Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()[:16]
 
 
-# ------------------------------------------------------------------- grids
-
-def parse_grid(text: str, option: str, check, max_values: int = 10000) -> tuple[float, ...]:
-    """'A:B:S' (A to B inclusive, step S), 'a,b,c' or 'a'; each value passes ``check``.
-
-    ``check(value) -> float`` raises ParameterError; the message gets ``option``.
-    """
-    text = str(text).strip()
-    try:
-        if ":" in text:
-            parts = [float(x) for x in text.split(":")]
-            if len(parts) != 3:
-                raise ValueError
-            a, b, s = parts
-            if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(s)):
-                raise ValueError
-            if not s > 0 or b < a:
-                raise ParameterError(f"{option} {text!r}: need START <= STOP and STEP > 0 in "
-                                     f"START:STOP:STEP")
-            n = int(math.floor((b - a) / s + 1e-9)) + 1
-            if n > max_values:
-                raise ParameterError(f"{option} {text!r} gives {n} values; allowed at most "
-                                     f"{max_values}")
-            values = [round(a + i * s, 12) for i in range(n)]
-        else:
-            values = [float(x) for x in text.split(",") if x.strip()]
-            if not values:
-                raise ValueError
-    except ParameterError:
-        raise
-    except ValueError:
-        raise ParameterError(f"{option} {text!r} is not a grid: give START:STOP:STEP "
-                             f"(e.g. 5:40:1), a list a,b,c, or one number") from None
-    out = []
-    for v in values:
-        try:
-            x = check(v)
-        except ParameterError as exc:
-            raise ParameterError(f"{option}: {exc}") from None
-        if x not in out:
-            out.append(x)
-    return tuple(out)
-
-
-def check_speed_kmh(v) -> float:
-    """A speed in km/h inside the road speed's range (0, 360] km/h."""
-    sp = road_spec("speed")
-    x = float(v)
-    if not (math.isfinite(x) and sp.min * 3.6 < x <= sp.max * 3.6):
-        raise ParameterError(f"speed = {x!r} km/h is outside its allowed range "
-                             f"(0, {sp.max * 3.6:g}] km/h")
-    return x
-
-
 def make_spec(name: str, lengths, speeds_kmh, stiffnesses=None, dampings=None,
               height: float = 0.1, distance: float = 1.0, params: Mapping | None = None,
               comm_step: float = DEFAULT_STEP, car_fmu=None, road_fmu=None) -> StudySpec:
@@ -230,10 +187,7 @@ def make_spec(name: str, lengths, speeds_kmh, stiffnesses=None, dampings=None,
         stiffnesses = (p["K_s"],)
     if dampings is None:
         dampings = (p["C_s"],)
-    if not (isinstance(comm_step, (int, float)) and math.isfinite(comm_step)
-            and 0 < comm_step <= 0.1):
-        raise ParameterError(f"--comm-step = {comm_step!r} s is outside its allowed range "
-                             f"(0, 0.1] s")
+    comm_step = check_comm_step(comm_step)
     spec = StudySpec(
         name, tuple(road_spec("length").check(x) for x in lengths),
         tuple(check_speed_kmh(x) for x in speeds_kmh),
@@ -281,20 +235,21 @@ def evaluate_case(case: StudyCase) -> dict:
     return row
 
 
-def run_case_safe(case: StudyCase) -> dict:
+def run_case_safe(case) -> dict:
     """{'ok': True, 'row': ...} or {'ok': False, 'failure': {parameters, error, messages}}.
 
-    Runs in the worker; errors come back as plain data (FmuError does not pickle).
+    ``case``: any study's case (``case.evaluate()`` gives its row).  Runs in
+    the worker; errors come back as plain data (FmuError does not pickle).
     """
     try:
-        return {"ok": True, "row": evaluate_case(case)}
+        return {"ok": True, "row": case.evaluate()}
     except Exception as exc:   # an FmuError above all; reported, the others go on
         return {"ok": False, "failure": failure_record(case, exc)}
 
 
-def failure_record(case: StudyCase, exc) -> dict:
-    rec = {k: v for k, v in zip(KEY, case.key)}
-    rec.update(study=case.study, error=str(exc), type=type(exc).__name__,
+def failure_record(case, exc) -> dict:
+    rec = {k: v for k, v in zip(case.key_columns, case.key)}
+    rec.update(study=case.study, case=case.describe(), error=str(exc), type=type(exc).__name__,
                messages=list(getattr(exc, "messages", []) or []))
     return rec
 
@@ -382,7 +337,11 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
         validation: str | None = None, start_method: str | None = None) -> RunSummary:
     """Compute every missing case of ``specs`` (and the validation, if ``full``/``quick``).
 
-    Rows go to ``<out_dir>/<study>.csv`` as they finish; the validation writes
+    ``specs``: studies of any kind (a :class:`StudySpec`, a
+    :class:`qcfmu.studies.roughness.RoughnessSpec`), each with ``name``,
+    ``folder``, ``key_columns``, ``columns()``, ``settings()``, ``cases()``
+    and its FMUs; all their cases share one pool and one progress bar.
+    Rows go to ``<out_dir>/<folder>/<study>.csv`` as they finish; the validation writes
     to ``<out_dir>/validation``.  Rows already there (same settings) are reused,
     and kept even when they lie outside the current grid, so a finer grid adds
     to a coarser one; figures and findings use every row of the file.
@@ -405,8 +364,10 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
     stores, todo, reused = {}, [], {}
     try:
         for spec in specs:
-            store = RowStore(out, spec.name, columns(with_comfort), spec.settings(with_comfort),
-                             restart)
+            folder = out / spec.folder
+            folder.mkdir(exist_ok=True)
+            store = RowStore(folder, spec.name, spec.columns(with_comfort),
+                             spec.settings(with_comfort), restart, key=spec.key_columns)
             stores[spec.name] = store
             cases = spec.cases(with_comfort)
             missing = [c for c in cases if c.key not in store]

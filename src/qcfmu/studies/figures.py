@@ -12,15 +12,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.lines import Line2D
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-
-_STYLE = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
-          "axes.spines.top": False, "axes.spines.right": False}
+from qcfmu.plots import save, style
 
 #: (figure number, metric, y label, scale to display unit, caption) per study.
 FIGURES = {
@@ -68,7 +64,7 @@ def study_figure(study: str, number: int, rows, out_dir, note: str = "",
     group, xcol, xlabel, fmt = _AXES[study]
     curves = _curves(rows, group, xcol, metric)
     gap = max_rel_gap(rows, metric)
-    with plt.rc_context(_STYLE):
+    with style():
         fig, ax = plt.subplots(figsize=(6.8, 4.6))
         colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         handles = []
@@ -94,10 +90,7 @@ def study_figure(study: str, number: int, rows, out_dir, note: str = "",
         sub = f"co-simulation vs reference: max relative gap {gap:.1e}"
         ax.text(0.0, -0.16, sub + (f"; {note}" if note else ""), transform=ax.transAxes,
                 fontsize=7, color="0.3", va="top", wrap=True)
-        path = Path(out_dir) / f"fig{number:02d}.png"
-        fig.savefig(path, bbox_inches="tight")
-        plt.close(fig)
-    return path
+        return save(fig, Path(out_dir) / f"fig{number:02d}.png")
 
 
 def study_figures(study: str, rows, out_dir, note: str = "",

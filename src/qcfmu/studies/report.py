@@ -60,8 +60,9 @@ def _settings_section(specs, summary, command: str) -> list[str]:
 
 
 def _window_section(rows_by_study) -> list[str]:
-    lines = ["## Metric averaging window (SPEC section 3)", "",
-             "Every RMS value (and max, min, contact time) is taken over the window from the "
+    lines = ["## Metric averaging window (docs/metrics.md)", "",
+             "Every RMS value (the time-integral RMS; max, min and contact time alike) is taken "
+             "over the window from the "
              "moment the wheel meets the bump, t0 = d/v, to the end of the run, which is "
              "3 s after the wheel leaves the bump (t0 + L/v + 3 s).  The window therefore "
              "depends on the case; each CSV row records it (`window_start`, `window_end`, "
@@ -161,6 +162,11 @@ def _comfort_section(rows_by_study) -> list[str]:
     return lines + ["", "All rows are in the CSV files.", ""]
 
 
+def _relative(path: Path, out: Path) -> str:
+    path = Path(path)
+    return (path.relative_to(out) if path.is_relative_to(out) else path).as_posix()
+
+
 def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
     """Write ``out_dir/report.md`` for a finished run; returns its path."""
     out = Path(out_dir)
@@ -187,10 +193,10 @@ def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
     lines += _comfort_section(rows_by_study)
     if failures:
         lines += ["## Failed cases", ""] + [
-            f"- {f['study']} L={f['length']:g} m, v={f['speed_kmh']:g} km/h, K_s={f['K_s']:g}, "
-            f"C_s={f['C_s']:g}: {f['error']}" for f in failures] + [""]
-    lines += ["## Files", ""] + [f"- `{s.path.name}` ({len(s.rows)} rows), settings in "
-                                 f"`{s.settings_path.name}`" for s in summary.stores.values()]
+            f"- {f['study']} {f['case']}: {f['error']}" for f in failures] + [""]
+    lines += ["## Files", ""] + [f"- `{_relative(s.path, out)}` ({len(s.rows)} rows), settings "
+                                 f"in `{_relative(s.settings_path, out)}`"
+                                 for s in summary.stores.values()]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -1,14 +1,15 @@
 """Ride comfort and road holding on ISO 8608 random roads: ``qcfmu study roughness``.
 
 For each road class (default A..E), speed (default 20..100 km/h every 10) and
-seed (default 0, 1, 2) the two FMUs are co-simulated (the process-wide
-:func:`qcfmu.cosim.master.session`) over a random road section of ``duration`` seconds
-(default 10 s, i.e. length = speed x duration; ISO 8608 band 0.011..2.83
-cycles/m, 1000 waves, see :mod:`qcfmu.core.iso8608`), and the run stops when the
-wheel leaves the section.  Metrics are taken over the *stationary window*
-[t0 + warmup, t0 + duration] (default warm-up 2 s: the car starts at rest, its
-slowest mode decays with a 0.47 s time constant, so the start-up transient is
-down to ~1.5 % after 2 s):
+seed (default 0, 1, 2) the two FMUs are co-simulated over a random road
+section of ``duration`` seconds (default 10 s, i.e. length = speed x
+duration; ISO 8608 band 0.011..2.83 cycles/m, 1000 waves, see
+:mod:`qcfmu.core.iso8608`), and the run stops when the wheel leaves the
+section.  Metrics are taken over the *stationary window* [t0 + warmup,
+t0 + duration] (default warm-up 2 s: the car starts at rest, its slowest mode
+decays with a 0.47 s time constant, so the start-up transient is down to
+~1.5 % after 2 s).  Every RMS is the time-integral RMS of
+:func:`qcfmu.metrics.rms` over that window (docs/metrics.md):
 
 - ``a_w_head`` [m/s2]: RMS of the ISO 2631-1 Wk-weighted head acceleration
   (:func:`qcfmu.comfort.weighted`, filtered from t = 0, where the car is at
@@ -17,12 +18,19 @@ down to ~1.5 % after 2 s):
 - ``rms_tire_deflection``, ``max_abs_tire_deflection`` [m]: dynamic tire
   deflection z_y - z_u (road holding; the wheel lifts off when it falls below
   minus the static deflection, 0.0209 m for the default car);
-- ``contact_lost_s`` [s]: time with a negative (linear) tire force.
+- ``contact_lost_s`` [s]: time with a negative (linear) tire force;
+- ``rms_road`` [m]: RMS of the road height under the tire.
 
-Mean, sample standard deviation, min and max over the seeds of each
-(class, speed) go to ``roughness_summary.csv``; every run to ``roughness.csv``;
-the figure ``roughness.png`` shows the mean against speed, one line per class,
-the band shaded from the smallest to the largest seed's value.
+It is a study like ``speed`` and ``damping`` (:mod:`qcfmu.studies.cases`):
+the cases run in parallel on the studies' executor (``--workers``,
+``--scheduler``), each row goes to ``roughness.csv`` as it finishes (the row
+store of :mod:`qcfmu.studies.store`, keyed by class, speed and seed, with the
+fixed settings fingerprinted in ``roughness.settings.json``), and a rerun
+computes only the missing cases.  Mean, sample standard deviation, min and
+max over the seeds of each (class, speed) of the current grid go to
+``roughness_summary.csv``; the figure ``roughness.png`` shows the mean
+against speed, one line per class, the band shaded from the smallest to the
+largest seed's value; ``roughness.md`` is the report section.
 
 The phases of the waves depend on the seed only, so a seed gives the same road
 shape at every class, scaled by 2 per class; the model is linear, so every
@@ -35,139 +43,250 @@ from __future__ import annotations
 
 import json
 import math
-import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
-from qcfmu.core.parameters import DEFAULT_STEP, ParameterError, car_parameters, static_tire_deflection
+from qcfmu import metrics
+from qcfmu.comfort import comfort_bands, weighted
+from qcfmu.core import iso8608
+from qcfmu.core.parameters import (DEFAULT_STEP, ParameterError, car_parameters, check_comm_step,
+                                   check_speed_kmh, road_spec, static_tire_deflection)
+from qcfmu.results import write_atomic, write_csv_atomic
+from qcfmu.studies.cases import RunSummary, file_digest, run
 
+NAME = "roughness"
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = tuple(float(v) for v in range(20, 101, 10))
 DEFAULT_CLASSES = "ABCDE"
 DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
 DEFAULT_DURATION = 10.0   # s of road
 DEFAULT_WARMUP = 2.0      # s excluded at the start of the section
+#: The quick grid of ``qcfmu paper`` (classes A-E as the default).
+QUICK = {"speeds_kmh": (30.0, 60.0, 90.0), "seeds": (0, 1)}
 
+KEY = ("roughness", "speed_kmh", "seed")
 METRICS = ("a_w_head", "rms_a_head", "rms_tire_deflection", "max_abs_tire_deflection",
            "contact_lost_s", "rms_road")
 UNITS = {"a_w_head": "m/s2", "rms_a_head": "m/s2", "rms_tire_deflection": "m",
          "max_abs_tire_deflection": "m", "contact_lost_s": "s", "rms_road": "m"}
+COLUMNS = (*KEY, *METRICS, "window_start", "window_end")
+WEIGHTING = "Wk (ISO 2631-1)"
+#: Road options a case may set besides class, seed and length (RoadSpec fields).
+ROAD_OPTIONS = ("waves", "n_min", "n_max", "distance")
 
 
-def _weighting():
-    """(function(time, accel) -> weighted accel, label); plain RMS if qcfmu.comfort is missing."""
-    try:
-        from qcfmu.comfort import weighted
-    except ImportError:  # pragma: no cover - comfort.py is part of the package
-        return (lambda t, a: np.asarray(a, dtype=float)), "unweighted (qcfmu.comfort missing)"
-    return (lambda t, a: weighted(t, a, "Wk")), "Wk (ISO 2631-1)"
-
-
-def case_metrics(result, t_from: float, t_to: float, weigh=None) -> dict:
-    """The METRICS of one run over [t_from, t_to] [s]."""
-    from qcfmu.metrics import time_below_zero
-
-    weigh = weigh or _weighting()[0]
-    t = result.time
-    m = (t >= t_from - 1e-9) & (t <= t_to + 1e-9)
-    if m.sum() < 2:
-        raise ValueError(f"metric window [{t_from:g}, {t_to:g}] s holds fewer than 2 samples")
-    aw = weigh(t, result["a_h"])[m]
+def case_metrics(result, t_from: float, t_to: float) -> dict:
+    """The METRICS of one run over the window [t_from, t_to] [s], with the window's ends."""
+    m, t0, t1 = metrics.window(result, t_from, t_to)
+    t = result.time[m]
+    aw = weighted(result.time, result["a_h"], "Wk")[m]     # filtered from t = 0 (at rest)
     td = result["tire_deflection"][m]
-
-    def rms(x):
-        return float(np.sqrt(np.mean(np.square(x))))
-
-    return {"a_w_head": rms(aw), "rms_a_head": rms(result["a_h"][m]),
-            "rms_tire_deflection": rms(td), "max_abs_tire_deflection": float(np.max(np.abs(td))),
-            "contact_lost_s": time_below_zero(t[m], result["tire_force"][m]),
-            "rms_road": float(np.std(result["z_y"][m]))}
+    return {"a_w_head": metrics.rms(t, aw), "rms_a_head": metrics.rms(t, result["a_h"][m]),
+            "rms_tire_deflection": metrics.rms(t, td),
+            "max_abs_tire_deflection": float(np.max(np.abs(td))),
+            "contact_lost_s": metrics.time_below_zero(t, result["tire_force"][m]),
+            "rms_road": metrics.rms(t, result["z_y"][m]),
+            "window_start": t0, "window_end": t1}
 
 
-def _check_grid(speeds_kmh, classes, seeds, duration, warmup):
-    from qcfmu.core import iso8608
+@dataclass(frozen=True)
+class RoughnessCase:
+    """One run: class ``roughness`` (1..8), ``speed_kmh`` [km/h], ``seed``; all a worker needs."""
 
-    speeds = [float(v) for v in speeds_kmh]
-    if not speeds or any(not (math.isfinite(v) and 0 < v <= 360) for v in speeds):
-        raise ParameterError(f"speeds = {speeds_kmh!r} km/h: each must be in (0, 360] km/h")
+    roughness: int
+    speed_kmh: float
+    seed: int
+    duration: float        # s of road
+    warmup: float          # s
+    params: tuple          # ((name, value), ...) all 11 car parameters
+    comm_step: float       # s
+    car_fmu: str
+    road_fmu: str
+    road_options: tuple = ()   # ((name, value), ...) further RoadSpec fields
+    study: str = NAME
+
+    key_columns = KEY
+
+    @property
+    def key(self) -> tuple:
+        return (self.roughness, self.speed_kmh, self.seed)
+
+    def road(self):
+        from qcfmu.core.road import RoadSpec
+
+        return RoadSpec.from_kmh(self.speed_kmh, profile="iso8608", roughness=self.roughness,
+                                 seed=self.seed, length=self.speed_kmh / 3.6 * self.duration,
+                                 **dict(self.road_options))
+
+    @property
+    def cost(self) -> float:
+        """Simulated time [s] / comm step: proportional to the run time."""
+        return (dict(self.road_options).get("distance", 1.0) / (self.speed_kmh / 3.6)
+                + self.duration) / self.comm_step
+
+    def describe(self) -> str:
+        return (f"class {iso8608.CLASSES[self.roughness - 1]}, v={self.speed_kmh:g} km/h, "
+                f"seed {self.seed}")
+
+    def evaluate(self) -> dict:
+        """Co-simulate the section and evaluate it: the row of ``roughness.csv``."""
+        # Function-level: the forkserver preloads the studies without fmpy (executor.PRELOAD).
+        from qcfmu.cosim import master as cosim
+
+        spec = self.road()
+        res = cosim.session(self.car_fmu, self.road_fmu).run(
+            spec, dict(self.params), stop_time=spec.t_leave, comm_step=self.comm_step)
+        row = {"roughness": self.roughness, "speed_kmh": self.speed_kmh, "seed": self.seed}
+        row.update(case_metrics(res, spec.t_enter + self.warmup, spec.t_leave))
+        return row
+
+
+@dataclass(frozen=True)
+class RoughnessSpec:
+    """The grid (class codes x speeds [km/h] x seeds) and the fixed settings of the study.
+
+    ``folder``: where its files go, relative to the run's output folder.
+    """
+
+    classes: tuple
+    speeds_kmh: tuple
+    seeds: tuple
+    duration: float = DEFAULT_DURATION
+    warmup: float = DEFAULT_WARMUP
+    params: Mapping = field(default_factory=dict)   # all 11 car parameters
+    comm_step: float = DEFAULT_STEP
+    car_fmu: str = ""
+    road_fmu: str = ""
+    road_options: tuple = ()
+    folder: str = ""
+    name: str = NAME
+
+    key_columns = KEY
+
+    def columns(self, with_comfort: bool = True) -> list[str]:
+        return list(COLUMNS)
+
+    def cases(self, with_comfort: bool = True) -> list[RoughnessCase]:
+        p = tuple(sorted(self.params.items()))
+        return [RoughnessCase(c, v, s, self.duration, self.warmup, p, self.comm_step,
+                              self.car_fmu, self.road_fmu, self.road_options)
+                for c in self.classes for v in self.speeds_kmh for s in self.seeds]
+
+    def settings(self, with_comfort: bool = True) -> dict:
+        """Everything fixed over the study: a stored row is reused only if these match."""
+        tab = self.cases()[0].road().wave_table()
+        return {
+            "study": self.name, "profile": "iso8608", "duration_s": self.duration,
+            "warmup_s": self.warmup, "comm_step_s": self.comm_step,
+            "output_step_s": self.comm_step, "waves": tab.waves, "n_min": tab.n_min,
+            "n_max": tab.n_max, "road_options": dict(self.road_options),
+            "weighting": WEIGHTING,
+            "metric_window": "from t0 + warmup (t0 = distance/speed, the wheel meets the "
+                             "section) to t0 + duration (it leaves it); time-integral RMS",
+            "car_parameters": dict(sorted(self.params.items())),
+            "columns": list(COLUMNS),
+            "fmu_sha256": {"car": file_digest(self.car_fmu), "road": file_digest(self.road_fmu)},
+        }
+
+
+def make_spec(speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
+              classes: Sequence[str | int] | str = DEFAULT_CLASSES,
+              seeds: Sequence[int] = DEFAULT_SEEDS, duration: float = DEFAULT_DURATION,
+              warmup: float = DEFAULT_WARMUP, params: Mapping[str, float] | None = None,
+              comm_step: float = DEFAULT_STEP, car_fmu: str | Path | None = None,
+              road_fmu: str | Path | None = None,
+              road_options: Mapping[str, object] | None = None,
+              folder: str = "") -> RoughnessSpec:
+    """A checked RoughnessSpec; ParameterError (naming the range) before any work."""
+    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+
+    speeds = tuple(dict.fromkeys(check_speed_kmh(v) for v in speeds_kmh))
     try:
-        codes = [iso8608.class_code(c) for c in classes]
+        codes = tuple(dict.fromkeys(iso8608.class_code(c) for c in classes))
     except ValueError as err:
         raise ParameterError(str(err)) from None
-    if not codes:
-        raise ParameterError("classes: at least one ISO 8608 class (A..H) is needed")
-    seeds = [int(s) for s in seeds]
-    if not seeds or any(not 0 <= s <= 2 ** 31 - 1 for s in seeds):
-        raise ParameterError(f"seeds = {seeds!r}: each must be in [0, 2147483647]")
+    seed_spec = road_spec("seed")
+    seeds = tuple(dict.fromkeys(int(seed_spec.check(s)) for s in seeds))
+    for what, values in (("speeds", speeds), ("classes", codes), ("seeds", seeds)):
+        if not values:
+            raise ParameterError(f"{what}: at least one value is needed")
+    duration, warmup = float(duration), float(warmup)
     if not (math.isfinite(duration) and duration > 0):
         raise ParameterError(f"duration = {duration!r} s is outside its allowed range (0, inf)")
     if not (math.isfinite(warmup) and 0 <= warmup < duration):
         raise ParameterError(f"warmup = {warmup!r} s is outside its allowed range "
                              f"[0, duration = {duration:g})")
-    return speeds, codes, seeds
+    extra = dict(road_options or {})
+    unknown = sorted(set(extra) - set(ROAD_OPTIONS))
+    if unknown:
+        raise ParameterError(f"road option(s) {', '.join(unknown)} unknown; allowed: "
+                             f"{', '.join(ROAD_OPTIONS)}")
+    spec = RoughnessSpec(codes, speeds, seeds, duration, warmup, car_parameters(params),
+                         check_comm_step(comm_step), str(car_fmu or CAR_FMU),
+                         str(road_fmu or ROAD_FMU), tuple(sorted(extra.items())), folder)
+    for case in spec.cases():
+        case.road()           # a bad option or combination raises here, before any run
+    return spec
 
 
 def run_roughness_study(out_dir: str | Path, speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
-                        classes: Sequence[str | int] = DEFAULT_CLASSES,
+                        classes: Sequence[str | int] | str = DEFAULT_CLASSES,
                         seeds: Sequence[int] = DEFAULT_SEEDS, duration: float = DEFAULT_DURATION,
                         warmup: float = DEFAULT_WARMUP, params: Mapping[str, float] | None = None,
                         comm_step: float = DEFAULT_STEP, progress: bool = True,
                         car_fmu: str | Path | None = None, road_fmu: str | Path | None = None,
-                        road_options: Mapping[str, object] | None = None) -> dict:
-    """Run the study; write roughness.csv, roughness_summary.csv, roughness.png, roughness.md.
+                        road_options: Mapping[str, object] | None = None,
+                        workers: int | None = None, scheduler: str | None = None,
+                        restart: bool = False, start_method: str | None = None) -> dict:
+    """Run (or resume) the study into ``out_dir``; write its CSVs, figure and markdown.
 
-    ``road_options``: further RoadSpec fields (e.g. ``waves``, ``n_max``, ``distance``).
-    Returns {"csv", "summary_csv", "figure", "markdown_file": paths (str), "markdown":
-    the summary text, "runtime_s", "runs", "weighting"}.
+    ``road_options``: further RoadSpec fields (``waves``, ``n_min``, ``n_max``,
+    ``distance``).  ``workers``, ``scheduler``, ``restart``, ``start_method``:
+    as :func:`qcfmu.studies.cases.run`.  Returns the dict of :func:`finish`
+    plus ``"run"``: the :class:`~qcfmu.studies.cases.RunSummary`.
     """
-    from qcfmu.cosim import master as cosim
-    from qcfmu.core import iso8608
-    from qcfmu.results import write_csv_atomic
-    from qcfmu.core.road import RoadSpec
+    spec = make_spec(speeds_kmh, classes, seeds, duration, warmup, params, comm_step, car_fmu,
+                     road_fmu, road_options)
+    summary = run([spec], out_dir, workers=workers, scheduler=scheduler, restart=restart,
+                  progress=progress, start_method=start_method)
+    return finish(spec, summary, out_dir)
 
-    speeds, codes, seeds = _check_grid(speeds_kmh, classes, seeds, float(duration), float(warmup))
-    p = car_parameters(params)
-    out = Path(out_dir)
-    if not out.parent.is_dir():
-        raise FileNotFoundError(f"output directory {str(out.parent)!r} does not exist")
-    out.mkdir(exist_ok=True)
-    fmu = {k: v for k, v in (("car_fmu", car_fmu), ("road_fmu", road_fmu)) if v is not None}
-    sess = cosim.session(**fmu)
-    weigh, weighting = _weighting()
-    extra = dict(road_options or {})
-    cases = [(c, v, s) for c in codes for v in speeds for s in seeds]
-    # build every spec first: bad options fail before any run
-    specs = {case: RoadSpec.from_kmh(case[1], profile="iso8608", roughness=case[0], seed=case[2],
-                                     length=case[1] / 3.6 * duration, **extra) for case in cases}
-    t_start = time.perf_counter()
-    rows = []
-    from tqdm import tqdm
 
-    for case in tqdm(cases, desc="roughness", unit="run", disable=not progress, leave=False):
-        spec = specs[case]
-        res = sess.run(spec, p, stop_time=spec.t_leave, comm_step=comm_step)
-        m = case_metrics(res, spec.t_enter + warmup, spec.t_leave, weigh)
-        rows.append({"roughness": case[0], "speed_kmh": case[1], "seed": case[2], **m})
-    runtime = time.perf_counter() - t_start
+def finish(spec: RoughnessSpec, summary: RunSummary, out_dir: str | Path) -> dict:
+    """Summary CSV, figure, markdown and setup JSON of a finished run of ``spec``.
 
-    table = {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}
-    csv_path = write_csv_atomic(out / "roughness.csv", table)
-    summary = _summarise(rows, codes, speeds)
-    sum_path = write_csv_atomic(out / "roughness_summary.csv", summary)
-    fig_path = _figure(summary, codes, out / "roughness.png", weighting, len(seeds))
-    tab0 = specs[cases[0]].wave_table()
-    setup = {"speeds_kmh": speeds, "classes": [iso8608.CLASSES[c - 1] for c in codes],
-             "seeds": seeds, "duration_s": duration, "warmup_s": warmup, "comm_step_s": comm_step,
-             "waves": tab0.waves, "n_min": tab0.n_min, "n_max": tab0.n_max,
-             "weighting": weighting, "runs": len(rows), "runtime_s": runtime}
-    text = _markdown(summary, codes, speeds, setup, p)
-    md_path = out / "roughness.md"
-    md_path.write_text(text + "\n")
-    (out / "roughness.json").write_text(json.dumps(setup, indent=2) + "\n")
-    return {"csv": str(csv_path), "summary_csv": str(sum_path), "figure": str(fig_path),
-            "markdown_file": str(md_path), "markdown": text, "runtime_s": runtime,
-            "runs": len(rows), "weighting": weighting}
+    Uses the rows of the current grid (a stored row outside it stays in the
+    CSV).  Returns {"csv", "summary_csv", "figure", "markdown_file": paths
+    (str), "markdown": the section text, "runtime_s", "runs", "weighting",
+    "run": the RunSummary}.
+    """
+    store = summary.stores[spec.name]
+    out = Path(out_dir) / spec.folder
+    rows = [store.rows[k] for k in (tuple(float(x) for x in c.key) for c in spec.cases())
+            if k in store.rows]
+    if not rows:
+        raise RuntimeError(f"every case of the roughness study failed; see "
+                           f"{store.failures_path}")
+    codes = [c for c in spec.classes if any(r["roughness"] == c for r in rows)]
+    summ = _summarise(rows, codes, spec.speeds_kmh)
+    sum_path = write_csv_atomic(out / "roughness_summary.csv", summ)
+    fig_path = _figure(summ, codes, out / "roughness.png", WEIGHTING, len(spec.seeds))
+    tab0 = spec.cases()[0].road().wave_table()
+    setup = {"speeds_kmh": list(spec.speeds_kmh),
+             "classes": [iso8608.CLASSES[c - 1] for c in spec.classes],
+             "seeds": list(spec.seeds), "duration_s": spec.duration, "warmup_s": spec.warmup,
+             "comm_step_s": spec.comm_step, "waves": tab0.waves, "n_min": tab0.n_min,
+             "n_max": tab0.n_max, "weighting": WEIGHTING, "runs": len(rows),
+             "runtime_s": summary.wall_s, "reused": summary.reused[spec.name],
+             "computed": summary.computed[spec.name], "failed": summary.failed[spec.name]}
+    text = _markdown(summ, codes, list(spec.speeds_kmh), setup, spec.params)
+    md_path = write_atomic(out / "roughness.md", text + "\n")
+    write_atomic(out / "roughness.json", json.dumps(setup, indent=2) + "\n")
+    return {"csv": str(store.path), "summary_csv": str(sum_path), "figure": str(fig_path),
+            "markdown_file": str(md_path), "markdown": text, "runtime_s": summary.wall_s,
+            "runs": len(rows), "weighting": WEIGHTING, "run": summary}
 
 
 def _summarise(rows, codes, speeds) -> dict:
@@ -182,54 +301,46 @@ def _summarise(rows, codes, speeds) -> dict:
             out["speed_kmh"].append(v)
             out["n_seeds"].append(len(sel))
             for k in METRICS:
-                x = np.array([r[k] for r in sel])
-                out[f"{k}_mean"].append(float(x.mean()))
-                out[f"{k}_std"].append(float(x.std(ddof=1)) if x.size > 1 else 0.0)
-                out[f"{k}_min"].append(float(x.min()))
-                out[f"{k}_max"].append(float(x.max()))
+                x = np.array([r[k] for r in sel], dtype=float)
+                empty = x.size == 0        # every seed of this cell failed
+                out[f"{k}_mean"].append(math.nan if empty else float(x.mean()))
+                out[f"{k}_std"].append(float(x.std(ddof=1)) if x.size > 1 else
+                                       math.nan if empty else 0.0)
+                out[f"{k}_min"].append(math.nan if empty else float(x.min()))
+                out[f"{k}_max"].append(math.nan if empty else float(x.max()))
     return {k: np.array(v, dtype=float) for k, v in out.items()}
 
 
 def _figure(summary, codes, path: Path, weighting: str, n_seeds: int) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from qcfmu.core import iso8608
+    from qcfmu.plots import save, style
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-    panels = (("a_w_head", f"head acceleration, {weighting} RMS [m/s$^2$]"),
-              ("rms_tire_deflection", "dynamic tire deflection, RMS [m]"))
-    for ax, (key, label) in zip(axes, panels):
-        for c in codes:
-            m = summary["roughness"] == c
-            v = summary["speed_kmh"][m]
-            line, = ax.plot(v, summary[f"{key}_mean"][m], marker="o", ms=3,
-                            label=f"class {iso8608.CLASSES[c - 1]}")
-            ax.fill_between(v, summary[f"{key}_min"][m], summary[f"{key}_max"][m],
-                            color=line.get_color(), alpha=0.25, lw=0)
-        ax.set_yscale("log")
-        ax.set_xlabel("speed [km/h]")
-        ax.set_ylabel(label)
-        ax.grid(True, which="both", alpha=0.3)
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, title="ISO 8608", fontsize=8, loc="center right")
-    fig.suptitle(f"ISO 8608 random roads: mean of {n_seeds} seeds (shaded: min to max over the "
-                 f"seeds)", fontsize=10)
-    fig.tight_layout(rect=(0.0, 0.0, 0.9, 1.0))
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    with style():
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+        panels = (("a_w_head", f"head acceleration, {weighting} RMS [m/s$^2$]"),
+                  ("rms_tire_deflection", "dynamic tire deflection, RMS [m]"))
+        for ax, (key, label) in zip(axes, panels):
+            for c in codes:
+                m = summary["roughness"] == c
+                v = summary["speed_kmh"][m]
+                line, = ax.plot(v, summary[f"{key}_mean"][m], marker="o", ms=3,
+                                label=f"class {iso8608.CLASSES[c - 1]}")
+                ax.fill_between(v, summary[f"{key}_min"][m], summary[f"{key}_max"][m],
+                                color=line.get_color(), alpha=0.25, lw=0)
+            ax.set_yscale("log")
+            ax.set_xlabel("speed [km/h]")
+            ax.set_ylabel(label)
+            ax.grid(True, which="both", alpha=0.3)
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, title="ISO 8608", fontsize=8, loc="center right")
+        fig.suptitle(f"ISO 8608 random roads: mean of {n_seeds} seeds (shaded: min to max over "
+                     f"the seeds)", fontsize=10)
+        fig.tight_layout(rect=(0.0, 0.0, 0.9, 1.0))
+        return save(fig, path)
 
 
 def _markdown(summary, codes, speeds, setup, p) -> str:
-    from qcfmu.core import iso8608
-
-    try:
-        from qcfmu.comfort import comfort_bands
-    except ImportError:  # pragma: no cover
-        comfort_bands = None
     letters = [iso8608.CLASSES[c - 1] for c in codes]
     delta = static_tire_deflection(p)
     lines = [
@@ -241,7 +352,10 @@ def _markdown(summary, codes, speeds, setup, p) -> str:
         f"({setup['waves']} waves, {setup['n_min']:g}..{setup['n_max']:g} cycles/m), metrics over "
         f"the last {setup['duration_s'] - setup['warmup_s']:g} s (the first "
         f"{setup['warmup_s']:g} s are the start-up transient); head acceleration weighted "
-        f"{setup['weighting']}. Runtime {setup['runtime_s']:.0f} s.",
+        f"{setup['weighting']}; every RMS is the time-integral RMS over that window "
+        f"(docs/metrics.md). Rows: {setup['computed']} computed in this run, "
+        f"{setup['reused']} reused from an earlier one"
+        + (f", {setup['failed']} failed" if setup["failed"] else "") + ".",
         "",
         "Mean over the seeds of the weighted head acceleration a_w [m/s2] (min..max):",
         "",
@@ -260,7 +374,7 @@ def _markdown(summary, codes, speeds, setup, p) -> str:
     lo = np.nonzero((summary["roughness"] == codes[0]) & (summary["speed_kmh"] == speeds[0]))[0][0]
     for name, i in (("smoothest, slowest", lo), ("roughest, fastest", hi)):
         aw = summary["a_w_head_mean"][i]
-        band = f" (ISO 2631-1 Annex C: {' / '.join(comfort_bands(aw))})" if comfort_bands else ""
+        band = f" (ISO 2631-1 Annex C: {' / '.join(comfort_bands(aw))})"
         lines.append(f"- {name} (class {iso8608.CLASSES[int(summary['roughness'][i]) - 1]}, "
                      f"{summary['speed_kmh'][i]:g} km/h): a_w = {aw:.3g} m/s2{band}; RMS tire "
                      f"deflection {summary['rms_tire_deflection_mean'][i] * 1e3:.3g} mm = "
@@ -293,32 +407,3 @@ def _markdown(summary, codes, speeds, setup, p) -> str:
     lines.append("Files: roughness.csv (every run), roughness_summary.csv (mean, std, min, max), "
                  "roughness.png.")
     return "\n".join(lines)
-
-
-# --------------------------------------------------------------------- CLI
-
-def _grid(text: str, option: str, cast=float) -> list:
-    """'START:STOP:STEP' (inclusive), 'a,b,c' or one value."""
-    try:
-        if ":" in text:
-            a, b, s = (float(x) for x in text.split(":"))
-            if not s > 0 or b < a:
-                raise ValueError
-            n = int(math.floor((b - a) / s + 1e-9))
-            return [cast(round(a + i * s, 12)) for i in range(n + 1)]
-        return [cast(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise ParameterError(f"{option} {text!r} must be START:STOP:STEP (STEP > 0, STOP >= "
-                             f"START), a,b,c or one value") from None
-
-
-def _classes(text: str) -> list[str]:
-    s = text.replace(",", "").replace(" ", "").upper()
-    if "-" in s and len(s) == 3:          # A-E
-        from qcfmu.core.iso8608 import CLASSES
-
-        i, j = CLASSES.find(s[0]), CLASSES.find(s[2])
-        if i < 0 or j < i:
-            raise ParameterError(f"--classes {text!r}: use e.g. A-E or ABCDE or A,C,E")
-        return list(CLASSES[i:j + 1])
-    return list(s)

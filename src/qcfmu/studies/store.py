@@ -1,8 +1,9 @@
 """Resumable, append-as-you-go CSV storage of a study's rows.
 
-One CSV per study (``speed.csv``, ``damping.csv``), one row per case, keyed by
-the case parameters ``(length [m], speed_kmh [km/h], K_s [N/m], C_s [N.s/m])``.
-Beside it:
+One CSV per study (``speed.csv``, ``damping.csv``, ``roughness.csv``), one row
+per case, keyed by the case parameters: by default (:data:`KEY`) ``(length [m],
+speed_kmh [km/h], K_s [N/m], C_s [N.s/m])``; a study with other axes gives its
+own key columns.  Beside it:
 
 - ``<name>.settings.json``: everything that is fixed over the study (bump,
   car parameters, communication step, columns, FMU checksums).  Rows are only
@@ -13,8 +14,8 @@ Beside it:
 
 Rows are appended and flushed as cases finish, so an interrupted run keeps
 what finished; a partial last line (a killed writer) is dropped on reopening.
-:meth:`RowStore.finalize` rewrites the file sorted by key, atomically (a
-temporary file, then ``os.replace``).  Floats are written with ``repr`` so
+:meth:`RowStore.finalize` rewrites the file sorted by key, atomically
+(:func:`qcfmu.results.write_atomic`).  Floats are written with ``repr`` so
 they read back bit for bit.
 """
 
@@ -24,18 +25,19 @@ import csv
 import io
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Iterable, Mapping
 
+from qcfmu.results import write_atomic
+
 KEY = ("length", "speed_kmh", "K_s", "C_s")
-INT_COLUMNS = frozenset({"contact_lost"})
+INT_COLUMNS = frozenset({"contact_lost", "roughness", "seed"})
 STR_COLUMNS = frozenset({"comfort_h"})
 
 
-def row_key(row: Mapping) -> tuple[float, ...]:
-    """The case key of a row: (length, speed_kmh, K_s, C_s) as floats."""
-    return tuple(float(row[k]) for k in KEY)
+def row_key(row: Mapping, key: Iterable[str] = KEY) -> tuple[float, ...]:
+    """The case key of a row (default (length, speed_kmh, K_s, C_s)) as floats."""
+    return tuple(float(row[k]) for k in key)
 
 
 def _format(value) -> str:
@@ -60,18 +62,6 @@ def _line(columns: Iterable[str], row: Mapping) -> str:
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerow([_format(row[c]) for c in columns])
     return buf.getvalue()
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def read_rows(path: str | os.PathLike) -> tuple[list[str], list[dict], int]:
@@ -116,15 +106,16 @@ class RowStore:
     """The rows of one study in ``<out>/<name>.csv`` (see the module docstring)."""
 
     def __init__(self, out_dir: str | os.PathLike, name: str, columns: Iterable[str],
-                 settings: Mapping, restart: bool = False):
+                 settings: Mapping, restart: bool = False, key: Iterable[str] = KEY):
         self.dir = Path(out_dir)
         if not self.dir.is_dir():
             raise FileNotFoundError(f"output directory {str(self.dir)!r} does not exist")
         self.name = name
         self.columns = list(columns)
-        missing = [k for k in KEY if k not in self.columns]
+        self.key = tuple(key)
+        missing = [k for k in self.key if k not in self.columns]
         if missing:
-            raise ValueError(f"columns must include the key columns {', '.join(KEY)}")
+            raise ValueError(f"columns must include the key columns {', '.join(self.key)}")
         # JSON round trip: tuples become lists, so a reloaded file compares equal.
         self.settings = json.loads(json.dumps(dict(settings)))
         self.path = self.dir / f"{name}.csv"
@@ -158,16 +149,16 @@ class RowStore:
                 raise ValueError(f"{self.path} has columns {header}, expected {self.columns}; "
                                  f"rerun with --restart to start a new file")
             for r in rows:
-                self.rows[row_key(r)] = r
+                self.rows[row_key(r, self.key)] = r
             self._rewrite()                 # drops any partial line before appending
         else:
-            _atomic_write(self.settings_path, json.dumps(self.settings, indent=2) + "\n")
-            _atomic_write(self.path, ",".join(self.columns) + "\n")
+            write_atomic(self.settings_path, json.dumps(self.settings, indent=2) + "\n")
+            write_atomic(self.path, ",".join(self.columns) + "\n")
         self._fh = open(self.path, "a", newline="")
 
     def _rewrite(self) -> None:
         body = "".join(_line(self.columns, self.rows[k]) for k in sorted(self.rows))
-        _atomic_write(self.path, ",".join(self.columns) + "\n" + body)
+        write_atomic(self.path, ",".join(self.columns) + "\n" + body)
 
     def __contains__(self, key) -> bool:
         return tuple(float(x) for x in key) in self.rows
@@ -177,12 +168,12 @@ class RowStore:
         full = {c: row[c] for c in self.columns}
         self._fh.write(_line(self.columns, full))
         self._fh.flush()
-        self.rows[row_key(full)] = {c: _parse(c, _format(full[c])) for c in self.columns}
+        self.rows[row_key(full, self.key)] = {c: _parse(c, _format(full[c])) for c in self.columns}
 
     def add_failure(self, failure: Mapping) -> None:
         """Record a failed case (parameters and message); the file is rewritten each time."""
         self.failures.append(dict(failure))
-        _atomic_write(self.failures_path, json.dumps(self.failures, indent=2) + "\n")
+        write_atomic(self.failures_path, json.dumps(self.failures, indent=2) + "\n")
 
     def finalize(self) -> Path:
         """Close the append handle and rewrite the CSV sorted by key (atomically)."""
