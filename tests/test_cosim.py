@@ -8,12 +8,14 @@ import pytest
 from qcfmu.cosim import master as cosim
 from qcfmu import reference
 from qcfmu.core.road import RoadSpec
+from helpers import max_error
 
-DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
+#: The displacements and the two relative ones the co-simulation is checked on [m].
+CHECKED = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 
 
-def _max_err(sim, ref, names=DISPLACEMENTS):
-    return max(float(np.abs(sim[n] - ref[n]).max()) for n in names)
+def _max_err(sim, ref):
+    return max_error(sim, ref, CHECKED)
 
 
 @pytest.mark.parametrize("road, params", [

@@ -19,6 +19,7 @@ import pytest
 
 from qcfmu.cli import app as cli
 from qcfmu.cosim import master as cosim
+from helpers import assert_cli_error
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -127,14 +128,13 @@ def processes(tmp_cli, cases):
 def _check(case, status, stdout, stderr, tmp):
     _, argv, want, needle, argparse_usage = case
     assert status == want, (argv, status, stderr)
-    assert "Traceback" not in stderr and "Traceback" not in stdout
-    assert needle in stderr, (needle, stderr)
-    lines = [ln for ln in stderr.splitlines() if ln.strip()]
     if argparse_usage:
+        assert "Traceback" not in stderr and "Traceback" not in stdout
+        assert needle in stderr, (needle, stderr)
+        lines = [ln for ln in stderr.splitlines() if ln.strip()]
         assert lines[0].startswith("usage:") and lines[-1].startswith("qcfmu")
     else:
-        assert len(lines) == 1, stderr
-        assert lines[0].startswith("qcfmu ") and ": error: " in lines[0]
+        assert_cli_error(stderr, needle, stdout)
     assert not (tmp / "out.csv").exists()
     assert not list(tmp.glob(".*.csv.*")) and not list(tmp.glob(".qcfmu-write-test.*"))
 

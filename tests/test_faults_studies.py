@@ -25,6 +25,7 @@ from qcfmu.cli import app as cli
 from qcfmu.studies import cases as studies
 from qcfmu.studies import store as study_store
 from qcfmu.studies.store import read_rows
+from helpers import assert_cli_error
 
 SPEEDS = "5:12:1"                      # 8 cases of about half a second each
 N_CASES = 8
@@ -265,8 +266,7 @@ def test_bad_study_input_is_one_line_exit_2(argv, needle, tmp_path, capsys):
     code = cli.main([*argv, "--out", str(tmp_path / "out"), "--no-progress"])
     err = capsys.readouterr().err
     assert code == 2, err
-    assert needle in err and "Traceback" not in err
-    assert len([ln for ln in err.splitlines() if ln.strip()]) == 1, err
+    assert_cli_error(err, needle)
     assert not (tmp_path / "out" / "speed.csv").exists()
 
 

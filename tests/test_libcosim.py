@@ -23,6 +23,7 @@ from qcfmu import validate
 from qcfmu.core.parameters import car_parameters, static_tire_deflection
 from qcfmu.results import COLUMNS, read_csv
 from qcfmu.core.road import RoadSpec
+from helpers import max_error
 
 H = 1e-3
 STATES = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u", "suspension_travel")
@@ -52,7 +53,7 @@ def test_default_case_agrees_with_the_fmpy_master(default_runs):
     for s in ("v_h", "v_b", "v_s", "v_u", "a_h", "a_b", "z_y", "v_y", "a_y"):
         assert np.max(np.abs(lc[s] - fm[s])) <= 1e-11 * max(1.0, np.max(np.abs(fm[s]))), s
     ref = reference.solve(road, lc.time)
-    assert max(np.max(np.abs(lc[s] - ref[s])) for s in STATES[:4]) < 5e-9
+    assert max_error(lc, ref, STATES[:4]) < 5e-9
 
 
 def test_feedthrough_outputs_are_read_before_the_new_inputs(default_runs):

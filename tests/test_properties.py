@@ -44,12 +44,13 @@ from qcfmu.fmu.interface import QUARTER_CAR
 from qcfmu.core.parameters import (CAR_PARAMETERS, ROAD_PARAMETERS, ParameterError, car_parameters)
 from qcfmu.results import COLUMNS
 from qcfmu.core.road import RoadSpec
+from helpers import max_error
 
 # A numpy warning inside an FMU (it shares this interpreter) is a failure here: under this
 # filter it would surface as an "internal error" fault instead of a clear message.
 pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 
-DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
+CHECKED = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 H = 1e-3
 _BASE = settings(deadline=None, database=None,
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
@@ -57,10 +58,6 @@ _BASE = settings(deadline=None, database=None,
 
 def examples(n: int) -> settings:
     return settings(_BASE, max_examples=n)
-
-
-def max_error(sim, ref):
-    return max(float(np.abs(sim[n] - ref[n]).max()) for n in DISPLACEMENTS)
 
 
 def assert_finite(res):
@@ -93,7 +90,7 @@ def test_paper_range_agrees_with_the_reference_within_1e6_m(case):
     sim = cosim.simulate(road, params, stop_time=road.t_leave + 1.0)
     assert_finite(sim)
     ref = reference.solve(road, sim.time, params)
-    assert max_error(sim, ref) <= 1e-6
+    assert max_error(sim, ref, CHECKED) <= 1e-6
 
 
 # -- 2. a wide physical range: a relative tolerance --------------------------------------------
@@ -131,7 +128,7 @@ def test_wide_range_agrees_within_a_relative_tolerance(case):
     wh = math.pi * road.speed / road.length * H
     smooth = road.profile in ("bump", "pothole")
     tol = road.height * ((wh ** 3 if smooth else 0.0) + 1e-7)
-    assert max_error(sim, ref) <= tol, (max_error(sim, ref), tol, wh)
+    assert max_error(sim, ref, CHECKED) <= tol, (max_error(sim, ref, CHECKED), tol, wh)
 
 
 # -- 3. anywhere in the allowed ranges: finite values or a clear error ----------------------

@@ -29,14 +29,14 @@ from qcfmu.fmu.build import DEFAULT_DEST
 from qcfmu.core.parameters import car_parameters
 from qcfmu.results import Result
 from qcfmu.core.road import RoadSpec
+from helpers import DISPLACEMENTS, max_error
 
 COMMITTED = DEFAULT_DEST / ssp.DEFAULT_SSP_NAME
-DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u")
 
 
-def max_error(res, signals=DISPLACEMENTS):
-    ref = reference.solve(RoadSpec(), res.time)
-    return max(float(np.max(np.abs(res[s] - ref[s]))) for s in signals)
+def ref_error(res, signals=DISPLACEMENTS):
+    """Largest gap of ``signals`` to the exact reference of the default case [m]."""
+    return max_error(res, reference.solve(RoadSpec(), res.time), signals)
 
 
 def test_committed_ssp_is_not_stale(tmp_path):
@@ -123,8 +123,8 @@ def test_runs_in_libcosim_with_the_fixed_step_master_error(fmpy_rows):
     lc = ssp.simulate_libcosim(COMMITTED)
     n = int(round(RoadSpec().default_stop_time / 1e-3))
     assert len(lc.time) == n + 1 and lc.meta["comm_step"] == 1e-3   # the annotation's step
-    assert max_error(lc) < 5e-9                          # measured 3.4e-9 m
-    assert 5e-9 < max_error(lc, ("tire_deflection",)) < 1.2e-8   # left-hand feedthrough
+    assert ref_error(lc) < 5e-9                          # measured 3.4e-9 m
+    assert 5e-9 < ref_error(lc, ("tire_deflection",)) < 1.2e-8   # left-hand feedthrough
     # fmpy's rows, moved to the time their values belong to, are libcosim's rows 1..n
     m = min(n, len(fmpy_rows.time))
     for s in (*DISPLACEMENTS, "tire_deflection", "a_u", "z_y"):
@@ -135,8 +135,8 @@ def test_runs_in_fmpy_simulate_ssp_and_its_time_stamps_are_one_step_early(fmpy_r
     res = fmpy_rows
     n = int(round(RoadSpec().default_stop_time / 1e-3))
     assert len(res.time) in (n, n + 1) and res.time[0] == 0.0   # no row for the initial state
-    as_stamped = max_error(res)
-    moved = max_error(Result(time=res.time + 1e-3, signals=res.signals))
+    as_stamped = ref_error(res)
+    moved = ref_error(Result(time=res.time + 1e-3, signals=res.signals))
     assert 5e-4 < as_stamped < 5e-3                      # measured 1.1e-3 m
     assert moved < 5e-9                                  # measured 3.4e-9 m
 
