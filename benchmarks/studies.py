@@ -1,10 +1,16 @@
 #!/usr/bin/env python3
 """Wall time of the full ``qcfmu paper`` workload, cases per second, 2-vs-1 worker speed-up.
 
-Measured in the same run, each as a fresh ``python -m qcfmu paper`` process
-into its own empty folder (start-up, imports, figures and report included):
-  - ``--workers 1`` (in-process) and ``--workers 2`` (process pool), and all
+Measured in the same run, each as a fresh ``python -m qcfmu`` process into
+its own empty folder (start-up, imports, figures and report included):
+  - ``paper`` (with its ISO 8608 roughness study, ``--roughness quick``) with
+    ``--workers 1`` (in-process) and ``--workers 2`` (process pool), and all
     cores if there are more than 2;
+  - the baseline of a roughness study run serially after the others:
+    ``paper --roughness none --workers 2`` plus ``study roughness`` on the
+    same quick grid with ``--workers 1``; the ratio of ``paper`` on 2 workers
+    to that sum shows what running the roughness cases on the shared pool
+    gains;
   - the cost of one case split into co-simulation, exact reference, metrics
     and comfort, in this process, on a sample of cases.
 Prints the wall times, cases per second, the speed-up 1 -> 2 workers as a
@@ -27,20 +33,30 @@ import time
 QUICK = ["--speeds", "5:40:5", "--dampings", "500:3000:250"]
 
 
-def paper(workers: int, extra: list[str]) -> tuple[float, int, str]:
+#: The grid of ``qcfmu paper --roughness quick`` as ``qcfmu study roughness`` options.
+ROUGHNESS_QUICK = ["--speeds", "30,60,90", "--seeds", "0,1", "--classes", "A-E"]
+
+
+def qcfmu(command: list[str], workers: int, extra: list[str]) -> tuple[float, int, str]:
+    """(wall [s], rows written, last line of stdout) of one fresh ``qcfmu`` process."""
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
-        out = os.path.join(tmp, "paper")
+        out = os.path.join(tmp, "out")
         t0 = time.perf_counter()
-        r = subprocess.run([sys.executable, "-m", "qcfmu", "paper", "--out", out,
-                            "--workers", str(workers), "--no-progress", "--roughness", "none",
-                            *extra],
+        r = subprocess.run([sys.executable, "-m", "qcfmu", *command, "--out", out,
+                            "--workers", str(workers), "--no-progress", *extra],
                            capture_output=True, text=True)
         wall = time.perf_counter() - t0
         if r.returncode not in (0, 1):
-            sys.exit(f"qcfmu paper --workers {workers} failed:\n{r.stderr}")
+            sys.exit(f"qcfmu {' '.join(command)} --workers {workers} failed:\n{r.stderr}")
         n = sum(max(0, len(open(os.path.join(out, f)).read().splitlines()) - 1)
-                for f in ("speed.csv", "damping.csv"))
+                for f in ("speed.csv", "damping.csv", "roughness.csv",
+                          os.path.join("roughness", "roughness.csv"))
+                if os.path.exists(os.path.join(out, f)))
     return wall, n, r.stdout.strip().splitlines()[-1]
+
+
+def paper(workers: int, extra: list[str]) -> tuple[float, int, str]:
+    return qcfmu(["paper"], workers, extra)
 
 
 def _burn(n: int = 10_000_000) -> float:
@@ -141,9 +157,18 @@ def main():
         print(f"paper, {w} worker(s): {wall:7.2f} s wall, {n} cases, {n / wall:6.2f} cases/s"
               f"   [{last}]")
     if 2 in runs:
-        target = " (target <= 20 s)" if not args.quick and args.validation == "full" else ""
-        print(f"wall time, 2 workers:   {runs[2]:7.2f} s{target}")
-        print(f"speed-up 1 -> 2 workers: {runs[1] / runs[2]:6.2f} x (target >= 1.7)")
+        full = not args.quick and args.validation == "full"
+        target = " (target <= 20 s)" if full else ""
+        verdict = ("" if not full else " - met" if runs[2] <= 20.0 else " - NOT met")
+        print(f"wall time, 2 workers:   {runs[2]:7.2f} s{target}{verdict}")
+        print(f"speed-up 1 -> 2 workers: {runs[1] / runs[2]:6.2f} x (target >= 1.7)"
+              f"{' - met' if runs[1] / runs[2] >= 1.7 else ' - NOT met'}")
+        base, nb, _ = paper(2, extra + ["--roughness", "none"])
+        serial, nr, _ = qcfmu(["study", "roughness"], 1, ROUGHNESS_QUICK)
+        print(f"baseline, roughness serial after the rest: paper --roughness none {base:.2f} s "
+              f"({nb} cases) + study roughness --workers 1 {serial:.2f} s ({nr} cases) = "
+              f"{base + serial:.2f} s; paper on the shared pool / baseline: "
+              f"{runs[2] / (base + serial):.2f}")
     sw, sc, pw, pc = pool_overhead()
     print(f"40 cases in-process: {sw:.2f} s wall, {sc:.2f} s task CPU; 2-worker pool: {pw:.2f} s "
           f"wall, {pc:.2f} s task CPU (CPU ratio pool/serial {pc / sc:.2f}; wall speed-up "
