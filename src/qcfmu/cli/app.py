@@ -24,8 +24,10 @@ from qcfmu.cli import comfort as comfort_cli
 from qcfmu.cli import frequency as frequency_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
-from qcfmu.cli.options import UsageError, add_case_options, case_from_args, parameter_table
-from qcfmu.core.parameters import DEFAULT_STEP, ParameterError, car_parameters, parse_assignment
+from qcfmu.cli.options import (UsageError, add_case_options, add_comm_step_option,
+                               add_fmu_options, add_out_option, add_param_option, case_from_args,
+                               comm_step_from_args, params_from_args)
+from qcfmu.core.parameters import ParameterError, car_parameters
 
 
 def _check_out(path: str) -> Path:
@@ -56,7 +58,7 @@ def _run_progress(desc: str, unit: str):
 
 def _warn_if_before_profile(command: str, road, stop: float) -> None:
     """Warn (stderr) when the run ends before the wheel reaches the road profile."""
-    if stop <= road.t_enter:
+    if math.isfinite(stop) and 0 < stop <= road.t_enter:   # (a bad stop time is refused later)
         print(f"qcfmu {command}: warning: the run ends at {stop:g} s, before the wheel reaches "
               f"the road profile at t = {road.t_enter:g} s (--distance {road.distance:g} m at "
               f"{road.speed_kmh:g} km/h): every output is zero; give a later --stop-time or "
@@ -69,13 +71,13 @@ def _cmd_reference(args) -> int:
     road, params = case_from_args(args)
     out = _check_out(args.out)
     stop = road.default_stop_time if args.stop_time is None else args.stop_time
-    _warn_if_before_profile("reference", road, stop)
     with _run_progress("reference", "sample") as progress:
         res = reference.solve(road, reference.output_times(stop, args.step), params,
                               progress=progress)
     res.to_csv(out)
     print(f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
           f"{road.speed_kmh:g} km/h)")
+    _warn_if_before_profile("reference", road, stop)
     return 0
 
 
@@ -84,18 +86,14 @@ def _cmd_simulate(args) -> int:
 
     road, params = case_from_args(args)
     out = _check_out(args.out)
-    h = args.comm_step
-    for opt, value, what in (("--comm-step", h, "communication step"),
-                             ("--step", args.step, "output interval")):
-        if not (math.isfinite(value) and value > 0):
-            raise UsageError(f"{opt}: {what} = {value!r} s is outside its allowed range "
-                             f"(0, inf) s")
+    h = comm_step_from_args(args)
+    if not (math.isfinite(args.step) and args.step > 0):
+        raise UsageError(f"--step: output interval = {args.step!r} s is outside its allowed "
+                         f"range (0, inf) s")
     ratio = args.step / h
     every = int(round(ratio))
     if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
         raise UsageError(f"--step {args.step:g} must be a whole multiple of --comm-step {h:g}")
-    if args.stop_time is not None:
-        _warn_if_before_profile("simulate", road, args.stop_time)
     stack = contextlib.ExitStack()
     engine = cosim
     if args.engine == "libcosim":
@@ -109,6 +107,8 @@ def _cmd_simulate(args) -> int:
     res.to_csv(out)
     print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step "
           f"{h:g} s)")
+    if args.stop_time is not None:
+        _warn_if_before_profile("simulate", road, args.stop_time)
     return 0
 
 
@@ -130,8 +130,7 @@ def _cmd_validate(args) -> int:
 def _cmd_modes(args) -> int:
     from qcfmu.reference import free_body_warning, modes_markdown
 
-    overrides = dict(parse_assignment(a) for a in args.param)
-    params = car_parameters(overrides)
+    params = car_parameters(params_from_args(args))
     print(modes_markdown(params))
     warning = free_body_warning(params)
     if warning:
@@ -189,7 +188,6 @@ def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
     from qcfmu.fmu.build import DEFAULT_DEST
 
     parser = Parser(
@@ -201,35 +199,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reference", help="exact solution of the model to CSV")
     add_case_options(p)
-    p.add_argument("--out", default="reference.csv", metavar="FILE.csv", help="output CSV")
+    add_out_option(p, "reference.csv", kind="file")
     p.set_defaults(func=_cmd_reference)
 
     def fmu_options(q):
-        q.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
-        q.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
+        add_fmu_options(q)
         q.add_argument("--engine", choices=("fmpy", "libcosim"), default="fmpy",
                        help="co-simulation master: fmpy (qcfmu.cosim.master, lands steps on the road's "
                             "breakpoints) or libcosim (OSP, fixed-step Jacobi; default fmpy)")
 
     p = sub.add_parser("simulate", help="co-simulate RoadProfile.fmu -> QuarterCar.fmu to CSV")
     add_case_options(p)
-    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication step [s] (default {DEFAULT_STEP:g})")
-    p.add_argument("--out", default="simulate.csv", metavar="FILE.csv", help="output CSV")
+    add_comm_step_option(p)
+    add_out_option(p, "simulate.csv", kind="file")
     fmu_options(p)
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("validate", help="co-simulation against the exact reference; plots")
-    p.add_argument("--out", default="results/validation", metavar="DIR",
-                   help="folder for the report and plots (created)")
+    add_out_option(p, "results/validation", what="folder for the report and plots (created)")
     p.add_argument("--quick", action="store_true", help="fewer cases and step sizes")
     fmu_options(p)
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode shapes of the car",
-                       epilog=parameter_table(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a car parameter (repeatable)")
+    p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode shapes of the car")
+    add_param_option(p)
     p.set_defaults(func=_cmd_modes)
 
     p = sub.add_parser("build", help="build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu")
