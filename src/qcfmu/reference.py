@@ -36,8 +36,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from qcfmu.core.parameters import GRAVITY, car_parameters
-from qcfmu.results import COLUMNS, Result
 from qcfmu.core.road import RoadSpec
+from qcfmu.results import COLUMNS, Result
 
 _SNAP = 1.0e-9
 

@@ -71,7 +71,7 @@ def progress_bar(total: float | None = None, desc: str = "", unit: str = "it",
     """
     import sys
 
-    from tqdm import tqdm   # optional-looking but declared: imported only when a bar is wanted
+    from tqdm import tqdm  # optional-looking but declared: imported only when a bar is wanted
 
     kw.setdefault("leave", False)
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True,
@@ -138,6 +138,24 @@ def check_writable_dir(path: str | os.PathLike, what: str = "output directory",
     return path
 
 
+def _create_temporary(folder: Path, prefix: str) -> tuple[int, str]:
+    """(fd, path) of a new file in ``folder`` with the mode the umask gives (0644 for 022).
+
+    ``tempfile.mkstemp`` makes 0600 files, which a rename would keep: colleagues
+    could not read the results.  This creates the file exclusively (O_EXCL)
+    with mode 0666, which the kernel masks with the umask, as ``open`` does.
+    """
+    import secrets
+
+    for _ in range(100):
+        name = str(folder / f"{prefix}{secrets.token_hex(4)}.tmp")
+        try:
+            return os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), name
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"cannot create a temporary file in {str(folder)!r}")
+
+
 def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> Path:
     """Write ``data`` to ``path`` via a temporary file beside it and a rename.
 
@@ -145,11 +163,12 @@ def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> 
 
     Readers see the old file or the new one, never a half-written one; on any
     error the temporary file is removed and the old file is left as it was.
-    PermissionError if the directory is not writable.
+    The file gets the mode the umask gives (as ``open`` would).  PermissionError
+    if the directory is not writable.
     """
     path, parent = _file_target(path, "output file")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
+        fd, tmp = _create_temporary(parent, f".{path.name}.")
     except OSError as exc:
         raise PermissionError(f"cannot write {str(path)!r}: directory {str(parent)!r} is not "
                               f"writable ({exc.strerror or exc})") from None

@@ -21,13 +21,21 @@ import threading
 from pathlib import Path
 
 from qcfmu.cli import comfort as comfort_cli
-from qcfmu.cli import optimize as optimize_cli
 from qcfmu.cli import frequency as frequency_cli
+from qcfmu.cli import optimize as optimize_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
-from qcfmu.cli.options import (UsageError, add_case_options, add_comm_step_option,
-                               add_fmu_options, add_out_option, add_param_option, case_from_args,
-                               comm_step_from_args, params_from_args)
+from qcfmu.cli.options import (
+    UsageError,
+    add_case_options,
+    add_comm_step_option,
+    add_fmu_options,
+    add_out_option,
+    add_param_option,
+    case_from_args,
+    comm_step_from_args,
+    params_from_args,
+)
 from qcfmu.core.parameters import ParameterError, car_parameters
 
 

@@ -25,7 +25,6 @@ tests/test_fmu_build.py fails when the committed FMUs under fmus/ are stale.
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import sys
 import tempfile
@@ -147,17 +146,22 @@ def _documentation(info: FmuInfo) -> dict[str, bytes]:
 
 
 def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    with zipfile.ZipFile(tmp, "w") as zf:
-        for name in sorted(entries):
-            zi = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
-            zi.compress_type = zipfile.ZIP_DEFLATED
-            zi.external_attr = (0o644 << 16)
-            zi.create_system = 3
-            zf.writestr(zi, entries[name], compresslevel=9)
-    tmp.replace(path)
+    """Write the archive beside ``path``, then rename; the mode is the umask's (not 0600)."""
+    import secrets
+
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        with zipfile.ZipFile(tmp, "x") as zf:
+            for name in sorted(entries):
+                zi = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
+                zi.compress_type = zipfile.ZIP_DEFLATED
+                zi.external_attr = (0o644 << 16)
+                zi.create_system = 3
+                zf.writestr(zi, entries[name], compresslevel=9)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def build_one(identifier: str, dest: Path) -> Path:

@@ -57,7 +57,6 @@ import csv
 import io
 import json
 import math
-import os
 import pickle
 import sys
 import time
@@ -717,17 +716,9 @@ def _make_algorithm(setup: Setup):
 
 def _save_checkpoint(path: Path, algo, generation: int) -> None:
     """Pickle the algorithm (population, random generator) atomically: temporary file, rename."""
-    import tempfile
+    from qcfmu.results import write_atomic
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            pickle.dump({"generation": generation, "algorithm": algo}, fh)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(path, pickle.dumps({"generation": generation, "algorithm": algo}))
 
 
 def _load_checkpoint(path: Path, setup: Setup):
