@@ -564,7 +564,7 @@ def _parse(col: str, text: str):
 
 def write_csv(path: Path, columns: Sequence[str], rows: Sequence[Mapping]) -> Path:
     """All ``rows`` to ``path`` atomically (floats with repr: they read back bit for bit)."""
-    from qcfmu.studies.store import _atomic_write
+    from qcfmu.results import write_atomic as _atomic_write
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -602,7 +602,8 @@ class EvaluationStore:
     """
 
     def __init__(self, out: Path, setup: Setup, restart: bool = False):
-        from qcfmu.studies.store import _atomic_write, settings_diff
+        from qcfmu.results import write_atomic as _atomic_write
+        from qcfmu.studies.store import settings_diff
 
         self.path = out / "evaluations.csv"
         self.settings_path = out / "evaluations.settings.json"
