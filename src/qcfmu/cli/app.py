@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from qcfmu.cli import comfort as comfort_cli
+from qcfmu.cli import frequency as frequency_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
 from qcfmu.cli.options import (UsageError, add_case_options, add_comm_step_option,
@@ -75,7 +76,6 @@ def _cmd_simulate(args) -> int:
 
 def _cmd_validate(args) -> int:
     from qcfmu import validate
-
     from qcfmu.results import check_writable_dir
 
     try:   # before the (long) validation, not after it
@@ -97,7 +97,7 @@ def _cmd_modes(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    from qcfmu.fmu.build import build_all
+    from qcfmu.cosim.artefacts import build_all
 
     for path in build_all(args.dest):
         print(f"built {path}")
@@ -147,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_build)
 
     comfort_cli.register(sub)
+    frequency_cli.register(sub)
     study_cli.register(sub)
     ssp_cli.register(sub)
     return parser

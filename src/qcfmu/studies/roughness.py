@@ -50,7 +50,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from qcfmu import metrics
-from qcfmu.comfort import comfort_bands, weighted
+from qcfmu.comfort import check_sample_interval, comfort_bands, weighted
 from qcfmu.core import iso8608
 from qcfmu.core.parameters import (DEFAULT_STEP, ParameterError, car_parameters, check_comm_step,
                                    check_speed_kmh, road_spec, static_tire_deflection)
@@ -223,8 +223,10 @@ def make_spec(speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
     if unknown:
         raise ParameterError(f"road option(s) {', '.join(unknown)} unknown; allowed: "
                              f"{', '.join(ROAD_OPTIONS)}")
+    comm_step = check_comm_step(comm_step)
+    check_sample_interval(comm_step)       # a_w_head: the Wk-weighted head acceleration
     spec = RoughnessSpec(codes, speeds, seeds, duration, warmup, car_parameters(params),
-                         check_comm_step(comm_step), str(car_fmu or CAR_FMU),
+                         comm_step, str(car_fmu or CAR_FMU),
                          str(road_fmu or ROAD_FMU), tuple(sorted(extra.items())), folder)
     for case in spec.cases():
         case.road()           # a bad option or combination raises here, before any run
