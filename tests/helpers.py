@@ -1,8 +1,25 @@
-"""Helpers shared by the test modules (import as ``from helpers import ...``)."""
+"""Helpers shared by the test modules (import as ``from helpers import ...``).
+
+- :func:`max_error`: the largest gap between two runs;
+- :func:`assert_cli_error`: the one-line error of the command line;
+- :class:`RawFmu`: an FMU instance driven through the raw FMI 2 C functions
+  (the ``raw_car`` / ``raw_road`` fixtures of conftest.py).
+"""
 
 from __future__ import annotations
 
 import numpy as np
+from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
+
+from qcfmu.cosim import master as cosim
+from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE
+
+#: FMI 2 status codes.
+OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
+#: Value references by name (the interface's order).
+CAR_VR = {v.name: i for i, v in enumerate(QUARTER_CAR)}
+ROAD_VR = {v.name: i for i, v in enumerate(ROAD_PROFILE)}
+H = 1e-3
 
 #: The four body displacements [m].
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u")
@@ -24,3 +41,84 @@ def assert_cli_error(err: str, needle: str, out: str = "") -> str:
     assert lines[0].startswith("qcfmu ") and ": error: " in lines[0], err
     assert needle in lines[0], (needle, err)
     return lines[0]
+
+
+def vrs(refs) -> tuple:
+    """(fmi2ValueReference array, count) of a list of value references."""
+    return (fmi2ValueReference * len(refs))(*refs), len(refs)
+
+
+def reals(values):
+    """An fmi2Real array of ``values``."""
+    return (fmi2Real * len(values))(*values)
+
+
+class RawFmu:
+    """An FMU instance driven through the raw FMI 2 C functions, with its log.
+
+    ``cosim._Instance`` loads the FMU (an fmpy FMU2Slave) and collects the
+    FMU's log messages; :meth:`call` calls one C function with the component.
+    """
+
+    def __init__(self, path, name, vr):
+        self.inst = cosim._Instance(path, name)
+        self.vr = vr
+        self.f = self.inst.slave._functions
+        self.c = self.inst.c
+        self.t = 0.0
+
+    @property
+    def messages(self) -> list[str]:
+        """The FMU's log messages since the last :meth:`call` that cleared them."""
+        return self.inst.messages
+
+    @property
+    def log(self) -> str:
+        return " | ".join(self.inst.messages)
+
+    def call(self, fn, *args, keep_log: bool = False):
+        """The status of C function ``fn`` (e.g. ``"fmi2DoStep"``); clears the log first."""
+        if not keep_log:
+            self.inst.messages.clear()
+        return self.f[fn](self.c, *args)
+
+    def refs(self, *names_or_vrs):
+        return vrs([self.vr[n] if isinstance(n, str) else n for n in names_or_vrs])
+
+    def set_real(self, name, value):
+        refs, n = self.refs(name)
+        return self.call("fmi2SetReal", refs, n, reals([value]))
+
+    def set_integer(self, name, value):
+        refs, n = self.refs(name)
+        return self.call("fmi2SetInteger", refs, n, (fmi2Integer * 1)(value))
+
+    def get_real(self, *names):
+        refs, n = self.refs(*names)
+        out = (fmi2Real * n)()
+        st = self.call("fmi2GetReal", refs, n, out)
+        return st, list(out)
+
+    def setup(self, start=0.0):
+        self.t = start
+        return self.call("fmi2SetupExperiment", 0, 0.0, start, 0, 0.0)
+
+    def init(self, start=0.0, **values):
+        """Reset, set values (Real unless int), set up, enter and exit initialisation."""
+        assert self.call("fmi2Reset") == OK
+        for name, value in values.items():
+            st = (self.set_integer if isinstance(value, int) else self.set_real)(name, value)
+            assert st == OK, self.log
+        assert self.setup(start) == OK, self.log
+        assert self.call("fmi2EnterInitializationMode") == OK, self.log
+        return self.call("fmi2ExitInitializationMode")
+
+    def step(self, h=H, t=None):
+        t = self.t if t is None else t
+        st = self.call("fmi2DoStep", t, h, 1)
+        if st == OK:
+            self.t = t + h
+        return st
+
+    def close(self) -> None:
+        self.inst.close()

@@ -7,8 +7,9 @@ every later doStep (docs/faults.md).  Every case here checks: the status of
 each call (never Error/Fatal), the message (naming the variable, the value
 and the allowed range), and that fmi2Reset brings back a working instance.
 
-The instances are raw fmpy FMU2Slave objects (via cosim._Instance, which
-collects the FMU's log messages), driven with the FMI C functions directly.
+The instances are the shared raw-FMI driver (helpers.RawFmu: an fmpy
+FMU2Slave via cosim._Instance, which collects the FMU's log messages), driven
+with the FMI C functions directly.
 """
 
 from __future__ import annotations
@@ -22,89 +23,23 @@ import pytest
 from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
 
 from qcfmu.cosim import master as cosim
-from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE
+from helpers import DISCARD, H, OK
+from qcfmu.fmu.interface import QUARTER_CAR
 from qcfmu.core.car import CarModel
 from qcfmu.core.parameters import car_parameters
 from qcfmu.core.road import Road, RoadSpec
 
-OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
-CAR_VR = {v.name: i for i, v in enumerate(QUARTER_CAR)}
-ROAD_VR = {v.name: i for i, v in enumerate(ROAD_PROFILE)}
 NAN, INF = math.nan, math.inf
-H = 1e-3
-
-
-class Fmu:
-    """An FMU instance driven through the raw FMI 2 C functions, with its log."""
-
-    def __init__(self, path, name, vr):
-        self.inst = cosim._Instance(path, name)
-        self.vr = vr
-        self.f = self.inst.slave._functions
-        self.c = self.inst.c
-        self.t = 0.0
-
-    @property
-    def log(self):
-        return " | ".join(self.inst.messages)
-
-    def call(self, fn, *args):
-        self.inst.messages.clear()
-        return self.f[fn](self.c, *args)
-
-    def refs(self, *names_or_vrs):
-        vrs = [self.vr[n] if isinstance(n, str) else n for n in names_or_vrs]
-        return (fmi2ValueReference * len(vrs))(*vrs), len(vrs)
-
-    def set_real(self, name, value):
-        refs, n = self.refs(name)
-        return self.call("fmi2SetReal", refs, n, (fmi2Real * 1)(value))
-
-    def set_integer(self, name, value):
-        refs, n = self.refs(name)
-        return self.call("fmi2SetInteger", refs, n, (fmi2Integer * 1)(value))
-
-    def get_real(self, *names):
-        refs, n = self.refs(*names)
-        out = (fmi2Real * n)()
-        st = self.call("fmi2GetReal", refs, n, out)
-        return st, list(out)
-
-    def setup(self, start=0.0):
-        self.t = start
-        return self.call("fmi2SetupExperiment", 0, 0.0, start, 0, 0.0)
-
-    def init(self, start=0.0, **values):
-        """Reset, set values (Real unless int), set up, enter and exit initialisation."""
-        assert self.call("fmi2Reset") == OK
-        for name, value in values.items():
-            st = (self.set_integer if isinstance(value, int) else self.set_real)(name, value)
-            assert st == OK, self.log
-        assert self.setup(start) == OK, self.log
-        assert self.call("fmi2EnterInitializationMode") == OK, self.log
-        st = self.call("fmi2ExitInitializationMode")
-        return st
-
-    def step(self, h=H, t=None):
-        t = self.t if t is None else t
-        st = self.call("fmi2DoStep", t, h, 1)
-        if st == OK:
-            self.t = t + h
-        return st
 
 
 @pytest.fixture(scope="module")
-def car():
-    fmu = Fmu(cosim.CAR_FMU, "faultcar", CAR_VR)
-    yield fmu
-    fmu.inst.close()
+def car(raw_car):
+    return raw_car
 
 
 @pytest.fixture(scope="module")
-def road():
-    fmu = Fmu(cosim.ROAD_FMU, "faultroad", ROAD_VR)
-    yield fmu
-    fmu.inst.close()
+def road(raw_road):
+    return raw_road
 
 
 def expected_car_run(n=50, z=0.01, params=None):

@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 import pytest
-from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
+from fmpy.fmi2 import fmi2Integer, fmi2Real
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
@@ -44,7 +44,7 @@ from qcfmu.fmu.interface import QUARTER_CAR
 from qcfmu.core.parameters import (CAR_PARAMETERS, ROAD_PARAMETERS, ParameterError, car_parameters)
 from qcfmu.results import COLUMNS
 from qcfmu.core.road import RoadSpec
-from helpers import max_error
+from helpers import CAR_VR, DISCARD, OK, max_error, reals as _reals, vrs
 
 # A numpy warning inside an FMU (it shares this interpreter) is a failure here: under this
 # filter it would surface as an "internal error" fault instead of a clear message.
@@ -226,27 +226,18 @@ def test_out_of_range_road_parameter_is_always_a_clear_error(bad):
 
 # -- 5. the FMU, through fmpy: out-of-range values and random call sequences -------------------
 
-OK, DISCARD = 0, 2
-CAR_VR = {v.name: i for i, v in enumerate(QUARTER_CAR)}
-
-
 @pytest.fixture(scope="module")
-def car():
-    inst = cosim._Instance(cosim.CAR_FMU, "propcar")
-    yield inst
-    inst.close()
+def car(raw_car):
+    return raw_car
 
 
-def _raw(inst, fn, *args):
-    return inst.slave._functions[fn](inst.c, *args)
+def _raw(fmu, fn, *args):
+    """One raw FMI call; the log accumulates (checked over a whole call sequence)."""
+    return fmu.call(fn, *args, keep_log=True)
 
 
-def _reals(values):
-    return (fmi2Real * len(values))(*values)
-
-
-def _vrs(vrs):
-    return (fmi2ValueReference * len(vrs))(*vrs)
+def _vrs(refs):
+    return vrs(refs)[0]
 
 
 def _good_run(inst):

@@ -23,6 +23,7 @@ from qcfmu.cli.options import (add_comm_step_option, add_fmu_options, add_out_op
                                add_param_option, add_running_options, comm_step_from_args,
                                params_from_args)
 from qcfmu.core.parameters import car_spec, road_spec
+from qcfmu.results import write_atomic
 from qcfmu.studies import roughness
 from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
 
@@ -268,7 +269,7 @@ def _roughness_into_report(res: dict, out: Path, report: Path) -> None:
              f"![ISO 8608 roughness study]({fig.as_posix()})\n\n" + res["markdown"].strip()
              + f"\n\n({res['runs']} co-simulations, run on the same pool as the bump studies; "
              f"files in `{fig.parent.as_posix()}/`.)\n")
-    report.write_text(text)
+    write_atomic(report, text)
 
 
 def _cmd_paper(args) -> int:

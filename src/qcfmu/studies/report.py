@@ -10,6 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 from pathlib import Path
 
+from qcfmu.results import write_atomic
 from qcfmu.studies import findings as _findings
 from qcfmu.studies.cases import file_digest
 from qcfmu.studies.figures import FIGURES, max_rel_gap
@@ -197,6 +198,4 @@ def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
     lines += ["## Files", ""] + [f"- `{_relative(s.path, out)}` ({len(s.rows)} rows), settings "
                                  f"in `{_relative(s.settings_path, out)}`"
                                  for s in summary.stores.values()]
-    path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_atomic(out / "report.md", "\n".join(lines) + "\n")
