@@ -337,7 +337,8 @@ def _figure(summary, codes, path: Path, weighting: str, n_seeds: int) -> Path:
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, title="ISO 8608", fontsize=8, loc="center right")
         fig.suptitle(f"ISO 8608 random roads: mean of {n_seeds} seeds (shaded: min to max over "
-                     f"the seeds)", fontsize=10)
+                     f"the seeds)" if n_seeds > 1 else "ISO 8608 random roads: one seed",
+                     fontsize=10)
         fig.tight_layout(rect=(0.0, 0.0, 0.9, 1.0))
         return save(fig, path)
 
