@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import argparse
-
-from qcfmu.cli.options import UsageError, parameter_table
-from qcfmu.core.parameters import car_parameters, parse_assignment
+from qcfmu.cli.options import UsageError, add_out_option, add_param_option, params_from_args
+from qcfmu.core.parameters import car_parameters
 
 
 def register(subparsers):
@@ -17,15 +15,12 @@ def register(subparsers):
                     "road) and of the head acceleration ((m/s2) per m) from the exact state "
                     "space, with the natural frequencies and the ISO 2631-1 Wk-weighted head "
                     "transmissibility. Writes DIR/frf.csv (frequency [Hz], <signal>_gain, "
-                    "<signal>_phase [deg]) and DIR/frf.png.",
-        epilog=parameter_table(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="results/frf", metavar="DIR",
-                   help="output folder (created; default results/frf)")
+                    "<signal>_phase [deg]) and DIR/frf.png.")
+    add_out_option(p, "results/frf", what="output folder (created)")
     p.add_argument("--frequencies", default=None, metavar="FMIN:FMAX[:N] | F1,F2,...",
                    help="log-spaced band FMIN to FMAX Hz with N points (default 0.1:80:400), "
                         "or a comma-separated list of frequencies [Hz]")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a car parameter, e.g. --param K_s=15000 (repeatable)")
+    add_param_option(p)
     p.set_defaults(func=_cli_frf)
     return p
 
@@ -53,7 +48,7 @@ def _cli_frf(args) -> int:
     from qcfmu.plots import frequency_response as plot_frf
     from qcfmu.results import check_writable_dir
 
-    params = car_parameters(dict(parse_assignment(a) for a in args.param))
+    params = car_parameters(params_from_args(args))
     freqs = parse_frequencies(args.frequencies)
     try:
         out = check_writable_dir(args.out, "--out", create=True)

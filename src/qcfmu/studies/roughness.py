@@ -223,9 +223,10 @@ def make_spec(speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
     if unknown:
         raise ParameterError(f"road option(s) {', '.join(unknown)} unknown; allowed: "
                              f"{', '.join(ROAD_OPTIONS)}")
+    comm_step = check_comm_step(comm_step)
+    check_sample_interval(comm_step)       # a_w_head: the Wk-weighted head acceleration
     spec = RoughnessSpec(codes, speeds, seeds, duration, warmup, car_parameters(params),
-                         check_sample_interval(check_comm_step(comm_step)),  # a_w: weighted
-                         str(car_fmu or CAR_FMU),
+                         comm_step, str(car_fmu or CAR_FMU),
                          str(road_fmu or ROAD_FMU), tuple(sorted(extra.items())), folder)
     for case in spec.cases():
         case.road()           # a bad option or combination raises here, before any run
@@ -336,7 +337,8 @@ def _figure(summary, codes, path: Path, weighting: str, n_seeds: int) -> Path:
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, title="ISO 8608", fontsize=8, loc="center right")
         fig.suptitle(f"ISO 8608 random roads: mean of {n_seeds} seeds (shaded: min to max over "
-                     f"the seeds)", fontsize=10)
+                     f"the seeds)" if n_seeds > 1 else "ISO 8608 random roads: one seed",
+                     fontsize=10)
         fig.tight_layout(rect=(0.0, 0.0, 0.9, 1.0))
         return save(fig, path)
 
