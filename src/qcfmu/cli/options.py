@@ -15,9 +15,18 @@ from __future__ import annotations
 
 import argparse
 
-from qcfmu.core.parameters import (CAR_PARAMETERS, DEFAULT_STEP, MAX_COMM_STEP, PROFILES,
-                                   SETTLE_TIME, ParameterError, car_parameters, check_comm_step,
-                                   parse_assignment, road_spec)
+from qcfmu.core.parameters import (
+    CAR_PARAMETERS,
+    DEFAULT_STEP,
+    MAX_COMM_STEP,
+    PROFILES,
+    SETTLE_TIME,
+    ParameterError,
+    car_parameters,
+    check_comm_step,
+    parse_assignment,
+    road_spec,
+)
 
 
 class UsageError(ValueError):

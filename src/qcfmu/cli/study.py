@@ -19,9 +19,15 @@ import shlex
 import sys
 from pathlib import Path
 
-from qcfmu.cli.options import (add_comm_step_option, add_fmu_options, add_out_option,
-                               add_param_option, add_running_options, comm_step_from_args,
-                               params_from_args)
+from qcfmu.cli.options import (
+    add_comm_step_option,
+    add_fmu_options,
+    add_out_option,
+    add_param_option,
+    add_running_options,
+    comm_step_from_args,
+    params_from_args,
+)
 from qcfmu.core.parameters import car_spec, road_spec
 from qcfmu.results import write_atomic
 from qcfmu.studies import roughness
@@ -138,6 +144,9 @@ def register(subparsers) -> None:
                    help="ISO 8608 random-road study in the report (the study the paper did not "
                         "do): quick = classes A-E at 30, 60, 90 km/h, seeds 0 and 1; full = "
                         "`qcfmu study roughness` defaults (default quick)")
+    p.add_argument("--optimize", choices=("quick", "none"), default="quick",
+                   help="a short multi-objective optimisation of suspension and seat in the "
+                        "report (quick: a small NSGA-II budget; `qcfmu optimize` for more)")
     _common(p, "results/paper")
     p.set_defaults(func=_cmd_paper)
 
@@ -275,6 +284,17 @@ def _roughness_into_report(res: dict, out: Path, report: Path) -> None:
     write_atomic(report, text)
 
 
+def _optimization_into_report(args, out: Path, report: Path) -> None:
+    """Run the small optimisation into out/optimize and append its section to report.md."""
+    from qcfmu.studies.optimize_report import paper_section
+
+    text, _ = paper_section(out / "optimize", params_from_args(args),
+                            workers=args.workers, progress=not args.no_progress,
+                            car_fmu=args.car_fmu, road_fmu=args.road_fmu)
+    write_atomic(report, report.read_text() + "\n" + text)
+    print(f"wrote {out / 'optimize' / 'report.md'}")
+
+
 def _cmd_paper(args) -> int:
     from qcfmu.studies.findings import evaluate
     from qcfmu.studies.report import write_report
@@ -294,6 +314,8 @@ def _cmd_paper(args) -> int:
         _print_rows(rspec.name, summary)
         _roughness_into_report(res, out, report)
         files.append(Path(res["figure"]))
+    if getattr(args, "optimize", "none") != "none":
+        _optimization_into_report(args, out, report)
     rows = {s.name: summary.rows(s.name) for s in specs}
     _print_findings(evaluate(rows.get("speed"), rows.get("damping")))
     if summary.validation is not None:
