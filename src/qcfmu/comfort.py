@@ -243,9 +243,10 @@ def check_sample_interval(h: float, option: str = "--comm-step",
     top = max_sample_interval(w)
     if not (isinstance(h, (int, float)) and math.isfinite(h) and 0 < h <= top * (1 + 1e-12)):
         raise ParameterError(
-            f"{option} = {h!r} s is outside its allowed range (0, {top:g}] s: the comfort "
-            f"columns (ISO 2631-1 weighting {w.name}) need a sample rate of at least "
-            f"{min_sample_rate(w):g} Hz, so the largest step is {top:g} s")
+            f"{option}: communication step = {h!r} s is outside its allowed range "
+            f"(0, {top:g}] s here: the comfort columns (ISO 2631-1 weighting {w.name}) need a "
+            f"sample rate of at least {min_sample_rate(w):g} Hz, so the largest step is "
+            f"{top:g} s")
     return float(h)
 
 

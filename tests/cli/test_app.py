@@ -141,3 +141,18 @@ def test_comfort_of_a_study_table_says_it_is_not_a_time_history(tmp_path, capsys
     other.write_text("time,a_h\n0.0,x\n")
     assert cli.main(["comfort", str(other), "--signal", "a_h"]) == 2
     assert "holds a value that is not a number" in capsys.readouterr().err
+
+
+def test_comm_step_alone_sets_the_output_interval_too(tmp_path, capsys):
+    """--comm-step 0.01 without --step: no complaint about a --step the user did not type."""
+    out = tmp_path / "s.csv"
+    assert cli.main(["simulate", "--comm-step", "0.01", "--out", str(out)]) == 0
+    assert np.allclose(np.diff(read_csv(out)["time"]), 0.01)
+
+
+@pytest.mark.parametrize("argv", [["simulate"], ["study", "speed"], ["study", "roughness"]])
+def test_one_comm_step_limit_and_message_naming_the_command(argv, tmp_path, capsys):
+    assert cli.main([*argv, "--comm-step", "1", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"qcfmu {' '.join(argv)}: error: --comm-step: communication step = 1.0 s is "
+                   f"outside its allowed range (0, 0.1] s")

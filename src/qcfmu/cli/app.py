@@ -96,13 +96,15 @@ def _cmd_simulate(args) -> int:
     road, params = case_from_args(args)
     out = _check_out(args.out)
     h = comm_step_from_args(args)
-    if not (math.isfinite(args.step) and args.step > 0):
-        raise UsageError(f"--step: output interval = {args.step!r} s is outside its allowed "
+    step = h if args.step is None else args.step          # default: every communication step
+    if not (math.isfinite(step) and step > 0):
+        raise UsageError(f"--step: output interval = {step!r} s is outside its allowed "
                          f"range (0, inf) s")
-    ratio = args.step / h
+    ratio = step / h
     every = int(round(ratio))
     if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
-        raise UsageError(f"--step {args.step:g} must be a whole multiple of --comm-step {h:g}")
+        raise UsageError(f"--step: output interval = {step:g} s must be a whole multiple of "
+                         f"the communication step --comm-step {h:g} s")
     stack = contextlib.ExitStack()
     engine = cosim
     if args.engine == "libcosim":
@@ -223,7 +225,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_comm_step_option(p)
     add_out_option(p, "simulate.csv", kind="file")
     fmu_options(p)
-    p.set_defaults(func=_cmd_simulate)
+    p.set_defaults(func=_cmd_simulate, step=None)
+    for action in p._actions:
+        if "--step" in action.option_strings:
+            action.help = ("output interval [s], a whole multiple of --comm-step (default: the "
+                           "communication step, every step written)")
 
     p = sub.add_parser("validate", help="co-simulation against the exact reference; plots")
     add_out_option(p, "results/validation", what="folder for the report and plots (created)")
@@ -281,7 +287,8 @@ def main(argv: list[str] | None = None) -> int:
             status = 1
             msg = f"{type(exc).__name__}: {exc}"
         msg = " ".join(str(msg).split())     # one line, whatever the FMU's messages hold
-        print(f"qcfmu {args.command}: error: {msg}", file=sys.stderr)
+        where = " ".join(n for n in (args.command, getattr(args, "study", None)) if n)
+        print(f"qcfmu {where}: error: {msg}", file=sys.stderr)
         return status
 
 

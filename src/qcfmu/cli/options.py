@@ -104,11 +104,16 @@ def params_from_args(args) -> dict[str, float]:
     return dict(parse_assignment(a) for a in args.param)
 
 
-def add_comm_step_option(parser, what: str = "communication step") -> None:
-    """``--comm-step S``; read it with :func:`comm_step_from_args`."""
+def add_comm_step_option(parser, what: str = "communication step",
+                         top: float = MAX_COMM_STEP, why: str = "") -> None:
+    """``--comm-step S``; read it with :func:`comm_step_from_args`.
+
+    ``top``: the largest step the command accepts (the studies: what the comfort
+    weighting can filter), ``why`` says why it is below MAX_COMM_STEP.
+    """
     parser.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
                         help=f"{what} [s] (default {DEFAULT_STEP:g}; allowed "
-                             f"(0, {MAX_COMM_STEP:g}])")
+                             f"(0, {top:g}]{'; ' + why if why else ''})")
 
 
 def comm_step_from_args(args) -> float:

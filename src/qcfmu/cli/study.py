@@ -28,6 +28,7 @@ from qcfmu.cli.options import (
     comm_step_from_args,
     params_from_args,
 )
+from qcfmu.comfort import max_sample_interval
 from qcfmu.core.parameters import car_spec, road_spec
 from qcfmu.results import write_atomic
 from qcfmu.studies import roughness
@@ -52,7 +53,8 @@ def _common(p: argparse.ArgumentParser, out_default: str, bump: bool = True) -> 
                        metavar="M", help=f"distance of the wheel before the bump at t = 0 [m] "
                        f"(default 1; allowed {road_spec('distance').range_text()})")
     add_param_option(p, b, "a fixed car parameter")
-    add_comm_step_option(b, "communication and output step")
+    add_comm_step_option(b, "communication and output step", max_sample_interval(),
+                         "the comfort columns need >= 500 Hz")
     add_fmu_options(b)
 
 
