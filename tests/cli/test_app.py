@@ -75,3 +75,84 @@ def test_bad_input_exits_2_with_one_clear_line(args, needle):
     assert "Traceback" not in r.stderr
     assert needle in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_modes_lists_one_mode_per_body_and_warns_on_a_free_body(capsys):
+    assert cli.main(["modes"]) == 0
+    out, err = capsys.readouterr()
+    rows = [ln for ln in out.splitlines() if ln.startswith("| ") and ln[2].isdigit()]
+    assert len(rows) == 4 and not err                      # 4 degrees of freedom
+    assert "overdamped" in rows[2] and "sprung mass" in rows[0] and "wheel" in rows[3]
+    assert cli.main(["modes", "--param", "K_s=0", "--param", "C_s=0"]) == 0
+    out, err = capsys.readouterr()
+    assert "free body" in out
+    assert err.startswith("qcfmu modes: warning: the car has a free body") and "K_s = 0" in err
+
+
+@pytest.mark.parametrize("argv, head, needle", [
+    (["simulate", "--speed", "11.1"], "qcfmu simulate: error: unrecognized arguments: --speed 11.1",
+     "did you mean"),                              # no prefix matching: not --speed-kmh
+    (["paper", "--speed", "10"], "qcfmu paper: error: unrecognized arguments: --speed 10",
+     "--speeds"),
+    (["study", "damping", "--speeds", "5"], "qcfmu study damping: error: unrecognized",
+     "--speeds 5"),
+    (["simulate", "--speed-kmh", "abc"], "qcfmu simulate: error: argument --speed-kmh",
+     "invalid float value: 'abc'"),
+    (["study", "speed", "--workers", "x"], "qcfmu study speed: error: argument --workers",
+     "invalid int value"),
+    (["simulate", "--road", "iso8608", "--roughness", "Z"],
+     "qcfmu simulate: error: argument --roughness", "'Z' is outside its allowed range: 1..8 or A..H"),
+])
+def test_usage_errors_are_one_line_naming_the_subcommand(argv, head, needle, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith(head) and needle in err
+    assert err.rstrip().endswith(f"(see `{head.split(': error')[0]} --help`)")
+    assert "usage:" not in err
+
+
+def test_a_run_that_ends_before_the_profile_warns_in_simulate_and_comfort(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    assert cli.main(["reference", "--stop-time", "0.2", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "qcfmu reference: warning: the run ends at 0.2 s, before the wheel reaches" in err
+    assert cli.main(["simulate", "--stop-time", "0.2", "--out", str(out)]) == 0
+    assert "qcfmu simulate: warning: the run ends at 0.2 s" in capsys.readouterr().err
+    # comfort needs 500 Hz: the 1 ms default step gives 1 kHz
+    assert cli.main(["comfort", str(out), "--signal", "a_h"]) == 0
+    captured = capsys.readouterr()
+    assert "qcfmu comfort: warning: a_h in" in captured.err and "zero throughout" in captured.err
+    assert cli.main(["simulate", "--out", str(out)]) == 0             # the default: no warning
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_comfort_of_a_study_table_says_it_is_not_a_time_history(tmp_path, capsys):
+    table = tmp_path / "speed.csv"
+    table.write_text("length,speed_kmh,K_s,C_s,rms_a_h,aw_h,vdv_h,comfort_h\n"
+                     "1.0,10.0,20000.0,1649.03,0.5,0.4,0.9,a little uncomfortable\n")
+    assert cli.main(["comfort", str(table), "--signal", "rms_a_h"]) == 2
+    err = capsys.readouterr().err
+    assert "is a study table (one row per case), not a time history" in err
+    assert "aw_h, vdv_h, comfort_h" in err and len(err.strip().splitlines()) == 1
+    other = tmp_path / "text.csv"
+    other.write_text("time,a_h\n0.0,x\n")
+    assert cli.main(["comfort", str(other), "--signal", "a_h"]) == 2
+    assert "holds a value that is not a number" in capsys.readouterr().err
+
+
+def test_comm_step_alone_sets_the_output_interval_too(tmp_path, capsys):
+    """--comm-step 0.01 without --step: no complaint about a --step the user did not type."""
+    out = tmp_path / "s.csv"
+    assert cli.main(["simulate", "--comm-step", "0.01", "--out", str(out)]) == 0
+    assert np.allclose(np.diff(read_csv(out)["time"]), 0.01)
+
+
+@pytest.mark.parametrize("argv", [["simulate"], ["study", "speed"], ["study", "roughness"]])
+def test_one_comm_step_limit_and_message_naming_the_command(argv, tmp_path, capsys):
+    assert cli.main([*argv, "--comm-step", "1", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"qcfmu {' '.join(argv)}: error: --comm-step: communication step = 1.0 s is "
+                   f"outside its allowed range (0, 0.1] s")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 from pathlib import Path
 
+from qcfmu.results import write_atomic
 from qcfmu.studies import findings as _findings
 from qcfmu.studies.cases import file_digest
 from qcfmu.studies.figures import FIGURES, max_rel_gap
@@ -60,8 +61,9 @@ def _settings_section(specs, summary, command: str) -> list[str]:
 
 
 def _window_section(rows_by_study) -> list[str]:
-    lines = ["## Metric averaging window (SPEC section 3)", "",
-             "Every RMS value (and max, min, contact time) is taken over the window from the "
+    lines = ["## Metric averaging window (docs/metrics.md)", "",
+             "Every RMS value (the time-integral RMS; max, min and contact time alike) is taken "
+             "over the window from the "
              "moment the wheel meets the bump, t0 = d/v, to the end of the run, which is "
              "3 s after the wheel leaves the bump (t0 + L/v + 3 s).  The window therefore "
              "depends on the case; each CSV row records it (`window_start`, `window_end`, "
@@ -161,10 +163,15 @@ def _comfort_section(rows_by_study) -> list[str]:
     return lines + ["", "All rows are in the CSV files.", ""]
 
 
+def _relative(path: Path, out: Path) -> str:
+    path = Path(path)
+    return (path.relative_to(out) if path.is_relative_to(out) else path).as_posix()
+
+
 def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
     """Write ``out_dir/report.md`` for a finished run; returns its path."""
     out = Path(out_dir)
-    rows_by_study = {s.name: summary.stores[s.name].sorted_rows() for s in specs}
+    rows_by_study = {s.name: summary.rows(s.name) for s in specs}
     found = _findings.evaluate(rows_by_study.get("speed"), rows_by_study.get("damping"))
     failures = [f for s in summary.stores.values() for f in s.failures]
     lines = ["# Ride comfort and road holding of the 4-DOF quarter car: the paper's studies "
@@ -187,10 +194,8 @@ def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
     lines += _comfort_section(rows_by_study)
     if failures:
         lines += ["## Failed cases", ""] + [
-            f"- {f['study']} L={f['length']:g} m, v={f['speed_kmh']:g} km/h, K_s={f['K_s']:g}, "
-            f"C_s={f['C_s']:g}: {f['error']}" for f in failures] + [""]
-    lines += ["## Files", ""] + [f"- `{s.path.name}` ({len(s.rows)} rows), settings in "
-                                 f"`{s.settings_path.name}`" for s in summary.stores.values()]
-    path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+            f"- {f['study']} {f['case']}: {f['error']}" for f in failures] + [""]
+    lines += ["## Files", ""] + [f"- `{_relative(s.path, out)}` ({len(s.rows)} rows), settings "
+                                 f"in `{_relative(s.settings_path, out)}`"
+                                 for s in summary.stores.values()]
+    return write_atomic(out / "report.md", "\n".join(lines) + "\n")
