@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -43,27 +44,40 @@ def verdict(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
 
+def children_cpu() -> float:
+    """CPU seconds of the finished child processes (and the workers they waited for)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def run_cli(args: list[str], interrupt_after: float | None = None) -> tuple[float, str, int]:
+    def default_sigint():      # a shell's background job ignores SIGINT; Python then would too
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     t0 = time.perf_counter()
     p = subprocess.Popen([sys.executable, "-m", "qcfmu", "optimize", "--no-progress", *args],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True, preexec_fn=default_sigint)
     if interrupt_after is not None:
         try:
             p.wait(timeout=interrupt_after)
         except subprocess.TimeoutExpired:
-            p.send_signal(signal.SIGINT)
+            os.killpg(p.pid, signal.SIGINT)        # Ctrl-C: to the whole process group
     out, err = p.communicate()
     return time.perf_counter() - t0, out + err, p.returncode
 
 
-def budget(workers: int) -> tuple[float, int]:
+def budget(workers: int) -> tuple[float, int, float]:
+    """(wall [s], designs, CPU [s] of the run and its workers)."""
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
+        cpu = children_cpu()
         wall, text, code = run_cli(["--out", os.path.join(tmp, "o"), "--workers", str(workers),
                                     *BUDGET])
+        cpu = children_cpu() - cpu
         if code not in (0, 1):
             sys.exit(f"qcfmu optimize --workers {workers} failed:\n{text}")
         n = len((Path(tmp) / "o" / "evaluations.csv").read_text().splitlines()) - 1
-    return wall, n
+    return wall, n, cpu
 
 
 def evaluation_cost(n: int = 6) -> tuple[float, float]:
@@ -92,15 +106,18 @@ def evaluation_cost(n: int = 6) -> tuple[float, float]:
 def default_run() -> None:
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
         out = ["--out", os.path.join(tmp, "o"), "--workers", "2"]
+        cpu = children_cpu()
         w1, text1, code1 = run_cli(out, interrupt_after=45.0)
         w2, text2, code2 = run_cli(out)
-        resumed = "resumed" in text2 or "reused" in text2
+        cpu = children_cpu() - cpu
+        resumed = "generation(s) resumed" in text2
         total = w1 + w2
         print(f"default run, 2 workers: interrupted after {w1:.1f} s (exit {code1}), "
               f"continued in {w2:.1f} s (exit {code2}); total {total:.1f} s "
               f"(target <= 180 s: {verdict(total <= 180)}); continued instead of starting "
               f"over: {verdict(resumed and code1 == 130)}")
-        for line in text2.strip().splitlines()[:3]:
+        print(f"    CPU {cpu:.1f} s in all; on 2 idle cores at least {cpu / 2:.1f} s wall")
+        for line in [*text1.strip().splitlines()[-2:], *text2.strip().splitlines()[:3]]:
             print(f"    {line}")
 
 
@@ -112,9 +129,10 @@ def main():
     print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); free cores "
           f"for 2 busy processes: {free_cores():.2f} (2.00 = an idle machine)")
     runs = {w: budget(w) for w in (1, 2)}
-    for w, (wall, n) in runs.items():
+    for w, (wall, n, cpu) in runs.items():
         print(f"fixed budget ({' '.join(BUDGET)}), {w} worker(s): {wall:6.1f} s wall, {n} "
-              f"designs, {n / wall:5.2f} designs/s")
+              f"designs, {n / wall:5.2f} designs/s; CPU {cpu:.1f} s (wall / CPU "
+              f"{wall / cpu:.2f}: above 1 the run waited for cores)")
     sp = runs[1][0] / runs[2][0]
     print(f"speed-up 1 -> 2 workers: {sp:.2f} x (target >= 1.6 on an idle machine: "
           f"{verdict(sp >= 1.6)})")
@@ -122,7 +140,7 @@ def main():
     print(f"one design (2 load cases, in-process): co-simulations {cos * 1e3:.0f} ms, full "
           f"evaluation {ev * 1e3:.0f} ms: cost per evaluation {ev / cos:.2f} x its "
           f"co-simulations (target <= 1.25: {verdict(ev / cos <= 1.25)})")
-    wall1, n1 = runs[1]
+    wall1, n1, _ = runs[1]
     print(f"whole run, 1 worker: {wall1 / n1 * 1e3:.0f} ms per design = {wall1 / n1 / cos:.2f} x "
           f"its co-simulations (start-up, pool, figures, report included)")
     if args.default:

@@ -87,7 +87,7 @@ def test_nondominated_knee_and_where():
     assert (opt.knee_point(front, ("a", "b"))["a"]) == 2
     assert where_is({"a": 2, "b": 2, "feasible": 1}, front, ("a", "b"))[0] == "on"
     assert where_is({"a": 2.2, "b": 2.2, "feasible": 1}, front, ("a", "b"))[0] == "near"
-    assert where_is({"a": 4, "b": 4, "feasible": 1}, front, ("a", "b"))[0] == "far from"
+    assert where_is({"a": 4, "b": 4, "feasible": 1}, front, ("a", "b"))[0] == "far"
     # a hypervolume that can fail: the front beats a dominated point set
     ideal, nadir = np.array([1.0, 1.0]), np.array([5.0, 5.0])
     assert opt.hypervolume(F[:3], ideal, nadir) > opt.hypervolume(F[3:4], ideal, nadir) > 0

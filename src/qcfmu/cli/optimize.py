@@ -170,7 +170,8 @@ def _cmd_optimize(args) -> int:
         if sys.argv[1:2] == ["optimize"] else "qcfmu optimize"
     files.append(write_report(res, command))
     n = len(res.rows)
-    print(f"{n} designs ({res.computed_evaluations} computed, {res.reused_evaluations} reused"
+    print(f"{n} designs + {len(res.references)} reference designs "
+          f"({res.computed_evaluations} computed, {res.reused_evaluations} reused"
           + (f", {res.resumed_generations} generation(s) resumed" if res.resumed_generations
              else "") + f") in {res.wall_s:.1f} s ({res.backend}, {res.workers} worker(s))")
     if res.infeasible:

@@ -65,9 +65,9 @@ def where_is(ref: Mapping, front: Sequence[Mapping], objectives: Sequence[str]):
     span = np.where(span > 0, span, np.maximum(np.abs(F).max(axis=0), 1e-300))
     p = np.array([ref[o] for o in objectives])
     eps = float(np.min(np.max((p - F) / span, axis=1)))
-    word = "on" if eps <= 0 else "near" if eps <= NEAR else "far from"
+    word = "on" if eps <= 0 else "near" if eps <= NEAR else "far"
     if ref.get("feasible") != 1:
-        word = f"infeasible ({word} the front in objectives)"
+        word = f"infeasible ({word} in objectives)"
     return word, eps
 
 
@@ -233,8 +233,8 @@ def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25
     n_feas = sum(1 for r in res.rows if r["feasible"] == 1)
     lines += ["", f"Budget: population {s.pop_size}, {res.generations_done} generation(s), "
               f"seed {s.seed}: {n_eval} designs evaluated ({res.engine_text()}), {n_feas} "
-              f"feasible; {res.computed_evaluations} computed in this run, "
-              f"{res.reused_evaluations} reused"
+              f"feasible; {res.computed_evaluations} evaluations computed in this run, "
+              f"{res.reused_evaluations} reused (the reference designs below included)"
               + (f", {res.resumed_generations} generation(s) resumed from the checkpoint"
                  if res.resumed_generations else "")
               + f".  Wall time {res.wall_s:.1f} s ({res.backend}, {res.workers} worker(s)).", ""]
@@ -274,7 +274,7 @@ def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25
         lines.append(f"| {lab} | " + " | ".join(_num(r[o]) for o in obj)
                      + f" | {r['f_body']:.2f} | {r['static_deflection']:.3f} | "
                      f"{'yes' if r['feasible'] == 1 else 'no'} | {word}{eps_t} |")
-    lines += ["", "*where*: eps is the smallest margin (in units of the front's span of "
+    lines += ["", "*where* (against the front): eps is the smallest margin (in units of the front's span of "
               "each objective) by which some front design beats the design in every "
               f"objective; eps <= 0: on the front, <= {NEAR:g}: near, otherwise far.", ""]
     paper = res.references.get(PAPER_LABEL)
