@@ -109,7 +109,7 @@ def test_bad_speed_grid_exits_2_with_the_same_message_in_every_study(grid, messa
                      "--no-progress"])
         err = capsys.readouterr().err
         assert code == 2, err
-        assert assert_cli_error(err, message) == f"qcfmu study: error: {message}", study_name
+        assert assert_cli_error(err, message) == f"qcfmu study {study_name}: error: {message}"
     assert not (tmp_path / "o").exists()
 
 
