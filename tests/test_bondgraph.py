@@ -1,7 +1,7 @@
 r"""The 4-DOF quarter car rebuilt as a bond graph: it must be the reference's system.
 
 The paper validates a bond-graph model against a SIMULINK one; this test does the
-same for :func:`qcfmu.reference.state_space`.  The bond graph of SPEC section 1 is
+same for :func:`qcfmu.reference.state_space`.  The bond graph of docs/model.md is
 built with the ``bondgraph`` package, which assigns causality and derives the
 state equations symbolically (sympy).  It shares no code with the reference
 (which assembles ``M q'' + C q' + K q = f z_y`` from a table of links).

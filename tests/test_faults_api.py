@@ -1,4 +1,4 @@
-"""Bad input at the Python API (issue 6): every entry point checks before it starts work.
+"""Bad input at the Python API (docs/faults.md): every entry point checks before it starts work.
 
 Each case asserts the exception type and that its message names the offending
 thing (parameter, value, allowed range, path, or the nearest valid name).

@@ -1,4 +1,4 @@
-"""Property tests (hypothesis) of the co-simulation against the exact reference (issue 6).
+"""Property tests (hypothesis) of the co-simulation against the exact reference (docs/faults.md).
 
 Tolerances, and why:
 

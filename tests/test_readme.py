@@ -38,3 +38,21 @@ def test_one_equations_text_in_readme_docs_and_fmu_page():
     with zipfile.ZipFile(DEFAULT_DEST / "QuarterCar.fmu") as zf:
         page = zf.read("documentation/index.html").decode()
     assert html.escape(EQUATIONS) in page or EQUATIONS in page
+
+
+def test_no_references_to_documents_a_user_does_not_have():
+    """Code, tests and docs cite pages of docs/, never a project-internal spec or issue numbers."""
+    pattern = re.compile(r"\bSPEC\b|SPEC\.md|\bSPEC section|\bissue \d|\bissue #\d|\(issue")
+    root = README.parent
+    hits = []
+    for folder in ("src", "tests", "benchmarks", "docs"):
+        for path in sorted((root / folder).rglob("*")):
+            if path.suffix in (".py", ".md", ".c", ".toml") and path.is_file():
+                for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+                    if pattern.search(line) and path.name != "test_readme.py":
+                        hits.append(f"{path.relative_to(root)}:{n}: {line.strip()}")
+    for path in (README, root / "CHANGELOG.md", root / "build_fmu.py"):
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if pattern.search(line):
+                hits.append(f"{path.name}:{n}: {line.strip()}")
+    assert not hits, "\n".join(hits)

@@ -1,6 +1,6 @@
 """The reference solver (qcfmu.reference) and the FMU's car model (qcfmu.core.car).
 
-Everything is checked against SPEC section 1's equations of motion and
+Everything is checked against the equations of docs/model.md of motion and
 section 2's road formulas, written out again in this file:
 
     M_h z_h'' = - C_p (z_h' - z_b') - K_p (z_h - z_b)
@@ -33,10 +33,10 @@ VEL = ("v_h", "v_b", "v_s", "v_u")
 ACC = ("a_h", "a_b", "a_s", "a_u")
 
 
-# --------------------------------------------------------------------------- SPEC, written out
+# --------------------------------------------------------------------------- docs/model.md, written out
 
 def spec_accelerations(p, z, v, z_y, F=0.0):
-    """SPEC section 1 equations of motion: (a_h, a_b, a_s, a_u); works on arrays."""
+    """docs/model.md's equations of motion: (a_h, a_b, a_s, a_u); works on arrays."""
     zh, zb, zs, zu = z
     vh, vb, vs, vu = v
     f_p = p["C_p"] * (vh - vb) + p["K_p"] * (zh - zb)     # thorax-pelvis, on the head: -f_p
@@ -50,7 +50,7 @@ def spec_accelerations(p, z, v, z_y, F=0.0):
 
 
 def spec_pieces(profile, h, L, v, d, ramp=None):
-    """SPEC section 2 road as [(start, end, z_y(t))], each formula valid on its
+    """docs/model.md, road inputs road as [(start, end, z_y(t))], each formula valid on its
     whole piece (so an integrator may evaluate it right up to the piece's end)."""
     t0 = d / v
     inf = math.inf
@@ -84,7 +84,7 @@ def spec_road_value(pieces_, t):
 
 
 def dop853(spec: RoadSpec, times, p, rtol=1e-12, atol=1e-14):
-    """Integrate SPEC's ODE with scipy DOP853, restarting at every breakpoint."""
+    """Integrate the model's ODE (docs/model.md) with scipy DOP853, restarting at every breakpoint."""
     pcs = spec_pieces(spec.profile, spec.height, spec.length, spec.speed, spec.distance,
                       spec.ramp)
     times = np.asarray(times, dtype=float)
@@ -251,7 +251,7 @@ def test_reference_road_columns_follow_spec():
         t = grid(spec.default_stop_time, 1e-3)
         r = reference.solve(spec, t)
         pcs = spec_pieces(profile, 0.1, 2.0, 30 * KMH, 1.0)
-        # away from breakpoints (SNAP) the sampled road is SPEC's
+        # away from breakpoints (SNAP) the sampled road is that of docs/model.md
         breaks = np.array([pc[0] for pc in pcs[1:]])
         far = np.min(np.abs(t[:, None] - breaks[None, :]), axis=1) > 1e-6
         np.testing.assert_allclose(r["z_y"][far], spec_road_value(pcs, t[far]),
@@ -321,7 +321,7 @@ def test_tire_force_and_derived_columns(params):
 
 
 def spec_state_matrix(p):
-    """x' = A x for x = [z, z'] on a flat road, column by column from SPEC's equations."""
+    """x' = A x for x = [z, z'] on a flat road, column by column from the equations of docs/model.md."""
     A = np.zeros((8, 8))
     for j in range(8):
         x = np.zeros(8)
@@ -333,7 +333,7 @@ def spec_state_matrix(p):
 
 def check_modes(p, ms):
     """modes() = one entry per complex pair (imag > 0) and one per real eigenvalue
-    of SPEC's state matrix, sorted by |lambda|, all positively damped."""
+    of the model's state matrix, sorted by |lambda|, all positively damped."""
     lam = np.linalg.eigvals(spec_state_matrix(p))
     assert np.all(lam.real < 0)                    # every mode decays
     pairs = lam[lam.imag > 1e-9]
@@ -356,9 +356,9 @@ def check_modes(p, ms):
 
 
 def test_modes_default_parameters():
-    """With SPEC's defaults the seat/lower-body mode is overdamped: three
+    """With the paper's defaults the seat/lower-body mode is overdamped: three
     oscillatory modes (body bounce ~1.2 Hz, ~3.4 Hz, wheel hop ~11 Hz) and two
-    real eigenvalues; all decay.  (Independent eigen-analysis of SPEC's
+    real eigenvalues; all decay.  (Independent eigen-analysis of the model's
     equations; see test_modes_lightly_damped for four oscillatory modes.)"""
     p = DEFAULTS
     osc = check_modes(p, reference.modes())
@@ -475,7 +475,7 @@ def test_car_model_convergence_order(L, kmh):
 
 
 def test_car_model_closed_interval_road_value_would_fail():
-    """SPEC section 2: feeding the closed-interval slope at the bump's end (and
+    """docs/model.md, road inputs: feeding the closed-interval slope at the bump's end (and
     not landing on breakpoints) costs far more than the error budget; the
     right-hand, breakpoint-aware stepping is what meets it."""
     spec = RoadSpec("bump", height=0.1, length=1.0, speed=10 * KMH, distance=1.0)
@@ -500,7 +500,7 @@ def test_car_model_closed_interval_road_value_would_fail():
 
 
 def test_car_model_accelerations_and_tire_force():
-    """The FMU's outputs (CarModel.outputs) against the SPEC equations."""
+    """The FMU's outputs (CarModel.outputs) against the equations of docs/model.md."""
     p = car_parameters(SOFT)
     car = qmodel.CarModel(p)
     rng = np.random.default_rng(3)
@@ -519,7 +519,7 @@ def test_car_model_accelerations_and_tire_force():
 
 def test_car_model_actuator_force_static_deflection():
     """A constant actuator force F pushes sprung and unsprung masses apart by F/K_s
-    (the tire sees no net load change), SPEC's sign convention (+F on M_s)."""
+    (the tire sees no net load change), the sign convention of docs/model.md (+F on M_s)."""
     p = car_parameters()
     car = qmodel.CarModel(p)
     F = 500.0

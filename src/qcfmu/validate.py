@@ -1,4 +1,4 @@
-"""Validation of the co-simulation against the exact reference (SPEC section 5).
+"""Validation of the co-simulation against the exact reference (docs/numerics.md).
 
 For each case the two FMUs are co-simulated (qcfmu.cosim.master) and the reference
 (qcfmu.reference) is evaluated on the same grid.  Reported per signal: the

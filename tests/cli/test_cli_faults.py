@@ -1,4 +1,4 @@
-"""Bad command lines (issue 6): exit 2 for bad usage, 1 for a failed run, one clear line.
+"""Bad command lines (docs/faults.md): exit 2 for bad usage, 1 for a failed run, one clear line.
 
 Every case runs in-process through ``qcfmu.cli.app.main`` (fast; argparse's usage
 errors are its SystemExit(2)), and a representative subset (SUBPROCESS: one or

@@ -252,7 +252,7 @@ def test_same_seed_same_road_other_seed_other_road():
 # --------------------------------------------------------------------------- reference
 
 def dop853_iso(spec, times, p):
-    """SPEC's ODE with the road formulas above, DOP853, restarted at t0 and t1."""
+    """the model's ODE (docs/model.md) with the road formulas above, DOP853, restarted at t0 and t1."""
     A, b = reference.state_space(p)
     tab = spec.wave_table()
     k = 2 * np.pi * tab.n

@@ -1,6 +1,6 @@
-"""Parameters (qcfmu.core.parameters): defaults from SPEC section 1, validation, name hints.
+"""Parameters (qcfmu.core.parameters): defaults from docs/model.md, validation, name hints.
 
-Expected numbers are the literal values of the SPEC table, not the code's output.
+Expected numbers are the literal values of the paper's table (docs/model.md), not the code's output.
 """
 
 from __future__ import annotations
@@ -13,25 +13,25 @@ import pytest
 from qcfmu.core import parameters as P
 from qcfmu.core.parameters import ParameterError
 
-#: SPEC section 1, the table and "the model's defaults" paragraph, copied literally.
-SPEC_DEFAULTS = {
+#: docs/model.md, the table and "the model's defaults" paragraph, copied literally.
+PAPER_DEFAULTS = {
     "M_h": 20.0, "M_b": 45.0, "M_s": 240.0, "M_u": 36.0,
     "K_p": 45005.3, "C_p": 1360.0,
     "K_c": 20000.0, "C_c": 1649.03,
     "K_s": 20000.0, "C_s": 1649.03,
     "K_t": 160000.0,
 }
-SPEC_G = 9.80665
+PAPER_G = 9.80665
 
 
 # --------------------------------------------------------------------------- defaults
 
 def test_defaults_match_spec_table():
-    assert P.car_parameters() == SPEC_DEFAULTS
-    assert set(P.CAR_PARAMETER_NAMES) == set(SPEC_DEFAULTS)
+    assert P.car_parameters() == PAPER_DEFAULTS
+    assert set(P.CAR_PARAMETER_NAMES) == set(PAPER_DEFAULTS)
     assert len(P.CAR_PARAMETERS) == 11
     for spec in P.CAR_PARAMETERS:
-        assert spec.default == SPEC_DEFAULTS[spec.name], spec.name
+        assert spec.default == PAPER_DEFAULTS[spec.name], spec.name
 
 
 @pytest.mark.parametrize("name, unit", [
@@ -49,21 +49,21 @@ def test_defaults_are_accepted_by_their_own_ranges():
 
 
 def test_static_tire_deflection():
-    # SPEC: delta_st = (M_h + M_b + M_s + M_u) g / K_t ~ 0.0209 m
-    expected = (20.0 + 45.0 + 240.0 + 36.0) * SPEC_G / 160000.0
-    assert P.GRAVITY == SPEC_G
-    assert P.static_tire_deflection(SPEC_DEFAULTS) == pytest.approx(expected, rel=1e-15)
-    assert P.static_tire_deflection(SPEC_DEFAULTS) == pytest.approx(0.0209, abs=5e-5)
-    stiff = dict(SPEC_DEFAULTS, K_t=320000.0)
+    # docs/model.md: delta_st = (M_h + M_b + M_s + M_u) g / K_t ~ 0.0209 m
+    expected = (20.0 + 45.0 + 240.0 + 36.0) * PAPER_G / 160000.0
+    assert P.GRAVITY == PAPER_G
+    assert P.static_tire_deflection(PAPER_DEFAULTS) == pytest.approx(expected, rel=1e-15)
+    assert P.static_tire_deflection(PAPER_DEFAULTS) == pytest.approx(0.0209, abs=5e-5)
+    stiff = dict(PAPER_DEFAULTS, K_t=320000.0)
     assert P.static_tire_deflection(stiff) == pytest.approx(expected / 2, rel=1e-15)
 
 
 def test_default_road_is_the_city_bump_at_10_kmh():
-    # SPEC section 4: the city bump (L = 1 m, h = 0.1 m) at v = 10 km/h is the default.
+    # docs/studies.md: the city bump (L = 1 m, h = 0.1 m) at v = 10 km/h is the default.
     assert P.road_spec("height").default == 0.1
     assert P.road_spec("length").default == 1.0
     assert P.road_spec("speed").default == pytest.approx(10.0 / 3.6, rel=1e-15)
-    assert P.road_spec("ramp").default == pytest.approx(1.0 / 4.0)  # L/4 (SPEC section 2)
+    assert P.road_spec("ramp").default == pytest.approx(1.0 / 4.0)  # L/4 (docs/model.md, road inputs)
 
 
 # --------------------------------------------------------------------------- overrides
@@ -76,7 +76,7 @@ def test_overrides_mapping_and_keywords():
     # keywords win over the mapping; untouched parameters keep their defaults
     assert P.car_parameters({"K_s": 1.0}, K_s=2.0)["K_s"] == 2.0
     assert {k: v for k, v in p.items() if k not in ("K_s", "C_s", "M_s")} == \
-        {k: v for k, v in SPEC_DEFAULTS.items() if k not in ("K_s", "C_s", "M_s")}
+        {k: v for k, v in PAPER_DEFAULTS.items() if k not in ("K_s", "C_s", "M_s")}
 
 
 @pytest.mark.parametrize("name, value", [
@@ -182,7 +182,7 @@ def test_unknown_name_without_close_match_lists_valid_names():
         P.car_parameters(speed=3.0)
     msg = str(info.value)
     assert "speed" in msg
-    for name in SPEC_DEFAULTS:
+    for name in PAPER_DEFAULTS:
         assert name in msg
 
 

@@ -1,6 +1,6 @@
-"""Road inputs (qcfmu.core.road) against SPEC section 2, written out independently here.
+"""Road inputs (qcfmu.core.road) against docs/model.md, road inputs, written out independently here.
 
-Every expectation is computed from the SPEC formulas in this file:
+Every expectation is computed from the formulas of docs/model.md in this file:
 
     bump:      z = h sin(pi v (t - t0) / L)   on [t0, t0 + L/v), else 0
     pothole:   the bump mirrored (z = -h sin(...))
@@ -24,10 +24,10 @@ from qcfmu.core.road import NO_BREAK, SNAP, Road, RoadSpec, breakpoints
 KMH = 1 / 3.6
 
 
-# --------------------------------------------------------------------------- SPEC road
+# --------------------------------------------------------------------------- road of docs/model.md
 
 def spec_breaks(profile, h, L, v, d, ramp=None):
-    """SPEC breakpoints: where z, z' or z'' jumps."""
+    """Breakpoints of docs/model.md: where z, z' or z'' jumps."""
     t0 = d / v
     if profile == "step":
         return [t0]
@@ -41,7 +41,7 @@ def spec_breaks(profile, h, L, v, d, ramp=None):
 
 
 def spec_road(profile, h, L, v, d, t, ramp=None):
-    """(z, z', z'') of SPEC section 2 at scalar t, half-open pieces [start, end)."""
+    """(z, z', z'') of docs/model.md, road inputs at scalar t, half-open pieces [start, end)."""
     t0 = d / v
     if profile == "step":
         return (h, 0.0, 0.0) if t >= t0 else (0.0, 0.0, 0.0)
@@ -322,7 +322,7 @@ def test_z_prime_continuous_between_breakpoints(case):
 @pytest.mark.parametrize("case", [c for c in CASES if c[0] != "step"],
                          ids=[i for c, i in zip(CASES, CASE_IDS) if c[0] != "step"])
 def test_z_prime_jumps_are_the_spec_ones(case):
-    """At each breakpoint z' jumps by exactly the SPEC amount (so the right-hand
+    """At each breakpoint z' jumps by exactly the amount of docs/model.md (so the right-hand
     value matters): +-pi v h / L at bump ends, +-h v / ramp at trapezoid corners."""
     profile, h, L, v, d = case
     road = make(case)

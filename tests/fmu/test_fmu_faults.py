@@ -1,4 +1,4 @@
-"""Faults at the FMU layer, through fmpy (issue 6): a clear error, never fmi2Fatal, reset works.
+"""Faults at the FMU layer, through fmpy (docs/faults.md): a clear error, never fmi2Fatal, reset works.
 
 pythonfmu 0.7.0 cannot return fmi2Error from fmi2SetReal/Integer/... or
 fmi2ExitInitializationMode (a Python exception there is fmi2Fatal), so the

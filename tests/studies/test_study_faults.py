@@ -1,4 +1,4 @@
-"""Faults in the parameter studies (issue 6 on top of issue 4's qcfmu.studies.cases).
+"""Faults in the parameter studies (docs/faults.md, section 3).
 
 Real faults, not mocks: worker processes killed with SIGKILL from outside, a
 case the FMU itself refuses (in range, but too stiff for the 1 ms step), the

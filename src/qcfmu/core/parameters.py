@@ -4,8 +4,8 @@ Each parameter is declared once here with its unit, description, default and
 allowed range.  The FMU model descriptions, the CLI help and the docs read
 these tables; nothing else states a default.
 
-Car parameters (SPEC section 1): four masses, three spring/damper links and the
-tire spring.  Road parameters (SPEC section 2): the profile shape and how the
+Car parameters (docs/model.md): four masses, three spring/damper links and the
+tire spring.  Road parameters (docs/model.md, road inputs): the profile shape and how the
 wheel meets it.
 
 Units are SI throughout (kg, m, s, N).  Speed is stored in m/s; km/h is only a
@@ -86,7 +86,7 @@ def _damper(name, default, what, tunable=False):
     return ParameterSpec(name, "N.s/m", what, default, 0.0, True, 1.0e7, tunable)
 
 
-#: The 11 car parameters, top of the chain first (SPEC section 1).
+#: The 11 car parameters, top of the chain first (docs/model.md).
 CAR_PARAMETERS: tuple[ParameterSpec, ...] = (
     _mass("M_h", 20.0, "head and upper-body mass"),
     _mass("M_b", 45.0, "lower-body and seat mass"),
@@ -127,7 +127,7 @@ def profile_name(code: int) -> str:
     return PROFILES[code - 1]
 
 
-#: Road parameters (SPEC section 2).  ``ramp`` applies to the trapezoid only;
+#: Road parameters (docs/model.md, road inputs).  ``ramp`` applies to the trapezoid only;
 #: its default is a quarter of the default length (the CLI and Python API use
 #: length/4 when no ramp is given).
 ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (

@@ -1,4 +1,4 @@
-"""Road profiles in the time domain, as the wheel meets them (SPEC section 2).
+"""Road profiles in the time domain, as the wheel meets them (docs/model.md, road inputs).
 
 A road is a list of half-open pieces ``[start, end)`` in time.  On a piece the
 road height is

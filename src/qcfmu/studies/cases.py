@@ -1,4 +1,4 @@
-"""The paper's parameter studies (figs. 6-11, SPEC section 4) through the FMUs.
+"""The paper's parameter studies (figs. 6-11, docs/studies.md) through the FMUs.
 
 A study is a grid of cases ``length [m] x speed [km/h] x K_s [N/m] x C_s
 [N.s/m]`` on the half-sine bump (height h, distance d before it at t = 0):

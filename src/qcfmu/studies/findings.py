@@ -1,4 +1,4 @@
-"""The paper's five findings (SPEC section 4), each decided by a test on study data.
+"""The paper's five findings (docs/studies.md), each decided by a test on study data.
 
 Every decision function takes curves ``{label: (x, y)}`` (x ascending) and
 returns a :class:`Finding`: whether the data show the claim, the exact test,

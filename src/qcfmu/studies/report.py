@@ -127,7 +127,7 @@ def _figures_section(rows_by_study) -> list[str]:
 
 
 def _findings_section(found) -> list[str]:
-    lines = ["## The paper's findings (SPEC section 4), tested on this run's data", "",
+    lines = ["## The paper's findings (docs/studies.md), tested on this run's data", "",
              "| # | finding | figure | verdict |", "|---|---|---|---|"]
     for f in found:
         part = f" ({f.note})" if f.note else ""
