@@ -18,11 +18,12 @@ column order of :data:`COLUMNS` (the CSV layout of ``qcfmu reference`` and
 from __future__ import annotations
 
 import csv
+import itertools
 import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Iterable, Mapping
 
 import numpy as np
 
@@ -60,6 +61,21 @@ class Result:
     def to_csv(self, path: str | os.PathLike, columns: tuple[str, ...] = COLUMNS) -> Path:
         """Write a CSV with a header row, ``time`` first; atomically (write, then rename)."""
         return write_csv_atomic(path, {"time": self.time, **{c: self[c] for c in columns}})
+
+
+def progress_bar(total: float | None = None, desc: str = "", unit: str = "it",
+                 enabled: bool = True, **kw):
+    """A tqdm bar on stderr, shown only when stderr is a terminal (and ``enabled``).
+
+    Nothing is printed when the output goes to a file or a pipe (logs, CI).
+    """
+    import sys
+
+    from tqdm import tqdm  # optional-looking but declared: imported only when a bar is wanted
+
+    kw.setdefault("leave", False)
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True,
+                disable=None if enabled else True, **kw)
 
 
 #: Most rows a run may produce (a run beyond it is refused before it starts: at
@@ -122,27 +138,63 @@ def check_writable_dir(path: str | os.PathLike, what: str = "output directory",
     return path
 
 
-def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -> Path:
-    """Write columns to ``path`` as CSV via a temporary file and a rename."""
+def _create_temporary(folder: Path, prefix: str) -> tuple[int, str]:
+    """(fd, path) of a new file in ``folder`` with the mode the umask gives (0644 for 022).
+
+    ``tempfile.mkstemp`` makes 0600 files, which a rename would keep: colleagues
+    could not read the results.  This creates the file exclusively (O_EXCL)
+    with mode 0666, which the kernel masks with the umask, as ``open`` does.
+    """
+    import secrets
+
+    for _ in range(100):
+        name = str(folder / f"{prefix}{secrets.token_hex(4)}.tmp")
+        try:
+            return os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), name
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"cannot create a temporary file in {str(folder)!r}")
+
+
+def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> Path:
+    """Write ``data`` to ``path`` via a temporary file beside it and a rename.
+
+    ``data``: text, bytes, or an iterable of text chunks (written as they come).
+
+    Readers see the old file or the new one, never a half-written one; on any
+    error the temporary file is removed and the old file is left as it was.
+    The file gets the mode the umask gives (as ``open`` would).  PermissionError
+    if the directory is not writable.
+    """
     path, parent = _file_target(path, "output file")
-    names = list(table)
-    data = np.column_stack([np.asarray(table[n], dtype=float) for n in names])
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
+        fd, tmp = _create_temporary(parent, f".{path.name}.")
     except OSError as exc:
         raise PermissionError(f"cannot write {str(path)!r}: directory {str(parent)!r} is not "
                               f"writable ({exc.strerror or exc})") from None
     try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(",".join(names) + "\n")
-            # repr() is the shortest text that reads back as the same double.
-            fh.writelines(",".join(map(repr, row)) + "\n" for row in data.tolist())
+        if isinstance(data, bytes):
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+        else:
+            with os.fdopen(fd, "w", newline="") as fh:
+                fh.writelines([data] if isinstance(data, str) else data)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -> Path:
+    """Write columns to ``path`` as CSV, atomically (:func:`write_atomic`)."""
+    names = list(table)
+    data = np.column_stack([np.asarray(table[n], dtype=float) for n in names])
+    # repr() is the shortest text that reads back as the same double.
+    lines = itertools.chain([",".join(names) + "\n"],
+                            (",".join(map(repr, row)) + "\n" for row in data.tolist()))
+    return write_atomic(path, lines)
 
 
 def read_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
@@ -154,7 +206,12 @@ def read_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
         header = next(csv.reader(fh), None)
     if not header:
         raise ValueError(f"CSV file {str(path)!r} is empty or has no header row")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:     # a text column (e.g. a study table's comfort_h)
+        raise ValueError(f"CSV file {str(path)!r} holds a value that is not a number "
+                         f"({str(exc).splitlines()[0]}); a time history has numbers only") \
+            from None
     if data.shape[1] != len(header):
         raise ValueError(f"CSV file {str(path)!r}: {data.shape[1]} columns but {len(header)} names")
     return {h.strip(): data[:, i] for i, h in enumerate(header)}

@@ -1,4 +1,4 @@
-"""Validation of the co-simulation against the exact reference (SPEC section 5).
+"""Validation of the co-simulation against the exact reference (docs/numerics.md).
 
 For each case the two FMUs are co-simulated (qcfmu.cosim.master) and the reference
 (qcfmu.reference) is evaluated on the same grid.  Reported per signal: the
@@ -217,8 +217,9 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
     steps = ORDER_STEPS[1:] if quick else ORDER_STEPS
     iterator = cases
     if progress:
-        from tqdm import tqdm
-        iterator = tqdm(cases, desc="validate", unit="case", leave=False)
+        from qcfmu.results import progress_bar
+
+        iterator = progress_bar(desc="validate", unit="case", iterable=cases)
     for case in iterator:
         res, sim, ref = validate_case(case, comm_step, steps, engine, **fmu)
         results.append(res)

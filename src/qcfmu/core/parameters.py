@@ -4,8 +4,8 @@ Each parameter is declared once here with its unit, description, default and
 allowed range.  The FMU model descriptions, the CLI help and the docs read
 these tables; nothing else states a default.
 
-Car parameters (SPEC section 1): four masses, three spring/damper links and the
-tire spring.  Road parameters (SPEC section 2): the profile shape and how the
+Car parameters (docs/model.md): four masses, three spring/damper links and the
+tire spring.  Road parameters (docs/model.md, road inputs): the profile shape and how the
 wheel meets it.
 
 Units are SI throughout (kg, m, s, N).  Speed is stored in m/s; km/h is only a
@@ -86,7 +86,7 @@ def _damper(name, default, what, tunable=False):
     return ParameterSpec(name, "N.s/m", what, default, 0.0, True, 1.0e7, tunable)
 
 
-#: The 11 car parameters, top of the chain first (SPEC section 1).
+#: The 11 car parameters, top of the chain first (docs/model.md).
 CAR_PARAMETERS: tuple[ParameterSpec, ...] = (
     _mass("M_h", 20.0, "head and upper-body mass"),
     _mass("M_b", 45.0, "lower-body and seat mass"),
@@ -127,7 +127,7 @@ def profile_name(code: int) -> str:
     return PROFILES[code - 1]
 
 
-#: Road parameters (SPEC section 2).  ``ramp`` applies to the trapezoid only;
+#: Road parameters (docs/model.md, road inputs).  ``ramp`` applies to the trapezoid only;
 #: its default is a quarter of the default length (the CLI and Python API use
 #: length/4 when no ramp is given).
 ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -167,6 +167,18 @@ _ROAD_BY_NAME = {p.name: p for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)}
 SETTLE_TIME = 3.0
 #: Default communication step / output interval [s].
 DEFAULT_STEP = 1.0e-3
+#: Largest communication step of a run [s] (the car's fastest mode has a period of ~0.1 s).
+MAX_COMM_STEP = 0.1
+
+
+def check_comm_step(value: object) -> float:
+    """A communication step [s] in (0, MAX_COMM_STEP]; ParameterError names the range."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    x = float(value) if ok else math.nan  # type: ignore[arg-type]
+    if not (math.isfinite(x) and 0 < x <= MAX_COMM_STEP):
+        raise ParameterError(f"communication step = {value!r} s is outside its allowed range "
+                             f"(0, {MAX_COMM_STEP:g}] s")
+    return x
 
 
 def car_spec(name: str) -> ParameterSpec:
@@ -182,6 +194,27 @@ def road_spec(name: str) -> ParameterSpec:
         return _ROAD_BY_NAME[name]
     except KeyError:
         raise ParameterError(unknown_name_message("road parameter", name, _ROAD_BY_NAME)) from None
+
+
+def check_speed_kmh(value: object) -> float:
+    """A vehicle speed in km/h inside the road speed's range, (0, 360] km/h.
+
+    The one speed-range check of the command line, the studies and
+    ``RoadSpec.from_kmh``; ParameterError names the range.
+    """
+    sp = road_spec("speed")
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ParameterError(f"speed = {value!r} km/h is not a number; allowed range "
+                             f"(0, {sp.max * 3.6:g}] km/h") from None
+    if not (math.isfinite(x) and sp.min * 3.6 < x):
+        raise ParameterError(f"speed = {x!r} km/h is outside its allowed range "
+                             f"(0, {sp.max * 3.6:g}] km/h")
+    if not x <= sp.max * 3.6:
+        raise ParameterError(f"speed = {x / 3.6!r} m/s ({x:g} km/h) is outside its allowed "
+                             f"range (0, {sp.max:g}] m/s = (0, {sp.max * 3.6:g}] km/h")
+    return x
 
 
 def unknown_name_message(kind: str, name: str, valid: Iterable[str]) -> str:
