@@ -32,7 +32,7 @@ def _bounds_help() -> str:
 
 def register(subparsers) -> None:
     """Add ``optimize`` to the subcommands."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
     from qcfmu.studies import optimize as opt
 
     p = subparsers.add_parser("optimize", help="Pareto front of suspension and seat settings "

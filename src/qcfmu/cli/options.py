@@ -126,7 +126,7 @@ def comm_step_from_args(args) -> float:
 
 def add_fmu_options(parser) -> None:
     """``--car-fmu`` and ``--road-fmu`` (default: the FMUs qcfmu builds)."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     parser.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU",
                         help=f"the quarter-car FMU (default {CAR_FMU})")
