@@ -37,14 +37,46 @@ QUICK = ["--speeds", "5:40:5", "--dampings", "500:3000:250"]
 ROUGHNESS_QUICK = ["--speeds", "30,60,90", "--seeds", "0,1", "--classes", "A-E"]
 
 
+#: CPU time [s] (user + system) of the last :func:`qcfmu` run, its worker processes included.
+LAST_CPU = [0.0]
+
+
+def _run_measured(cmd: list[str]) -> tuple[subprocess.CompletedProcess, float]:
+    """Run ``cmd``; (result, CPU seconds of it and every process it starts).
+
+    The process tree is sampled every 0.1 s (pool workers are not children of
+    the command when they are forked by a forkserver, so rusage misses them).
+    """
+    import psutil
+
+    p = psutil.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    cpu: dict[int, float] = {}
+    while p.poll() is None:
+        try:
+            procs = [p, *p.children(recursive=True)]
+        except psutil.Error:
+            procs = [p]
+        for q in procs:
+            try:
+                t = q.cpu_times()
+                cpu[q.pid] = t.user + t.system
+            except psutil.Error:
+                pass
+        time.sleep(0.1)
+    out, err = p.communicate()
+    return subprocess.CompletedProcess(cmd, p.returncode, out, err), sum(cpu.values())
+
+
 def qcfmu(command: list[str], workers: int, extra: list[str]) -> tuple[float, int, str]:
-    """(wall [s], rows written, last line of stdout) of one fresh ``qcfmu`` process."""
+    """(wall [s], rows written, last line of stdout) of one fresh ``qcfmu`` process.
+
+    Its CPU time, worker processes included, goes to LAST_CPU.
+    """
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
         out = os.path.join(tmp, "out")
         t0 = time.perf_counter()
-        r = subprocess.run([sys.executable, "-m", "qcfmu", *command, "--out", out,
-                            "--workers", str(workers), "--no-progress", *extra],
-                           capture_output=True, text=True)
+        r, LAST_CPU[0] = _run_measured([sys.executable, "-m", "qcfmu", *command, "--out", out,
+                                        "--workers", str(workers), "--no-progress", *extra])
         wall = time.perf_counter() - t0
         if r.returncode not in (0, 1):
             sys.exit(f"qcfmu {' '.join(command)} --workers {workers} failed:\n{r.stderr}")
@@ -150,12 +182,13 @@ def main():
     cores = os.cpu_count() or 1
     print(f"load average before: {os.getloadavg()[0]:.2f} ({cores} cores); free cores for 2 "
           f"busy processes: {free_cores():.2f} (2.00 = an idle machine)")
-    runs = {}
+    runs, cpu = {}, {}
     for w in sorted({1, 2, cores}):
         wall, n, last = paper(w, extra)
         runs[w] = wall
-        print(f"paper, {w} worker(s): {wall:7.2f} s wall, {n} cases, {n / wall:6.2f} cases/s"
-              f"   [{last}]")
+        cpu[w] = LAST_CPU[0]
+        print(f"paper, {w} worker(s): {wall:7.2f} s wall, {cpu[w]:7.2f} s CPU, {n} cases, "
+              f"{n / wall:6.2f} cases/s   [{last}]")
     if 2 in runs:
         full = not args.quick and args.validation == "full"
         target = " (target <= 20 s)" if full else ""
@@ -163,8 +196,14 @@ def main():
         print(f"wall time, 2 workers:   {runs[2]:7.2f} s{target}{verdict}")
         print(f"speed-up 1 -> 2 workers: {runs[1] / runs[2]:6.2f} x (target >= 1.7)"
               f"{' - met' if runs[1] / runs[2] >= 1.7 else ' - NOT met'}")
+        print(f"CPU time, 2 workers: {cpu[2]:.2f} s: on 2 idle cores at least "
+              f"{cpu[2] / 2:.2f} s wall (the CPU time does not grow much with the load)")
         base, nb, _ = paper(2, extra + ["--roughness", "none"])
+        base_cpu = LAST_CPU[0]
         serial, nr, _ = qcfmu(["study", "roughness"], 1, ROUGHNESS_QUICK)
+        serial_cpu = LAST_CPU[0]
+        print(f"CPU time: paper --roughness none {base_cpu:.2f} s, roughness alone "
+              f"{serial_cpu:.2f} s")
         print(f"baseline, roughness serial after the rest: paper --roughness none {base:.2f} s "
               f"({nb} cases) + study roughness --workers 1 {serial:.2f} s ({nr} cases) = "
               f"{base + serial:.2f} s; paper on the shared pool / baseline: "

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+import textwrap
 
 from qcfmu.core.parameters import (CAR_PARAMETERS, DEFAULT_STEP, MAX_COMM_STEP, PROFILES,
                                    SETTLE_TIME, ParameterError, car_parameters, check_comm_step,
@@ -77,6 +78,8 @@ def add_param_option(parser: argparse.ArgumentParser, group=None,
         help=f"set {what}, e.g. --param K_s=15000 (repeatable; the parameters, units, "
              f"defaults and ranges are listed below)")
     parser.epilog = parameter_table()
+    if parser.description and "\n" not in parser.description:   # raw text from here on
+        parser.description = textwrap.fill(parser.description, 79)
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
 
 
@@ -85,11 +88,16 @@ def params_from_args(args) -> dict[str, float]:
     return dict(parse_assignment(a) for a in args.param)
 
 
-def add_comm_step_option(parser, what: str = "communication step") -> None:
-    """``--comm-step S``; read it with :func:`comm_step_from_args`."""
+def add_comm_step_option(parser, what: str = "communication step",
+                         top: float = MAX_COMM_STEP, why: str = "") -> None:
+    """``--comm-step S``; read it with :func:`comm_step_from_args`.
+
+    ``top``: the largest step the subcommand accepts (a study's comfort
+    weighting needs a finer one than MAX_COMM_STEP), ``why`` says why.
+    """
     parser.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                        help=f"{what} [s] (default {DEFAULT_STEP:g}; allowed "
-                             f"(0, {MAX_COMM_STEP:g}])")
+                        help=f"{what} [s] (default {DEFAULT_STEP:g}; allowed (0, {top:g}]"
+                             f"{': ' + why if why else ''})")
 
 
 def comm_step_from_args(args) -> float:
@@ -102,7 +110,7 @@ def comm_step_from_args(args) -> float:
 
 def add_fmu_options(parser) -> None:
     """``--car-fmu`` and ``--road-fmu`` (default: the FMUs qcfmu builds)."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU  # loads fmpy: heavy
 
     parser.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU",
                         help=f"the quarter-car FMU (default {CAR_FMU})")

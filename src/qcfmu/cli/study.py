@@ -22,8 +22,10 @@ from pathlib import Path
 from qcfmu.cli.options import (add_comm_step_option, add_fmu_options, add_out_option,
                                add_param_option, add_running_options, comm_step_from_args,
                                params_from_args)
+from qcfmu.comfort import max_sample_interval
 from qcfmu.core.parameters import car_spec, road_spec
 from qcfmu.results import write_atomic
+from qcfmu.studies import cases as studies
 from qcfmu.studies import roughness
 from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
 
@@ -46,7 +48,8 @@ def _common(p: argparse.ArgumentParser, out_default: str, bump: bool = True) -> 
                        metavar="M", help=f"distance of the wheel before the bump at t = 0 [m] "
                        f"(default 1; allowed {road_spec('distance').range_text()})")
     add_param_option(p, b, "a fixed car parameter")
-    add_comm_step_option(b, "communication and output step")
+    add_comm_step_option(b, "communication and output step", max_sample_interval(),
+                         f"the ISO 2631-1 weighting needs {1 / max_sample_interval():g} Hz")
     add_fmu_options(b)
 
 
@@ -151,20 +154,18 @@ def _check_fmus(args) -> None:
 
 def specs_from_args(args, which) -> list:
     """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input."""
-    from qcfmu.studies.cases import make_spec
-
     params = params_from_args(args)
     common = dict(height=args.height, distance=args.distance, comm_step=comm_step_from_args(args),
                   car_fmu=args.car_fmu, road_fmu=args.road_fmu)
     specs = []
     if "speed" in which:
-        specs.append(make_spec(
+        specs.append(studies.make_spec(
             "speed", parse_grid(args.lengths, "--lengths", road_spec("length").check),
             speed_grid(args.speeds), params=params, **common))
     if "damping" in which:
         dparams = {k: v for k, v in params.items() if k not in ("K_s", "C_s")} \
             if "speed" in which else params
-        specs.append(make_spec(
+        specs.append(studies.make_spec(
             "damping", (args.damping_length,), (args.damping_speed_kmh,),
             parse_grid(args.stiffnesses, "--stiffnesses", car_spec("K_s").check),
             parse_grid(args.dampings, "--dampings", car_spec("C_s").check),
@@ -192,8 +193,6 @@ def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
 
 
 def _run(args, specs, validation):
-    from qcfmu.studies import cases as studies
-
     return studies.run(specs, args.out, workers=args.workers, scheduler=args.scheduler,
                        restart=args.restart, progress=not args.no_progress,
                        validation=validation, start_method=args.start_method)

@@ -369,6 +369,9 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
     try:
         for spec in specs:
             folder = out / spec.folder
+            if folder.exists() and not folder.is_dir():
+                raise ValueError(f"{str(folder)!r} (the {spec.name} study's folder) exists and "
+                                 f"is not a directory")
             folder.mkdir(exist_ok=True)
             store = RowStore(folder, spec.name, spec.columns(with_comfort),
                              spec.settings(with_comfort), restart, key=spec.key_columns)

@@ -52,6 +52,7 @@ import numpy as np
 from qcfmu import metrics
 from qcfmu.comfort import check_sample_interval, comfort_bands, weighted
 from qcfmu.core import iso8608
+from qcfmu.core.road import RoadSpec
 from qcfmu.core.parameters import (DEFAULT_STEP, ParameterError, car_parameters, check_comm_step,
                                    check_speed_kmh, road_spec, static_tire_deflection)
 from qcfmu.results import write_atomic, write_csv_atomic
@@ -114,8 +115,6 @@ class RoughnessCase:
         return (self.roughness, self.speed_kmh, self.seed)
 
     def road(self):
-        from qcfmu.core.road import RoadSpec
-
         return RoadSpec.from_kmh(self.speed_kmh, profile="iso8608", roughness=self.roughness,
                                  seed=self.seed, length=self.speed_kmh / 3.6 * self.duration,
                                  **dict(self.road_options))
@@ -132,8 +131,7 @@ class RoughnessCase:
 
     def evaluate(self) -> dict:
         """Co-simulate the section and evaluate it: the row of ``roughness.csv``."""
-        # Function-level: the forkserver preloads the studies without fmpy (executor.PRELOAD).
-        from qcfmu.cosim import master as cosim
+        from qcfmu.cosim import master as cosim  # fmpy: heavy, needed in the workers only
 
         spec = self.road()
         res = cosim.session(self.car_fmu, self.road_fmu).run(
@@ -200,7 +198,7 @@ def make_spec(speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
               road_options: Mapping[str, object] | None = None,
               folder: str = "") -> RoughnessSpec:
     """A checked RoughnessSpec; ParameterError (naming the range) before any work."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU  # fmpy: heavy, only for the defaults
 
     speeds = tuple(dict.fromkeys(check_speed_kmh(v) for v in speeds_kmh))
     try:
@@ -314,9 +312,9 @@ def _summarise(rows, codes, speeds) -> dict:
 
 
 def _figure(summary, codes, path: Path, weighting: str, n_seeds: int) -> Path:
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: only when drawing
 
-    from qcfmu.plots import save, style
+    from qcfmu.plots import save, style  # matplotlib
 
     with style():
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
