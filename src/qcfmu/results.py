@@ -123,6 +123,20 @@ def check_writable_dir(path: str | os.PathLike, what: str = "output directory",
     return path
 
 
+def _umask() -> int:
+    """The process umask, read without changing it where the system shows it (Linux)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o022)         # elsewhere: set and restore (not thread-safe, but rare)
+    os.umask(mask)
+    return mask
+
+
 def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> Path:
     """Write ``data`` to ``path`` via a temporary file beside it and a rename.
 
@@ -130,6 +144,7 @@ def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> 
 
     Readers see the old file or the new one, never a half-written one; on any
     error the temporary file is removed and the old file is left as it was.
+    The file gets the mode open() would give it (0666 less the umask).
     PermissionError if the directory is not writable.
     """
     path, parent = _file_target(path, "output file")
@@ -139,6 +154,7 @@ def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> 
         raise PermissionError(f"cannot write {str(path)!r}: directory {str(parent)!r} is not "
                               f"writable ({exc.strerror or exc})") from None
     try:
+        os.chmod(tmp, 0o666 & ~_umask())     # as open() would: mkstemp's 0600 hides it from others
         if isinstance(data, bytes):
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data)

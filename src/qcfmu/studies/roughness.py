@@ -198,7 +198,7 @@ def make_spec(speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
               road_options: Mapping[str, object] | None = None,
               folder: str = "") -> RoughnessSpec:
     """A checked RoughnessSpec; ParameterError (naming the range) before any work."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU  # fmpy: heavy, only for the defaults
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     speeds = tuple(dict.fromkeys(check_speed_kmh(v) for v in speeds_kmh))
     try:
