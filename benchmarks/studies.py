@@ -19,6 +19,7 @@ processes actually get (other processes on the machine distort every number
 here; a speed-up can only be read against that).  Targets: paper <= 20 s wall on
 2 cores, speed-up >= 1.7x.
 Usage: python benchmarks/studies.py [--quick] [--validation full|quick|none]
+                                   [--optimize quick|none]
 """
 
 from __future__ import annotations
@@ -177,8 +178,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="coarser grids (5 km/h, 250 N.s/m)")
     ap.add_argument("--validation", choices=("full", "quick", "none"), default="full")
+    ap.add_argument("--optimize", choices=("quick", "none"), default="none",
+                    help="the optimisation section of the report (default none: the target is "
+                         "the studies, the validation and the roughness study)")
     args = ap.parse_args()
-    extra = (QUICK if args.quick else []) + ["--validation", args.validation]
+    extra = (QUICK if args.quick else []) + ["--validation", args.validation,
+                                              "--optimize", args.optimize]
     cores = os.cpu_count() or 1
     print(f"load average before: {os.getloadavg()[0]:.2f} ({cores} cores); free cores for 2 "
           f"busy processes: {free_cores():.2f} (2.00 = an idle machine)")
@@ -190,7 +195,7 @@ def main():
         print(f"paper, {w} worker(s): {wall:7.2f} s wall, {cpu[w]:7.2f} s CPU, {n} cases, "
               f"{n / wall:6.2f} cases/s   [{last}]")
     if 2 in runs:
-        full = not args.quick and args.validation == "full"
+        full = not args.quick and args.validation == "full" and args.optimize == "none"
         target = " (target <= 20 s)" if full else ""
         verdict = ("" if not full else " - met" if runs[2] <= 20.0 else " - NOT met")
         print(f"wall time, 2 workers:   {runs[2]:7.2f} s{target}{verdict}")
