@@ -13,18 +13,29 @@ tolerance exceeded), 2 bad usage or bad input.  Errors are one line on stderr;
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from qcfmu.cli import comfort as comfort_cli
-from qcfmu.cli import optimize as optimize_cli
 from qcfmu.cli import frequency as frequency_cli
+from qcfmu.cli import optimize as optimize_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
-from qcfmu.cli.options import (UsageError, add_case_options, add_comm_step_option,
-                               add_fmu_options, add_out_option, add_param_option, case_from_args,
-                               comm_step_from_args, params_from_args)
+from qcfmu.cli.options import (
+    UsageError,
+    add_case_options,
+    add_comm_step_option,
+    add_fmu_options,
+    add_out_option,
+    add_param_option,
+    case_from_args,
+    comm_step_from_args,
+    params_from_args,
+)
 from qcfmu.core.parameters import ParameterError, car_parameters
 
 
@@ -38,16 +49,44 @@ def _check_out(path: str) -> Path:
         raise UsageError(str(exc)) from None
 
 
+@contextlib.contextmanager
+def _run_progress(desc: str, unit: str):
+    """A ``progress(done, total)`` callback drawing a bar on a terminal (nothing otherwise)."""
+    from qcfmu.results import progress_bar
+
+    bar = progress_bar(desc=desc, unit=unit, unit_scale=True, mininterval=0.5)
+    try:
+        def progress(done, total):
+            if bar.total != total:
+                bar.total = total
+            bar.update(done - bar.n)
+        yield progress
+    finally:
+        bar.close()
+
+
+def _warn_if_before_profile(command: str, road, stop: float) -> None:
+    """Warn (stderr) when the run ends before the wheel reaches the road profile."""
+    if math.isfinite(stop) and 0 < stop <= road.t_enter:   # (a bad stop time is refused later)
+        print(f"qcfmu {command}: warning: the run ends at {stop:g} s, before the wheel reaches "
+              f"the road profile at t = {road.t_enter:g} s (--distance {road.distance:g} m at "
+              f"{road.speed_kmh:g} km/h): every output is zero; give a later --stop-time or "
+              f"leave it out", file=sys.stderr)
+
+
 def _cmd_reference(args) -> int:
     from qcfmu import reference
 
     road, params = case_from_args(args)
     out = _check_out(args.out)
     stop = road.default_stop_time if args.stop_time is None else args.stop_time
-    res = reference.solve(road, reference.output_times(stop, args.step), params)
+    with _run_progress("reference", "sample") as progress:
+        res = reference.solve(road, reference.output_times(stop, args.step), params,
+                              progress=progress)
     res.to_csv(out)
     print(f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
           f"{road.speed_kmh:g} km/h)")
+    _warn_if_before_profile("reference", road, stop)
     return 0
 
 
@@ -57,21 +96,30 @@ def _cmd_simulate(args) -> int:
     road, params = case_from_args(args)
     out = _check_out(args.out)
     h = comm_step_from_args(args)
-    if not (math.isfinite(args.step) and args.step > 0):
-        raise UsageError(f"--step: output interval = {args.step!r} s is outside its allowed "
+    step = h if args.step is None else args.step          # default: every communication step
+    if not (math.isfinite(step) and step > 0):
+        raise UsageError(f"--step: output interval = {step!r} s is outside its allowed "
                          f"range (0, inf) s")
-    ratio = args.step / h
+    ratio = step / h
     every = int(round(ratio))
     if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
-        raise UsageError(f"--step {args.step:g} must be a whole multiple of --comm-step {h:g}")
+        raise UsageError(f"--step: output interval = {step:g} s must be a whole multiple of "
+                         f"the communication step --comm-step {h:g} s")
+    stack = contextlib.ExitStack()
     engine = cosim
     if args.engine == "libcosim":
         from qcfmu.cosim import libcosim as engine
-    res = engine.simulate(road, params, args.stop_time, h, output_every=every,
-                          car_fmu=args.car_fmu, road_fmu=args.road_fmu)
+    kw = {}
+    if engine is cosim:            # libcosim runs inside one C call: no progress to show
+        kw["progress"] = stack.enter_context(_run_progress("simulate", "step"))
+    with stack:
+        res = engine.simulate(road, params, args.stop_time, h, output_every=every,
+                              car_fmu=args.car_fmu, road_fmu=args.road_fmu, **kw)
     res.to_csv(out)
     print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step "
           f"{h:g} s)")
+    if args.stop_time is not None:
+        _warn_if_before_profile("simulate", road, args.stop_time)
     return 0
 
 
@@ -91,9 +139,13 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_modes(args) -> int:
-    from qcfmu.reference import modes_markdown
+    from qcfmu.reference import free_body_warning, modes_markdown
 
-    print(modes_markdown(car_parameters(params_from_args(args))))
+    params = car_parameters(params_from_args(args))
+    print(modes_markdown(params))
+    warning = free_body_warning(params)
+    if warning:
+        print(f"qcfmu modes: warning: {warning}", file=sys.stderr)
     return 0
 
 
@@ -105,10 +157,51 @@ def _cmd_build(args) -> int:
     return 0
 
 
+class Parser(argparse.ArgumentParser):
+    """No option prefixes (``--speed`` is not ``--speed-kmh``); errors are one line.
+
+    Subcommand parsers are of the same class (argparse makes them so), so an
+    error names the (sub)command it belongs to and points to its ``--help``.
+    """
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+def _subcommand_parser(parser: argparse.ArgumentParser, args) -> argparse.ArgumentParser:
+    """The parser of the (nested) subcommand ``args`` selected: ``qcfmu study damping``."""
+    for attr in ("command", "study"):
+        name = getattr(args, attr, None)
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if name is None or not subs or name not in subs[0].choices:
+            break
+        parser = subs[0].choices[name]
+    return parser
+
+
+def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
+    """'unrecognized arguments: ...' with the closest options of ``parser`` suggested."""
+    import difflib
+
+    known = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    hints = []
+    for word in extra:
+        if word.startswith("--"):
+            close = difflib.get_close_matches(word.split("=", 1)[0], known, n=2, cutoff=0.6)
+            if close:
+                hints.append(f"{word.split('=', 1)[0]}: did you mean {' or '.join(close)}?")
+    return (f"unrecognized arguments: {' '.join(extra)}"
+            + (f"; {'; '.join(hints)}" if hints else ""))
+
+
 def build_parser() -> argparse.ArgumentParser:
     from qcfmu import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="qcfmu", description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
         "FMUs, fmpy co-simulation, exact reference and the paper's studies.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -132,7 +225,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_comm_step_option(p)
     add_out_option(p, "simulate.csv", kind="file")
     fmu_options(p)
-    p.set_defaults(func=_cmd_simulate)
+    p.set_defaults(func=_cmd_simulate, step=None)
+    for action in p._actions:
+        if "--step" in action.option_strings:
+            action.help = ("output interval [s], a whole multiple of --comm-step (default: the "
+                           "communication step, every step written)")
 
     p = sub.add_parser("validate", help="co-simulation against the exact reference; plots")
     add_out_option(p, "results/validation", what="folder for the report and plots (created)")
@@ -140,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
     fmu_options(p)
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("modes", help="natural frequencies and damping ratios of the car")
+    p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode shapes of the car")
     add_param_option(p)
     p.set_defaults(func=_cmd_modes)
 
@@ -158,9 +255,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminated(signum, frame):
+    """SIGTERM ends a run as Ctrl-C does: finished rows kept, temporary files removed."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        _subcommand_parser(parser, args).error(_unknown_options(
+            _subcommand_parser(parser, args), extra))
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminated)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
@@ -180,7 +287,8 @@ def main(argv: list[str] | None = None) -> int:
             status = 1
             msg = f"{type(exc).__name__}: {exc}"
         msg = " ".join(str(msg).split())     # one line, whatever the FMU's messages hold
-        print(f"qcfmu {args.command}: error: {msg}", file=sys.stderr)
+        where = " ".join(n for n in (args.command, getattr(args, "study", None)) if n)
+        print(f"qcfmu {where}: error: {msg}", file=sys.stderr)
         return status
 
 

@@ -16,9 +16,18 @@ from __future__ import annotations
 import argparse
 import textwrap
 
-from qcfmu.core.parameters import (CAR_PARAMETERS, DEFAULT_STEP, MAX_COMM_STEP, PROFILES,
-                                   SETTLE_TIME, ParameterError, car_parameters, check_comm_step,
-                                   parse_assignment, road_spec)
+from qcfmu.core.parameters import (
+    CAR_PARAMETERS,
+    DEFAULT_STEP,
+    MAX_COMM_STEP,
+    PROFILES,
+    SETTLE_TIME,
+    ParameterError,
+    car_parameters,
+    check_comm_step,
+    parse_assignment,
+    road_spec,
+)
 
 
 class UsageError(ValueError):
@@ -28,6 +37,16 @@ class UsageError(ValueError):
 def _road_help(name: str) -> str:
     p = road_spec(name)
     return f"{p.description} [{p.unit}] (default {p.default:g}; allowed {p.range_text()})"
+
+
+def _road_class(text: str) -> int:
+    """An ISO 8608 class given as A..H or 1..8 (argparse type: the error names both)."""
+    from qcfmu.core import iso8608
+
+    try:
+        return iso8608.class_code(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) -> None:
@@ -48,7 +67,7 @@ def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) ->
                    help="trapezoid ramp length on each side [m] (default length/4; allowed "
                         "(0, length/2])")
     iso = parser.add_argument_group("ISO 8608 random road (--road iso8608; see qcfmu.core.iso8608)")
-    iso.add_argument("--roughness", default="C", metavar="CLASS",
+    iso.add_argument("--roughness", default="C", metavar="CLASS", type=_road_class,
                      help="road class A..H (or 1..8): Gd(0.1 cycles/m) = 16e-6 * 4**(k-1) m^3, "
                           "k = 1..8 (default C)")
     for name, typ, meta in (("seed", int, "N"), ("waves", int, "N"), ("n_min", float, "1/M"),
@@ -92,12 +111,12 @@ def add_comm_step_option(parser, what: str = "communication step",
                          top: float = MAX_COMM_STEP, why: str = "") -> None:
     """``--comm-step S``; read it with :func:`comm_step_from_args`.
 
-    ``top``: the largest step the subcommand accepts (a study's comfort
-    weighting needs a finer one than MAX_COMM_STEP), ``why`` says why.
+    ``top``: the largest step the command accepts (the studies: what the comfort
+    weighting can filter), ``why`` says why it is below MAX_COMM_STEP.
     """
     parser.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                        help=f"{what} [s] (default {DEFAULT_STEP:g}; allowed (0, {top:g}]"
-                             f"{': ' + why if why else ''})")
+                        help=f"{what} [s] (default {DEFAULT_STEP:g}; allowed "
+                             f"(0, {top:g}]{'; ' + why if why else ''})")
 
 
 def comm_step_from_args(args) -> float:

@@ -19,9 +19,15 @@ import shlex
 import sys
 from pathlib import Path
 
-from qcfmu.cli.options import (add_comm_step_option, add_fmu_options, add_out_option,
-                               add_param_option, add_running_options, comm_step_from_args,
-                               params_from_args)
+from qcfmu.cli.options import (
+    add_comm_step_option,
+    add_fmu_options,
+    add_out_option,
+    add_param_option,
+    add_running_options,
+    comm_step_from_args,
+    params_from_args,
+)
 from qcfmu.comfort import max_sample_interval
 from qcfmu.core.parameters import car_spec, road_spec
 from qcfmu.results import write_atomic
@@ -49,7 +55,7 @@ def _common(p: argparse.ArgumentParser, out_default: str, bump: bool = True) -> 
                        f"(default 1; allowed {road_spec('distance').range_text()})")
     add_param_option(p, b, "a fixed car parameter")
     add_comm_step_option(b, "communication and output step", max_sample_interval(),
-                         f"the ISO 2631-1 weighting needs {1 / max_sample_interval():g} Hz")
+                         "the comfort columns need >= 500 Hz")
     add_fmu_options(b)
 
 
@@ -208,7 +214,7 @@ def _finish(specs, summary, out: Path) -> list[Path]:
     files = []
     for s in specs:
         store = summary.stores[s.name]
-        rows = store.sorted_rows()
+        rows = summary.rows(s.name)
         note = ("metrics averaged from the wheel meeting the bump to 3 s after it leaves it "
                 f"(window {min(r['window_start'] for r in rows):.2f}–"
                 f"{max(r['window_end'] for r in rows):.2f} s)") if rows else ""
@@ -221,8 +227,11 @@ def _finish(specs, summary, out: Path) -> list[Path]:
 def _print_rows(name: str, summary) -> None:
     store = summary.stores[name]
     n = summary.reused[name], summary.computed[name], summary.failed[name]
-    print(f"{name}: {len(store.rows)} rows in {store.path} ({n[0]} reused, {n[1]} computed, "
-          f"{n[2]} failed)")
+    rows = summary.rows(name)
+    other = len(store.rows) - len(rows)
+    print(f"{name}: {len(rows)} rows in {store.path} ({n[0]} reused, {n[1]} computed, "
+          f"{n[2]} failed" + (f"; {other} more row(s) of other grids kept in the file, "
+                              f"not reported" if other else "") + ")")
     if store.failures:
         print(f"  failed cases listed in {store.failures_path}")
 
@@ -241,7 +250,7 @@ def _cmd_study(args) -> int:
     summary = _run(args, specs, None)
     out = Path(args.out)
     files = _finish(specs, summary, out)
-    rows = summary.stores[args.study].sorted_rows()
+    rows = summary.rows(args.study)
     _print_findings(evaluate(rows, None) if args.study == "speed" else evaluate(None, rows))
     for f in files[1:]:
         print(f"wrote {f}")
@@ -306,7 +315,7 @@ def _cmd_paper(args) -> int:
         files.append(Path(res["figure"]))
     if getattr(args, "optimize", "none") != "none":
         _optimization_into_report(args, out, report)
-    rows = {s.name: summary.stores[s.name].sorted_rows() for s in specs}
+    rows = {s.name: summary.rows(s.name) for s in specs}
     _print_findings(evaluate(rows.get("speed"), rows.get("damping")))
     if summary.validation is not None:
         print(f"validation: {'PASSED' if summary.validation.passed else 'FAILED'} "

@@ -301,13 +301,19 @@ def work(task):
     return run_case_safe(task)
 
 
-def init_worker(car_fmu: str, road_fmu: str) -> None:
+def init_worker(car_fmu: str, road_fmu: str, scratch_dir: str | None = None) -> None:
     """Load the FMUs once per worker process (later runs fmi2Reset them).
+
+    ``scratch_dir``: the parent's temporary folder (``qcfmu.cosim.scratch``): the
+    FMUs are unpacked there, so the parent removes them even if the worker is killed.
 
     Also imports what a case needs (scipy.signal for the comfort filter takes
     about a second), so the first case does not pay for it.
     """
     from qcfmu.cosim import master as cosim  # noqa: F401
+    from qcfmu.cosim import scratch
+
+    scratch.adopt(scratch_dir)
     from qcfmu import metrics  # noqa: F401
     from qcfmu import reference  # noqa: F401
 
@@ -329,6 +335,16 @@ class RunSummary:
     workers: int
     backend: str
     validation: object = None
+    grids: dict = field(default_factory=dict)     # study -> the case keys of this run's grid
+
+    def rows(self, name: str) -> list[dict]:
+        """The rows of study ``name`` on this run's grid, sorted by key (rows of other
+        grids stay in the store but are not reported)."""
+        store = self.stores[name]
+        keys = self.grids.get(name)
+        if keys is None:
+            return store.sorted_rows()
+        return [store.rows[k] for k in sorted(set(keys)) if k in store.rows]
 
     @property
     def ok(self) -> bool:
@@ -348,9 +364,11 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
     Rows go to ``<out_dir>/<folder>/<study>.csv`` as they finish; the validation writes
     to ``<out_dir>/validation``.  Rows already there (same settings) are reused,
     and kept even when they lie outside the current grid, so a finer grid adds
-    to a coarser one; figures and findings use every row of the file.
+    to a coarser one; :meth:`RunSummary.rows` (figures, findings, report) gives
+    the rows of the grid asked for only.
     Returns a :class:`RunSummary`.
     """
+    from qcfmu.cosim import scratch
     from qcfmu.studies.executor import PoolFailed, WorkerDied, check_workers, execute
 
     t_start = time.perf_counter()
@@ -365,7 +383,7 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
                                 f"exist")
     out.mkdir(exist_ok=True)
     with_comfort = comfort_function() is not None
-    stores, todo, reused = {}, [], {}
+    stores, todo, reused, grids = {}, [], {}, {}
     try:
         for spec in specs:
             folder = out / spec.folder
@@ -377,6 +395,7 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
                              spec.settings(with_comfort), restart, key=spec.key_columns)
             stores[spec.name] = store
             cases = spec.cases(with_comfort)
+            grids[spec.name] = [tuple(float(x) for x in c.key) for c in cases]
             missing = [c for c in cases if c.key not in store]
             reused[spec.name] = len(cases) - len(missing)
             todo += missing
@@ -403,7 +422,8 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
                "in-process" if workers == 1 else "process pool")
     car, road = (specs[0].car_fmu, specs[0].road_fmu) if specs else ("", "")
     try:
-        for task, result in execute(work, tasks, workers, scheduler, init_worker, (car, road),
+        for task, result in execute(work, tasks, workers, scheduler, init_worker,
+                                    (car, road, str(scratch.root())),
                                     local=lambda t: isinstance(t, ValidationTask),
                                     start_method=start_method):
             if isinstance(task, ValidationTask):
@@ -445,11 +465,10 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
         for s in stores.values():
             s.finalize()
     return RunSummary(stores, reused, computed, failed, time.perf_counter() - t_start, workers,
-                      backend, report)
+                      backend, report, grids)
 
 
 def _progress(total: int, enabled: bool, desc: str):
-    from tqdm import tqdm
+    from qcfmu.results import progress_bar
 
-    return tqdm(total=total, desc=desc, unit="case", disable=not enabled, file=sys.stderr,
-                dynamic_ncols=True, smoothing=0.1)
+    return progress_bar(total, desc, "case", enabled, smoothing=0.1, leave=True)

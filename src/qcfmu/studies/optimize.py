@@ -713,7 +713,7 @@ def _make_algorithm(setup: Setup):
 
 
 def _save_checkpoint(path: Path, algo, generation: int) -> None:
-    """Pickle the algorithm (population, random generator) atomically (results.write_atomic)."""
+    """Pickle the algorithm (population, random generator) atomically: temporary file, rename."""
     write_atomic(path, pickle.dumps({"generation": generation, "algorithm": algo}))
 
 
