@@ -144,10 +144,8 @@ def case_cost(n: int = 12) -> dict:
     """Mean cost [s] of the parts of one case over a sample of the paper's cases."""
     import warnings
 
-    from qcfmu import comfort
+    from qcfmu import comfort, metrics, reference
     from qcfmu.cosim import master as cosim
-    from qcfmu import metrics
-    from qcfmu import reference
     from qcfmu.studies import cases as studies
 
     cases = studies.make_spec("speed", (3.7, 2.0, 1.0), (5.0, 10.0, 20.0, 40.0)).cases(True)

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
+from helpers import assert_cli_error
 from qcfmu.cli import study as study_cli
 from qcfmu.cli.app import build_parser
-from qcfmu.studies import roughness
-from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
 from qcfmu.core.parameters import ParameterError, road_spec
 from qcfmu.results import read_csv
-from helpers import assert_cli_error
+from qcfmu.studies import roughness
+from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
 
 
 @pytest.fixture(scope="module")

@@ -16,9 +16,15 @@ import shlex
 import sys
 from pathlib import Path
 
-from qcfmu.cli.options import (add_comm_step_option, add_fmu_options, add_out_option,
-                               add_param_option, add_running_options, comm_step_from_args,
-                               params_from_args)
+from qcfmu.cli.options import (
+    add_comm_step_option,
+    add_fmu_options,
+    add_out_option,
+    add_param_option,
+    add_running_options,
+    comm_step_from_args,
+    params_from_args,
+)
 from qcfmu.core.parameters import PROFILES, road_spec
 
 _ROAD_OPTIONS = ("road", "height", "length", "speed_kmh", "distance", "ramp", "roughness",

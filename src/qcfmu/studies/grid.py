@@ -11,7 +11,7 @@ option and the allowed range.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 from qcfmu.core.parameters import ParameterError, check_speed_kmh, road_spec
 

@@ -43,18 +43,25 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 
 from qcfmu import metrics
 from qcfmu.comfort import check_sample_interval, comfort_bands, weighted
 from qcfmu.core import iso8608
+from qcfmu.core.parameters import (
+    DEFAULT_STEP,
+    ParameterError,
+    car_parameters,
+    check_comm_step,
+    check_speed_kmh,
+    road_spec,
+    static_tire_deflection,
+)
 from qcfmu.core.road import RoadSpec
-from qcfmu.core.parameters import (DEFAULT_STEP, ParameterError, car_parameters, check_comm_step,
-                                   check_speed_kmh, road_spec, static_tire_deflection)
 from qcfmu.results import write_atomic, write_csv_atomic
 from qcfmu.studies.cases import RunSummary, file_digest, run
 
