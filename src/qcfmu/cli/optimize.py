@@ -16,7 +16,16 @@ import shlex
 import sys
 from pathlib import Path
 
-from qcfmu.core.parameters import DEFAULT_STEP, PROFILES, parse_assignment, road_spec
+from qcfmu.cli.options import (
+    add_comm_step_option,
+    add_fmu_options,
+    add_out_option,
+    add_param_option,
+    add_running_options,
+    comm_step_from_args,
+    params_from_args,
+)
+from qcfmu.core.parameters import PROFILES, road_spec
 
 _ROAD_OPTIONS = ("road", "height", "length", "speed_kmh", "distance", "ramp", "roughness",
                  "road_seed", "waves", "n_min", "n_max")
@@ -32,20 +41,17 @@ def _bounds_help() -> str:
 
 def register(subparsers) -> None:
     """Add ``optimize`` to the subcommands."""
-    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
     from qcfmu.studies import optimize as opt
 
     p = subparsers.add_parser("optimize", help="Pareto front of suspension and seat settings "
                               "(NSGA-II) through the FMUs", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="results/optimize", metavar="DIR",
-                   help="output folder, created if its parent exists (default results/optimize)")
+    add_out_option(p, "results/optimize")
     d = p.add_argument_group("design")
     d.add_argument("--var", action="append", default=None, metavar="NAME=LO:HI",
                    help="a design variable, any car parameter, with its bounds in the units of "
                         f"the parameter table (repeatable; default {_bounds_help()})")
-    d.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a fixed car parameter (repeatable)")
+    add_param_option(p, d, "a fixed car parameter")
     d.add_argument("--objectives", default=",".join(opt.DEFAULT_OBJECTIVES), metavar="LIST",
                    help="objectives to minimise, comma-separated (default "
                         f"{','.join(opt.DEFAULT_OBJECTIVES)}; allowed: {', '.join(opt.OBJECTIVES)})")
@@ -93,20 +99,10 @@ def register(subparsers) -> None:
     g.add_argument("--engine", choices=opt.ENGINES, default="fmpy",
                    help="evaluate by co-simulating the FMUs (fmpy, default) or by the exact "
                         "reference (faster; the front is then re-evaluated through the FMUs)")
-    r = p.add_argument_group("running")
-    r.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes (default: all cores; 1 = in this process)")
-    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="evaluate on the Dask scheduler at ADDRESS (host:port), or 'local'")
-    r.add_argument("--restart", action="store_true",
-                   help="discard an earlier run in --out instead of continuing it")
-    r.add_argument("--no-progress", action="store_true", help="no progress bar")
-    r.add_argument("--start-method", choices=("forkserver", "spawn"), default=None,
-                   help="how worker processes start (default forkserver where available)")
-    r.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication and output step [s] (default {DEFAULT_STEP:g})")
-    r.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
-    r.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
+    add_running_options(p)
+    f = p.add_argument_group("FMUs")
+    add_comm_step_option(f, "communication and output step")
+    add_fmu_options(f)
     p.set_defaults(func=_cmd_optimize)
 
 
@@ -134,7 +130,7 @@ def setup_from_args(args):
 
     variables = ([opt.parse_variable(v) for v in args.var] if args.var
                  else opt.default_variables())
-    params = dict(parse_assignment(a) for a in args.param)
+    params = params_from_args(args)
     one = _road_case(args)
     aggregate = args.aggregate
     if args.cases and one is not None:
@@ -153,7 +149,7 @@ def setup_from_args(args):
                      constraints=[opt.parse_constraint(c) for c in args.constraint],
                      no_liftoff=args.no_liftoff, cases=cases, aggregate=aggregate or "mean",
                      engine=args.engine, pop_size=args.pop, generations=args.generations,
-                     seed=args.seed, params=params, comm_step=args.comm_step,
+                     seed=args.seed, params=params, comm_step=comm_step_from_args(args),
                      car_fmu=args.car_fmu, road_fmu=args.road_fmu)
 
 

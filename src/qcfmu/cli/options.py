@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+import textwrap
 
 from qcfmu.core.parameters import (
     CAR_PARAMETERS,
@@ -96,6 +97,8 @@ def add_param_option(parser: argparse.ArgumentParser, group=None,
         help=f"set {what}, e.g. --param K_s=15000 (repeatable; the parameters, units, "
              f"defaults and ranges are listed below)")
     parser.epilog = parameter_table()
+    if parser.description and "\n" not in parser.description:   # raw text from here on
+        parser.description = textwrap.fill(parser.description, 79)
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
 
 

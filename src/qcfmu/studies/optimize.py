@@ -77,6 +77,7 @@ from qcfmu.core.parameters import (
     unknown_name_message,
 )
 from qcfmu.metrics import METRIC_NAMES, METRIC_UNITS
+from qcfmu.results import write_atomic
 
 #: Default design variables and their bounds (units of the parameter table).
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
@@ -564,15 +565,12 @@ def _parse(col: str, text: str):
 
 def write_csv(path: Path, columns: Sequence[str], rows: Sequence[Mapping]) -> Path:
     """All ``rows`` to ``path`` atomically (floats with repr: they read back bit for bit)."""
-    from qcfmu.results import write_atomic as _atomic_write
-
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
     for r in rows:
         w.writerow([_fmt(r[c]) for c in columns])
-    _atomic_write(Path(path), buf.getvalue())
-    return Path(path)
+    return write_atomic(path, buf.getvalue())
 
 
 def read_csv(path: Path) -> tuple[list[str], list[dict]]:
@@ -602,7 +600,6 @@ class EvaluationStore:
     """
 
     def __init__(self, out: Path, setup: Setup, restart: bool = False):
-        from qcfmu.results import write_atomic as _atomic_write
         from qcfmu.studies.store import settings_diff
 
         self.path = out / "evaluations.csv"
@@ -629,7 +626,7 @@ class EvaluationStore:
             if self.path.exists():
                 _, self.rows = read_csv(self.path)
         else:
-            _atomic_write(self.settings_path, json.dumps(settings, indent=2) + "\n")
+            write_atomic(self.settings_path, json.dumps(settings, indent=2) + "\n")
         write_csv(self.path, self.columns, self.rows)     # drops a partial last line
         self.by_x = {self.key(r): r for r in self.rows}
         self._fh = open(self.path, "a", newline="")
@@ -717,8 +714,6 @@ def _make_algorithm(setup: Setup):
 
 def _save_checkpoint(path: Path, algo, generation: int) -> None:
     """Pickle the algorithm (population, random generator) atomically: temporary file, rename."""
-    from qcfmu.results import write_atomic
-
     write_atomic(path, pickle.dumps({"generation": generation, "algorithm": algo}))
 
 
