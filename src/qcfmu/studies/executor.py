@@ -357,9 +357,16 @@ def _worker_blas_single() -> None:
         put(1)
 
 
-def _dask(fn, tasks, workers, scheduler, local, initializer, initargs):
+def open_dask(scheduler: str, workers: int):
+    """(client, cluster or None): connect to the Dask scheduler ``scheduler``, or 'local'.
+
+    'local' starts a LocalCluster of ``workers`` single-threaded processes.
+    ValueError (naming the option) when dask.distributed is missing or the
+    scheduler cannot be reached.  :func:`execute` uses it per call; a caller
+    running many batches can keep one client (close the client, then the cluster).
+    """
     try:
-        from distributed import Client, LocalCluster, as_completed
+        from distributed import Client, LocalCluster
     except ImportError:  # pragma: no cover - depends on the installation
         raise ValueError("--scheduler needs dask.distributed: pip install 'qcfmu[cluster]'") \
             from None
@@ -375,6 +382,14 @@ def _dask(fn, tasks, workers, scheduler, local, initializer, initargs):
             raise ValueError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler "
                              f"there ({exc}); give host:port of a running one, or 'local'") \
                 from None
+    client.run(_worker_blas_single)
+    return client, cluster
+
+
+def _dask(fn, tasks, workers, scheduler, local, initializer, initargs):
+    from distributed import as_completed
+
+    client, cluster = open_dask(scheduler, workers)
     with single_threaded_blas():         # for the tasks run here, in a thread
         yield from _dask_run(client, cluster, fn, tasks, local, initializer, initargs,
                              as_completed)
@@ -395,7 +410,6 @@ def _dask_run(client, cluster, fn, tasks, local, initializer, initargs, as_compl
         thread = threading.Thread(target=run_here, name="qcfmu-local-tasks", daemon=True)
         thread.start()
     try:
-        client.run(_worker_blas_single)
         if initializer is not None:
             client.run(initializer, *initargs)
         futures = client.map(fn, remote, pure=False)

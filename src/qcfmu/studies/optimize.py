@@ -849,12 +849,12 @@ def optimize(setup: Setup, out_dir: str | Path, workers: int | None = None,
 class Runner:
     """Evaluates batches of DesignTasks, yielding (task, result) as each finishes.
 
-    With more than one worker and no scheduler, one process pool
-    (:func:`qcfmu.studies.executor.open_pool`) serves every generation; a
-    batch whose pool breaks (a worker died) is finished by
+    With a scheduler, one Dask client (:func:`qcfmu.studies.executor.open_dask`)
+    serves every generation, on all the scheduler's workers.  With more than
+    one worker, one process pool (:func:`~qcfmu.studies.executor.open_pool`)
+    does; a batch whose pool breaks (a worker died) is finished by
     :func:`~qcfmu.studies.executor.execute`, which reruns the tasks it lost,
-    and the next batch gets a fresh pool.  Otherwise each batch goes to
-    ``execute`` (in this process, or on Dask).
+    and the next batch gets a fresh pool.  One worker: in this process.
     """
 
     def __init__(self, setup: Setup, workers: int, scheduler: str | None = None,
@@ -862,20 +862,32 @@ class Runner:
         self.initargs = (setup.car_fmu, setup.road_fmu)
         self.workers, self.scheduler, self.start_method = workers, scheduler, start_method
         self.pool = None
+        self.dask = None          # (client, cluster) while a Dask run lasts
 
     def run(self, tasks: Sequence[DesignTask]):
         import concurrent.futures as cf
 
         from qcfmu.studies.cases import init_worker
-        from qcfmu.studies.executor import WorkerDied, execute, open_pool
+        from qcfmu.studies.executor import WorkerDied, execute, open_dask, open_pool
 
         tasks = list(tasks)
-        if self.scheduler is None and self.workers > 1 and len(tasks) > 1:
+        if self.scheduler is not None and tasks:
+            from distributed import as_completed
+
+            if self.dask is None:
+                self.dask = open_dask(self.scheduler, self.workers)
+                self.dask[0].run(init_worker, *self.initargs)
+            futures = self.dask[0].map(evaluate_design, tasks, pure=False)
+            index = {f.key: t for f, t in zip(futures, tasks)}
+            for fut in as_completed(futures):
+                yield index[fut.key], fut.result()
+            return
+        if self.workers > 1 and len(tasks) > 1:
             if self.pool is None:
                 self.pool = open_pool(self.workers, init_worker, self.initargs,
                                       self.start_method)
             futures = {self.pool.submit(evaluate_design, t): t for t in tasks}
-            left = dict((id(t), t) for t in tasks)
+            left = {id(t): t for t in tasks}
             try:
                 for fut in cf.as_completed(futures):
                     res = fut.result()
@@ -886,8 +898,8 @@ class Runner:
             except cf.process.BrokenProcessPool:
                 self.close(now=True)
                 tasks = list(left.values())
-        for t, res in execute(evaluate_design, tasks, self.workers, self.scheduler,
-                              init_worker, self.initargs, start_method=self.start_method):
+        for t, res in execute(evaluate_design, tasks, self.workers, None, init_worker,
+                              self.initargs, start_method=self.start_method):
             yield t, ({"ok": False, "error": res.message} if isinstance(res, WorkerDied)
                       else res)
 
@@ -897,6 +909,11 @@ class Runner:
         if self.pool is not None:
             pool, self.pool = self.pool, None
             close_pool(pool, now)
+        if self.dask is not None:
+            (client, cluster), self.dask = self.dask, None
+            client.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def _penalised(v: float) -> float:
