@@ -25,7 +25,6 @@ tests/test_fmu_build.py fails when the committed FMUs under fmus/ are stale.
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import sys
 import tempfile
@@ -38,11 +37,14 @@ from qcfmu.fmu.interface import QUARTER_CAR_INFO, ROAD_PROFILE_INFO, FmuInfo
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]       # src/qcfmu
 FMU_SRC_DIR = PACKAGE_DIR / "fmu"
-DEFAULT_DEST = PACKAGE_DIR.parents[1] / "fmus"           # repo/fmus
+_CHECKOUT = PACKAGE_DIR.parents[1]                        # repo (when run from a checkout)
+#: The source checkout's fmus/ folder; None when qcfmu runs from an installed package.
+DEFAULT_DEST: Path | None = (_CHECKOUT / "fmus" if (_CHECKOUT / "pyproject.toml").is_file()
+                             and (_CHECKOUT / "build_fmu.py").is_file() else None)
 
 #: Modules of qcfmu bundled into each FMU (as package qcfmu_fmu).
 BUNDLED = ("core/__init__.py", "core/parameters.py", "core/road.py", "core/iso8608.py",
-           "core/car.py", "fmu/interface.py", "fmu/slave.py")
+           "core/car.py", "core/road_estimate.py", "fmu/interface.py", "fmu/slave.py")
 RUNTIME_PACKAGE = "qcfmu_fmu"
 REQUIREMENTS = "numpy>=1.24\n"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -82,6 +84,12 @@ _g["{cls}"] = _g[""] = _importlib.import_module("{impl}").{cls}
 '''
 
 
+def _version() -> str:
+    from qcfmu import __version__
+
+    return __version__
+
+
 def _entry_template() -> str:
     import pythonfmu
 
@@ -105,7 +113,8 @@ def _stage(folder: Path, script: str, identifier: str) -> Path:
     (pkg / "core").mkdir(parents=True)
     (pkg / "fmu").mkdir()
     (pkg / "__init__.py").write_text(
-        '"""Copy of the qcfmu modules this FMU runs (see qcfmu.fmu.build)."""\n')
+        '"""Copy of the qcfmu modules this FMU runs (see qcfmu.fmu.build)."""\n\n'
+        f'__version__ = {_version()!r}\n')
     (pkg / "fmu" / "__init__.py").write_text("")
     for rel in BUNDLED:
         shutil.copyfile(PACKAGE_DIR / rel, pkg / rel)
@@ -147,24 +156,29 @@ def _documentation(info: FmuInfo) -> dict[str, bytes]:
 
 
 def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    with zipfile.ZipFile(tmp, "w") as zf:
-        for name in sorted(entries):
-            zi = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
-            zi.compress_type = zipfile.ZIP_DEFLATED
-            zi.external_attr = (0o644 << 16)
-            zi.create_system = 3
-            zf.writestr(zi, entries[name], compresslevel=9)
-    tmp.replace(path)
+    """Write the archive beside ``path``, then rename; the mode is the umask's (not 0600)."""
+    import secrets
+
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        with zipfile.ZipFile(tmp, "x") as zf:
+            for name in sorted(entries):
+                zi = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
+                zi.compress_type = zipfile.ZIP_DEFLATED
+                zi.external_attr = (0o644 << 16)
+                zi.create_system = 3
+                zf.writestr(zi, entries[name], compresslevel=9)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def build_one(identifier: str, dest: Path) -> Path:
     """Build fmus/<identifier>.fmu into ``dest``; return its path."""
     info, script = FMUS[identifier]
-    with tempfile.TemporaryDirectory(prefix="qcfmu_build_") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="qcfmu_build_") as tmp_name:
+        tmp = Path(tmp_name)
         staged = _stage(tmp / "src", script, identifier)
         raw = _raw_build(staged, tmp / "out")
         with zipfile.ZipFile(raw) as zf:
@@ -186,7 +200,16 @@ def build_one(identifier: str, dest: Path) -> Path:
     return out
 
 
-def build_fmus(dest: str | Path = DEFAULT_DEST) -> list[Path]:
-    """Build every FMU of :data:`FMUS` into ``dest`` (default: the repository's fmus/)."""
-    dest = Path(dest)
+def default_dest() -> Path:
+    """The checkout's fmus/; ValueError when qcfmu is installed (never write into it)."""
+    if DEFAULT_DEST is None:
+        raise ValueError(f"qcfmu runs from an installed package ({PACKAGE_DIR}), not from a "
+                         f"source checkout: building will not write into the installed package; "
+                         f"give a destination folder (qcfmu build --dest DIR)")
+    return DEFAULT_DEST
+
+
+def build_fmus(dest: str | Path | None = None) -> list[Path]:
+    """Build every FMU of :data:`FMUS` into ``dest`` (default: the checkout's fmus/)."""
+    dest = default_dest() if dest is None else Path(dest)
     return [build_one(name, dest) for name in FMUS]

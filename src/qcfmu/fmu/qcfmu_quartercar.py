@@ -12,6 +12,8 @@ tunable), inputs z_y v_y a_y F_act, outputs z_* v_* a_* tire_deflection
 tire_force suspension_travel.  Output accelerations and tire signals depend
 directly on z_y and F_act: after a doStep they use the road held to second
 order at the new time until the master sets new inputs, which then take over.
+Only z_y connected (v_y and a_y never set after fmi2ExitInitializationMode): the
+car estimates v_y and a_y from its z_y history (qcfmu_fmu.core.road_estimate).
 
 The lifecycle, the value table, the fault policy and the FMU state are the
 base class's (qcfmu_fmu.fmu.slave.Slave, docs/faults.md); this class binds the
@@ -19,13 +21,19 @@ interface to qcfmu_fmu.core.car.CarModel.
 """
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from qcfmu_fmu.core.car import HUGE, MAX_RESIDUAL, OUTPUT_NAMES, CarModel
 from qcfmu_fmu.core.parameters import CAR_PARAMETERS, ParameterError, check_combination
+from qcfmu_fmu.core.road_estimate import RoadEstimate
 from qcfmu_fmu.fmu.interface import QUARTER_CAR_INFO
-from qcfmu_fmu.fmu.slave import Slave, State
+
+if TYPE_CHECKING:   # the type checker reads the base class where the FMU's copy comes from
+    from qcfmu.fmu.slave import Slave, State
+else:
+    from qcfmu_fmu.fmu.slave import Slave, State
 
 _INFO = QUARTER_CAR_INFO
 _SPECS = {p.name: p for p in CAR_PARAMETERS}
@@ -35,7 +43,8 @@ _OUT0 = _VR[OUTPUT_NAMES[0]]
 _VR_Z_Y = _VR["z_y"]
 _INPUT_VRS = [_VR[n] for n in _INPUTS]
 #: Outputs with direct feedthrough from z_y or F_act (indices into OUTPUT_NAMES).
-_FEEDTHROUGH = tuple(OUTPUT_NAMES.index(n) for n in ("a_s", "a_u", "tire_deflection", "tire_force"))
+_FEEDTHROUGH = tuple(OUTPUT_NAMES.index(v.name) for v in _INFO.variables
+                     if v.causality == "output" and v.depends)
 assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
 assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUT_NAMES
 _READY = State.STEP_COMPLETE
@@ -63,6 +72,8 @@ class QuarterCar(Slave):
         self.zy_eff = 0.0     # road height the outputs use (input, or held value after a step)
         self.F_eff = 0.0
         self.p_stale = False  # parameters set before initialisation, not yet in the outputs
+        self.road = RoadEstimate()     # v_y, a_y from the z_y history while they are not set
+        self.slope_connected = False   # v_y or a_y set after initialisation
 
     # -- the per-step input call ---------------------------------------------------------------
     def set_real(self, vrs, values):
@@ -71,6 +82,7 @@ class QuarterCar(Slave):
         # the master's per-step call: all four inputs at once
         z, v, a, F = values
         u = self.u
+        self.slope_connected = True
         u["z_y"], u["v_y"], u["a_y"], u["F_act"] = z, v, a, F
         vals = self.vals
         vals[_VR_Z_Y:_VR_Z_Y + 4] = values
@@ -102,7 +114,9 @@ class QuarterCar(Slave):
         self.dirty = True
 
     def input_changed(self, name):
-        if name == "z_y":
+        if name in ("v_y", "a_y") and self.state is _READY:
+            self.slope_connected = True
+        elif name == "z_y":
             self.zy_eff = self.u["z_y"]
         elif name == "F_act":
             self.F_eff = self.u["F_act"]
@@ -149,6 +163,20 @@ class QuarterCar(Slave):
     def advance(self, t, h):
         u = self.u
         z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]
+        if not self.slope_connected:
+            return self._estimated_step(t, h, z, F)
+        return self._step(t, h, z, v, a, F)
+
+    def _estimated_step(self, t, h, z, F):
+        """doStep with only z_y connected: v and a from the z_y history (kept if it fails)."""
+        before = self.road.state()
+        v, a = self.road.update(t, z)
+        if self._step(t, h, z, v, a, F):
+            return True
+        self.road.set_state(before)
+        return False
+
+    def _step(self, t, h, z, v, a, F):
         car = self.car
         if not abs(z) + abs(v) + abs(a) + abs(F) < HUGE or (
                 h != car.last_h and not car.prepared(h)):
@@ -179,6 +207,11 @@ class QuarterCar(Slave):
             self.log_error("; ".join(
                 f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
                 for n in bad) + f"; step from t = {t!r} s discarded")
+            return False
+        if not (math.isfinite(v) and math.isfinite(a)):   # estimated from z_y
+            self.log_error(f"the road slope and curvature estimated from the z_y history are "
+                           f"not finite (v = {v!r} m/s, a = {a!r} m/s2): z_y jumps too far for "
+                           f"its time step; step from t = {t!r} s discarded")
             return False
         car = self.car
         before = car.x
@@ -215,9 +248,11 @@ class QuarterCar(Slave):
         """car_p: the parameters the car model uses (always valid; they lag p before
         initialisation while p_stale); u: the inputs; x: the 8 car states; zy_eff,
         F_eff: the road height and force of the feedthrough outputs (after a doStep,
-        the held road at the new time until inputs are set)."""
+        the held road at the new time until inputs are set); slope_connected, road:
+        whether v_y, a_y are used, else the z_y history they are estimated from."""
         return {"car_p": dict(self.car.params), "p_stale": self.p_stale, "u": dict(self.u),
-                "x": self.car.x.tolist(), "zy_eff": self.zy_eff, "F_eff": self.F_eff}
+                "x": self.car.x.tolist(), "zy_eff": self.zy_eff, "F_eff": self.F_eff,
+                "slope_connected": self.slope_connected, "road": self.road.state()}
 
     def restore(self, state):
         car_p, u = dict(state["car_p"]), dict(state["u"])
@@ -232,4 +267,6 @@ class QuarterCar(Slave):
             self.vals[_VR[name]] = value
         self.p_stale = bool(p_stale)
         self.zy_eff, self.F_eff = zy_eff, F_eff
+        self.slope_connected = bool(state.get("slope_connected", True))
+        self.road.set_state(state.get("road", {"t": [], "z": [], "restarts": 0}))
 

@@ -57,7 +57,6 @@ import csv
 import io
 import json
 import math
-import os
 import pickle
 import sys
 import time
@@ -565,7 +564,7 @@ def _parse(col: str, text: str):
 
 def write_csv(path: Path, columns: Sequence[str], rows: Sequence[Mapping]) -> Path:
     """All ``rows`` to ``path`` atomically (floats with repr: they read back bit for bit)."""
-    from qcfmu.studies.store import _atomic_write
+    from qcfmu.results import write_atomic as _atomic_write
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -603,7 +602,8 @@ class EvaluationStore:
     """
 
     def __init__(self, out: Path, setup: Setup, restart: bool = False):
-        from qcfmu.studies.store import _atomic_write, settings_diff
+        from qcfmu.results import write_atomic as _atomic_write
+        from qcfmu.studies.store import settings_diff
 
         self.path = out / "evaluations.csv"
         self.settings_path = out / "evaluations.settings.json"
@@ -717,17 +717,9 @@ def _make_algorithm(setup: Setup):
 
 def _save_checkpoint(path: Path, algo, generation: int) -> None:
     """Pickle the algorithm (population, random generator) atomically: temporary file, rename."""
-    import tempfile
+    from qcfmu.results import write_atomic
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            pickle.dump({"generation": generation, "algorithm": algo}, fh)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(path, pickle.dumps({"generation": generation, "algorithm": algo}))
 
 
 def _load_checkpoint(path: Path, setup: Setup):

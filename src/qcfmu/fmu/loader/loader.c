@@ -15,7 +15,10 @@
  *    such), without signal handlers, and gives it the child's sys.path (numpy).
  * 2. It checks, in Python, what the slave needs (numpy, the resources folder, the
  *    slave module) and only then forwards fmi2Instantiate to pythonfmu: any failure
- *    returns NULL with a log message that names what is missing.
+ *    returns NULL with a log message that names what is missing.  FMUs share the
+ *    interpreter's module table: modules of an earlier copy whose files are gone (a
+ *    host that extracted an FMU to a temporary folder and deleted it, as fmpy's
+ *    simulate_fmu does) are dropped from it first, so they are imported from this copy.
  * 3. It forwards every FMI 2.0 function to pythonfmu's library.
  * 4. The interpreter lives as long as the process; this library (-z nodelete) and
  *    pythonfmu's (RTLD_NODELETE) are never unloaded, so a host may dlclose and
@@ -341,6 +344,12 @@ static const char* CHECK =
     "            if not os.path.isfile(os.path.join(res, name + '.py')):\n"
     "                problem = 'the slave module %s.py is missing in %s' % (name, res)\n"
     "            else:\n"
+    "                mine = {n[:-3] for n in os.listdir(res) if n.endswith('.py')} | {\n"
+    "                    n for n in os.listdir(res) if os.path.isfile(os.path.join(res, n, '__init__.py'))}\n"
+    "                for key, mod in list(sys.modules.items()):\n"
+    "                    f = getattr(mod, '__file__', None)\n"
+    "                    if key.partition('.')[0] in mine and f and not os.path.exists(f):\n"
+    "                        del sys.modules[key]  # an earlier copy, its folder deleted since\n"
     "                if res not in sys.path:\n"
     "                    sys.path.insert(0, res)\n"
     "                try:\n"
@@ -407,8 +416,18 @@ static int start_python(const char* resources, char* why, char** paths) {
     }
     if (!resolve_python(lib, why)) { free(found.paths); return 0; }
     if (!py.IsInitialized()) {
-        program = py.DecodeLocale(found.executable, NULL);
-        if (program && py.SetProgramName) py.SetProgramName(program); /* prefix, venv */
+        /* Without the program name the interpreter would look for its standard library
+           beside the host's executable and abort the host when it is not there. */
+        program = py.SetProgramName ? py.DecodeLocale(found.executable, NULL) : NULL;
+        if (!program) {
+            append(why, "cannot start the Python at %s: its libpython has no usable "
+                        "Py_SetProgramName (tested: Python 3.11 to 3.13); run the FMU from a "
+                        "Python host, or set QCFMU_PYTHON to a Python 3.11 to 3.13",
+                   found.executable);
+            free(found.paths);
+            return 0;
+        }
+        py.SetProgramName(program);               /* sys.prefix, a venv seen as such */
         py.InitializeEx(0);                       /* 0: leave the host's signal handlers */
         py.EvalSaveThread();                      /* release the GIL; calls take it */
         python_started_here = 1;
