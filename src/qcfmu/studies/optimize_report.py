@@ -67,7 +67,8 @@ def where_is(ref: Mapping, front: Sequence[Mapping], objectives: Sequence[str]):
     eps = float(np.min(np.max((p - F) / span, axis=1)))
     word = "on" if eps <= 0 else "near" if eps <= NEAR else "far"
     if ref.get("feasible") != 1:
-        word = f"infeasible ({word} in objectives)"
+        word = "infeasible; in objectives " + {"on": "on the front", "near": "near the front",
+                                                "far": "far from it"}[word]
     return word, eps
 
 
