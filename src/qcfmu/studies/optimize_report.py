@@ -105,12 +105,13 @@ def pareto_figure(res: OptimizationResult, path: Path) -> Path:
                 ax.plot(x, y, "*", color="tab:red", ms=14, mec="k", mew=0.6, label="knee point")
                 ax.annotate("knee\n" + _design_text(res.knee, res.setup.names[:2]),
                             (x[0], y[0]), xytext=(12, 12), textcoords="offset points",
-                            fontsize=7, arrowprops=dict(arrowstyle="-", lw=0.6))
+                            fontsize=7, arrowprops={"arrowstyle": "-", "lw": 0.6},
+                            bbox={"boxstyle": "round", "fc": "white", "ec": "0.6", "alpha": 0.85})
             ax.set_xlabel("evaluation" if i == j else _label(obj[i]))
             ax.set_ylabel(_label(obj[j]))
         axes[0][0].legend(fontsize=7, loc="best")
         agg = res.setup.aggregate
-        fig.suptitle(f"NSGA-II through the FMUs ({res.setup.engine}): objectives "
+        fig.suptitle(f"NSGA-II, designs evaluated by the {res.engine_text()}: objectives "
                      f"({agg} over {len(res.setup.cases)} load case(s)); all minimised",
                      fontsize=10)
         fig.tight_layout()
