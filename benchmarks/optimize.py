@@ -106,17 +106,14 @@ def evaluation_cost(n: int = 6) -> tuple[float, float]:
 def default_run() -> None:
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
         out = ["--out", os.path.join(tmp, "o"), "--workers", "2"]
-        cpu = children_cpu()
         w1, text1, code1 = run_cli(out, interrupt_after=45.0)
         w2, text2, code2 = run_cli(out)
-        cpu = children_cpu() - cpu
         resumed = "generation(s) resumed" in text2
         total = w1 + w2
         print(f"default run, 2 workers: interrupted after {w1:.1f} s (exit {code1}), "
               f"continued in {w2:.1f} s (exit {code2}); total {total:.1f} s "
               f"(target <= 180 s: {verdict(total <= 180)}); continued instead of starting "
               f"over: {verdict(resumed and code1 == 130)}")
-        print(f"    CPU {cpu:.1f} s in all; on 2 idle cores at least {cpu / 2:.1f} s wall")
         for line in [*text1.strip().splitlines()[-2:], *text2.strip().splitlines()[:3]]:
             print(f"    {line}")
 
@@ -126,16 +123,20 @@ def main():
     ap.add_argument("--default", action="store_true", help="also the default run with Ctrl-C")
     ap.add_argument("--verify", action="store_true", help="also the 40 x 40 grid verification")
     args = ap.parse_args()
+    cores = free_cores()
     print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); free cores "
-          f"for 2 busy processes: {free_cores():.2f} (2.00 = an idle machine)")
+          f"for 2 busy processes: {cores:.2f} (2.00 = an idle machine)")
     runs = {w: budget(w) for w in (1, 2)}
     for w, (wall, n, cpu) in runs.items():
+        # A pool's forkserver workers are not this process's children: CPU only in-process.
+        extra = (f"; CPU {cpu:.1f} s (wall / CPU {wall / cpu:.2f}: above 1 the run waited "
+                 f"for cores; on 2 idle cores the 2-worker run needs >= {cpu / 2:.1f} s)"
+                 if w == 1 else "")
         print(f"fixed budget ({' '.join(BUDGET)}), {w} worker(s): {wall:6.1f} s wall, {n} "
-              f"designs, {n / wall:5.2f} designs/s; CPU {cpu:.1f} s (wall / CPU "
-              f"{wall / cpu:.2f}: above 1 the run waited for cores)")
+              f"designs, {n / wall:5.2f} designs/s{extra}")
     sp = runs[1][0] / runs[2][0]
     print(f"speed-up 1 -> 2 workers: {sp:.2f} x (target >= 1.6 on an idle machine: "
-          f"{verdict(sp >= 1.6)})")
+          f"{verdict(sp >= 1.6)}; two busy processes got {cores:.2f} cores here)")
     cos, ev = evaluation_cost()
     print(f"one design (2 load cases, in-process): co-simulations {cos * 1e3:.0f} ms, full "
           f"evaluation {ev * 1e3:.0f} ms: cost per evaluation {ev / cos:.2f} x its "
