@@ -187,3 +187,26 @@ def test_paper_section(tmp_path):
     assert "![Objective planes](optimize/pareto.png)" in text
     assert (tmp_path / "optimize" / "pareto.png").is_file() and res.front
     assert res.check_engine == "fmpy" and res.max_gap < 1e-5    # front through the FMUs
+
+
+def test_cli_road_options_choose_one_other_case(tmp_path):
+    from qcfmu.cli.app import build_parser
+    from qcfmu.cli.optimize import setup_from_args
+
+    def setup(*argv):
+        return setup_from_args(build_parser().parse_args(["optimize", *argv]))
+
+    s = setup()
+    assert [c.name for c in s.cases] == ["bump_10kmh", "bump_40kmh"] and s.aggregate == "mean"
+    assert [c.liftoff_allowed for c in s.cases] == [False, True]
+    s = setup("--road", "iso8608", "--roughness", "D", "--length", "100", "--speed-kmh", "60",
+              "--road-seed", "3", "--seed", "5", "--aggregate", "worst")
+    (case,) = s.cases
+    assert (case.road.profile, case.road.roughness, case.road.seed, case.road.speed_kmh) == \
+        ("iso8608", 4, 3, pytest.approx(60.0))
+    assert s.seed == 5 and s.aggregate == "worst" and not case.liftoff_allowed
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps([{"speed_kmh": 20}]))
+    with pytest.raises(ValueError, match="exclude each other"):
+        setup("--cases", str(f), "--speed-kmh", "30")
+    assert [c.name for c in setup("--cases", str(f)).cases] == ["bump_20kmh"]
