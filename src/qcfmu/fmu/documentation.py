@@ -47,13 +47,13 @@ _CONNECTING = """<h2>Connecting the road</h2>
 <p>Over a doStep the road is held to second order from the inputs at the step's start:
 z_y + v_y &tau; + a_y &tau;<sup>2</sup>/2. Connect <code>z</code>, <code>v</code> and
 <code>a</code> of RoadProfile to <code>z_y</code>, <code>v_y</code>, <code>a_y</code> for the
-best accuracy. <b>Only z_y connected</b> (v_y and a_y never set after
-fmi2ExitInitializationMode): the FMU then estimates the slope and curvature itself, as the
+best accuracy. <b>Only z_y connected</b> (v_y and a_y never set, not even as
+initial values): the FMU then estimates the slope and curvature itself, as the
 derivatives at the newest point of the cubic through the z_y of the last four communication
 points (lower order after a start), restarted when a height misses the prediction by far (a
 step, the start or end of a bump) or time does not advance. On the paper's bump at 1 ms this
 keeps z_h within 1e-5 m of the exact solution (7e-6 m; all three connected: 2e-9 m). Once
-v_y or a_y is set in step mode, the inputs are used and the estimate never again.</p>"""
+v_y or a_y is set, the inputs are used and the estimate never again.</p>"""
 
 
 def render(info: FmuInfo) -> dict[str, bytes]:

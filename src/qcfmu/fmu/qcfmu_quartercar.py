@@ -12,7 +12,7 @@ tunable), inputs z_y v_y a_y F_act, outputs z_* v_* a_* tire_deflection
 tire_force suspension_travel.  Output accelerations and tire signals depend
 directly on z_y and F_act: after a doStep they use the road held to second
 order at the new time until the master sets new inputs, which then take over.
-Only z_y connected (v_y and a_y never set after fmi2ExitInitializationMode): the
+Only z_y connected (v_y and a_y never set since fmi2Instantiate or fmi2Reset): the
 car estimates v_y and a_y from its z_y history (qcfmu_fmu.core.road_estimate).
 
 The lifecycle, the value table, the fault policy and the FMU state are the
@@ -73,7 +73,7 @@ class QuarterCar(Slave):
         self.F_eff = 0.0
         self.p_stale = False  # parameters set before initialisation, not yet in the outputs
         self.road = RoadEstimate()     # v_y, a_y from the z_y history while they are not set
-        self.slope_connected = False   # v_y or a_y set after initialisation
+        self.slope_connected = False   # v_y or a_y set (at any time, initial values too)
 
     # -- the per-step input call ---------------------------------------------------------------
     def set_real(self, vrs, values):
@@ -114,7 +114,7 @@ class QuarterCar(Slave):
         self.dirty = True
 
     def input_changed(self, name):
-        if name in ("v_y", "a_y") and self.state is _READY:
+        if name in ("v_y", "a_y"):
             self.slope_connected = True
         elif name == "z_y":
             self.zy_eff = self.u["z_y"]
