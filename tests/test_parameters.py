@@ -27,11 +27,22 @@ SPEC_G = 9.80665
 # --------------------------------------------------------------------------- defaults
 
 def test_defaults_match_spec_table():
-    assert P.car_parameters() == SPEC_DEFAULTS
+    assert P.car_parameters() == {**SPEC_DEFAULTS, "tire_contact": P.LINEAR}
     assert set(P.CAR_PARAMETER_NAMES) == set(SPEC_DEFAULTS)
     assert len(P.CAR_PARAMETERS) == 11
     for spec in P.CAR_PARAMETERS:
         assert spec.default == SPEC_DEFAULTS[spec.name], spec.name
+
+
+def test_tire_contact_choice():
+    spec = P.car_spec("tire_contact")
+    assert spec.check("linear") == P.LINEAR == 1 and spec.check("unilateral") == P.UNILATERAL == 2
+    assert spec.check(2) == 2 and spec.check("2") == 2
+    assert P.parse_assignment("tire_contact=unilateral") == ("tire_contact", 2)
+    for bad in ("sticky", 0, 3, 1.5, True):
+        with pytest.raises(ParameterError, match="tire_contact"):
+            spec.check(bad)
+    assert "1=linear | 2=unilateral" in spec.range_text()
 
 
 @pytest.mark.parametrize("name, unit", [
@@ -75,7 +86,7 @@ def test_overrides_mapping_and_keywords():
     assert p["M_s"] == 250.0
     # keywords win over the mapping; untouched parameters keep their defaults
     assert P.car_parameters({"K_s": 1.0}, K_s=2.0)["K_s"] == 2.0
-    assert {k: v for k, v in p.items() if k not in ("K_s", "C_s", "M_s")} == \
+    assert {k: v for k, v in p.items() if k not in ("K_s", "C_s", "M_s", "tire_contact")} == \
         {k: v for k, v in SPEC_DEFAULTS.items() if k not in ("K_s", "C_s", "M_s")}
 
 

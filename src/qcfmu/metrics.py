@@ -12,10 +12,20 @@ Time integrals use the trapezoidal rule on the (uniform) output grid, so
 - ``max_abs_z_h`` [m]: largest head displacement from equilibrium, either sign.
 - ``rms_tire_deflection``, ``max_abs_tire_deflection`` [m]: dynamic tire
   deflection z_y - z_u (road holding; smaller is better).
+- ``max_tire_compression``, ``max_tire_extension`` [m]: the largest z_y - z_u
+  and the largest z_u - z_y (the two signs of max |tire deflection|).  The wheel
+  leaves the road where the extension exceeds the static tire deflection
+  delta_st = (M_h + M_b + M_s + M_u) g / K_t.
 - ``min_tire_force`` [N]: smallest road force on the wheel, static load
   included; negative means the (linear) tire pulled, i.e. the wheel left the road.
-- ``contact_lost_s`` [s]: total time with tire_force < 0, crossings located
-  by linear interpolation between samples; ``contact_lost`` is whether it is > 0.
+- ``contact_lost_s`` [s]: total time the wheel is off the road (airborne
+  time): with the linear tire the time with tire_force < 0 (it pulls), with
+  the unilateral tire the time with the gap delta_st + z_y - z_u < 0 (in the
+  air, tire_force = 0); crossings located by linear interpolation between
+  samples; ``contact_lost`` is whether it is > 0.
+- ``max_touchdown_velocity`` [m/s]: the fastest landing, the largest closing
+  speed v_y - v_u at a touchdown of the unilateral tire (0 when it never lands
+  again, and always 0 for the linear tire).
 - ``max_abs_suspension_travel`` [m]: largest |z_s - z_u|.
 """
 
@@ -25,17 +35,21 @@ import math
 
 import numpy as np
 
+from qcfmu.core.parameters import UNILATERAL, static_tire_deflection
 from qcfmu.results import Result
 
 _trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 has only trapz
 
 METRIC_NAMES = ("rms_a_h", "rms_a_b", "rms_a_s", "rms_a_u", "max_abs_z_h",
-                "rms_tire_deflection", "max_abs_tire_deflection", "min_tire_force",
-                "contact_lost_s", "max_abs_suspension_travel")
+                "rms_tire_deflection", "max_abs_tire_deflection", "max_tire_compression",
+                "max_tire_extension", "min_tire_force",
+                "contact_lost_s", "max_abs_suspension_travel", "max_touchdown_velocity")
 
 METRIC_UNITS = {"rms_a_h": "m/s2", "rms_a_b": "m/s2", "rms_a_s": "m/s2", "rms_a_u": "m/s2",
                 "max_abs_z_h": "m", "rms_tire_deflection": "m", "max_abs_tire_deflection": "m",
-                "min_tire_force": "N", "contact_lost_s": "s", "max_abs_suspension_travel": "m"}
+                "max_tire_compression": "m", "max_tire_extension": "m", "min_tire_force": "N",
+                "contact_lost_s": "s", "max_abs_suspension_travel": "m",
+                "max_touchdown_velocity": "m/s"}
 
 
 def rms(t: np.ndarray, x: np.ndarray) -> float:
@@ -82,16 +96,25 @@ def ride_metrics(result: Result, t_from: float | None = None, t_to: float | None
     t = result.time[m]
     s = {k: result[k][m] for k in ("a_h", "a_b", "a_s", "a_u", "z_h", "tire_deflection",
                                     "tire_force", "suspension_travel")}
-    lost = time_below_zero(t, s["tire_force"])
+    params = result.meta.get("params") or {}
+    if params.get("tire_contact") == UNILATERAL:   # in the air the force is 0: use the gap
+        gap = s["tire_deflection"] + static_tire_deflection(params)
+        lost = time_below_zero(t, gap)
+    else:
+        lost = time_below_zero(t, s["tire_force"])
+    landing = result.signals.get("touchdown_velocity")
     out = {
         "rms_a_h": rms(t, s["a_h"]), "rms_a_b": rms(t, s["a_b"]),
         "rms_a_s": rms(t, s["a_s"]), "rms_a_u": rms(t, s["a_u"]),
         "max_abs_z_h": float(np.abs(s["z_h"]).max()),
         "rms_tire_deflection": rms(t, s["tire_deflection"]),
         "max_abs_tire_deflection": float(np.abs(s["tire_deflection"]).max()),
+        "max_tire_compression": float(s["tire_deflection"].max()),
+        "max_tire_extension": float(-s["tire_deflection"].min()),
         "min_tire_force": float(s["tire_force"].min()),
         "contact_lost_s": lost,
         "max_abs_suspension_travel": float(np.abs(s["suspension_travel"]).max()),
+        "max_touchdown_velocity": float(max(landing[m].max(), 0.0)) if landing is not None else 0.0,
     }
     out["contact_lost"] = bool(lost > 0)
     out["window_start"], out["window_end"] = t0, t1

@@ -13,6 +13,12 @@ column order of :data:`COLUMNS` (the CSV layout of ``qcfmu reference`` and
   wheel, static load included; negative means the wheel has left the road (the
   linear model lets the tire pull).
 - ``suspension_travel`` [m] = z_s - z_u: positive = suspension extended.
+- ``contact`` [1 or 0]: whether the tire pushes on the road.  With the linear
+  tire it is 0 where the tire pulls (tire_force < 0); with the unilateral tire,
+  0 while the wheel is in the air (tire_force is 0 there).
+- ``touchdown_velocity`` [m/s]: with the unilateral tire, the speed v_y - v_u
+  at which the wheel last met the road again (positive = landing; 0 before the
+  first landing); always 0 with the linear tire.
 """
 
 from __future__ import annotations
@@ -29,14 +35,14 @@ import numpy as np
 COLUMNS: tuple[str, ...] = (
     "z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u",
     "a_h", "a_b", "a_s", "a_u", "z_y", "v_y", "a_y",
-    "tire_deflection", "tire_force", "suspension_travel",
+    "tire_deflection", "tire_force", "suspension_travel", "contact", "touchdown_velocity",
 )
 
 UNITS: dict[str, str] = {
     **{c: "m" for c in ("z_h", "z_b", "z_s", "z_u", "z_y", "tire_deflection", "suspension_travel")},
     **{c: "m/s" for c in ("v_h", "v_b", "v_s", "v_u", "v_y")},
     **{c: "m/s2" for c in ("a_h", "a_b", "a_s", "a_u", "a_y")},
-    "tire_force": "N", "time": "s",
+    "tire_force": "N", "time": "s", "contact": "1", "touchdown_velocity": "m/s",
 }
 
 

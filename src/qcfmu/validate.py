@@ -47,14 +47,23 @@ class Case:
 
 
 def default_cases(quick: bool = False) -> list[Case]:
-    """Every paper bump at 10 and 40 km/h, step, pothole, trapezoid, off-grid breakpoints,
-    an ISO 8608 class C random road."""
+    """Every paper bump at 10 and 40 km/h, lift-off with the unilateral tire, step, pothole,
+    trapezoid, off-grid breakpoints, an ISO 8608 class C random road."""
     cases = []
     for L in (3.7, 2.0, 1.0):
         for kmh in ((10.0,) if quick else (10.0, 40.0)):
             cases.append(Case(f"bump L={L:g} m {kmh:g} km/h", RoadSpec.from_kmh(kmh, length=L)))
     if quick:
         cases.append(Case("bump L=1 m 40 km/h", RoadSpec.from_kmh(40.0, length=1.0)))
+    # The wheel leaves the road: the unilateral tire's lift-off and touchdown.
+    unilateral = {"tire_contact": "unilateral"}
+    cases.append(Case("bump L=1 m 40 km/h d=0, unilateral tire (lift-off)",
+                      RoadSpec.from_kmh(40.0, length=1.0, distance=0.0), unilateral, False))
+    if not quick:
+        cases.append(Case("pothole L=1 m 40 km/h, unilateral tire (lift-off)",
+                          RoadSpec.from_kmh(40.0, profile="pothole"), unilateral, False))
+        cases.append(Case("bump L=2 m 35 km/h d=0.3 m, unilateral tire (lift-off)",
+                          RoadSpec.from_kmh(35.0, length=2.0, distance=0.3), unilateral, False))
     cases += [
         Case("step 10 km/h", RoadSpec.from_kmh(10.0, profile="step"), smooth=False),
         Case("pothole L=1 m 20 km/h", RoadSpec.from_kmh(20.0, profile="pothole")),

@@ -44,15 +44,24 @@ class ParameterSpec:
     tunable: bool = False
     display_unit: str | None = None
     integer: bool = False      # an FMU Integer: check() returns an int
+    #: Names of the integer codes min..max (a choice: check() also accepts a name).
+    choices: tuple[str, ...] = ()
 
     def range_text(self) -> str:
+        if self.choices:
+            return " | ".join(f"{i}={n}" for i, n in enumerate(self.choices, int(self.min)))
         lo = "[" if self.min_inclusive else "("
         if self.integer:
             return f"{lo}{int(self.min)}, {int(self.max)}]" + (f" {self.unit}" if self.unit else "")
         return f"{lo}{self.min:g}, {self.max:g}] {self.unit}"
 
     def check(self, value: object) -> float:
-        """Return ``value`` as float, or raise ParameterError naming the parameter."""
+        """Return ``value`` as float, or raise ParameterError naming the parameter.
+
+        A choice (``choices``) returns its integer code; it accepts the code or the name.
+        """
+        if self.choices and isinstance(value, str) and value.strip() in self.choices:
+            return int(self.min) + self.choices.index(value.strip())  # type: ignore[return-value]
         try:
             x = float(value)  # type: ignore[arg-type]
         except (TypeError, ValueError):
@@ -102,8 +111,21 @@ CAR_PARAMETERS: tuple[ParameterSpec, ...] = (
             strictly_positive=True),
 )
 
+#: Model options of the car (integer codes; see ParameterSpec.choices).  In
+#: QuarterCar.fmu they follow the outputs, so earlier value references stay.
+#: ``tire_contact``: 1 = linear (the paper's tire, a spring that may pull the wheel
+#: down), 2 = unilateral (the tire pushes, never pulls: the wheel may leave the road).
+CAR_OPTIONS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("tire_contact", "", "tire contact model: the tire force K_t (delta_static + "
+                  "z_y - z_u) always (linear, may pull) or only while positive (unilateral, "
+                  "the wheel lifts off)", 1, 1, True, 2, integer=True,
+                  choices=("linear", "unilateral")),
+)
+#: tire_contact codes.
+LINEAR, UNILATERAL = 1, 2
+
 CAR_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in CAR_PARAMETERS)
-_CAR_BY_NAME = {p.name: p for p in CAR_PARAMETERS}
+_CAR_BY_NAME = {p.name: p for p in (*CAR_PARAMETERS, *CAR_OPTIONS)}
 
 #: Road profile kinds, in the order of their FMU integer codes (1-based).
 PROFILES: tuple[str, ...] = ("bump", "step", "pothole", "trapezoid", "iso8608", "sine")
@@ -174,7 +196,7 @@ def car_spec(name: str) -> ParameterSpec:
     try:
         return _CAR_BY_NAME[name]
     except KeyError:
-        raise ParameterError(unknown_name_message("car parameter", name, CAR_PARAMETER_NAMES)) from None
+        raise ParameterError(unknown_name_message("car parameter", name, _CAR_BY_NAME)) from None
 
 
 def road_spec(name: str) -> ParameterSpec:
@@ -206,13 +228,14 @@ def unknown_name_message(kind: str, name: str, valid: Iterable[str]) -> str:
 
 
 def car_parameters(overrides: Mapping[str, object] | None = None, **kw: object) -> dict[str, float]:
-    """All 11 car parameters: the defaults, updated by ``overrides`` and ``kw``.
+    """All 11 car parameters and the options (CAR_OPTIONS): the defaults, updated by
+    ``overrides`` and ``kw``.
 
     Every value is checked against its allowed range; an unknown name or a bad
     value raises ParameterError naming the parameter, the value and the range.
     Then the values are checked together (check_combination).
     """
-    values = {p.name: p.default for p in CAR_PARAMETERS}
+    values = {p.name: p.default for p in (*CAR_PARAMETERS, *CAR_OPTIONS)}
     merged = dict(overrides or {})
     merged.update(kw)
     for name, value in merged.items():

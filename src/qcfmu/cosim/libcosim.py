@@ -56,7 +56,7 @@ from typing import Mapping
 
 import numpy as np
 
-from qcfmu.fmu.interface import ROAD_PROFILE
+from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE
 from qcfmu.fmu.teardown import pin_installed_pythonfmu
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
 from qcfmu.results import COLUMNS, Result
@@ -230,8 +230,12 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
     if car < 0 or rd < 0:
         raise LibcosimError(f"libcosim could not load the FMUs: {last_error()}")
     cv, rv = variable_refs(execution, car), variable_refs(execution, rd)
+    car_kinds = {v.name: v.kind for v in QUARTER_CAR}
     for name, value in p.items():
-        if not execution.real_initial_value(car, cv[name], float(value)):
+        ok = (execution.integer_initial_value(car, cv[name], int(value))
+              if car_kinds[name] == "Integer" else
+              execution.real_initial_value(car, cv[name], float(value)))
+        if not ok:
             raise LibcosimError(f"setting car.{name} = {value!r}: {last_error()}")
     if F_act:
         if not execution.real_initial_value(car, cv["F_act"], float(F_act)):

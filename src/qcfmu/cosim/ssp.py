@@ -131,7 +131,8 @@ def ssv_xml(set_name: str, values: list[tuple[str, str, object, str | None]]) ->
 
 def car_values(params: Mapping[str, float]) -> list:
     car, _ = _interface()
-    return [(n, "Real", float(v), car[n].unit) for n, v in params.items()]
+    return [(n, car[n].kind, int(v) if car[n].kind == "Integer" else float(v), car[n].unit)
+            for n, v in params.items()]
 
 
 def road_values(road: RoadSpec) -> list:

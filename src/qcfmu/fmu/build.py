@@ -40,7 +40,7 @@ DEFAULT_DEST = PACKAGE_DIR.parents[1] / "fmus"           # repo/fmus
 
 #: Modules of qcfmu bundled into each FMU (as package qcfmu_fmu).
 BUNDLED = ("core/__init__.py", "core/parameters.py", "core/road.py", "core/iso8608.py",
-           "core/car.py", "fmu/interface.py", "fmu/slave.py")
+           "core/car.py", "core/contact.py", "fmu/interface.py", "fmu/slave.py")
 RUNTIME_PACKAGE = "qcfmu_fmu"
 REQUIREMENTS = "numpy>=1.24\n"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)

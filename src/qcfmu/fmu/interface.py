@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..core.parameters import CAR_PARAMETERS, ISO8608_PARAMETERS, PROFILES, ROAD_PARAMETERS, DEFAULT_STEP
+from ..core.parameters import (CAR_OPTIONS, CAR_PARAMETERS, DEFAULT_STEP, ISO8608_PARAMETERS,
+                               PROFILES, ROAD_PARAMETERS)
 from ..core.road import RoadSpec
 
 
@@ -41,8 +42,9 @@ class Var:
 
 def _param_var(p) -> Var:
     if p.integer:
+        allowed = f"one of {p.range_text()}" if p.choices else f"allowed {p.range_text()}"
         return Var(p.name, "Integer", "parameter", "fixed",
-                   f"{p.description}; allowed {p.range_text()}", p.unit or None, int(p.default),
+                   f"{p.description}; {allowed}", p.unit or None, int(p.default),
                    None, int(p.min), int(p.max))
     return Var(p.name, "Real", "parameter", "tunable" if p.tunable else "fixed",
                f"{p.description}; allowed {p.range_text()}", p.unit, p.default,
@@ -86,6 +88,15 @@ QUARTER_CAR: tuple[Var, ...] = (
     _out("tire_force", "N", "road force on the wheel K_t (delta_static + z_y - z_u), static load "
          "included; negative = wheel has left the road", ("z_y",), ("z_y", *_MASSES_KT)),
     _out("suspension_travel", "m", "z_s - z_u (positive = suspension extended)"),
+    # Added with the unilateral tire, after the outputs above: earlier value references stay.
+    Var("contact", "Real", "output", "discrete",
+        "1 while the tire pushes on the road, else 0 (linear tire: 0 where it pulls, "
+        "tire_force < 0; unilateral tire: 0 while the wheel is in the air)", "1", None,
+        "calculated", depends=("z_y",), init_depends=("z_y", *_MASSES_KT)),
+    Var("touchdown_velocity", "Real", "output", "discrete",
+        "unilateral tire: closing speed v_y - v_u at the last touchdown (positive = landing; "
+        "0 before the first and always 0 for the linear tire)", "m/s", 0.0, "exact"),
+    *(_param_var(p) for p in CAR_OPTIONS),
 )
 
 _ROAD_DEFAULT = RoadSpec()
@@ -113,6 +124,7 @@ ROAD_PROFILE: tuple[Var, ...] = (
 
 #: Units used by either FMU, for UnitDefinitions: name -> (SI exponents, displayUnits).
 UNIT_DEFINITIONS: dict[str, tuple[dict[str, int], dict[str, tuple[float, float]]]] = {
+    "1": ({}, {}),
     "kg": ({"kg": 1}, {}),
     "m": ({"m": 1}, {}),
     "s": ({"s": 1}, {}),

@@ -9,9 +9,12 @@ namespace.
 
 Interface (qcfmu_fmu.fmu.interface.QUARTER_CAR): the 11 car parameters (C_s
 tunable), inputs z_y v_y a_y F_act, outputs z_* v_* a_* tire_deflection
-tire_force suspension_travel.  Output accelerations and tire signals depend
-directly on z_y and F_act: after a doStep they use the road held to second
-order at the new time until the master sets new inputs, which then take over.
+tire_force suspension_travel contact touchdown_velocity, then the option
+tire_contact (1 = linear, the paper's tire; 2 = unilateral: lift-off and
+touchdown located inside each step by qcfmu_fmu.core.contact).  Output
+accelerations and tire signals depend directly on z_y and F_act: after a
+doStep they use the road held to second order at the new time until the
+master sets new inputs, which then take over.
 
 The lifecycle, the value table, the fault policy and the FMU state are the
 base class's (qcfmu_fmu.fmu.slave.Slave, docs/faults.md); this class binds the
@@ -23,12 +26,15 @@ import math
 import numpy as np
 
 from qcfmu_fmu.core.car import HUGE, MAX_RESIDUAL, OUTPUT_NAMES, CarModel
-from qcfmu_fmu.core.parameters import CAR_PARAMETERS, ParameterError, check_combination
+from qcfmu_fmu.core.contact import OUTPUTS, UnilateralTire
+from qcfmu_fmu.core.contact import outputs as unilateral_outputs
+from qcfmu_fmu.core.parameters import (CAR_OPTIONS, CAR_PARAMETERS, UNILATERAL, ParameterError,
+                                       check_combination)
 from qcfmu_fmu.fmu.interface import QUARTER_CAR_INFO
 from qcfmu_fmu.fmu.slave import Slave, State
 
 _INFO = QUARTER_CAR_INFO
-_SPECS = {p.name: p for p in CAR_PARAMETERS}
+_SPECS = {p.name: p for p in (*CAR_PARAMETERS, *CAR_OPTIONS)}
 _INPUTS = ("z_y", "v_y", "a_y", "F_act")
 _VR = {v.name: i for i, v in enumerate(_INFO.variables)}
 _OUT0 = _VR[OUTPUT_NAMES[0]]
@@ -37,7 +43,9 @@ _INPUT_VRS = [_VR[n] for n in _INPUTS]
 #: Outputs with direct feedthrough from z_y or F_act (indices into OUTPUT_NAMES).
 _FEEDTHROUGH = tuple(OUTPUT_NAMES.index(n) for n in ("a_s", "a_u", "tire_deflection", "tire_force"))
 assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
-assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUT_NAMES
+assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUTS
+_I_FORCE = OUTPUT_NAMES.index("tire_force")
+_VR_CONTACT, _VR_FORCE = _VR["contact"], _VR["tire_force"]
 _READY = State.STEP_COMPLETE
 _DIVERGED = 1.0e6  # |state| beyond this [m or m/s] is reported as divergence
 
@@ -60,6 +68,7 @@ class QuarterCar(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.car = CarModel(self.p)
+        self.tire = None      # the UnilateralTire once initialised with tire_contact = unilateral
         self.zy_eff = 0.0     # road height the outputs use (input, or held value after a step)
         self.F_eff = 0.0
         self.p_stale = False  # parameters set before initialisation, not yet in the outputs
@@ -77,11 +86,12 @@ class QuarterCar(Slave):
         dz, dF = z - self.zy_eff, F - self.F_eff
         self.zy_eff, self.F_eff = z, F
         if (dz or dF) and not self.dirty:
-            if abs(dz) + abs(dF) < HUGE:   # outputs are linear in z_y and F_act
+            if abs(dz) + abs(dF) < HUGE and self.tire is None:   # linear in z_y and F_act
                 car = self.car
                 fz, fF = car.feedthrough_z, car.feedthrough_F
                 for i in _FEEDTHROUGH:
                     vals[_OUT0 + i] += fz[i] * dz + fF[i] * dF
+                vals[_VR_CONTACT] = 1.0 if vals[_VR_FORCE] >= 0 else 0.0
             else:
                 self.dirty = True
 
@@ -99,6 +109,9 @@ class QuarterCar(Slave):
         self.vals[_VR[name]] = checked
         if not self.car.try_parameters(self.p):
             self.fail(_overflow_message(self.p))
+        elif self.tire is not None:       # same contact mode, new suspension
+            old, self.tire = self.tire, UnilateralTire(self.p)
+            self.tire.contact, self.tire.touchdown_velocity = old.contact, old.touchdown_velocity
         self.dirty = True
 
     def input_changed(self, name):
@@ -130,6 +143,7 @@ class QuarterCar(Slave):
             return [_overflow_message(checked)]
         self.p = checked
         self.p_stale = False
+        self.tire = UnilateralTire(checked) if checked["tire_contact"] == UNILATERAL else None
         return []
 
     # -- outputs ---------------------------------------------------------------------------
@@ -140,16 +154,19 @@ class QuarterCar(Slave):
             if not problems:
                 self.car.try_parameters(checked)
         z, F = self.zy_eff, self.F_eff
-        if abs(z) + abs(F) < HUGE:
-            return self.car.outputs(z, F)
         with np.errstate(all="ignore"):   # absurd inputs (doStep refuses them): no warning
-            return self.car.outputs(z, F)
+            if self.tire is not None:
+                return unilateral_outputs(self.tire, self.car.x, z, F)
+            out = self.car.outputs(z, F)
+        return out + [1.0 if out[_I_FORCE] >= 0 else 0.0, 0.0]
 
     # -- doStep ------------------------------------------------------------------------------
     def advance(self, t, h):
         u = self.u
         z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]
         car = self.car
+        if self.tire is not None:
+            return self._unilateral_step(t, h, z, v, a, F)
         if not abs(z) + abs(v) + abs(a) + abs(F) < HUGE or (
                 h != car.last_h and not car.prepared(h)):
             return self._careful_step(t, h, z, v, a, F)
@@ -163,8 +180,35 @@ class QuarterCar(Slave):
         if self.p_stale:
             self.dirty = True
         else:
-            self.vals[_OUT0:_OUT0 + len(OUTPUT_NAMES)] = r[8:]
+            vals = self.vals
+            vals[_OUT0:_OUT0 + len(OUTPUT_NAMES)] = r[8:]
+            vals[_VR_CONTACT] = 1.0 if r[8 + _I_FORCE] >= 0 else 0.0
             self.dirty = False
+        return True
+
+    def _bad_inputs(self, t):
+        bad = [n for n in _INPUTS if not math.isfinite(self.u[n])]
+        if bad:
+            self.log_error("; ".join(
+                f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
+                for n in bad) + f"; step from t = {t!r} s discarded")
+        return bool(bad)
+
+    def _unilateral_step(self, t, h, z, v, a, F):
+        """doStep with the unilateral tire: lift-off and touchdown resolved inside the step."""
+        if self._bad_inputs(t):
+            return False
+        car = self.car
+        before = car.x
+        with np.errstate(all="ignore"):
+            after = self.tire.step(before, h, z, v, a, F)
+            peak = float(abs(after).max())
+        if not peak < _DIVERGED:
+            return self._diverged(t, h, before, after)
+        car.x = after
+        self.zy_eff = z + (v + 0.5 * a * h) * h
+        self.F_eff = F
+        self.dirty = True
         return True
 
     def _careful_step(self, t, h, z, v, a, F):
@@ -174,11 +218,7 @@ class QuarterCar(Slave):
         host, whose interpreter the FMU shares, or raise under ``-W error``):
         overflow is detected from the values instead.
         """
-        bad = [n for n in _INPUTS if not math.isfinite(self.u[n])]
-        if bad:
-            self.log_error("; ".join(
-                f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
-                for n in bad) + f"; step from t = {t!r} s discarded")
+        if self._bad_inputs(t):
             return False
         car = self.car
         before = car.x
@@ -216,8 +256,11 @@ class QuarterCar(Slave):
         initialisation while p_stale); u: the inputs; x: the 8 car states; zy_eff,
         F_eff: the road height and force of the feedthrough outputs (after a doStep,
         the held road at the new time until inputs are set)."""
+        tire = self.tire
         return {"car_p": dict(self.car.params), "p_stale": self.p_stale, "u": dict(self.u),
-                "x": self.car.x.tolist(), "zy_eff": self.zy_eff, "F_eff": self.F_eff}
+                "x": self.car.x.tolist(), "zy_eff": self.zy_eff, "F_eff": self.F_eff,
+                "contact": None if tire is None else tire.contact,
+                "touchdown_velocity": 0.0 if tire is None else tire.touchdown_velocity}
 
     def restore(self, state):
         car_p, u = dict(state["car_p"]), dict(state["u"])
@@ -225,8 +268,14 @@ class QuarterCar(Slave):
         if set(car_p) != set(_SPECS) or set(u) != set(_INPUTS) or x.shape != (8,):
             raise ValueError("parameters, inputs or states do not match this FMU's")
         zy_eff, F_eff, p_stale = float(state["zy_eff"]), float(state["F_eff"]), state["p_stale"]
+        contact = state.get("contact")
+        landing = float(state.get("touchdown_velocity", 0.0))
         self.car.set_parameters(car_p)     # checks done: the instance changes from here on
         self.car.x = x
+        self.tire = None
+        if contact is not None:            # initialised with the unilateral tire
+            self.tire = UnilateralTire(car_p)
+            self.tire.contact, self.tire.touchdown_velocity = bool(contact), landing
         self.u = u
         for name, value in u.items():
             self.vals[_VR[name]] = value
