@@ -395,9 +395,11 @@ def test_paper_writes_report_figures_and_csvs(tmp_path, capsys):
     text = (out / "report.md").read_text()
     for needle in ("## Settings", "## Metric averaging window", "## Validation",
                    "### Finding 1", "### Finding 5", "![fig06](fig06.png)",
-                   "![fig11](fig11.png)", "window"):
+                   "![fig11](fig11.png)", "window", "### Finding 8",
+                   "## Where the wheel leaves the road", "static deflection",
+                   "## What the damping study's springs mean for a car"):
         assert needle in text, needle
-    assert text.count("**shown**") + text.count("**not shown**") == 5
+    assert text.count("**shown**") + text.count("**not shown**") == 8
     if studies.comfort_function() is not None:
         assert "aw_h" in text and "Wk" in text
 

@@ -50,6 +50,11 @@ def _common(p: argparse.ArgumentParser, out_default: str) -> None:
     b.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
                    help=f"communication and output step [s] (default {DEFAULT_STEP:g}; "
                         f"allowed (0, 0.1])")
+    b.add_argument("--tire-contact", choices=("linear", "unilateral"), default="linear",
+                   help="linear (the paper's tire, default) or unilateral: also rerun the "
+                        "study with the tire that never pulls (the wheel leaves the road) into "
+                        "OUT/unilateral, draw it dashed in the figures and write "
+                        "OUT/tire_models.md (how much each figure changes)")
     b.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
     b.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
 
@@ -117,11 +122,16 @@ def register(subparsers) -> None:
     p.set_defaults(func=_cmd_paper)
 
 
-def specs_from_args(args, which) -> list:
-    """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input."""
+def specs_from_args(args, which, tire_contact: str | None = None) -> list:
+    """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input.
+
+    ``tire_contact`` ('linear' | 'unilateral') overrides --param tire_contact.
+    """
     from qcfmu.studies.cases import check_speed_kmh, make_spec, parse_grid
 
     params = dict(parse_assignment(a) for a in args.param)
+    if tire_contact is not None:
+        params["tire_contact"] = car_spec("tire_contact").check(tire_contact)
     common = dict(height=args.height, distance=args.distance, comm_step=args.comm_step,
                   car_fmu=args.car_fmu, road_fmu=args.road_fmu)
     specs = []
@@ -144,17 +154,18 @@ def specs_from_args(args, which) -> list:
     return specs
 
 
-def _run(args, which, validation):
+def _run(args, which, validation, tire_contact: str | None = None, out=None):
     from qcfmu.studies import cases as studies
 
-    specs = specs_from_args(args, which)
-    summary = studies.run(specs, args.out, workers=args.workers, scheduler=args.scheduler,
+    specs = specs_from_args(args, which, tire_contact)
+    summary = studies.run(specs, out or args.out, workers=args.workers, scheduler=args.scheduler,
                           restart=args.restart, progress=not args.no_progress,
                           validation=validation, start_method=args.start_method)
     return specs, summary
 
 
-def _finish(specs, summary, out: Path) -> list[Path]:
+def _finish(specs, summary, out: Path, compare=None) -> list[Path]:
+    """CSV and figures of each study; ``compare``: {study: unilateral rows} drawn dashed."""
     from qcfmu.core.parameters import car_parameters, static_tire_deflection
     from qcfmu.studies.figures import study_figures
 
@@ -166,7 +177,8 @@ def _finish(specs, summary, out: Path) -> list[Path]:
                 f"(window {min(r['window_start'] for r in rows):.2f}–"
                 f"{max(r['window_end'] for r in rows):.2f} s)") if rows else ""
         files += [store.path] + study_figures(
-            s.name, rows, out, note, static_tire_deflection(car_parameters(s.params)))
+            s.name, rows, out, note, static_tire_deflection(car_parameters(s.params)),
+            (compare or {}).get(s.name), s.params)
         n = summary.reused[s.name], summary.computed[s.name], summary.failed[s.name]
         print(f"{s.name}: {len(rows)} rows in {store.path} ({n[0]} reused, {n[1]} computed, "
               f"{n[2]} failed)")
@@ -182,19 +194,48 @@ def _print_findings(found) -> None:
             print(f"    {n}")
 
 
+def _unilateral_rerun(args, which, out: Path):
+    """The same studies with the unilateral tire into OUT/unilateral: (specs, summary, rows)."""
+    uout = out / "unilateral"
+    out.mkdir(exist_ok=True)
+    print(f"rerunning with tire_contact = unilateral into {uout}")
+    uspecs, usummary = _run(args, which, None, "unilateral", uout)
+    _finish(uspecs, usummary, uout)
+    return uspecs, usummary, {s: usummary.stores[s].sorted_rows() for s in usummary.stores}
+
+
+def write_tire_models(out: Path, rows: dict, unilateral_rows: dict) -> Path:
+    """OUT/tire_models.md: where the linear tire pulls and what the unilateral tire changes."""
+    from qcfmu.studies.report import _liftoff_section
+
+    lines = ["# The two tire models: linear (the paper's) and unilateral (lift-off)", ""]
+    lines += _liftoff_section(rows, unilateral_rows)
+    path = out / "tire_models.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
 def _cmd_study(args) -> int:
     from qcfmu.studies.findings import evaluate
 
-    specs, summary = _run(args, (args.study,), None)
+    unilateral = args.tire_contact == "unilateral"
+    specs, summary = _run(args, (args.study,), None, "linear" if unilateral else None)
     out = Path(args.out)
-    files = _finish(specs, summary, out)
+    urows, ok = None, True
+    if unilateral:
+        _, usummary, urows = _unilateral_rerun(args, (args.study,), out)
+        ok = usummary.ok
+    files = _finish(specs, summary, out, urows)
     rows = summary.stores[args.study].sorted_rows()
-    _print_findings(evaluate(rows, None) if args.study == "speed" else evaluate(None, rows))
+    _print_findings(evaluate(rows, None) if args.study == "speed" else
+                    evaluate(None, rows, specs[0].params))
     for f in files[1:]:
         print(f"wrote {f}")
+    if unilateral:
+        print(f"wrote {write_tire_models(out, {args.study: rows}, urows)}")
     print(f"{sum(summary.computed.values())} cases in {summary.wall_s:.1f} s "
           f"({summary.backend}, {summary.workers} worker(s))")
-    return 0 if summary.ok else 1
+    return 0 if summary.ok and ok else 1
 
 
 def _roughness_into_report(args, out: Path, report: Path) -> None:
@@ -221,16 +262,22 @@ def _cmd_paper(args) -> int:
     from qcfmu.studies.report import write_report
 
     validation = None if args.validation == "none" else args.validation
-    specs, summary = _run(args, ("speed", "damping"), validation)
+    unilateral = args.tire_contact == "unilateral"
+    specs, summary = _run(args, ("speed", "damping"), validation,
+                          "linear" if unilateral else None)
     out = Path(args.out)
-    files = _finish(specs, summary, out)
+    urows, ok = None, True
+    if unilateral:
+        _, usummary, urows = _unilateral_rerun(args, ("speed", "damping"), out)
+        ok = usummary.ok
+    files = _finish(specs, summary, out, urows)
     command = "qcfmu " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv[1:2] == ["paper"] else "qcfmu paper"
-    report = write_report(out, specs, summary, command)
+    report = write_report(out, specs, summary, command, urows)
     if args.roughness != "none":
         _roughness_into_report(args, out, report)
     rows = {s: summary.stores[s].sorted_rows() for s in summary.stores}
-    _print_findings(evaluate(rows.get("speed"), rows.get("damping")))
+    _print_findings(evaluate(rows.get("speed"), rows.get("damping"), specs[1].params))
     if summary.validation is not None:
         print(f"validation: {'PASSED' if summary.validation.passed else 'FAILED'} "
               f"({out / 'validation'})")
@@ -241,7 +288,7 @@ def _cmd_paper(args) -> int:
     print(f"{sum(summary.computed.values())} cases + "
           f"{'validation' if validation else 'no validation'} in {summary.wall_s:.1f} s "
           f"({summary.backend}, {summary.workers} worker(s))")
-    return 0 if summary.ok else 1
+    return 0 if summary.ok and ok else 1
 
 
 def register_roughness(kinds):

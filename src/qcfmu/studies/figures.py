@@ -6,6 +6,16 @@ co-simulation as open markers and the exact reference as a line of the same
 colour, so where they agree the markers sit on the line.  The largest
 relative gap between the two over the plotted points is printed under the
 title, with the metric averaging window.  Displacements are drawn in mm.
+
+Figs. 6-8 mark with a red cross every case where the (linear) tire pulls the
+wheel down, i.e. where a real wheel would leave the road (``contact_lost``).
+Figs. 7 and 10 also draw the largest tire *extension* z_u - z_y (dotted) against the
+lift-off threshold, the static tire deflection: the wheel leaves the road where
+the extension crosses it (max |tire deflection| mixes compression, which has no
+such threshold, with extension).  Figs. 9-11 state each spring's body natural
+frequency and static suspension deflection in the legend.  With
+``compare_rows`` (the same study with the unilateral tire) its reference
+curves are drawn dashed.
 """
 
 from __future__ import annotations
@@ -18,6 +28,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
+
+from qcfmu.core.parameters import UNILATERAL  # noqa: E402
 
 _STYLE = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
           "axes.spines.top": False, "axes.spines.right": False}
@@ -61,8 +73,13 @@ def max_rel_gap(rows, metric: str) -> float:
 
 
 def study_figure(study: str, number: int, rows, out_dir, note: str = "",
-                 static_deflection: float | None = None) -> Path:
-    """Draw fig. ``number`` of ``study`` from its rows into ``out_dir/figNN.png``."""
+                 static_deflection: float | None = None, compare_rows=None,
+                 params=None) -> Path:
+    """Draw fig. ``number`` of ``study`` from its rows into ``out_dir/figNN.png``.
+
+    ``compare_rows``: rows of the same study with the unilateral tire (dashed);
+    ``params``: the study's car parameters (the damping legend's spring facts).
+    """
     spec = {f[0]: f for f in FIGURES[study]}[number]
     _, metric, ylabel, scale, caption = spec
     group, xcol, xlabel, fmt = _AXES[study]
@@ -72,18 +89,52 @@ def study_figure(study: str, number: int, rows, out_dir, note: str = "",
         fig, ax = plt.subplots(figsize=(6.8, 4.6))
         colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         handles = []
+        facts = {}
+        if study == "damping":
+            from qcfmu.studies.findings import spring_facts
+
+            facts = spring_facts(curves, params)
+        compare = _curves(compare_rows, group, xcol, metric) if compare_rows else {}
+        extension = (_curves(rows, group, xcol, "max_tire_extension")
+                     if metric == "max_abs_tire_deflection"
+                     and rows and "max_tire_extension" in rows[0] else {})
         for j, (g, a) in enumerate(curves.items()):
             c = colors[j % len(colors)]
             every = max(1, len(a) // 40)
             ax.plot(a[:, 0], a[:, 2] * scale, "-", color=c, lw=1.4)
             ax.plot(a[::every, 0], a[::every, 1] * scale, "o", color=c, ms=4.5, mfc="none",
                     mew=1.0)
-            handles.append(Line2D([], [], color=c, lw=1.4, marker="o", mfc="none",
-                                  label=fmt.format(g)))
+            label = fmt.format(g)
+            if g in facts:
+                f_body, sag = facts[g]
+                label += f" (body mode {f_body:.2f} Hz, static sag {sag * 1e3:.0f} mm)"
+            handles.append(Line2D([], [], color=c, lw=1.4, marker="o", mfc="none", label=label))
+            if g in compare:
+                b = compare[g]
+                ax.plot(b[:, 0], b[:, 2] * scale, "--", color=c, lw=1.1)
+            if g in extension:
+                e = extension[g]
+                ax.plot(e[:, 0], e[:, 2] * scale, ":", color=c, lw=1.1)
+        if compare:
+            handles.append(Line2D([], [], color="k", ls="--", lw=1.1,
+                                  label="unilateral tire (lift-off), exact reference"))
+        if extension:
+            handles.append(Line2D([], [], color="k", ls=":", lw=1.1,
+                                  label="max tire extension $z_u - z_y$ (exact)"))
+        lost = [r for r in rows if r.get("contact_lost")]
+        if lost:
+            ax.plot([r[xcol] for r in lost], [r[metric] * scale for r in lost], "x", color="r",
+                    ms=5, mew=1.2, zorder=5)
+            unilateral = (params or {}).get("tire_contact") == UNILATERAL
+            what = ("the wheel is in the air (unilateral tire)" if unilateral else
+                    "linear tire pulls: the wheel leaves the road")
+            handles.append(Line2D([], [], color="r", ls="none", marker="x", mew=1.2,
+                                  label=f"{what} ({len(lost)} cases)"))
         if static_deflection is not None and metric == "max_abs_tire_deflection":
             ax.axhline(static_deflection * scale, color="0.4", ls="--", lw=0.9)
             handles.append(Line2D([], [], color="0.4", ls="--", lw=0.9,
-                                  label=f"static deflection {static_deflection * 1e3:.1f} mm"))
+                                  label=f"lift-off threshold: extension = static tire "
+                                        f"deflection {static_deflection * 1e3:.1f} mm"))
         handles += [Line2D([], [], color="k", lw=1.4, label="exact reference (line)"),
                     Line2D([], [], color="k", ls="none", marker="o", mfc="none",
                            label="FMU co-simulation (markers)")]
@@ -101,9 +152,11 @@ def study_figure(study: str, number: int, rows, out_dir, note: str = "",
 
 
 def study_figures(study: str, rows, out_dir, note: str = "",
-                  static_deflection: float | None = None) -> list[Path]:
+                  static_deflection: float | None = None, compare_rows=None,
+                  params=None) -> list[Path]:
     """All three figures of ``study`` ('speed': 6-8, 'damping': 9-11); [] without rows."""
     if not rows:
         return []
-    return [study_figure(study, f[0], rows, out_dir, note, static_deflection)
+    return [study_figure(study, f[0], rows, out_dir, note, static_deflection, compare_rows,
+                         params)
             for f in FIGURES[study]]

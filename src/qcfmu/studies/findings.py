@@ -1,4 +1,4 @@
-"""The paper's five findings (SPEC section 4), each decided by a test on study data.
+"""The paper's eight findings, each decided by a test on study data.
 
 Every decision function takes curves ``{label: (x, y)}`` (x ascending) and
 returns a :class:`Finding`: whether the data show the claim, the exact test,
@@ -27,6 +27,21 @@ displacements m.
    and then stays nearly flat (fig. 11).  Per spring: the drop from the
    lowest C_s to the knee is >= ``STEEP_DROP`` of the starting value, and the
    range (max - min) for C_s >= knee is <= ``FLAT_RATIO`` x that drop.
+6. Road holding against C_s is best (least max |tire deflection|) at about
+   C_s = 1500 N.s/m, best for the soft spring and worst for the hard one
+   (fig. 10).  Per spring: the argmin over C_s lies in ``BATHTUB_WINDOW``; the
+   softest spring is below and the stiffest above every other curve at every
+   C_s.  The numbers also give the argmin of the RMS tire deflection.
+7. Head displacement is smallest for the soft spring (fig. 11); the paper's
+   conclusion says the soft spring comes "at the cost of high head
+   displacement".  Shown (fig. 11's reading) if the softest spring's max |z_h|
+   is the least of all springs at >= ``MAJORITY`` of the common C_s values; the
+   conclusion's reading holds if it is the largest there.
+8. The conclusion: K_s = 2500 N/m with C_s = 1500 N.s/m gives the best ride
+   comfort and road holding.  Shown if, at that setting (the grid point
+   nearest to it), both RMS a_h and max |tire deflection| are within
+   ``BEST_TOLERANCE`` of their minimum over the whole (K_s, C_s) grid.  The
+   note says what the spring means for a car (:func:`spring_facts`).
 """
 
 from __future__ import annotations
@@ -45,6 +60,10 @@ BATHTUB_RISE = 0.02
 KNEE = 1500.0
 STEEP_DROP = 0.05
 FLAT_RATIO = 0.3
+MAJORITY = 0.8
+BEST_TOLERANCE = 0.02
+#: The setting the paper's conclusion recommends (K_s [N/m], C_s [N.s/m]).
+RECOMMENDED = (2500.0, 1500.0)
 
 Curves = Mapping[float, tuple]
 
@@ -247,6 +266,152 @@ def finding5(curves: Curves) -> Finding:
                    _note(per, "K_s = {:g} N/m"))
 
 
+def _order_at_every_x(arr, k_ref, below: bool):
+    """[(other K_s, count where k_ref is below (above) it, common points)]."""
+    xs, ys = arr[k_ref]
+    out = []
+    for k, (xo, yo) in arr.items():
+        if k == k_ref:
+            continue
+        common = np.intersect1d(xs, xo)
+        a, b = np.interp(common, xs, ys), np.interp(common, xo, yo)
+        out.append((k, int(np.sum(a < b) if below else np.sum(a > b)), len(common)))
+    return out
+
+
+def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
+    """Road holding vs C_s: best near 1500, best for the soft spring, worst for the hard one."""
+    lo_w, hi_w = BATHTUB_WINDOW
+    test = (f"per spring: argmin over C_s of max |tire deflection| in [{lo_w:g}, {hi_w:g}] "
+            f"N.s/m; the softest spring below and the stiffest above every other curve at "
+            f"every C_s")
+    arr = _arrays(curves)
+    if len(arr) < 2:
+        return Finding(6, _CLAIM6, "fig10", test, False, ["needs at least 2 spring stiffnesses"])
+    nums, per = [], {}
+    rms = _arrays(rms_curves) if rms_curves else {}
+    for k, (x, y) in arr.items():
+        i = int(np.argmin(y))
+        per[k] = bool(0 < i < len(x) - 1 and lo_w <= x[i] <= hi_w)
+        extra = ""
+        if k in rms:
+            xr, yr = rms[k]
+            extra = f"; least RMS tire deflection {yr.min() * 1e3:.4g} mm at C_s={xr[np.argmin(yr)]:g}"
+        nums.append(f"K_s={k:g} N/m: least max |tire deflection| {y[i] * 1e3:.4g} mm at "
+                    f"C_s={x[i]:g} N.s/m{extra} -> {'yes' if per[k] else 'no'}")
+    k_soft, k_hard = min(arr), max(arr)
+    soft = _order_at_every_x(arr, k_soft, below=True)
+    hard = _order_at_every_x(arr, k_hard, below=False)
+    soft_best = all(n == m and m > 0 for _, n, m in soft)
+    hard_worst = all(n == m and m > 0 for _, n, m in hard)
+    nums += [f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values" for k, n, m in soft]
+    nums += [f"K_s={k_hard:g} above K_s={k:g} at {n}/{m} C_s values" for k, n, m in hard]
+    ok = all(per.values()) and soft_best and hard_worst
+    return Finding(6, _CLAIM6, "fig10", test, bool(ok), nums, _note(per, "K_s = {:g} N/m"))
+
+
+_CLAIM6 = ("Road holding against C_s is best (least tire deflection) at about C_s = 1500 "
+           "N.s/m, best for the soft spring (2500 N/m) and worst for the hard one")
+
+
+def finding7(curves: Curves) -> Finding:
+    """Head displacement vs spring: least for the soft spring (fig. 11) or largest (conclusion)?"""
+    test = (f"the softest spring's max |z_h| is the least of all springs at >= {MAJORITY:.0%} "
+            f"of the common C_s values (fig. 11's reading; the conclusion's reading, 'at the "
+            f"cost of high head displacement', needs it to be the largest)")
+    arr = _arrays(curves)
+    if len(arr) < 2:
+        return Finding(7, _CLAIM7, "fig11", test, False, ["needs at least 2 spring stiffnesses"])
+    k_soft = min(arr)
+    common = None
+    for x, _ in arr.values():
+        common = x if common is None else np.intersect1d(common, x)
+    vals = {k: np.interp(common, x, y) for k, (x, y) in arr.items()}
+    stack = np.array([vals[k] for k in sorted(vals)])
+    i_soft = sorted(vals).index(k_soft)
+    least = float(np.mean(np.argmin(stack, axis=0) == i_soft)) if common.size else 0.0
+    most = float(np.mean(np.argmax(stack, axis=0) == i_soft)) if common.size else 0.0
+    nums = [f"K_s={k:g} N/m: max |z_h| {v.min() * 1e3:.4g} to {v.max() * 1e3:.4g} mm over "
+            f"C_s {common[0]:g}-{common[-1]:g}" for k, v in sorted(vals.items())]
+    nums.append(f"K_s={k_soft:g} N/m has the least head displacement at {least:.0%} and the "
+                f"largest at {most:.0%} of {common.size} C_s values")
+    shown = common.size > 0 and least >= MAJORITY
+    if shown:
+        note = "fig. 11 is right; the conclusion's 'cost of high head displacement' is not"
+    elif most >= MAJORITY:
+        note = "the conclusion is right ('high head displacement'); fig. 11's caption is not"
+    else:
+        note = "neither reading holds at most C_s values"
+    return Finding(7, _CLAIM7, "fig11", test, bool(shown), nums, note)
+
+
+_CLAIM7 = ("Head displacement is smallest for the soft spring (fig. 11), although the "
+           "conclusion says the soft spring comes at the cost of high head displacement")
+
+
+def spring_facts(stiffnesses, params: Mapping | None = None, C_s: float = RECOMMENDED[1]):
+    """{K_s: (body natural frequency [Hz], static suspension deflection [m])}.
+
+    The body frequency is the lowest mode's |eigenvalue| / 2 pi of the car with
+    that K_s and C_s; the static deflection (M_h + M_b + M_s) g / K_s is how far
+    the body's weight compresses the spring.
+    """
+    from qcfmu.core.parameters import GRAVITY, car_parameters
+    from qcfmu.reference import modes
+
+    out = {}
+    for k in stiffnesses:
+        p = car_parameters({**dict(params or {}), "K_s": float(k), "C_s": float(C_s)})
+        f_body = modes(p)[0][0]
+        out[float(k)] = (float(f_body), (p["M_h"] + p["M_b"] + p["M_s"]) * GRAVITY / float(k))
+    return out
+
+
+def spring_note(stiffnesses, params: Mapping | None = None) -> str:
+    """One sentence per K_s: body natural frequency and static suspension deflection."""
+    facts = spring_facts(stiffnesses, params)
+    parts = [f"K_s = {k:g} N/m: body mode {f:.2f} Hz, static deflection {d * 1e3:.0f} mm"
+             for k, (f, d) in sorted(facts.items())]
+    text = "; ".join(parts) + " (static deflection = (M_h + M_b + M_s) g / K_s)"
+    soft = min(facts)
+    f, d = facts[soft]
+    if d > 0.3 or f < 0.8:
+        text += (f". K_s = {soft:g} N/m means a {d:.2g} m static sag and a {f:.2g} Hz body "
+                 f"mode: no car has such a spring (passenger cars: about 1-1.5 Hz and "
+                 f"0.1-0.25 m), so its being 'best' is a property of the model, not advice")
+    return text
+
+
+def finding8(rms_rows, params: Mapping | None = None) -> Finding:
+    """The conclusion's setting: best ride comfort and road holding at once?"""
+    k0, c0 = RECOMMENDED
+    test = (f"at the grid point nearest K_s = {k0:g} N/m, C_s = {c0:g} N.s/m, both RMS a_h and "
+            f"max |tire deflection| within {BEST_TOLERANCE:.0%} of their minimum over the "
+            f"whole (K_s, C_s) grid")
+    rows = list(rms_rows or [])
+    if not rows:
+        return Finding(8, _CLAIM8, "figs. 9-10", test, False, ["needs damping-study rows"])
+    ks = sorted({r["K_s"] for r in rows})
+    k_near = min(ks, key=lambda k: abs(k - k0))
+    at_k = [r for r in rows if r["K_s"] == k_near]
+    pick = min(at_k, key=lambda r: abs(r["C_s"] - c0))
+    nums, ok = [f"setting: K_s = {pick['K_s']:g} N/m, C_s = {pick['C_s']:g} N.s/m"], True
+    for metric, unit, scale in (("rms_a_h", "m/s2", 1.0), ("max_abs_tire_deflection", "mm", 1e3)):
+        best = min(rows, key=lambda r: r[metric])
+        excess = pick[metric] / best[metric] - 1.0
+        good = excess <= BEST_TOLERANCE
+        ok &= good
+        nums.append(f"{metric}: {pick[metric] * scale:.4g} {unit} there; grid minimum "
+                    f"{best[metric] * scale:.4g} {unit} at K_s = {best['K_s']:g}, C_s = "
+                    f"{best['C_s']:g} ({excess:+.1%}) -> {'yes' if good else 'no'}")
+    note = spring_note(ks, params)
+    return Finding(8, _CLAIM8, "figs. 9-10", test, bool(ok), nums, note)
+
+
+_CLAIM8 = ("The conclusion: K_s = 2500 N/m with C_s = 1500 N.s/m gives the best ride comfort "
+           "and road holding")
+
+
 def curves_of(rows, group: str, x: str, y: str) -> dict:
     """{group value: (x array, y array)} from study rows, x ascending."""
     out: dict = {}
@@ -255,8 +420,11 @@ def curves_of(rows, group: str, x: str, y: str) -> dict:
     return {g: tuple(np.array(v) for v in zip(*sorted(pts))) for g, pts in out.items()}
 
 
-def evaluate(speed_rows=None, damping_rows=None) -> list[Finding]:
-    """The findings the given study rows can decide (1-3 from speed, 4-5 from damping)."""
+def evaluate(speed_rows=None, damping_rows=None, params: Mapping | None = None) -> list[Finding]:
+    """The findings the given study rows can decide (1-3 from speed, 4-8 from damping).
+
+    ``params``: the damping study's fixed car parameters (for finding 8's note).
+    """
     out = []
     if speed_rows:
         out.append(finding1(curves_of(speed_rows, "length", "speed_kmh", "rms_a_h")))
@@ -266,4 +434,8 @@ def evaluate(speed_rows=None, damping_rows=None) -> list[Finding]:
     if damping_rows:
         out.append(finding4(curves_of(damping_rows, "K_s", "C_s", "rms_a_h")))
         out.append(finding5(curves_of(damping_rows, "K_s", "C_s", "max_abs_z_h")))
+        out.append(finding6(curves_of(damping_rows, "K_s", "C_s", "max_abs_tire_deflection"),
+                            curves_of(damping_rows, "K_s", "C_s", "rms_tire_deflection")))
+        out.append(finding7(curves_of(damping_rows, "K_s", "C_s", "max_abs_z_h")))
+        out.append(finding8(damping_rows, params))
     return out

@@ -138,6 +138,39 @@ def _findings_section(found) -> list[str]:
     return lines
 
 
+def _liftoff_section(rows_by_study, unilateral_rows=None) -> list[str]:
+    """Where the linear tire pulls (the wheel leaves the road), and the unilateral tire's effect."""
+    from qcfmu.studies.liftoff import lift_off_lines, model_change_lines
+
+    lines = ["## Where the wheel leaves the road", "",
+             "The paper's tire is a linear spring: where its force K_t (δ_st + z_y − z_u) would "
+             "be negative it pulls the wheel down, which no tire does.  Those cases are marked "
+             "with red crosses in the figures; their numbers are those of the linear model.", ""]
+    for study, rows in rows_by_study.items():
+        if rows:
+            lines += [f"**{study} study**", ""] + lift_off_lines(study, rows) + [""]
+    for study, rows in (unilateral_rows or {}).items():
+        if rows and rows_by_study.get(study):
+            lines += [f"**{study} study with the unilateral tire** (`tire_contact = "
+                      f"unilateral`: the tire pushes, never pulls; the wheel flies and lands).  "
+                      f"How much each figure changes (exact reference values; dashed curves "
+                      f"in the figures):", ""]
+            lines += model_change_lines(study, rows_by_study[study], rows) + [""]
+    return lines
+
+
+def _springs_section(rows_by_study, specs) -> list[str]:
+    """What each spring stiffness of the damping study means for a car."""
+    from qcfmu.studies.findings import spring_note
+
+    rows = rows_by_study.get("damping")
+    if not rows:
+        return []
+    spec = next(s for s in specs if s.name == "damping")
+    return ["## What the damping study's springs mean for a car", "",
+            spring_note(sorted({r["K_s"] for r in rows}), spec.params) + ".", ""]
+
+
 def _comfort_section(rows_by_study) -> list[str]:
     rows_any = [r for rows in rows_by_study.values() for r in rows]
     if not rows_any or "aw_h" not in rows_any[0]:
@@ -161,11 +194,17 @@ def _comfort_section(rows_by_study) -> list[str]:
     return lines + ["", "All rows are in the CSV files.", ""]
 
 
-def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
-    """Write ``out_dir/report.md`` for a finished run; returns its path."""
+def write_report(out_dir, specs, summary, command: str = "qcfmu paper",
+                 unilateral_rows=None) -> Path:
+    """Write ``out_dir/report.md`` for a finished run; returns its path.
+
+    ``unilateral_rows``: {study: rows} of the same studies with the unilateral tire.
+    """
     out = Path(out_dir)
     rows_by_study = {s.name: summary.stores[s.name].sorted_rows() for s in specs}
-    found = _findings.evaluate(rows_by_study.get("speed"), rows_by_study.get("damping"))
+    damping = next((s for s in specs if s.name == "damping"), None)
+    found = _findings.evaluate(rows_by_study.get("speed"), rows_by_study.get("damping"),
+                               damping.params if damping else None)
     failures = [f for s in summary.stores.values() for f in s.failures]
     lines = ["# Ride comfort and road holding of the 4-DOF quarter car: the paper's studies "
              "through the FMUs", "",
@@ -182,6 +221,8 @@ def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
     lines += _window_section(rows_by_study)
     lines += _validation_section(summary.validation, out)
     lines += _findings_section(found)
+    lines += _liftoff_section(rows_by_study, unilateral_rows)
+    lines += _springs_section(rows_by_study, specs)
     lines += _figures_section(rows_by_study)
     lines += _gap_section(rows_by_study)
     lines += _comfort_section(rows_by_study)
