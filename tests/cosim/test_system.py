@@ -30,7 +30,7 @@ def test_a_connection_to_a_missing_variable_is_refused():
 
 
 def test_outputs_are_the_car_models_and_the_result_columns():
-    assert system.CAR_OUTPUTS == OUTPUT_NAMES
+    assert system.CAR_OUTPUTS == (*OUTPUT_NAMES, "contact", "touchdown_velocity")
     assert set(COLUMNS) == {*system.CAR_OUTPUTS, *(inp for _, inp in system.CONNECTIONS)}
     assert system.ROAD_OUTPUTS == ("z", "v", "a", "next_break")
 
@@ -39,7 +39,9 @@ def test_feedthrough_outputs_are_those_the_equations_make_depend_on_the_inputs()
     car = CarModel(car_parameters())
     direct = {n for n, dz, dF in zip(OUTPUT_NAMES, car.feedthrough_z, car.feedthrough_F)
               if dz or dF}
-    assert set(system.FEEDTHROUGH) == direct == {"a_s", "a_u", "tire_deflection", "tire_force"}
+    assert direct == {"a_s", "a_u", "tire_deflection", "tire_force"}
+    # contact: 1 while tire_force >= 0, so it depends on z_y too (not linearly)
+    assert set(system.FEEDTHROUGH) == direct | {"contact"}
     assert np.count_nonzero(car.feedthrough_F) == 2          # a_s and a_u
 
 
