@@ -93,6 +93,7 @@ def test_unilateral_tire_never_pulls_and_finds_exact_events():
     assert abs(gap[1]) / abs(r_off) <= 1e-12 and abs(gap[2]) / abs(r_on) <= 1e-12
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", [
     CITY_40,
     RoadSpec.from_kmh(35.0, length=2.0, distance=0.3),

@@ -1,0 +1,72 @@
+"""``qcfmu seat``: SEAT per ISO 8608 road class, from the time domain and from the FRF."""
+
+from __future__ import annotations
+
+from qcfmu.cli.options import UsageError
+from qcfmu.core.parameters import parse_assignment
+
+
+def register(subparsers):
+    """Add the ``seat`` subcommand to an argparse ``subparsers`` object."""
+    from qcfmu.studies import seat
+
+    p = subparsers.add_parser(
+        "seat", help="SEAT (seat effective amplitude transmissibility) per ISO 8608 road class, "
+                     "time domain against frequency response x road PSD",
+        description="SEAT = Wk-weighted a_w of the seat (lower body, a_b) over that of the "
+                    "floor (sprung mass, a_s), for each ISO 8608 class at one speed: from "
+                    "co-simulations of the FMUs on random roads and from the exact frequency "
+                    "response times the class's PSD (they must agree within 2 %). Writes "
+                    "DIR/seat.csv and DIR/seat.md.")
+    p.add_argument("--out", default="results/seat", metavar="DIR",
+                   help="output folder (created; default results/seat)")
+    p.add_argument("--speed-kmh", type=float, default=seat.DEFAULT_SPEED_KMH, metavar="KMH",
+                   help=f"vehicle speed [km/h] (default {seat.DEFAULT_SPEED_KMH:g})")
+    p.add_argument("--classes", default="A-H", metavar="CLASSES",
+                   help="ISO 8608 classes, e.g. A-H (default), ABC or A,C,E")
+    p.add_argument("--seeds", default="0,1,2", metavar="LIST",
+                   help="random-road seeds averaged in the time domain (default 0,1,2)")
+    p.add_argument("--length", type=float, default=seat.DEFAULT_LENGTH, metavar="M",
+                   help=f"random-road section [m] (default {seat.DEFAULT_LENGTH:g})")
+    p.add_argument("--warmup", type=float, default=seat.DEFAULT_WARMUP, metavar="S",
+                   help=f"start of the time-domain window [s] (default {seat.DEFAULT_WARMUP:g})")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a car parameter (repeatable), e.g. --param tire_contact=unilateral")
+    p.set_defaults(func=_cli_seat)
+    return p
+
+
+def _cli_seat(args) -> int:
+    from qcfmu.results import check_writable_dir
+    from qcfmu.studies import seat
+    from qcfmu.studies.cases import check_speed_kmh
+    from qcfmu.studies.roughness import _classes
+
+    params = dict(parse_assignment(a) for a in args.param)
+    speed = check_speed_kmh(args.speed_kmh)
+    classes = _classes(args.classes)
+    try:
+        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    except ValueError:
+        raise UsageError(f"--seeds {args.seeds!r} must be a list of integers, e.g. 0,1,2") from None
+    if not seeds:
+        raise UsageError("--seeds: at least one seed is needed")
+    try:
+        out = check_writable_dir(args.out, "--out", create=True)
+    except OSError as exc:
+        raise UsageError(str(exc)) from None
+
+    def show(r):
+        print(f"class {r['class']}: SEAT {r['seat_time']:.4f} (time) / {r['seat_frf']:.4f} "
+              f"(FRF), {r['seat_rel_diff']:+.2%}; a_w floor {r['a_w_floor_time']:.4g} / "
+              f"{r['a_w_floor_frf']:.4g} m/s2", flush=True)
+
+    rows = seat.seat_study(classes, speed, params, seeds, args.length, args.warmup, progress=show)
+    text = seat.markdown(rows, params, seeds, args.length, args.warmup)
+    for f in seat.write(out, rows, text):
+        print(f"wrote {f}")
+    worst = max(abs(r["seat_rel_diff"]) for r in rows)
+    worst_aw = max(r["a_w_rel_diff"] for r in rows)
+    linear = dict(params).get("tire_contact", 1) == 1
+    ok = (worst <= seat.TOLERANCE and worst_aw <= seat.TOLERANCE) or not linear
+    return 0 if ok else 1
