@@ -112,3 +112,52 @@ def frequency_response(fr, path) -> Path:
         axes[2].legend(fontsize=7, loc="lower center")
         axes[0].set_title("Frequency response of the quarter car from the road (exact state space)")
         return _save(fig, path)
+
+
+def run_overview(table, title: str, path, static_load: float | None = None) -> Path:
+    """One run at a glance from its CSV columns (``table``: {column: array}, ``time`` first).
+
+    Panels: road z_y; the four displacements; head acceleration a_h; tire force
+    with the lift-off threshold (0 N) and the static load; suspension travel.
+    Panels whose columns are missing are left out.  Displacements in mm.
+    """
+    t = table["time"]
+    panels = []
+    if "z_y" in table:
+        panels.append(("road", [("z_y", "road z_y")], "mm", 1e3))
+    disp = [(c, n) for c, n in (("z_h", "head z_h"), ("z_b", "lower body z_b"),
+                                 ("z_s", "sprung mass z_s"), ("z_u", "wheel z_u")) if c in table]
+    if disp:
+        panels.append(("displacements", disp, "mm", 1e3))
+    if "a_h" in table:
+        panels.append(("head acceleration", [("a_h", "head a_h")], "m/s²", 1.0))
+    if "tire_force" in table:
+        panels.append(("tire force", [("tire_force", "tire force F_t")], "N", 1.0))
+    if "suspension_travel" in table:
+        panels.append(("suspension travel", [("suspension_travel", "z_s − z_u")], "mm", 1e3))
+    if not panels:
+        raise ValueError("the CSV has none of the columns z_y, z_h, z_b, z_s, z_u, a_h, "
+                         "tire_force, suspension_travel")
+    with plt.rc_context(_STYLE):
+        fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.9 * len(panels) + 0.8),
+                                 sharex=True, squeeze=False)
+        for ax, (name, cols, unit, scale) in zip(axes[:, 0], panels):
+            for c, label in cols:
+                ax.plot(t, table[c] * scale, lw=1.1, label=label)
+            if name == "tire force":
+                F = table["tire_force"]
+                ax.axhline(0.0, color="r", lw=0.9, ls="--",
+                           label="lift-off threshold F_t = 0 (below: the linear tire pulls)")
+                if static_load is not None:
+                    ax.axhline(static_load, color="0.5", lw=0.8, ls=":",
+                               label=f"static load {static_load:.0f} N")
+                off = (table["contact"] == 0) if "contact" in table else (F < 0)
+                if off.any():
+                    ax.fill_between(t, 0, 1, where=off, color="r", alpha=0.12, lw=0,
+                                    transform=ax.get_xaxis_transform(),
+                                    label="wheel off the road")
+            ax.set_ylabel(f"{name} [{unit}]", fontsize=8)
+            ax.legend(fontsize=7, loc="upper right")
+        axes[-1, 0].set_xlabel("time [s]")
+        axes[0, 0].set_title(title, fontsize=9.5)
+        return _save(fig, path)

@@ -20,6 +20,7 @@ from pathlib import Path
 from qcfmu.cli import comfort as comfort_cli
 from qcfmu.cli import optimize as optimize_cli
 from qcfmu.cli import frequency as frequency_cli
+from qcfmu.cli import plot as plot_cli
 from qcfmu.cli import seat as seat_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
@@ -161,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     comfort_cli.register(sub)
     frequency_cli.register(sub)
     seat_cli.register(sub)
+    plot_cli.register(sub)
     study_cli.register(sub)
     ssp_cli.register(sub)
     optimize_cli.register(sub)
