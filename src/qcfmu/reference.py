@@ -29,14 +29,14 @@ Accuracy: limited by rounding only (about 1e-13 m for the paper's cases).
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from scipy.linalg import expm
 
 from qcfmu.core.parameters import GRAVITY, UNILATERAL, ParameterError, car_parameters
-from qcfmu.results import COLUMNS, Result
 from qcfmu.core.road import RoadSpec
+from qcfmu.results import COLUMNS, Result
 
 _SNAP = 1.0e-9
 

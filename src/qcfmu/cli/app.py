@@ -18,8 +18,8 @@ import sys
 from pathlib import Path
 
 from qcfmu.cli import comfort as comfort_cli
-from qcfmu.cli import optimize as optimize_cli
 from qcfmu.cli import frequency as frequency_cli
+from qcfmu.cli import optimize as optimize_cli
 from qcfmu.cli import plot as plot_cli
 from qcfmu.cli import seat as seat_cli
 from qcfmu.cli import ssp as ssp_cli
@@ -109,8 +109,8 @@ def _cmd_build(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
     from qcfmu import __version__
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     parser = argparse.ArgumentParser(
         prog="qcfmu", description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "

@@ -206,10 +206,17 @@ def _unilateral_rerun(args, which, out: Path):
 
 def write_tire_models(out: Path, rows: dict, unilateral_rows: dict) -> Path:
     """OUT/tire_models.md: where the linear tire pulls and what the unilateral tire changes."""
+    from qcfmu.studies.findings import evaluate
     from qcfmu.studies.report import _liftoff_section
 
     lines = ["# The two tire models: linear (the paper's) and unilateral (lift-off)", ""]
     lines += _liftoff_section(rows, unilateral_rows)
+    lin = {f.number: f for f in evaluate(rows.get("speed"), rows.get("damping"))}
+    uni = evaluate(unilateral_rows.get("speed"), unilateral_rows.get("damping"))
+    lines += ["## The paper's findings with either tire", "",
+              "| # | finding | linear tire | unilateral tire |", "|---|---|---|---|"]
+    lines += [f"| {f.number} | {f.claim} | {lin[f.number].verdict} | {f.verdict} |"
+              for f in uni if f.number in lin]
     path = out / "tire_models.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -11,8 +11,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..core.parameters import (CAR_OPTIONS, CAR_PARAMETERS, DEFAULT_STEP, ISO8608_PARAMETERS,
-                               PROFILES, ROAD_PARAMETERS)
+from ..core.parameters import (
+    CAR_OPTIONS,
+    CAR_PARAMETERS,
+    DEFAULT_STEP,
+    ISO8608_PARAMETERS,
+    PROFILES,
+    ROAD_PARAMETERS,
+)
 from ..core.road import RoadSpec
 
 

@@ -26,12 +26,16 @@ interface to qcfmu_fmu.core.car.CarModel.
 import math
 
 import numpy as np
-
 from qcfmu_fmu.core.car import HUGE, MAX_RESIDUAL, OUTPUT_NAMES, CarModel
 from qcfmu_fmu.core.contact import OUTPUTS, UnilateralTire
 from qcfmu_fmu.core.contact import outputs as unilateral_outputs
-from qcfmu_fmu.core.parameters import (CAR_OPTIONS, CAR_PARAMETERS, UNILATERAL, ParameterError,
-                                       check_combination)
+from qcfmu_fmu.core.parameters import (
+    CAR_OPTIONS,
+    CAR_PARAMETERS,
+    UNILATERAL,
+    ParameterError,
+    check_combination,
+)
 from qcfmu_fmu.core.road_estimate import RoadEstimate
 from qcfmu_fmu.fmu.interface import QUARTER_CAR_INFO
 from qcfmu_fmu.fmu.slave import Slave, State

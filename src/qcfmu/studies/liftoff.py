@@ -10,11 +10,14 @@ compares each figure's metric between the linear tire and the unilateral tire
 
 from __future__ import annotations
 
-from qcfmu.studies.figures import FIGURES, _AXES
+from qcfmu.studies.figures import _AXES, FIGURES
 
 #: The headline metrics compared between the two tire models (figs. 6-11 and the tire).
 HEADLINE = ("rms_a_h", "max_abs_tire_deflection", "max_abs_z_h", "min_tire_force",
             "contact_lost_s")
+#: Relative change above which two cases "differ" (the two references take different
+#: integration paths, so identical physics agrees to ~1e-11 only).
+DIFFER = 1e-9
 _UNITS = {"rms_a_h": ("m/s²", 1.0), "max_abs_tire_deflection": ("mm", 1e3),
           "max_abs_z_h": ("mm", 1e3), "min_tire_force": ("N", 1.0), "contact_lost_s": ("ms", 1e3),
           "max_touchdown_velocity": ("m/s", 1.0)}
@@ -82,7 +85,7 @@ def model_changes(study: str, linear_rows, unilateral_rows, metrics=HEADLINE) ->
             n += 1
             a, b = r[f"ref_{m}"], u[f"ref_{m}"]
             d = b - a
-            if d != 0 and abs(d) > 1e-12 * max(abs(a), abs(b), 1e-300):
+            if abs(d) > DIFFER * max(abs(a), abs(b), 1e-300):
                 n_diff += 1
             if best is None or abs(d) > abs(best["change"]):
                 best = {"metric": m, "change": d, "linear": a, "unilateral": b,
@@ -97,9 +100,13 @@ def model_change_lines(study: str, linear_rows, unilateral_rows) -> list[str]:
     """A Markdown table of :func:`model_changes`, one row per headline metric."""
     group, x, _, fmt = _AXES[study]
     figs = {f[1]: f"fig. {f[0]}" for f in FIGURES[study]}
+    changes = model_changes(study, linear_rows, unilateral_rows)
+    if changes and not any(c["differ"] for c in changes):
+        return [f"The two tire models agree in all {changes[0]['cases']} cases (the wheel never "
+                f"leaves the road; largest relative difference below {DIFFER:g})."]
     lines = ["| metric | figure | cases that differ | largest change (unilateral − linear) | "
              "where | linear → unilateral |", "|---|---|---|---|---|---|"]
-    for c in model_changes(study, linear_rows, unilateral_rows):
+    for c in changes:
         unit, scale = _UNITS[c["metric"]]
         rel = (f" ({c['change'] / abs(c['linear']):+.1%})" if c["linear"] else "")
         where = (f"{fmt.format(c[group])}, {c[x]:g} {'km/h' if study == 'speed' else 'N·s/m'}"

@@ -23,15 +23,19 @@ the frequency domain where the wheel leaves the road.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 
 from qcfmu.core import iso8608
-from qcfmu.core.parameters import (DEFAULT_STEP, ParameterError, car_parameters,
-                                   static_tire_deflection)
+from qcfmu.core.parameters import (
+    DEFAULT_STEP,
+    ParameterError,
+    car_parameters,
+    static_tire_deflection,
+)
 
 #: Agreement required between the two ways (relative).
 TOLERANCE = 0.02
