@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 import pytest
-from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
+from fmpy.fmi2 import fmi2Integer, fmi2Real
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
@@ -44,12 +44,13 @@ from qcfmu.fmu.interface import QUARTER_CAR
 from qcfmu.core.parameters import (CAR_PARAMETERS, ROAD_PARAMETERS, ParameterError, car_parameters)
 from qcfmu.results import COLUMNS
 from qcfmu.core.road import RoadSpec
+from helpers import CAR_VR, DISCARD, OK, max_error, reals as _reals, vrs
 
 # A numpy warning inside an FMU (it shares this interpreter) is a failure here: under this
 # filter it would surface as an "internal error" fault instead of a clear message.
 pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 
-DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
+CHECKED = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 H = 1e-3
 _BASE = settings(deadline=None, database=None,
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
@@ -57,10 +58,6 @@ _BASE = settings(deadline=None, database=None,
 
 def examples(n: int) -> settings:
     return settings(_BASE, max_examples=n)
-
-
-def max_error(sim, ref):
-    return max(float(np.abs(sim[n] - ref[n]).max()) for n in DISPLACEMENTS)
 
 
 def assert_finite(res):
@@ -94,7 +91,7 @@ def test_paper_range_agrees_with_the_reference_within_1e6_m(case):
     sim = cosim.simulate(road, params, stop_time=road.t_leave + 1.0)
     assert_finite(sim)
     ref = reference.solve(road, sim.time, params)
-    assert max_error(sim, ref) <= 1e-6
+    assert max_error(sim, ref, CHECKED) <= 1e-6
 
 
 # -- 2. a wide physical range: a relative tolerance --------------------------------------------
@@ -133,7 +130,7 @@ def test_wide_range_agrees_within_a_relative_tolerance(case):
     wh = math.pi * road.speed / road.length * H
     smooth = road.profile in ("bump", "pothole")
     tol = road.height * ((wh ** 3 if smooth else 0.0) + 1e-7)
-    assert max_error(sim, ref) <= tol, (max_error(sim, ref), tol, wh)
+    assert max_error(sim, ref, CHECKED) <= tol, (max_error(sim, ref, CHECKED), tol, wh)
 
 
 # -- 3. anywhere in the allowed ranges: finite values or a clear error ----------------------
@@ -232,27 +229,18 @@ def test_out_of_range_road_parameter_is_always_a_clear_error(bad):
 
 # -- 5. the FMU, through fmpy: out-of-range values and random call sequences -------------------
 
-OK, DISCARD = 0, 2
-CAR_VR = {v.name: i for i, v in enumerate(QUARTER_CAR)}
-
-
 @pytest.fixture(scope="module")
-def car():
-    inst = cosim._Instance(cosim.CAR_FMU, "propcar")
-    yield inst
-    inst.close()
+def car(raw_car):
+    return raw_car
 
 
-def _raw(inst, fn, *args):
-    return inst.slave._functions[fn](inst.c, *args)
+def _raw(fmu, fn, *args):
+    """One raw FMI call; the log accumulates (checked over a whole call sequence)."""
+    return fmu.call(fn, *args, keep_log=True)
 
 
-def _reals(values):
-    return (fmi2Real * len(values))(*values)
-
-
-def _vrs(vrs):
-    return (fmi2ValueReference * len(vrs))(*vrs)
+def _vrs(refs):
+    return vrs(refs)[0]
 
 
 def _good_run(inst):

@@ -9,7 +9,7 @@ from qcfmu import metrics
 from qcfmu import reference as R
 from qcfmu.cli import app as cli
 from qcfmu.core.car import expm
-from qcfmu.core.contact import UnilateralTire, XTOL, outputs
+from qcfmu.core.contact import XTOL, UnilateralTire, outputs
 from qcfmu.core.parameters import car_parameters
 from qcfmu.core.road import RoadSpec
 

@@ -159,13 +159,11 @@ def markdown(rows, params: Mapping | None = None, seeds=DEFAULT_SEEDS,
 
 
 def write(out_dir, rows, text: str) -> list[Path]:
-    from qcfmu.results import write_csv_atomic
+    from qcfmu.results import write_atomic, write_csv_atomic
 
     out = Path(out_dir)
     table = {c: np.array([r[c] for r in rows], dtype=float) for c in COLUMNS if c != "class"}
     table = {"class_code": np.array([iso8608.class_code(r["class"]) for r in rows], float),
              **table}
     csv = write_csv_atomic(out / "seat.csv", table)
-    md = out / "seat.md"
-    md.write_text(text)
-    return [csv, md]
+    return [csv, write_atomic(out / "seat.md", text)]

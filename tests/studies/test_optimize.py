@@ -13,7 +13,6 @@ from qcfmu.core.parameters import GRAVITY, ParameterError
 from qcfmu.studies import optimize as opt
 from qcfmu.studies.optimize_report import where_is
 
-
 # ------------------------------------------------------------------ inputs
 
 def test_parse_variable():
@@ -88,7 +87,7 @@ def test_nondominated_knee_and_where():
     assert (opt.knee_point(front, ("a", "b"))["a"]) == 2
     assert where_is({"a": 2, "b": 2, "feasible": 1}, front, ("a", "b"))[0] == "on"
     assert where_is({"a": 2.2, "b": 2.2, "feasible": 1}, front, ("a", "b"))[0] == "near"
-    assert where_is({"a": 4, "b": 4, "feasible": 1}, front, ("a", "b"))[0] == "far from"
+    assert where_is({"a": 4, "b": 4, "feasible": 1}, front, ("a", "b"))[0] == "far"
     # a hypervolume that can fail: the front beats a dominated point set
     ideal, nadir = np.array([1.0, 1.0]), np.array([5.0, 5.0])
     assert opt.hypervolume(F[:3], ideal, nadir) > opt.hypervolume(F[3:4], ideal, nadir) > 0
@@ -178,3 +177,13 @@ def test_grid_verification_small(tmp_path):
     assert n["grid_front_points"] > 5 and n["ga_front_points"] > 3
     assert math.isfinite(n["hypervolume_rel_diff"]) and n["hypervolume_grid"] > 0
     assert (tmp_path / "verification.png").is_file()
+
+
+def test_paper_section(tmp_path):
+    from qcfmu.studies.optimize_report import paper_section
+
+    text, res = paper_section(tmp_path / "optimize", workers=1, progress=False)
+    assert text.startswith("## Multi-objective design") and "### Knee point" in text
+    assert "![Objective planes](optimize/pareto.png)" in text
+    assert (tmp_path / "optimize" / "pareto.png").is_file() and res.front
+    assert res.check_engine == "fmpy" and res.max_gap < 1e-5    # front through the FMUs
