@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from qcfmu.cli.options import UsageError
-from qcfmu.core.parameters import parse_assignment
+from qcfmu.cli.options import UsageError, add_out_option, add_param_option, params_from_args
 
 
 def register(subparsers):
@@ -18,8 +17,7 @@ def register(subparsers):
                     "co-simulations of the FMUs on random roads and from the exact frequency "
                     "response times the class's PSD (they must agree within 2 %). Writes "
                     "DIR/seat.csv and DIR/seat.md.")
-    p.add_argument("--out", default="results/seat", metavar="DIR",
-                   help="output folder (created; default results/seat)")
+    add_out_option(p, "results/seat")
     p.add_argument("--speed-kmh", type=float, default=seat.DEFAULT_SPEED_KMH, metavar="KMH",
                    help=f"vehicle speed [km/h] (default {seat.DEFAULT_SPEED_KMH:g})")
     p.add_argument("--classes", default="A-H", metavar="CLASSES",
@@ -30,27 +28,21 @@ def register(subparsers):
                    help=f"random-road section [m] (default {seat.DEFAULT_LENGTH:g})")
     p.add_argument("--warmup", type=float, default=seat.DEFAULT_WARMUP, metavar="S",
                    help=f"start of the time-domain window [s] (default {seat.DEFAULT_WARMUP:g})")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a car parameter (repeatable), e.g. --param tire_contact=unilateral")
+    add_param_option(p)
     p.set_defaults(func=_cli_seat)
     return p
 
 
 def _cli_seat(args) -> int:
+    from qcfmu.core.parameters import check_speed_kmh
     from qcfmu.results import check_writable_dir
     from qcfmu.studies import seat
-    from qcfmu.studies.cases import check_speed_kmh
-    from qcfmu.studies.roughness import _classes
+    from qcfmu.studies.grid import parse_classes, seed_grid
 
-    params = dict(parse_assignment(a) for a in args.param)
+    params = params_from_args(args)
     speed = check_speed_kmh(args.speed_kmh)
-    classes = _classes(args.classes)
-    try:
-        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    except ValueError:
-        raise UsageError(f"--seeds {args.seeds!r} must be a list of integers, e.g. 0,1,2") from None
-    if not seeds:
-        raise UsageError("--seeds: at least one seed is needed")
+    classes = parse_classes(args.classes)
+    seeds = seed_grid(args.seeds)
     try:
         out = check_writable_dir(args.out, "--out", create=True)
     except OSError as exc:
