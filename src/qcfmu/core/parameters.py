@@ -61,7 +61,7 @@ class ParameterSpec:
         A choice (``choices``) returns its integer code; it accepts the code or the name.
         """
         if self.choices and isinstance(value, str) and value.strip() in self.choices:
-            return int(self.min) + self.choices.index(value.strip())  # type: ignore[return-value]
+            return int(self.min) + self.choices.index(value.strip())
         try:
             x = float(value)  # type: ignore[arg-type]
         except (TypeError, ValueError):

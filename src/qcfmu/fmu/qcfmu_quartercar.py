@@ -81,7 +81,8 @@ class QuarterCar(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.car = CarModel(self.p)
-        self.tire = None      # the UnilateralTire once initialised with tire_contact = unilateral
+        #: the UnilateralTire once initialised with tire_contact = unilateral
+        self.tire: UnilateralTire | None = None
         self.zy_eff = 0.0     # road height the outputs use (input, or held value after a step)
         self.F_eff = 0.0
         self.p_stale = False  # parameters set before initialisation, not yet in the outputs
@@ -238,10 +239,11 @@ class QuarterCar(Slave):
         """doStep with the unilateral tire: lift-off and touchdown resolved inside the step."""
         if self._bad_inputs(t) or not self._finite_estimate(t, v, a):
             return False
-        car = self.car
+        car, tire = self.car, self.tire
+        assert tire is not None
         before = car.x
         with np.errstate(all="ignore"):
-            after = self.tire.step(before, h, z, v, a, F)
+            after = tire.step(before, h, z, v, a, F)
             peak = float(abs(after).max())
         if not peak < _DIVERGED:
             return self._diverged(t, h, before, after)
