@@ -58,12 +58,12 @@ def default_cases(quick: bool = False) -> list[Case]:
     # The wheel leaves the road: the unilateral tire's lift-off and touchdown.
     unilateral = {"tire_contact": "unilateral"}
     cases.append(Case("bump L=1 m 40 km/h d=0, unilateral tire (lift-off)",
-                      RoadSpec.from_kmh(40.0, length=1.0, distance=0.0), unilateral, False))
+                      RoadSpec.from_kmh(40.0, length=1.0, distance=0.0), unilateral))
     if not quick:
         cases.append(Case("pothole L=1 m 40 km/h, unilateral tire (lift-off)",
-                          RoadSpec.from_kmh(40.0, profile="pothole"), unilateral, False))
+                          RoadSpec.from_kmh(40.0, profile="pothole"), unilateral))
         cases.append(Case("bump L=2 m 35 km/h d=0.3 m, unilateral tire (lift-off)",
-                          RoadSpec.from_kmh(35.0, length=2.0, distance=0.3), unilateral, False))
+                          RoadSpec.from_kmh(35.0, length=2.0, distance=0.3), unilateral))
     cases += [
         Case("step 10 km/h", RoadSpec.from_kmh(10.0, profile="step"), smooth=False),
         Case("pothole L=1 m 20 km/h", RoadSpec.from_kmh(20.0, profile="pothole")),

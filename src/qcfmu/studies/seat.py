@@ -139,7 +139,7 @@ def markdown(rows, params: Mapping | None = None, seeds=DEFAULT_SEEDS,
              f"mean squares from {warmup:g} s on; *FRF*: exact frequency response × the "
              f"class's PSD.  Tire: {tire}.", "",
              "| class | a_w floor time / FRF [m/s²] | a_w seat time / FRF [m/s²] | SEAT time | "
-             "SEAT FRF | SEAT difference | time off the road [s] |",
+             "SEAT FRF | SEAT difference | time off the road, longest run [s] |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['class']} | {r['a_w_floor_time']:.4g} / {r['a_w_floor_frf']:.4g} | "
@@ -153,8 +153,8 @@ def markdown(rows, params: Mapping | None = None, seeds=DEFAULT_SEEDS,
     if tire == "linear":
         lines.append("With the linear tire the model is linear: SEAT is the same for every "
                      "class, a_w doubles from class to class.  Where the time off the road is "
-                     "not zero the linear tire pulls; `--tire-contact unilateral` shows what "
-                     "lift-off does to SEAT.")
+                     "not zero the linear tire pulls; `--param tire_contact=unilateral` shows "
+                     "what lift-off does to SEAT.")
     return "\n".join(lines) + "\n"
 
 
