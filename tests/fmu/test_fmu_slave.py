@@ -1,6 +1,6 @@
 """The slave base class (qcfmu.fmu.slave): the lifecycle state checked at every FMI call.
 
-Through the built FMUs with the raw FMI C functions (the driver of test_fmu_faults).
+Through the built FMUs with the raw FMI C functions (the shared driver, helpers.RawFmu).
 """
 
 from __future__ import annotations
@@ -10,9 +10,19 @@ import json
 
 import pytest
 
+from helpers import DISCARD, OK
 from qcfmu.fmu.slave import ALLOWED, State
-from test_fmu_faults import DISCARD, OK, assert_car_recovers, assert_refused
-from test_fmu_faults import car, road  # noqa: F401 - the same raw-FMI fixtures
+from test_fmu_faults import assert_car_recovers, assert_refused
+
+
+@pytest.fixture(scope="module")
+def car(raw_car):
+    return raw_car
+
+
+@pytest.fixture(scope="module")
+def road(raw_road):
+    return raw_road
 
 
 def _state(fmu):

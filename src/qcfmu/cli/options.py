@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+import textwrap
 
 from qcfmu.core.parameters import (
     CAR_PARAMETERS,
@@ -96,6 +97,8 @@ def add_param_option(parser: argparse.ArgumentParser, group=None,
         help=f"set {what}, e.g. --param K_s=15000 (repeatable; the parameters, units, "
              f"defaults and ranges are listed below)")
     parser.epilog = parameter_table()
+    if parser.description and "\n" not in parser.description:   # raw text from here on
+        parser.description = textwrap.fill(parser.description, 79)
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
 
 
@@ -126,7 +129,7 @@ def comm_step_from_args(args) -> float:
 
 def add_fmu_options(parser) -> None:
     """``--car-fmu`` and ``--road-fmu`` (default: the FMUs qcfmu builds)."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     parser.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU",
                         help=f"the quarter-car FMU (default {CAR_FMU})")

@@ -1,4 +1,4 @@
-"""The paper's parameter studies (figs. 6-11, SPEC section 4) through the FMUs.
+"""The paper's parameter studies (figs. 6-11, docs/studies.md) through the FMUs.
 
 A study is a grid of cases ``length [m] x speed [km/h] x K_s [N/m] x C_s
 [N.s/m]`` on the half-sine bump (height h, distance d before it at t = 0):
@@ -387,6 +387,9 @@ def run(specs: Sequence[StudySpec], out_dir: str | Path, workers: int | None = N
     try:
         for spec in specs:
             folder = out / spec.folder
+            if folder.exists() and not folder.is_dir():
+                raise ValueError(f"{str(folder)!r} (the {spec.name} study's folder) exists and "
+                                 f"is not a directory")
             folder.mkdir(exist_ok=True)
             store = RowStore(folder, spec.name, spec.columns(with_comfort),
                              spec.settings(with_comfort), restart, key=spec.key_columns)

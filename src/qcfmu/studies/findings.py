@@ -1,4 +1,5 @@
-"""The paper's eight findings, each decided by a test on study data.
+"""The paper's eight findings (docs/studies.md, docs/findings.md), each decided by a test on
+study data.
 
 Every decision function takes curves ``{label: (x, y)}`` (x ascending) and
 returns a :class:`Finding`: whether the data show the claim, the exact test,
