@@ -24,7 +24,7 @@ def cosim(road, law, car=None, h=1e-3, stop=None, **ctrl):
     car = car_parameters(car)
     c = controller_parameters({"law": law, **ctrl})
     net = nw.from_system(S.QUARTER_CAR_CONTROLLED, {"car": car, "road": road.fmu_parameters(),
-                                                    "controller": {**c, **car}})
+                                                    "controller": nw.controller_values(c, car)})
     record = {n: f"car.{n}" for n in (*DISPLACEMENTS, "a_s", "v_s", "v_u")}
     record.update(F_act="controller.F_act", damper_c="controller.damper_c")
     with nw.Master(net) as m:

@@ -155,6 +155,9 @@ def _check(spec, car, ctrl):
     if not isinstance(spec, RoadSpec):
         raise TypeError(f"spec must be a qcfmu.core.road.RoadSpec, not {type(spec).__name__}")
     p = car_parameters(car)
+    if int(p.get("tire_contact", 1)) != 1:
+        raise ValueError("the closed-loop reference models the linear tire (tire_contact = 1); "
+                         "the unilateral tire makes the loop nonlinear")
     c = controller_parameters(ctrl)
     return p, c, law_name(int(c["law"]))
 
@@ -171,6 +174,8 @@ def _result(t, X, z, v, a, F, c, p, meta) -> Result:
            "z_y": z, "v_y": v, "a_y": a, "tire_deflection": z - q[:, 3],
            "tire_force": p["K_t"] * (delta + z - q[:, 3]),
            "suspension_travel": q[:, 2] - q[:, 3]}
+    sig["contact"] = (sig["tire_force"] >= 0).astype(float)    # the linear tire (may pull)
+    sig["touchdown_velocity"] = np.zeros(len(t))
     sig = {n: np.asarray(sig[n], dtype=float) for n in COLUMNS}
     sig.update(F_act=np.asarray(F, float), damper_c=np.asarray(c, float),
                power=np.asarray(F, float) * (X[:, _VS] - X[:, _VU]))

@@ -1,4 +1,4 @@
-"""Validation of the co-simulation against the exact reference (SPEC section 5).
+"""Validation of the co-simulation against the exact reference (docs/numerics.md).
 
 For each case the two FMUs are co-simulated (qcfmu.cosim.master) and the reference
 (qcfmu.reference) is evaluated on the same grid.  Reported per signal: the
@@ -47,14 +47,23 @@ class Case:
 
 
 def default_cases(quick: bool = False) -> list[Case]:
-    """Every paper bump at 10 and 40 km/h, step, pothole, trapezoid, off-grid breakpoints,
-    an ISO 8608 class C random road."""
+    """Every paper bump at 10 and 40 km/h, lift-off with the unilateral tire, step, pothole,
+    trapezoid, off-grid breakpoints, an ISO 8608 class C random road."""
     cases = []
     for L in (3.7, 2.0, 1.0):
         for kmh in ((10.0,) if quick else (10.0, 40.0)):
             cases.append(Case(f"bump L={L:g} m {kmh:g} km/h", RoadSpec.from_kmh(kmh, length=L)))
     if quick:
         cases.append(Case("bump L=1 m 40 km/h", RoadSpec.from_kmh(40.0, length=1.0)))
+    # The wheel leaves the road: the unilateral tire's lift-off and touchdown.
+    unilateral = {"tire_contact": "unilateral"}
+    cases.append(Case("bump L=1 m 40 km/h d=0, unilateral tire (lift-off)",
+                      RoadSpec.from_kmh(40.0, length=1.0, distance=0.0), unilateral))
+    if not quick:
+        cases.append(Case("pothole L=1 m 40 km/h, unilateral tire (lift-off)",
+                          RoadSpec.from_kmh(40.0, profile="pothole"), unilateral))
+        cases.append(Case("bump L=2 m 35 km/h d=0.3 m, unilateral tire (lift-off)",
+                          RoadSpec.from_kmh(35.0, length=2.0, distance=0.3), unilateral))
     cases += [
         Case("step 10 km/h", RoadSpec.from_kmh(10.0, profile="step"), smooth=False),
         Case("pothole L=1 m 20 km/h", RoadSpec.from_kmh(20.0, profile="pothole")),
@@ -322,8 +331,9 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
     steps = ORDER_STEPS[1:] if quick else ORDER_STEPS
     iterator = cases
     if progress:
-        from tqdm import tqdm
-        iterator = tqdm(cases, desc="validate", unit="case", leave=False)
+        from qcfmu.results import progress_bar
+
+        iterator = progress_bar(desc="validate", unit="case", iterable=cases)
     for case in iterator:
         res, sim, ref = validate_case(case, comm_step, steps, engine, **fmu)
         results.append(res)

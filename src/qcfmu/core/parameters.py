@@ -4,8 +4,8 @@ Each parameter is declared once here with its unit, description, default and
 allowed range.  The FMU model descriptions, the CLI help and the docs read
 these tables; nothing else states a default.
 
-Car parameters (SPEC section 1): four masses, three spring/damper links and the
-tire spring.  Road parameters (SPEC section 2): the profile shape and how the
+Car parameters (docs/model.md): four masses, three spring/damper links and the
+tire spring.  Road parameters (docs/model.md, road inputs): the profile shape and how the
 wheel meets it.
 
 Units are SI throughout (kg, m, s, N).  Speed is stored in m/s; km/h is only a
@@ -44,15 +44,24 @@ class ParameterSpec:
     tunable: bool = False
     display_unit: str | None = None
     integer: bool = False      # an FMU Integer: check() returns an int
+    #: Names of the integer codes min..max (a choice: check() also accepts a name).
+    choices: tuple[str, ...] = ()
 
     def range_text(self) -> str:
+        if self.choices:
+            return " | ".join(f"{i}={n}" for i, n in enumerate(self.choices, int(self.min)))
         lo = "[" if self.min_inclusive else "("
         if self.integer:
             return f"{lo}{int(self.min)}, {int(self.max)}]" + (f" {self.unit}" if self.unit else "")
         return f"{lo}{self.min:g}, {self.max:g}] {self.unit}"
 
     def check(self, value: object) -> float:
-        """Return ``value`` as float, or raise ParameterError naming the parameter."""
+        """Return ``value`` as float, or raise ParameterError naming the parameter.
+
+        A choice (``choices``) returns its integer code; it accepts the code or the name.
+        """
+        if self.choices and isinstance(value, str) and value.strip() in self.choices:
+            return int(self.min) + self.choices.index(value.strip())
         try:
             x = float(value)  # type: ignore[arg-type]
         except (TypeError, ValueError):
@@ -86,7 +95,7 @@ def _damper(name, default, what, tunable=False):
     return ParameterSpec(name, "N.s/m", what, default, 0.0, True, 1.0e7, tunable)
 
 
-#: The 11 car parameters, top of the chain first (SPEC section 1).
+#: The 11 car parameters, top of the chain first (docs/model.md).
 CAR_PARAMETERS: tuple[ParameterSpec, ...] = (
     _mass("M_h", 20.0, "head and upper-body mass"),
     _mass("M_b", 45.0, "lower-body and seat mass"),
@@ -102,8 +111,21 @@ CAR_PARAMETERS: tuple[ParameterSpec, ...] = (
             strictly_positive=True),
 )
 
+#: Model options of the car (integer codes; see ParameterSpec.choices).  In
+#: QuarterCar.fmu they follow the outputs, so earlier value references stay.
+#: ``tire_contact``: 1 = linear (the paper's tire, a spring that may pull the wheel
+#: down), 2 = unilateral (the tire pushes, never pulls: the wheel may leave the road).
+CAR_OPTIONS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("tire_contact", "", "tire contact model: the tire force K_t (delta_static + "
+                  "z_y - z_u) always (linear, may pull) or only while positive (unilateral, "
+                  "the wheel lifts off)", 1, 1, True, 2, integer=True,
+                  choices=("linear", "unilateral")),
+)
+#: tire_contact codes.
+LINEAR, UNILATERAL = 1, 2
+
 CAR_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in CAR_PARAMETERS)
-_CAR_BY_NAME = {p.name: p for p in CAR_PARAMETERS}
+_CAR_BY_NAME = {p.name: p for p in (*CAR_PARAMETERS, *CAR_OPTIONS)}
 
 #: Road profile kinds, in the order of their FMU integer codes (1-based).
 PROFILES: tuple[str, ...] = ("bump", "step", "pothole", "trapezoid", "iso8608", "sine")
@@ -127,7 +149,7 @@ def profile_name(code: int) -> str:
     return PROFILES[code - 1]
 
 
-#: Road parameters (SPEC section 2).  ``ramp`` applies to the trapezoid only;
+#: Road parameters (docs/model.md, road inputs).  ``ramp`` applies to the trapezoid only;
 #: its default is a quarter of the default length (the CLI and Python API use
 #: length/4 when no ramp is given).
 ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -267,6 +289,18 @@ def check_controller_combination(values: Mapping[str, float]) -> None:
 SETTLE_TIME = 3.0
 #: Default communication step / output interval [s].
 DEFAULT_STEP = 1.0e-3
+#: Largest communication step of a run [s] (the car's fastest mode has a period of ~0.1 s).
+MAX_COMM_STEP = 0.1
+
+
+def check_comm_step(value: object) -> float:
+    """A communication step [s] in (0, MAX_COMM_STEP]; ParameterError names the range."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    x = float(value) if ok else math.nan  # type: ignore[arg-type]
+    if not (math.isfinite(x) and 0 < x <= MAX_COMM_STEP):
+        raise ParameterError(f"communication step = {value!r} s is outside its allowed range "
+                             f"(0, {MAX_COMM_STEP:g}] s")
+    return x
 
 
 def car_spec(name: str) -> ParameterSpec:
@@ -274,7 +308,7 @@ def car_spec(name: str) -> ParameterSpec:
     try:
         return _CAR_BY_NAME[name]
     except KeyError:
-        raise ParameterError(unknown_name_message("car parameter", name, CAR_PARAMETER_NAMES)) from None
+        raise ParameterError(unknown_name_message("car parameter", name, _CAR_BY_NAME)) from None
 
 
 def road_spec(name: str) -> ParameterSpec:
@@ -282,6 +316,27 @@ def road_spec(name: str) -> ParameterSpec:
         return _ROAD_BY_NAME[name]
     except KeyError:
         raise ParameterError(unknown_name_message("road parameter", name, _ROAD_BY_NAME)) from None
+
+
+def check_speed_kmh(value: object) -> float:
+    """A vehicle speed in km/h inside the road speed's range, (0, 360] km/h.
+
+    The one speed-range check of the command line, the studies and
+    ``RoadSpec.from_kmh``; ParameterError names the range.
+    """
+    sp = road_spec("speed")
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ParameterError(f"speed = {value!r} km/h is not a number; allowed range "
+                             f"(0, {sp.max * 3.6:g}] km/h") from None
+    if not (math.isfinite(x) and sp.min * 3.6 < x):
+        raise ParameterError(f"speed = {x!r} km/h is outside its allowed range "
+                             f"(0, {sp.max * 3.6:g}] km/h")
+    if not x <= sp.max * 3.6:
+        raise ParameterError(f"speed = {x / 3.6!r} m/s ({x:g} km/h) is outside its allowed "
+                             f"range (0, {sp.max:g}] m/s = (0, {sp.max * 3.6:g}] km/h")
+    return x
 
 
 def unknown_name_message(kind: str, name: str, valid: Iterable[str]) -> str:
@@ -306,13 +361,14 @@ def unknown_name_message(kind: str, name: str, valid: Iterable[str]) -> str:
 
 
 def car_parameters(overrides: Mapping[str, object] | None = None, **kw: object) -> dict[str, float]:
-    """All 11 car parameters: the defaults, updated by ``overrides`` and ``kw``.
+    """All 11 car parameters and the options (CAR_OPTIONS): the defaults, updated by
+    ``overrides`` and ``kw``.
 
     Every value is checked against its allowed range; an unknown name or a bad
     value raises ParameterError naming the parameter, the value and the range.
     Then the values are checked together (check_combination).
     """
-    values = {p.name: p.default for p in CAR_PARAMETERS}
+    values = {p.name: p.default for p in (*CAR_PARAMETERS, *CAR_OPTIONS)}
     merged = dict(overrides or {})
     merged.update(kw)
     for name, value in merged.items():

@@ -525,6 +525,14 @@ _MASTERS: dict[tuple, Master] = {}
 CONTROL_COLUMNS = ("F_act", "damper_c", "power")
 
 
+def controller_values(controller: Mapping[str, float], car: Mapping[str, float]) -> dict:
+    """The controller FMU's parameter values: its own and the car's (lqr-active's design
+    model, under the car's names; the car's options such as tire_contact are not among them)."""
+    from qcfmu.core.parameters import CAR_PARAMETER_NAMES
+
+    return {**controller, **{n: car[n] for n in CAR_PARAMETER_NAMES if n in car}}
+
+
 def simulate_controlled(road, params: Mapping[str, float] | None = None,
                         controller: Mapping[str, object] | None = None,
                         stop_time: float | None = None, comm_step: float = 1.0e-3,
@@ -549,7 +557,7 @@ def simulate_controlled(road, params: Mapping[str, float] | None = None,
         overrides.setdefault("C_s", 0.0)
     car = car_parameters(overrides)
     net = from_system(QUARTER_CAR_CONTROLLED, {"car": car, "road": road.fmu_parameters(),
-                                               "controller": {**ctl, **car}}, fmus)
+                                               "controller": controller_values(ctl, car)}, fmus)
     key = tuple(sorted((k, str(Path(v).resolve())) for k, v in net.components.items()))
     m = _MASTERS.get(key)
     if m is None:

@@ -25,7 +25,6 @@ tests/test_fmu_build.py fails when the committed FMUs under fmus/ are stale.
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import sys
 import tempfile
@@ -46,7 +45,8 @@ DEFAULT_DEST: Path | None = (_CHECKOUT / "fmus" if (_CHECKOUT / "pyproject.toml"
 
 #: Modules of qcfmu bundled into each FMU (as package qcfmu_fmu).
 BUNDLED = ("core/__init__.py", "core/parameters.py", "core/road.py", "core/iso8608.py",
-           "core/car.py", "core/road_estimate.py", "core/controller.py", "fmu/interface.py",
+           "core/car.py", "core/contact.py", "core/road_estimate.py", "core/controller.py",
+           "fmu/interface.py",
            "fmu/slave.py")
 RUNTIME_PACKAGE = "qcfmu_fmu"
 REQUIREMENTS = "numpy>=1.24\n"
@@ -160,20 +160,22 @@ def _documentation(info: FmuInfo) -> dict[str, bytes]:
 
 
 def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    with zipfile.ZipFile(tmp, "w") as zf:
-        for name in sorted(entries):
-            zi = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
-            zi.compress_type = zipfile.ZIP_DEFLATED
-            zi.external_attr = (0o644 << 16)
-            zi.create_system = 3
-            zf.writestr(zi, entries[name], compresslevel=9)
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp.chmod(0o666 & ~umask)   # mkstemp's 0600 would make installed FMUs unreadable to others
-    tmp.replace(path)
+    """Write the archive beside ``path``, then rename; the mode is the umask's (not 0600)."""
+    import secrets
+
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        with zipfile.ZipFile(tmp, "x") as zf:
+            for name in sorted(entries):
+                zi = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
+                zi.compress_type = zipfile.ZIP_DEFLATED
+                zi.external_attr = (0o644 << 16)
+                zi.create_system = 3
+                zf.writestr(zi, entries[name], compresslevel=9)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def build_one(identifier: str, dest: Path) -> Path:

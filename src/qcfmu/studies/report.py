@@ -10,6 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 from pathlib import Path
 
+from qcfmu.results import write_atomic
 from qcfmu.studies import findings as _findings
 from qcfmu.studies.cases import file_digest
 from qcfmu.studies.figures import FIGURES, max_rel_gap
@@ -60,8 +61,9 @@ def _settings_section(specs, summary, command: str) -> list[str]:
 
 
 def _window_section(rows_by_study) -> list[str]:
-    lines = ["## Metric averaging window (SPEC section 3)", "",
-             "Every RMS value (and max, min, contact time) is taken over the window from the "
+    lines = ["## Metric averaging window (docs/metrics.md)", "",
+             "Every RMS value (the time-integral RMS; max, min and contact time alike) is taken "
+             "over the window from the "
              "moment the wheel meets the bump, t0 = d/v, to the end of the run, which is "
              "3 s after the wheel leaves the bump (t0 + L/v + 3 s).  The window therefore "
              "depends on the case; each CSV row records it (`window_start`, `window_end`, "
@@ -125,7 +127,7 @@ def _figures_section(rows_by_study) -> list[str]:
 
 
 def _findings_section(found) -> list[str]:
-    lines = ["## The paper's findings (SPEC section 4), tested on this run's data", "",
+    lines = ["## The paper's findings (docs/studies.md), tested on this run's data", "",
              "| # | finding | figure | verdict |", "|---|---|---|---|"]
     for f in found:
         part = f" ({f.note})" if f.note else ""
@@ -136,6 +138,39 @@ def _findings_section(found) -> list[str]:
                   f"*Test* (`qcfmu.studies.findings.finding{f.number}`): {f.test}.", "",
                   "*Numbers*:", ""] + [f"- {n}" for n in f.numbers] + [""]
     return lines
+
+
+def _liftoff_section(rows_by_study, unilateral_rows=None) -> list[str]:
+    """Where the linear tire pulls (the wheel leaves the road), and the unilateral tire's effect."""
+    from qcfmu.studies.liftoff import lift_off_lines, model_change_lines
+
+    lines = ["## Where the wheel leaves the road", "",
+             "The paper's tire is a linear spring: where its force K_t (δ_st + z_y − z_u) would "
+             "be negative it pulls the wheel down, which no tire does.  Those cases are marked "
+             "with red crosses in the figures; their numbers are those of the linear model.", ""]
+    for study, rows in rows_by_study.items():
+        if rows:
+            lines += [f"**{study} study**", ""] + lift_off_lines(study, rows) + [""]
+    for study, rows in (unilateral_rows or {}).items():
+        if rows and rows_by_study.get(study):
+            lines += [f"**{study} study with the unilateral tire** (`tire_contact = "
+                      f"unilateral`: the tire pushes, never pulls; the wheel flies and lands).  "
+                      f"How much each figure changes (exact reference values; dashed curves "
+                      f"in the figures):", ""]
+            lines += model_change_lines(study, rows_by_study[study], rows) + [""]
+    return lines
+
+
+def _springs_section(rows_by_study, specs) -> list[str]:
+    """What each spring stiffness of the damping study means for a car."""
+    from qcfmu.studies.findings import spring_note
+
+    rows = rows_by_study.get("damping")
+    if not rows:
+        return []
+    spec = next(s for s in specs if s.name == "damping")
+    return ["## What the damping study's springs mean for a car", "",
+            spring_note(sorted({r["K_s"] for r in rows}), spec.params) + ".", ""]
 
 
 def _comfort_section(rows_by_study) -> list[str]:
@@ -161,11 +196,22 @@ def _comfort_section(rows_by_study) -> list[str]:
     return lines + ["", "All rows are in the CSV files.", ""]
 
 
-def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
-    """Write ``out_dir/report.md`` for a finished run; returns its path."""
+def _relative(path: Path, out: Path) -> str:
+    path = Path(path)
+    return (path.relative_to(out) if path.is_relative_to(out) else path).as_posix()
+
+
+def write_report(out_dir, specs, summary, command: str = "qcfmu paper",
+                 unilateral_rows=None) -> Path:
+    """Write ``out_dir/report.md`` for a finished run; returns its path.
+
+    ``unilateral_rows``: {study: rows} of the same studies with the unilateral tire.
+    """
     out = Path(out_dir)
-    rows_by_study = {s.name: summary.stores[s.name].sorted_rows() for s in specs}
-    found = _findings.evaluate(rows_by_study.get("speed"), rows_by_study.get("damping"))
+    rows_by_study = {s.name: summary.rows(s.name) for s in specs}
+    damping = next((s for s in specs if s.name == "damping"), None)
+    found = _findings.evaluate(rows_by_study.get("speed"), rows_by_study.get("damping"),
+                               damping.params if damping else None)
     failures = [f for s in summary.stores.values() for f in s.failures]
     lines = ["# Ride comfort and road holding of the 4-DOF quarter car: the paper's studies "
              "through the FMUs", "",
@@ -182,15 +228,15 @@ def write_report(out_dir, specs, summary, command: str = "qcfmu paper") -> Path:
     lines += _window_section(rows_by_study)
     lines += _validation_section(summary.validation, out)
     lines += _findings_section(found)
+    lines += _liftoff_section(rows_by_study, unilateral_rows)
+    lines += _springs_section(rows_by_study, specs)
     lines += _figures_section(rows_by_study)
     lines += _gap_section(rows_by_study)
     lines += _comfort_section(rows_by_study)
     if failures:
         lines += ["## Failed cases", ""] + [
-            f"- {f['study']} L={f['length']:g} m, v={f['speed_kmh']:g} km/h, K_s={f['K_s']:g}, "
-            f"C_s={f['C_s']:g}: {f['error']}" for f in failures] + [""]
-    lines += ["## Files", ""] + [f"- `{s.path.name}` ({len(s.rows)} rows), settings in "
-                                 f"`{s.settings_path.name}`" for s in summary.stores.values()]
-    path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+            f"- {f['study']} {f['case']}: {f['error']}" for f in failures] + [""]
+    lines += ["## Files", ""] + [f"- `{_relative(s.path, out)}` ({len(s.rows)} rows), settings "
+                                 f"in `{_relative(s.settings_path, out)}`"
+                                 for s in summary.stores.values()]
+    return write_atomic(out / "report.md", "\n".join(lines) + "\n")
