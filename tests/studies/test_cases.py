@@ -435,10 +435,10 @@ def test_paper_without_roughness(tmp_path, capsys):
     out = tmp_path / "paper"
     code = cli.main(["paper", "--lengths", "1", "--speeds", "10", "--dampings", "600",
                      "--stiffnesses", "2500", "--validation", "none", "--roughness", "none",
-                     "--optimize", "none",
+                     "--optimize", "none", "--control", "none",
                      "--workers", "1", "--no-progress", "--out", str(out)])
     assert code == 0, capsys.readouterr().err
-    assert not (out / "roughness").exists()
+    assert not (out / "roughness").exists() and not (out / "control").exists()
     assert "ISO 8608" not in (out / "report.md").read_text()
 
 
