@@ -29,14 +29,20 @@ The plant is linear, ``x' = A x + b_z z_y + b_F F`` (x as in
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from scipy.linalg import expm
 
 from qcfmu import reference
-from qcfmu.core.parameters import (GRAVITY, LAWS, SEMI_ACTIVE_LAWS, car_parameters,
-                                   controller_parameters, law_name)
+from qcfmu.core.parameters import (
+    GRAVITY,
+    LAWS,
+    SEMI_ACTIVE_LAWS,
+    car_parameters,
+    controller_parameters,
+    law_name,
+)
 from qcfmu.core.road import RoadSpec
 from qcfmu.results import COLUMNS, Result
 
@@ -421,9 +427,8 @@ def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] |
             G_, c_ = (np.zeros((1, 1)), np.array([1.0])) if not math.isfinite(start) else (G, cvec)
             w_ = np.array([float(cvec @ w0)]) if not math.isfinite(start) else expm(G * tau0) @ w0
             road_fn = None
-        m = G_.shape[0]
 
-        def A_of(kvec, f0, xx, tt=lo, w=w_):
+        def A_of(kvec, f0, xx, tt=lo, w=w_, road_fn=road_fn, c_=c_):
             zy = road_fn(tt) if road_fn is not None else float(c_ @ w)
             return (A + np.outer(b_F, kvec)) @ xx + b_z * zy + b_F * f0
 
@@ -549,7 +554,7 @@ def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, mode, lo, hi, t_out, out
         M = _aug(A, b_z, b_F, G, cvec, mode.kvec, mode.f0)
         cache: dict[int, np.ndarray] = {}
 
-        def phi(dt):
+        def phi(dt, cache=cache, M=M):
             key = round(dt * 1e14)
             P = cache.get(key)
             if P is None:
@@ -566,8 +571,8 @@ def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, mode, lo, hi, t_out, out
             if crossed.size:
                 best = None
                 for i in crossed:
-                    def f(tau, i=i, ya=y_a):
-                        return mode.g((expm(M * tau) @ ya)[:8])[i]
+                    def f(tau, i=i, ya=y_a, md=mode, M=M):
+                        return md.g((expm(M * tau) @ ya)[:8])[i]
                     fa = f(0.0)
                     tau = 0.0 if (fa == 0.0 or np.sign(fa) != mode.signs[i]) else brentq(
                         f, 0.0, dt, xtol=1e-15, rtol=1e-15)
@@ -595,10 +600,10 @@ def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, mode, lo, hi, 
     n_events = 0
     while t_now < hi - 1e-15:
         M = _aug(A, b_z, b_F, G, cvec, mode.kvec, mode.f0)
-        if road_fn is None:
-            fun = (lambda tt, yy, M=M: M @ yy)
-        else:
-            fun = (lambda tt, yy, M=M: M @ yy + np.concatenate([b_z * road_fn(tt), [0.0]]))
+        def fun(tt, yy, M=M):
+            if road_fn is None:
+                return M @ yy
+            return M @ yy + np.concatenate([b_z * road_fn(tt), [0.0]])
 
         def event(i, md=mode):
             def g(tt, yy):
@@ -623,9 +628,9 @@ def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, mode, lo, hi, 
         y = sol.y[:, -1].copy()
         if sol.status == 1:
             i = watch[next(j for j in range(len(watch)) if sol.t_events[j].size)]
-            yy = y
-            mode = mode.next(i, y[:8], lambda kv, f, xx: (_aug(A, b_z, b_F, G, cvec, kv, f) @
-                                                          np.concatenate([xx, yy[8:]]))[:8], t_end)
+            def flow(kv, f, xx, yy=y):
+                return (_aug(A, b_z, b_F, G, cvec, kv, f) @ np.concatenate([xx, yy[8:]]))[:8]
+            mode = mode.next(i, y[:8], flow, t_end)
             n_events += 1
         t_now = t_end
     return y[:8], mode, n_events

@@ -5,8 +5,16 @@ import pytest
 from scipy.linalg import solve_continuous_are
 
 from qcfmu.core.controller import Controller, lqr_gain, lqr_weights
-from qcfmu.core.parameters import (LAWS, SEMI_ACTIVE_LAWS, ParameterError, car_parameters,
-                                   controller_parameters, law_code, law_name, parse_assignment)
+from qcfmu.core.parameters import (
+    LAWS,
+    SEMI_ACTIVE_LAWS,
+    ParameterError,
+    car_parameters,
+    controller_parameters,
+    law_code,
+    law_name,
+    parse_assignment,
+)
 
 # z_h z_b z_s z_u v_h v_b v_s v_u
 X = [0.0, 0.0, 0.01, -0.005, 0.1, 0.15, 0.2, -0.1]

@@ -35,8 +35,8 @@ from qcfmu.cli.options import (
     add_out_option,
     add_param_option,
     case_from_args,
-    controller_from_args,
     comm_step_from_args,
+    controller_from_args,
     params_from_args,
 )
 from qcfmu.core.parameters import ParameterError, car_parameters

@@ -31,13 +31,19 @@ the Hamiltonian's stable invariant subspace, then refined by Newton
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from .car import STATE_NAMES, system_matrices
-from .parameters import (LAWS, LQR_GAIN_STATES, ParameterError, car_parameters,
-                         controller_parameters, law_name)
+from .parameters import (
+    LAWS,
+    LQR_GAIN_STATES,
+    ParameterError,
+    car_parameters,
+    controller_parameters,
+    law_name,
+)
 
 #: The controller's inputs: the car's state, in the car's order.
 INPUT_NAMES = STATE_NAMES

@@ -41,9 +41,9 @@ import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 from fmpy.fmi2 import fmi2Real, fmi2True
@@ -217,7 +217,7 @@ class Master:
     # -- running ---------------------------------------------------------------------------
     def _initialise(self, start_time: float):
         net = self.network
-        for name, inst in self.inst.items():
+        for inst in self.inst.values():
             if self._used:
                 inst.call("reset")
         self._used = True
@@ -546,8 +546,12 @@ def simulate_controlled(road, params: Mapping[str, float] | None = None,
     ``params`` sets it: the controlled damper is then the whole damper
     (docs/control.md).  The FMUs are loaded once per process per file set.
     """
-    from qcfmu.core.parameters import (SEMI_ACTIVE_LAWS, car_parameters, controller_parameters,
-                                       law_name)
+    from qcfmu.core.parameters import (
+        SEMI_ACTIVE_LAWS,
+        car_parameters,
+        controller_parameters,
+        law_name,
+    )
     from qcfmu.cosim.system import QUARTER_CAR_CONTROLLED
     from qcfmu.results import COLUMNS
 

@@ -44,6 +44,7 @@ class SuspensionController(Slave):
 
     info = _INFO
     description = _INFO.description
+    time: float
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -31,14 +31,20 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
-from qcfmu.core.parameters import (DEFAULT_STEP, LAWS, SEMI_ACTIVE_LAWS, ParameterError,
-                                   car_parameters, law_code)
+from qcfmu.core.parameters import (
+    DEFAULT_STEP,
+    LAWS,
+    SEMI_ACTIVE_LAWS,
+    ParameterError,
+    car_parameters,
+    law_code,
+)
 
 ROADS = {1: "city bump 10 km/h", 2: "city bump 40 km/h", 3: "ISO 8608 C 50 km/h",
          4: "ISO 8608 C 90 km/h"}
