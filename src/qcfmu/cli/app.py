@@ -23,6 +23,8 @@ from pathlib import Path
 from qcfmu.cli import comfort as comfort_cli
 from qcfmu.cli import frequency as frequency_cli
 from qcfmu.cli import optimize as optimize_cli
+from qcfmu.cli import plot as plot_cli
+from qcfmu.cli import seat as seat_cli
 from qcfmu.cli import ssp as ssp_cli
 from qcfmu.cli import study as study_cli
 from qcfmu.cli.options import (
@@ -200,6 +202,7 @@ def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     from qcfmu import __version__
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     parser = Parser(
         prog="qcfmu", description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
@@ -249,6 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     comfort_cli.register(sub)
     frequency_cli.register(sub)
+    seat_cli.register(sub)
+    plot_cli.register(sub)
     study_cli.register(sub)
     ssp_cli.register(sub)
     optimize_cli.register(sub)

@@ -56,6 +56,12 @@ def _common(p: argparse.ArgumentParser, out_default: str, bump: bool = True) -> 
     add_param_option(p, b, "a fixed car parameter")
     add_comm_step_option(b, "communication and output step", max_sample_interval(),
                          "the comfort columns need >= 500 Hz")
+    if bump:
+        b.add_argument("--tire-contact", choices=("linear", "unilateral"), default="linear",
+                       help="linear (the paper's tire, default) or unilateral: also rerun the "
+                            "study with the tire that never pulls (the wheel leaves the road) "
+                            "into OUT/unilateral, draw it dashed in the figures and write "
+                            "OUT/tire_models.md (how much each figure changes)")
     add_fmu_options(b)
 
 
@@ -161,9 +167,14 @@ def _check_fmus(args) -> None:
                                     f"file does not exist (run `qcfmu build`)")
 
 
-def specs_from_args(args, which) -> list:
-    """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input."""
+def specs_from_args(args, which, tire_contact: str | None = None) -> list:
+    """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input.
+
+    ``tire_contact`` ('linear' | 'unilateral') overrides --param tire_contact.
+    """
     params = params_from_args(args)
+    if tire_contact is not None:
+        params["tire_contact"] = car_spec("tire_contact").check(tire_contact)
     common = dict(height=args.height, distance=args.distance, comm_step=comm_step_from_args(args),
                   car_fmu=args.car_fmu, road_fmu=args.road_fmu)
     specs = []
@@ -201,13 +212,14 @@ def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
     return spec
 
 
-def _run(args, specs, validation):
-    return studies.run(specs, args.out, workers=args.workers, scheduler=args.scheduler,
+def _run(args, specs, validation, out=None):
+    return studies.run(specs, out or args.out, workers=args.workers, scheduler=args.scheduler,
                        restart=args.restart, progress=not args.no_progress,
                        validation=validation, start_method=args.start_method)
 
 
-def _finish(specs, summary, out: Path) -> list[Path]:
+def _finish(specs, summary, out: Path, compare=None) -> list[Path]:
+    """CSV and figures of each study; ``compare``: {study: unilateral rows} drawn dashed."""
     from qcfmu.core.parameters import car_parameters, static_tire_deflection
     from qcfmu.studies.figures import study_figures
 
@@ -219,7 +231,8 @@ def _finish(specs, summary, out: Path) -> list[Path]:
                 f"(window {min(r['window_start'] for r in rows):.2f}–"
                 f"{max(r['window_end'] for r in rows):.2f} s)") if rows else ""
         files += [store.path] + study_figures(
-            s.name, rows, out, note, static_tire_deflection(car_parameters(s.params)))
+            s.name, rows, out, note, static_tire_deflection(car_parameters(s.params)),
+            (compare or {}).get(s.name), s.params)
         _print_rows(s.name, summary)
     return files
 
@@ -243,20 +256,55 @@ def _print_findings(found) -> None:
             print(f"    {n}")
 
 
+def _unilateral_rerun(args, which, out: Path):
+    """The same studies with the unilateral tire into OUT/unilateral: (specs, summary, rows)."""
+    uout = out / "unilateral"
+    out.mkdir(exist_ok=True)
+    print(f"rerunning with tire_contact = unilateral into {uout}")
+    uspecs = specs_from_args(args, which, "unilateral")
+    usummary = _run(args, uspecs, None, uout)
+    _finish(uspecs, usummary, uout)
+    return uspecs, usummary, {s.name: usummary.rows(s.name) for s in uspecs}
+
+
+def write_tire_models(out: Path, rows: dict, unilateral_rows: dict) -> Path:
+    """OUT/tire_models.md: where the linear tire pulls and what the unilateral tire changes."""
+    from qcfmu.studies.findings import evaluate
+    from qcfmu.studies.report import _liftoff_section
+
+    lines = ["# The two tire models: linear (the paper's) and unilateral (lift-off)", ""]
+    lines += _liftoff_section(rows, unilateral_rows)
+    lin = {f.number: f for f in evaluate(rows.get("speed"), rows.get("damping"))}
+    uni = evaluate(unilateral_rows.get("speed"), unilateral_rows.get("damping"))
+    lines += ["## The paper's findings with either tire", "",
+              "| # | finding | linear tire | unilateral tire |", "|---|---|---|---|"]
+    lines += [f"| {f.number} | {f.claim} | {lin[f.number].verdict} | {f.verdict} |"
+              for f in uni if f.number in lin]
+    return write_atomic(out / "tire_models.md", "\n".join(lines) + "\n")
+
+
 def _cmd_study(args) -> int:
     from qcfmu.studies.findings import evaluate
 
-    specs = specs_from_args(args, (args.study,))
+    unilateral = args.tire_contact == "unilateral"
+    specs = specs_from_args(args, (args.study,), "linear" if unilateral else None)
     summary = _run(args, specs, None)
     out = Path(args.out)
-    files = _finish(specs, summary, out)
+    urows, ok = None, True
+    if unilateral:
+        _, usummary, urows = _unilateral_rerun(args, (args.study,), out)
+        ok = usummary.ok
+    files = _finish(specs, summary, out, urows)
     rows = summary.rows(args.study)
-    _print_findings(evaluate(rows, None) if args.study == "speed" else evaluate(None, rows))
+    _print_findings(evaluate(rows, None) if args.study == "speed" else
+                    evaluate(None, rows, specs[0].params))
     for f in files[1:]:
         print(f"wrote {f}")
+    if unilateral:
+        print(f"wrote {write_tire_models(out, {args.study: rows}, urows)}")
     print(f"{sum(summary.computed.values())} cases in {summary.wall_s:.1f} s "
           f"({summary.backend}, {summary.workers} worker(s))")
-    return 0 if summary.ok else 1
+    return 0 if summary.ok and ok else 1
 
 
 def _cmd_roughness(args) -> int:
@@ -299,15 +347,20 @@ def _cmd_paper(args) -> int:
     from qcfmu.studies.report import write_report
 
     validation = None if args.validation == "none" else args.validation
-    specs = specs_from_args(args, ("speed", "damping"))
+    unilateral = args.tire_contact == "unilateral"
+    specs = specs_from_args(args, ("speed", "damping"), "linear" if unilateral else None)
     rspec = None if args.roughness == "none" else \
         roughness_spec_from_args(args, args.roughness, folder="roughness")
     summary = _run(args, specs + ([rspec] if rspec else []), validation)
     out = Path(args.out)
-    files = _finish(specs, summary, out)
+    urows, ok = None, True
+    if unilateral:
+        _, usummary, urows = _unilateral_rerun(args, ("speed", "damping"), out)
+        ok = usummary.ok
+    files = _finish(specs, summary, out, urows)
     command = "qcfmu " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv[1:2] == ["paper"] else "qcfmu paper"
-    report = write_report(out, specs, summary, command)
+    report = write_report(out, specs, summary, command, urows)
     if rspec is not None:
         res = roughness.finish(rspec, summary, out)
         _print_rows(rspec.name, summary)
@@ -316,7 +369,7 @@ def _cmd_paper(args) -> int:
     if getattr(args, "optimize", "none") != "none":
         _optimization_into_report(args, out, report)
     rows = {s.name: summary.rows(s.name) for s in specs}
-    _print_findings(evaluate(rows.get("speed"), rows.get("damping")))
+    _print_findings(evaluate(rows.get("speed"), rows.get("damping"), specs[1].params))
     if summary.validation is not None:
         print(f"validation: {'PASSED' if summary.validation.passed else 'FAILED'} "
               f"({out / 'validation'})")
@@ -327,4 +380,4 @@ def _cmd_paper(args) -> int:
     print(f"{sum(summary.computed.values())} cases + "
           f"{'validation' if validation else 'no validation'} in {summary.wall_s:.1f} s "
           f"({summary.backend}, {summary.workers} worker(s))")
-    return 0 if summary.ok else 1
+    return 0 if summary.ok and ok else 1
