@@ -17,6 +17,7 @@ import shutil
 import stat
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -43,8 +44,12 @@ def host_environment() -> dict:
 
 
 def run(args, cwd=None, timeout=300):
-    return subprocess.run([str(a) for a in args], cwd=cwd, env=host_environment(), text=True,
-                          capture_output=True, timeout=timeout)
+    """Run a host in a child process; its temporary files (Ecos extracts every SSP and FMU
+    into a folder it never removes) go to a folder removed afterwards."""
+    with tempfile.TemporaryDirectory(prefix="qcfmu_host_tmp_") as tmp:
+        env = {**host_environment(), "TMPDIR": tmp, "TMP": tmp, "TEMP": tmp}
+        return subprocess.run([str(a) for a in args], cwd=cwd, env=env, text=True,
+                              capture_output=True, timeout=timeout)
 
 
 # -- Ecos ---------------------------------------------------------------------------------------
