@@ -30,3 +30,15 @@ def test_import_contracts_are_kept():
                        text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT / "src")})
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     assert "0 broken" in r.stdout
+
+
+def test_every_module_of_the_package_is_in_a_layer():
+    import tomllib
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    layers = next(c for c in config["contracts"] if c["type"] == "layers")["layers"]
+    named = {name.strip() for layer in layers for name in layer.split("|")}
+    top = {f"qcfmu.{p.stem if p.suffix else p.name}" for p in (ROOT / "src" / "qcfmu").iterdir()
+           if (p.suffix == ".py" or (p / "__init__.py").is_file())
+           and p.name not in ("__init__.py", "__main__.py")}
+    assert top <= named, f"modules in no layer of pyproject.toml: {sorted(top - named)}"
