@@ -21,9 +21,10 @@ model.  Each is aggregated over the load cases by the stated rule: the
 
 *Constraints* (pymoo's ``g <= 0``; they must hold on every load case):
 
-- no loss of tire contact (on by default): the smallest tire force must stay
-  >= 0, ``g = -min_tire_force / (total weight)``, on every load case that
-  does not allow lift-off.  The default 40 km/h case allows it: on the 0.1 m
+- no loss of tire contact (on by default): the tire must never stretch past
+  its static deflection delta_st, ``g = (max_tire_extension - delta_st) /
+  delta_st`` (with the linear tire that is ``-min_tire_force / (total
+  weight)``), on every load case that does not allow lift-off.  The default 40 km/h case allows it: on the 0.1 m
   bump the (linear) tire leaves the road at 40 km/h for every design of the
   default bounds (the smallest tire force there is below -3.5 kN), so the
   constraint would leave nothing to choose from;
@@ -74,6 +75,7 @@ from qcfmu.core.parameters import (
     ParameterError,
     car_parameters,
     car_spec,
+    static_tire_deflection,
     unknown_name_message,
 )
 from qcfmu.metrics import METRIC_NAMES, METRIC_UNITS
@@ -475,8 +477,8 @@ class Setup:
 
     def case_columns(self) -> list[str]:
         """The per-case metrics kept in evaluations.csv."""
-        keep = list(dict.fromkeys([*self.objectives, "min_tire_force", "contact_lost_s",
-                                   "rms_a_h", "a_w_h",
+        keep = list(dict.fromkeys([*self.objectives, "min_tire_force", "max_tire_extension",
+                                   "contact_lost_s", "rms_a_h", "a_w_h",
                                    *(c.name for c in self.constraints
                                      if c.name in CASE_METRICS)]))
         return [f"{m}[{c.name}]" for c in self.cases for m in keep]
@@ -522,10 +524,12 @@ class Setup:
         agg = np.mean if self.aggregate == "mean" else np.max
         for o in self.objectives:
             row[o] = float(agg([per[c.name][o] for c in self.cases]))
-        weight = sum(p[m] for m in ("M_h", "M_b", "M_s", "M_u")) * GRAVITY
+        delta = static_tire_deflection(p)
         g = {}
         if "no_liftoff" in self.constraint_labels:
-            g["no_liftoff"] = max(-per[c.name]["min_tire_force"] / weight
+            # The wheel leaves the road where the tire stretches past its static
+            # deflection (with the linear tire: -min_tire_force / total weight).
+            g["no_liftoff"] = max((per[c.name]["max_tire_extension"] - delta) / delta
                                   for c in self.liftoff_cases)
         for c in self.constraints:
             vals = [row[c.name]] if c.name in DESIGN_FIGURES else \

@@ -243,9 +243,9 @@ def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25
     if s.no_liftoff:
         for c in s.cases:
             if c.liftoff_allowed:
-                key = f"min_tire_force[{c.name}]"
+                key = f"contact_lost_s[{c.name}]"
                 lost = sum(1 for r in res.rows if math.isfinite(r.get(key, math.nan))
-                           and r[key] < 0)
+                           and r[key] > 0)
                 lines += [f"On `{c.name}` (lift-off allowed) the wheel left the road in "
                           f"{lost} of {n_eval} designs.", ""]
     if res.infeasible:
