@@ -159,6 +159,7 @@ def parallel_figure(res: OptimizationResult, path: Path) -> Path:
 
 def knee_figure(res: OptimizationResult, path: Path, max_cases: int = 3) -> Path | None:
     """Knee design against the default car, co-simulated through the FMUs, per load case."""
+    from qcfmu.core.parameters import static_tire_deflection
     from qcfmu.studies.optimize import run_case
 
     if res.knee is None:
@@ -182,6 +183,10 @@ def knee_figure(res: OptimizationResult, path: Path, max_cases: int = 3) -> Path
                 for i, (sig, ylab, scale) in enumerate(signals):
                     axes[i][j].plot(r.time, r[sig] * scale, label=lab, **style)
                     axes[i][j].set_ylabel(ylab)
+            delta = static_tire_deflection(designs["default car"])
+            axes[2][j].axhline(-delta * 1e3, color="0.5", lw=0.8, ls=":",
+                               label=f"lift-off: −δ_st = {-delta * 1e3:.1f} mm")
+            axes[2][j].legend(fontsize=7, loc="lower right")
             axes[0][j].set_title(case.describe(), fontsize=9)
             axes[-1][j].set_xlabel("time [s]")
         axes[0][0].legend(fontsize=7)
