@@ -622,7 +622,8 @@ class EvaluationStore:
                 raise ValueError(f"{self.path} exists but {self.settings_path.name} does not, so "
                                  f"its rows cannot be checked; rerun with --restart or choose "
                                  f"another --out")
-            diff = settings_diff(json.loads(self.settings_path.read_text()), settings)
+            diff = [d if len(d) <= 160 else d[:150] + " ..." for d in
+                    settings_diff(json.loads(self.settings_path.read_text()), settings)]
             if diff:
                 raise ValueError(f"{self.path} was made with other settings "
                                  f"({'; '.join(diff[:3])}{'; ...' if len(diff) > 3 else ''}); "
