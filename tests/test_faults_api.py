@@ -103,7 +103,7 @@ def test_road_spec(kw, needle):
     (0.0, "speed = 0.0 km/h is outside its allowed range (0, 360] km/h"),
     (-5.0, "speed = -5.0 km/h"), (NAN, "speed = nan km/h"), (INF, "speed = inf km/h"),
     ("abc", "speed = 'abc' km/h is not a number"), (None, "is not a number"),
-    (400.0, "speed = 111.11"),
+    (400.0, "speed = 400.0 km/h is outside its allowed range (0, 360] km/h"),   # not m/s
 ])
 def test_road_spec_from_kmh(kmh, needle):
     with pytest.raises(ParameterError) as err:

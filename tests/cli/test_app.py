@@ -156,3 +156,12 @@ def test_one_comm_step_limit_and_message_naming_the_command(argv, tmp_path, caps
     err = capsys.readouterr().err.strip()
     assert err == (f"qcfmu {' '.join(argv)}: error: --comm-step: communication step = 1.0 s is "
                    f"outside its allowed range (0, 0.1] s")
+
+
+@pytest.mark.parametrize("argv", [["simulate", "--speed-kmh", "400"],
+                                  ["study", "speed", "--speeds", "400"]])
+def test_a_speed_given_in_kmh_is_refused_in_kmh(argv, tmp_path, capsys):
+    assert cli.main([*argv, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "speed = 400.0 km/h is outside its allowed range (0, 360] km/h" in err
+    assert "m/s" not in err

@@ -208,12 +208,9 @@ def check_speed_kmh(value: object) -> float:
     except (TypeError, ValueError):
         raise ParameterError(f"speed = {value!r} km/h is not a number; allowed range "
                              f"(0, {sp.max * 3.6:g}] km/h") from None
-    if not (math.isfinite(x) and sp.min * 3.6 < x):
+    if not (math.isfinite(x) and sp.min * 3.6 < x <= sp.max * 3.6):   # in the unit typed
         raise ParameterError(f"speed = {x!r} km/h is outside its allowed range "
                              f"(0, {sp.max * 3.6:g}] km/h")
-    if not x <= sp.max * 3.6:
-        raise ParameterError(f"speed = {x / 3.6!r} m/s ({x:g} km/h) is outside its allowed "
-                             f"range (0, {sp.max:g}] m/s = (0, {sp.max * 3.6:g}] km/h")
     return x
 
 
