@@ -165,3 +165,33 @@ def test_a_speed_given_in_kmh_is_refused_in_kmh(argv, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "speed = 400.0 km/h is outside its allowed range (0, 360] km/h" in err
     assert "m/s" not in err
+
+
+HELP_COMMANDS = [["reference"], ["simulate"], ["validate"], ["modes"], ["build"], ["comfort"],
+                 ["export-ssp"], ["paper"], ["study"], ["study", "speed"], ["study", "damping"],
+                 ["study", "roughness"], ["optimize"]]
+
+
+@pytest.mark.parametrize("argv", HELP_COMMANDS, ids=[" ".join(a) for a in HELP_COMMANDS])
+def test_help_is_plain_text_and_states_defaults(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main([*argv, "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for markup in ("``", ":func:", ":mod:", ":class:", ":data:", ":meth:"):
+        assert markup not in text, markup
+    flat = " ".join(text.split())
+    for opt in ("--out", "--car-fmu", "--road-fmu"):
+        if f"  {opt} " in text:
+            help_of = flat.split(f" {opt} ", 2)[-1][:200]
+            assert "default" in help_of, (opt, help_of)
+
+
+def test_top_level_help_names_every_study_and_export_ssp_says_comm_step(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    assert "roughness" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        cli.main(["export-ssp", "--help"])
+    text = capsys.readouterr().out
+    assert "--comm-step S" in text and "--step" not in text

@@ -152,5 +152,5 @@ def test_cli_export_ssp(tmp_path, capsys):
         assert b'value="15000"' in zf.read(ssp.CAR_SSV)
     assert cli.main(["export-ssp", str(tmp_path / "x.zip")]) == 2
     assert "must end in .ssp" in capsys.readouterr().err
-    assert cli.main(["export-ssp", str(tmp_path / "y.ssp"), "--step", "1e-10"]) == 2
+    assert cli.main(["export-ssp", str(tmp_path / "y.ssp"), "--comm-step", "1e-10"]) == 2
     assert "nanoseconds" in capsys.readouterr().err

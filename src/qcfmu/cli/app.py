@@ -157,6 +157,14 @@ def _cmd_build(args) -> int:
     return 0
 
 
+def _plain(text: str) -> str:
+    """reST markup out of a help text: ``x`` and :func:`x` (or `~x`) become x."""
+    import re
+
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", text)
+    return re.sub(r"``([^`]+)``", r"\1", text)
+
+
 class Parser(argparse.ArgumentParser):
     """No option prefixes (``--speed`` is not ``--speed-kmh``); errors are one line.
 
@@ -166,6 +174,9 @@ class Parser(argparse.ArgumentParser):
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("allow_abbrev", False)
+        for key in ("description", "epilog"):       # module docstrings: plain text in --help
+            if kwargs.get(key):
+                kwargs[key] = _plain(kwargs[key])
         super().__init__(*args, **kwargs)
 
     def error(self, message):

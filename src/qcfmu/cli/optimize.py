@@ -32,7 +32,7 @@ def _bounds_help() -> str:
 
 def register(subparsers) -> None:
     """Add ``optimize`` to the subcommands."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+    from qcfmu.cli.options import add_fmu_options
     from qcfmu.studies import optimize as opt
 
     p = subparsers.add_parser("optimize", help="Pareto front of suspension and seat settings "
@@ -105,8 +105,7 @@ def register(subparsers) -> None:
                    help="how worker processes start (default forkserver where available)")
     r.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
                    help=f"communication and output step [s] (default {DEFAULT_STEP:g})")
-    r.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU", help="QuarterCar.fmu")
-    r.add_argument("--road-fmu", default=str(ROAD_FMU), metavar="FMU", help="RoadProfile.fmu")
+    add_fmu_options(r)
     p.set_defaults(func=_cmd_optimize)
 
 

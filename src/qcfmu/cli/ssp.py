@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 from qcfmu.cli.options import add_case_options, case_from_args
 from qcfmu.core.parameters import DEFAULT_STEP
 from qcfmu.cosim import ssp
@@ -9,7 +11,7 @@ from qcfmu.cosim import ssp
 
 def _cmd_export(args) -> int:
     road, params = case_from_args(args)
-    out = ssp.export_ssp(args.path, road, params, args.stop_time, args.step)
+    out = ssp.export_ssp(args.path, road, params, args.stop_time, args.comm_step)
     problems = ssp.validate_ssp(out)
     if problems:
         raise ValueError(f"{out} does not validate against the SSP 1.0 schema: "
@@ -26,7 +28,8 @@ def register(subparsers) -> None:
                               "connections, parameters) as an SSP 1.0 archive")
     p.add_argument("path", metavar="PATH.ssp", help="output archive")
     add_case_options(p, with_step=False)
-    p.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
+    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
                    help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
                         f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)")
+    p.add_argument("--step", dest="comm_step", type=float, help=argparse.SUPPRESS)  # older name
     p.set_defaults(func=_cmd_export)
