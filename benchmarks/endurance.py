@@ -22,6 +22,10 @@ which is never unmapped (pythonfmu keeps a thread in it), so that figure is
 MBs per cycle by construction -- load an FMU once per process and reuse it
 (fmi2Reset), as qcfmu.cosim.master.Session does.
 
+Target (printed with met / not met): per FMU, the memory slope after the warm-up
+stays at or below 3 kB per cycle (30 MB per 10,000 cycles; pythonfmu's own floor
+is ~1 kB).
+
 Usage: python benchmarks/endurance.py [--count 10000] [--warmup 200] [--steps 50]
                                       [--fmu QuarterCar RoadProfile] [--reload 0]
 """
@@ -136,6 +140,14 @@ def reload_cycles(path: Path, count: int, steps: int) -> dict:
             "mb_per_cycle": grown / max(count, 1), "ms_per_cycle": dt / max(count, 1) * 1e3}
 
 
+#: Target: memory slope after the warm-up [kB per cycle].
+SLOPE_TARGET_KB = 3.0
+
+
+def verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=10000, help="cycles per FMU after the warm-up")
@@ -158,6 +170,8 @@ def main(argv=None) -> int:
               f"growth {r['growth_mb']:+.2f} MB over {r['count']} cycles "
               f"(slope {r['slope_kb_per_cycle']:.3f} kB/cycle = {r['per_10000_mb']:.2f} MB per "
               f"10,000); {r['ms_per_cycle']:.3f} ms per cycle", flush=True)
+        print(f"  {name:12s} target slope <= {SLOPE_TARGET_KB:g} kB/cycle: "
+              f"{verdict(r['slope_kb_per_cycle'] <= SLOPE_TARGET_KB)}", flush=True)
     for name in args.fmu if args.reload else ():
         r = reload_cycles(Path(paths[name]), args.reload, args.steps)
         print(f"  {name:12s} full load cycles: {r['count']} x (extract + dlopen + run): "
