@@ -58,9 +58,17 @@ class Result:
             from qcfmu.core.parameters import unknown_name_message
             raise KeyError(unknown_name_message("signal", name, ("time", *self.signals))) from None
 
-    def to_csv(self, path: str | os.PathLike, columns: tuple[str, ...] = COLUMNS) -> Path:
-        """Write a CSV with a header row, ``time`` first; atomically (write, then rename)."""
-        return write_csv_atomic(path, {"time": self.time, **{c: self[c] for c in columns}})
+    def to_csv(self, path: str | os.PathLike, columns: tuple[str, ...] = COLUMNS,
+               sidecar: Mapping | None = None) -> Path:
+        """Write a CSV with a header row, ``time`` first; atomically (write, then rename).
+
+        ``sidecar``: settings to describe in ``<path>.json`` with the column units
+        (:func:`write_sidecar`); None writes no sidecar.
+        """
+        out = write_csv_atomic(path, {"time": self.time, **{c: self[c] for c in columns}})
+        if sidecar is not None:
+            write_sidecar(out, ("time", *columns), UNITS, text_columns=[], **sidecar)
+        return out
 
 
 def progress_bar(total: float | None = None, desc: str = "", unit: str = "it",
@@ -187,6 +195,24 @@ def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> 
     return path
 
 
+def write_sidecar(csv_path: str | os.PathLike, columns, units: Mapping[str, str],
+                  **about) -> Path:
+    """``<csv>.json`` beside a CSV: its columns with their units, and ``about`` (settings).
+
+    The CSV keeps its plain column names; this file makes the units and the
+    settings discoverable from the result files themselves.  ``text_columns``
+    lists the columns that hold words (``numpy.loadtxt`` needs ``usecols``).
+    """
+    import json
+
+    csv_path = Path(csv_path)
+    columns = list(columns)
+    doc = {"csv": csv_path.name, "columns": columns,
+           "units": {c: units.get(c, "") for c in columns}, **about}
+    return write_atomic(csv_path.with_name(csv_path.name + ".json"),
+                        json.dumps(doc, indent=2, default=str) + "\n")
+
+
 def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -> Path:
     """Write columns to ``path`` as CSV, atomically (:func:`write_atomic`)."""
     names = list(table)
@@ -198,20 +224,38 @@ def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -
 
 
 def read_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """Read a CSV with a header row into {column: array}."""
+    """Read a CSV with a header row into {column: array}.
+
+    Numeric columns are float arrays; a column holding words (a study table's
+    ``comfort_h``, ``road_class``) is an array of str.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"CSV file {str(path)!r} does not exist")
     with open(path, newline="") as fh:
-        header = next(csv.reader(fh), None)
+        header = [h.strip() for h in next(csv.reader(fh), [])]
     if not header:
         raise ValueError(f"CSV file {str(path)!r} is empty or has no header row")
-    try:
+    try:                                   # all numbers (a time history): the fast path
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as exc:     # a text column (e.g. a study table's comfort_h)
-        raise ValueError(f"CSV file {str(path)!r} holds a value that is not a number "
-                         f"({str(exc).splitlines()[0]}); a time history has numbers only") \
-            from None
-    if data.shape[1] != len(header):
-        raise ValueError(f"CSV file {str(path)!r}: {data.shape[1]} columns but {len(header)} names")
-    return {h.strip(): data[:, i] for i, h in enumerate(header)}
+    except ValueError:
+        pass
+    else:
+        if data.size and data.shape[1] != len(header):
+            raise ValueError(f"CSV file {str(path)!r}: {data.shape[1]} columns but "
+                             f"{len(header)} names")
+        return {h: (data[:, i] if data.size else np.zeros(0)) for i, h in enumerate(header)}
+    with open(path, newline="") as fh:
+        body = [r for r in list(csv.reader(fh))[1:] if r]
+    bad = next((i for i, r in enumerate(body) if len(r) != len(header)), None)
+    if bad is not None:
+        raise ValueError(f"CSV file {str(path)!r}: line {bad + 2} has {len(body[bad])} "
+                         f"columns but the header names {len(header)}")
+    out = {}
+    for i, name in enumerate(header):
+        cells = [r[i] for r in body]
+        try:
+            out[name] = np.array([float(c) for c in cells], dtype=float)
+        except ValueError:
+            out[name] = np.array(cells, dtype=str)
+    return out

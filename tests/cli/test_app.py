@@ -140,7 +140,7 @@ def test_comfort_of_a_study_table_says_it_is_not_a_time_history(tmp_path, capsys
     other = tmp_path / "text.csv"
     other.write_text("time,a_h\n0.0,x\n")
     assert cli.main(["comfort", str(other), "--signal", "a_h"]) == 2
-    assert "holds a value that is not a number" in capsys.readouterr().err
+    assert "column a_h of CSV file" in capsys.readouterr().err
 
 
 def test_comm_step_alone_sets_the_output_interval_too(tmp_path, capsys):
@@ -195,3 +195,18 @@ def test_top_level_help_names_every_study_and_export_ssp_says_comm_step(capsys):
         cli.main(["export-ssp", "--help"])
     text = capsys.readouterr().out
     assert "--comm-step S" in text and "--step" not in text
+
+
+def test_units_and_settings_are_in_a_json_beside_the_csv(tmp_path):
+    import json
+
+    out = tmp_path / "s.csv"
+    assert cli.main(["simulate", "--comm-step", "0.002", "--param", "K_s=15000",
+                     "--out", str(out)]) == 0
+    doc = json.loads((tmp_path / "s.csv.json").read_text())
+    header = out.read_text().splitlines()[0].split(",")
+    assert doc["columns"] == header                          # plain names in the CSV
+    assert doc["units"]["time"] == "s" and doc["units"]["a_h"] == "m/s2"
+    assert doc["units"]["tire_force"] == "N" and doc["units"]["z_h"] == "m"
+    assert doc["comm_step_s"] == 0.002 and doc["car_parameters"]["K_s"] == 15000.0
+    assert doc["road"]["profile"] == "bump" and doc["speed_kmh"] == pytest.approx(10.0)

@@ -505,3 +505,8 @@ def test_a_narrower_rerun_reports_and_plots_only_its_own_grid(tmp_path, monkeypa
     assert plotted == [[10.0]]
     assert "speed: 1 rows" in out and "1 more row(s) of other grids kept in the file" in out
     assert len(read_rows(tmp_path / "speed.csv")[1]) == 2          # the store keeps both
+    import json
+
+    settings = json.loads((tmp_path / "speed.settings.json").read_text())
+    assert settings["units"]["rms_a_h"] == "m/s2" and settings["units"]["speed_kmh"] == "km/h"
+    assert settings["text_columns"] == ["comfort_h"]

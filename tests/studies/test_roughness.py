@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -124,3 +126,25 @@ def test_grids_are_bounded():
         speed_grid("10:20:inf")
     with pytest.raises(ParameterError, match="--classes 'AZ'"):
         parse_classes("AZ")
+
+
+def test_roughness_files_write_integers_as_integers_the_class_as_its_letter_and_units(tmp_path):
+    import json
+
+    from qcfmu.studies import roughness
+
+    res = roughness.run_roughness_study(tmp_path / "r", speeds_kmh=(60.0,), classes="AB",
+                                        seeds=(0,), duration=3.0, warmup=1.0, workers=1,
+                                        progress=False)
+    lines = Path(res["csv"]).read_text().splitlines()
+    header = lines[0].split(",")
+    first = dict(zip(header, lines[1].split(",")))
+    assert first["roughness"] == "1" and first["seed"] == "0" and first["road_class"] == "A"
+    summary = Path(res["summary_csv"]).read_text().splitlines()
+    cells = dict(zip(summary[0].split(","), summary[1].split(",")))
+    assert cells["roughness"] == "1" and cells["road_class"] == "A" and cells["n_seeds"] == "1"
+    side = json.loads(Path(res["summary_csv"] + ".json").read_text())
+    assert side["units"]["a_w_head_mean"] == "m/s2" and side["units"]["speed_kmh"] == "km/h"
+    settings = json.loads((Path(res["csv"]).with_name("roughness.settings.json")).read_text())
+    assert settings["units"]["max_abs_tire_deflection"] == "m"
+    assert settings["text_columns"] == ["road_class"]

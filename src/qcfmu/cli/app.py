@@ -65,6 +65,16 @@ def _run_progress(desc: str, unit: str):
         bar.close()
 
 
+def _about(road, params, **more) -> dict:
+    """Settings of a run for the CSV's .json sidecar: road, car parameters, steps."""
+    import dataclasses
+
+    from qcfmu import __version__
+
+    return {"qcfmu": __version__, **more, "road": dataclasses.asdict(road),
+            "speed_kmh": road.speed_kmh, "car_parameters": dict(params)}
+
+
 def _warn_if_before_profile(command: str, road, stop: float) -> None:
     """Warn (stderr) when the run ends before the wheel reaches the road profile."""
     if math.isfinite(stop) and 0 < stop <= road.t_enter:   # (a bad stop time is refused later)
@@ -83,7 +93,8 @@ def _cmd_reference(args) -> int:
     with _run_progress("reference", "sample") as progress:
         res = reference.solve(road, reference.output_times(stop, args.step), params,
                               progress=progress)
-    res.to_csv(out)
+    res.to_csv(out, sidecar=_about(road, params, source="exact reference (qcfmu.reference)",
+                                   output_step_s=args.step))
     print(f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
           f"{road.speed_kmh:g} km/h)")
     _warn_if_before_profile("reference", road, stop)
@@ -115,7 +126,8 @@ def _cmd_simulate(args) -> int:
     with stack:
         res = engine.simulate(road, params, args.stop_time, h, output_every=every,
                               car_fmu=args.car_fmu, road_fmu=args.road_fmu, **kw)
-    res.to_csv(out)
+    res.to_csv(out, sidecar=_about(road, params, source=f"co-simulation ({args.engine})",
+                                   comm_step_s=h, output_step_s=step))
     print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step "
           f"{h:g} s)")
     if args.stop_time is not None:

@@ -65,6 +65,10 @@ def _cli_comfort(args) -> int:
     if args.signal not in table or args.signal == "time":
         raise ValueError(unknown_name_message("signal", args.signal, [c for c in table if c != "time"])
                          + f" in CSV file {str(args.file)!r}")
+    if table[args.signal].dtype.kind not in "fiu" or table["time"].dtype.kind not in "fiu":
+        which = args.signal if table[args.signal].dtype.kind not in "fiu" else "time"
+        raise ValueError(f"column {which} of CSV file {str(args.file)!r} holds text, not "
+                         f"numbers; a time history has numbers only")
     unit = UNITS.get(args.signal)
     if unit is not None and unit != "m/s2":
         accels = [c for c in table if UNITS.get(c) == "m/s2"]

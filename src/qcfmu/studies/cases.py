@@ -34,7 +34,7 @@ from typing import Mapping, Sequence
 from qcfmu.core.parameters import (DEFAULT_STEP, SETTLE_TIME, ParameterError, car_parameters,
                                    car_spec, check_comm_step, check_speed_kmh, road_spec)
 from qcfmu.studies.grid import parse_grid  # noqa: F401  (the grids of these studies)
-from qcfmu.studies.store import KEY, RowStore
+from qcfmu.studies.store import KEY, STR_COLUMNS, RowStore
 
 STUDIES = ("speed", "damping")
 #: The varied axes of each study (the others are fixed and part of its settings).
@@ -65,6 +65,18 @@ def columns(with_comfort: bool | None = None) -> list[str]:
     cols = [*KEY, *METRIC_NAMES, "contact_lost", "window_start", "window_end",
             *(f"ref_{m}" for m in METRIC_NAMES), "max_rel_gap"]
     return cols + list(COMFORT_COLUMNS) if with_comfort else cols
+
+
+def column_units(cols) -> dict[str, str]:
+    """The unit of each study CSV column ("1": a number without unit; "text": words)."""
+    from qcfmu.metrics import METRIC_UNITS
+
+    known = {"length": "m", "speed_kmh": "km/h", "K_s": "N/m", "C_s": "N.s/m",
+             "contact_lost": "1 (0 or 1: the wheel left the road)", "window_start": "s",
+             "window_end": "s", "max_rel_gap": "1", "aw_h": "m/s2", "vdv_h": "m/s^1.75",
+             "comfort_h": "text", **METRIC_UNITS,
+             **{f"ref_{k}": u for k, u in METRIC_UNITS.items()}}
+    return {c: known.get(c, "") for c in cols}
 
 
 @dataclass(frozen=True)
@@ -157,6 +169,8 @@ class StudySpec:
             "car_parameters": {k: v for k, v in sorted(self.params.items())
                                if k not in axes},
             "columns": columns(with_comfort),
+            "units": column_units(columns(with_comfort)),
+            "text_columns": [c for c in columns(with_comfort) if c in STR_COLUMNS],
             "fmu_sha256": {"car": file_digest(self.car_fmu), "road": file_digest(self.road_fmu)},
         }
 

@@ -55,7 +55,7 @@ from qcfmu.core import iso8608
 from qcfmu.core.road import RoadSpec
 from qcfmu.core.parameters import (DEFAULT_STEP, ParameterError, car_parameters, check_comm_step,
                                    check_speed_kmh, road_spec, static_tire_deflection)
-from qcfmu.results import write_atomic, write_csv_atomic
+from qcfmu.results import write_atomic, write_sidecar
 from qcfmu.studies.cases import RunSummary, file_digest, run
 
 NAME = "roughness"
@@ -72,7 +72,11 @@ METRICS = ("a_w_head", "rms_a_head", "rms_tire_deflection", "max_abs_tire_deflec
            "contact_lost_s", "rms_road")
 UNITS = {"a_w_head": "m/s2", "rms_a_head": "m/s2", "rms_tire_deflection": "m",
          "max_abs_tire_deflection": "m", "contact_lost_s": "s", "rms_road": "m"}
-COLUMNS = (*KEY, *METRICS, "window_start", "window_end")
+COLUMNS = (*KEY, "road_class", *METRICS, "window_start", "window_end")
+#: The unit of each column of roughness.csv ("1": a plain number; "text": a word).
+COLUMN_UNITS = {"roughness": "1 (ISO 8608 class code 1..8 = A..H)", "speed_kmh": "km/h",
+                "seed": "1", "road_class": "text (ISO 8608 class A..H)", **UNITS,
+                "window_start": "s", "window_end": "s"}
 WEIGHTING = "Wk (ISO 2631-1)"
 #: Road options a case may set besides class, seed and length (RoadSpec fields).
 ROAD_OPTIONS = ("waves", "n_min", "n_max", "distance")
@@ -136,7 +140,8 @@ class RoughnessCase:
         spec = self.road()
         res = cosim.session(self.car_fmu, self.road_fmu).run(
             spec, dict(self.params), stop_time=spec.t_leave, comm_step=self.comm_step)
-        row = {"roughness": self.roughness, "speed_kmh": self.speed_kmh, "seed": self.seed}
+        row = {"roughness": self.roughness, "speed_kmh": self.speed_kmh, "seed": self.seed,
+               "road_class": iso8608.class_letter(self.roughness)}
         row.update(case_metrics(res, spec.t_enter + self.warmup, spec.t_leave))
         return row
 
@@ -185,6 +190,8 @@ class RoughnessSpec:
                              "section) to t0 + duration (it leaves it); time-integral RMS",
             "car_parameters": dict(sorted(self.params.items())),
             "columns": list(COLUMNS),
+            "units": dict(COLUMN_UNITS),
+            "text_columns": ["road_class"],
             "fmu_sha256": {"car": file_digest(self.car_fmu), "road": file_digest(self.road_fmu)},
         }
 
@@ -271,7 +278,7 @@ def finish(spec: RoughnessSpec, summary: RunSummary, out_dir: str | Path) -> dic
                            f"{store.failures_path}")
     codes = [c for c in spec.classes if any(r["roughness"] == c for r in rows)]
     summ = _summarise(rows, codes, spec.speeds_kmh)
-    sum_path = write_csv_atomic(out / "roughness_summary.csv", summ)
+    sum_path = _write_summary(out / "roughness_summary.csv", summ)
     fig_path = _figure(summ, codes, out / "roughness.png", WEIGHTING, len(spec.seeds))
     tab0 = spec.cases()[0].road().wave_table()
     setup = {"speeds_kmh": list(spec.speeds_kmh),
@@ -287,6 +294,26 @@ def finish(spec: RoughnessSpec, summary: RunSummary, out_dir: str | Path) -> dic
     return {"csv": str(store.path), "summary_csv": str(sum_path), "figure": str(fig_path),
             "markdown_file": str(md_path), "markdown": text, "runtime_s": summary.wall_s,
             "runs": len(rows), "weighting": WEIGHTING, "run": summary}
+
+
+def _write_summary(path: Path, summ: dict) -> Path:
+    """roughness_summary.csv: class code and seed count as integers, the class letter too,
+    floats with repr (they read back bit for bit); units in the .json beside it."""
+    names = ["roughness", "road_class", "speed_kmh", "n_seeds",
+             *[k for k in summ if k not in ("roughness", "speed_kmh", "n_seeds")]]
+    lines = [",".join(names) + "\n"]
+    for i in range(len(summ["speed_kmh"])):
+        code = int(summ["roughness"][i])
+        cells = {"roughness": str(code), "road_class": iso8608.class_letter(code),
+                 "n_seeds": str(int(summ["n_seeds"][i]))}
+        lines.append(",".join(cells.get(n) or repr(float(summ[n][i])) for n in names) + "\n")
+    units = {"roughness": COLUMN_UNITS["roughness"], "road_class": COLUMN_UNITS["road_class"],
+             "speed_kmh": "km/h", "n_seeds": "1",
+             **{n: UNITS[n.rsplit("_", 1)[0]] for n in names[4:]}}
+    write_atomic(path, "".join(lines))
+    write_sidecar(path, names, units, text_columns=["road_class"],
+                  rows="one per (class, speed): mean, sample std, min and max over the seeds")
+    return path
 
 
 def _summarise(rows, codes, speeds) -> dict:

@@ -32,7 +32,7 @@ from qcfmu.results import write_atomic
 
 KEY = ("length", "speed_kmh", "K_s", "C_s")
 INT_COLUMNS = frozenset({"contact_lost", "roughness", "seed"})
-STR_COLUMNS = frozenset({"comfort_h"})
+STR_COLUMNS = frozenset({"comfort_h", "road_class"})
 
 
 def row_key(row: Mapping, key: Iterable[str] = KEY) -> tuple[float, ...]:
