@@ -210,3 +210,13 @@ def test_units_and_settings_are_in_a_json_beside_the_csv(tmp_path):
     assert doc["units"]["tire_force"] == "N" and doc["units"]["z_h"] == "m"
     assert doc["comm_step_s"] == 0.002 and doc["car_parameters"]["K_s"] == 15000.0
     assert doc["road"]["profile"] == "bump" and doc["speed_kmh"] == pytest.approx(10.0)
+
+
+def test_the_window_note_says_each_case_has_its_own_window():
+    from qcfmu.cli.study import window_note
+
+    rows = [{"window_start": 0.09, "window_end": 3.19}, {"window_start": 0.72, "window_end": 6.38}]
+    note = window_note(rows)
+    assert "each case's metrics are averaged over its own window" in note
+    assert "t = 0.09 to 0.72 s" in note and "t = 3.19 to 6.38 s" in note
+    assert "t = 0.36 s over" in window_note([{"window_start": 0.36, "window_end": 3.72}])

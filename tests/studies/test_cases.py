@@ -368,7 +368,12 @@ def test_finding5_decision():
     assert not findings.finding5(rising).shown
     steady_fall = _damping_curves(lambda c, k: k * (2 - c / 3000))
     f = findings.finding5(steady_fall)
-    assert not f.shown and "x drop" in f.numbers[0]
+    assert not f.shown and "x the fall" in f.numbers[0]
+    # plain words: no "inf x drop" for a curve that rises, no negative "excess"
+    text = " ".join(findings.finding5(rising).numbers)
+    assert "inf" not in text and "rises by" in text and "while it should have fallen" in text
+    f4 = " ".join(findings.finding4(_damping_curves(lambda c, k: k * (1 + c / 3000))).numbers)
+    assert "excess" not in f4 and ("lower everywhere" in f4 or "higher where" in f4)
     mixed = dict(knee)
     mixed[2500.0] = rising[2500.0]
     f = findings.finding5(mixed)

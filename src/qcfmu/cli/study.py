@@ -209,13 +209,27 @@ def _finish(specs, summary, out: Path) -> list[Path]:
     for s in specs:
         store = summary.stores[s.name]
         rows = summary.rows(s.name)
-        note = ("metrics averaged from the wheel meeting the bump to 3 s after it leaves it "
-                f"(window {min(r['window_start'] for r in rows):.2f}–"
-                f"{max(r['window_end'] for r in rows):.2f} s)") if rows else ""
+        note = window_note(rows)
         files += [store.path] + study_figures(
             s.name, rows, out, note, static_tire_deflection(car_parameters(s.params)))
         _print_rows(s.name, summary)
     return files
+
+
+def window_note(rows) -> str:
+    """The metric windows of ``rows`` in words: one per case, so a span of starts and ends."""
+    if not rows:
+        return ""
+    starts = [r["window_start"] for r in rows]
+    ends = [r["window_end"] for r in rows]
+
+    def span(xs):
+        lo, hi = min(xs), max(xs)
+        return f"{lo:.2f} s" if abs(hi - lo) < 5e-3 else f"{lo:.2f} to {hi:.2f} s"
+
+    return ("each case's metrics are averaged over its own window, from the wheel meeting "
+            f"the bump (t = {span(starts)} over these cases) to 3 s after it leaves it "
+            f"(t = {span(ends)})")
 
 
 def _print_rows(name: str, summary) -> None:

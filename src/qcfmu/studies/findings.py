@@ -210,8 +210,10 @@ def finding4(curves: Curves) -> Finding:
         b = np.interp(common, xo, yo)
         below.append((k, int(np.sum(a < b)), len(common), float(np.max(a - b))))
     lowest = all(n == m and m > 0 for _, n, m, _ in below)
-    nums += [f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values (largest excess "
-             f"{d:.3g} m/s2)" for k, n, m, d in below]
+    nums += [f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values ("
+             + (f"at least {-d:.3g} m/s2 lower everywhere" if d < 0 else
+                f"up to {d:.3g} m/s2 higher where it is not below") + ")"
+             for k, n, m, d in below]
     return Finding(4, _CLAIM4, "fig09", test, bool(bath and lowest), nums)
 
 
@@ -238,10 +240,12 @@ def finding5(curves: Curves) -> Finding:
         good = drop >= STEEP_DROP * y[0] and rng <= FLAT_RATIO * drop
         ok &= bool(good)
         per[k] = bool(good)
+        change = (f"falls by {drop * 1e3:.3g} mm ({drop / y[0]:.1%})" if drop > 0 else
+                  f"rises by {-drop * 1e3:.3g} mm ({-drop / y[0]:.1%})")
+        spread = (f"{rng / drop:.2g} x the fall" if drop > 0 else "while it should have fallen")
         nums.append(f"K_s={k:g} N/m: {y[0] * 1e3:.4g} mm at C_s={x[0]:g} -> {y_knee * 1e3:.4g} "
-                    f"mm at {KNEE:g} (drop {drop / y[0]:.1%}); range after {rng * 1e3:.3g} mm "
-                    f"({rng / drop if drop > 0 else float('inf'):.2g} x drop) -> "
-                    f"{'yes' if good else 'no'}")
+                    f"mm at {KNEE:g}: it {change}; above {KNEE:g} it varies by "
+                    f"{rng * 1e3:.3g} mm ({spread}) -> {'yes' if good else 'no'}")
     return Finding(5, "Head displacement falls steeply with C_s up to about 1500 N.s/m, then "
                       "stays nearly flat", "fig11", test, bool(ok), nums,
                    _note(per, "K_s = {:g} N/m"))
