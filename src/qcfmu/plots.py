@@ -56,33 +56,45 @@ def validation_timeseries(sim, ref, title: str, path) -> Path:
         axes[3].set_ylabel("|error| m")
         axes[3].set_xlabel("time [s]")
         axes[3].legend(fontsize=7, ncol=4)
-        axes[0].set_title(f"Co-simulation of the two FMUs against the exact reference: {title}")
+        axes[0].set_title(f"Co-simulation of the two FMUs against the exact reference\n{title}")
         return save(fig, path)
 
 
 def convergence(report, path) -> Path:
-    """Max displacement error against communication step (log-log), with slopes 2 and 3."""
+    """Max displacement error against communication step (log-log), with slopes 2 and 3.
+
+    The steps are labelled in plain numbers (ms); each case has its own marker
+    and line style, so curves that lie on each other stay visible; the slope
+    guides sit below the data; the legend is outside the axes.
+    """
+    from matplotlib.ticker import FixedLocator, NullLocator
+
+    markers = "osD^vP*Xh<>"
     with style():
-        fig, ax = plt.subplots(figsize=(6.5, 4.5))
-        hs_all = []
-        for r in report.results:
-            if not r.orders:
-                continue
+        fig, ax = plt.subplots(figsize=(9.5, 4.8))
+        hs_all, lows = [], []
+        for j, r in enumerate(r for r in report.results if r.orders):
             hs = np.array(sorted(r.orders))
             es = np.array([r.orders[h] for h in hs])
             hs_all += list(hs)
-            ax.loglog(hs * 1e3, es, "o-", ms=3, lw=1,
+            lows.append(es.min())
+            ax.loglog(hs * 1e3, es, marker=markers[j % len(markers)], ms=5 + (j % 3),
+                      mfc="none" if j % 2 else None, lw=1, ls=("-", "--", "-.", ":")[j % 4],
                       label=f"{r.case.name} (p = {r.observed_order:.2f})")
         if hs_all:
             h = np.array(sorted(set(hs_all)))
-            top = max(max(r.orders.values()) for r in report.results if r.orders)
-            for p, ls in ((2, ":"), (3, "--")):
-                ax.loglog(h * 1e3, top * (h / h.max()) ** p, "k" + ls, lw=0.8, label=f"slope {p}")
+            bottom = min(lows) / 4                    # below every curve
+            for p, ls in ((2, (0, (1, 1))), (3, (0, (6, 2)))):
+                ax.loglog(h * 1e3, bottom * (h / h.min()) ** p / 2 ** (3 - p), color="0.45",
+                          ls=ls, lw=1.2, label=f"slope {p} (guide)")
+            ax.xaxis.set_major_locator(FixedLocator(h * 1e3))
+            ax.xaxis.set_minor_locator(NullLocator())
+            ax.set_xticklabels([f"{x:g}" for x in h * 1e3])
         ax.axhline(1e-6, color="r", lw=0.8, ls="-.", label="tolerance 1 µm")
         ax.set_xlabel("communication step [ms]")
         ax.set_ylabel("max |displacement error| [m]")
         ax.set_title("Convergence of the co-simulation (second-order hold)")
-        ax.legend(fontsize=6.5)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
         return save(fig, path)
 
 

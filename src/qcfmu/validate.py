@@ -87,6 +87,12 @@ class CaseResult:
     failures: list
 
 
+def _max_displacement_error(res) -> float:
+    """The largest max |error| over the displacements of a case [m]."""
+    return max((v for k, v in res.max_error.items() if k in ("z_h", "z_b", "z_s", "z_u")),
+               default=0.0)
+
+
 @dataclass
 class ValidationReport:
     results: list
@@ -223,15 +229,18 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
     for case in iterator:
         res, sim, ref = validate_case(case, comm_step, steps, engine, **fmu)
         results.append(res)
-        if first is None:
-            first = (case, sim, ref)
+        err = _max_displacement_error(res)
+        if first is None or err > first[3]:          # the figure shows the worst case
+            first = (case, sim, ref, err)
     report = ValidationReport(results, comm_step, engine=engine)
     if out is not None:
         from qcfmu import plots
 
         (out / "validation.json").write_text(json.dumps(report.to_dict(), indent=2))
         report.files.append(str(out / "validation.json"))
-        report.files.append(str(plots.validation_timeseries(first[1], first[2], first[0].name,
+        title = (f"{first[0].name} (the worst of {len(results)} cases: max displacement "
+                 f"error {first[3]:.2g} m)")
+        report.files.append(str(plots.validation_timeseries(first[1], first[2], title,
                                                             out / "validation_timeseries.png")))
         report.files.append(str(plots.convergence(report, out / "validation_convergence.png")))
     return report

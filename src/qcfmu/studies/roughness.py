@@ -340,22 +340,28 @@ def _summarise(rows, codes, speeds) -> dict:
 
 def _figure(summary, codes, path: Path, weighting: str, n_seeds: int) -> Path:
     import matplotlib.pyplot as plt  # heavy: only when drawing
+    from matplotlib.ticker import FuncFormatter
 
     from qcfmu.plots import save, style  # matplotlib
 
     with style():
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-        panels = (("a_w_head", f"head acceleration, {weighting} RMS [m/s$^2$]"),
-                  ("rms_tire_deflection", "dynamic tire deflection, RMS [m]"))
-        for ax, (key, label) in zip(axes, panels):
+        panels = (("a_w_head", f"head acceleration, {weighting} RMS [m/s$^2$]", 1.0),
+                  ("rms_tire_deflection", "dynamic tire deflection, RMS [mm]", 1e3))  # as the report
+        for ax, (key, label, scale) in zip(axes, panels):
             for c in codes:
                 m = summary["roughness"] == c
                 v = summary["speed_kmh"][m]
-                line, = ax.plot(v, summary[f"{key}_mean"][m], marker="o", ms=3,
+                line, = ax.plot(v, summary[f"{key}_mean"][m] * scale, marker="o", ms=3,
                                 label=f"class {iso8608.CLASSES[c - 1]}")
-                ax.fill_between(v, summary[f"{key}_min"][m], summary[f"{key}_max"][m],
+                ax.fill_between(v, summary[f"{key}_min"][m] * scale,
+                                summary[f"{key}_max"][m] * scale,
                                 color=line.get_color(), alpha=0.25, lw=0)
             ax.set_yscale("log")
+            plain = FuncFormatter(lambda y, _: f"{y:g}")          # 0.2, 1, 4: not 4x10^0
+            ax.yaxis.set_major_formatter(plain)
+            ax.yaxis.set_minor_formatter(FuncFormatter(          # 2 and 5 of each decade
+                lambda y, _: f"{y:g}" if f"{y:.0e}"[0] in "25" else ""))
             ax.set_xlabel("speed [km/h]")
             ax.set_ylabel(label)
             ax.grid(True, which="both", alpha=0.3)
