@@ -38,3 +38,29 @@ def test_one_equations_text_in_readme_docs_and_fmu_page():
     with zipfile.ZipFile(DEFAULT_DEST / "QuarterCar.fmu") as zf:
         page = zf.read("documentation/index.html").decode()
     assert html.escape(EQUATIONS) in page or EQUATIONS in page
+
+
+def test_quoted_cosimulation_gaps_are_those_of_the_worst_case():
+    """The README's gaps are the 1 m bump at 40 km/h's (the largest of the paper's grid)."""
+    from qcfmu.studies import cases
+
+    text = README.read_text()
+    (case,) = cases.make_spec("speed", (1.0,), (40.0,)).cases(True)
+    row = cases.evaluate_case(case)
+
+    def gap(m):
+        return abs(row[m] - row[f"ref_{m}"]) / abs(row[f"ref_{m}"])
+
+    for m in ("rms_a_h", "max_abs_z_h"):
+        quoted = float(re.search(rf"<!-- gap:{m} -->([0-9.e+-]+)<!-- /gap -->", text).group(1))
+        assert quoted / 2 <= gap(m) <= quoted * 2, (m, quoted, gap(m))   # same size, not 1e-9
+    for m in ("rms_tire_deflection", "max_abs_tire_deflection", "min_tire_force"):
+        assert gap(m) <= 1e-4, (m, gap(m))                                # "up to 1e-4"
+
+
+def test_quoted_paper_duration_is_the_benchmarks_target():
+    text = " ".join(README.read_text().split())
+    bench = (README.parent / "benchmarks" / "studies.py").read_text()
+    target = re.search(r"runs\[2\] <= ([0-9.]+)", bench).group(1)
+    assert f"target of at most {float(target):g} s" in text
+    assert "about a minute" not in text
