@@ -64,3 +64,21 @@ def test_quoted_paper_duration_is_the_benchmarks_target():
     target = re.search(r"runs\[2\] <= ([0-9.]+)", bench).group(1)
     assert f"target of at most {float(target):g} s" in text
     assert "about a minute" not in text
+
+
+def test_no_references_to_documents_a_user_does_not_have():
+    """Code, tests and docs cite pages of docs/, never a project-internal spec or issue numbers."""
+    pattern = re.compile(r"\bSPEC\b|SPEC\.md|\bSPEC section|\bissue \d|\bissue #\d|\(issue")
+    root = README.parent
+    hits = []
+    for folder in ("src", "tests", "benchmarks", "docs"):
+        for path in sorted((root / folder).rglob("*")):
+            if path.suffix in (".py", ".md", ".c", ".toml") and path.is_file():
+                for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+                    if pattern.search(line) and path.name != "test_readme.py":
+                        hits.append(f"{path.relative_to(root)}:{n}: {line.strip()}")
+    for path in (README, root / "CHANGELOG.md", root / "build_fmu.py"):
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if pattern.search(line):
+                hits.append(f"{path.name}:{n}: {line.strip()}")
+    assert not hits, "\n".join(hits)

@@ -413,9 +413,11 @@ def test_paper_writes_report_figures_and_csvs(tmp_path, capsys, monkeypatch):
     text = (out / "report.md").read_text()
     for needle in ("## Settings", "## Metric averaging window", "## Validation",
                    "### Finding 1", "### Finding 5", "![fig06](fig06.png)",
-                   "![fig11](fig11.png)", "window"):
+                   "![fig11](fig11.png)", "window", "### Finding 8",
+                   "## Where the wheel leaves the road", "static deflection",
+                   "## What the damping study's springs mean for a car"):
         assert needle in text, needle
-    assert text.count("**shown**") + text.count("**not shown**") == 5
+    assert text.count("**shown**") + text.count("**not shown**") == 8
     if studies.comfort_function() is not None:
         assert "aw_h" in text and "Wk" in text
     # the roughness study: its own section, figure and files, run on the same executor
@@ -437,6 +439,7 @@ def test_paper_without_roughness(tmp_path, capsys):
     out = tmp_path / "paper"
     code = cli.main(["paper", "--lengths", "1", "--speeds", "10", "--dampings", "600",
                      "--stiffnesses", "2500", "--validation", "none", "--roughness", "none",
+                     "--optimize", "none",
                      "--workers", "1", "--no-progress", "--out", str(out)])
     assert code == 0, capsys.readouterr().err
     assert not (out / "roughness").exists()

@@ -111,12 +111,12 @@ def add_comm_step_option(parser, what: str = "communication step",
                          top: float = MAX_COMM_STEP, why: str = "") -> None:
     """``--comm-step S``; read it with :func:`comm_step_from_args`.
 
-    ``top``: the largest step the subcommand accepts (a study's comfort
-    weighting needs a finer one than MAX_COMM_STEP), ``why`` says why.
+    ``top``: the largest step the command accepts (the studies: what the comfort
+    weighting can filter), ``why`` says why it is below MAX_COMM_STEP.
     """
     parser.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                        help=f"{what} [s] (default {DEFAULT_STEP:g}; allowed (0, {top:g}]"
-                             f"{': ' + why if why else ''})")
+                        help=f"{what} [s] (default {DEFAULT_STEP:g}; allowed "
+                             f"(0, {top:g}]{'; ' + why if why else ''})")
 
 
 def comm_step_from_args(args) -> float:
@@ -129,7 +129,7 @@ def comm_step_from_args(args) -> float:
 
 def add_fmu_options(parser) -> None:
     """``--car-fmu`` and ``--road-fmu`` (default: the FMUs qcfmu builds)."""
-    from qcfmu.cosim.master import CAR_FMU, ROAD_FMU  # loads fmpy: heavy
+    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     parser.add_argument("--car-fmu", default=str(CAR_FMU), metavar="FMU",
                         help=f"the quarter-car FMU (default {CAR_FMU})")
