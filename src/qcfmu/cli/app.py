@@ -225,7 +225,6 @@ def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     from qcfmu import __version__
-    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     parser = Parser(
         prog="qcfmu", description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
