@@ -26,7 +26,6 @@ import contextlib
 import ctypes
 import itertools
 import math
-import os
 import signal
 import threading
 from pathlib import Path
