@@ -140,7 +140,7 @@ def test_comfort_of_a_study_table_says_it_is_not_a_time_history(tmp_path, capsys
     other = tmp_path / "text.csv"
     other.write_text("time,a_h\n0.0,x\n")
     assert cli.main(["comfort", str(other), "--signal", "a_h"]) == 2
-    assert "holds a value that is not a number" in capsys.readouterr().err
+    assert "column a_h of CSV file" in capsys.readouterr().err
 
 
 def test_comm_step_alone_sets_the_output_interval_too(tmp_path, capsys):
@@ -156,3 +156,67 @@ def test_one_comm_step_limit_and_message_naming_the_command(argv, tmp_path, caps
     err = capsys.readouterr().err.strip()
     assert err == (f"qcfmu {' '.join(argv)}: error: --comm-step: communication step = 1.0 s is "
                    f"outside its allowed range (0, 0.1] s")
+
+
+@pytest.mark.parametrize("argv", [["simulate", "--speed-kmh", "400"],
+                                  ["study", "speed", "--speeds", "400"]])
+def test_a_speed_given_in_kmh_is_refused_in_kmh(argv, tmp_path, capsys):
+    assert cli.main([*argv, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "speed = 400.0 km/h is outside its allowed range (0, 360] km/h" in err
+    assert "m/s" not in err
+
+
+HELP_COMMANDS = [["reference"], ["simulate"], ["validate"], ["modes"], ["build"], ["comfort"],
+                 ["export-ssp"], ["paper"], ["study"], ["study", "speed"], ["study", "damping"],
+                 ["study", "roughness"], ["optimize"]]
+
+
+@pytest.mark.parametrize("argv", HELP_COMMANDS, ids=[" ".join(a) for a in HELP_COMMANDS])
+def test_help_is_plain_text_and_states_defaults(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main([*argv, "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for markup in ("``", ":func:", ":mod:", ":class:", ":data:", ":meth:"):
+        assert markup not in text, markup
+    flat = " ".join(text.split())
+    for opt in ("--out", "--car-fmu", "--road-fmu"):
+        if f"  {opt} " in text:
+            help_of = flat.split(f" {opt} ", 2)[-1][:200]
+            assert "default" in help_of, (opt, help_of)
+
+
+def test_top_level_help_names_every_study_and_export_ssp_says_comm_step(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    assert "roughness" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        cli.main(["export-ssp", "--help"])
+    text = capsys.readouterr().out
+    assert "--comm-step S" in text and "--step" not in text
+
+
+def test_units_and_settings_are_in_a_json_beside_the_csv(tmp_path):
+    import json
+
+    out = tmp_path / "s.csv"
+    assert cli.main(["simulate", "--comm-step", "0.002", "--param", "K_s=15000",
+                     "--out", str(out)]) == 0
+    doc = json.loads((tmp_path / "s.csv.json").read_text())
+    header = out.read_text().splitlines()[0].split(",")
+    assert doc["columns"] == header                          # plain names in the CSV
+    assert doc["units"]["time"] == "s" and doc["units"]["a_h"] == "m/s2"
+    assert doc["units"]["tire_force"] == "N" and doc["units"]["z_h"] == "m"
+    assert doc["comm_step_s"] == 0.002 and doc["car_parameters"]["K_s"] == 15000.0
+    assert doc["road"]["profile"] == "bump" and doc["speed_kmh"] == pytest.approx(10.0)
+
+
+def test_the_window_note_says_each_case_has_its_own_window():
+    from qcfmu.cli.study import window_note
+
+    rows = [{"window_start": 0.09, "window_end": 3.19}, {"window_start": 0.72, "window_end": 6.38}]
+    note = window_note(rows)
+    assert "each case's metrics are averaged over its own window" in note
+    assert "t = 0.09 to 0.72 s" in note and "t = 3.19 to 6.38 s" in note
+    assert "t = 0.36 s over" in window_note([{"window_start": 0.36, "window_end": 3.72}])

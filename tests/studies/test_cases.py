@@ -368,7 +368,12 @@ def test_finding5_decision():
     assert not findings.finding5(rising).shown
     steady_fall = _damping_curves(lambda c, k: k * (2 - c / 3000))
     f = findings.finding5(steady_fall)
-    assert not f.shown and "x drop" in f.numbers[0]
+    assert not f.shown and "x the fall" in f.numbers[0]
+    # plain words: no "inf x drop" for a curve that rises, no negative "excess"
+    text = " ".join(findings.finding5(rising).numbers)
+    assert "inf" not in text and "rises by" in text and "while it should have fallen" in text
+    f4 = " ".join(findings.finding4(_damping_curves(lambda c, k: k * (1 + c / 3000))).numbers)
+    assert "excess" not in f4 and ("lower everywhere" in f4 or "higher where" in f4)
     mixed = dict(knee)
     mixed[2500.0] = rising[2500.0]
     f = findings.finding5(mixed)
@@ -509,3 +514,8 @@ def test_a_narrower_rerun_reports_and_plots_only_its_own_grid(tmp_path, monkeypa
     assert plotted == [[10.0]]
     assert "speed: 1 rows" in out and "1 more row(s) of other grids kept in the file" in out
     assert len(read_rows(tmp_path / "speed.csv")[1]) == 2          # the store keeps both
+    import json
+
+    settings = json.loads((tmp_path / "speed.settings.json").read_text())
+    assert settings["units"]["rms_a_h"] == "m/s2" and settings["units"]["speed_kmh"] == "km/h"
+    assert settings["text_columns"] == ["comfort_h"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 from qcfmu.cli.options import UsageError, add_case_options, case_from_args, controller_from_args
 from qcfmu.core.parameters import DEFAULT_STEP, LAWS, SEMI_ACTIVE_LAWS, law_code
 from qcfmu.cosim import ssp
@@ -17,7 +19,7 @@ def _cmd_export(args) -> int:
     explicit = {a.partition("=")[0].strip() for a in args.param}
     if args.controller in SEMI_ACTIVE_LAWS and "C_s" not in explicit:
         params = {**params, "C_s": 0.0}    # the controlled damper is the whole damper
-    out = ssp.export_ssp(args.path, road, params, args.stop_time, args.step,
+    out = ssp.export_ssp(args.path, road, params, args.stop_time, args.comm_step,
                          controller=controller)
     problems = ssp.validate_ssp(out)
     if problems:
@@ -36,9 +38,10 @@ def register(subparsers) -> None:
                               "connections, parameters) as an SSP 1.0 archive")
     p.add_argument("path", metavar="PATH.ssp", help="output archive")
     add_case_options(p, with_step=False)
-    p.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
+    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
                    help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
                         f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)")
+    p.add_argument("--step", dest="comm_step", type=float, help=argparse.SUPPRESS)  # older name
     p.add_argument("--controller", choices=LAWS, default=None, metavar="LAW",
                    help="add SuspensionController.fmu with this law: the three-FMU system "
                         "road -> car <-> controller (controller parameters via --param)")
