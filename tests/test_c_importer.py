@@ -202,7 +202,7 @@ def test_the_python_recorded_at_build_time_is_used(host, tmp_path, monkeypatch):
     from qcfmu.fmu.build import build_fmus
 
     monkeypatch.setenv("QCFMU_RECORD_PYTHON", sys.executable)
-    (car_fmu, _) = build_fmus(tmp_path / "fmus")
+    car_fmu = next(p for p in build_fmus(tmp_path / "fmus") if p.stem == "QuarterCar")
     car = tmp_path / "car"
     with zipfile.ZipFile(car_fmu) as zf:
         zf.extractall(car)

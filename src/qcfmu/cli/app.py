@@ -60,8 +60,9 @@ def _run_progress(desc: str, unit: str):
     bar = progress_bar(desc=desc, unit=unit, unit_scale=True, mininterval=0.5)
     try:
         def progress(done, total):
-            if bar.total != total:
+            if bar.total != total:   # known once the run starts: draw the bar with it at once
                 bar.total = total
+                bar.refresh()
             bar.update(done - bar.n)
         yield progress
     finally:
