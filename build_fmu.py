@@ -13,6 +13,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
 from qcfmu.cosim.artefacts import build_all  # noqa: E402
 
 if __name__ == "__main__":
-    dest = Path(sys.argv[1]) if len(sys.argv) > 1 else None   # None: this checkout's fmus/
+    dest = Path(sys.argv[1]) if len(sys.argv) > 1 else None  # None: this checkout's fmus/
     for path in build_all(dest):
         print(f"built {path}")

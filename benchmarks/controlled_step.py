@@ -34,15 +34,20 @@ def main() -> int:
     rec2 = {c: f"car.{c}" for c in COLUMNS}
     rec3 = {**rec2, **{c: f"controller.{c}" for c in nw.CONTROL_COLUMNS}}
     two = nw.Master(nw.from_system(S.QUARTER_CAR_ON_ROAD, {"road": road.fmu_parameters()}))
-    three = nw.Master(nw.from_system(S.QUARTER_CAR_CONTROLLED, {
-        "road": road.fmu_parameters(), "controller": {"law": 2}}))
+    three = nw.Master(
+        nw.from_system(
+            S.QUARTER_CAR_CONTROLLED, {"road": road.fmu_parameters(), "controller": {"law": 2}}
+        )
+    )
     session = cosim.session()
     n = int(round(args.seconds / 1e-3))
     t2, t3, ts = [], [], []
     for _ in range(args.repeat):
-        for runs, fn in ((t2, lambda: two.run(args.seconds, 1e-3, record=rec2)),
-                         (t3, lambda: three.run(args.seconds, 1e-3, record=rec3)),
-                         (ts, lambda: session.run(road, stop_time=args.seconds))):
+        for runs, fn in (
+            (t2, lambda: two.run(args.seconds, 1e-3, record=rec2)),
+            (t3, lambda: three.run(args.seconds, 1e-3, record=rec3)),
+            (ts, lambda: session.run(road, stop_time=args.seconds)),
+        ):
             t0 = time.perf_counter()
             fn()
             runs.append((time.perf_counter() - t0) / n)
@@ -51,8 +56,10 @@ def main() -> int:
     print(f"two-FMU step (network master):   {m2:8.1f} us")
     print(f"two-FMU step (Session.run):      {ms:8.1f} us")
     print(f"three-FMU step (network master): {m3:8.1f} us")
-    print(f"three / two = {ratio:.2f}x (target <= {TARGET}x): "
-          f"{'met' if ratio <= TARGET else 'not met'}")
+    print(
+        f"three / two = {ratio:.2f}x (target <= {TARGET}x): "
+        f"{'met' if ratio <= TARGET else 'not met'}"
+    )
     two.close()
     three.close()
     return 0

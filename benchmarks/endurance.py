@@ -46,8 +46,8 @@ from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from qcfmu.cosim import master as cosim  # noqa: E402
 from qcfmu.core.road import Road, RoadSpec  # noqa: E402
+from qcfmu.cosim import master as cosim  # noqa: E402
 
 H = 1e-3
 
@@ -65,13 +65,16 @@ class Cycler:
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.unzipdir = extract(str(path))
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                               modelIdentifier=self.md.coSimulation.modelIdentifier,
-                               instanceName="endurance")
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.unzipdir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName="endurance",
+        )
         self.messages: list[str] = []
         self.is_car = "z_y" in self.vr
         self.steps = steps
-        road = Road(RoadSpec(distance=0.0))            # the bump starts at once
+        road = Road(RoadSpec(distance=0.0))  # the bump starts at once
         self.inputs = [road.at(k * H) for k in range(steps)]
         if self.is_car:
             self.in_vr = (fmi2ValueReference * 3)(*[self.vr[n] for n in ("z_y", "v_y", "a_y")])
@@ -105,12 +108,11 @@ class Cycler:
         return value
 
 
-
 def endurance(path: Path, count: int, warmup: int, steps: int, sample: int) -> dict:
     cyc = Cycler(path, steps)
     first = cyc.cycle()
     for _ in range(warmup - 1):
-        assert cyc.cycle() == first                   # every cycle gives the same answer
+        assert cyc.cycle() == first  # every cycle gives the same answer
     xs, ys = [0], [rss_mb()]
     t0 = time.perf_counter()
     for i in range(1, count + 1):
@@ -122,10 +124,19 @@ def endurance(path: Path, count: int, warmup: int, steps: int, sample: int) -> d
             ys.append(rss_mb())
     elapsed = time.perf_counter() - t0 - 0.0
     slope = float(np.polyfit(xs, ys, 1)[0]) if len(xs) > 2 else (ys[-1] - ys[0]) / max(count, 1)
-    return {"fmu": path.stem, "count": count, "warmup": warmup, "steps": steps,
-            "rss_start_mb": ys[0], "rss_end_mb": ys[-1], "growth_mb": ys[-1] - ys[0],
-            "slope_kb_per_cycle": slope * 1e3, "per_10000_mb": slope * 1e4,
-            "ms_per_cycle": elapsed / count * 1e3, "samples": list(zip(xs, ys))}
+    return {
+        "fmu": path.stem,
+        "count": count,
+        "warmup": warmup,
+        "steps": steps,
+        "rss_start_mb": ys[0],
+        "rss_end_mb": ys[-1],
+        "growth_mb": ys[-1] - ys[0],
+        "slope_kb_per_cycle": slope * 1e3,
+        "per_10000_mb": slope * 1e4,
+        "ms_per_cycle": elapsed / count * 1e3,
+        "samples": list(zip(xs, ys)),
+    }
 
 
 def reload_cycles(path: Path, count: int, steps: int) -> dict:
@@ -136,8 +147,13 @@ def reload_cycles(path: Path, count: int, steps: int) -> dict:
         cyc.cycle()
     dt = time.perf_counter() - t0
     grown = rss_mb() - r0
-    return {"fmu": path.stem, "count": count, "growth_mb": grown,
-            "mb_per_cycle": grown / max(count, 1), "ms_per_cycle": dt / max(count, 1) * 1e3}
+    return {
+        "fmu": path.stem,
+        "count": count,
+        "growth_mb": grown,
+        "mb_per_cycle": grown / max(count, 1),
+        "ms_per_cycle": dt / max(count, 1) * 1e3,
+    }
 
 
 #: Target: memory slope after the warm-up [kB per cycle].
@@ -155,28 +171,41 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=50, help="communication steps per cycle")
     ap.add_argument("--sample", type=int, default=500, help="RSS sample interval [cycles]")
     ap.add_argument("--fmu", nargs="+", default=["QuarterCar", "RoadProfile"])
-    ap.add_argument("--reload", type=int, default=0,
-                    help="also N full load cycles (extract + dlopen) per FMU")
+    ap.add_argument(
+        "--reload", type=int, default=0, help="also N full load cycles (extract + dlopen) per FMU"
+    )
     args = ap.parse_args(argv)
     if args.count < 1 or args.warmup < 1 or args.steps < 1 or args.sample < 1:
         ap.error("--count, --warmup, --steps and --sample must be >= 1")
     paths = {"QuarterCar": cosim.CAR_FMU, "RoadProfile": cosim.ROAD_FMU}
-    print(f"endurance: {args.count} cycles per FMU after {args.warmup} warm-up cycles, "
-          f"{args.steps} steps each (python {sys.version.split()[0]})")
+    print(
+        f"endurance: {args.count} cycles per FMU after {args.warmup} warm-up cycles, "
+        f"{args.steps} steps each (python {sys.version.split()[0]})"
+    )
     for name in args.fmu:
-        r = endurance(Path(paths[name]), args.count, args.warmup, args.steps,
-                      min(args.sample, args.count))
-        print(f"  {name:12s} RSS {r['rss_start_mb']:.1f} -> {r['rss_end_mb']:.1f} MB: "
-              f"growth {r['growth_mb']:+.2f} MB over {r['count']} cycles "
-              f"(slope {r['slope_kb_per_cycle']:.3f} kB/cycle = {r['per_10000_mb']:.2f} MB per "
-              f"10,000); {r['ms_per_cycle']:.3f} ms per cycle", flush=True)
-        print(f"  {name:12s} target slope <= {SLOPE_TARGET_KB:g} kB/cycle: "
-              f"{verdict(r['slope_kb_per_cycle'] <= SLOPE_TARGET_KB)}", flush=True)
+        r = endurance(
+            Path(paths[name]), args.count, args.warmup, args.steps, min(args.sample, args.count)
+        )
+        print(
+            f"  {name:12s} RSS {r['rss_start_mb']:.1f} -> {r['rss_end_mb']:.1f} MB: "
+            f"growth {r['growth_mb']:+.2f} MB over {r['count']} cycles "
+            f"(slope {r['slope_kb_per_cycle']:.3f} kB/cycle = {r['per_10000_mb']:.2f} MB per "
+            f"10,000); {r['ms_per_cycle']:.3f} ms per cycle",
+            flush=True,
+        )
+        print(
+            f"  {name:12s} target slope <= {SLOPE_TARGET_KB:g} kB/cycle: "
+            f"{verdict(r['slope_kb_per_cycle'] <= SLOPE_TARGET_KB)}",
+            flush=True,
+        )
     for name in args.fmu if args.reload else ():
         r = reload_cycles(Path(paths[name]), args.reload, args.steps)
-        print(f"  {name:12s} full load cycles: {r['count']} x (extract + dlopen + run): "
-              f"growth {r['growth_mb']:+.1f} MB ({r['mb_per_cycle']:.2f} MB/cycle), "
-              f"{r['ms_per_cycle']:.1f} ms per cycle", flush=True)
+        print(
+            f"  {name:12s} full load cycles: {r['count']} x (extract + dlopen + run): "
+            f"growth {r['growth_mb']:+.1f} MB ({r['mb_per_cycle']:.2f} MB/cycle), "
+            f"{r['ms_per_cycle']:.1f} ms per cycle",
+            flush=True,
+        )
     return 0
 
 

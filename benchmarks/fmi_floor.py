@@ -60,7 +60,7 @@ def _vars(table: tuple[Var, ...]) -> list[tuple]:
 
 
 def _build(folder: Path, identifier: str, table: tuple[Var, ...]) -> Path:
-    from pythonfmu.builder import FmuBuilder   # heavy, and only this benchmark needs it
+    from pythonfmu.builder import FmuBuilder  # heavy, and only this benchmark needs it
 
     src = folder / "src" / identifier
     src.mkdir(parents=True)
@@ -81,5 +81,7 @@ def floor_fmus() -> Iterator[tuple[Path, Path]]:
     """(car, road) floor FMU paths, in a temporary folder removed on exit."""
     with tempfile.TemporaryDirectory(prefix="qcfmu_floor_") as tmp:
         folder = Path(tmp)
-        yield (_build(folder, "QcfmuFloorCar", QUARTER_CAR),
-               _build(folder, "QcfmuFloorRoad", ROAD_PROFILE))
+        yield (
+            _build(folder, "QcfmuFloorCar", QUARTER_CAR),
+            _build(folder, "QcfmuFloorRoad", ROAD_PROFILE),
+        )

@@ -51,18 +51,23 @@ def children_cpu() -> float:
 
 
 def run_cli(args: list[str], interrupt_after: float | None = None) -> tuple[float, str, int]:
-    def default_sigint():      # a shell's background job ignores SIGINT; Python then would too
+    def default_sigint():  # a shell's background job ignores SIGINT; Python then would too
         signal.signal(signal.SIGINT, signal.SIG_DFL)
 
     t0 = time.perf_counter()
-    p = subprocess.Popen([sys.executable, "-m", "qcfmu", "optimize", "--no-progress", *args],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True, preexec_fn=default_sigint)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "qcfmu", "optimize", "--no-progress", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=default_sigint,
+    )
     if interrupt_after is not None:
         try:
             p.wait(timeout=interrupt_after)
         except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGINT)        # Ctrl-C: to the whole process group
+            os.killpg(p.pid, signal.SIGINT)  # Ctrl-C: to the whole process group
     out, err = p.communicate()
     return time.perf_counter() - t0, out + err, p.returncode
 
@@ -71,8 +76,9 @@ def budget(workers: int) -> tuple[float, int, float]:
     """(wall [s], designs, CPU [s] of the run and its workers)."""
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
         cpu = children_cpu()
-        wall, text, code = run_cli(["--out", os.path.join(tmp, "o"), "--workers", str(workers),
-                                    *BUDGET])
+        wall, text, code = run_cli(
+            ["--out", os.path.join(tmp, "o"), "--workers", str(workers), *BUDGET]
+        )
         cpu = children_cpu() - cpu
         if code not in (0, 1):
             sys.exit(f"qcfmu optimize --workers {workers} failed:\n{text}")
@@ -87,7 +93,7 @@ def evaluation_cost(n: int = 6) -> tuple[float, float]:
 
     setup = opt.Setup(opt.default_variables())
     sess = cosim.session(setup.car_fmu, setup.road_fmu)
-    opt.evaluate_design(setup.task(0, setup.lower))       # warm-up (first-call imports)
+    opt.evaluate_design(setup.task(0, setup.lower))  # warm-up (first-call imports)
     rng = __import__("numpy").random.default_rng(0)
     xs = setup.lower + rng.random((n, len(setup.names))) * (setup.upper - setup.lower)
     cos = ev = 0.0
@@ -110,10 +116,12 @@ def default_run() -> None:
         w2, text2, code2 = run_cli(out)
         resumed = "generation(s) resumed" in text2
         total = w1 + w2
-        print(f"default run, 2 workers: interrupted after {w1:.1f} s (exit {code1}), "
-              f"continued in {w2:.1f} s (exit {code2}); total {total:.1f} s "
-              f"(target <= 180 s: {verdict(total <= 180)}); continued instead of starting "
-              f"over: {verdict(resumed and code1 == 130)}")
+        print(
+            f"default run, 2 workers: interrupted after {w1:.1f} s (exit {code1}), "
+            f"continued in {w2:.1f} s (exit {code2}); total {total:.1f} s "
+            f"(target <= 180 s: {verdict(total <= 180)}); continued instead of starting "
+            f"over: {verdict(resumed and code1 == 130)}"
+        )
         for line in [*text1.strip().splitlines()[-2:], *text2.strip().splitlines()[:3]]:
             print(f"    {line}")
 
@@ -124,26 +132,39 @@ def main():
     ap.add_argument("--verify", action="store_true", help="also the 40 x 40 grid verification")
     args = ap.parse_args()
     cores = free_cores()
-    print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); free cores "
-          f"for 2 busy processes: {cores:.2f} (2.00 = an idle machine)")
+    print(
+        f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); free cores "
+        f"for 2 busy processes: {cores:.2f} (2.00 = an idle machine)"
+    )
     runs = {w: budget(w) for w in (1, 2)}
     for w, (wall, n, cpu) in runs.items():
         # A pool's forkserver workers are not this process's children: CPU only in-process.
-        extra = (f"; CPU {cpu:.1f} s (wall / CPU {wall / cpu:.2f}: above 1 the run waited "
-                 f"for cores; on 2 idle cores the 2-worker run needs >= {cpu / 2:.1f} s)"
-                 if w == 1 else "")
-        print(f"fixed budget ({' '.join(BUDGET)}), {w} worker(s): {wall:6.1f} s wall, {n} "
-              f"designs, {n / wall:5.2f} designs/s{extra}")
+        extra = (
+            f"; CPU {cpu:.1f} s (wall / CPU {wall / cpu:.2f}: above 1 the run waited "
+            f"for cores; on 2 idle cores the 2-worker run needs >= {cpu / 2:.1f} s)"
+            if w == 1
+            else ""
+        )
+        print(
+            f"fixed budget ({' '.join(BUDGET)}), {w} worker(s): {wall:6.1f} s wall, {n} "
+            f"designs, {n / wall:5.2f} designs/s{extra}"
+        )
     sp = runs[1][0] / runs[2][0]
-    print(f"speed-up 1 -> 2 workers: {sp:.2f} x (target >= 1.6 on an idle machine: "
-          f"{verdict(sp >= 1.6)}; two busy processes got {cores:.2f} cores here)")
+    print(
+        f"speed-up 1 -> 2 workers: {sp:.2f} x (target >= 1.6 on an idle machine: "
+        f"{verdict(sp >= 1.6)}; two busy processes got {cores:.2f} cores here)"
+    )
     cos, ev = evaluation_cost()
-    print(f"one design (2 load cases, in-process): co-simulations {cos * 1e3:.0f} ms, full "
-          f"evaluation {ev * 1e3:.0f} ms: cost per evaluation {ev / cos:.2f} x its "
-          f"co-simulations (target <= 1.25: {verdict(ev / cos <= 1.25)})")
+    print(
+        f"one design (2 load cases, in-process): co-simulations {cos * 1e3:.0f} ms, full "
+        f"evaluation {ev * 1e3:.0f} ms: cost per evaluation {ev / cos:.2f} x its "
+        f"co-simulations (target <= 1.25: {verdict(ev / cos <= 1.25)})"
+    )
     wall1, n1, _ = runs[1]
-    print(f"whole run, 1 worker: {wall1 / n1 * 1e3:.0f} ms per design = {wall1 / n1 / cos:.2f} x "
-          f"its co-simulations (start-up, pool, figures, report included)")
+    print(
+        f"whole run, 1 worker: {wall1 / n1 * 1e3:.0f} ms per design = {wall1 / n1 / cos:.2f} x "
+        f"its co-simulations (start-up, pool, figures, report included)"
+    )
     if args.default:
         default_run()
     if args.verify:

@@ -76,15 +76,33 @@ def qcfmu(command: list[str], workers: int, extra: list[str]) -> tuple[float, in
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
         out = os.path.join(tmp, "out")
         t0 = time.perf_counter()
-        r, LAST_CPU[0] = _run_measured([sys.executable, "-m", "qcfmu", *command, "--out", out,
-                                        "--workers", str(workers), "--no-progress", *extra])
+        r, LAST_CPU[0] = _run_measured(
+            [
+                sys.executable,
+                "-m",
+                "qcfmu",
+                *command,
+                "--out",
+                out,
+                "--workers",
+                str(workers),
+                "--no-progress",
+                *extra,
+            ]
+        )
         wall = time.perf_counter() - t0
         if r.returncode not in (0, 1):
             sys.exit(f"qcfmu {' '.join(command)} --workers {workers} failed:\n{r.stderr}")
-        n = sum(max(0, len(open(os.path.join(out, f)).read().splitlines()) - 1)
-                for f in ("speed.csv", "damping.csv", "roughness.csv",
-                          os.path.join("roughness", "roughness.csv"))
-                if os.path.exists(os.path.join(out, f)))
+        n = sum(
+            max(0, len(open(os.path.join(out, f)).read().splitlines()) - 1)
+            for f in (
+                "speed.csv",
+                "damping.csv",
+                "roughness.csv",
+                os.path.join("roughness", "roughness.csv"),
+            )
+            if os.path.exists(os.path.join(out, f))
+        )
     return wall, n, r.stdout.strip().splitlines()[-1]
 
 
@@ -134,8 +152,7 @@ def pool_overhead(workers: int = 2) -> tuple[float, float, float, float]:
     out = []
     for w in (1, workers):
         t = time.perf_counter()
-        res = [r for _, r in study_exec.execute(_timed, cases, w, None, studies.init_worker,
-                                                init)]
+        res = [r for _, r in study_exec.execute(_timed, cases, w, None, studies.init_worker, init)]
         out += [time.perf_counter() - t, sum(r[1] for r in res)]
     return tuple(out)
 
@@ -150,7 +167,7 @@ def case_cost(n: int = 12) -> dict:
 
     cases = studies.make_spec("speed", (3.7, 2.0, 1.0), (5.0, 10.0, 20.0, 40.0)).cases(True)
     sess = cosim.session()
-    studies.evaluate_case(cases[0])          # warm-up: first-call imports (scipy.signal ...)
+    studies.evaluate_case(cases[0])  # warm-up: first-call imports (scipy.signal ...)
     parts = {"co-simulation": 0.0, "reference": 0.0, "metrics (both)": 0.0, "comfort": 0.0}
     for c in cases[:n]:
         road, p = c.road(), dict(c.params)
@@ -176,50 +193,73 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="coarser grids (5 km/h, 250 N.s/m)")
     ap.add_argument("--validation", choices=("full", "quick", "none"), default="full")
-    ap.add_argument("--optimize", choices=("quick", "none"), default="none",
-                    help="the optimisation section of the report (default none: the target is "
-                         "the studies, the validation and the roughness study)")
+    ap.add_argument(
+        "--optimize",
+        choices=("quick", "none"),
+        default="none",
+        help="the optimisation section of the report (default none: the target is "
+        "the studies, the validation and the roughness study)",
+    )
     args = ap.parse_args()
-    extra = (QUICK if args.quick else []) + ["--validation", args.validation,
-                                              "--optimize", args.optimize]
+    extra = (QUICK if args.quick else []) + [
+        "--validation",
+        args.validation,
+        "--optimize",
+        args.optimize,
+    ]
     cores = os.cpu_count() or 1
-    print(f"load average before: {os.getloadavg()[0]:.2f} ({cores} cores); free cores for 2 "
-          f"busy processes: {free_cores():.2f} (2.00 = an idle machine)")
+    print(
+        f"load average before: {os.getloadavg()[0]:.2f} ({cores} cores); free cores for 2 "
+        f"busy processes: {free_cores():.2f} (2.00 = an idle machine)"
+    )
     runs, cpu = {}, {}
     for w in sorted({1, 2, cores}):
         wall, n, last = paper(w, extra)
         runs[w] = wall
         cpu[w] = LAST_CPU[0]
-        print(f"paper, {w} worker(s): {wall:7.2f} s wall, {cpu[w]:7.2f} s CPU, {n} cases, "
-              f"{n / wall:6.2f} cases/s   [{last}]")
+        print(
+            f"paper, {w} worker(s): {wall:7.2f} s wall, {cpu[w]:7.2f} s CPU, {n} cases, "
+            f"{n / wall:6.2f} cases/s   [{last}]"
+        )
     if 2 in runs:
         full = not args.quick and args.validation == "full" and args.optimize == "none"
         target = " (target <= 20 s)" if full else ""
-        verdict = ("" if not full else " - met" if runs[2] <= 20.0 else " - NOT met")
+        verdict = "" if not full else " - met" if runs[2] <= 20.0 else " - NOT met"
         print(f"wall time, 2 workers:   {runs[2]:7.2f} s{target}{verdict}")
-        print(f"speed-up 1 -> 2 workers: {runs[1] / runs[2]:6.2f} x (target >= 1.7)"
-              f"{' - met' if runs[1] / runs[2] >= 1.7 else ' - NOT met'}")
-        print(f"CPU time, 2 workers: {cpu[2]:.2f} s: on 2 idle cores at least "
-              f"{cpu[2] / 2:.2f} s wall (the CPU time does not grow much with the load)")
+        print(
+            f"speed-up 1 -> 2 workers: {runs[1] / runs[2]:6.2f} x (target >= 1.7)"
+            f"{' - met' if runs[1] / runs[2] >= 1.7 else ' - NOT met'}"
+        )
+        print(
+            f"CPU time, 2 workers: {cpu[2]:.2f} s: on 2 idle cores at least "
+            f"{cpu[2] / 2:.2f} s wall (the CPU time does not grow much with the load)"
+        )
         base, nb, _ = paper(2, extra + ["--roughness", "none"])
         base_cpu = LAST_CPU[0]
         serial, nr, _ = qcfmu(["study", "roughness"], 1, ROUGHNESS_QUICK)
         serial_cpu = LAST_CPU[0]
-        print(f"CPU time: paper --roughness none {base_cpu:.2f} s, roughness alone "
-              f"{serial_cpu:.2f} s")
-        print(f"baseline, roughness serial after the rest: paper --roughness none {base:.2f} s "
-              f"({nb} cases) + study roughness --workers 1 {serial:.2f} s ({nr} cases) = "
-              f"{base + serial:.2f} s; paper on the shared pool / baseline: "
-              f"{runs[2] / (base + serial):.2f}")
+        print(
+            f"CPU time: paper --roughness none {base_cpu:.2f} s, roughness alone {serial_cpu:.2f} s"
+        )
+        print(
+            f"baseline, roughness serial after the rest: paper --roughness none {base:.2f} s "
+            f"({nb} cases) + study roughness --workers 1 {serial:.2f} s ({nr} cases) = "
+            f"{base + serial:.2f} s; paper on the shared pool / baseline: "
+            f"{runs[2] / (base + serial):.2f}"
+        )
     sw, sc, pw, pc = pool_overhead()
-    print(f"40 cases in-process: {sw:.2f} s wall, {sc:.2f} s task CPU; 2-worker pool: {pw:.2f} s "
-          f"wall, {pc:.2f} s task CPU (CPU ratio pool/serial {pc / sc:.2f}; wall speed-up "
-          f"{sw / pw:.2f} x)")
+    print(
+        f"40 cases in-process: {sw:.2f} s wall, {sc:.2f} s task CPU; 2-worker pool: {pw:.2f} s "
+        f"wall, {pc:.2f} s task CPU (CPU ratio pool/serial {pc / sc:.2f}; wall speed-up "
+        f"{sw / pw:.2f} x)"
+    )
     cost = case_cost()
     total = sum(cost.values())
-    print("one case (mean of 12, in this process): " + ", ".join(
-        f"{k} {v * 1e3:.0f} ms ({v / total:.0%})" for k, v in cost.items())
-        + f"; total {total * 1e3:.0f} ms")
+    print(
+        "one case (mean of 12, in this process): "
+        + ", ".join(f"{k} {v * 1e3:.0f} ms ({v / total:.0%})" for k, v in cost.items())
+        + f"; total {total * 1e3:.0f} ms"
+    )
     print(f"load average after: {os.getloadavg()[0]:.2f}; free cores: {free_cores():.2f}")
 
 

@@ -16,7 +16,7 @@ def test_each_printed_target_has_a_verdict(path):
     missing = []
     for i, line in enumerate(lines):
         if re.search(r"target\s*(<=|>=|<|>)", line) and ('f"' in line or "f'" in line):
-            window = " ".join(lines[max(0, i - 3):i + 4])
+            window = " ".join(lines[max(0, i - 3) : i + 4])
             if not re.search(r"verdict\(|\bmet\b", window):
                 missing.append(f"{path.name}:{i + 1}: {line.strip()}")
     assert not missing, "targets printed without met / not met:\n" + "\n".join(missing)

@@ -40,11 +40,10 @@ v_y = z_y'.  What is checked, for the defaults and several other parameter sets:
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
 # Test dependencies (pyproject's `test` extra): a missing one fails, never skips.
 import bondgraph.core as bg_core  # noqa: E402
+import numpy as np
+import pytest
 import sympy as sp  # noqa: E402
 from bondgraph.elements import Element_C, Element_I, Element_R, Source_flow  # noqa: E402
 from bondgraph.junctions import JunctionEqualEffort, JunctionEqualFlow  # noqa: E402
@@ -88,8 +87,8 @@ class QuarterCarBondGraph:
         for junction, b, m, p in zip(body, self.BODIES, self.MASSES, self.momenta):
             graph.add(bg_core.Bond(junction, Element_I(f"I_{b}", par[m], p)))
         for i, (n, k, c) in enumerate(self.LINKS):
-            split = JunctionEqualEffort(f"0_{n}")        # equal force on both bodies
-            link = JunctionEqualFlow(f"1_{n}_rel")        # relative velocity of the link
+            split = JunctionEqualEffort(f"0_{n}")  # equal force on both bodies
+            link = JunctionEqualFlow(f"1_{n}_rel")  # relative velocity of the link
             graph.add(bg_core.Bond(body[i], split))
             graph.add(bg_core.Bond(split, body[i + 1]))
             graph.add(bg_core.Bond(split, link))
@@ -115,8 +114,7 @@ class QuarterCarBondGraph:
     def state_space(self, p):
         """Numeric (A [8x8], B [8]) of ξ' = A ξ + B v_y at parameter values ``p``."""
         v = self._values(p)
-        return (np.array(self._A(*v), dtype=float),
-                np.array(self._B(*v), dtype=float).reshape(-1))
+        return (np.array(self._A(*v), dtype=float), np.array(self._B(*v), dtype=float).reshape(-1))
 
     def velocity_output(self, p):
         """C [4x8] with body velocities v = C ξ (v_i = p_i / M_i)."""
@@ -176,7 +174,8 @@ def test_eigenvalues_match_reference(model, overrides):
     worst = int(np.argmax(rel))
     assert rel.max() <= EIG_RTOL, (
         f"eigenvalue {lam[worst]} (reference) vs {mu[worst]} (bond graph): "
-        f"relative discrepancy {rel.max():.3e} > {EIG_RTOL:g}")
+        f"relative discrepancy {rel.max():.3e} > {EIG_RTOL:g}"
+    )
     # all modes stable when damped, on the imaginary axis when not
     if any(p[c] > 0 for c in ("C_p", "C_c", "C_s")):
         assert np.all(mu.real < 0.0)
@@ -196,14 +195,13 @@ def test_eigenvalue_comparison_detects_a_small_parameter_change(model):
 
 def _coordinate_change(p):
     """T with ξ = T x - e_qt z_y, x = [z_h, z_b, z_s, z_u, v_h, v_b, v_s, v_u]."""
-    D = np.array([[1.0, -1.0, 0.0, 0.0],
-                  [0.0, 1.0, -1.0, 0.0],
-                  [0.0, 0.0, 1.0, -1.0],
-                  [0.0, 0.0, 0.0, 1.0]])
+    D = np.array(
+        [[1.0, -1.0, 0.0, 0.0], [0.0, 1.0, -1.0, 0.0], [0.0, 0.0, 1.0, -1.0], [0.0, 0.0, 0.0, 1.0]]
+    )
     Mmat = np.diag([p[m] for m in QuarterCarBondGraph.MASSES])
     T = np.zeros((8, 8))
-    T[:4, 4:] = Mmat      # momenta = M v
-    T[4:, :4] = D         # deflections (q_t also has -z_y)
+    T[:4, 4:] = Mmat  # momenta = M v
+    T[4:, :4] = D  # deflections (q_t also has -z_y)
     return T
 
 

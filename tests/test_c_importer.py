@@ -34,8 +34,11 @@ COLUMNS = ("time", "z_h", "z_b", "z_s", "z_u", "a_h", "tire_deflection", "z_y")
 def host_environment(**extra: str) -> dict:
     """The environment of a plain C host: no PYTHON* variables, no LD_PRELOAD; this
     test's Python (which has numpy) is the first ``python3`` on PATH."""
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("PYTHON", "QCFMU_")) and k != "LD_PRELOAD"}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith(("PYTHON", "QCFMU_")) and k != "LD_PRELOAD"
+    }
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     env.update(extra)
     return env
@@ -48,8 +51,23 @@ def host(tmp_path_factory):
         pytest.fail("gcc not found: the C importer test needs a C compiler")
     tmp = tmp_path_factory.mktemp("c_importer")
     exe = tmp / "importer"
-    subprocess.run([gcc, "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
-                    str(SOURCE), "-ldl"], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            gcc,
+            "-std=c99",
+            "-O1",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-o",
+            str(exe),
+            str(SOURCE),
+            "-ldl",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     dirs = []
     for fmu in (CAR_FMU, ROAD_FMU):
         d = tmp / fmu.stem
@@ -61,9 +79,13 @@ def host(tmp_path_factory):
 
 def run(host, *options, steps=STEPS, env=None, car=None, wrapper=(), timeout=180):
     exe, (car_dir, road_dir) = host
-    return subprocess.run([*wrapper, str(exe), str(car or car_dir), str(road_dir), str(steps),
-                           repr(H), *options], text=True, capture_output=True,
-                          env=env or host_environment(), timeout=timeout)
+    return subprocess.run(
+        [*wrapper, str(exe), str(car or car_dir), str(road_dir), str(steps), repr(H), *options],
+        text=True,
+        capture_output=True,
+        env=env or host_environment(),
+        timeout=timeout,
+    )
 
 
 def rows(proc, steps=STEPS) -> dict[str, np.ndarray]:
@@ -81,18 +103,21 @@ def assert_clean(proc):
 @pytest.mark.subprocess
 @pytest.mark.parametrize("how", ["python3 on PATH", "QCFMU_PYTHON"])
 def test_both_fmus_run_in_a_c_host_and_match_the_reference(host, how):
-    env = host_environment() if how == "python3 on PATH" else host_environment(
-        QCFMU_PYTHON=sys.executable, PATH="/usr/bin:/bin")
+    env = (
+        host_environment()
+        if how == "python3 on PATH"
+        else host_environment(QCFMU_PYTHON=sys.executable, PATH="/usr/bin:/bin")
+    )
     proc = run(host, env=env)
     assert_clean(proc)
     out = rows(proc)
     assert np.allclose(out["time"], H * np.arange(STEPS + 1), rtol=0, atol=1e-15)
-    ref = reference.solve(RoadSpec(), out["time"], {"C_s": 1500.0})   # the C_s the host sets
+    ref = reference.solve(RoadSpec(), out["time"], {"C_s": 1500.0})  # the C_s the host sets
     for s in ("z_h", "z_b", "z_s", "z_u", "tire_deflection"):
-        assert np.max(np.abs(out[s] - ref[s])) < 1e-6, s       # ~3e-9 here
+        assert np.max(np.abs(out[s] - ref[s])) < 1e-6, s  # ~3e-9 here
     assert np.max(np.abs(out["z_y"] - ref["z_y"])) < 1e-12
     assert np.max(np.abs(out["a_h"] - ref["a_h"])) < 1e-4
-    assert np.max(np.abs(out["z_h"])) > 1e-3                   # the bump was driven over
+    assert np.max(np.abs(out["z_h"])) > 1e-3  # the bump was driven over
     # C_s really reached the car: the default damping gives a different head motion
     default = reference.solve(RoadSpec(), out["time"])
     assert np.max(np.abs(out["z_h"] - default["z_h"])) > 1e-4
@@ -132,7 +157,7 @@ def test_the_fmu_libraries_stay_loaded_after_dlclose(host):
 
 
 def assert_refused(proc, *needles):
-    assert proc.returncode == 1, (proc.returncode, proc.stderr)       # not a signal
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)  # not a signal
     assert "fmi2Instantiate of car failed" in proc.stderr
     assert "qcfmu FMU cannot be instantiated" in proc.stderr
     for needle in needles:
@@ -149,8 +174,9 @@ def test_no_python_found_gives_null_and_a_message(host):
 def test_a_python_without_numpy_gives_null_and_a_message(host, tmp_path):
     venv = tmp_path / "bare"
     base = getattr(sys, "_base_executable", sys.executable)
-    subprocess.run([base, "-m", "venv", "--without-pip", str(venv)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [base, "-m", "venv", "--without-pip", str(venv)], check=True, capture_output=True
+    )
     proc = run(host, steps=5, env=host_environment(QCFMU_PYTHON=str(venv / "bin" / "python")))
     assert_refused(proc, "has no numpy: ModuleNotFoundError", "install numpy>=1.24")
 
@@ -175,8 +201,13 @@ def test_valgrind_finds_no_invalid_access(host, options):
     valgrind = shutil.which("valgrind")
     if valgrind is None:
         pytest.fail("valgrind not found: install it (.ci/run does: apt-get install valgrind)")
-    proc = run(host, *options, steps=20, timeout=900,
-               wrapper=(valgrind, "--error-exitcode=99", f"--suppressions={SUPPRESSIONS}"))
+    proc = run(
+        host,
+        *options,
+        steps=20,
+        timeout=900,
+        wrapper=(valgrind, "--error-exitcode=99", f"--suppressions={SUPPRESSIONS}"),
+    )
     assert proc.returncode == 0, proc.stderr
     assert "importer: done" in proc.stderr
     assert "Invalid read" not in proc.stderr and "Invalid write" not in proc.stderr
@@ -185,15 +216,16 @@ def test_valgrind_finds_no_invalid_access(host, options):
 
 @pytest.mark.subprocess
 def test_a_python_host_releases_the_pythonfmu_states_at_exit(tmp_path):
-    code = ("import qcfmu.cosim.master as c, qcfmu.fmu.teardown as x\n"
-            "from qcfmu.core.road import RoadSpec\n"
-            "c.simulate(RoadSpec(), stop_time=0.01)\n"
-            "libs = x.pythonfmu_libraries()\n"
-            "assert sorted(p.rsplit('/', 1)[1] for p in libs) == "
-            "['libpythonfmu-export.so'] * 2, libs\n"
-            "print('ok')\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
+    code = (
+        "import qcfmu.cosim.master as c, qcfmu.fmu.teardown as x\n"
+        "from qcfmu.core.road import RoadSpec\n"
+        "c.simulate(RoadSpec(), stop_time=0.01)\n"
+        "libs = x.pythonfmu_libraries()\n"
+        "assert sorted(p.rsplit('/', 1)[1] for p in libs) == "
+        "['libpythonfmu-export.so'] * 2, libs\n"
+        "print('ok')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
 
 
@@ -207,6 +239,7 @@ def test_the_python_recorded_at_build_time_is_used(host, tmp_path, monkeypatch):
     with zipfile.ZipFile(car_fmu) as zf:
         zf.extractall(car)
     assert (car / "resources" / "qcfmu_python.txt").read_text().strip() == str(
-        Path(sys.executable).absolute())
-    env = host_environment(PATH="/nonexistent")            # no python3 on PATH at all
+        Path(sys.executable).absolute()
+    )
+    env = host_environment(PATH="/nonexistent")  # no python3 on PATH at all
     assert_clean(run(host, steps=5, car=car, env=env))

@@ -23,8 +23,10 @@ def worst(a, b, names=DISPLACEMENTS):
 def cosim(road, law, car=None, h=1e-3, stop=None, **ctrl):
     car = car_parameters(car)
     c = controller_parameters({"law": law, **ctrl})
-    net = nw.from_system(S.QUARTER_CAR_CONTROLLED, {"car": car, "road": road.fmu_parameters(),
-                                                    "controller": nw.controller_values(c, car)})
+    net = nw.from_system(
+        S.QUARTER_CAR_CONTROLLED,
+        {"car": car, "road": road.fmu_parameters(), "controller": nw.controller_values(c, car)},
+    )
     record = {n: f"car.{n}" for n in (*DISPLACEMENTS, "a_s", "v_s", "v_u")}
     record.update(F_act="controller.F_act", damper_c="controller.damper_c")
     with nw.Master(net) as m:
@@ -35,10 +37,11 @@ def test_skyhook_cosim_equals_the_sampled_data_loop_to_round_off():
     r = cosim(BUMP, "skyhook-active")
     sd = cl.sampled(BUMP, BUMP.default_stop_time, 1e-3, None, {"law": "skyhook-active"})
     assert worst(r, sd) <= 1e-9
-    assert float(np.max(np.abs(r["F_act"] - sd["F_act"]))) <= 1e-6   # N
+    assert float(np.max(np.abs(r["F_act"] - sd["F_act"]))) <= 1e-6  # N
     # The true road (not sampled) differs by the car's road hold only: O(h^3), small.
-    sde = cl.sampled(BUMP, BUMP.default_stop_time, 1e-3, None, {"law": "skyhook-active"},
-                     road_hold="exact")
+    sde = cl.sampled(
+        BUMP, BUMP.default_stop_time, 1e-3, None, {"law": "skyhook-active"}, road_hold="exact"
+    )
     assert 1e-10 < worst(r, sde) < 1e-7
 
 
@@ -75,7 +78,7 @@ def test_switching_solvers_agree_and_match_the_linear_loop():
     lin = cl.continuous(BUMP, t, None, {"law": "skyhook-active"})
     ex = cl.switching(BUMP, t, None, {"law": "skyhook-active"})
     assert worst(ex, lin) <= 1e-12
-    sat = {"law": "skyhook-active", "F_max": 400.0}     # saturates: events at +-F_max
+    sat = {"law": "skyhook-active", "F_max": 400.0}  # saturates: events at +-F_max
     a = cl.switching(BUMP, t, None, sat)
     b = cl.switching(BUMP, t, None, sat, method="dop853")
     assert a.meta["events"] >= 2 and worst(a, b) <= 1e-10
@@ -110,5 +113,7 @@ def test_validate_reports_the_closed_loop_order():
     assert r.passed and r.sampled_error <= 1e-9
     assert 0.95 < r.observed_order < 1.05
     report = validate.ValidationReport([], 1e-3, closed_loop=[r])
-    assert "skyhook-active bump" in report.text() and report.to_dict()["closed_loop"][0][
-        "observed_order"] == r.observed_order
+    assert (
+        "skyhook-active bump" in report.text()
+        and report.to_dict()["closed_loop"][0]["observed_order"] == r.observed_order
+    )

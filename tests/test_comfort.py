@@ -30,15 +30,22 @@ def sine(f, T, A=1.0, fs=FS, phase=0.0):
 
 # ------------------------------------------------------------ analog weighting
 
+
 def test_wk_at_6_31_hz_is_iso_8041_value():
     assert comfort.analog_magnitude("Wk", 6.31) == pytest.approx(1.054, rel=5e-3)
 
 
-@pytest.mark.parametrize("name, f, value", [
-    # ISO 2631-1 Table 3 (x1000) at the exact third-octave frequencies 10^(n/10)
-    ("Wk", 1.0, 0.482), ("Wk", 10 ** 0.8, 1.054), ("Wk", 10.0, 0.988),
-    ("Wd", 1.0, 1.011), ("Wd", 10.0, 0.202),
-])
+@pytest.mark.parametrize(
+    "name, f, value",
+    [
+        # ISO 2631-1 Table 3 (x1000) at the exact third-octave frequencies 10^(n/10)
+        ("Wk", 1.0, 0.482),
+        ("Wk", 10**0.8, 1.054),
+        ("Wk", 10.0, 0.988),
+        ("Wd", 1.0, 1.011),
+        ("Wd", 10.0, 0.202),
+    ],
+)
 def test_iso_table_values(name, f, value):
     assert comfort.analog_magnitude(name, f) == pytest.approx(value, rel=5e-3)
 
@@ -56,12 +63,13 @@ def test_analog_cascade_structure():
 
 # ------------------------------------------------------------ digital weighting
 
+
 @pytest.mark.parametrize("name", NAMES)
 def test_digital_magnitude_matches_analog_0_5_to_80_hz(name):
     hd = np.abs(comfort.digital_response(name, FS, BAND_F))
     ha = comfort.analog_magnitude(name, BAND_F)
     err = np.max(np.abs(hd / ha - 1))
-    assert err < 2.5e-4                      # 0.025 % (the brief asks 1 %)
+    assert err < 2.5e-4  # 0.025 % (the brief asks 1 %)
     assert 20 * math.log10(1 + err) < 0.0025  # dB
 
 
@@ -90,7 +98,7 @@ def test_digital_magnitude_is_analog_at_mapped_frequency(name, fs):
     assert np.max(np.abs(hd / ha - 1)) < 1e-6
     x = np.pi * np.array([10.0, 80.0]) / fs
     ratio = comfort.mapped_frequency(x * fs / np.pi, fs) / (x * fs / np.pi) - 1
-    assert ratio == pytest.approx(-x ** 4 / 30, rel=0.2, abs=1e-12)
+    assert ratio == pytest.approx(-(x**4) / 30, rel=0.2, abs=1e-12)
 
 
 def test_digital_filter_is_stable_and_has_unit_delay():
@@ -114,6 +122,7 @@ def test_low_sample_rate_record_rejected():
 
 
 # ------------------------------------------------------------ time domain
+
 
 def _fit_sine(t, y, f):
     """Amplitude and phase of the f-component of y (least squares)."""
@@ -167,26 +176,28 @@ def test_steady_sine_crest_factor_and_mtvv(f):
     # running mean of sin^2 over tau = 1 s peaks at 1/2 + |sin(w tau)| / (2 w tau)
     wt = 2 * np.pi * f * 1.0
     B = comfort.analog_magnitude("Wk", f)
-    assert m["mtvv"] == pytest.approx(B / math.sqrt(2) * math.sqrt(1 + abs(math.sin(wt)) / wt), rel=1e-3)
+    assert m["mtvv"] == pytest.approx(
+        B / math.sqrt(2) * math.sqrt(1 + abs(math.sin(wt)) / wt), rel=1e-3
+    )
     assert m["vdv"] == pytest.approx((3 * 4.0 / 8) ** 0.25 * math.sqrt(2) * m["a_w"], rel=5e-3)
     assert not m["crest_warning"]
 
 
 def test_metric_definitions_on_known_weighted_signals():
     fs = 1000.0
-    c = np.full(3000, 0.7)                     # constant 0.7 m/s2 for 3 s
+    c = np.full(3000, 0.7)  # constant 0.7 m/s2 for 3 s
     m = comfort.weighted_metrics(c, fs)
     assert m["a_w"] == pytest.approx(0.7)
-    assert m["vdv"] == pytest.approx(0.7 * 3.0 ** 0.25)
+    assert m["vdv"] == pytest.approx(0.7 * 3.0**0.25)
     assert m["mtvv"] == pytest.approx(0.7)
     assert m["crest_factor"] == pytest.approx(1.0)
-    burst = np.zeros(10000)                    # 10 s, a 1 s burst of 2 m/s2 at 4..5 s
+    burst = np.zeros(10000)  # 10 s, a 1 s burst of 2 m/s2 at 4..5 s
     burst[4000:5000] = 2.0
     m = comfort.weighted_metrics(burst, fs)
     assert m["a_w"] == pytest.approx(2.0 / math.sqrt(10))
     assert m["mtvv"] == pytest.approx(2.0)
     assert m["mtvv_time"] == pytest.approx(5.0)
-    assert m["vdv"] == pytest.approx(2.0)       # (16 * 1 s)^(1/4)
+    assert m["vdv"] == pytest.approx(2.0)  # (16 * 1 s)^(1/4)
     assert m["mtvv_window"] == pytest.approx(1.0)
 
 
@@ -225,7 +236,7 @@ def test_short_record_mtvv_is_whole_record_rms():
 def test_crest_factor_warning_for_shock():
     t = np.arange(10000) / FS
     a = np.zeros_like(t)
-    a[5000] = 100.0                           # a single-sample spike
+    a[5000] = 100.0  # a single-sample spike
     with pytest.warns(comfort.CrestFactorWarning, match="crest factor .* exceeds 9"):
         m = comfort.comfort_metrics(t, a, "Wk")
     assert m["crest_factor"] > 9 and m["crest_warning"]
@@ -265,26 +276,30 @@ def test_metrics_scale_with_amplitude(seed, k, n):
 
 # ------------------------------------------------------------ comfort bands
 
-@pytest.mark.parametrize("a_w, bands", [
-    (0.0, ["not uncomfortable"]),
-    (0.3149, ["not uncomfortable"]),
-    (0.315, ["a little uncomfortable"]),
-    (0.4999, ["a little uncomfortable"]),
-    (0.5, ["a little uncomfortable", "fairly uncomfortable"]),
-    (0.63, ["a little uncomfortable", "fairly uncomfortable"]),
-    (0.6301, ["fairly uncomfortable"]),
-    (0.8, ["fairly uncomfortable", "uncomfortable"]),
-    (1.0, ["fairly uncomfortable", "uncomfortable"]),
-    (1.0001, ["uncomfortable"]),
-    (1.25, ["uncomfortable", "very uncomfortable"]),
-    (1.6, ["uncomfortable", "very uncomfortable"]),
-    (1.6001, ["very uncomfortable"]),
-    (2.0, ["very uncomfortable"]),
-    (2.0001, ["very uncomfortable", "extremely uncomfortable"]),
-    (2.5, ["very uncomfortable", "extremely uncomfortable"]),
-    (2.5001, ["extremely uncomfortable"]),
-    (50.0, ["extremely uncomfortable"]),
-])
+
+@pytest.mark.parametrize(
+    "a_w, bands",
+    [
+        (0.0, ["not uncomfortable"]),
+        (0.3149, ["not uncomfortable"]),
+        (0.315, ["a little uncomfortable"]),
+        (0.4999, ["a little uncomfortable"]),
+        (0.5, ["a little uncomfortable", "fairly uncomfortable"]),
+        (0.63, ["a little uncomfortable", "fairly uncomfortable"]),
+        (0.6301, ["fairly uncomfortable"]),
+        (0.8, ["fairly uncomfortable", "uncomfortable"]),
+        (1.0, ["fairly uncomfortable", "uncomfortable"]),
+        (1.0001, ["uncomfortable"]),
+        (1.25, ["uncomfortable", "very uncomfortable"]),
+        (1.6, ["uncomfortable", "very uncomfortable"]),
+        (1.6001, ["very uncomfortable"]),
+        (2.0, ["very uncomfortable"]),
+        (2.0001, ["very uncomfortable", "extremely uncomfortable"]),
+        (2.5, ["very uncomfortable", "extremely uncomfortable"]),
+        (2.5001, ["extremely uncomfortable"]),
+        (50.0, ["extremely uncomfortable"]),
+    ],
+)
 def test_comfort_band_edges_and_overlaps(a_w, bands):
     assert comfort.comfort_bands(a_w) == bands
 
@@ -305,35 +320,43 @@ def test_comfort_bands_reject_bad_a_w(bad):
 
 def test_comfort_metrics_reports_bands():
     t, a = sine(6.31, 20.0, A=0.9 * math.sqrt(2) / comfort.analog_magnitude("Wk", 6.31))
-    m = comfort.comfort_metrics(t, a)      # a_w ~ 0.9 m/s2
+    m = comfort.comfort_metrics(t, a)  # a_w ~ 0.9 m/s2
     assert m["a_w"] == pytest.approx(0.9, rel=1e-2)
     assert m["comfort"] == ["fairly uncomfortable", "uncomfortable"]
 
 
 # ------------------------------------------------------------ bad input
 
+
 def test_non_uniform_time_rejected():
     t = np.arange(2000) / FS
     t_bad = t.copy()
-    t_bad[700] += 1e-5 * 1e-3                 # 1e-5 relative jitter
+    t_bad[700] += 1e-5 * 1e-3  # 1e-5 relative jitter
     with pytest.raises(ValueError, match=r"not uniformly sampled.*index 70[01].*at most 1e-06"):
         comfort.comfort_metrics(t_bad, np.sin(t))
     t_ok = t.copy()
-    t_ok[700] += 1e-8 * 1e-3                  # within tolerance
+    t_ok[700] += 1e-8 * 1e-3  # within tolerance
     comfort.comfort_metrics(t_ok, np.sin(t))
 
 
-@pytest.mark.parametrize("time, accel, match", [
-    (np.arange(3) / FS, np.zeros(3), r"3 samples; at least 4"),
-    (np.arange(10)[::-1] / FS, np.zeros(10), "strictly increasing"),
-    (np.r_[0.0, 0.0, np.arange(2, 10)] / FS, np.zeros(10), "strictly increasing"),
-    (np.r_[np.arange(9) / FS, np.nan], np.zeros(10), r"time contains 1 non-finite"),
-    (np.arange(10) / FS, np.r_[np.zeros(5), np.nan, np.zeros(4)], r"accel contains 1 non-finite.*index 5"),
-    (np.arange(10) / FS, np.r_[np.zeros(9), np.inf], "accel contains 1 non-finite"),
-    (np.arange(10) / FS, np.zeros(9), "accel has 9 samples but time has 10"),
-    (np.arange(10) / FS, np.zeros((10, 2)), "1-D"),
-    (np.arange(10) / FS, ["a"] * 10, "1-D array of numbers"),
-])
+@pytest.mark.parametrize(
+    "time, accel, match",
+    [
+        (np.arange(3) / FS, np.zeros(3), r"3 samples; at least 4"),
+        (np.arange(10)[::-1] / FS, np.zeros(10), "strictly increasing"),
+        (np.r_[0.0, 0.0, np.arange(2, 10)] / FS, np.zeros(10), "strictly increasing"),
+        (np.r_[np.arange(9) / FS, np.nan], np.zeros(10), r"time contains 1 non-finite"),
+        (
+            np.arange(10) / FS,
+            np.r_[np.zeros(5), np.nan, np.zeros(4)],
+            r"accel contains 1 non-finite.*index 5",
+        ),
+        (np.arange(10) / FS, np.r_[np.zeros(9), np.inf], "accel contains 1 non-finite"),
+        (np.arange(10) / FS, np.zeros(9), "accel has 9 samples but time has 10"),
+        (np.arange(10) / FS, np.zeros((10, 2)), "1-D"),
+        (np.arange(10) / FS, ["a"] * 10, "1-D array of numbers"),
+    ],
+)
 def test_bad_input_rejected(time, accel, match):
     with pytest.raises(ValueError, match=match):
         comfort.comfort_metrics(time, accel)
@@ -341,8 +364,11 @@ def test_bad_input_rejected(time, accel, match):
 
 def test_unknown_weighting_suggests_nearest():
     t, a = sine(5.0, 1.0)
-    with pytest.raises(ParameterError, match=r"unknown frequency weighting 'wk'; did you mean Wk\? "
-                                             r"\(valid: Wk, Wd, Wb\)"):
+    with pytest.raises(
+        ParameterError,
+        match=r"unknown frequency weighting 'wk'; did you mean Wk\? "
+        r"\(valid: Wk, Wd, Wb\)",
+    ):
         comfort.comfort_metrics(t, a, "wk")
     with pytest.raises(ParameterError, match="valid: Wk, Wd, Wb"):
         comfort.weighted(t, a, "Wx")
@@ -350,6 +376,7 @@ def test_unknown_weighting_suggests_nearest():
 
 
 # ------------------------------------------------------------ CLI
+
 
 def _parser():
     return build_parser()
@@ -398,7 +425,7 @@ def test_cli_json_crest_warning_and_nan(tmp_path, capsys):
     path = tmp_path / "spike.csv"
     write_csv_atomic(path, {"time": t, "a": spike, "zero": np.zeros_like(t)})
     with warnings.catch_warnings():
-        warnings.simplefilter("error")         # the CLI reports, does not leak, the warning
+        warnings.simplefilter("error")  # the CLI reports, does not leak, the warning
         assert _run(["comfort", str(path), "--signal", "a", "--json"]) == 0
         obj = json.loads(capsys.readouterr().out)
         assert obj["crest_warning"] is True and obj["crest_factor"] > 9 and obj["warnings"]
@@ -423,15 +450,19 @@ def test_cli_errors(run_csv, tmp_path):
     write_csv_atomic(notime, {"t": np.arange(10.0), "a": np.zeros(10)})
     with pytest.raises(ValueError, match="no 'time' column"):
         _run(["comfort", str(notime), "--signal", "a"])
-    with pytest.raises(SystemExit):                 # --signal is required
+    with pytest.raises(SystemExit):  # --signal is required
         _parser().parse_args(["comfort", str(path)])
 
 
 @pytest.mark.slow
 def test_cli_subprocess(run_csv):
     path, t, a = run_csv
-    r = subprocess.run([sys.executable, "-m", "qcfmu", "comfort", str(path), "--signal", "a_h", "--json"],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "qcfmu", "comfort", str(path), "--signal", "a_h", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     obj = json.loads(r.stdout)
     assert obj["a_w"] == pytest.approx(comfort.comfort_metrics(t, a)["a_w"], rel=1e-12)

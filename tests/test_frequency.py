@@ -30,7 +30,7 @@ def test_response_matches_direct_solve(params):
     for i, s in enumerate(("z_h", "z_b", "z_s", "z_u")):
         np.testing.assert_allclose(fr.G[s], X[:, i], rtol=1e-10, atol=0)
     # the head acceleration is -w^2 times the head displacement
-    np.testing.assert_allclose(fr.G["a_h"], -(2 * math.pi * f) ** 2 * X[:, 0], rtol=1e-9)
+    np.testing.assert_allclose(fr.G["a_h"], -((2 * math.pi * f) ** 2) * X[:, 0], rtol=1e-9)
     # far below the modes every body follows the road
     slow = frequency.response(params, [1e-3])
     for s in ("z_h", "z_b", "z_s", "z_u"):
@@ -42,7 +42,7 @@ def test_phase_is_unwrapped_and_lags():
     fr = frequency.response()
     for s in ("z_h", "z_b", "z_s", "z_u"):
         ph = fr.phase(s)
-        assert np.all(np.abs(np.diff(ph)) < 30.0)       # no 360-degree jumps
+        assert np.all(np.abs(np.diff(ph)) < 30.0)  # no 360-degree jumps
     # the head lags the road by more than 360 degrees at 80 Hz (four bodies, one zero each)
     assert fr.phase("z_h")[-1] < -360.0
 
@@ -123,8 +123,10 @@ def test_fmu_sine_dwell_matches_exact_curve():
 
 def test_cli_frf(tmp_path, capsys):
     out = tmp_path / "frf"
-    assert cli.main(["frf", "--out", str(out), "--frequencies", "0.5:40:30",
-                     "--param", "K_s=10000"]) == 0
+    assert (
+        cli.main(["frf", "--out", str(out), "--frequencies", "0.5:40:30", "--param", "K_s=10000"])
+        == 0
+    )
     table = read_csv(out / "frf.csv")
     cols = ["frequency"] + [f"{s}_{k}" for s in frequency.SIGNALS for k in ("gain", "phase")]
     assert list(table) == cols and table["frequency"].size == 30

@@ -37,8 +37,11 @@ CASE_PARAMS = {"C_s": 3000.0}
 def host_environment() -> dict:
     """A plain user's environment: no PYTHON* variables, no LD_PRELOAD; this test's Python
     (which has numpy) first on PATH."""
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("PYTHON", "QCFMU_")) and k != "LD_PRELOAD"}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith(("PYTHON", "QCFMU_")) and k != "LD_PRELOAD"
+    }
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     return env
 
@@ -48,8 +51,14 @@ def run(args, cwd=None, timeout=300):
     into a folder it never removes) go to a folder removed afterwards."""
     with tempfile.TemporaryDirectory(prefix="qcfmu_host_tmp_") as tmp:
         env = {**host_environment(), "TMPDIR": tmp, "TMP": tmp, "TEMP": tmp}
-        return subprocess.run([str(a) for a in args], cwd=cwd, env=env, text=True,
-                              capture_output=True, timeout=timeout)
+        return subprocess.run(
+            [str(a) for a in args],
+            cwd=cwd,
+            env=env,
+            text=True,
+            capture_output=True,
+            timeout=timeout,
+        )
 
 
 # -- Ecos ---------------------------------------------------------------------------------------
@@ -65,16 +74,22 @@ def ecos(tmp_path_factory) -> Path:
         (dest / name).chmod(stat.S_IRWXU | stat.S_IRGRP | stat.S_IXGRP)
     ldd = subprocess.run(["ldd", str(dest / "ecos")], capture_output=True, text=True).stdout
     if "not found" in ldd:
-        pytest.fail("Ecos cannot start: " + "; ".join(
-            line.strip() for line in ldd.splitlines() if "not found" in line)
-            + " (on Debian: apt-get install libtbb12; .ci/run does)")
+        pytest.fail(
+            "Ecos cannot start: "
+            + "; ".join(line.strip() for line in ldd.splitlines() if "not found" in line)
+            + " (on Debian: apt-get install libtbb12; .ci/run does)"
+        )
     return dest / "ecos"
 
 
 @pytest.fixture(scope="module")
 def case_ssp(tmp_path_factory) -> Path:
-    return ssp.export_ssp(tmp_path_factory.mktemp("ssp") / "case.ssp", road=CASE_ROAD,
-                          params=CASE_PARAMS, stop_time=1.0)
+    return ssp.export_ssp(
+        tmp_path_factory.mktemp("ssp") / "case.ssp",
+        road=CASE_ROAD,
+        params=CASE_PARAMS,
+        stop_time=1.0,
+    )
 
 
 def read_ecos_csv(path: Path) -> dict[str, np.ndarray]:
@@ -87,8 +102,10 @@ def read_ecos_csv(path: Path) -> dict[str, np.ndarray]:
 
 def ecos_simulate(ecos, ssp_path, cwd, *options):
     shutil.copy(ssp_path, cwd / "case.ssp")
-    return run([ecos, "simulate", "--path", "case.ssp", "--stepSize", H, "--stopTime", 1,
-                *options], cwd=cwd)
+    return run(
+        [ecos, "simulate", "--path", "case.ssp", "--stepSize", H, "--stopTime", 1, *options],
+        cwd=cwd,
+    )
 
 
 @pytest.mark.subprocess
@@ -97,7 +114,7 @@ def test_ecos_command_line_runs_the_ssp_case(ecos, case_ssp, tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     out = read_ecos_csv(tmp_path / "case.csv")
     t = out["time"]
-    assert len(t) == 1000 and t[-1] == pytest.approx(0.999)   # Ecos logs before each step
+    assert len(t) == 1000 and t[-1] == pytest.approx(0.999)  # Ecos logs before each step
     assert np.all(out["car::C_s"] == 3000.0) and np.all(out["road::height"] == 0.05)
     ref = reference.solve(CASE_ROAD, t, CASE_PARAMS)
     # Ecos writes 6 decimals: 5e-7 m of rounding; the run itself is ~1e-9 m off
@@ -119,8 +136,20 @@ def test_ecos_without_a_parameter_set_runs_the_fmu_defaults(ecos, case_ssp, tmp_
 def test_ecos_command_line_exits_cleanly_twenty_times(ecos, tmp_path):
     shutil.copy(Path(CAR_FMU).parent / ssp.DEFAULT_SSP_NAME, tmp_path / "case.ssp")
     for _ in range(20):
-        proc = run([ecos, "simulate", "--path", "case.ssp", "--stepSize", H, "--stopTime",
-                    0.05, "--noCsv"], cwd=tmp_path)
+        proc = run(
+            [
+                ecos,
+                "simulate",
+                "--path",
+                "case.ssp",
+                "--stepSize",
+                H,
+                "--stopTime",
+                0.05,
+                "--noCsv",
+            ],
+            cwd=tmp_path,
+        )
         assert proc.returncode == 0, proc.stdout + proc.stderr
         assert "corrupted" not in proc.stderr and "Segmentation" not in proc.stderr
 
@@ -152,7 +181,7 @@ def test_ecos_python_api_matches_the_reference(tmp_path):
     assert proc.returncode == 0, proc.stderr
     rows = np.array(json.loads(proc.stdout.splitlines()[-1])["rows"])
     ref = reference.solve(RoadSpec(), rows[:, 0])
-    assert np.max(np.abs(rows[:, 1] - ref["z_h"])) < 1e-7          # ~2.5e-9 here
+    assert np.max(np.abs(rows[:, 1] - ref["z_h"])) < 1e-7  # ~2.5e-9 here
     assert np.max(np.abs(rows[:, 1])) > 1e-2
 
 
@@ -194,8 +223,16 @@ def test_an_fmucontainer_of_both_fmus_runs_in_fmpy(tmp_path):
     for fmu in (CAR_FMU, ROAD_FMU):
         shutil.copy(fmu, tmp_path)
     (tmp_path / "QuarterCarOnBump.csv").write_text(CONTAINER_CSV)
-    proc = run(["fmucontainer", "-container", f"QuarterCarOnBump.csv:{H}", "-no-auto-output",
-                "-no-auto-input"], cwd=tmp_path)
+    proc = run(
+        [
+            "fmucontainer",
+            "-container",
+            f"QuarterCarOnBump.csv:{H}",
+            "-no-auto-output",
+            "-no-auto-input",
+        ],
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     container = tmp_path / "QuarterCarOnBump.fmu"
     assert container.is_file(), proc.stdout + proc.stderr
@@ -205,7 +242,7 @@ def test_an_fmucontainer_of_both_fmus_runs_in_fmpy(tmp_path):
     t, z_h = np.array(out["time"]), np.array(out["z_h"])
     assert len(t) == 1001
     ref = reference.solve(RoadSpec(), t)
-    assert np.max(np.abs(z_h - ref["z_h"])) < 1e-7                # ~2.5e-9 here
+    assert np.max(np.abs(z_h - ref["z_h"])) < 1e-7  # ~2.5e-9 here
     assert np.max(np.abs(z_h)) > 1e-2
 
 

@@ -27,9 +27,18 @@ def examples() -> list[tuple[str, str]]:
 
 def test_the_page_has_an_example_for_each_tool():
     text = "\n".join(code for _, code in examples())
-    for needle in ("output_interval=", "dtype=[(\"time\"", "debug_logging=True", "ecos simulate",
-                   "EcosSimulation(", "fmutool -input", "fmucontainer -container",
-                   "tests/c/importer.c", "export_ssp(", "--parameterSet case"):
+    for needle in (
+        "output_interval=",
+        'dtype=[("time"',
+        "debug_logging=True",
+        "ecos simulate",
+        "EcosSimulation(",
+        "fmutool -input",
+        "fmucontainer -container",
+        "tests/c/importer.c",
+        "export_ssp(",
+        "--parameterSet case",
+    ):
         assert needle in text, needle
 
 
@@ -38,8 +47,11 @@ def test_the_page_has_an_example_for_each_tool():
 def test_every_example_runs(tmp_path):
     shutil.copytree(ROOT / "fmus", tmp_path / "fmus")
     shutil.copytree(ROOT / "tests" / "c", tmp_path / "tests" / "c")
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("PYTHON", "QCFMU_")) and k != "LD_PRELOAD"}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith(("PYTHON", "QCFMU_")) and k != "LD_PRELOAD"
+    }
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     outputs = []
     for i, (kind, code) in enumerate(examples()):
@@ -47,13 +59,16 @@ def test_every_example_runs(tmp_path):
             args = [sys.executable, "-c", code]
         else:
             args = ["bash", "-euo", "pipefail", "-c", code]
-        proc = subprocess.run(args, cwd=tmp_path, env=env, text=True, capture_output=True,
-                              timeout=600)
-        assert proc.returncode == 0, f"example {i + 1} ({kind}):\n{code}\n{proc.stdout}\n{proc.stderr}"
+        proc = subprocess.run(
+            args, cwd=tmp_path, env=env, text=True, capture_output=True, timeout=600
+        )
+        assert proc.returncode == 0, (
+            f"example {i + 1} ({kind}):\n{code}\n{proc.stdout}\n{proc.stderr}"
+        )
         outputs.append(proc.stdout)
     text = "\n".join(outputs)
-    assert "1001 0.001" in text                           # fmpy: output_interval counts
+    assert "1001 0.001" in text  # fmpy: output_interval counts
     assert "rows instead of 11" in text and "C_s = -5.0 is outside its allowed range" in text
-    assert (tmp_path / "QuarterCarOnBump.fmu").is_file()        # the container
+    assert (tmp_path / "QuarterCarOnBump.fmu").is_file()  # the container
     assert (tmp_path / "QuarterCarOnBump.csv").is_file() and (tmp_path / "run.txt").is_file()
     assert (tmp_path / "case.csv").is_file()

@@ -26,18 +26,23 @@ def drawn(monkeypatch):
 
 
 def test_convergence_ticks_are_plain_ms_and_the_legend_is_outside(drawn, tmp_path):
-    results = [SimpleNamespace(orders={h: 1e-9 * (h / 1e-3) ** 3 * k for h in (5e-4, 1e-3, 2e-3)},
-                               observed_order=3.0, case=SimpleNamespace(name=f"case {k}"))
-               for k in (1, 2)]
+    results = [
+        SimpleNamespace(
+            orders={h: 1e-9 * (h / 1e-3) ** 3 * k for h in (5e-4, 1e-3, 2e-3)},
+            observed_order=3.0,
+            case=SimpleNamespace(name=f"case {k}"),
+        )
+        for k in (1, 2)
+    ]
     plots.convergence(SimpleNamespace(results=results), tmp_path / "c.png")
     (fig,) = drawn
     ax = fig.axes[0]
     assert [t.get_text() for t in ax.get_xticklabels()] == ["0.5", "1", "2"]
     legend = ax.get_legend()
-    assert legend.get_bbox_to_anchor().x0 >= ax.get_window_extent().x1 - 1    # right of the axes
+    assert legend.get_bbox_to_anchor().x0 >= ax.get_window_extent().x1 - 1  # right of the axes
     guides = [ln for ln in ax.get_lines() if "guide" in (ln.get_label() or "")]
     hs = sorted(results[0].orders)
-    lowest = [min(r.orders[h] for r in results) for h in hs]            # per step
+    lowest = [min(r.orders[h] for r in results) for h in hs]  # per step
     assert guides and all(y < lo for ln in guides for y, lo in zip(ln.get_ydata(), lowest))
 
 
@@ -53,15 +58,16 @@ def test_roughness_figure_shows_tire_deflection_in_mm(drawn, tmp_path):
     roughness._figure(summ, [1], tmp_path / "r.png", "Wk", 2)
     (fig,) = drawn
     assert "[mm]" in fig.axes[1].get_ylabel()
-    assert max(fig.axes[1].get_lines()[0].get_ydata()) == pytest.approx(3.0)   # 0.003 m
+    assert max(fig.axes[1].get_lines()[0].get_ydata()) == pytest.approx(3.0)  # 0.003 m
     labels = [t.get_text() for t in fig.axes[1].get_yticklabels() if t.get_text()]
     assert labels and not any("10^" in t or "times" in t for t in labels)
 
 
 def test_validation_figure_shows_the_worst_case_by_name(monkeypatch, tmp_path):
     titles = []
-    monkeypatch.setattr(plots, "validation_timeseries",
-                        lambda sim, ref, title, path: titles.append(title) or path)
+    monkeypatch.setattr(
+        plots, "validation_timeseries", lambda sim, ref, title, path: titles.append(title) or path
+    )
     monkeypatch.setattr(plots, "convergence", lambda report, path: path)
     cases = validate.default_cases(quick=True)[:3]
     report = validate.run_validation(out_dir=tmp_path, cases=cases, quick=True, progress=False)

@@ -38,13 +38,14 @@ from fmpy.fmi2 import fmi2Integer, fmi2Real
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from qcfmu.cosim import master as cosim
+from helpers import CAR_VR, DISCARD, OK, max_error, vrs
+from helpers import reals as _reals
 from qcfmu import reference
-from qcfmu.fmu.interface import QUARTER_CAR
-from qcfmu.core.parameters import (CAR_PARAMETERS, ROAD_PARAMETERS, ParameterError, car_parameters)
-from qcfmu.results import COLUMNS
+from qcfmu.core.parameters import CAR_PARAMETERS, ROAD_PARAMETERS, ParameterError, car_parameters
 from qcfmu.core.road import RoadSpec
-from helpers import CAR_VR, DISCARD, OK, max_error, reals as _reals, vrs
+from qcfmu.cosim import master as cosim
+from qcfmu.fmu.interface import QUARTER_CAR
+from qcfmu.results import COLUMNS
 
 # A numpy warning inside an FMU (it shares this interpreter) is a failure here: under this
 # filter it would surface as an "internal error" fault instead of a clear message.
@@ -52,8 +53,11 @@ pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 
 CHECKED = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 H = 1e-3
-_BASE = settings(deadline=None, database=None,
-                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+_BASE = settings(
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 
 
 def examples(n: int) -> settings:
@@ -71,15 +75,23 @@ def log_uniform(lo, hi):
 
 # -- 1. the paper's range: the validation tolerance ------------------------------------------
 
+
 @st.composite
 def paper_cases(draw):
     profile = draw(st.sampled_from(["bump", "pothole", "step", "trapezoid"]))
     L = draw(st.floats(1.0, 3.7))
-    road = RoadSpec.from_kmh(draw(st.floats(5.0, 40.0)), profile=profile, length=L,
-                             height=draw(st.floats(0.01, 0.1)), distance=draw(st.floats(0.0, 2.0)),
-                             ramp=draw(st.floats(0.1, 0.5)) * L if profile == "trapezoid" else None)
-    params = {"K_s": draw(st.sampled_from([2500.0, 10000.0, 20000.0]) | st.floats(2500, 20000)),
-              "C_s": draw(st.floats(500.0, 3000.0))}
+    road = RoadSpec.from_kmh(
+        draw(st.floats(5.0, 40.0)),
+        profile=profile,
+        length=L,
+        height=draw(st.floats(0.01, 0.1)),
+        distance=draw(st.floats(0.0, 2.0)),
+        ramp=draw(st.floats(0.1, 0.5)) * L if profile == "trapezoid" else None,
+    )
+    params = {
+        "K_s": draw(st.sampled_from([2500.0, 10000.0, 20000.0]) | st.floats(2500, 20000)),
+        "C_s": draw(st.floats(500.0, 3000.0)),
+    }
     return road, params
 
 
@@ -101,17 +113,30 @@ damping = st.just(0.0) | log_uniform(1.0, 1e5)
 
 @st.composite
 def wide_cases(draw):
-    params = {"M_h": draw(log_uniform(1, 1e3)), "M_b": draw(log_uniform(1, 1e3)),
-              "M_s": draw(log_uniform(1, 1e4)), "M_u": draw(log_uniform(1, 1e3)),
-              "K_p": draw(log_uniform(1e2, 1e7)), "K_c": draw(log_uniform(1e2, 1e7)),
-              "K_s": draw(log_uniform(1e2, 1e7)), "K_t": draw(log_uniform(1e3, 1e7)),
-              "C_p": draw(damping), "C_c": draw(damping), "C_s": draw(damping)}
+    params = {
+        "M_h": draw(log_uniform(1, 1e3)),
+        "M_b": draw(log_uniform(1, 1e3)),
+        "M_s": draw(log_uniform(1, 1e4)),
+        "M_u": draw(log_uniform(1, 1e3)),
+        "K_p": draw(log_uniform(1e2, 1e7)),
+        "K_c": draw(log_uniform(1e2, 1e7)),
+        "K_s": draw(log_uniform(1e2, 1e7)),
+        "K_t": draw(log_uniform(1e3, 1e7)),
+        "C_p": draw(damping),
+        "C_c": draw(damping),
+        "C_s": draw(damping),
+    }
     profile = draw(st.sampled_from(["bump", "pothole", "step", "trapezoid"]))
     L, v = draw(log_uniform(0.05, 50.0)), draw(log_uniform(0.1, 100.0))
-    assume(L / v <= 3.0)                      # bounded run time
-    road = RoadSpec(profile=profile, height=draw(log_uniform(1e-4, 1.0)), length=L, speed=v,
-                    distance=draw(st.floats(0.0, 1.0)),
-                    ramp=draw(st.floats(0.05, 0.5)) * L if profile == "trapezoid" else None)
+    assume(L / v <= 3.0)  # bounded run time
+    road = RoadSpec(
+        profile=profile,
+        height=draw(log_uniform(1e-4, 1.0)),
+        length=L,
+        speed=v,
+        distance=draw(st.floats(0.0, 1.0)),
+        ramp=draw(st.floats(0.05, 0.5)) * L if profile == "trapezoid" else None,
+    )
     return road, params
 
 
@@ -122,18 +147,19 @@ def test_wide_range_agrees_within_a_relative_tolerance(case):
     road, params = case
     try:
         sim = cosim.simulate(road, params, stop_time=road.t_leave + 0.3)
-    except cosim.FmuError as exc:             # a clear refusal is allowed, nothing else
+    except cosim.FmuError as exc:  # a clear refusal is allowed, nothing else
         assert "too stiff" in str(exc), exc
         return
     assert_finite(sim)
     ref = reference.solve(road, sim.time, params)
     wh = math.pi * road.speed / road.length * H
     smooth = road.profile in ("bump", "pothole")
-    tol = road.height * ((wh ** 3 if smooth else 0.0) + 1e-7)
+    tol = road.height * ((wh**3 if smooth else 0.0) + 1e-7)
     assert max_error(sim, ref, CHECKED) <= tol, (max_error(sim, ref, CHECKED), tol, wh)
 
 
 # -- 3. anywhere in the allowed ranges: finite values or a clear error ----------------------
+
 
 def in_range(spec):
     lo = spec.min if spec.min_inclusive else math.nextafter(spec.min, math.inf)
@@ -162,16 +188,18 @@ def test_anywhere_in_range_gives_finite_values_or_a_clear_error(case):
     params, road_kw = case
     try:
         road = RoadSpec(**road_kw)
-    except ParameterError as exc:             # crossed in under 1 us, never, or ramp rounds to 0
-        assert any(k in str(exc) for k in ("it must take at least", "too low",
-                                           "is outside its allowed range")), exc
+    except ParameterError as exc:  # crossed in under 1 us, never, or ramp rounds to 0
+        assert any(
+            k in str(exc)
+            for k in ("it must take at least", "too low", "is outside its allowed range")
+        ), exc
         event("road refused")
         return
     # the car rests until the wheel meets the profile: start just before (bounded run time)
     start = road.t_enter - 0.05 if 0.05 < road.t_enter < 1e6 else 0.0
     try:
         params = car_parameters(params)
-    except ParameterError as exc:             # in range one by one, but overflowing together
+    except ParameterError as exc:  # in range one by one, but overflowing together
         assert "overflow" in str(exc), exc
         event("car refused")
         return
@@ -187,13 +215,16 @@ def test_anywhere_in_range_gives_finite_values_or_a_clear_error(case):
 
 # -- 4. outside the ranges: always a clear error ------------------------------------------------
 
+
 def out_of_range(spec):
     below = spec.min if not spec.min_inclusive else math.nextafter(spec.min, -math.inf)
-    return (st.sampled_from([math.nan, math.inf, -math.inf, below,
-                             math.nextafter(spec.max, math.inf)])
-            | st.floats(max_value=below, allow_nan=False, allow_infinity=False)
-            | st.floats(min_value=math.nextafter(spec.max, math.inf), allow_nan=False,
-                        allow_infinity=False))
+    return (
+        st.sampled_from([math.nan, math.inf, -math.inf, below, math.nextafter(spec.max, math.inf)])
+        | st.floats(max_value=below, allow_nan=False, allow_infinity=False)
+        | st.floats(
+            min_value=math.nextafter(spec.max, math.inf), allow_nan=False, allow_infinity=False
+        )
+    )
 
 
 @st.composite
@@ -208,8 +239,10 @@ def test_out_of_range_car_parameter_is_always_a_clear_error(bad):
     spec, value = bad
     with pytest.raises(ParameterError) as err:
         car_parameters({spec.name: value})
-    assert f"parameter {spec.name} = {value!r} is outside its allowed range " \
-           f"{spec.range_text()}" in str(err.value)
+    assert (
+        f"parameter {spec.name} = {value!r} is outside its allowed range "
+        f"{spec.range_text()}" in str(err.value)
+    )
 
 
 @st.composite
@@ -228,6 +261,7 @@ def test_out_of_range_road_parameter_is_always_a_clear_error(bad):
 
 
 # -- 5. the FMU, through fmpy: out-of-range values and random call sequences -------------------
+
 
 @pytest.fixture(scope="module")
 def car(raw_car):
@@ -278,8 +312,11 @@ finite_or_not = st.floats() | st.sampled_from([0.0, 1e300, -1e300, 1e-300, 5e-32
 value_ref = st.integers(0, len(QUARTER_CAR) + 3) | st.just(2**32 - 1)
 call = st.one_of(
     st.tuples(st.just("setReal"), st.lists(value_ref, min_size=1, max_size=4), finite_or_not),
-    st.tuples(st.just("setInteger"), st.lists(value_ref, min_size=1, max_size=3),
-              st.integers(-2**31, 2**31 - 1)),
+    st.tuples(
+        st.just("setInteger"),
+        st.lists(value_ref, min_size=1, max_size=3),
+        st.integers(-(2**31), 2**31 - 1),
+    ),
     st.tuples(st.just("getReal"), st.lists(value_ref, min_size=0, max_size=5), st.none()),
     st.tuples(st.just("getInteger"), st.lists(value_ref, min_size=1, max_size=2), st.none()),
     st.tuples(st.just("doStep"), finite_or_not, finite_or_not),
@@ -297,7 +334,9 @@ def test_random_call_sequences_never_kill_the_fmu(car, calls):
         if kind == "setReal":
             st_ = _raw(car, "fmi2SetReal", _vrs(a), len(a), _reals([b] * len(a)))
         elif kind == "setInteger":
-            st_ = _raw(car, "fmi2SetInteger", _vrs(a), len(a), (fmi2Integer * len(a))(*[b] * len(a)))
+            st_ = _raw(
+                car, "fmi2SetInteger", _vrs(a), len(a), (fmi2Integer * len(a))(*[b] * len(a))
+            )
         elif kind == "getReal":
             st_ = _raw(car, "fmi2GetReal", _vrs(a), len(a), (fmi2Real * max(1, len(a)))())
         elif kind == "getInteger":
@@ -307,8 +346,12 @@ def test_random_call_sequences_never_kill_the_fmu(car, calls):
         elif kind == "setup":
             st_ = _raw(car, "fmi2SetupExperiment", 0, 0.0, a, 0, 0.0)
         else:
-            fn = {"enter": "fmi2EnterInitializationMode", "exit": "fmi2ExitInitializationMode",
-                  "terminate": "fmi2Terminate", "reset": "fmi2Reset"}[kind]
+            fn = {
+                "enter": "fmi2EnterInitializationMode",
+                "exit": "fmi2ExitInitializationMode",
+                "terminate": "fmi2Terminate",
+                "reset": "fmi2Reset",
+            }[kind]
             st_ = _raw(car, fn)
         assert st_ in (OK, DISCARD), (kind, a, b, st_, car.messages[-3:])
     assert not any("Fatal" in m or "internal error" in m for m in car.messages), car.messages

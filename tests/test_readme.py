@@ -15,8 +15,9 @@ def test_modes_table_matches_the_code():
     text = README.read_text()
     block = re.search(r"<!-- modes:start -->\n(.*?)\n<!-- modes:end -->", text, re.S)
     assert block, "README lacks the modes block"
-    assert block.group(1).strip() == reference.modes_markdown().strip(), \
+    assert block.group(1).strip() == reference.modes_markdown().strip(), (
         "README modes table is out of date: regenerate it with `qcfmu modes`"
+    )
 
 
 def test_parameter_table_matches_defaults():
@@ -53,9 +54,9 @@ def test_quoted_cosimulation_gaps_are_those_of_the_worst_case():
 
     for m in ("rms_a_h", "max_abs_z_h"):
         quoted = float(re.search(rf"<!-- gap:{m} -->([0-9.e+-]+)<!-- /gap -->", text).group(1))
-        assert quoted / 2 <= gap(m) <= quoted * 2, (m, quoted, gap(m))   # same size, not 1e-9
+        assert quoted / 2 <= gap(m) <= quoted * 2, (m, quoted, gap(m))  # same size, not 1e-9
     for m in ("rms_tire_deflection", "max_abs_tire_deflection", "min_tire_force"):
-        assert gap(m) <= 1e-4, (m, gap(m))                                # "up to 1e-4"
+        assert gap(m) <= 1e-4, (m, gap(m))  # "up to 1e-4"
 
 
 def test_quoted_paper_duration_is_the_benchmarks_target():

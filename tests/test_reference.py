@@ -18,15 +18,26 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 
-from qcfmu.core import car as qmodel
 from qcfmu import reference
+from qcfmu.core import car as qmodel
 from qcfmu.core.parameters import car_parameters
-from qcfmu.core.road import Road, RoadSpec, SNAP
+from qcfmu.core.road import SNAP, Road, RoadSpec
 
 KMH = 1 / 3.6
 G = 9.80665
-DEFAULTS = dict(M_h=20.0, M_b=45.0, M_s=240.0, M_u=36.0, K_p=45005.3, C_p=1360.0,
-                K_c=20000.0, C_c=1649.03, K_s=20000.0, C_s=1649.03, K_t=160000.0)
+DEFAULTS = dict(
+    M_h=20.0,
+    M_b=45.0,
+    M_s=240.0,
+    M_u=36.0,
+    K_p=45005.3,
+    C_p=1360.0,
+    K_c=20000.0,
+    C_c=1649.03,
+    K_s=20000.0,
+    C_s=1649.03,
+    K_t=160000.0,
+)
 SOFT = dict(DEFAULTS, K_s=15000.0, C_s=800.0)
 DISP = ("z_h", "z_b", "z_s", "z_u")
 VEL = ("v_h", "v_b", "v_s", "v_u")
@@ -35,18 +46,21 @@ ACC = ("a_h", "a_b", "a_s", "a_u")
 
 # --------------------------------------------------------------------------- docs/model.md, written out
 
+
 def spec_accelerations(p, z, v, z_y, F=0.0):
     """docs/model.md's equations of motion: (a_h, a_b, a_s, a_u); works on arrays."""
     zh, zb, zs, zu = z
     vh, vb, vs, vu = v
-    f_p = p["C_p"] * (vh - vb) + p["K_p"] * (zh - zb)     # thorax-pelvis, on the head: -f_p
-    f_c = p["C_c"] * (vb - vs) + p["K_c"] * (zb - zs)     # seat cushion
-    f_s = p["C_s"] * (vs - vu) + p["K_s"] * (zs - zu)     # suspension
-    f_t = p["K_t"] * (zu - z_y)                           # tire spring
-    return ((-f_p) / p["M_h"],
-            (f_p - f_c) / p["M_b"],
-            (f_c - f_s + F) / p["M_s"],
-            (f_s - f_t - F) / p["M_u"])
+    f_p = p["C_p"] * (vh - vb) + p["K_p"] * (zh - zb)  # thorax-pelvis, on the head: -f_p
+    f_c = p["C_c"] * (vb - vs) + p["K_c"] * (zb - zs)  # seat cushion
+    f_s = p["C_s"] * (vs - vu) + p["K_s"] * (zs - zu)  # suspension
+    f_t = p["K_t"] * (zu - z_y)  # tire spring
+    return (
+        (-f_p) / p["M_h"],
+        (f_p - f_c) / p["M_b"],
+        (f_c - f_s + F) / p["M_s"],
+        (f_s - f_t - F) / p["M_u"],
+    )
 
 
 def spec_pieces(profile, h, L, v, d, ramp=None):
@@ -60,17 +74,21 @@ def spec_pieces(profile, h, L, v, d, ramp=None):
     t1 = t0 + L / v
     if profile in ("bump", "pothole"):
         s = 1.0 if profile == "bump" else -1.0
-        return [(-inf, t0, zero),
-                (t0, t1, lambda t: s * h * np.sin(math.pi * v * (t - t0) / L)),
-                (t1, inf, zero)]
+        return [
+            (-inf, t0, zero),
+            (t0, t1, lambda t: s * h * np.sin(math.pi * v * (t - t0) / L)),
+            (t1, inf, zero),
+        ]
     ramp = L / 4 if ramp is None else ramp
     ta, tb = t0 + ramp / v, t0 + (L - ramp) / v
     rate = h * v / ramp
-    return [(-inf, t0, zero),
-            (t0, ta, lambda t: rate * (t - t0)),
-            (ta, tb, lambda t: h + 0.0 * t),
-            (tb, t1, lambda t: h - rate * (t - tb)),
-            (t1, inf, zero)]
+    return [
+        (-inf, t0, zero),
+        (t0, ta, lambda t: rate * (t - t0)),
+        (ta, tb, lambda t: h + 0.0 * t),
+        (tb, t1, lambda t: h - rate * (t - tb)),
+        (t1, inf, zero),
+    ]
 
 
 def spec_road_value(pieces_, t):
@@ -85,13 +103,12 @@ def spec_road_value(pieces_, t):
 
 def dop853(spec: RoadSpec, times, p, rtol=1e-12, atol=1e-14):
     """Integrate the model's ODE (docs/model.md) with scipy DOP853, restarting at every breakpoint."""
-    pcs = spec_pieces(spec.profile, spec.height, spec.length, spec.speed, spec.distance,
-                      spec.ramp)
+    pcs = spec_pieces(spec.profile, spec.height, spec.length, spec.speed, spec.distance, spec.ramp)
     times = np.asarray(times, dtype=float)
     out = np.zeros((times.size, 8))
     y = np.zeros(8)
     for start, end, zy in pcs:
-        if not math.isfinite(start):          # at rest on the flat road before the profile
+        if not math.isfinite(start):  # at rest on the flat road before the profile
             continue
         stop = min(end, times[-1])
         if stop <= start:
@@ -104,8 +121,9 @@ def dop853(spec: RoadSpec, times, p, rtol=1e-12, atol=1e-14):
         sel = (times >= start) & (times < end) if math.isfinite(end) else (times >= start)
         t_eval = times[sel]
         t_eval = np.unique(np.concatenate([t_eval, [stop]]))
-        sol = scipy.integrate.solve_ivp(rhs, (start, stop), y, method="DOP853",
-                                        t_eval=t_eval, rtol=rtol, atol=atol)
+        sol = scipy.integrate.solve_ivp(
+            rhs, (start, stop), y, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol
+        )
         assert sol.success, sol.message
         keep = np.isin(sol.t, times[sel])
         out[np.searchsorted(times, sol.t[keep])] = sol.y[:, keep].T
@@ -117,10 +135,18 @@ def dop853(spec: RoadSpec, times, p, rtol=1e-12, atol=1e-14):
 
 def energy(p, r):
     """Kinetic + spring potential (all four springs, tire included) [J]."""
-    kin = 0.5 * (p["M_h"] * r["v_h"] ** 2 + p["M_b"] * r["v_b"] ** 2
-                 + p["M_s"] * r["v_s"] ** 2 + p["M_u"] * r["v_u"] ** 2)
-    pot = 0.5 * (p["K_p"] * (r["z_h"] - r["z_b"]) ** 2 + p["K_c"] * (r["z_b"] - r["z_s"]) ** 2
-                 + p["K_s"] * (r["z_s"] - r["z_u"]) ** 2 + p["K_t"] * (r["z_u"] - r["z_y"]) ** 2)
+    kin = 0.5 * (
+        p["M_h"] * r["v_h"] ** 2
+        + p["M_b"] * r["v_b"] ** 2
+        + p["M_s"] * r["v_s"] ** 2
+        + p["M_u"] * r["v_u"] ** 2
+    )
+    pot = 0.5 * (
+        p["K_p"] * (r["z_h"] - r["z_b"]) ** 2
+        + p["K_c"] * (r["z_b"] - r["z_s"]) ** 2
+        + p["K_s"] * (r["z_s"] - r["z_u"]) ** 2
+        + p["K_t"] * (r["z_u"] - r["z_y"]) ** 2
+    )
     return kin + pot
 
 
@@ -133,6 +159,7 @@ PROFILES = ("bump", "pothole", "trapezoid", "step")
 
 
 # --------------------------------------------------------------------------- linearity
+
 
 @pytest.mark.parametrize("profile", PROFILES)
 def test_zero_input_gives_exactly_zero(profile):
@@ -164,6 +191,7 @@ def test_response_is_linear_in_height(profile, params):
 
 # --------------------------------------------------------------------------- energy
 
+
 @pytest.mark.parametrize("profile", ("bump", "pothole", "trapezoid"))
 @pytest.mark.parametrize("params", [DEFAULTS, SOFT], ids=["default", "soft"])
 @pytest.mark.parametrize("kmh", [10, 40])
@@ -171,11 +199,11 @@ def test_energy_never_increases_after_profile(profile, params, kmh):
     spec = RoadSpec(profile, height=0.1, length=1.0, speed=kmh * KMH, distance=1.0)
     t = spec.t_leave + grid(3.0, 1e-3)
     r = reference.solve(spec, t, params)
-    assert np.max(np.abs(r["z_y"])) <= 1e-14      # flat road again (to rounding)
+    assert np.max(np.abs(r["z_y"])) <= 1e-14  # flat road again (to rounding)
     E = energy(params, r)
     assert E[0] > 0
     dE = np.diff(E)
-    assert np.all(dE <= 1e-12 * E[:-1]), (np.max(dE / E[:-1]))
+    assert np.all(dE <= 1e-12 * E[:-1]), np.max(dE / E[:-1])
     # and the dampers really dissipate: most of it is gone after 3 s
     assert E[-1] < 0.01 * E[0]
 
@@ -187,8 +215,11 @@ def test_energy_balance_matches_damper_dissipation():
     t = spec.t_leave + grid(1.0, 1e-4)
     r = reference.solve(spec, t, p)
     E = energy(p, r)
-    P = (p["C_p"] * (r["v_h"] - r["v_b"]) ** 2 + p["C_c"] * (r["v_b"] - r["v_s"]) ** 2
-         + p["C_s"] * (r["v_s"] - r["v_u"]) ** 2)
+    P = (
+        p["C_p"] * (r["v_h"] - r["v_b"]) ** 2
+        + p["C_c"] * (r["v_b"] - r["v_s"]) ** 2
+        + p["C_s"] * (r["v_s"] - r["v_u"]) ** 2
+    )
     # trapezoidal integral of the dissipated power equals the energy lost
     lost = E[0] - E
     diss = np.concatenate([[0.0], np.cumsum(0.5 * (P[1:] + P[:-1]) * np.diff(t))])
@@ -197,8 +228,12 @@ def test_energy_balance_matches_damper_dissipation():
 
 # --------------------------------------------------------------------------- step: settling
 
-@pytest.mark.parametrize("params", [DEFAULTS, SOFT, dict(DEFAULTS, K_s=2500.0, C_s=500.0)],
-                         ids=["default", "soft", "very-soft"])
+
+@pytest.mark.parametrize(
+    "params",
+    [DEFAULTS, SOFT, dict(DEFAULTS, K_s=2500.0, C_s=500.0)],
+    ids=["default", "soft", "very-soft"],
+)
 def test_step_settles_at_step_height(params):
     h = 0.1
     spec = RoadSpec("step", height=h, speed=10 * KMH, distance=1.0)
@@ -206,7 +241,7 @@ def test_step_settles_at_step_height(params):
     r = reference.solve(spec, t, params)
     for name in DISP:
         assert abs(r[name][-1] - h) <= 1e-6, (name, r[name][-1])
-        assert np.max(np.abs(r[name])) > 0.5 * h   # it did move
+        assert np.max(np.abs(r[name])) > 0.5 * h  # it did move
     for name in VEL + ACC:
         assert abs(r[name][-1]) <= 1e-6, name
     static = sum(params[m] for m in ("M_h", "M_b", "M_s", "M_u")) * G
@@ -217,6 +252,7 @@ def test_step_settles_at_step_height(params):
 
 
 # --------------------------------------------------------------------------- vs DOP853
+
 
 @pytest.mark.parametrize("profile", PROFILES)
 @pytest.mark.parametrize("kmh", [10, 40])
@@ -254,8 +290,7 @@ def test_reference_road_columns_follow_spec():
         # away from breakpoints (SNAP) the sampled road is that of docs/model.md
         breaks = np.array([pc[0] for pc in pcs[1:]])
         far = np.min(np.abs(t[:, None] - breaks[None, :]), axis=1) > 1e-6
-        np.testing.assert_allclose(r["z_y"][far], spec_road_value(pcs, t[far]),
-                                   rtol=0, atol=1e-13)
+        np.testing.assert_allclose(r["z_y"][far], spec_road_value(pcs, t[far]), rtol=0, atol=1e-13)
 
 
 def test_reference_at_unsorted_or_empty_times_raises():
@@ -280,6 +315,7 @@ def test_reference_sample_grid_independence():
 
 # --------------------------------------------------------------------------- outputs
 
+
 @pytest.mark.parametrize("profile", PROFILES)
 @pytest.mark.parametrize("params", [DEFAULTS, SOFT], ids=["default", "soft"])
 def test_accelerations_satisfy_equations_of_motion(profile, params):
@@ -298,11 +334,13 @@ def test_accelerations_are_derivatives_of_velocities():
     t = t[np.min(np.abs(t[:, None] - Road(spec).breaks[None, :]), axis=1) > 1e-4]
     r, rp, rm = (reference.solve(spec, tt) for tt in (t, t + e, t - e))
     for v, a in zip(VEL, ACC):
-        np.testing.assert_allclose((rp[v] - rm[v]) / (2 * e), r[a], rtol=0,
-                                   atol=1e-5 * np.max(np.abs(r[a])))
+        np.testing.assert_allclose(
+            (rp[v] - rm[v]) / (2 * e), r[a], rtol=0, atol=1e-5 * np.max(np.abs(r[a]))
+        )
     for z, v in zip(DISP, VEL):
-        np.testing.assert_allclose((rp[z] - rm[z]) / (2 * e), r[v], rtol=0,
-                                   atol=1e-6 * np.max(np.abs(r[v])))
+        np.testing.assert_allclose(
+            (rp[z] - rm[z]) / (2 * e), r[v], rtol=0, atol=1e-6 * np.max(np.abs(r[v]))
+        )
 
 
 @pytest.mark.parametrize("params", [DEFAULTS, SOFT], ids=["default", "soft"])
@@ -312,8 +350,9 @@ def test_tire_force_and_derived_columns(params):
     delta = sum(params[m] for m in ("M_h", "M_b", "M_s", "M_u")) * G / params["K_t"]
     if params is DEFAULTS:
         assert delta == pytest.approx(0.0209, abs=5e-5)
-    np.testing.assert_allclose(r["tire_force"], params["K_t"] * (delta + r["z_y"] - r["z_u"]),
-                               rtol=1e-13, atol=1e-9)
+    np.testing.assert_allclose(
+        r["tire_force"], params["K_t"] * (delta + r["z_y"] - r["z_u"]), rtol=1e-13, atol=1e-9
+    )
     np.testing.assert_array_equal(r["tire_deflection"], r["z_y"] - r["z_u"])
     np.testing.assert_array_equal(r["suspension_travel"], r["z_s"] - r["z_u"])
     # the 1 m bump at 40 km/h throws the wheel off the road (linear model: F_t < 0)
@@ -335,7 +374,7 @@ def check_modes(p, ms):
     """modes() = one entry per complex pair (imag > 0) and one per real eigenvalue
     of the model's state matrix, sorted by |lambda|, all positively damped."""
     lam = np.linalg.eigvals(spec_state_matrix(p))
-    assert np.all(lam.real < 0)                    # every mode decays
+    assert np.all(lam.real < 0)  # every mode decays
     pairs = lam[lam.imag > 1e-9]
     real = lam[np.abs(lam.imag) <= 1e-9]
     assert 2 * pairs.size + real.size == 8
@@ -343,9 +382,9 @@ def check_modes(p, ms):
     got_f = np.array([m[0] for m in ms])
     assert len(ms) == pairs.size + real.size
     np.testing.assert_allclose(got_f, want_f, rtol=1e-10)
-    assert np.all(np.diff(got_f) >= 0)             # sorted by frequency
+    assert np.all(np.diff(got_f) >= 0)  # sorted by frequency
     for f, zeta, ev in ms:
-        assert ev.real < 0 and zeta > 0            # positive damping
+        assert ev.real < 0 and zeta > 0  # positive damping
         assert f == pytest.approx(abs(ev) / (2 * math.pi), rel=1e-12)
         if ev.imag > 1e-9:
             assert 0 < zeta < 1
@@ -389,6 +428,7 @@ def test_modes_follow_parameter_overrides():
 
 
 # --------------------------------------------------------------------------- CarModel (FMU stepping)
+
 
 def cosimulate(spec: RoadSpec, step: float, stop: float, params=None):
     """Step CarModel like a master does: (z, v, a) of the road at each step start,
@@ -441,13 +481,16 @@ def test_car_model_matches_reference_on_paper_bumps(L, kmh):
     assert np.max(np.abs(r["z_h"])) > 1e-2
 
 
-@pytest.mark.parametrize("profile, kw", [
-    ("step", dict(speed=10 * KMH, distance=1.0)),
-    ("step", dict(speed=40 * KMH, distance=0.7)),
-    ("trapezoid", dict(length=1.0, speed=10 * KMH, distance=1.0)),
-    ("trapezoid", dict(length=3.7, speed=40 * KMH, distance=1.3, ramp=0.4)),
-    ("trapezoid", dict(length=1.0, speed=23 * KMH, distance=0.5, ramp=0.5)),
-])
+@pytest.mark.parametrize(
+    "profile, kw",
+    [
+        ("step", dict(speed=10 * KMH, distance=1.0)),
+        ("step", dict(speed=40 * KMH, distance=0.7)),
+        ("trapezoid", dict(length=1.0, speed=10 * KMH, distance=1.0)),
+        ("trapezoid", dict(length=3.7, speed=40 * KMH, distance=1.3, ramp=0.4)),
+        ("trapezoid", dict(length=1.0, speed=23 * KMH, distance=0.5, ramp=0.5)),
+    ],
+)
 def test_car_model_exact_for_polynomial_roads(profile, kw):
     spec = RoadSpec(profile, height=0.1, **kw)
     stop = spec.t_leave + 2.0
@@ -487,10 +530,13 @@ def test_car_model_closed_interval_road_value_would_fail():
     xs = [car.x.copy()]
     for k in range(1, int(round(stop / 1e-3)) + 1):
         t = (k - 1) * 1e-3
-        if t0 - SNAP <= t <= t1 + SNAP:        # closed interval [t0, t1]
+        if t0 - SNAP <= t <= t1 + SNAP:  # closed interval [t0, t1]
             tau = t - t0
-            z, v, a = (0.1 * math.sin(w * tau), 0.1 * w * math.cos(w * tau),
-                       -0.1 * w * w * math.sin(w * tau))
+            z, v, a = (
+                0.1 * math.sin(w * tau),
+                0.1 * w * math.cos(w * tau),
+                -0.1 * w * w * math.sin(w * tau),
+            )
         else:
             z, v, a = road.at(t)
         car.step(1e-3, z, v, a)
@@ -508,8 +554,9 @@ def test_car_model_accelerations_and_tire_force():
     z_y, F = 0.03, 120.0
     out = dict(zip(qmodel.OUTPUT_NAMES, car.outputs(z_y, F)))
     want = spec_accelerations(p, car.x[:4], car.x[4:], z_y, F)
-    np.testing.assert_allclose([out[n] for n in ("a_h", "a_b", "a_s", "a_u")], want,
-                               rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(
+        [out[n] for n in ("a_h", "a_b", "a_s", "a_u")], want, rtol=1e-13, atol=1e-12
+    )
     delta = sum(p[m] for m in ("M_h", "M_b", "M_s", "M_u")) * G / p["K_t"]
     assert out["tire_force"] == pytest.approx(p["K_t"] * (delta + z_y - car.x[3]), rel=1e-14)
     assert out["tire_deflection"] == pytest.approx(z_y - car.x[3], rel=1e-14)
@@ -537,7 +584,7 @@ def test_transition_cache_tolerates_jitter():
     T1 = car.transition(h)
     assert car.transition(h * (1 + 1e-15)) is T1
     assert car.transition(h * (1 - 1e-15)) is T1
-    assert car.transition(0.7e-3 + 0.3e-3) is T1          # float-sum jitter
+    assert car.transition(0.7e-3 + 0.3e-3) is T1  # float-sum jitter
     assert car.transition(2e-3) is not T1
     # and it is the right matrix
     M = np.zeros((12, 12))
@@ -555,8 +602,9 @@ def test_system_matrices_are_spec_equations():
         z_y, F = rng.normal(size=2)
         xd = A @ x + B @ np.array([z_y, F])
         np.testing.assert_allclose(xd[:4], x[4:], rtol=1e-15)
-        np.testing.assert_allclose(xd[4:], spec_accelerations(p, x[:4], x[4:], z_y, F),
-                                   rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(
+            xd[4:], spec_accelerations(p, x[:4], x[4:], z_y, F), rtol=1e-12, atol=1e-10
+        )
 
 
 @pytest.mark.parametrize("norm", [1e-3, 1e-2, 0.1, 0.25, 0.3, 1.0, 3.0, 10.0, 30.0, 50.0])
@@ -565,7 +613,7 @@ def test_expm_matches_scipy(norm, seed):
     rng = np.random.default_rng(seed)
     n = 12 if seed != 2 else 8
     M = rng.normal(size=(n, n))
-    M *= norm / np.abs(M).sum(axis=0).max()          # 1-norm = norm
+    M *= norm / np.abs(M).sum(axis=0).max()  # 1-norm = norm
     E = qmodel.expm(M)
     want = scipy.linalg.expm(M)
     rel = np.linalg.norm(E - want, 1) / np.linalg.norm(want, 1)
@@ -576,8 +624,9 @@ def test_expm_matches_scipy(norm, seed):
 def test_expm_on_the_car_system(h):
     car = qmodel.CarModel(car_parameters())
     M = car.generator * h
-    rel = (np.linalg.norm(qmodel.expm(M) - scipy.linalg.expm(M), 1)
-           / np.linalg.norm(scipy.linalg.expm(M), 1))
+    rel = np.linalg.norm(qmodel.expm(M) - scipy.linalg.expm(M), 1) / np.linalg.norm(
+        scipy.linalg.expm(M), 1
+    )
     assert rel <= 1e-13, rel
 
 
@@ -588,6 +637,7 @@ def test_expm_zero_and_diagonal():
 
 
 # --------------------------------------------------------------------------- mode table
+
 
 def test_mode_table_has_one_mode_per_degree_of_freedom():
     """Default car: 4 modes; the overdamped pair is one mode with two real poles."""

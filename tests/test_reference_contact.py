@@ -30,7 +30,7 @@ def _dop853(spec, times, params=None):
         if contact:
             dx += b * z
         else:
-            dx[7] += p["K_t"] / p["M_u"] * (x[3] - delta)   # -(tire force)/M_u removed
+            dx[7] += p["K_t"] / p["M_u"] * (x[3] - delta)  # -(tire force)/M_u removed
         return dx
 
     def gap(t, x, contact):
@@ -44,19 +44,35 @@ def _dop853(spec, times, params=None):
     for edge in edges:
         while t0 < edge:
             gap.direction = -1 if contact else 1
-            sol = solve_ivp(rhs, (t0, edge), x, method="DOP853", rtol=1e-12, atol=1e-14,
-                            dense_output=True, events=gap, args=(contact,))
+            sol = solve_ivp(
+                rhs,
+                (t0, edge),
+                x,
+                method="DOP853",
+                rtol=1e-12,
+                atol=1e-14,
+                dense_output=True,
+                events=gap,
+                args=(contact,),
+            )
             t1 = sol.t_events[0][0] if sol.status == 1 else edge
             sel = (times >= t0) & (times <= t1)
             out[sel] = sol.sol(times[sel]).T
-            if sol.status == 1:             # an event ended the integration
+            if sol.status == 1:  # an event ended the integration
                 x = sol.y_events[0][0]
                 contact = not contact
                 events.append((t1, "touchdown" if contact else "lift-off"))
                 # step just past the root so the same event is not found again
                 tiny = 1e-12
-                x = solve_ivp(rhs, (t1, t1 + tiny), x, method="DOP853", rtol=1e-12,
-                              atol=1e-14, args=(contact,)).y[:, -1]
+                x = solve_ivp(
+                    rhs,
+                    (t1, t1 + tiny),
+                    x,
+                    method="DOP853",
+                    rtol=1e-12,
+                    atol=1e-14,
+                    args=(contact,),
+                ).y[:, -1]
                 t0 = t1 + tiny
             else:
                 t0, x = edge, sol.y[:, -1]
@@ -81,7 +97,7 @@ def test_unilateral_tire_never_pulls_and_finds_exact_events():
     kinds = [k for _, k, _ in res.meta["events"]]
     assert kinds == ["lift-off", "touchdown"]
     (t_off, _, r_off), (t_on, _, r_on) = res.meta["events"]
-    assert r_off < 0 < r_on                     # leaves moving up, lands moving down
+    assert r_off < 0 < r_on  # leaves moving up, lands moving down
     air = (times > t_off) & (times < t_on)
     assert np.all(res["contact"][air] == 0) and np.all(res["contact"][~air] == 1)
     assert np.all(res["tire_force"][air] == 0)
@@ -94,12 +110,16 @@ def test_unilateral_tire_never_pulls_and_finds_exact_events():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("spec", [
-    CITY_40,
-    RoadSpec.from_kmh(35.0, length=2.0, distance=0.3),
-    RoadSpec.from_kmh(40.0, profile="pothole", length=1.0, distance=0.0),
-    RoadSpec.from_kmh(30.0, profile="trapezoid", length=1.0, distance=0.2),
-], ids=["bump-1m-40", "bump-2m-35", "pothole-1m-40", "trapezoid-1m-30"])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        CITY_40,
+        RoadSpec.from_kmh(35.0, length=2.0, distance=0.3),
+        RoadSpec.from_kmh(40.0, profile="pothole", length=1.0, distance=0.0),
+        RoadSpec.from_kmh(30.0, profile="trapezoid", length=1.0, distance=0.2),
+    ],
+    ids=["bump-1m-40", "bump-2m-35", "pothole-1m-40", "trapezoid-1m-30"],
+)
 def test_unilateral_matches_dop853_with_events(spec):
     times = R.output_times(min(spec.default_stop_time, 1.5), 1e-3)
     res = R.solve(spec, times, {"tire_contact": "unilateral"})

@@ -6,6 +6,12 @@ is the independent witness the co-simulation is validated against.
 Importing this package is cheap: submodules load on demand.
 """
 
+import atexit
+import re
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+from qcfmu.fmu.teardown import release_pythonfmu_states
 
 
 def __getattr__(name: str):
@@ -16,14 +22,9 @@ def __getattr__(name: str):
 
 
 def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
     try:
         return version("qcfmu")
-    except PackageNotFoundError:    # a checkout used without installing it (build_fmu.py)
-        import re
-        from pathlib import Path
-
+    except PackageNotFoundError:  # a checkout used without installing it (build_fmu.py)
         pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
         found = re.search(r'^version = "([^"]+)"', pyproject.read_text(), re.M)
         if found is None:
@@ -33,12 +34,7 @@ def _version() -> str:
 
 def _release_pythonfmu_states_at_exit():
     """pythonfmu 0.7.0 binaries corrupt the heap at exit unless released first (qcfmu.fmu.teardown)."""
-    from qcfmu.fmu.teardown import release_pythonfmu_states
-
     release_pythonfmu_states()
 
 
-import atexit as _atexit  # noqa: E402
-
-_atexit.register(_release_pythonfmu_states_at_exit)
-del _atexit
+atexit.register(_release_pythonfmu_states_at_exit)

@@ -60,7 +60,7 @@ def plant(p: Mapping[str, float]):
     M, C, K, f = reference.mechanical_matrices(p)
     A, b_z = reference.state_space(p)
     Minv = np.linalg.inv(M)
-    actuator = np.array([0.0, 0.0, 1.0, -1.0])   # +F on the sprung mass, -F on the wheel
+    actuator = np.array([0.0, 0.0, 1.0, -1.0])  # +F on the sprung mass, -F on the wheel
     b_F = np.concatenate([np.zeros(4), Minv @ actuator])
     return A, b_z, b_F, M, C, K, f
 
@@ -68,14 +68,14 @@ def plant(p: Mapping[str, float]):
 def lqr_gain(p: Mapping[str, float], w_comfort: float, w_road: float, w_travel: float):
     """k (F = -k x) minimising  w_comfort a_s^2 + w_road (z_u - z_y)^2 +
     w_travel (z_s - z_u)^2 + F^2  (road z_y = 0), by scipy's CARE."""
-    from scipy.linalg import solve_continuous_are
+    from scipy.linalg import solve_continuous_are  # heavy: scipy
 
     A, _, b_F, *_ = plant(p)
     rows = np.zeros((3, 8))
     d = np.zeros(3)
-    rows[0] = A[_VS]                  # a_s = A[v_s] x + b_F[v_s] F
+    rows[0] = A[_VS]  # a_s = A[v_s] x + b_F[v_s] F
     d[0] = b_F[_VS]
-    rows[1, _ZU] = 1.0                # tire deflection (road at 0)
+    rows[1, _ZU] = 1.0  # tire deflection (road at 0)
     rows[2, _ZS], rows[2, _ZU] = 1.0, -1.0
     W = np.diag([w_comfort, w_road, w_travel])
     Q = rows.T @ W @ rows
@@ -106,8 +106,9 @@ def linear_gain(law: str, ctrl: Mapping[str, float], p: Mapping[str, float]) -> 
     return k
 
 
-def surfaces(law: str, ctrl: Mapping[str, float], k: np.ndarray, x: np.ndarray,
-             sig=None) -> list[float]:
+def surfaces(
+    law: str, ctrl: Mapping[str, float], k: np.ndarray, x: np.ndarray, sig=None
+) -> list[float]:
     """The switching functions of a law at x: the law is linear where none changes sign.
 
     For the semi-active laws v_s and v_r = v_s - v_u; for skyhook-semi-continuous also c_sky v_s - c v_r
@@ -130,13 +131,13 @@ def _mode_force(law, ctrl, k, x, sig):
     if law not in SEMI_ACTIVE_LAWS:
         return -float(k @ x), 0.0
     lo, hi = ctrl["c_min"], ctrl["c_max"]
-    if sig[0] * sig[1] <= 0:                   # v_s v_r <= 0: the damper cannot help
+    if sig[0] * sig[1] <= 0:  # v_s v_r <= 0: the damper cannot help
         return -lo * v_r, lo
     if law == "skyhook-semi":
         return -hi * v_r, hi
-    if sig[3] * sig[1] > 0:                    # c_sky v_s / v_r > c_max
+    if sig[3] * sig[1] > 0:  # c_sky v_s / v_r > c_max
         return -hi * v_r, hi
-    if sig[2] * sig[1] < 0:                    # c_sky v_s / v_r < c_min
+    if sig[2] * sig[1] < 0:  # c_sky v_s / v_r < c_min
         return -lo * v_r, lo
     return -ctrl["c_sky"] * x[_VS], (ctrl["c_sky"] * x[_VS] / v_r if v_r else lo)
 
@@ -162,8 +163,10 @@ def _check(spec, car, ctrl):
         raise TypeError(f"spec must be a qcfmu.core.road.RoadSpec, not {type(spec).__name__}")
     p = car_parameters(car)
     if int(p.get("tire_contact", 1)) != 1:
-        raise ValueError("the closed-loop reference models the linear tire (tire_contact = 1); "
-                         "the unilateral tire makes the loop nonlinear")
+        raise ValueError(
+            "the closed-loop reference models the linear tire (tire_contact = 1); "
+            "the unilateral tire makes the loop nonlinear"
+        )
     c = controller_parameters(ctrl)
     return p, c, law_name(int(c["law"]))
 
@@ -175,23 +178,39 @@ def _result(t, X, z, v, a, F, c, p, meta) -> Result:
     Minv = np.linalg.inv(M)
     acc = (-(q @ K.T) - (qd @ C.T) + np.outer(z, f)) @ Minv.T + np.outer(F, b_F[4:])
     delta = (p["M_h"] + p["M_b"] + p["M_s"] + p["M_u"]) * GRAVITY / p["K_t"]
-    sig = {**{n: X[:, i] for i, n in enumerate(_STATES)},
-           "a_h": acc[:, 0], "a_b": acc[:, 1], "a_s": acc[:, 2], "a_u": acc[:, 3],
-           "z_y": z, "v_y": v, "a_y": a, "tire_deflection": z - q[:, 3],
-           "tire_force": p["K_t"] * (delta + z - q[:, 3]),
-           "suspension_travel": q[:, 2] - q[:, 3]}
-    sig["contact"] = (sig["tire_force"] >= 0).astype(float)    # the linear tire (may pull)
+    sig = {
+        **{n: X[:, i] for i, n in enumerate(_STATES)},
+        "a_h": acc[:, 0],
+        "a_b": acc[:, 1],
+        "a_s": acc[:, 2],
+        "a_u": acc[:, 3],
+        "z_y": z,
+        "v_y": v,
+        "a_y": a,
+        "tire_deflection": z - q[:, 3],
+        "tire_force": p["K_t"] * (delta + z - q[:, 3]),
+        "suspension_travel": q[:, 2] - q[:, 3],
+    }
+    sig["contact"] = (sig["tire_force"] >= 0).astype(float)  # the linear tire (may pull)
     sig["touchdown_velocity"] = np.zeros(len(t))
     sig = {n: np.asarray(sig[n], dtype=float) for n in COLUMNS}
-    sig.update(F_act=np.asarray(F, float), damper_c=np.asarray(c, float),
-               power=np.asarray(F, float) * (X[:, _VS] - X[:, _VU]))
+    sig.update(
+        F_act=np.asarray(F, float),
+        damper_c=np.asarray(c, float),
+        power=np.asarray(F, float) * (X[:, _VS] - X[:, _VU]),
+    )
     return Result(time=np.asarray(t, float), signals=sig, meta=meta)
 
 
 # -- continuous-time loop, linear laws ------------------------------------------------
 
-def continuous(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] | None = None,
-               ctrl: Mapping[str, object] | None = None) -> Result:
+
+def continuous(
+    spec: RoadSpec,
+    times: Sequence[float],
+    car: Mapping[str, float] | None = None,
+    ctrl: Mapping[str, object] | None = None,
+) -> Result:
     """Exact continuous-time closed loop of a linear law at ``times`` [s] (from rest).
 
     ValueError for a semi-active law (see :func:`switching`) and when the
@@ -199,8 +218,10 @@ def continuous(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] 
     """
     p, c, law = _check(spec, car, ctrl)
     if law not in LINEAR_LAWS:
-        raise ValueError(f"continuous(): law {law!r} is not linear (use switching()); linear "
-                         f"laws: {', '.join(LINEAR_LAWS)}")
+        raise ValueError(
+            f"continuous(): law {law!r} is not linear (use switching()); linear "
+            f"laws: {', '.join(LINEAR_LAWS)}"
+        )
     A, b_z, b_F, *_ = plant(p)
     k = linear_gain(law, c, p)
     Acl = A - np.outer(b_F, k)
@@ -209,11 +230,27 @@ def continuous(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] 
     F = -(X @ k)
     peak = float(np.abs(F).max())
     if peak > c["F_max"]:
-        raise ValueError(f"continuous(): the {law} force reaches {peak:.6g} N > F_max = "
-                         f"{c['F_max']:g} N: the loop saturates and is not linear (raise F_max)")
-    return _result(t, X, road[:, 0], road[:, 1], road[:, 2], F, np.zeros_like(F), p,
-                   {"source": "closed-loop continuous", "law": law, "road": spec, "params": p,
-                    "controller": c})
+        raise ValueError(
+            f"continuous(): the {law} force reaches {peak:.6g} N > F_max = "
+            f"{c['F_max']:g} N: the loop saturates and is not linear (raise F_max)"
+        )
+    return _result(
+        t,
+        X,
+        road[:, 0],
+        road[:, 1],
+        road[:, 2],
+        F,
+        np.zeros_like(F),
+        p,
+        {
+            "source": "closed-loop continuous",
+            "law": law,
+            "road": spec,
+            "params": p,
+            "controller": c,
+        },
+    )
 
 
 def _exact_response(A, b, spec, t):
@@ -227,9 +264,10 @@ def _exact_response(A, b, spec, t):
     x = np.zeros(n)
     for j, (start, end, G, cvec, w0) in enumerate(pieces):
         idx = np.nonzero(which == j)[0]
-        if G is None:      # iso8608 section: a sum of cosines
-            X[idx], road[idx], x = reference._cosine_sum_response(A, b, x, cvec, t[idx] - start,
-                                                                  end - start)
+        if G is None:  # iso8608 section: a sum of cosines
+            X[idx], road[idx], x = reference._cosine_sum_response(
+                A, b, x, cvec, t[idx] - start, end - start
+            )
             continue
         if not math.isfinite(start):
             road[idx] = [cvec @ w0, 0.0, 0.0]
@@ -260,6 +298,7 @@ def _exact_response(A, b, spec, t):
 
 # -- sampled-data loop ------------------------------------------------------------------
 
+
 def sample_times(spec: RoadSpec, stop: float, h: float, start: float = 0.0) -> np.ndarray:
     """The communication points of a master on the grid start + k h that also lands on
     every road breakpoint strictly inside a step (further than 1 ns from its ends)."""
@@ -274,9 +313,14 @@ def sample_times(spec: RoadSpec, stop: float, h: float, start: float = 0.0) -> n
     return np.unique(np.concatenate([grid, extra]))
 
 
-def sampled(spec: RoadSpec, stop_time: float | None = None, comm_step: float = 1.0e-3,
-            car: Mapping[str, float] | None = None, ctrl: Mapping[str, object] | None = None,
-            road_hold: str = "second-order") -> Result:
+def sampled(
+    spec: RoadSpec,
+    stop_time: float | None = None,
+    comm_step: float = 1.0e-3,
+    car: Mapping[str, float] | None = None,
+    ctrl: Mapping[str, object] | None = None,
+    road_hold: str = "second-order",
+) -> Result:
     """The sampled-data closed loop, exact, on the grid k * comm_step (any law).
 
     The controller's force, computed from the state at each communication point,
@@ -292,7 +336,7 @@ def sampled(spec: RoadSpec, stop_time: float | None = None, comm_step: float = 1
     s = sample_times(spec, stop, h)
     A, b_z, b_F, *_ = plant(p)
     k = linear_gain(law, c, p) if law in LINEAR_LAWS else np.zeros(8)
-    open_loop = reference.solve(spec, s, p)     # exact open-loop states and road at samples
+    open_loop = reference.solve(spec, s, p)  # exact open-loop states and road at samples
     z, v, a = open_loop["z_y"], open_loop["v_y"], open_loop["a_y"]
     x_open = np.column_stack([open_loop[n] for n in _STATES])
     # One augmented system [x, z, v, a, F]' for a held polynomial road and held F.
@@ -302,7 +346,7 @@ def sampled(spec: RoadSpec, stop_time: float | None = None, comm_step: float = 1
     cache: dict[int, np.ndarray] = {}
     X = np.zeros((s.size, 8))
     Fs, cs = np.zeros(s.size), np.zeros(s.size)
-    x = np.zeros(8)         # closed-loop state (second-order) or the forced part (exact)
+    x = np.zeros(8)  # closed-loop state (second-order) or the forced part (exact)
     for j in range(s.size):
         xj = x if road_hold == "second-order" else x_open[j] + x
         X[j] = xj
@@ -318,9 +362,24 @@ def sampled(spec: RoadSpec, stop_time: float | None = None, comm_step: float = 1
             else:
                 x = Phi[:, :8] @ x + Phi[:, 11] * Fs[j]
     keep = np.isin(s, sample_times_grid(stop, h))
-    return _result(s[keep], X[keep], z[keep], v[keep], a[keep], Fs[keep], cs[keep], p,
-                   {"source": f"closed-loop sampled ({road_hold} road)", "law": law,
-                    "road": spec, "params": p, "controller": c, "comm_step": h})
+    return _result(
+        s[keep],
+        X[keep],
+        z[keep],
+        v[keep],
+        a[keep],
+        Fs[keep],
+        cs[keep],
+        p,
+        {
+            "source": f"closed-loop sampled ({road_hold} road)",
+            "law": law,
+            "road": spec,
+            "params": p,
+            "controller": c,
+            "comm_step": h,
+        },
+    )
 
 
 def sample_times_grid(stop: float, h: float, start: float = 0.0) -> np.ndarray:
@@ -329,6 +388,7 @@ def sample_times_grid(stop: float, h: float, start: float = 0.0) -> np.ndarray:
 
 
 # -- continuous-time loop, switching laws -------------------------------------------------
+
 
 def _mode_affine(law, ctrl, k, sig):
     """(kvec, f0): in the mode ``sig`` the saturated force is F = kvec . x + f0 exactly."""
@@ -349,7 +409,8 @@ def _start_mode(law, ctrl, k, x, A_of, sig_prev=None, flipped=()):
         kvec, f0 = _mode_affine(law, ctrl, k, sig)
         dx = A_of(kvec, f0, x)
         dg = np.array(surfaces(law, ctrl, k, x + 1e-6 * dx, sig)) - np.array(
-            surfaces(law, ctrl, k, x, sig))
+            surfaces(law, ctrl, k, x, sig)
+        )
         changed = False
         for i in sorted(set(flipped) | set(np.nonzero(g == 0)[0].tolist())):
             if dg[i] != 0 and np.sign(dg[i]) != sig[i]:
@@ -360,8 +421,13 @@ def _start_mode(law, ctrl, k, x, A_of, sig_prev=None, flipped=()):
     return sig
 
 
-def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] | None = None,
-              ctrl: Mapping[str, object] | None = None, method: str = "exact") -> Result:
+def switching(
+    spec: RoadSpec,
+    times: Sequence[float],
+    car: Mapping[str, float] | None = None,
+    ctrl: Mapping[str, object] | None = None,
+    method: str = "exact",
+) -> Result:
     """Continuous-time closed loop of any law (semi-active, saturated), from rest.
 
     The force is piecewise linear: within a *mode* (the signs of the law's
@@ -387,9 +453,11 @@ def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] |
         raise ValueError(f"method = {method!r}; allowed: 'exact', 'dop853'")
     p, c, law = _check(spec, car, ctrl)
     if method == "dop853" and law in SEMI_ACTIVE_LAWS:
-        raise ValueError(f"switching(method='dop853') does not take {law}: with its many "
-                         f"switchings (and the two-state law's sliding mode) the integrator "
-                         f"takes minutes; use method='exact'")
+        raise ValueError(
+            f"switching(method='dop853') does not take {law}: with its many "
+            f"switchings (and the two-state law's sliding mode) the integrator "
+            f"takes minutes; use method='exact'"
+        )
     A, b_z, b_F, *_ = plant(p)
     k = linear_gain(law, c, p) if law in LINEAR_LAWS else np.zeros(8)
     t = np.asarray(times, dtype=float)
@@ -397,8 +465,9 @@ def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] |
         raise ValueError("times must be a non-empty, finite, ascending 1-D sequence")
     pieces = reference._road_generator(spec)
     if method == "exact" and any(pc[2] is None for pc in pieces):
-        raise ValueError("switching(method='exact') does not take the iso8608 road; use "
-                         "method='dop853'")
+        raise ValueError(
+            "switching(method='exact') does not take the iso8608 road; use method='dop853'"
+        )
     X = np.zeros((t.size, 8))
     Z = np.zeros(t.size)
     F = np.zeros(t.size)
@@ -419,8 +488,10 @@ def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] |
         if lo > float(t[-1]):
             break
         if G is None:
+
             def road_fn(tt, cv=cvec, s0=start):
                 return cv.offset + float(np.sum(cv.amp * np.cos(cv.omega * (tt - s0) + cv.phase)))
+
             G_, c_, w_ = np.zeros((0, 0)), np.zeros(0), np.zeros(0)
         else:
             tau0 = lo - start if math.isfinite(start) else 0.0
@@ -436,15 +507,32 @@ def switching(spec: RoadSpec, times: Sequence[float], car: Mapping[str, float] |
             mode = _mode(law, c, k, A, b_F, _start_mode(law, c, k, x, A_of))
         sel = np.nonzero((t >= lo - 1e-15) & ((t < hi) | (hi == float(t[-1]))))[0]
         if method == "exact":
-            x, mode, ne = _piece_exact(law, c, k, A, b_z, b_F, G_, c_, w_, x, mode, lo, hi,
-                                       t[sel], out, sel)
+            x, mode, ne = _piece_exact(
+                law, c, k, A, b_z, b_F, G_, c_, w_, x, mode, lo, hi, t[sel], out, sel
+            )
         else:
-            x, mode, ne = _piece_dop853(law, c, k, A, b_z, b_F, G_, c_, w_, road_fn, x, mode,
-                                        lo, hi, t[sel], out, sel)
+            x, mode, ne = _piece_dop853(
+                law, c, k, A, b_z, b_F, G_, c_, w_, road_fn, x, mode, lo, hi, t[sel], out, sel
+            )
         n_events += ne
-    return _result(t, X, Z, np.full(t.size, np.nan), np.full(t.size, np.nan), F, cc, p,
-                   {"source": f"closed-loop switching ({method})", "law": law, "road": spec,
-                    "params": p, "controller": c, "events": n_events})
+    return _result(
+        t,
+        X,
+        Z,
+        np.full(t.size, np.nan),
+        np.full(t.size, np.nan),
+        F,
+        cc,
+        p,
+        {
+            "source": f"closed-loop switching ({method})",
+            "law": law,
+            "road": spec,
+            "params": p,
+            "controller": c,
+            "events": n_events,
+        },
+    )
 
 
 def _aug(A, b_z, b_F, G, cvec, kvec, f0):
@@ -452,13 +540,13 @@ def _aug(A, b_z, b_F, G, cvec, kvec, f0):
     m = G.shape[0]
     M = np.zeros((9 + m, 9 + m))
     M[:8, :8] = A + np.outer(b_F, kvec)
-    M[:8, 8:8 + m] = np.outer(b_z, cvec)
+    M[:8, 8 : 8 + m] = np.outer(b_z, cvec)
     M[:8, 8 + m] = b_F * f0
-    M[8:8 + m, 8:8 + m] = G
+    M[8 : 8 + m, 8 : 8 + m] = G
     return M
 
 
-_SCAN = 1.0e-4   # [s] scan interval of the event-exact solver
+_SCAN = 1.0e-4  # [s] scan interval of the event-exact solver
 
 
 class _Mode:
@@ -487,8 +575,12 @@ class _Mode:
             return np.array(surfaces(self.law, self.c, self.k, x, self.sig))
         F = float(self.kvec @ x)
         plus, minus = self.sides()
-        return np.array([F - mode_force(self.law, self.c, self.k, x, plus)[0],
-                         F - mode_force(self.law, self.c, self.k, x, minus)[0]])
+        return np.array(
+            [
+                F - mode_force(self.law, self.c, self.k, x, plus)[0],
+                F - mode_force(self.law, self.c, self.k, x, minus)[0],
+            ]
+        )
 
     def sides(self):
         plus, minus = self.sig.copy(), self.sig.copy()
@@ -512,14 +604,17 @@ class _Mode:
         if not np.array_equal(new, self.sig):
             return _Mode(self.law, self.c, self.k, self._A, self._b_F, new)
         if self.law == "skyhook-semi" and i == 0:
-            m = _Mode(self.law, self.c, self.k, self._A, self._b_F, self.sig,
-                      slide=np.array([1.0, 1.0]))
+            m = _Mode(
+                self.law, self.c, self.k, self._A, self._b_F, self.sig, slide=np.array([1.0, 1.0])
+            )
             g = m.g(x)
             if g[0] * g[1] < 0:
                 m.signs = np.sign(g)
                 return m
-        raise ValueError(f"switching(): a sliding mode of {self.law} at t = {t:.9g} s "
-                         f"(switching function {i}) that this solver does not handle")
+        raise ValueError(
+            f"switching(): a sliding mode of {self.law} at t = {t:.9g} s "
+            f"(switching function {i}) that this solver does not handle"
+        )
 
 
 def _mode(law, c, k, A, b_F, sig):
@@ -528,26 +623,28 @@ def _mode(law, c, k, A, b_F, sig):
 
 def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, mode, lo, hi, t_out, out, sel):
     """Event-exact integration over one road piece [lo, hi]; fills ``out`` at t_out."""
-    from scipy.optimize import brentq
+    from scipy.optimize import brentq  # heavy: scipy
 
     m = G.shape[0]
     y = np.concatenate([x, w, [1.0]])
     t_now = lo
     n_events = 0
     n_scan = max(1, int(math.ceil((hi - lo) / _SCAN)))
-    scan = np.unique(np.concatenate([lo + (hi - lo) * np.arange(1, n_scan + 1) / n_scan,
-                                     t_out[t_out > lo]]))
+    scan = np.unique(
+        np.concatenate([lo + (hi - lo) * np.arange(1, n_scan + 1) / n_scan, t_out[t_out > lo]])
+    )
     done = np.zeros(t_out.size, dtype=bool)
 
     def store(tt, yy, md):
         hit = (~done) & (np.abs(t_out - tt) <= 1e-13)
         for jj in np.nonzero(hit)[0]:
-            out(sel[jj], yy[:8], float(cvec @ yy[8:8 + m]) if m else 0.0, md.force(yy[:8]))
+            out(sel[jj], yy[:8], float(cvec @ yy[8 : 8 + m]) if m else 0.0, md.force(yy[:8]))
         done[hit] = True
 
     def flow_of(yy):
-        return lambda kv, f, xx: (_aug(A, b_z, b_F, G, cvec, kv, f) @ np.concatenate(
-            [xx, yy[8:]]))[:8]
+        return lambda kv, f, xx: (_aug(A, b_z, b_F, G, cvec, kv, f) @ np.concatenate([xx, yy[8:]]))[
+            :8
+        ]
 
     store(t_now, y, mode)
     while True:
@@ -571,11 +668,16 @@ def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, mode, lo, hi, t_out, out
             if crossed.size:
                 best = None
                 for i in crossed:
+
                     def f(tau, i=i, ya=y_a, md=mode, M=M):
                         return md.g((expm(M * tau) @ ya)[:8])[i]
+
                     fa = f(0.0)
-                    tau = 0.0 if (fa == 0.0 or np.sign(fa) != mode.signs[i]) else brentq(
-                        f, 0.0, dt, xtol=1e-15, rtol=1e-15)
+                    tau = (
+                        0.0
+                        if (fa == 0.0 or np.sign(fa) != mode.signs[i])
+                        else brentq(f, 0.0, dt, xtol=1e-15, rtol=1e-15)
+                    )
                     if best is None or tau < best[0]:
                         best = (tau, i)
                 event = (t_a + best[0], best[1], expm(M * best[0]) @ y_a)
@@ -590,9 +692,8 @@ def _piece_exact(law, c, k, A, b_z, b_F, G, cvec, w, x, mode, lo, hi, t_out, out
         n_events += 1
 
 
-def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, mode, lo, hi, t_out, out,
-                  sel):
-    from scipy.integrate import solve_ivp
+def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, mode, lo, hi, t_out, out, sel):
+    from scipy.integrate import solve_ivp  # heavy: scipy
 
     m = G.shape[0]
     y = np.concatenate([x, w, [1.0]])
@@ -600,6 +701,7 @@ def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, mode, lo, hi, 
     n_events = 0
     while t_now < hi - 1e-15:
         M = _aug(A, b_z, b_F, G, cvec, mode.kvec, mode.f0)
+
         def fun(tt, yy, M=M):
             if road_fn is None:
                 return M @ yy
@@ -608,6 +710,7 @@ def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, mode, lo, hi, 
         def event(i, md=mode):
             def g(tt, yy):
                 return md.g(yy[:8])[i]
+
             g.terminal = True
             g.direction = -md.signs[i]
             return g
@@ -616,20 +719,31 @@ def _piece_dop853(law, c, k, A, b_z, b_F, G, cvec, w, road_fn, x, mode, lo, hi, 
         # integration at once, forever: leave it out for the first microsecond.
         watch = [i for i, g0 in enumerate(mode.g(y[:8])) if g0 != 0]
         t_to = hi if len(watch) == len(mode.signs) else min(hi, t_now + 1e-6)
-        sol = solve_ivp(fun, (t_now, t_to), y, method="DOP853", rtol=1e-12, atol=1e-14,
-                        dense_output=True, events=[event(i) for i in watch])
+        sol = solve_ivp(
+            fun,
+            (t_now, t_to),
+            y,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-14,
+            dense_output=True,
+            events=[event(i) for i in watch],
+        )
         t_end = float(sol.t[-1])
-        mask = (t_out >= t_now) & ((t_out <= t_end) if sol.status == 1 or t_to < hi else (
-            t_out <= hi))
+        mask = (t_out >= t_now) & (
+            (t_out <= t_end) if sol.status == 1 or t_to < hi else (t_out <= hi)
+        )
         for j, tj in zip(sel[mask].tolist(), t_out[mask].tolist()):
             yj = sol.sol(min(tj, t_end))
-            zj = road_fn(tj) if road_fn is not None else (float(cvec @ yj[8:8 + m]) if m else 0.0)
+            zj = road_fn(tj) if road_fn is not None else (float(cvec @ yj[8 : 8 + m]) if m else 0.0)
             out(j, yj[:8], zj, mode.force(yj[:8]))
         y = sol.y[:, -1].copy()
         if sol.status == 1:
             i = watch[next(j for j in range(len(watch)) if sol.t_events[j].size)]
+
             def flow(kv, f, xx, yy=y):
                 return (_aug(A, b_z, b_F, G, cvec, kv, f) @ np.concatenate([xx, yy[8:]]))[:8]
+
             mode = mode.next(i, y[:8], flow, t_end)
             n_events += 1
         t_now = t_end

@@ -84,8 +84,8 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -94,16 +94,35 @@ from qcfmu.core.parameters import ParameterError, unknown_name_message
 
 def _scipy_signal():
     """scipy.signal, imported on first use (it takes ~1 s; the CLI should start fast)."""
-    from scipy import signal
+    from scipy import signal  # heavy: scipy
 
     return signal
 
+
 __all__ = [
-    "Weighting", "WEIGHTINGS", "COMFORT_BANDS", "CREST_FACTOR_LIMIT", "MTVV_WINDOW",
-    "MAX_JITTER", "MIN_SAMPLES", "MAX_SAMPLE_RATE", "CrestFactorWarning",
-    "get_weighting", "analog_response", "analog_magnitude", "mapped_frequency",
-    "min_sample_rate", "max_sample_interval", "check_sample_interval", "digital_filter", "digital_response", "sample_rate",
-    "weighted", "weighted_metrics", "comfort_bands", "comfort_metrics",
+    "Weighting",
+    "WEIGHTINGS",
+    "COMFORT_BANDS",
+    "CREST_FACTOR_LIMIT",
+    "MTVV_WINDOW",
+    "MAX_JITTER",
+    "MIN_SAMPLES",
+    "MAX_SAMPLE_RATE",
+    "CrestFactorWarning",
+    "get_weighting",
+    "analog_response",
+    "analog_magnitude",
+    "mapped_frequency",
+    "min_sample_rate",
+    "max_sample_interval",
+    "check_sample_interval",
+    "digital_filter",
+    "digital_response",
+    "sample_rate",
+    "weighted",
+    "weighted_metrics",
+    "comfort_bands",
+    "comfort_metrics",
 ]
 
 _Q_BUTTER = 1.0 / math.sqrt(2.0)
@@ -141,19 +160,43 @@ class Weighting:
         if self.f5 is not None:
             w5, w6 = 2 * math.pi * self.f5, 2 * math.pi * self.f6
             g = (w5 / w6) ** 2
-            secs.append(([g / w5**2, g / (self.Q5 * w5), g],
-                         [1 / w6**2, 1 / (self.Q6 * w6), 1.0]))
+            secs.append(([g / w5**2, g / (self.Q5 * w5), g], [1 / w6**2, 1 / (self.Q6 * w6), 1.0]))
         return [(np.asarray(b, float), np.asarray(a, float)) for b, a in secs]
 
 
 #: The frequency weightings, by name.
 WEIGHTINGS: dict[str, Weighting] = {
-    "Wk": Weighting("Wk", "vertical (z) whole-body vibration, ISO 2631-1",
-                    0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91, 1.0),
-    "Wd": Weighting("Wd", "horizontal (x, y) whole-body vibration, ISO 2631-1",
-                    0.4, 100.0, 2.0, 2.0, 0.63),
-    "Wb": Weighting("Wb", "vertical vibration, railway vehicles (BS 6841, ISO 2631-4)",
-                    0.4, 100.0, 16.0, 16.0, 0.55, 2.5, 0.9, 4.0, 0.95, 1.024),
+    "Wk": Weighting(
+        "Wk",
+        "vertical (z) whole-body vibration, ISO 2631-1",
+        0.4,
+        100.0,
+        12.5,
+        12.5,
+        0.63,
+        2.37,
+        0.91,
+        3.35,
+        0.91,
+        1.0,
+    ),
+    "Wd": Weighting(
+        "Wd", "horizontal (x, y) whole-body vibration, ISO 2631-1", 0.4, 100.0, 2.0, 2.0, 0.63
+    ),
+    "Wb": Weighting(
+        "Wb",
+        "vertical vibration, railway vehicles (BS 6841, ISO 2631-4)",
+        0.4,
+        100.0,
+        16.0,
+        16.0,
+        0.55,
+        2.5,
+        0.9,
+        4.0,
+        0.95,
+        1.024,
+    ),
 }
 
 #: ISO 2631-1 Annex C comfort reactions: (name, lower, upper) in m/s2.  A band
@@ -195,7 +238,9 @@ def get_weighting(name: str | Weighting) -> Weighting:
     try:
         return WEIGHTINGS[name]
     except (KeyError, TypeError):
-        raise ParameterError(unknown_name_message("frequency weighting", str(name), WEIGHTINGS)) from None
+        raise ParameterError(
+            unknown_name_message("frequency weighting", str(name), WEIGHTINGS)
+        ) from None
 
 
 def analog_response(weighting: str | Weighting, f: np.ndarray | float) -> np.ndarray:
@@ -233,8 +278,9 @@ def max_sample_interval(weighting: str | Weighting = "Wk") -> float:
     return 1.0 / min_sample_rate(weighting)
 
 
-def check_sample_interval(h: float, option: str = "--comm-step",
-                          weighting: str | Weighting = "Wk") -> float:
+def check_sample_interval(
+    h: float, option: str = "--comm-step", weighting: str | Weighting = "Wk"
+) -> float:
     """``h`` [s] if a signal sampled every ``h`` can be weighted, else ParameterError.
 
     The message names ``option``, the value and the largest allowed interval.
@@ -246,7 +292,8 @@ def check_sample_interval(h: float, option: str = "--comm-step",
             f"{option}: communication step = {h!r} s is outside its allowed range "
             f"(0, {top:g}] s here: the comfort columns (ISO 2631-1 weighting {w.name}) need a "
             f"sample rate of at least {min_sample_rate(w):g} Hz, so the largest step is "
-            f"{top:g} s")
+            f"{top:g} s"
+        )
     return float(h)
 
 
@@ -261,16 +308,17 @@ def _check_fs(w: Weighting, fs: float) -> float:
             f"sample rate {fs:g} Hz is outside the allowed range [{lo:g}, {MAX_SAMPLE_RATE:g}] Hz "
             f"for weighting {w.name} (the digital filter needs fs >= {_MIN_FS_FACTOR:g} x its "
             f"{w.f2:g} Hz band limit to stay within 0.4 % of ISO 2631-1 up to 80 Hz); "
-            f"resample the record")
+            f"resample the record"
+        )
     return fs
 
 
 def _digital_root(s_roots: np.ndarray, fs: float) -> np.ndarray:
     """Digital roots (inside or on the unit circle) for analog roots ``s_roots``."""
-    rv = -np.asarray(s_roots, dtype=complex) ** 2          # roots in w^2
-    r = rv / (4.0 * fs * fs + _BETA * rv)                  # roots in u = sin^2(w T / 2)
+    rv = -(np.asarray(s_roots, dtype=complex) ** 2)  # roots in w^2
+    r = rv / (4.0 * fs * fs + _BETA * rv)  # roots in u = sin^2(w T / 2)
     sq = 2.0 * np.sqrt(r * r - r)
-    z1, z2 = (1.0 - 2.0 * r) - sq, (1.0 - 2.0 * r) + sq     # z^2 - (2 - 4r) z + 1 = 0
+    z1, z2 = (1.0 - 2.0 * r) - sq, (1.0 - 2.0 * r) + sq  # z^2 - (2 - 4r) z + 1 = 0
     return np.where(np.abs(z1) <= np.abs(z2), z1, z2)
 
 
@@ -283,7 +331,7 @@ def digital_filter(weighting: str | Weighting, fs: float) -> np.ndarray:
     """
     w = get_weighting(weighting)
     fs = _check_fs(w, fs)
-    z_inf = 2.0 * math.sqrt(6.0) - 5.0                     # image of s = infinity (u = 3)
+    z_inf = 2.0 * math.sqrt(6.0) - 5.0  # image of s = infinity (u = 3)
     zeros, poles = [], []
     for b, a in w.sections():
         sz = np.roots(np.trim_zeros(b, "f"))
@@ -298,7 +346,7 @@ def digital_filter(weighting: str | Weighting, fs: float) -> np.ndarray:
     h_unit = np.abs(np.prod(1.0 - zeros / e) / np.prod(1.0 - poles / e))
     gain = float(analog_magnitude(w, mapped_frequency(f_ref, fs))) / h_unit
     sos = _scipy_signal().zpk2sos(zeros, poles, gain)
-    delay = np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]])     # z^-1
+    delay = np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]])  # z^-1
     return np.vstack([sos, delay])
 
 
@@ -323,15 +371,18 @@ def sample_rate(time: Sequence[float] | np.ndarray) -> float:
     dt_all = np.diff(t)
     if np.any(dt_all <= 0):
         i = int(np.argmax(dt_all <= 0))
-        raise ValueError(f"time must be strictly increasing; it goes from {t[i]:.9g} s to "
-                         f"{t[i + 1]:.9g} s at index {i + 1}")
+        raise ValueError(
+            f"time must be strictly increasing; it goes from {t[i]:.9g} s to "
+            f"{t[i + 1]:.9g} s at index {i + 1}"
+        )
     dt = (t[-1] - t[0]) / (t.size - 1)
     jitter = np.abs(dt_all - dt) / dt
     i = int(np.argmax(jitter))
     if jitter[i] > MAX_JITTER:
         raise ValueError(
             f"time is not uniformly sampled: step {dt_all[i]:.9g} s at index {i + 1} differs from the "
-            f"mean step {dt:.9g} s by {jitter[i]:.3g} (relative); allowed at most {MAX_JITTER:g}")
+            f"mean step {dt:.9g} s by {jitter[i]:.3g} (relative); allowed at most {MAX_JITTER:g}"
+        )
     return 1.0 / dt
 
 
@@ -350,8 +401,10 @@ def _check_finite(what: str, x: np.ndarray, t: np.ndarray) -> None:
     if bad.any():
         i = int(np.argmax(bad))
         where = f" (time {t[i]:.9g} s)" if what != "time" and np.isfinite(t[i]) else ""
-        raise ValueError(f"{what} contains {np.count_nonzero(bad)} non-finite value(s) (NaN or inf); "
-                         f"first at index {i}{where}")
+        raise ValueError(
+            f"{what} contains {np.count_nonzero(bad)} non-finite value(s) (NaN or inf); "
+            f"first at index {i}{where}"
+        )
 
 
 def _validate(time, accel) -> tuple[np.ndarray, float]:
@@ -411,24 +464,30 @@ def weighted_metrics(aw: np.ndarray, fs: float) -> dict:
     n_win = int(round(MTVV_WINDOW * fs))
     if n < n_win:
         mtvv, mtvv_window, mtvv_time = a_rms, duration, duration
-        notes.append(f"record ({duration:g} s) is shorter than the {MTVV_WINDOW:g} s MTVV window; "
-                     f"MTVV is the RMS of the whole record")
+        notes.append(
+            f"record ({duration:g} s) is shorter than the {MTVV_WINDOW:g} s MTVV window; "
+            f"MTVV is the RMS of the whole record"
+        )
     else:
         c = np.concatenate(([0.0], np.cumsum(sq)))
         running = (c[n_win:] - c[:-n_win]) / n_win
         k = int(np.argmax(running))
         mtvv = math.sqrt(max(float(running[k]), 0.0))
         mtvv_window = n_win * dt
-        mtvv_time = (k + n_win) * dt            # end of the window, from the first sample
+        mtvv_time = (k + n_win) * dt  # end of the window, from the first sample
     if not a_rms > 0:
-        warns.append("the weighted signal is zero throughout (did the run end before the "
-                     "wheel reached the road profile?): a_w, VDV and MTVV are 0 and the crest "
-                     "factor is undefined")
+        warns.append(
+            "the weighted signal is zero throughout (did the run end before the "
+            "wheel reached the road profile?): a_w, VDV and MTVV are 0 and the crest "
+            "factor is undefined"
+        )
     crest = peak / a_rms if a_rms > 0 else float("nan")
     crest_warning = bool(a_rms > 0 and crest > CREST_FACTOR_LIMIT)
     if crest_warning:
-        msg = (f"crest factor {crest:.3g} exceeds {CREST_FACTOR_LIMIT:g}: the RMS a_w may "
-               f"underestimate the vibration (ISO 2631-1 6.2.1); use VDV and MTVV")
+        msg = (
+            f"crest factor {crest:.3g} exceeds {CREST_FACTOR_LIMIT:g}: the RMS a_w may "
+            f"underestimate the vibration (ISO 2631-1 6.2.1); use VDV and MTVV"
+        )
         warns.append(msg)
         warnings.warn(msg, CrestFactorWarning, stacklevel=3)
     return {

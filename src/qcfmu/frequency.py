@@ -43,8 +43,10 @@ from qcfmu.results import write_csv_atomic
 SIGNALS: tuple[str, ...] = ("z_h", "z_b", "z_s", "z_u", "a_h")
 #: All outputs the state-space model provides (SIGNALS plus the other accelerations).
 _ALL = ("z_h", "z_b", "z_s", "z_u", "a_h", "a_b", "a_s", "a_u")
-UNITS = {**{s: "m/m" for s in ("z_h", "z_b", "z_s", "z_u")},
-         **{s: "(m/s2)/m" for s in ("a_h", "a_b", "a_s", "a_u")}}
+UNITS = {
+    **{s: "m/m" for s in ("z_h", "z_b", "z_s", "z_u")},
+    **{s: "(m/s2)/m" for s in ("a_h", "a_b", "a_s", "a_u")},
+}
 #: Default band [Hz] and number of log-spaced frequencies.
 F_MIN, F_MAX, N_FREQUENCIES = 0.1, 80.0, 400
 #: Highest frequency accepted [Hz] (far above any mode; keeps j w I - A well scaled).
@@ -57,7 +59,9 @@ def frequencies(f_min: float = F_MIN, f_max: float = F_MAX, n: int = N_FREQUENCI
         if not (isinstance(f, (int, float)) and math.isfinite(f) and 0 < f <= _F_LIMIT):
             raise ValueError(f"{what} = {f!r} Hz is outside its allowed range (0, {_F_LIMIT:g}] Hz")
     if not f_max > f_min:
-        raise ValueError(f"highest frequency {f_max!r} Hz must exceed lowest frequency {f_min!r} Hz")
+        raise ValueError(
+            f"highest frequency {f_max!r} Hz must exceed lowest frequency {f_min!r} Hz"
+        )
     if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 100_000:
         raise ValueError(f"number of frequencies = {n!r} is outside its allowed range [2, 100000]")
     return np.logspace(math.log10(f_min), math.log10(f_max), n)
@@ -73,7 +77,9 @@ def check_frequencies(f: Sequence[float] | np.ndarray) -> np.ndarray:
         raise ValueError("frequencies must be a non-empty 1-D sequence [Hz]")
     bad = arr[~(np.isfinite(arr) & (arr > 0) & (arr <= _F_LIMIT))]
     if bad.size:
-        raise ValueError(f"frequency {bad[0]!r} Hz is outside its allowed range (0, {_F_LIMIT:g}] Hz")
+        raise ValueError(
+            f"frequency {bad[0]!r} Hz is outside its allowed range (0, {_F_LIMIT:g}] Hz"
+        )
     if np.any(np.diff(arr) <= 0):
         raise ValueError("frequencies must be strictly ascending")
     return arr
@@ -87,8 +93,8 @@ def system(params: Mapping[str, float] | None = None):
     n = A.shape[0] // 2
     C = np.zeros((len(_ALL), 2 * n))
     D = np.zeros((len(_ALL), 1))
-    C[:n, :n] = np.eye(n)               # displacements
-    C[n:, :] = A[n:, :]                 # accelerations: rows of x'' = A x + b z_y
+    C[:n, :n] = np.eye(n)  # displacements
+    C[n:, :] = A[n:, :]  # accelerations: rows of x'' = A x + b z_y
     D[n:, 0] = b[n:]
     return control.ss(A, b[:, None], C, D, inputs=["z_y"], outputs=list(_ALL))
 
@@ -128,18 +134,25 @@ class FrequencyResponse:
         return np.abs(analog_response("Wk", self.frequency)) * self.gain("a_h")
 
 
-def response(params: Mapping[str, float] | None = None,
-             freqs: Sequence[float] | np.ndarray | None = None) -> FrequencyResponse:
+def response(
+    params: Mapping[str, float] | None = None, freqs: Sequence[float] | np.ndarray | None = None
+) -> FrequencyResponse:
     """The car's frequency response from the road at ``freqs`` [Hz] (default 0.1-80 Hz)."""
     p = car_parameters(params)
     f = frequencies() if freqs is None else check_frequencies(freqs)
     resp = system(p).frequency_response(2.0 * math.pi * f)
-    H = np.asarray(resp.complex).reshape(len(_ALL), f.size)   # (outputs, freqs), one input
+    H = np.asarray(resp.complex).reshape(len(_ALL), f.size)  # (outputs, freqs), one input
     return FrequencyResponse(f, {s: H[i] for i, s in enumerate(_ALL)}, p)
 
 
-def sine_dwell_response(time: np.ndarray, signal: np.ndarray, frequency: float, amplitude: float,
-                        t_start: float, periods: int | None = None) -> complex:
+def sine_dwell_response(
+    time: np.ndarray,
+    signal: np.ndarray,
+    frequency: float,
+    amplitude: float,
+    t_start: float,
+    periods: int | None = None,
+) -> complex:
     """Steady-state complex gain of ``signal`` to the road ``amplitude sin(w (t - t_start))``.
 
     Fits ``alpha sin(w tau) + beta cos(w tau) + c`` (tau = t - t_start) by least
@@ -156,8 +169,10 @@ def sine_dwell_response(time: np.ndarray, signal: np.ndarray, frequency: float, 
     if periods is None:
         periods = int(math.floor(0.5 * span / T))
     if periods < 1 or periods * T > span * (1 + 1e-12):
-        raise ValueError(f"the record ({span:g} s after the road starts) holds fewer than one "
-                         f"period of {frequency:g} Hz")
+        raise ValueError(
+            f"the record ({span:g} s after the road starts) holds fewer than one "
+            f"period of {frequency:g} Hz"
+        )
     m = t >= t[-1] - periods * T - 1e-9 * T
     w = 2.0 * math.pi * frequency
     tau = t[m] - t_start
@@ -166,8 +181,14 @@ def sine_dwell_response(time: np.ndarray, signal: np.ndarray, frequency: float, 
     return complex(alpha, beta) / amplitude
 
 
-def seat_transmissibility(params: Mapping[str, float] | None, speed: float, road_psd,
-                          n_min: float, n_max: float, points: int = 4000) -> dict:
+def seat_transmissibility(
+    params: Mapping[str, float] | None,
+    speed: float,
+    road_psd,
+    n_min: float,
+    n_max: float,
+    points: int = 4000,
+) -> dict:
     """SEAT and the Wk-weighted a_w of seat and floor for a random road, from the FRF.
 
     ``road_psd(n)`` is the one-sided displacement PSD [m^3] at spatial frequency
@@ -180,6 +201,12 @@ def seat_transmissibility(params: Mapping[str, float] | None, speed: float, road
     Gt = np.asarray(road_psd(f / speed), dtype=float) / speed
     wk2 = np.abs(analog_response("Wk", f)) ** 2
     trap = getattr(np, "trapezoid", None) or np.trapz
-    aw = {s: math.sqrt(float(trap(wk2 * np.abs(fr.G[s]) ** 2 * Gt, f))) for s in ("a_h", "a_b", "a_s")}
-    return {"a_w_seat": aw["a_b"], "a_w_floor": aw["a_s"], "a_w_head": aw["a_h"],
-            "seat": aw["a_b"] / aw["a_s"]}
+    aw = {
+        s: math.sqrt(float(trap(wk2 * np.abs(fr.G[s]) ** 2 * Gt, f))) for s in ("a_h", "a_b", "a_s")
+    }
+    return {
+        "a_w_seat": aw["a_b"],
+        "a_w_floor": aw["a_s"],
+        "a_w_head": aw["a_h"],
+        "seat": aw["a_b"] / aw["a_s"],
+    }

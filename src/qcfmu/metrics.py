@@ -41,16 +41,37 @@ from qcfmu.results import Result
 
 _trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 has only trapz
 
-METRIC_NAMES = ("rms_a_h", "rms_a_b", "rms_a_s", "rms_a_u", "max_abs_z_h",
-                "rms_tire_deflection", "max_abs_tire_deflection", "max_tire_compression",
-                "max_tire_extension", "min_tire_force",
-                "contact_lost_s", "max_abs_suspension_travel", "max_touchdown_velocity")
+METRIC_NAMES = (
+    "rms_a_h",
+    "rms_a_b",
+    "rms_a_s",
+    "rms_a_u",
+    "max_abs_z_h",
+    "rms_tire_deflection",
+    "max_abs_tire_deflection",
+    "max_tire_compression",
+    "max_tire_extension",
+    "min_tire_force",
+    "contact_lost_s",
+    "max_abs_suspension_travel",
+    "max_touchdown_velocity",
+)
 
-METRIC_UNITS = {"rms_a_h": "m/s2", "rms_a_b": "m/s2", "rms_a_s": "m/s2", "rms_a_u": "m/s2",
-                "max_abs_z_h": "m", "rms_tire_deflection": "m", "max_abs_tire_deflection": "m",
-                "max_tire_compression": "m", "max_tire_extension": "m", "min_tire_force": "N",
-                "contact_lost_s": "s", "max_abs_suspension_travel": "m",
-                "max_touchdown_velocity": "m/s"}
+METRIC_UNITS = {
+    "rms_a_h": "m/s2",
+    "rms_a_b": "m/s2",
+    "rms_a_s": "m/s2",
+    "rms_a_u": "m/s2",
+    "max_abs_z_h": "m",
+    "rms_tire_deflection": "m",
+    "max_abs_tire_deflection": "m",
+    "max_tire_compression": "m",
+    "max_tire_extension": "m",
+    "min_tire_force": "N",
+    "contact_lost_s": "s",
+    "max_abs_suspension_travel": "m",
+    "max_touchdown_velocity": "m/s",
+}
 
 
 def rms(t: np.ndarray, x: np.ndarray) -> float:
@@ -70,9 +91,9 @@ def time_below_zero(t: np.ndarray, x: np.ndarray) -> float:
     a, b, dt = x[:-1], x[1:], np.diff(t)
     na, nb = a < 0, b < 0
     total = float(dt[na & nb].sum())
-    cross = na != nb                       # the segment crosses zero
+    cross = na != nb  # the segment crosses zero
     if cross.any():
-        frac = a[cross] / (a[cross] - b[cross])   # where, as a fraction of the segment
+        frac = a[cross] / (a[cross] - b[cross])  # where, as a fraction of the segment
         total += float((dt[cross] * np.where(na[cross], frac, 1.0 - frac)).sum())
     return total
 
@@ -95,18 +116,31 @@ def ride_metrics(result: Result, t_from: float | None = None, t_to: float | None
     """All METRIC_NAMES of ``result`` plus ``window_start``/``window_end`` [s]."""
     m, t0, t1 = window(result, t_from, t_to)
     t = result.time[m]
-    s = {k: result[k][m] for k in ("a_h", "a_b", "a_s", "a_u", "z_h", "tire_deflection",
-                                    "tire_force", "suspension_travel")}
+    s = {
+        k: result[k][m]
+        for k in (
+            "a_h",
+            "a_b",
+            "a_s",
+            "a_u",
+            "z_h",
+            "tire_deflection",
+            "tire_force",
+            "suspension_travel",
+        )
+    }
     params = result.meta.get("params") or {}
-    if params.get("tire_contact") == UNILATERAL:   # in the air the force is 0: use the gap
+    if params.get("tire_contact") == UNILATERAL:  # in the air the force is 0: use the gap
         gap = s["tire_deflection"] + static_tire_deflection(params)
         lost = time_below_zero(t, gap)
     else:
         lost = time_below_zero(t, s["tire_force"])
     landing = result.signals.get("touchdown_velocity")
     out = {
-        "rms_a_h": rms(t, s["a_h"]), "rms_a_b": rms(t, s["a_b"]),
-        "rms_a_s": rms(t, s["a_s"]), "rms_a_u": rms(t, s["a_u"]),
+        "rms_a_h": rms(t, s["a_h"]),
+        "rms_a_b": rms(t, s["a_b"]),
+        "rms_a_s": rms(t, s["a_s"]),
+        "rms_a_u": rms(t, s["a_u"]),
         "max_abs_z_h": float(np.abs(s["z_h"]).max()),
         "rms_tire_deflection": rms(t, s["tire_deflection"]),
         "max_abs_tire_deflection": float(np.abs(s["tire_deflection"]).max()),

@@ -29,23 +29,25 @@ Accuracy: limited by rounding only (about 1e-13 m for the paper's cases).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 from scipy.linalg import expm
 
 from qcfmu.core.parameters import GRAVITY, UNILATERAL, ParameterError, car_parameters
 from qcfmu.core.road import RoadSpec
-from qcfmu.results import COLUMNS, Result
+from qcfmu.results import COLUMNS, Result, check_rows
 
 _SNAP = 1.0e-9
 
 # The chain, top down: (upper body, lower body, stiffness, damping); -1 = road.
-_LINKS = (("head", "lower", "K_p", "C_p"),
-          ("lower", "sprung", "K_c", "C_c"),
-          ("sprung", "wheel", "K_s", "C_s"),
-          ("wheel", "road", "K_t", None))
+_LINKS = (
+    ("head", "lower", "K_p", "C_p"),
+    ("lower", "sprung", "K_c", "C_c"),
+    ("sprung", "wheel", "K_s", "C_s"),
+    ("wheel", "road", "K_t", None),
+)
 _BODIES = (("head", "M_h"), ("lower", "M_b"), ("sprung", "M_s"), ("wheel", "M_u"))
 
 
@@ -146,7 +148,7 @@ def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end, tick=None):
     c = np.zeros(m)
     w0 = np.zeros(m)
     c[0], w0[0] = 1.0, waves.offset
-    for j, i in enumerate(irr):           # [s, c]' = om [c, -s];  z = amp c
+    for j, i in enumerate(irr):  # [s, c]' = om [c, -s];  z = amp c
         G[1 + 2 * j, 2 + 2 * j], G[2 + 2 * j, 1 + 2 * j] = om[i], -om[i]
         c[2 + 2 * j] = amp[i]
         w0[1 + 2 * j], w0[2 + 2 * j] = math.sin(ph[i]), math.cos(ph[i])
@@ -158,9 +160,9 @@ def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end, tick=None):
 
     def particular(tt, count=False):
         out = np.empty((tt.size, n + 3))
-        for j in range(0, tt.size, 1024):   # bounded (1024 x waves) temporaries
-            e = np.exp(1j * np.outer(tt[j:j + 1024], om))
-            out[j:j + 1024] = (e @ Q).real
+        for j in range(0, tt.size, 1024):  # bounded (1024 x waves) temporaries
+            e = np.exp(1j * np.outer(tt[j : j + 1024], om))
+            out[j : j + 1024] = (e @ Q).real
             if count and tick is not None:
                 tick(min(1024, tt.size - j))
         return out
@@ -199,8 +201,7 @@ def _road_generator(spec: RoadSpec):
         return np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([1.0, 0.0]), np.array([value0, slope])
 
     def sine(amp, omega):  # amp * sin(omega tau)
-        return (np.array([[0.0, omega], [-omega, 0.0]]), np.array([1.0, 0.0]),
-                np.array([0.0, amp]))
+        return (np.array([[0.0, omega], [-omega, 0.0]]), np.array([1.0, 0.0]), np.array([0.0, amp]))
 
     inf = math.inf
     kind = spec.profile
@@ -209,16 +210,20 @@ def _road_generator(spec: RoadSpec):
     elif kind in ("bump", "pothole"):
         t1 = t0 + L / v
         amp = h if kind == "bump" else -h
-        table = [(-inf, t0, const(0.0)), (t0, t1, sine(amp, math.pi * v / L)), (t1, inf, const(0.0))]
+        table = [
+            (-inf, t0, const(0.0)),
+            (t0, t1, sine(amp, math.pi * v / L)),
+            (t1, inf, const(0.0)),
+        ]
     elif kind == "sine":
         table = [(-inf, t0, const(0.0)), (t0, inf, sine(h, 2.0 * math.pi * v / L))]
     elif kind == "iso8608":
         # The wave table defines the input (qcfmu.core.iso8608, shared with the road
         # FMU); its evaluation below is this module's own.
         tab = spec.wave_table()
-        k = 2.0 * math.pi * tab.n                        # rad/m
+        k = 2.0 * math.pi * tab.n  # rad/m
         amp, phase = np.array(tab.amplitude), np.array(tab.phase)
-        s0 = float(np.sum(amp * np.cos(phase)))          # S(x = 0)
+        s0 = float(np.sum(amp * np.cos(phase)))  # S(x = 0)
         s_end = float(np.sum(amp * np.cos(k * L + phase)))
         t1 = t0 + L / v
         waves = (None, _CosineSum(amp, k * v, phase, -s0), None)
@@ -235,8 +240,9 @@ def _road_generator(spec: RoadSpec):
     return [(s, e, *gen) for s, e, gen in table]
 
 
-def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | None = None,
-          progress=None) -> Result:
+def solve(
+    spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | None = None, progress=None
+) -> Result:
     """Exact response at the given times [s] (sorted, ascending) from rest.
 
     The car is at static equilibrium (all zero) before the first road piece
@@ -271,26 +277,27 @@ def solve(spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | 
     which = np.searchsorted(starts, t + _SNAP, side="right") - 1
 
     waves = [np.count_nonzero(which == k) for k, pc in enumerate(pieces) if pc[2] is None]
-    done = [0, t.size + sum(waves)]      # samples advanced (+ wave sums evaluated), total
+    done = [0, t.size + sum(waves)]  # samples advanced (+ wave sums evaluated), total
 
     def tick(n_samples):
         done[0] += n_samples
         if progress is not None:
             progress(done[0], done[1])
 
-    x = np.zeros(n)            # state at the current piece's start
+    x = np.zeros(n)  # state at the current piece's start
     for k, (start, end, G, c, w0) in enumerate(pieces):
-        if G is None:          # iso8608 section: a sum of cosines (c is a _CosineSum)
+        if G is None:  # iso8608 section: a sum of cosines (c is a _CosineSum)
             idx = np.nonzero(which == k)[0]
-            X[idx], road[idx], x = _cosine_sum_response(A, b, x, c, t[idx] - start, end - start,
-                                                        tick)
+            X[idx], road[idx], x = _cosine_sum_response(
+                A, b, x, c, t[idx] - start, end - start, tick
+            )
             continue
         m = G.shape[0]
         Aaug = np.zeros((n + m, n + m))
         Aaug[:n, :n] = A
         Aaug[:n, n:] = np.outer(b, c)
         Aaug[n:, n:] = G
-        y = np.concatenate([x, w0])      # augmented state at the piece's start
+        y = np.concatenate([x, w0])  # augmented state at the piece's start
         idx = np.nonzero(which == k)[0]
         if not math.isfinite(start):
             # First piece: zero road, car at rest.
@@ -338,14 +345,26 @@ def _result(spec, p, t, X, acc, road, force, contact, touchdown) -> Result:
     q, qd = X[:, :4], X[:, 4:]
     z_y = road[:, 0]
     sig = {
-        "z_h": q[:, 0], "z_b": q[:, 1], "z_s": q[:, 2], "z_u": q[:, 3],
-        "v_h": qd[:, 0], "v_b": qd[:, 1], "v_s": qd[:, 2], "v_u": qd[:, 3],
-        "a_h": acc[:, 0], "a_b": acc[:, 1], "a_s": acc[:, 2], "a_u": acc[:, 3],
-        "z_y": z_y, "v_y": road[:, 1], "a_y": road[:, 2],
+        "z_h": q[:, 0],
+        "z_b": q[:, 1],
+        "z_s": q[:, 2],
+        "z_u": q[:, 3],
+        "v_h": qd[:, 0],
+        "v_b": qd[:, 1],
+        "v_s": qd[:, 2],
+        "v_u": qd[:, 3],
+        "a_h": acc[:, 0],
+        "a_b": acc[:, 1],
+        "a_s": acc[:, 2],
+        "a_u": acc[:, 3],
+        "z_y": z_y,
+        "v_y": road[:, 1],
+        "a_y": road[:, 2],
         "tire_deflection": z_y - q[:, 3],
         "tire_force": force,
         "suspension_travel": q[:, 2] - q[:, 3],
-        "contact": contact, "touchdown_velocity": touchdown,
+        "contact": contact,
+        "touchdown_velocity": touchdown,
     }
     assert tuple(sig) == COLUMNS
     return Result(time=t, signals=sig, meta={"source": "reference", "road": spec, "params": p})
@@ -363,7 +382,7 @@ EVENT_XTOL = 1.0e-14
 
 def _brentq():
     """scipy.optimize.brentq, imported on first use (scipy.optimize takes ~1 s to import)."""
-    from scipy.optimize import brentq
+    from scipy.optimize import brentq  # heavy: scipy
 
     return brentq
 
@@ -382,14 +401,14 @@ class _Flow:
         M = np.zeros((8 + m + 1, 8 + m + 1))
         if contact:
             M[:8, :8] = A
-            M[:8, 8:8 + m] = np.outer(b, c)
+            M[:8, 8 : 8 + m] = np.outer(b, c)
         else:
             M[:8, :8] = A_free
             M[:8, -1] = f_free
-        M[8:8 + m, 8:8 + m] = G
+        M[8 : 8 + m, 8 : 8 + m] = G
         self.M, self.m, self.contact = M, m, contact
         self.gap = np.zeros(8 + m + 1)
-        self.gap[3], self.gap[8:8 + m], self.gap[-1] = -1.0, c, delta
+        self.gap[3], self.gap[8 : 8 + m], self.gap[-1] = -1.0, c, delta
         self.gap_rate = self.gap @ M
         self._cache: dict[int, np.ndarray] = {}
 
@@ -408,39 +427,52 @@ class _Flow:
     def event_in(self, y, d: float):
         """First time s in (0, d] where the mode ends (lift-off / touchdown), or None."""
         brentq = _brentq()
-        sign = 1.0 if self.contact else -1.0     # the mode holds while sign * gap >= 0
+        sign = 1.0 if self.contact else -1.0  # the mode holds while sign * gap >= 0
         y_end = self.phi(d) @ y
         hi = None
         if sign * (self.gap @ y_end) < 0:
             hi = d
         else:
             ra, rb = sign * (self.gap_rate @ y), sign * (self.gap_rate @ y_end)
-            if ra < 0 < rb:                       # an interior minimum of sign * gap
-                s_min = brentq(lambda s: self.gap_rate @ self.exact(y, s), 0.0, d,
-                               xtol=EVENT_XTOL, rtol=8.9e-16, maxiter=500)
+            if ra < 0 < rb:  # an interior minimum of sign * gap
+                s_min = brentq(
+                    lambda s: self.gap_rate @ self.exact(y, s),
+                    0.0,
+                    d,
+                    xtol=EVENT_XTOL,
+                    rtol=8.9e-16,
+                    maxiter=500,
+                )
                 if sign * (self.gap @ self.exact(y, s_min)) < 0:
                     hi = s_min
         if hi is None:
             return None
         g0 = sign * (self.gap @ y)
-        if g0 <= 0:          # starts on the boundary (just switched): leave it at once
+        if g0 <= 0:  # starts on the boundary (just switched): leave it at once
             return 0.0
-        return brentq(lambda s: self.gap @ self.exact(y, s), 0.0, hi,
-                      xtol=EVENT_XTOL, rtol=8.9e-16, maxiter=500)
+        return brentq(
+            lambda s: self.gap @ self.exact(y, s),
+            0.0,
+            hi,
+            xtol=EVENT_XTOL,
+            rtol=8.9e-16,
+            maxiter=500,
+        )
 
 
 def _contact_system(p):
     A, b = state_space(p)
     delta = (p["M_h"] + p["M_b"] + p["M_s"] + p["M_u"]) * GRAVITY / p["K_t"]
     A_free = A.copy()
-    A_free[7, 3] += p["K_t"] / p["M_u"]          # no tire spring in flight
+    A_free[7, 3] += p["K_t"] / p["M_u"]  # no tire spring in flight
     f_free = np.zeros(8)
-    f_free[7] = -p["K_t"] * delta / p["M_u"]     # the static tire push is gone
+    f_free[7] = -p["K_t"] * delta / p["M_u"]  # the static tire push is gone
     return A, b, A_free, f_free, delta
 
 
-def contact_events(spec: RoadSpec, params: Mapping[str, float] | None = None,
-                   stop_time: float | None = None) -> list[tuple[float, str, float]]:
+def contact_events(
+    spec: RoadSpec, params: Mapping[str, float] | None = None, stop_time: float | None = None
+) -> list[tuple[float, str, float]]:
     """Lift-offs and touchdowns of the unilateral tire up to ``stop_time`` [s].
 
     A list of (time [s], 'lift-off' | 'touchdown', gap rate v_y - v_u [m/s]); at a
@@ -454,8 +486,10 @@ def contact_events(spec: RoadSpec, params: Mapping[str, float] | None = None,
 def _solve_unilateral(spec: RoadSpec, t: np.ndarray, p) -> Result:
     """The exact response with the unilateral tire (see _Flow)."""
     if spec.profile == "iso8608":
-        raise ParameterError("tire_contact = unilateral: the reference solves the bump, step, "
-                             "pothole, trapezoid and sine profiles with lift-off, not iso8608")
+        raise ParameterError(
+            "tire_contact = unilateral: the reference solves the bump, step, "
+            "pothole, trapezoid and sine profiles with lift-off, not iso8608"
+        )
     A, b, A_free, f_free, delta = _contact_system(p)
     Kt = p["K_t"]
     n = 8
@@ -475,9 +509,11 @@ def _solve_unilateral(spec: RoadSpec, t: np.ndarray, p) -> Result:
         idx = np.nonzero(which == k)[0]
         m = G.shape[0]
         gc = G.T @ c
-        flows = {True: _Flow(A, b, A_free, f_free, delta, G, c, True),
-                 False: _Flow(A, b, A_free, f_free, delta, G, c, False)}
-        if not math.isfinite(start):                  # at rest on the flat road
+        flows = {
+            True: _Flow(A, b, A_free, f_free, delta, G, c, True),
+            False: _Flow(A, b, A_free, f_free, delta, G, c, False),
+        }
+        if not math.isfinite(start):  # at rest on the flat road
             X[idx], road[idx, 0] = 0.0, c @ w0
             acc[idx] = 0.0
             x = np.zeros(n)
@@ -517,7 +553,7 @@ def _solve_unilateral(spec: RoadSpec, t: np.ndarray, p) -> Result:
             if i is not None:
                 flow = flows[in_contact]
                 X[i] = y[:n]
-                w = y[8:8 + m]
+                w = y[8 : 8 + m]
                 road[i] = [w @ c, w @ gc, w @ (G.T @ gc)]
                 acc[i] = (flow.M @ y)[4:8]
                 contact[i] = 1.0 if in_contact else 0.0
@@ -541,7 +577,6 @@ def output_times(stop_time: float, step: float, start: float = 0.0) -> np.ndarra
     if not (math.isfinite(stop_time) and stop_time > start):
         raise ValueError(f"stop time = {stop_time!r} s must be finite and > start time {start:g} s")
     n = int(math.floor((stop_time - start) / step + 1e-9))
-    from qcfmu.results import check_rows
     check_rows(n + 1, f"stop time {stop_time:g} s and step {step:g} s")
     return start + step * np.arange(n + 1)
 
@@ -567,7 +602,7 @@ class Mode:
     ``body``: the index of the largest share.
     """
 
-    kind: str                    # "oscillatory", "overdamped" or "free"
+    kind: str  # "oscillatory", "overdamped" or "free"
     poles: tuple
     f_n: float
     zeta: float
@@ -583,9 +618,10 @@ def _shape_and_energy(vec, masses):
     q = np.asarray(vec[:4])
     k = int(np.argmax(np.abs(q)))
     ref = q[k] / abs(q[k]) if abs(q[k]) > 0 else 1.0
-    rot = q / ref                                   # the largest component real, positive
-    shape = tuple(float(np.sign(r.real) * abs(r) / abs(q[k])) if abs(q[k]) > 0 else 0.0
-                  for r in rot)
+    rot = q / ref  # the largest component real, positive
+    shape = tuple(
+        float(np.sign(r.real) * abs(r) / abs(q[k])) if abs(q[k]) > 0 else 0.0 for r in rot
+    )
     e = masses * np.abs(q) ** 2
     return shape, tuple(float(x) for x in e / e.sum()) if e.sum() > 0 else (0.25,) * 4
 
@@ -628,15 +664,21 @@ def mode_table(p: Mapping[str, float] | None = None) -> list[Mode]:
         slow = a if abs(lam[a]) <= abs(lam[b]) else b
         p1, p2 = float(lam[a].real), float(lam[b].real)
         wn = math.sqrt(p1 * p2)
-        out.append(Mode("overdamped", tuple(sorted((p1, p2), reverse=True)), wn / (2 * math.pi),
-                        -(p1 + p2) / (2 * wn), *info[slow]))
+        out.append(
+            Mode(
+                "overdamped",
+                tuple(sorted((p1, p2), reverse=True)),
+                wn / (2 * math.pi),
+                -(p1 + p2) / (2 * wn),
+                *info[slow],
+            )
+        )
     odd = [float(lam[left[-1]].real)] if len(left) % 2 else []
-    if free:      # a body no spring holds: position free (0), its velocity decays (odd pole) or not
-        null = np.linalg.svd(A)[2][-1]               # the rigid-body displacement
+    if free:  # a body no spring holds: position free (0), its velocity decays (odd pole) or not
+        null = np.linalg.svd(A)[2][-1]  # the rigid-body displacement
         shape, energy = _shape_and_energy(null, masses)
-        out.append(Mode("free", (0.0,) * len(free) + tuple(odd), 0.0, float("nan"), shape,
-                        energy))
-    elif odd:                                        # not for this chain; shown as it is
+        out.append(Mode("free", (0.0,) * len(free) + tuple(odd), 0.0, float("nan"), shape, energy))
+    elif odd:  # not for this chain; shown as it is
         i = left[-1]
         out.append(Mode("overdamped", (odd[0],), abs(odd[0]) / (2 * math.pi), 1.0, *info[i]))
     return sorted(out, key=lambda m: m.f_n)
@@ -652,31 +694,41 @@ def free_body_warning(p: Mapping[str, float] | None = None) -> str | None:
         names = ", ".join(BODY_NAMES[i] for i in moving)
         k, c = _HELD_BY[max(moving)], _DAMPED_BY[max(moving)]
         held = f"{k} = {params[k]:g}" + (f", {c} = {params[c]:g}" if c else "")
-        return (f"the car has a free body: {names} move as one rigid body that no spring holds "
-                f"to the road ({held}); its natural frequency is 0 and a constant force "
-                f"would make it drift")
+        return (
+            f"the car has a free body: {names} move as one rigid body that no spring holds "
+            f"to the road ({held}); its natural frequency is 0 and a constant force "
+            f"would make it drift"
+        )
     return None
 
 
 def modes_markdown(p: Mapping[str, float] | None = None) -> str:
     """The car's modes as a Markdown table (the README's table is generated by this)."""
-    rows = ["| mode | dominant body (share of kinetic energy) | natural frequency f_n [Hz] | "
-            "damping ratio ζ | eigenvalues [1/s] | shape z_h : z_b : z_s : z_u |",
-            "|---|---|---|---|---|---|"]
+    rows = [
+        "| mode | dominant body (share of kinetic energy) | natural frequency f_n [Hz] | "
+        "damping ratio ζ | eigenvalues [1/s] | shape z_h : z_b : z_s : z_u |",
+        "|---|---|---|---|---|---|",
+    ]
     for i, m in enumerate(mode_table(p), 1):
         body = f"{BODY_NAMES[m.body]} ({m.energy[m.body] * 100:.0f} %)"
         shape = " : ".join(f"{x:.2f}" for x in m.shape)
         if m.kind == "oscillatory":
             ev = m.poles[0]
-            zeta = m.zeta if abs(m.zeta) >= 5e-4 else 0.0       # no "-0.000"
-            rows.append(f"| {i} | {body} | {m.f_n:.3f} | {zeta:.3f} | "
-                        f"{ev.real:.3f} ± {abs(ev.imag):.3f}j | {shape} |")
+            zeta = m.zeta if abs(m.zeta) >= 5e-4 else 0.0  # no "-0.000"
+            rows.append(
+                f"| {i} | {body} | {m.f_n:.3f} | {zeta:.3f} | "
+                f"{ev.real:.3f} ± {abs(ev.imag):.3f}j | {shape} |"
+            )
         elif m.kind == "overdamped":
             tau = " and ".join(f"{1e3 / abs(x):.2f}" for x in m.poles)
-            rows.append(f"| {i} | {body} | {m.f_n:.3f} (overdamped: no oscillation; time "
-                        f"constants {tau} ms) | {m.zeta:.3f} | "
-                        f"{', '.join(f'{x:.3f}' for x in m.poles)} | {shape} |")
+            rows.append(
+                f"| {i} | {body} | {m.f_n:.3f} (overdamped: no oscillation; time "
+                f"constants {tau} ms) | {m.zeta:.3f} | "
+                f"{', '.join(f'{x:.3f}' for x in m.poles)} | {shape} |"
+            )
         else:
-            rows.append(f"| {i} | {body} | 0 (free body: no spring to the road) | — | "
-                        f"{', '.join(f'{x:.3f}' for x in m.poles)} | {shape} |")
+            rows.append(
+                f"| {i} | {body} | 0 (free body: no spring to the road) | — | "
+                f"{', '.join(f'{x:.3f}' for x in m.poles)} | {shape} |"
+            )
     return "\n".join(rows)

@@ -25,25 +25,50 @@ from __future__ import annotations
 
 import csv
 import itertools
+import json
 import os
+import secrets
+import sys
 import tempfile
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping
 
 import numpy as np
 
+from qcfmu.core.parameters import unknown_name_message
+
 COLUMNS: tuple[str, ...] = (
-    "z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u",
-    "a_h", "a_b", "a_s", "a_u", "z_y", "v_y", "a_y",
-    "tire_deflection", "tire_force", "suspension_travel", "contact", "touchdown_velocity",
+    "z_h",
+    "z_b",
+    "z_s",
+    "z_u",
+    "v_h",
+    "v_b",
+    "v_s",
+    "v_u",
+    "a_h",
+    "a_b",
+    "a_s",
+    "a_u",
+    "z_y",
+    "v_y",
+    "a_y",
+    "tire_deflection",
+    "tire_force",
+    "suspension_travel",
+    "contact",
+    "touchdown_velocity",
 )
 
 UNITS: dict[str, str] = {
     **{c: "m" for c in ("z_h", "z_b", "z_s", "z_u", "z_y", "tire_deflection", "suspension_travel")},
     **{c: "m/s" for c in ("v_h", "v_b", "v_s", "v_u", "v_y")},
     **{c: "m/s2" for c in ("a_h", "a_b", "a_s", "a_u", "a_y")},
-    "tire_force": "N", "time": "s", "contact": "1", "touchdown_velocity": "m/s",
+    "tire_force": "N",
+    "time": "s",
+    "contact": "1",
+    "touchdown_velocity": "m/s",
 }
 
 
@@ -61,11 +86,14 @@ class Result:
         try:
             return self.signals[name]
         except KeyError:
-            from qcfmu.core.parameters import unknown_name_message
             raise KeyError(unknown_name_message("signal", name, ("time", *self.signals))) from None
 
-    def to_csv(self, path: str | os.PathLike, columns: tuple[str, ...] = COLUMNS,
-               sidecar: Mapping | None = None) -> Path:
+    def to_csv(
+        self,
+        path: str | os.PathLike,
+        columns: tuple[str, ...] = COLUMNS,
+        sidecar: Mapping | None = None,
+    ) -> Path:
         """Write a CSV with a header row, ``time`` first; atomically (write, then rename).
 
         ``sidecar``: settings to describe in ``<path>.json`` with the column units
@@ -77,19 +105,26 @@ class Result:
         return out
 
 
-def progress_bar(total: float | None = None, desc: str = "", unit: str = "it",
-                 enabled: bool = True, **kw):
+def progress_bar(
+    total: float | None = None, desc: str = "", unit: str = "it", enabled: bool = True, **kw
+):
     """A tqdm bar on stderr, shown only when stderr is a terminal (and ``enabled``).
 
     Nothing is printed when the output goes to a file or a pipe (logs, CI).
     """
-    import sys
 
     from tqdm import tqdm  # optional-looking but declared: imported only when a bar is wanted
 
     kw.setdefault("leave", False)
-    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True,
-                disable=None if enabled else True, **kw)
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        file=sys.stderr,
+        dynamic_ncols=True,
+        disable=None if enabled else True,
+        **kw,
+    )
 
 
 #: Most rows a run may produce (a run beyond it is refused before it starts: at
@@ -100,8 +135,10 @@ MAX_ROWS = 10_000_000
 def check_rows(n_rows: int, what: str) -> None:
     """ValueError if a run of ``n_rows`` output rows is beyond MAX_ROWS (``what`` says why)."""
     if not n_rows <= MAX_ROWS:
-        raise ValueError(f"{what} give {n_rows:.3g} output rows; at most {MAX_ROWS:.0e} are "
-                         f"allowed (use a shorter run or a larger output step)")
+        raise ValueError(
+            f"{what} give {n_rows:.3g} output rows; at most {MAX_ROWS:.0e} are "
+            f"allowed (use a shorter run or a larger output step)"
+        )
 
 
 def check_writable_file(path: str | os.PathLike, what: str = "output file") -> Path:
@@ -128,25 +165,30 @@ def _file_target(path: str | os.PathLike, what: str) -> tuple[Path, Path]:
     return path, parent
 
 
-def check_writable_dir(path: str | os.PathLike, what: str = "output directory",
-                       create: bool = False) -> Path:
+def check_writable_dir(
+    path: str | os.PathLike, what: str = "output directory", create: bool = False
+) -> Path:
     """A directory that exists (or, with ``create``, is created) and can be written."""
     path = Path(path)
     if create:
         try:
             path.mkdir(parents=True, exist_ok=True)
         except FileExistsError:
-            raise NotADirectoryError(f"{what} {str(path)!r} exists and is not a directory") from None
+            raise NotADirectoryError(
+                f"{what} {str(path)!r} exists and is not a directory"
+            ) from None
         except OSError as exc:
-            raise PermissionError(f"{what} {str(path)!r} cannot be created: "
-                                  f"{exc.strerror or exc}") from None
+            raise PermissionError(
+                f"{what} {str(path)!r} cannot be created: {exc.strerror or exc}"
+            ) from None
     if not path.is_dir():
         raise FileNotFoundError(f"{what} {str(path)!r} does not exist")
     try:
         fd, tmp = tempfile.mkstemp(prefix=".qcfmu-write-test.", dir=path)
     except OSError as exc:
-        raise PermissionError(f"{what} {str(path)!r} is not writable: "
-                              f"{exc.strerror or exc}") from None
+        raise PermissionError(
+            f"{what} {str(path)!r} is not writable: {exc.strerror or exc}"
+        ) from None
     os.close(fd)
     os.unlink(tmp)
     return path
@@ -159,7 +201,6 @@ def _create_temporary(folder: Path, prefix: str) -> tuple[int, str]:
     could not read the results.  This creates the file exclusively (O_EXCL)
     with mode 0666, which the kernel masks with the umask, as ``open`` does.
     """
-    import secrets
 
     for _ in range(100):
         name = str(folder / f"{prefix}{secrets.token_hex(4)}.tmp")
@@ -184,8 +225,10 @@ def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> 
     try:
         fd, tmp = _create_temporary(parent, f".{path.name}.")
     except OSError as exc:
-        raise PermissionError(f"cannot write {str(path)!r}: directory {str(parent)!r} is not "
-                              f"writable ({exc.strerror or exc})") from None
+        raise PermissionError(
+            f"cannot write {str(path)!r}: directory {str(parent)!r} is not "
+            f"writable ({exc.strerror or exc})"
+        ) from None
     try:
         if isinstance(data, bytes):
             with os.fdopen(fd, "wb") as fh:
@@ -201,22 +244,25 @@ def write_atomic(path: str | os.PathLike, data: str | bytes | Iterable[str]) -> 
     return path
 
 
-def write_sidecar(csv_path: str | os.PathLike, columns, units: Mapping[str, str],
-                  **about) -> Path:
+def write_sidecar(csv_path: str | os.PathLike, columns, units: Mapping[str, str], **about) -> Path:
     """``<csv>.json`` beside a CSV: its columns with their units, and ``about`` (settings).
 
     The CSV keeps its plain column names; this file makes the units and the
     settings discoverable from the result files themselves.  ``text_columns``
     lists the columns that hold words (``numpy.loadtxt`` needs ``usecols``).
     """
-    import json
 
     csv_path = Path(csv_path)
     columns = list(columns)
-    doc = {"csv": csv_path.name, "columns": columns,
-           "units": {c: units.get(c, "") for c in columns}, **about}
-    return write_atomic(csv_path.with_name(csv_path.name + ".json"),
-                        json.dumps(doc, indent=2, default=str) + "\n")
+    doc = {
+        "csv": csv_path.name,
+        "columns": columns,
+        "units": {c: units.get(c, "") for c in columns},
+        **about,
+    }
+    return write_atomic(
+        csv_path.with_name(csv_path.name + ".json"), json.dumps(doc, indent=2, default=str) + "\n"
+    )
 
 
 def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -> Path:
@@ -224,8 +270,9 @@ def write_csv_atomic(path: str | os.PathLike, table: Mapping[str, np.ndarray]) -
     names = list(table)
     data = np.column_stack([np.asarray(table[n], dtype=float) for n in names])
     # repr() is the shortest text that reads back as the same double.
-    lines = itertools.chain([",".join(names) + "\n"],
-                            (",".join(map(repr, row)) + "\n" for row in data.tolist()))
+    lines = itertools.chain(
+        [",".join(names) + "\n"], (",".join(map(repr, row)) + "\n" for row in data.tolist())
+    )
     return write_atomic(path, lines)
 
 
@@ -242,21 +289,24 @@ def read_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
         header = [h.strip() for h in next(csv.reader(fh), [])]
     if not header:
         raise ValueError(f"CSV file {str(path)!r} is empty or has no header row")
-    try:                                   # all numbers (a time history): the fast path
+    try:  # all numbers (a time history): the fast path
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     except ValueError:
         pass
     else:
         if data.size and data.shape[1] != len(header):
-            raise ValueError(f"CSV file {str(path)!r}: {data.shape[1]} columns but "
-                             f"{len(header)} names")
+            raise ValueError(
+                f"CSV file {str(path)!r}: {data.shape[1]} columns but {len(header)} names"
+            )
         return {h: (data[:, i] if data.size else np.zeros(0)) for i, h in enumerate(header)}
     with open(path, newline="") as fh:
         body = [r for r in list(csv.reader(fh))[1:] if r]
     bad = next((i for i, r in enumerate(body) if len(r) != len(header)), None)
     if bad is not None:
-        raise ValueError(f"CSV file {str(path)!r}: line {bad + 2} has {len(body[bad])} "
-                         f"columns but the header names {len(header)}")
+        raise ValueError(
+            f"CSV file {str(path)!r}: line {bad + 2} has {len(body[bad])} "
+            f"columns but the header names {len(header)}"
+        )
     out = {}
     for i, name in enumerate(header):
         cells = [r[i] for r in body]

@@ -22,18 +22,31 @@ from pathlib import Path
 
 import numpy as np
 
-from qcfmu.cosim import master as cosim
-from qcfmu import metrics
-from qcfmu import reference
+from qcfmu import metrics, reference
 from qcfmu.core.parameters import DEFAULT_STEP
 from qcfmu.core.road import RoadSpec
+from qcfmu.cosim import master as cosim
+from qcfmu.results import check_writable_dir, progress_bar
 
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
-SIGNALS = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_u", "a_h", "a_b", "a_s", "a_u",
-           "tire_deflection", "tire_force", "suspension_travel")
+SIGNALS = (
+    "z_h",
+    "z_b",
+    "z_s",
+    "z_u",
+    "v_h",
+    "v_u",
+    "a_h",
+    "a_b",
+    "a_s",
+    "a_u",
+    "tire_deflection",
+    "tire_force",
+    "suspension_travel",
+)
 HEADLINE = ("rms_a_h", "max_abs_z_h", "max_abs_tire_deflection")
-TOL_DISPLACEMENT = 1e-6      # m
-TOL_METRIC = 1e-4            # relative
+TOL_DISPLACEMENT = 1e-6  # m
+TOL_METRIC = 1e-4  # relative
 MIN_ORDER = 2.0
 ORDER_STEPS = (4e-3, 2e-3, 1e-3, 5e-4)
 
@@ -43,7 +56,7 @@ class Case:
     name: str
     road: RoadSpec
     params: dict = field(default_factory=dict)
-    smooth: bool = True       # has a sine piece: order of convergence is meaningful
+    smooth: bool = True  # has a sine piece: order of convergence is meaningful
 
 
 def default_cases(quick: bool = False) -> list[Case]:
@@ -51,36 +64,68 @@ def default_cases(quick: bool = False) -> list[Case]:
     trapezoid, off-grid breakpoints, an ISO 8608 class C random road."""
     cases = []
     for L in (3.7, 2.0, 1.0):
-        for kmh in ((10.0,) if quick else (10.0, 40.0)):
+        for kmh in (10.0,) if quick else (10.0, 40.0):
             cases.append(Case(f"bump L={L:g} m {kmh:g} km/h", RoadSpec.from_kmh(kmh, length=L)))
     if quick:
         cases.append(Case("bump L=1 m 40 km/h", RoadSpec.from_kmh(40.0, length=1.0)))
     # The wheel leaves the road: the unilateral tire's lift-off and touchdown.
     unilateral = {"tire_contact": "unilateral"}
-    cases.append(Case("bump L=1 m 40 km/h d=0, unilateral tire (lift-off)",
-                      RoadSpec.from_kmh(40.0, length=1.0, distance=0.0), unilateral))
+    cases.append(
+        Case(
+            "bump L=1 m 40 km/h d=0, unilateral tire (lift-off)",
+            RoadSpec.from_kmh(40.0, length=1.0, distance=0.0),
+            unilateral,
+        )
+    )
     if not quick:
-        cases.append(Case("pothole L=1 m 40 km/h, unilateral tire (lift-off)",
-                          RoadSpec.from_kmh(40.0, profile="pothole"), unilateral))
-        cases.append(Case("bump L=2 m 35 km/h d=0.3 m, unilateral tire (lift-off)",
-                          RoadSpec.from_kmh(35.0, length=2.0, distance=0.3), unilateral))
+        cases.append(
+            Case(
+                "pothole L=1 m 40 km/h, unilateral tire (lift-off)",
+                RoadSpec.from_kmh(40.0, profile="pothole"),
+                unilateral,
+            )
+        )
+        cases.append(
+            Case(
+                "bump L=2 m 35 km/h d=0.3 m, unilateral tire (lift-off)",
+                RoadSpec.from_kmh(35.0, length=2.0, distance=0.3),
+                unilateral,
+            )
+        )
     cases += [
         Case("step 10 km/h", RoadSpec.from_kmh(10.0, profile="step"), smooth=False),
         Case("pothole L=1 m 20 km/h", RoadSpec.from_kmh(20.0, profile="pothole")),
-        Case("trapezoid L=2 m 15 km/h", RoadSpec.from_kmh(15.0, profile="trapezoid", length=2.0),
-             smooth=False),
-        Case("bump off-grid L=1.37 m 33.3 km/h d=1.2345 m",
-             RoadSpec.from_kmh(33.3, length=1.37, distance=1.2345)),
-        Case("trapezoid off-grid L=1.1 m 27.7 km/h d=0.777 m ramp 0.3 m",
-             RoadSpec.from_kmh(27.7, profile="trapezoid", length=1.1, distance=0.777, ramp=0.3),
-             smooth=False),
+        Case(
+            "trapezoid L=2 m 15 km/h",
+            RoadSpec.from_kmh(15.0, profile="trapezoid", length=2.0),
+            smooth=False,
+        ),
+        Case(
+            "bump off-grid L=1.37 m 33.3 km/h d=1.2345 m",
+            RoadSpec.from_kmh(33.3, length=1.37, distance=1.2345),
+        ),
+        Case(
+            "trapezoid off-grid L=1.1 m 27.7 km/h d=0.777 m ramp 0.3 m",
+            RoadSpec.from_kmh(27.7, profile="trapezoid", length=1.1, distance=0.777, ramp=0.3),
+            smooth=False,
+        ),
     ]
-    cases.append(Case("ISO 8608 class C 36 km/h, 50 m, seed 1",
-                      RoadSpec.from_kmh(36.0, profile="iso8608", roughness="C", seed=1,
-                                        length=50.0, distance=1.0)))
+    cases.append(
+        Case(
+            "ISO 8608 class C 36 km/h, 50 m, seed 1",
+            RoadSpec.from_kmh(
+                36.0, profile="iso8608", roughness="C", seed=1, length=50.0, distance=1.0
+            ),
+        )
+    )
     if not quick:
-        cases.append(Case("bump K_s=2500 C_s=500 L=1 m 10 km/h", RoadSpec.from_kmh(10.0),
-                          {"K_s": 2500.0, "C_s": 500.0}))
+        cases.append(
+            Case(
+                "bump K_s=2500 C_s=500 L=1 m 10 km/h",
+                RoadSpec.from_kmh(10.0),
+                {"K_s": 2500.0, "C_s": 500.0},
+            )
+        )
     return cases
 
 
@@ -90,7 +135,7 @@ class CaseResult:
     max_error: dict
     rms_error: dict
     metric_rel_error: dict
-    orders: dict              # comm step -> max displacement error
+    orders: dict  # comm step -> max displacement error
     observed_order: float | None
     passed: bool
     failures: list
@@ -109,16 +154,28 @@ class ClosedLoopCase:
 def closed_loop_cases(quick: bool = False) -> list[ClosedLoopCase]:
     """Skyhook-active on the city bump (10 km/h), LQR at 40 km/h; in full, also hybrid-active
     and the continuous semi-active skyhook (C_s = 0)."""
-    cases = [ClosedLoopCase("skyhook-active bump L=1 m 10 km/h", RoadSpec.from_kmh(10.0),
-                            {"law": "skyhook-active"}),
-             ClosedLoopCase("lqr-active bump L=1 m 40 km/h", RoadSpec.from_kmh(40.0),
-                            {"law": "lqr-active"})]
+    cases = [
+        ClosedLoopCase(
+            "skyhook-active bump L=1 m 10 km/h", RoadSpec.from_kmh(10.0), {"law": "skyhook-active"}
+        ),
+        ClosedLoopCase(
+            "lqr-active bump L=1 m 40 km/h", RoadSpec.from_kmh(40.0), {"law": "lqr-active"}
+        ),
+    ]
     if not quick:
-        cases += [ClosedLoopCase("hybrid-active bump L=2 m 10 km/h",
-                                 RoadSpec.from_kmh(10.0, length=2.0), {"law": "hybrid-active"}),
-                  ClosedLoopCase("skyhook-semi-continuous bump L=1 m 10 km/h C_s=0",
-                                 RoadSpec.from_kmh(10.0), {"law": "skyhook-semi-continuous"},
-                                 {"C_s": 0.0})]
+        cases += [
+            ClosedLoopCase(
+                "hybrid-active bump L=2 m 10 km/h",
+                RoadSpec.from_kmh(10.0, length=2.0),
+                {"law": "hybrid-active"},
+            ),
+            ClosedLoopCase(
+                "skyhook-semi-continuous bump L=1 m 10 km/h C_s=0",
+                RoadSpec.from_kmh(10.0),
+                {"law": "skyhook-semi-continuous"},
+                {"C_s": 0.0},
+            ),
+        ]
     return cases
 
 
@@ -132,10 +189,10 @@ CLOSED_STEPS = (1e-3, 5e-4, 2.5e-4)
 @dataclass
 class ClosedLoopResult:
     case: ClosedLoopCase
-    sampled_error: float            # max displacement error vs the sampled-data loop [m]
-    step_errors: dict               # comm step -> max displacement error vs the continuous loop
+    sampled_error: float  # max displacement error vs the sampled-data loop [m]
+    step_errors: dict  # comm step -> max displacement error vs the continuous loop
     observed_order: float
-    reference: str                  # which continuous-time reference
+    reference: str  # which continuous-time reference
     passed: bool
     failures: list
 
@@ -143,8 +200,8 @@ class ClosedLoopResult:
 def validate_closed_loop(case: ClosedLoopCase, steps=CLOSED_STEPS, **fmu) -> ClosedLoopResult:
     """The three-FMU co-simulation against the sampled-data loop (at the first step) and the
     continuous-time loop (at every step: observed order)."""
-    from qcfmu import closed_loop
-    from qcfmu.cosim import network
+    from qcfmu import closed_loop  # heavy: scipy
+    from qcfmu.cosim import network  # heavy: fmpy
 
     names = DISPLACEMENTS[:4]
     law = case.controller["law"]
@@ -152,26 +209,32 @@ def validate_closed_loop(case: ClosedLoopCase, steps=CLOSED_STEPS, **fmu) -> Clo
     fmus = {k: fmu.get(f"{k}_fmu") for k in ("car", "road", "controller") if fmu.get(f"{k}_fmu")}
     errors, sampled_error, which = {}, math.nan, ""
     for i, h in enumerate(steps):
-        sim = network.simulate_controlled(case.road, case.params, case.controller, stop, h,
-                                          fmus=fmus or None)
+        sim = network.simulate_controlled(
+            case.road, case.params, case.controller, stop, h, fmus=fmus or None
+        )
         if i == 0:
             sd = closed_loop.sampled(case.road, stop, h, sim.meta["params"], case.controller)
             sampled_error = max(float(np.max(np.abs(sim[n] - sd[n]))) for n in names)
             grid = sim.time
             if law in closed_loop.LINEAR_LAWS:
-                cont, which = closed_loop.continuous(case.road, grid, sim.meta["params"],
-                                                     case.controller), "continuous (exact)"
+                cont, which = (
+                    closed_loop.continuous(case.road, grid, sim.meta["params"], case.controller),
+                    "continuous (exact)",
+                )
             else:
-                cont, which = closed_loop.switching(case.road, grid, sim.meta["params"],
-                                                    case.controller), "switching (event-exact)"
+                cont, which = (
+                    closed_loop.switching(case.road, grid, sim.meta["params"], case.controller),
+                    "switching (event-exact)",
+                )
         every = int(round(steps[0] / h))
         errors[h] = max(float(np.max(np.abs(sim[n][::every] - cont[n]))) for n in names)
     orders = [math.log2(errors[a] / errors[b]) for a, b in zip(steps, steps[1:])]
     order = min(orders)
     failures = []
     if not sampled_error <= TOL_SAMPLED:
-        failures.append(f"co-simulation vs sampled-data loop {sampled_error:.3g} m > "
-                        f"{TOL_SAMPLED:g} m")
+        failures.append(
+            f"co-simulation vs sampled-data loop {sampled_error:.3g} m > {TOL_SAMPLED:g} m"
+        )
     if not order >= MIN_ORDER_CLOSED:
         failures.append(f"observed order {order:.2f} < {MIN_ORDER_CLOSED:g}")
     return ClosedLoopResult(case, sampled_error, errors, order, which, not failures, failures)
@@ -179,8 +242,9 @@ def validate_closed_loop(case: ClosedLoopCase, steps=CLOSED_STEPS, **fmu) -> Clo
 
 def _max_displacement_error(res) -> float:
     """The largest max |error| over the displacements of a case [m]."""
-    return max((v for k, v in res.max_error.items() if k in ("z_h", "z_b", "z_s", "z_u")),
-               default=0.0)
+    return max(
+        (v for k, v in res.max_error.items() if k in ("z_h", "z_b", "z_s", "z_u")), default=0.0
+    )
 
 
 @dataclass
@@ -196,52 +260,88 @@ class ValidationReport:
         return all(r.passed for r in self.results) and all(r.passed for r in self.closed_loop)
 
     def text(self) -> str:
-        lines = [f"Validation of the co-simulation against the exact reference "
-                 f"(engine {self.engine}, comm step {self.comm_step * 1e3:g} ms)",
-                 f"{'case':<58} {'max|dz| m':>10} {'max|da_h|':>10} {'rel RMS a_h':>11} "
-                 f"{'order':>6}  ok"]
+        lines = [
+            f"Validation of the co-simulation against the exact reference "
+            f"(engine {self.engine}, comm step {self.comm_step * 1e3:g} ms)",
+            f"{'case':<58} {'max|dz| m':>10} {'max|da_h|':>10} {'rel RMS a_h':>11} "
+            f"{'order':>6}  ok",
+        ]
         for r in self.results:
             dz = max(r.max_error[s] for s in DISPLACEMENTS)
             order = "exact" if r.observed_order is None else f"{r.observed_order:.2f}"
-            lines.append(f"{r.case.name:<58} {dz:10.2e} {r.max_error['a_h']:10.2e} "
-                         f"{r.metric_rel_error['rms_a_h']:11.2e} {order:>6}  "
-                         f"{'yes' if r.passed else 'NO'}")
+            lines.append(
+                f"{r.case.name:<58} {dz:10.2e} {r.max_error['a_h']:10.2e} "
+                f"{r.metric_rel_error['rms_a_h']:11.2e} {order:>6}  "
+                f"{'yes' if r.passed else 'NO'}"
+            )
             lines += [f"    FAIL: {f}" for f in r.failures]
-        lines.append(f"tolerances: displacement {TOL_DISPLACEMENT:g} m, metrics "
-                     f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g}")
+        lines.append(
+            f"tolerances: displacement {TOL_DISPLACEMENT:g} m, metrics "
+            f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g}"
+        )
         if self.engine == "libcosim":
             lines += ENGINE_NOTES["libcosim"]
         if self.closed_loop:
-            lines.append("Closed loop road -> car <-> controller (qcfmu.cosim.network) against "
-                         "the exact closed-loop references (qcfmu.closed_loop)")
+            lines.append(
+                "Closed loop road -> car <-> controller (qcfmu.cosim.network) against "
+                "the exact closed-loop references (qcfmu.closed_loop)"
+            )
             steps = list(self.closed_loop[0].step_errors)
-            lines.append(f"{'case':<58} {'vs sampled':>10} " + " ".join(
-                f"{f'{h * 1e3:g} ms':>9}" for h in steps) + f" {'order':>6}  ok")
+            lines.append(
+                f"{'case':<58} {'vs sampled':>10} "
+                + " ".join(f"{f'{h * 1e3:g} ms':>9}" for h in steps)
+                + f" {'order':>6}  ok"
+            )
             for r in self.closed_loop:
-                lines.append(f"{r.case.name:<58} {r.sampled_error:10.2e} " + " ".join(
-                    f"{r.step_errors.get(h, math.nan):9.2e}" for h in steps)
-                    + f" {r.observed_order:6.2f}  {'yes' if r.passed else 'NO'}")
+                lines.append(
+                    f"{r.case.name:<58} {r.sampled_error:10.2e} "
+                    + " ".join(f"{r.step_errors.get(h, math.nan):9.2e}" for h in steps)
+                    + f" {r.observed_order:6.2f}  {'yes' if r.passed else 'NO'}"
+                )
                 lines += [f"    FAIL: {f}" for f in r.failures]
-            lines.append(f"  vs sampled: max displacement error against the exact sampled-data "
-                         f"loop at {steps[0] * 1e3:g} ms (tolerance {TOL_SAMPLED:g} m); "
-                         f"per step: against the continuous-time loop; order: observed, "
-                         f">= {MIN_ORDER_CLOSED:g} (zero-order hold: 1)")
+            lines.append(
+                f"  vs sampled: max displacement error against the exact sampled-data "
+                f"loop at {steps[0] * 1e3:g} ms (tolerance {TOL_SAMPLED:g} m); "
+                f"per step: against the continuous-time loop; order: observed, "
+                f">= {MIN_ORDER_CLOSED:g} (zero-order hold: 1)"
+            )
         lines.append("PASSED" if self.passed else "FAILED")
         lines += [f"wrote {f}" for f in self.files]
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        return {"engine": self.engine, "comm_step": self.comm_step, "passed": self.passed,
-                "notes": ENGINE_NOTES.get(self.engine, []), "cases": [
-            {"name": r.case.name, "max_error": r.max_error, "rms_error": r.rms_error,
-             "metric_rel_error": r.metric_rel_error,
-             "step_errors": {str(k): v for k, v in r.orders.items()},
-             "observed_order": r.observed_order, "passed": r.passed, "failures": r.failures}
-            for r in self.results], "closed_loop": [
-            {"name": r.case.name, "law": r.case.controller["law"], "sampled_error": r.sampled_error,
-             "step_errors": {str(k): v for k, v in r.step_errors.items()},
-             "observed_order": r.observed_order, "reference": r.reference, "passed": r.passed,
-             "failures": r.failures} for r in self.closed_loop]}
+        return {
+            "engine": self.engine,
+            "comm_step": self.comm_step,
+            "passed": self.passed,
+            "notes": ENGINE_NOTES.get(self.engine, []),
+            "cases": [
+                {
+                    "name": r.case.name,
+                    "max_error": r.max_error,
+                    "rms_error": r.rms_error,
+                    "metric_rel_error": r.metric_rel_error,
+                    "step_errors": {str(k): v for k, v in r.orders.items()},
+                    "observed_order": r.observed_order,
+                    "passed": r.passed,
+                    "failures": r.failures,
+                }
+                for r in self.results
+            ],
+            "closed_loop": [
+                {
+                    "name": r.case.name,
+                    "law": r.case.controller["law"],
+                    "sampled_error": r.sampled_error,
+                    "step_errors": {str(k): v for k, v in r.step_errors.items()},
+                    "observed_order": r.observed_order,
+                    "reference": r.reference,
+                    "passed": r.passed,
+                    "failures": r.failures,
+                }
+                for r in self.closed_loop
+            ],
+        }
 
 
 def compare(sim, ref) -> tuple[dict, dict]:
@@ -257,33 +357,41 @@ def compare(sim, ref) -> tuple[dict, dict]:
 ENGINES = ("fmpy", "libcosim")
 
 #: What the report says about an engine whose algorithm differs from the fmpy master's.
-ENGINE_NOTES = {"libcosim": [
-    "note (libcosim): fixed-step Jacobi on an integer-nanosecond clock, with the FMUs' own",
-    "  input semantics (inputs at the step's start, the car holds z_y, v_y, a_y to 2nd order).",
-    "  1. It cannot shorten a step to land on the road's next_break: where a breakpoint is off",
-    "     the step grid (the 'off-grid' cases, and 40 km/h cases in the order study, whose 4 ms",
-    "     step misses t0 = 0.09 s) the car holds the old road piece past it -- state errors",
-    "     up to 1e-5 m and order 0..1 instead of 3. On the grid the states agree",
-    "     with the fmpy master to rounding.",
-    "  2. Its observer reads the car's outputs right after the car's doStep, before the next",
-    "     road inputs are set, so the feedthrough outputs (a_s, a_u, tire_deflection,",
-    "     tire_force) are left-hand values of the car's hold: ~1e-8 m of tire_deflection on a",
-    "     smooth piece, up to 1e-3 m past an off-grid bump end, the whole 0.1 m at the step.",
-    "  FAILs above come from these two properties of the engine, not from the FMUs.",
-]}
+ENGINE_NOTES = {
+    "libcosim": [
+        "note (libcosim): fixed-step Jacobi on an integer-nanosecond clock, with the FMUs' own",
+        "  input semantics (inputs at the step's start, the car holds z_y, v_y, a_y to 2nd order).",
+        "  1. It cannot shorten a step to land on the road's next_break: where a breakpoint is off",
+        "     the step grid (the 'off-grid' cases, and 40 km/h cases in the order study, whose 4 ms",
+        "     step misses t0 = 0.09 s) the car holds the old road piece past it -- state errors",
+        "     up to 1e-5 m and order 0..1 instead of 3. On the grid the states agree",
+        "     with the fmpy master to rounding.",
+        "  2. Its observer reads the car's outputs right after the car's doStep, before the next",
+        "     road inputs are set, so the feedthrough outputs (a_s, a_u, tire_deflection,",
+        "     tire_force) are left-hand values of the car's hold: ~1e-8 m of tire_deflection on a",
+        "     smooth piece, up to 1e-3 m past an off-grid bump end, the whole 0.1 m at the step.",
+        "  FAILs above come from these two properties of the engine, not from the FMUs.",
+    ]
+}
 
 
 def _runner(engine: str, fmu: dict):
     if engine == "fmpy":
         return cosim.session(**fmu)
     if engine == "libcosim":
-        from qcfmu.cosim import libcosim as libcosim_engine
+        from qcfmu.cosim import libcosim as libcosim_engine  # heavy: libcosimpy
+
         return libcosim_engine.Runner(**fmu)
     raise ValueError(f"engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
 
 
-def validate_case(case: Case, comm_step: float = DEFAULT_STEP, order_steps=ORDER_STEPS,
-                  engine: str = "fmpy", **fmu) -> tuple[CaseResult, object, object]:
+def validate_case(
+    case: Case,
+    comm_step: float = DEFAULT_STEP,
+    order_steps=ORDER_STEPS,
+    engine: str = "fmpy",
+    **fmu,
+) -> tuple[CaseResult, object, object]:
     sess = _runner(engine, fmu)
     sim = sess.run(case.road, case.params, comm_step=comm_step)
     ref = reference.solve(case.road, sim.time, case.params)
@@ -298,8 +406,9 @@ def validate_case(case: Case, comm_step: float = DEFAULT_STEP, order_steps=ORDER
             r = reference.solve(case.road, s.time, case.params)
             errs[h] = max(float(np.max(np.abs(s[k] - r[k]))) for k in DISPLACEMENTS)
         hs = sorted(errs, reverse=True)
-        ratios = [math.log2(errs[a] / errs[b]) for a, b in zip(hs, hs[1:])
-                  if errs[b] > 0 and errs[a] > 0]
+        ratios = [
+            math.log2(errs[a] / errs[b]) for a, b in zip(hs, hs[1:]) if errs[b] > 0 and errs[a] > 0
+        ]
         order = min(ratios) if ratios else None
     failures = []
     for s in DISPLACEMENTS:
@@ -313,9 +422,16 @@ def validate_case(case: Case, comm_step: float = DEFAULT_STEP, order_steps=ORDER
     return (CaseResult(case, mx, rm, rel, errs, order, not failures, failures), sim, ref)
 
 
-def run_validation(out_dir: str | Path | None = None, quick: bool = False,
-                   comm_step: float = DEFAULT_STEP, cases=None, progress: bool = True,
-                   engine: str = "fmpy", cases_closed=None, **fmu) -> ValidationReport:
+def run_validation(
+    out_dir: str | Path | None = None,
+    quick: bool = False,
+    comm_step: float = DEFAULT_STEP,
+    cases=None,
+    progress: bool = True,
+    engine: str = "fmpy",
+    cases_closed=None,
+    **fmu,
+) -> ValidationReport:
     """Validate every case; with ``out_dir``, write validation.json and the plots there.
 
     ``cases_closed``: the closed-loop cases (True: :func:`closed_loop_cases`; False: none;
@@ -330,24 +446,20 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
     cases = default_cases(quick) if cases is None else cases
     out = None
     if out_dir is not None:
-        from qcfmu.results import check_writable_dir
-
         out = check_writable_dir(out_dir, "output directory", create=True)  # before the work
     results, first = [], None
     steps = ORDER_STEPS[1:] if quick else ORDER_STEPS
     iterator = cases
     if progress:
-        from qcfmu.results import progress_bar
-
         iterator = progress_bar(desc="validate", unit="case", iterable=cases)
     for case in iterator:
         res, sim, ref = validate_case(case, comm_step, steps, engine, **fmu)
         results.append(res)
         err = _max_displacement_error(res)
-        if first is None or err > first[3]:          # the figure shows the worst case
+        if first is None or err > first[3]:  # the figure shows the worst case
             first = (case, sim, ref, err)
     closed = []
-    if cases_closed is None:          # the default run: with the closed-loop cases
+    if cases_closed is None:  # the default run: with the closed-loop cases
         cases_closed = user_cases is None
     if engine == "fmpy" and cases_closed is not False:
         closed_cases = closed_loop_cases(quick) if cases_closed is True else cases_closed
@@ -355,13 +467,20 @@ def run_validation(out_dir: str | Path | None = None, quick: bool = False,
             closed.append(validate_closed_loop(case, **fmu))
     report = ValidationReport(results, comm_step, engine=engine, closed_loop=closed)
     if out is not None:
-        from qcfmu import plots
+        from qcfmu import plots  # heavy: matplotlib
 
         (out / "validation.json").write_text(json.dumps(report.to_dict(), indent=2))
         report.files.append(str(out / "validation.json"))
-        title = (f"{first[0].name} (the worst of {len(results)} cases: max displacement "
-                 f"error {first[3]:.2g} m)")
-        report.files.append(str(plots.validation_timeseries(first[1], first[2], title,
-                                                            out / "validation_timeseries.png")))
+        title = (
+            f"{first[0].name} (the worst of {len(results)} cases: max displacement "
+            f"error {first[3]:.2g} m)"
+        )
+        report.files.append(
+            str(
+                plots.validation_timeseries(
+                    first[1], first[2], title, out / "validation_timeseries.png"
+                )
+            )
+        )
         report.files.append(str(plots.convergence(report, out / "validation_convergence.png")))
     return report

@@ -8,22 +8,41 @@ import sys
 import numpy as np
 import pytest
 
-from qcfmu.cli import app as cli
 from qcfmu import reference
+from qcfmu.cli import app as cli
 from qcfmu.core.parameters import CAR_PARAMETERS
-from qcfmu.results import COLUMNS, read_csv
 from qcfmu.core.road import RoadSpec
+from qcfmu.results import COLUMNS, read_csv
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "qcfmu", *args], capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "qcfmu", *args], capture_output=True, text=True, timeout=300
+    )
 
 
 def test_reference_csv_layout_and_values(tmp_path):
     out = tmp_path / "ref.csv"
-    assert cli.main(["reference", "--road", "pothole", "--speed-kmh", "17", "--length", "1.3",
-                     "--param", "K_s=15000", "--param", "C_s=1200", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "reference",
+                "--road",
+                "pothole",
+                "--speed-kmh",
+                "17",
+                "--length",
+                "1.3",
+                "--param",
+                "K_s=15000",
+                "--param",
+                "C_s=1200",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     header = out.read_text().splitlines()[0].split(",")
     assert header == ["time", *COLUMNS]
     data = read_csv(out)
@@ -31,14 +50,35 @@ def test_reference_csv_layout_and_values(tmp_path):
     assert data["time"][-1] == pytest.approx(road.default_stop_time, abs=1e-3)
     exact = reference.solve(road, data["time"], {"K_s": 15000.0, "C_s": 1200.0})
     for c in COLUMNS:
-        assert np.array_equal(data[c], exact[c]), c     # CSV round-trips doubles exactly
+        assert np.array_equal(data[c], exact[c]), c  # CSV round-trips doubles exactly
 
 
 def test_simulate_csv_matches_reference(tmp_path):
     out = tmp_path / "sim.csv"
-    assert cli.main(["simulate", "--road", "trapezoid", "--speed-kmh", "21", "--length", "2.2",
-                     "--ramp", "0.4", "--distance", "0.9", "--stop-time", "2.5",
-                     "--step", "0.002", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "simulate",
+                "--road",
+                "trapezoid",
+                "--speed-kmh",
+                "21",
+                "--length",
+                "2.2",
+                "--ramp",
+                "0.4",
+                "--distance",
+                "0.9",
+                "--stop-time",
+                "2.5",
+                "--step",
+                "0.002",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     data = read_csv(out)
     road = RoadSpec.from_kmh(21, profile="trapezoid", length=2.2, ramp=0.4, distance=0.9)
     assert np.allclose(np.diff(data["time"]), 0.002)
@@ -55,19 +95,22 @@ def test_help_lists_every_parameter_with_unit_and_default():
         assert f"{p.default:g}" in line and p.unit in line
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["reference", "--param", "M_s=-5"], "M_s"),
-    (["reference", "--param", "M_h=0"], "M_h"),
-    (["reference", "--param", "K_s=-1"], "K_s"),
-    (["reference", "--param", "C_s=nan"], "C_s"),
-    (["reference", "--param", "Ks=100"], "did you mean K_s"),
-    (["reference", "--param", "K_s"], "NAME=VALUE"),
-    (["reference", "--speed-kmh", "0"], "speed"),
-    (["reference", "--road", "trapezoid", "--ramp", "0.9"], "ramp"),
-    (["reference", "--step", "0"], "step"),
-    (["reference", "--out", "/nonexistent-dir/x.csv"], "does not exist"),
-    (["simulate", "--comm-step", "0.001", "--step", "0.0015"], "whole multiple"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["reference", "--param", "M_s=-5"], "M_s"),
+        (["reference", "--param", "M_h=0"], "M_h"),
+        (["reference", "--param", "K_s=-1"], "K_s"),
+        (["reference", "--param", "C_s=nan"], "C_s"),
+        (["reference", "--param", "Ks=100"], "did you mean K_s"),
+        (["reference", "--param", "K_s"], "NAME=VALUE"),
+        (["reference", "--speed-kmh", "0"], "speed"),
+        (["reference", "--road", "trapezoid", "--ramp", "0.9"], "ramp"),
+        (["reference", "--step", "0"], "step"),
+        (["reference", "--out", "/nonexistent-dir/x.csv"], "does not exist"),
+        (["simulate", "--comm-step", "0.001", "--step", "0.0015"], "whole multiple"),
+    ],
+)
 @pytest.mark.slow
 def test_bad_input_exits_2_with_one_clear_line(args, needle):
     r = run_cli(*args)
@@ -81,7 +124,7 @@ def test_modes_lists_one_mode_per_body_and_warns_on_a_free_body(capsys):
     assert cli.main(["modes"]) == 0
     out, err = capsys.readouterr()
     rows = [ln for ln in out.splitlines() if ln.startswith("| ") and ln[2].isdigit()]
-    assert len(rows) == 4 and not err                      # 4 degrees of freedom
+    assert len(rows) == 4 and not err  # 4 degrees of freedom
     assert "overdamped" in rows[2] and "sprung mass" in rows[0] and "wheel" in rows[3]
     assert cli.main(["modes", "--param", "K_s=0", "--param", "C_s=0"]) == 0
     out, err = capsys.readouterr()
@@ -89,20 +132,41 @@ def test_modes_lists_one_mode_per_body_and_warns_on_a_free_body(capsys):
     assert err.startswith("qcfmu modes: warning: the car has a free body") and "K_s = 0" in err
 
 
-@pytest.mark.parametrize("argv, head, needle", [
-    (["simulate", "--speed", "11.1"], "qcfmu simulate: error: unrecognized arguments: --speed 11.1",
-     "did you mean"),                              # no prefix matching: not --speed-kmh
-    (["paper", "--speed", "10"], "qcfmu paper: error: unrecognized arguments: --speed 10",
-     "--speeds"),
-    (["study", "damping", "--speeds", "5"], "qcfmu study damping: error: unrecognized",
-     "--speeds 5"),
-    (["simulate", "--speed-kmh", "abc"], "qcfmu simulate: error: argument --speed-kmh",
-     "invalid float value: 'abc'"),
-    (["study", "speed", "--workers", "x"], "qcfmu study speed: error: argument --workers",
-     "invalid int value"),
-    (["simulate", "--road", "iso8608", "--roughness", "Z"],
-     "qcfmu simulate: error: argument --roughness", "'Z' is outside its allowed range: 1..8 or A..H"),
-])
+@pytest.mark.parametrize(
+    "argv, head, needle",
+    [
+        (
+            ["simulate", "--speed", "11.1"],
+            "qcfmu simulate: error: unrecognized arguments: --speed 11.1",
+            "did you mean",
+        ),  # no prefix matching: not --speed-kmh
+        (
+            ["paper", "--speed", "10"],
+            "qcfmu paper: error: unrecognized arguments: --speed 10",
+            "--speeds",
+        ),
+        (
+            ["study", "damping", "--speeds", "5"],
+            "qcfmu study damping: error: unrecognized",
+            "--speeds 5",
+        ),
+        (
+            ["simulate", "--speed-kmh", "abc"],
+            "qcfmu simulate: error: argument --speed-kmh",
+            "invalid float value: 'abc'",
+        ),
+        (
+            ["study", "speed", "--workers", "x"],
+            "qcfmu study speed: error: argument --workers",
+            "invalid int value",
+        ),
+        (
+            ["simulate", "--road", "iso8608", "--roughness", "Z"],
+            "qcfmu simulate: error: argument --roughness",
+            "'Z' is outside its allowed range: 1..8 or A..H",
+        ),
+    ],
+)
 def test_usage_errors_are_one_line_naming_the_subcommand(argv, head, needle, capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(argv)
@@ -125,14 +189,16 @@ def test_a_run_that_ends_before_the_profile_warns_in_simulate_and_comfort(tmp_pa
     assert cli.main(["comfort", str(out), "--signal", "a_h"]) == 0
     captured = capsys.readouterr()
     assert "qcfmu comfort: warning: a_h in" in captured.err and "zero throughout" in captured.err
-    assert cli.main(["simulate", "--out", str(out)]) == 0             # the default: no warning
+    assert cli.main(["simulate", "--out", str(out)]) == 0  # the default: no warning
     assert "warning" not in capsys.readouterr().err
 
 
 def test_comfort_of_a_study_table_says_it_is_not_a_time_history(tmp_path, capsys):
     table = tmp_path / "speed.csv"
-    table.write_text("length,speed_kmh,K_s,C_s,rms_a_h,aw_h,vdv_h,comfort_h\n"
-                     "1.0,10.0,20000.0,1649.03,0.5,0.4,0.9,a little uncomfortable\n")
+    table.write_text(
+        "length,speed_kmh,K_s,C_s,rms_a_h,aw_h,vdv_h,comfort_h\n"
+        "1.0,10.0,20000.0,1649.03,0.5,0.4,0.9,a little uncomfortable\n"
+    )
     assert cli.main(["comfort", str(table), "--signal", "rms_a_h"]) == 2
     err = capsys.readouterr().err
     assert "is a study table (one row per case), not a time history" in err
@@ -154,12 +220,15 @@ def test_comm_step_alone_sets_the_output_interval_too(tmp_path, capsys):
 def test_one_comm_step_limit_and_message_naming_the_command(argv, tmp_path, capsys):
     assert cli.main([*argv, "--comm-step", "1", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == (f"qcfmu {' '.join(argv)}: error: --comm-step: communication step = 1.0 s is "
-                   f"outside its allowed range (0, 0.1] s")
+    assert err == (
+        f"qcfmu {' '.join(argv)}: error: --comm-step: communication step = 1.0 s is "
+        f"outside its allowed range (0, 0.1] s"
+    )
 
 
-@pytest.mark.parametrize("argv", [["simulate", "--speed-kmh", "400"],
-                                  ["study", "speed", "--speeds", "400"]])
+@pytest.mark.parametrize(
+    "argv", [["simulate", "--speed-kmh", "400"], ["study", "speed", "--speeds", "400"]]
+)
 def test_a_speed_given_in_kmh_is_refused_in_kmh(argv, tmp_path, capsys):
     assert cli.main([*argv, "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
@@ -167,9 +236,21 @@ def test_a_speed_given_in_kmh_is_refused_in_kmh(argv, tmp_path, capsys):
     assert "m/s" not in err
 
 
-HELP_COMMANDS = [["reference"], ["simulate"], ["validate"], ["modes"], ["build"], ["comfort"],
-                 ["export-ssp"], ["paper"], ["study"], ["study", "speed"], ["study", "damping"],
-                 ["study", "roughness"], ["optimize"]]
+HELP_COMMANDS = [
+    ["reference"],
+    ["simulate"],
+    ["validate"],
+    ["modes"],
+    ["build"],
+    ["comfort"],
+    ["export-ssp"],
+    ["paper"],
+    ["study"],
+    ["study", "speed"],
+    ["study", "damping"],
+    ["study", "roughness"],
+    ["optimize"],
+]
 
 
 @pytest.mark.parametrize("argv", HELP_COMMANDS, ids=[" ".join(a) for a in HELP_COMMANDS])
@@ -201,11 +282,13 @@ def test_units_and_settings_are_in_a_json_beside_the_csv(tmp_path):
     import json
 
     out = tmp_path / "s.csv"
-    assert cli.main(["simulate", "--comm-step", "0.002", "--param", "K_s=15000",
-                     "--out", str(out)]) == 0
+    assert (
+        cli.main(["simulate", "--comm-step", "0.002", "--param", "K_s=15000", "--out", str(out)])
+        == 0
+    )
     doc = json.loads((tmp_path / "s.csv.json").read_text())
     header = out.read_text().splitlines()[0].split(",")
-    assert doc["columns"] == header                          # plain names in the CSV
+    assert doc["columns"] == header  # plain names in the CSV
     assert doc["units"]["time"] == "s" and doc["units"]["a_h"] == "m/s2"
     assert doc["units"]["tire_force"] == "N" and doc["units"]["z_h"] == "m"
     assert doc["comm_step_s"] == 0.002 and doc["car_parameters"]["K_s"] == 15000.0

@@ -17,15 +17,15 @@ from pathlib import Path
 
 import pytest
 
+from helpers import assert_cli_error
 from qcfmu.cli import app as cli
 from qcfmu.cosim import master as cosim
-from helpers import assert_cli_error
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cases(tmp: Path):
-    a_dir, a_file = tmp / "adir", tmp / "afile.txt"     # made by the tmp_cli fixture
+    a_dir, a_file = tmp / "adir", tmp / "afile.txt"  # made by the tmp_cli fixture
     out = str(tmp / "out.csv")
     ref = ["reference", "--out", out]
     sim = ["simulate", "--out", out]
@@ -52,53 +52,124 @@ def _cases(tmp: Path):
         ("speed-too-high", [*ref, "--speed-kmh", "1000"], 2, "speed = 1000.0 km/h", False),
         ("height", [*ref, "--height", "5"], 2, "height = 5.0 is outside", False),
         ("length-zero", [*ref, "--length", "0"], 2, "length = 0.0 is outside", False),
-        ("length-too-short", [*ref, "--length", "1e-5", "--speed-kmh", "360"], 2,
-         "it must take at least", False),
+        (
+            "length-too-short",
+            [*ref, "--length", "1e-5", "--speed-kmh", "360"],
+            2,
+            "it must take at least",
+            False,
+        ),
         ("distance", [*ref, "--distance", "-1"], 2, "distance = -1.0 is outside", False),
-        ("ramp", [*ref, "--road", "trapezoid", "--length", "1", "--ramp", "0.6"], 2,
-         "ramp = 0.6", False),
+        (
+            "ramp",
+            [*ref, "--road", "trapezoid", "--length", "1", "--ramp", "0.6"],
+            2,
+            "ramp = 0.6",
+            False,
+        ),
         ("stop-negative", [*ref, "--stop-time", "-1"], 2, "stop time = -1.0 s", False),
         ("stop-nan", [*ref, "--stop-time", "nan"], 2, "stop time = nan s", False),
         ("stop-huge", [*ref, "--stop-time", "1e9"], 2, "output rows", False),
         ("step-zero", [*ref, "--step", "0"], 2, "step = 0.0 s is outside", False),
         ("step-negative", [*ref, "--step", "-0.001"], 2, "step = -0.001 s", False),
         ("step-nan", [*ref, "--step", "nan"], 2, "step = nan s", False),
-        ("out-missing-dir", ["reference", "--out", "/nonexistent-dir/x.csv"], 2,
-         "directory '/nonexistent-dir' does not exist", False),
+        (
+            "out-missing-dir",
+            ["reference", "--out", "/nonexistent-dir/x.csv"],
+            2,
+            "directory '/nonexistent-dir' does not exist",
+            False,
+        ),
         ("out-is-dir", ["reference", "--out", str(a_dir)], 2, "is a directory", False),
-        ("out-unwritable", ["reference", "--out", "/sys/qcfmu.csv"], 2,
-         "'/sys' is not writable", False),
-        ("comm-step-zero", [*sim, "--comm-step", "0"], 2, "communication step = 0.0 s is outside",
-         False),
+        (
+            "out-unwritable",
+            ["reference", "--out", "/sys/qcfmu.csv"],
+            2,
+            "'/sys' is not writable",
+            False,
+        ),
+        (
+            "comm-step-zero",
+            [*sim, "--comm-step", "0"],
+            2,
+            "communication step = 0.0 s is outside",
+            False,
+        ),
         ("comm-step-nan", [*sim, "--comm-step", "nan"], 2, "communication step = nan s", False),
-        ("comm-step-negative", [*sim, "--comm-step=-1e-3"], 2, "communication step = -0.001 s",
-         False),
+        (
+            "comm-step-negative",
+            [*sim, "--comm-step=-1e-3"],
+            2,
+            "communication step = -0.001 s",
+            False,
+        ),
         ("comm-step-inf", [*sim, "--comm-step", "inf"], 2, "communication step = inf s", False),
         ("sim-step-zero", [*sim, "--step", "0"], 2, "output interval = 0.0 s", False),
-        ("step-not-multiple", [*sim, "--comm-step", "0.001", "--step", "0.0015"], 2,
-         "whole multiple", False),
+        (
+            "step-not-multiple",
+            [*sim, "--comm-step", "0.001", "--step", "0.0015"],
+            2,
+            "whole multiple",
+            False,
+        ),
         ("sim-stop-huge", [*sim, "--stop-time", "1e7"], 2, "output rows", False),
         ("sim-param", [*sim, "--param", "K_t=0"], 2, "K_t = 0.0 is outside", False),
-        ("car-fmu-missing", [*sim, "--car-fmu", str(tmp / "no.fmu")], 2, "no.fmu' does not exist",
-         False),
+        (
+            "car-fmu-missing",
+            [*sim, "--car-fmu", str(tmp / "no.fmu")],
+            2,
+            "no.fmu' does not exist",
+            False,
+        ),
         ("car-fmu-not-zip", [*sim, "--car-fmu", str(a_file)], 2, "is not a usable FMU", False),
-        ("car-fmu-swapped", [*sim, "--car-fmu", str(cosim.ROAD_FMU)], 2,
-         "is not a QuarterCar FMU", False),
-        ("road-fmu-swapped", [*sim, "--road-fmu", str(cosim.CAR_FMU)], 2,
-         "is not a RoadProfile FMU", False),
+        (
+            "car-fmu-swapped",
+            [*sim, "--car-fmu", str(cosim.ROAD_FMU)],
+            2,
+            "is not a QuarterCar FMU",
+            False,
+        ),
+        (
+            "road-fmu-swapped",
+            [*sim, "--road-fmu", str(cosim.CAR_FMU)],
+            2,
+            "is not a RoadProfile FMU",
+            False,
+        ),
         ("sim-out-unwritable", ["simulate", "--out", "/sys/q.csv"], 2, "not writable", False),
-        ("validate-out-is-file", ["validate", "--out", str(a_file)], 2,
-         "exists and is not a directory", False),
-        ("validate-out-unwritable", ["validate", "--out", "/sys/qcfmu-v"], 2, "cannot be created",
-         False),
+        (
+            "validate-out-is-file",
+            ["validate", "--out", str(a_file)],
+            2,
+            "exists and is not a directory",
+            False,
+        ),
+        (
+            "validate-out-unwritable",
+            ["validate", "--out", "/sys/qcfmu-v"],
+            2,
+            "cannot be created",
+            False,
+        ),
         # a run that fails inside the FMU: exit 1, the FMU's own message
-        ("fmu-too-stiff", [*sim, "--param", "M_u=1e-20", "--param", "M_s=1e-20", "--stop-time",
-                           "0.1"], 1, "too stiff for this step", False),
+        (
+            "fmu-too-stiff",
+            [*sim, "--param", "M_u=1e-20", "--param", "M_s=1e-20", "--stop-time", "0.1"],
+            1,
+            "too stiff for this step",
+            False,
+        ),
     ]
 
 
-SUBPROCESS = ["speed-not-a-number", "param-unknown", "stop-huge", "out-unwritable",
-              "car-fmu-not-zip", "fmu-too-stiff"]
+SUBPROCESS = [
+    "speed-not-a-number",
+    "param-unknown",
+    "stop-huge",
+    "out-unwritable",
+    "car-fmu-not-zip",
+    "fmu-too-stiff",
+]
 
 
 @pytest.fixture(scope="module")
@@ -117,8 +188,13 @@ def cases(tmp_cli):
 @pytest.fixture(scope="module")
 def processes(tmp_cli, cases):
     def run(case_id):
-        p = subprocess.run([sys.executable, "-m", "qcfmu", *cases[case_id][1]],
-                           capture_output=True, text=True, timeout=300, cwd=tmp_cli)
+        p = subprocess.run(
+            [sys.executable, "-m", "qcfmu", *cases[case_id][1]],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            cwd=tmp_cli,
+        )
         return case_id, (p.returncode, p.stdout, p.stderr)
 
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -128,7 +204,7 @@ def processes(tmp_cli, cases):
 def _check(case, status, stdout, stderr, tmp):
     _, argv, want, needle, argparse_usage = case
     assert status == want, (argv, status, stderr)
-    if argparse_usage:      # one line too, naming the (sub)command and its --help
+    if argparse_usage:  # one line too, naming the (sub)command and its --help
         assert "Traceback" not in stderr and "Traceback" not in stdout
         lines = [ln for ln in stderr.splitlines() if ln.strip()]
         assert len(lines) == 1, stderr
@@ -148,7 +224,7 @@ def test_bad_command_line_in_process(case_id, cases, tmp_cli, capsys, monkeypatc
     monkeypatch.chdir(tmp_cli)
     try:
         status = cli.main(cases[case_id][1])
-    except SystemExit as exc:       # argparse usage errors
+    except SystemExit as exc:  # argparse usage errors
         status = exc.code
     out, err = capsys.readouterr()
     _check(cases[case_id], status, out, err, tmp_cli)
@@ -163,9 +239,22 @@ def test_bad_command_line_as_a_process(case_id, cases, processes, tmp_cli):
 
 @pytest.mark.slow
 def test_debug_shows_the_traceback(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "qcfmu", "--debug", "reference", "--param",
-                        "M_h=0", "--out", str(tmp_path / "x.csv")], capture_output=True, text=True,
-                       timeout=300)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "qcfmu",
+            "--debug",
+            "reference",
+            "--param",
+            "M_h=0",
+            "--out",
+            str(tmp_path / "x.csv"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 1 and "Traceback" in p.stderr and "ParameterError" in p.stderr
 
 
@@ -174,6 +263,10 @@ def test_installed_entry_point_behaves_the_same(tmp_path):
     exe = Path(sys.executable).with_name("qcfmu")
     if not exe.exists():
         pytest.skip("qcfmu entry point not installed next to this interpreter")
-    p = subprocess.run([str(exe), "reference", "--param", "Kt=1", "--out", str(tmp_path / "x.csv")],
-                       capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [str(exe), "reference", "--param", "Kt=1", "--out", str(tmp_path / "x.csv")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 2 and "did you mean K_t?" in p.stderr and "Traceback" not in p.stderr

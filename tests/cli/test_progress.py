@@ -30,7 +30,7 @@ def _on_terminal(args, cwd):
         while True:
             try:
                 data = os.read(m, 65536)
-            except OSError:          # EIO: the terminal's other end is closed
+            except OSError:  # EIO: the terminal's other end is closed
                 return
             if not data:
                 return
@@ -39,8 +39,14 @@ def _on_terminal(args, cwd):
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     try:
-        p = subprocess.run([sys.executable, "-m", "qcfmu", *args], cwd=cwd, stderr=s,
-                           stdout=subprocess.PIPE, text=True, timeout=600)
+        p = subprocess.run(
+            [sys.executable, "-m", "qcfmu", *args],
+            cwd=cwd,
+            stderr=s,
+            stdout=subprocess.PIPE,
+            text=True,
+            timeout=600,
+        )
     finally:
         os.close(s)
     reader.join(10)
@@ -49,16 +55,21 @@ def _on_terminal(args, cwd):
 
 
 def _piped(args, cwd):
-    return subprocess.run([sys.executable, "-m", "qcfmu", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "qcfmu", *args], cwd=cwd, capture_output=True, text=True, timeout=600
+    )
 
 
 @pytest.mark.subprocess
-@pytest.mark.parametrize("args, bar", [
-    (LONG_RUN, "simulate:"),
-    (["reference", *LONG_RUN[1:]], "reference:"),
-    (["study", "speed", "--lengths", "1", "--speeds", "10,20", "--workers", "1"], "speed:"),
-], ids=["simulate", "reference", "study"])
+@pytest.mark.parametrize(
+    "args, bar",
+    [
+        (LONG_RUN, "simulate:"),
+        (["reference", *LONG_RUN[1:]], "reference:"),
+        (["study", "speed", "--lengths", "1", "--speeds", "10,20", "--workers", "1"], "speed:"),
+    ],
+    ids=["simulate", "reference", "study"],
+)
 def test_a_bar_on_a_terminal_and_nothing_in_a_pipe(args, bar, tmp_path):
     out = ["--out", "study"] if args[0] == "study" else ["--out", "x.csv"]
     p, err = _on_terminal([*args, *out], tmp_path)
@@ -72,8 +83,11 @@ def test_a_bar_on_a_terminal_and_nothing_in_a_pipe(args, bar, tmp_path):
 def test_solve_and_run_report_progress_up_to_the_total():
     road = RoadSpec.from_kmh(36, profile="iso8608", length=30.0)
     calls = []
-    reference.solve(road, reference.output_times(road.default_stop_time, 1e-3),
-                    progress=lambda done, total: calls.append((done, total)))
+    reference.solve(
+        road,
+        reference.output_times(road.default_stop_time, 1e-3),
+        progress=lambda done, total: calls.append((done, total)),
+    )
     assert calls and calls[-1][0] == calls[-1][1]
     assert all(a[0] <= b[0] for a, b in zip(calls, calls[1:]))
     steps = []

@@ -24,7 +24,7 @@ def test_step_locates_lift_off_on_its_exact_solution():
     tire = UnilateralTire(p)
     x0 = np.zeros(8)
     x0[7] = 3.0
-    x0[3] = tire.delta_static - 1e-3       # 1 mm of tire compression left
+    x0[3] = tire.delta_static - 1e-3  # 1 mm of tire compression left
     tire.step(x0, 1e-3, 0.0, 0.0, 0.0)
     assert [k for _, k, _ in tire.events] == ["lift-off"] and not tire.contact
     s, _, rate = tire.events[0]
@@ -33,7 +33,7 @@ def test_step_locates_lift_off_on_its_exact_solution():
     assert abs(gap / rate) <= 1e-12 and rate < 0
     assert XTOL <= 1e-12
     out = outputs(tire, x0, 0.0)
-    assert out[-2] == 0.0 and out[13] == 0.0          # contact flag and tire force in the air
+    assert out[-2] == 0.0 and out[13] == 0.0  # contact flag and tire force in the air
 
 
 def test_free_flight_carries_gravity_and_the_suspension_preload():
@@ -73,14 +73,19 @@ def test_cli_unilateral_and_linear_bit_identical(tmp_path):
 
     case = ["--road", "bump", "--length", "1", "--speed-kmh", "40", "--distance", "0"]
     files = {}
-    for name, extra in (("plain", []), ("linear", ["--param", "tire_contact=linear"]),
-                        ("uni", ["--param", "tire_contact=unilateral"])):
+    for name, extra in (
+        ("plain", []),
+        ("linear", ["--param", "tire_contact=linear"]),
+        ("uni", ["--param", "tire_contact=unilateral"]),
+    ):
         files[name] = tmp_path / f"{name}.csv"
         assert cli.main(["simulate", *case, *extra, "--out", str(files[name])]) == 0
     assert files["plain"].read_bytes() == files["linear"].read_bytes()
     ref_csv = tmp_path / "ref.csv"
-    assert cli.main(["reference", *case, "--param", "tire_contact=unilateral",
-                     "--out", str(ref_csv)]) == 0
+    assert (
+        cli.main(["reference", *case, "--param", "tire_contact=unilateral", "--out", str(ref_csv)])
+        == 0
+    )
     sim, ref = read_csv(files["uni"]), read_csv(ref_csv)
     assert np.abs(sim["z_u"] - ref["z_u"]).max() <= 1e-6
     assert sim["tire_force"].min() >= 0.0 and sim["contact"].min() == 0.0

@@ -38,14 +38,17 @@ def test_controller_parameters_checked_and_addressable_by_param():
         controller_parameters(alpha=1.5)
 
 
-@pytest.mark.parametrize("law, expected", [
-    ("passive", 0.0),
-    ("skyhook-active", -2500.0 * 0.2),
-    ("groundhook-active", 1500.0 * -0.1),
-    ("hybrid-active", 0.5 * (-2500.0 * 0.2) + 0.5 * (1500.0 * -0.1)),
-    ("skyhook-semi", -4000.0 * 0.3),                # v_s (v_s - v_u) > 0: c_max
-    ("skyhook-semi-continuous", -2500.0 * 0.2),     # 2500 * 0.2 / 0.3 in [c_min, c_max]
-])
+@pytest.mark.parametrize(
+    "law, expected",
+    [
+        ("passive", 0.0),
+        ("skyhook-active", -2500.0 * 0.2),
+        ("groundhook-active", 1500.0 * -0.1),
+        ("hybrid-active", 0.5 * (-2500.0 * 0.2) + 0.5 * (1500.0 * -0.1)),
+        ("skyhook-semi", -4000.0 * 0.3),  # v_s (v_s - v_u) > 0: c_max
+        ("skyhook-semi-continuous", -2500.0 * 0.2),  # 2500 * 0.2 / 0.3 in [c_min, c_max]
+    ],
+)
 def test_each_law_as_written(law, expected):
     F, c, power = Controller({"law": law}).outputs(X)
     assert F == pytest.approx(expected, rel=1e-14)
@@ -81,10 +84,14 @@ def test_lqr_gain_equals_scipy_care():
 
 
 def test_lqr_given_gains_and_unsolvable_weights():
-    gains = {f"g_{s}": float(i) for i, s in enumerate(
-        ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u"))}
+    gains = {
+        f"g_{s}": float(i)
+        for i, s in enumerate(("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u"))
+    }
     F, _, _ = Controller({"law": "lqr-active", "lqr_gains": 1, **gains}).outputs(X)
     assert F == pytest.approx(-sum(i * x for i, x in enumerate(X)))
     with pytest.raises(ParameterError, match="lqr-active"):
-        Controller({"law": "lqr-active", "w_comfort": 0.0, "w_road": 0.0, "w_travel": 0.0},
-                   car_parameters(C_s=0.0, C_c=0.0, C_p=0.0))
+        Controller(
+            {"law": "lqr-active", "w_comfort": 0.0, "w_road": 0.0, "w_travel": 0.0},
+            car_parameters(C_s=0.0, C_c=0.0, C_p=0.0),
+        )

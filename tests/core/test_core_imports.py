@@ -28,7 +28,7 @@ def _imports(path: Path):
 def test_every_import_statement_is_stdlib_numpy_or_core(name):
     bad = []
     for line, module, level in _imports(CORE / f"{name}.py"):
-        if level == 1:          # from .x import y: a sibling in core/
+        if level == 1:  # from .x import y: a sibling in core/
             continue
         if level > 1 or module.split(".")[0] not in ALLOWED:
             bad.append(f"line {line}: {'.' * level}{module}")
@@ -61,6 +61,7 @@ print("ok" if not extra else extra)
 
 @pytest.mark.subprocess
 def test_importing_every_core_module_loads_nothing_else():
-    r = subprocess.run([sys.executable, "-c", _GUARD, *MODULES], capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", _GUARD, *MODULES], capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 0 and r.stdout.strip() == "ok" and not r.stderr, r.stdout + r.stderr

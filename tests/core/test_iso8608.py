@@ -34,15 +34,23 @@ import pytest
 import scipy.integrate
 import scipy.signal
 
-from qcfmu.cosim import master as cosim
-from qcfmu.core import iso8608
 from qcfmu import reference
+from qcfmu.core import iso8608
 from qcfmu.core.parameters import ParameterError, car_parameters, profile_code
-from qcfmu.core.road import Road, RoadSpec, SNAP
+from qcfmu.core.road import SNAP, Road, RoadSpec
+from qcfmu.cosim import master as cosim
 
 KMH = 1 / 3.6
-ISO_GD0 = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6, "F": 16384e-6,
-           "G": 65536e-6, "H": 262144e-6}
+ISO_GD0 = {
+    "A": 16e-6,
+    "B": 64e-6,
+    "C": 256e-6,
+    "D": 1024e-6,
+    "E": 4096e-6,
+    "F": 16384e-6,
+    "G": 65536e-6,
+    "H": 262144e-6,
+}
 DISP = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 
 
@@ -51,8 +59,9 @@ def raw_profile(tab, x):
     x = np.asarray(x, dtype=float)
     out = np.empty_like(x)
     for j in range(0, x.size, 2048):
-        out[j:j + 2048] = np.cos(2 * np.pi * np.outer(x[j:j + 2048], tab.n) + tab.phase) \
-            @ tab.amplitude
+        out[j : j + 2048] = (
+            np.cos(2 * np.pi * np.outer(x[j : j + 2048], tab.n) + tab.phase) @ tab.amplitude
+        )
     return out
 
 
@@ -76,6 +85,7 @@ def spec_road(spec, t):
 
 # --------------------------------------------------------------------------- classes, table
 
+
 def test_class_values_and_limits():
     assert iso8608.CLASSES == "ABCDEFGH"
     for i, (c, g) in enumerate(ISO_GD0.items(), 1):
@@ -84,7 +94,7 @@ def test_class_values_and_limits():
         lo, hi = iso8608.class_limits(c)
         assert lo == pytest.approx(g / 2, rel=1e-15) and hi == pytest.approx(2 * g, rel=1e-15)
         assert iso8608.psd(0.1, c) == pytest.approx(g, rel=1e-15)
-        assert iso8608.psd(1.0, c) == pytest.approx(g / 100, rel=1e-15)     # w = 2
+        assert iso8608.psd(1.0, c) == pytest.approx(g / 100, rel=1e-15)  # w = 2
     # neighbouring classes touch: upper limit of A = lower limit of B, ...
     for a, b in zip("ABCDEFG", "BCDEFGH"):
         assert iso8608.class_limits(a)[1] == pytest.approx(iso8608.class_limits(b)[0], rel=1e-15)
@@ -93,8 +103,10 @@ def test_class_values_and_limits():
             iso8608.class_code(bad)
 
 
-@pytest.mark.parametrize("cls, seed, waves, n_min, n_max", [
-    ("A", 0, 1000, 0.011, 2.83), ("C", 5, 300, 0.05, 3.0), ("E", 2 ** 31 - 1, 17, 0.011, 2.83)])
+@pytest.mark.parametrize(
+    "cls, seed, waves, n_min, n_max",
+    [("A", 0, 1000, 0.011, 2.83), ("C", 5, 300, 0.05, 3.0), ("E", 2**31 - 1, 17, 0.011, 2.83)],
+)
 def test_amplitude_formula(cls, seed, waves, n_min, n_max):
     tab = iso8608.wave_table(cls, seed, waves, n_min, n_max)
     dn = (n_max - n_min) / waves
@@ -107,24 +119,28 @@ def test_amplitude_formula(cls, seed, waves, n_min, n_max):
     exact = ISO_GD0[cls] * 0.01 * (1 / n_min - 1 / n_max)
     assert iso8608.band_variance(cls, n_min, n_max) == pytest.approx(exact, rel=1e-14)
     assert tab.variance == pytest.approx(np.sum(gd * dn), rel=1e-13)
-    assert tab.variance < exact   # the mid-point rule under-counts a convex PSD
-    if waves >= 300:              # ... by little when the lowest bin is narrow
+    assert tab.variance < exact  # the mid-point rule under-counts a convex PSD
+    if waves >= 300:  # ... by little when the lowest bin is narrow
         assert tab.variance == pytest.approx(exact, rel=0.01)
 
 
 def test_phases_are_the_pcg64_contract():
-    for seed in (0, 1, 12345, 2 ** 31 - 1):
+    for seed in (0, 1, 12345, 2**31 - 1):
         ph = iso8608.wave_table("C", seed, 500).phase
         np.testing.assert_array_equal(ph, 2 * np.pi * np.random.default_rng(seed).random(500))
         assert np.all((ph >= 0) & (ph < 2 * np.pi))
     # golden values: a change of numpy's PCG64/SeedSequence (or of the contract) shows here
-    assert iso8608.phases(0, 3).tolist() == [4.002148315014479, 1.6951199159934145,
-                                              0.25744424357926954]
+    assert iso8608.phases(0, 3).tolist() == [
+        4.002148315014479,
+        1.6951199159934145,
+        0.25744424357926954,
+    ]
     assert iso8608.phases(12345, 2).tolist() == [1.4283943561583687, 1.9902513459909192]
     # the first N phases do not depend on N; nor on the class or band
     assert np.array_equal(iso8608.phases(3, 10), iso8608.phases(3, 1000)[:10])
-    assert np.array_equal(iso8608.wave_table("A", 3, 50).phase,
-                          iso8608.wave_table("H", 3, 50, 0.2, 1.0).phase)
+    assert np.array_equal(
+        iso8608.wave_table("A", 3, 50).phase, iso8608.wave_table("H", 3, 50, 0.2, 1.0).phase
+    )
 
 
 def test_table_is_read_only_and_cached():
@@ -132,28 +148,29 @@ def test_table_is_read_only_and_cached():
     assert tab is iso8608.wave_table(3, 1, 1000, 0.011, 2.83)
     with pytest.raises(ValueError):
         tab.amplitude[0] = 1.0
-    for kw in ({"seed": -1}, {"seed": 2 ** 31}, {"waves": 0}, {"n_min": 1.0, "n_max": 0.5}):
+    for kw in ({"seed": -1}, {"seed": 2**31}, {"waves": 0}, {"n_min": 1.0, "n_max": 0.5}):
         with pytest.raises(ValueError):
             iso8608.wave_table("C", **{"seed": 0, **kw})
 
 
 # --------------------------------------------------------------------------- PSD
 
+
 @pytest.mark.parametrize("cls, seed", [("A", 7), ("C", 0), ("E", 12345)])
 @pytest.mark.slow
 def test_psd_matches_iso8608_over_octave_bands(cls, seed):
-    tab = iso8608.wave_table(cls, seed)          # default band 0.011..2.83, 1000 waves
-    dx = 0.15                                    # Nyquist 3.33 cycles/m > n_max
-    x = dx * np.arange(2 ** 14)                  # 2458 m
+    tab = iso8608.wave_table(cls, seed)  # default band 0.011..2.83, 1000 waves
+    dx = 0.15  # Nyquist 3.33 cycles/m > n_max
+    x = dx * np.arange(2**14)  # 2458 m
     z = raw_profile(tab, x)
-    f, P = scipy.signal.welch(z, fs=1 / dx, nperseg=2 ** 12, window="hann", detrend="constant")
+    f, P = scipy.signal.welch(z, fs=1 / dx, nperseg=2**12, window="hann", detrend="constant")
     df = f[1] - f[0]
-    edges = 0.011 * 2.0 ** np.arange(9)          # 8 octaves, 0.011 .. 2.816 cycles/m
+    edges = 0.011 * 2.0 ** np.arange(9)  # 8 octaves, 0.011 .. 2.816 cycles/m
     ratios = []
     for a, b in zip(edges[:-1], edges[1:]):
         band = (f >= a) & (f < b)
         estimate = P[band].sum() * df
-        exact = ISO_GD0[cls] * 0.1 ** 2 * (1 / a - 1 / b)
+        exact = ISO_GD0[cls] * 0.1**2 * (1 / a - 1 / b)
         ratios.append(estimate / exact)
     ratios = np.array(ratios)
     assert np.all(np.abs(ratios - 1) <= 0.10), ratios
@@ -169,6 +186,7 @@ def test_psd_matches_iso8608_over_octave_bands(cls, seed):
 
 # --------------------------------------------------------------------------- road profile
 
+
 def iso_spec(kmh=36.0, **kw):
     kw = {"roughness": "C", "length": 40.0, "distance": 1.7, **kw}
     return RoadSpec.from_kmh(kmh, profile="iso8608", **kw)
@@ -181,10 +199,21 @@ def test_roadspec_parameters_and_validation():
     assert profile_code("iso8608") == 5
     assert spec.fmu_parameters()["roughness"] == 3
     assert spec.fmu_parameters()["profile"] == 5
-    for bad in ({"roughness": 0}, {"roughness": 9}, {"roughness": "Z"}, {"roughness": 2.5},
-                {"roughness": ""}, {"roughness": "AB"}, {"roughness": True},
-                {"seed": -1}, {"seed": 1.5}, {"waves": 0}, {"n_min": 0.0},
-                {"n_min": 3.0, "n_max": 2.0}, {"n_max": 0.011}):
+    for bad in (
+        {"roughness": 0},
+        {"roughness": 9},
+        {"roughness": "Z"},
+        {"roughness": 2.5},
+        {"roughness": ""},
+        {"roughness": "AB"},
+        {"roughness": True},
+        {"seed": -1},
+        {"seed": 1.5},
+        {"waves": 0},
+        {"n_min": 0.0},
+        {"n_min": 3.0, "n_max": 2.0},
+        {"n_max": 0.011},
+    ):
         with pytest.raises(ParameterError):
             iso_spec(**bad)
 
@@ -219,18 +248,22 @@ def test_road_start_and_end():
     t0, t1 = spec.t_enter, spec.t_leave
     assert road.at(t0 - 1e-6) == (0.0, 0.0, 0.0)
     assert road.at(0.0) == (0.0, 0.0, 0.0)
-    z0, v0, a0 = road.at(t0)                       # right-hand limit: the profile has begun
+    z0, v0, a0 = road.at(t0)  # right-hand limit: the profile has begun
     assert abs(z0) < 1e-15
     tab = spec.wave_table()
     k = 2 * np.pi * tab.n
-    assert v0 == pytest.approx(-np.sum(tab.amplitude * k * spec.speed * np.sin(tab.phase)),
-                               rel=1e-12)
+    assert v0 == pytest.approx(
+        -np.sum(tab.amplitude * k * spec.speed * np.sin(tab.phase)), rel=1e-12
+    )
     # z is continuous at the end; afterwards flat at S(L) - S(0)
-    z_end = np.sum(tab.amplitude * np.cos(k * spec.length + tab.phase)) - \
-        np.sum(tab.amplitude * np.cos(tab.phase))
+    z_end = np.sum(tab.amplitude * np.cos(k * spec.length + tab.phase)) - np.sum(
+        tab.amplitude * np.cos(tab.phase)
+    )
     assert road.at(t1) == (pytest.approx(z_end, abs=1e-15), 0.0, 0.0)
     assert road.at(t1 + 100.0)[0] == road.at(t1)[0]
-    assert road.at(t1 - 1e-9)[0] == pytest.approx(z_end, abs=1e-9 * abs(road.at(t1 - 1e-6)[1]) + 1e-14)
+    assert road.at(t1 - 1e-9)[0] == pytest.approx(
+        z_end, abs=1e-9 * abs(road.at(t1 - 1e-6)[1]) + 1e-14
+    )
     assert road.next_break(0.0) == t0 and road.next_break(t0) == t1
 
 
@@ -242,7 +275,7 @@ def test_same_seed_same_road_other_seed_other_road():
     c = Road(iso_spec(kmh=3.6, length=355.0, seed=12, distance=0.0)).evaluate(t)
     for x, y in zip(a, b):
         assert np.array_equal(x, y)
-    for x, y in zip(a, c):          # independent roads: the difference is as large as the road
+    for x, y in zip(a, c):  # independent roads: the difference is as large as the road
         assert np.std(x - y) > 0.5 * np.std(x)
     # the class only scales the road (same phases): E = 4 x C
     e = Road(iso_spec(kmh=3.6, length=355.0, seed=11, distance=0.0, roughness="E")).evaluate(t)
@@ -250,6 +283,7 @@ def test_same_seed_same_road_other_seed_other_road():
 
 
 # --------------------------------------------------------------------------- reference
+
 
 def dop853_iso(spec, times, p):
     """the model's ODE (docs/model.md) with the road formulas above, DOP853, restarted at t0 and t1."""
@@ -268,8 +302,9 @@ def dop853_iso(spec, times, p):
     for lo, hi, rhs in ((t0, t1, section), (t1, times[-1], lambda t, x: A @ x + b * z_end)):
         sel = (times >= lo) & ((times < hi) if hi < times[-1] else (times <= hi))
         te = np.unique(np.concatenate([times[sel], [hi]]))
-        sol = scipy.integrate.solve_ivp(rhs, (lo, hi), y, method="DOP853", t_eval=te,
-                                        rtol=1e-12, atol=1e-14)
+        sol = scipy.integrate.solve_ivp(
+            rhs, (lo, hi), y, method="DOP853", t_eval=te, rtol=1e-12, atol=1e-14
+        )
         assert sol.success
         keep = np.isin(sol.t, times[sel])
         out[np.searchsorted(times, sol.t[keep])] = sol.y[:, keep].T
@@ -300,8 +335,9 @@ def test_reference_resonance_path_equals_frequency_response(monkeypatch):
     monkeypatch.setattr(reference, "_RESONANCE", math.inf)
     aug = reference.solve(spec, t)
     for name in ("z_h", "z_u", "v_h", "a_h", "z_y", "v_y", "a_y"):
-        np.testing.assert_allclose(aug[name], fr[name], rtol=0,
-                                   atol=1e-12 * max(1.0, np.max(np.abs(fr[name]))))
+        np.testing.assert_allclose(
+            aug[name], fr[name], rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(fr[name])))
+        )
 
 
 def test_reference_undamped_car_is_finite():
@@ -312,6 +348,7 @@ def test_reference_undamped_car_is_finite():
 
 
 # --------------------------------------------------------------------------- FMUs
+
 
 def test_road_fmu_interface_keeps_old_value_references():
     from fmpy import read_model_description
@@ -348,16 +385,24 @@ def test_road_fmu_alone_under_fmpy_simulate(tmp_path):
 
     spec = iso_spec(50.0, roughness="D", seed=21, length=20.0, distance=0.5)
     out = tmp_path / "road.npy"
-    subprocess.run([sys.executable, "-c", _SIMULATE_ROAD, str(cosim.ROAD_FMU),
-                    json.dumps(spec.fmu_parameters()), str(out)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            _SIMULATE_ROAD,
+            str(cosim.ROAD_FMU),
+            json.dumps(spec.fmu_parameters()),
+            str(out),
+        ],
+        check=True,
+    )
     table = np.load(out)
     t = table[:, 0]
     res = {"z": table[:, 1], "v": table[:, 2], "a": table[:, 3]}
     far = np.min(np.abs(t[:, None] - np.array([spec.t_enter, spec.t_leave])), axis=1) > 1e-6
     want = spec_road(spec, t)
     for name, w in zip(("z", "v", "a"), want):
-        np.testing.assert_allclose(res[name][far], w[far], rtol=0,
-                                   atol=1e-12 * np.max(np.abs(w)))
+        np.testing.assert_allclose(res[name][far], w[far], rtol=0, atol=1e-12 * np.max(np.abs(w)))
 
 
 @pytest.mark.parametrize("kmh", [36.0, 100.0])
@@ -368,8 +413,7 @@ def test_cosim_class_c_agrees_with_reference(kmh):
     Measured max displacement error: 1.5e-7 m at 36 km/h, 6.4e-7 m at 100 km/h
     (third order in the step; class E is 4x rougher and 2.6e-6 m at 100 km/h).
     """
-    spec = RoadSpec.from_kmh(kmh, profile="iso8608", roughness="C", seed=2,
-                             length=kmh * KMH * 10.0)
+    spec = RoadSpec.from_kmh(kmh, profile="iso8608", roughness="C", seed=2, length=kmh * KMH * 10.0)
     sim = cosim.simulate(spec)
     ref = reference.solve(spec, sim.time)
     np.testing.assert_allclose(sim["z_y"], ref["z_y"], rtol=0, atol=1e-13)

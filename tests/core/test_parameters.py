@@ -15,16 +15,23 @@ from qcfmu.core.parameters import ParameterError
 
 #: docs/model.md, the table and "the model's defaults" paragraph, copied literally.
 PAPER_DEFAULTS = {
-    "M_h": 20.0, "M_b": 45.0, "M_s": 240.0, "M_u": 36.0,
-    "K_p": 45005.3, "C_p": 1360.0,
-    "K_c": 20000.0, "C_c": 1649.03,
-    "K_s": 20000.0, "C_s": 1649.03,
+    "M_h": 20.0,
+    "M_b": 45.0,
+    "M_s": 240.0,
+    "M_u": 36.0,
+    "K_p": 45005.3,
+    "C_p": 1360.0,
+    "K_c": 20000.0,
+    "C_c": 1649.03,
+    "K_s": 20000.0,
+    "C_s": 1649.03,
     "K_t": 160000.0,
 }
 PAPER_G = 9.80665
 
 
 # --------------------------------------------------------------------------- defaults
+
 
 def test_defaults_match_spec_table():
     assert P.car_parameters() == {**PAPER_DEFAULTS, "tire_contact": P.LINEAR}
@@ -45,11 +52,22 @@ def test_tire_contact_choice():
     assert "1=linear | 2=unilateral" in spec.range_text()
 
 
-@pytest.mark.parametrize("name, unit", [
-    ("M_h", "kg"), ("M_b", "kg"), ("M_s", "kg"), ("M_u", "kg"),
-    ("K_p", "N/m"), ("K_c", "N/m"), ("K_s", "N/m"), ("K_t", "N/m"),
-    ("C_p", "N.s/m"), ("C_c", "N.s/m"), ("C_s", "N.s/m"),
-])
+@pytest.mark.parametrize(
+    "name, unit",
+    [
+        ("M_h", "kg"),
+        ("M_b", "kg"),
+        ("M_s", "kg"),
+        ("M_u", "kg"),
+        ("K_p", "N/m"),
+        ("K_c", "N/m"),
+        ("K_s", "N/m"),
+        ("K_t", "N/m"),
+        ("C_p", "N.s/m"),
+        ("C_c", "N.s/m"),
+        ("C_s", "N.s/m"),
+    ],
+)
 def test_units(name, unit):
     assert P.car_spec(name).unit == unit
 
@@ -74,10 +92,13 @@ def test_default_road_is_the_city_bump_at_10_kmh():
     assert P.road_spec("height").default == 0.1
     assert P.road_spec("length").default == 1.0
     assert P.road_spec("speed").default == pytest.approx(10.0 / 3.6, rel=1e-15)
-    assert P.road_spec("ramp").default == pytest.approx(1.0 / 4.0)  # L/4 (docs/model.md, road inputs)
+    assert P.road_spec("ramp").default == pytest.approx(
+        1.0 / 4.0
+    )  # L/4 (docs/model.md, road inputs)
 
 
 # --------------------------------------------------------------------------- overrides
+
 
 def test_overrides_mapping_and_keywords():
     p = P.car_parameters({"K_s": 15000, "C_s": "800"}, M_s=250)
@@ -86,22 +107,27 @@ def test_overrides_mapping_and_keywords():
     assert p["M_s"] == 250.0
     # keywords win over the mapping; untouched parameters keep their defaults
     assert P.car_parameters({"K_s": 1.0}, K_s=2.0)["K_s"] == 2.0
-    assert {k: v for k, v in p.items() if k not in ("K_s", "C_s", "M_s", "tire_contact")} == \
-        {k: v for k, v in PAPER_DEFAULTS.items() if k not in ("K_s", "C_s", "M_s")}
+    assert {k: v for k, v in p.items() if k not in ("K_s", "C_s", "M_s", "tire_contact")} == {
+        k: v for k, v in PAPER_DEFAULTS.items() if k not in ("K_s", "C_s", "M_s")
+    }
 
 
-@pytest.mark.parametrize("name, value", [
-    ("K_s", 0.0),      # a link spring may vanish (no suspension spring)
-    ("C_s", 0.0),      # an undamped suspension is physical
-    ("C_p", 0.0),
-    ("K_t", 1e-6),     # any positive tire stiffness
-    ("M_u", 1e-3),     # any positive mass
-])
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("K_s", 0.0),  # a link spring may vanish (no suspension spring)
+        ("C_s", 0.0),  # an undamped suspension is physical
+        ("C_p", 0.0),
+        ("K_t", 1e-6),  # any positive tire stiffness
+        ("M_u", 1e-3),  # any positive mass
+    ],
+)
 def test_boundary_values_accepted(name, value):
     assert P.car_parameters({name: value})[name] == value
 
 
 # --------------------------------------------------------------------------- bad values
+
 
 def _value_texts(value):
     """Ways a message may legitimately print ``value``."""
@@ -164,20 +190,24 @@ def test_check_via_spec_equals_check_via_car_parameters(name):
 
 # --------------------------------------------------------------------------- unknown names
 
-@pytest.mark.parametrize("typo, expected", [
-    ("K_S", "K_s"),
-    ("Ks", "K_s"),
-    ("ks", "K_s"),
-    ("k_s", "K_s"),
-    ("KS", "K_s"),
-    ("Cs", "C_s"),
-    ("C_S", "C_s"),
-    ("M_H", "M_h"),
-    ("mh", "M_h"),
-    ("Kt", "K_t"),
-    ("K_T", "K_t"),
-    ("kp", "K_p"),
-])
+
+@pytest.mark.parametrize(
+    "typo, expected",
+    [
+        ("K_S", "K_s"),
+        ("Ks", "K_s"),
+        ("ks", "K_s"),
+        ("k_s", "K_s"),
+        ("KS", "K_s"),
+        ("Cs", "C_s"),
+        ("C_S", "C_s"),
+        ("M_H", "M_h"),
+        ("mh", "M_h"),
+        ("Kt", "K_t"),
+        ("K_T", "K_t"),
+        ("kp", "K_p"),
+    ],
+)
 def test_unknown_name_suggests_nearest(typo, expected):
     with pytest.raises(ParameterError) as info:
         P.car_parameters({typo: 1.0})
@@ -204,24 +234,31 @@ def test_unknown_road_parameter():
 
 # --------------------------------------------------------------------------- parse_assignment
 
-@pytest.mark.parametrize("text, expected", [
-    ("K_s=15000", ("K_s", 15000.0)),
-    (" C_s = 800.5 ", ("C_s", 800.5)),
-    ("K_t=1.6e5", ("K_t", 160000.0)),
-])
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("K_s=15000", ("K_s", 15000.0)),
+        (" C_s = 800.5 ", ("C_s", 800.5)),
+        ("K_t=1.6e5", ("K_t", 160000.0)),
+    ],
+)
 def test_parse_assignment(text, expected):
     name, value = P.parse_assignment(text)
     assert (name, value) == expected
     assert isinstance(value, float)
 
 
-@pytest.mark.parametrize("text, words", [
-    ("K_s15000", ["K_s15000", "NAME=VALUE"]),
-    ("K_s=abc", ["K_s", "abc"]),
-    ("K_s=-5", ["K_s", "-5"]),
-    ("K_t=0", ["K_t", "0"]),
-    ("K_S=15000", ["K_S", "K_s"]),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("K_s15000", ["K_s15000", "NAME=VALUE"]),
+        ("K_s=abc", ["K_s", "abc"]),
+        ("K_s=-5", ["K_s", "-5"]),
+        ("K_t=0", ["K_t", "0"]),
+        ("K_S=15000", ["K_S", "K_s"]),
+    ],
+)
 def test_parse_assignment_errors(text, words):
     with pytest.raises(ParameterError) as info:
         P.parse_assignment(text)
@@ -230,6 +267,7 @@ def test_parse_assignment_errors(text, words):
 
 
 # --------------------------------------------------------------------------- profile codes
+
 
 def test_profile_codes_roundtrip():
     for name in ("bump", "step", "pothole", "trapezoid", "iso8608", "sine"):

@@ -26,6 +26,7 @@ KMH = 1 / 3.6
 
 # --------------------------------------------------------------------------- road of docs/model.md
 
+
 def spec_breaks(profile, h, L, v, d, ramp=None):
     """Breakpoints of docs/model.md: where z, z' or z'' jumps."""
     t0 = d / v
@@ -52,12 +53,15 @@ def spec_road(profile, h, L, v, d, t, ramp=None):
         sign = 1.0 if profile == "bump" else -1.0
         w = math.pi * v / L
         arg = w * (t - t0)
-        return (sign * h * math.sin(arg), sign * h * w * math.cos(arg),
-                -sign * h * w * w * math.sin(arg))
+        return (
+            sign * h * math.sin(arg),
+            sign * h * w * math.cos(arg),
+            -sign * h * w * w * math.sin(arg),
+        )
     ramp = L / 4 if ramp is None else ramp
-    rate = h * v / ramp                    # |z'| on a ramp [m/s]
+    rate = h * v / ramp  # |z'| on a ramp [m/s]
     t_top, t_down = t0 + ramp / v, t0 + (L - ramp) / v
-    if t < t_top:                          # ramp up: z = h (distance travelled) / ramp
+    if t < t_top:  # ramp up: z = h (distance travelled) / ramp
         return rate * (t - t0), rate, 0.0
     if t < t_down:
         return h, 0.0, 0.0
@@ -114,6 +118,7 @@ def sample_times(case, ramp=None, n=997, seed=0):
 
 # --------------------------------------------------------------------------- values
 
+
 @pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
 def test_at_matches_spec_formulas(case):
     road = make(case)
@@ -153,7 +158,7 @@ def test_evaluate_accepts_lists_and_scalars_arrays():
     assert z == pytest.approx([0.1 * math.sin(math.pi / 4), 0.1])
     z0, v0, a0 = road.evaluate(np.array(0.5))
     assert float(z0) == pytest.approx(0.1)
-    assert float(a0) == pytest.approx(-0.1 * math.pi ** 2)
+    assert float(a0) == pytest.approx(-0.1 * math.pi**2)
 
 
 @pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
@@ -175,13 +180,18 @@ def test_derivatives_are_consistent_inside_pieces(case):
 
 # --------------------------------------------------------------------------- breakpoints
 
+
 @pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
 def test_breakpoints_exact(case):
     profile, h, L, v, d = case
     road = make(case)
     t0 = d / v
-    want = {"bump": [t0, t0 + L / v], "pothole": [t0, t0 + L / v], "step": [t0],
-            "trapezoid": [t0, t0 + (L / 4) / v, t0 + (L - L / 4) / v, t0 + L / v]}[profile]
+    want = {
+        "bump": [t0, t0 + L / v],
+        "pothole": [t0, t0 + L / v],
+        "step": [t0],
+        "trapezoid": [t0, t0 + (L / 4) / v, t0 + (L - L / 4) / v, t0 + L / v],
+    }[profile]
     for got in (road.breaks, breakpoints(road.spec)):
         assert len(got) == len(want)
         # exact up to floating-point rounding of the sums (far below SNAP)
@@ -206,8 +216,9 @@ def test_step_breakpoint_exact():
 def test_trapezoid_custom_ramp_and_triangle():
     v, L, r = 5.0, 2.0, 0.3
     road = Road(RoadSpec("trapezoid", height=0.1, length=L, speed=v, distance=1.0, ramp=r))
-    np.testing.assert_allclose(road.breaks, [0.2, 0.2 + r / v, 0.2 + (L - r) / v, 0.2 + L / v],
-                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        road.breaks, [0.2, 0.2 + r / v, 0.2 + (L - r) / v, 0.2 + L / v], rtol=0, atol=1e-15
+    )
     # ramp = L/2: a triangle, three corners, peak h at the middle, z continuous there
     tri = Road(RoadSpec("trapezoid", height=0.1, length=L, speed=v, distance=1.0, ramp=L / 2))
     mid = 0.2 + (L / 2) / v
@@ -220,6 +231,7 @@ def test_trapezoid_custom_ramp_and_triangle():
 
 
 # --------------------------------------------------------------------------- right-hand limits
+
 
 @pytest.mark.parametrize("h, L, v", [(0.1, 1.0, 10 * KMH), (0.1, 3.7, 40 * KMH), (0.05, 2.0, 3.0)])
 def test_bump_right_hand_limits(h, L, v):
@@ -282,8 +294,12 @@ def test_trapezoid_right_hand_limits_at_corners():
 
 # --------------------------------------------------------------------------- continuity
 
-@pytest.mark.parametrize("case", [c for c in CASES if c[0] != "step"],
-                         ids=[i for c, i in zip(CASES, CASE_IDS) if c[0] != "step"])
+
+@pytest.mark.parametrize(
+    "case",
+    [c for c in CASES if c[0] != "step"],
+    ids=[i for c, i in zip(CASES, CASE_IDS) if c[0] != "step"],
+)
 def test_z_continuous_at_breakpoints(case):
     """Bump/pothole ends and trapezoid corners: z has no jump (|dz| <= max|z'| eps)."""
     road = make(case)
@@ -319,8 +335,11 @@ def test_z_prime_continuous_between_breakpoints(case):
     assert jumps.max() <= 1.01 * sa * dt + 1e-12
 
 
-@pytest.mark.parametrize("case", [c for c in CASES if c[0] != "step"],
-                         ids=[i for c, i in zip(CASES, CASE_IDS) if c[0] != "step"])
+@pytest.mark.parametrize(
+    "case",
+    [c for c in CASES if c[0] != "step"],
+    ids=[i for c, i in zip(CASES, CASE_IDS) if c[0] != "step"],
+)
 def test_z_prime_jumps_are_the_spec_ones(case):
     """At each breakpoint z' jumps by exactly the amount of docs/model.md (so the right-hand
     value matters): +-pi v h / L at bump ends, +-h v / ramp at trapezoid corners."""
@@ -331,7 +350,7 @@ def test_z_prime_jumps_are_the_spec_ones(case):
     if profile in ("bump", "pothole"):
         s = 1.0 if profile == "bump" else -1.0
         j = math.pi * v * h / L
-        want = [s * j, s * j]     # 0 -> +j at the start, -j -> 0 at the end
+        want = [s * j, s * j]  # 0 -> +j at the start, -j -> 0 at the end
     else:
         r = h * v / (L / 4)
         want = [r, -r, -r, r]
@@ -339,6 +358,7 @@ def test_z_prime_jumps_are_the_spec_ones(case):
 
 
 # --------------------------------------------------------------------------- next_break / SNAP
+
 
 def test_next_break_semantics_bump():
     h, L, v, d = 0.1, 1.0, 10 * KMH, 1.0
@@ -413,31 +433,35 @@ def test_snap_with_accumulated_float_steps():
 
 # --------------------------------------------------------------------------- RoadSpec
 
+
 def test_roadspec_defaults():
     s = RoadSpec()
     assert (s.profile, s.height, s.length) == ("bump", 0.1, 1.0)
     assert s.speed == pytest.approx(10 / 3.6)
-    assert s.ramp == pytest.approx(0.25)     # L/4
+    assert s.ramp == pytest.approx(0.25)  # L/4
     assert RoadSpec("trapezoid", length=2.0).ramp == pytest.approx(0.5)
     assert RoadSpec.from_kmh(40, profile="step").speed == pytest.approx(40 / 3.6)
     assert RoadSpec.from_kmh(36).speed_kmh == pytest.approx(36.0)
 
 
-@pytest.mark.parametrize("kw, words", [
-    (dict(profile="bumpy"), ["bumpy", "bump", "step", "pothole", "trapezoid"]),
-    (dict(profile="BUMP"), ["BUMP"]),
-    (dict(height=-0.1), ["height", "-0.1", "range"]),
-    (dict(height=math.nan), ["height", "nan"]),
-    (dict(speed=0.0), ["speed", "0", "range"]),
-    (dict(speed=-3.0), ["speed", "-3", "range"]),
-    (dict(speed=math.inf), ["speed", "inf"]),
-    (dict(length=0.0), ["length", "range"]),
-    (dict(distance=-1.0), ["distance", "-1", "range"]),
-    (dict(profile="trapezoid", length=1.0, ramp=0.6), ["ramp", "0.6", "length/2", "0.5"]),
-    (dict(profile="trapezoid", length=1.0, ramp=0.0), ["ramp", "range"]),
-    (dict(profile="trapezoid", length=1.0, ramp=-0.1), ["ramp"]),
-    (dict(height="tall"), ["height", "tall", "not a number"]),
-])
+@pytest.mark.parametrize(
+    "kw, words",
+    [
+        (dict(profile="bumpy"), ["bumpy", "bump", "step", "pothole", "trapezoid"]),
+        (dict(profile="BUMP"), ["BUMP"]),
+        (dict(height=-0.1), ["height", "-0.1", "range"]),
+        (dict(height=math.nan), ["height", "nan"]),
+        (dict(speed=0.0), ["speed", "0", "range"]),
+        (dict(speed=-3.0), ["speed", "-3", "range"]),
+        (dict(speed=math.inf), ["speed", "inf"]),
+        (dict(length=0.0), ["length", "range"]),
+        (dict(distance=-1.0), ["distance", "-1", "range"]),
+        (dict(profile="trapezoid", length=1.0, ramp=0.6), ["ramp", "0.6", "length/2", "0.5"]),
+        (dict(profile="trapezoid", length=1.0, ramp=0.0), ["ramp", "range"]),
+        (dict(profile="trapezoid", length=1.0, ramp=-0.1), ["ramp"]),
+        (dict(height="tall"), ["height", "tall", "not a number"]),
+    ],
+)
 def test_roadspec_validation(kw, words):
     with pytest.raises(ParameterError) as info:
         RoadSpec(**kw)
@@ -447,9 +471,9 @@ def test_roadspec_validation(kw, words):
 
 
 def test_roadspec_boundaries_accepted():
-    assert RoadSpec(height=0.0).height == 0.0             # flat road is allowed
+    assert RoadSpec(height=0.0).height == 0.0  # flat road is allowed
     assert RoadSpec(distance=0.0).t_enter == 0.0
-    assert RoadSpec("trapezoid", length=1.0, ramp=0.5).ramp == 0.5   # triangle
+    assert RoadSpec("trapezoid", length=1.0, ramp=0.5).ramp == 0.5  # triangle
     # the ramp limit applies to the trapezoid only
     assert RoadSpec("bump", length=1.0, ramp=0.9).ramp == 0.9
 

@@ -18,7 +18,7 @@ from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
 
 
 def cubic(t):
-    return 0.02 - 0.3 * t + 1.5 * t ** 2 + 4.0 * t ** 3
+    return 0.02 - 0.3 * t + 1.5 * t**2 + 4.0 * t**3
 
 
 def test_a_cubic_is_differentiated_exactly_with_uneven_steps():
@@ -27,17 +27,17 @@ def test_a_cubic_is_differentiated_exactly_with_uneven_steps():
     for t in times:
         v, a = est.update(t, cubic(t))
     t = times[-1]
-    assert v == pytest.approx(-0.3 + 3.0 * t + 12.0 * t ** 2, rel=1e-7)
+    assert v == pytest.approx(-0.3 + 3.0 * t + 12.0 * t**2, rel=1e-7)
     assert a == pytest.approx(3.0 + 24.0 * t, rel=1e-6)
     assert est.restarts == 0
 
 
 def test_the_order_grows_from_zero_after_a_start():
     est = RoadEstimate()
-    assert est.update(0.0, 1.0) == (0.0, 0.0)                 # one point: nothing known
+    assert est.update(0.0, 1.0) == (0.0, 0.0)  # one point: nothing known
     v, a = est.update(0.5, 2.0)
-    assert (v, a) == (2.0, 0.0)                               # a line
-    v, a = est.update(1.0, 4.0)                               # a parabola: 1 + t + 2 t^2
+    assert (v, a) == (2.0, 0.0)  # a line
+    v, a = est.update(1.0, 4.0)  # a parabola: 1 + t + 2 t^2
     assert v == pytest.approx(5.0) and a == pytest.approx(4.0)
 
 
@@ -47,14 +47,14 @@ def test_a_kink_and_a_jump_restart_the_history():
     for k in range(10):
         est.update(k * h, 0.0)
     assert est.restarts == 0
-    est.update(10 * h, 0.25 * h)              # a kink between the 9th and 10th point
+    est.update(10 * h, 0.25 * h)  # a kink between the 9th and 10th point
     assert est.restarts == 1 and len(est.times) == 1
     for k in range(11, 20):
         est.update(k * h, 0.25 * (k - 9) * h)
-    assert est.restarts == 1                  # a straight line afterwards: no restart
+    assert est.restarts == 1  # a straight line afterwards: no restart
     v, _ = est.update(20 * h, 0.25 * 11 * h)
     assert v == pytest.approx(0.25)
-    est.update(21 * h, 1.0)                   # a jump
+    est.update(21 * h, 1.0)  # a jump
     assert est.restarts == 2 and est.update(22 * h, 1.0) == (0.0, 0.0)
 
 
@@ -94,8 +94,12 @@ def _slave(path, dirs):
     md = read_model_description(str(path))
     d = extract(str(path))
     dirs.append(d)
-    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=md.coSimulation.modelIdentifier)
+    s = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=d,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName=md.coSimulation.modelIdentifier,
+    )
     s.instantiate()
     return s, {v.name: v.valueReference for v in md.modelVariables}
 
@@ -138,17 +142,16 @@ def test_only_z_y_connected_stays_within_1e_5_m_on_the_paper_bump():
     t = H * np.arange(STEPS + 1)
     ref = reference.solve(RoadSpec(), t)
     err = np.max(np.abs(out["z_h"] - ref["z_h"]))
-    assert err <= 1e-5                                   # 6.9e-6 here (3.8e-4 without estimate)
+    assert err <= 1e-5  # 6.9e-6 here (3.8e-4 without estimate)
     assert np.max(np.abs(out["a_h"] - ref["a_h"])) < 0.01
     assert np.max(np.abs(out["z_h"])) > 1e-2
     assert state["slope_connected"] is False and len(state["road"]["t"]) == 4
-    assert state["road"]["restarts"] == 2                # the bump's start and end
+    assert state["road"]["restarts"] == 2  # the bump's start and end
 
 
 @pytest.mark.subprocess
 def test_with_v_y_and_a_y_connected_the_estimate_is_never_used():
     out, state = run_fmpy(("z", "v", "a"))
-    assert state["slope_connected"] is True and state["road"] == {"t": [], "z": [],
-                                                                  "restarts": 0}
+    assert state["slope_connected"] is True and state["road"] == {"t": [], "z": [], "restarts": 0}
     ref = reference.solve(RoadSpec(), H * np.arange(STEPS + 1))
     assert np.max(np.abs(out["z_h"] - ref["z_h"])) < 1e-7

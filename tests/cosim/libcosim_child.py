@@ -18,13 +18,13 @@ import math
 import sys
 from pathlib import Path
 
+from libcosimpy._internal import get_last_error_message
 from libcosimpy.CosimEnums import CosimExecutionState
 from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 from libcosimpy.CosimManipulator import CosimManipulator
 from libcosimpy.CosimObserver import CosimObserver
 from libcosimpy.CosimSlave import CosimLocalSlave
-from libcosimpy._internal import get_last_error_message
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "src"))
@@ -51,14 +51,19 @@ def run(case: dict) -> dict:
     step = int(case.get("step_ns", 1_000_000))
     try:
         ex = CosimExecution.from_step_size(step)
-    except AssertionError:                       # libcosimpy refuses step <= 0 itself
+    except AssertionError:  # libcosimpy refuses step <= 0 itself
         ex = None
     if ex is None or step <= 0:
         import ctypes
 
         from libcosimpy._internal import libcosimc, wrap_function
-        create = wrap_function(libcosimc(), "cosim_execution_create", restype=ctypes.c_void_p,
-                               argtypes=[ctypes.c_int64, ctypes.c_int64])
+
+        create = wrap_function(
+            libcosimc(),
+            "cosim_execution_create",
+            restype=ctypes.c_void_p,
+            argtypes=[ctypes.c_int64, ctypes.c_int64],
+        )
         ptr = create(0, step)
         return {"created": bool(ptr), "last_error": get_last_error_message()}
     car = ex.add_local_slave(CosimLocalSlave(CAR, "car"))
@@ -81,9 +86,13 @@ def run(case: dict) -> dict:
     ok = ok and ex.simulate_until(int(until * 1e9))
     status = ex.status()
     values = obs.last_real_values(car, [CAR_VR[n] for n in OUTPUTS])
-    out = {"ok": bool(ok), "state": CosimExecutionState(status.state).name,
-           "time": status.current_time / 1e9, "last_error": get_last_error_message(),
-           "outputs": dict(zip(OUTPUTS, [v if math.isfinite(v) else repr(v) for v in values]))}
+    out = {
+        "ok": bool(ok),
+        "state": CosimExecutionState(status.state).name,
+        "time": status.current_time / 1e9,
+        "last_error": get_last_error_message(),
+        "outputs": dict(zip(OUTPUTS, [v if math.isfinite(v) else repr(v) for v in values])),
+    }
     del ex
     # the process goes on: a fresh, valid execution of the same FMUs runs
     ex2 = CosimExecution.from_step_size(1_000_000)

@@ -24,16 +24,23 @@ def _load(path):
 
 
 def test_committed_skyhook_ssp_is_not_stale_and_validates(tmp_path):
-    fresh = ssp.export_ssp(tmp_path / ssp.SKYHOOK_SSP_NAME, car_fmu=CAR_FMU, road_fmu=ROAD_FMU,
-                           controller={"law": "skyhook-active"}, controller_fmu=CONTROLLER_FMU)
+    fresh = ssp.export_ssp(
+        tmp_path / ssp.SKYHOOK_SSP_NAME,
+        car_fmu=CAR_FMU,
+        road_fmu=ROAD_FMU,
+        controller={"law": "skyhook-active"},
+        controller_fmu=CONTROLLER_FMU,
+    )
     assert fresh.read_bytes() == COMMITTED.read_bytes(), "run python build_fmu.py"
     assert ssp.validate_ssp(COMMITTED) == []
     with zipfile.ZipFile(COMMITTED) as zf:
         assert "resources/SuspensionController.fmu" in zf.namelist()
 
 
-@pytest.mark.parametrize("archive, controller", [
-    (ssp.DEFAULT_SSP_NAME, []), (ssp.SKYHOOK_SSP_NAME, ["--controller", "skyhook-active"])])
+@pytest.mark.parametrize(
+    "archive, controller",
+    [(ssp.DEFAULT_SSP_NAME, []), (ssp.SKYHOOK_SSP_NAME, ["--controller", "skyhook-active"])],
+)
 def test_qcfmu_run_reproduces_qcfmu_simulate(tmp_path, archive, controller, capsys):
     assert main(["run", str(data_file(archive)), "--out", str(tmp_path / "run.csv")]) == 0
     assert main(["simulate", *controller, "--out", str(tmp_path / "sim.csv")]) == 0
@@ -49,8 +56,22 @@ def test_qcfmu_run_reproduces_qcfmu_simulate(tmp_path, archive, controller, caps
 
 def test_controller_parameters_go_through_param(tmp_path, capsys):
     out = tmp_path / "a.csv"
-    assert main(["simulate", "--controller", "skyhook-semi", "--param", "c_max=2000",
-                 "--stop-time", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--controller",
+                "skyhook-semi",
+                "--param",
+                "c_max=2000",
+                "--stop-time",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     d = _load(out)
     assert d["damper_c"].max() == 2000.0 and np.all(d["power"] <= 1e-12)
     assert main(["simulate", "--param", "c_sky=1", "--out", str(out)]) == 2

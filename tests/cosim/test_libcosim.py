@@ -15,25 +15,24 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qcfmu.cli import app as cli
-from qcfmu.cosim import master as cosim
-from qcfmu.cosim import libcosim as libcosim_engine
-from qcfmu import reference
-from qcfmu import validate
-from qcfmu.core.parameters import car_parameters, static_tire_deflection
-from qcfmu.results import COLUMNS, read_csv
-from qcfmu.core.road import RoadSpec
 from helpers import max_error
+from qcfmu import reference, validate
+from qcfmu.cli import app as cli
+from qcfmu.core.parameters import car_parameters, static_tire_deflection
+from qcfmu.core.road import RoadSpec
+from qcfmu.cosim import libcosim as libcosim_engine
+from qcfmu.cosim import master as cosim
+from qcfmu.results import COLUMNS, read_csv
 
 H = 1e-3
 STATES = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u", "suspension_travel")
-NOT_FEEDTHROUGH = (*STATES, "a_h", "a_b")     # a_h, a_b do not depend on z_y or F_act
+NOT_FEEDTHROUGH = (*STATES, "a_h", "a_b")  # a_h, a_b do not depend on z_y or F_act
 OFF_GRID = RoadSpec.from_kmh(33.3, length=1.37, distance=1.2345)
 
 
 @pytest.fixture(scope="module")
 def default_runs():
-    road = RoadSpec()                          # bump L = 1 m, h = 0.1 m, 10 km/h
+    road = RoadSpec()  # bump L = 1 m, h = 0.1 m, 10 km/h
     return road, libcosim_engine.simulate(road), cosim.simulate(road)
 
 
@@ -49,8 +48,8 @@ def test_default_case_agrees_with_the_fmpy_master(default_runs):
     assert lc.meta["source"] == "libcosim" and tuple(lc.signals) == COLUMNS
     assert np.array_equal(lc.time, fm.time)
     for s in ("z_h", "z_b", "z_s", "z_u", "suspension_travel"):
-        assert np.max(np.abs(lc[s] - fm[s])) <= 1e-9, s        # the issue's bound [m]
-        assert np.max(np.abs(lc[s] - fm[s])) <= 1e-14, s       # in fact: rounding
+        assert np.max(np.abs(lc[s] - fm[s])) <= 1e-9, s  # the issue's bound [m]
+        assert np.max(np.abs(lc[s] - fm[s])) <= 1e-14, s  # in fact: rounding
     for s in ("v_h", "v_b", "v_s", "v_u", "a_h", "a_b", "z_y", "v_y", "a_y"):
         assert np.max(np.abs(lc[s] - fm[s])) <= 1e-11 * max(1.0, np.max(np.abs(fm[s]))), s
     ref = reference.solve(road, lc.time)
@@ -70,7 +69,7 @@ def test_feedthrough_outputs_are_read_before_the_new_inputs(default_runs):
     assert lc["tire_deflection"][0] == fm["tire_deflection"][0]
     # the hold differs from the road by about |z'''| h^3 / 6 on the sine: > 0, < 1.2e-8 m here
     w = np.pi * road.speed / road.length
-    bound = road.height * w ** 3 * H ** 3 / 6
+    bound = road.height * w**3 * H**3 / 6
     diff = np.max(np.abs(lc["tire_deflection"] - fm["tire_deflection"]))
     assert 0.5 * bound < diff <= 1.01 * bound
 
@@ -95,8 +94,10 @@ def test_off_grid_breakpoints_cost_accuracy_and_validation_says_so():
     e_fm = max(np.max(np.abs(fm[s] - ref[s])) for s in ("z_h", "z_b", "z_s", "z_u"))
     assert e_fm < 1e-7 < 1e-6 < e_lc < 1e-4
 
-    cases = [validate.Case("bump L=1 m 10 km/h", RoadSpec(), smooth=False),   # no order study:
-             validate.Case("bump off-grid", OFF_GRID, smooth=False)]           # keeps it fast
+    cases = [
+        validate.Case("bump L=1 m 10 km/h", RoadSpec(), smooth=False),  # no order study:
+        validate.Case("bump off-grid", OFF_GRID, smooth=False),
+    ]  # keeps it fast
     report = validate.run_validation(cases=cases, quick=True, progress=False, engine="libcosim")
     on, off = report.results
     assert on.passed and not off.passed and not report.passed
@@ -108,8 +109,22 @@ def test_off_grid_breakpoints_cost_accuracy_and_validation_says_so():
 
 def test_cli_simulate_with_engine_libcosim(tmp_path):
     out = tmp_path / "lc.csv"
-    assert cli.main(["simulate", "--engine", "libcosim", "--stop-time", "0.8", "--step", "0.002",
-                     "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "simulate",
+                "--engine",
+                "libcosim",
+                "--stop-time",
+                "0.8",
+                "--step",
+                "0.002",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     data = read_csv(out)
     fm = cosim.simulate(RoadSpec(), stop_time=0.8, output_every=2)
     assert np.array_equal(data["time"], fm.time)

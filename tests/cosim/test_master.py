@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qcfmu.cosim import master as cosim
+from helpers import max_error
 from qcfmu import reference
 from qcfmu.core.road import RoadSpec
-from helpers import max_error
+from qcfmu.cosim import master as cosim
 
 #: The displacements and the two relative ones the co-simulation is checked on [m].
 CHECKED = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
@@ -18,18 +18,26 @@ def _max_err(sim, ref):
     return max_error(sim, ref, CHECKED)
 
 
-@pytest.mark.parametrize("road, params", [
-    (RoadSpec.from_kmh(23.7, length=2.9, height=0.07, distance=0.61), {"K_s": 14000.0}),
-    (RoadSpec.from_kmh(31.0, profile="pothole", length=0.8, distance=2.0), {"C_s": 900.0}),
-    (RoadSpec.from_kmh(12.3, profile="trapezoid", length=1.6, ramp=0.5, distance=0.333),
-     {"M_s": 300.0, "K_t": 180000.0}),
-    (RoadSpec.from_kmh(7.0, profile="step", height=0.05, distance=0.1), {"C_p": 1000.0}),
-])
+@pytest.mark.parametrize(
+    "road, params",
+    [
+        (RoadSpec.from_kmh(23.7, length=2.9, height=0.07, distance=0.61), {"K_s": 14000.0}),
+        (RoadSpec.from_kmh(31.0, profile="pothole", length=0.8, distance=2.0), {"C_s": 900.0}),
+        (
+            RoadSpec.from_kmh(12.3, profile="trapezoid", length=1.6, ramp=0.5, distance=0.333),
+            {"M_s": 300.0, "K_t": 180000.0},
+        ),
+        (RoadSpec.from_kmh(7.0, profile="step", height=0.05, distance=0.1), {"C_p": 1000.0}),
+    ],
+)
 def test_cosim_agrees_with_reference(road, params):
     sim = cosim.simulate(road, params)
     ref = reference.solve(road, sim.time, params)
     assert _max_err(sim, ref) <= 1e-6
-    assert np.array_equal(sim["z_y"], ref["z_y"]) or float(np.abs(sim["z_y"] - ref["z_y"]).max()) < 1e-12
+    assert (
+        np.array_equal(sim["z_y"], ref["z_y"])
+        or float(np.abs(sim["z_y"] - ref["z_y"]).max()) < 1e-12
+    )
     # feedthrough outputs see the road at the same instant
     scale = float(np.abs(ref["a_u"]).max())
     assert float(np.abs(sim["a_u"] - ref["a_u"]).max()) <= 1e-3 * scale
@@ -50,8 +58,9 @@ def test_landing_on_breakpoints_matters():
     assert _max_err(sim, ref) < 1e-11
     # A naive master (no landing) would hold z_y = 0 over the step containing t0:
     # the car's wheel would then lag by up to one step; check that lag is large.
-    shifted = reference.solve(RoadSpec.from_kmh(10.0, profile="step", distance=0.12345 + 0.0005),
-                              sim.time)
+    shifted = reference.solve(
+        RoadSpec.from_kmh(10.0, profile="step", distance=0.12345 + 0.0005), sim.time
+    )
     assert _max_err(shifted, ref) > 1e-5
 
 
@@ -83,12 +92,15 @@ def test_output_every_and_stop_time():
     assert np.array_equal(sparse["z_h"], full["z_h"][::10])
 
 
-@pytest.mark.parametrize("kw, match", [
-    ({"comm_step": 0.0}, "communication step"),
-    ({"comm_step": float("nan")}, "communication step"),
-    ({"stop_time": -1.0}, "stop time"),
-    ({"output_every": 0}, "output_every"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"comm_step": 0.0}, "communication step"),
+        ({"comm_step": float("nan")}, "communication step"),
+        ({"stop_time": -1.0}, "stop time"),
+        ({"output_every": 0}, "output_every"),
+    ],
+)
 def test_bad_run_arguments(kw, match):
     with pytest.raises(ValueError, match=match):
         cosim.simulate(RoadSpec(), **kw)

@@ -14,11 +14,12 @@ ROAD = RoadSpec.from_kmh(33.3, profile="bump", height=0.1, length=1.37, distance
 
 
 def test_the_two_fmu_system_is_one_description_and_reproduces_the_session():
-    net = nw.from_system(S.QUARTER_CAR_ON_ROAD, {"car": car_parameters(),
-                                                 "road": ROAD.fmu_parameters()})
+    net = nw.from_system(
+        S.QUARTER_CAR_ON_ROAD, {"car": car_parameters(), "road": ROAD.fmu_parameters()}
+    )
     with nw.Master(net) as m:
         r = m.run(ROAD.default_stop_time, 1e-3, record={c: f"car.{c}" for c in COLUMNS})
-    ref = master.simulate(ROAD)     # breakpoints off the grid: landed on by both
+    ref = master.simulate(ROAD)  # breakpoints off the grid: landed on by both
     for c in COLUMNS:
         assert np.max(np.abs(r[c] - ref[c])) <= 1e-12, c
 
@@ -34,10 +35,15 @@ def test_order_follows_the_declared_dependencies():
 
 def test_an_algebraic_loop_is_refused_naming_its_variables():
     # A controller that reads the sprung mass acceleration: a_s depends on F_act directly.
-    system = S.System("Loop", S.QUARTER_CAR_CONTROLLED.components, (
-        *S.QUARTER_CAR_ON_ROAD.connections,
-        S.Connection("car", "a_s", "controller", "v_s"),
-        S.Connection("controller", "F_act", "car", "F_act")))
+    system = S.System(
+        "Loop",
+        S.QUARTER_CAR_CONTROLLED.components,
+        (
+            *S.QUARTER_CAR_ON_ROAD.connections,
+            S.Connection("car", "a_s", "controller", "v_s"),
+            S.Connection("controller", "F_act", "car", "F_act"),
+        ),
+    )
     with pytest.raises(nw.AlgebraicLoopError) as info:
         nw.Master(nw.from_system(system))
     text = str(info.value)

@@ -18,8 +18,14 @@ pytestmark = pytest.mark.subprocess
 
 def _qcfmu(tmp, *args, cwd):
     env = dict(os.environ, TMPDIR=str(tmp))
-    return subprocess.run([sys.executable, "-m", "qcfmu", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "qcfmu", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 @pytest.fixture
@@ -29,13 +35,28 @@ def tmp(tmp_path):
     return folder
 
 
-@pytest.mark.parametrize("args", [
-    ["simulate", "--out", "s.csv"],
-    ["simulate", "--engine", "libcosim", "--out", "s.csv"],
-    ["reference", "--out", "r.csv"],
-    ["study", "speed", "--lengths", "1", "--speeds", "10,20,30", "--workers", "2",
-     "--no-progress", "--out", "study"],
-], ids=["simulate", "libcosim", "reference", "study-2-workers"])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["simulate", "--out", "s.csv"],
+        ["simulate", "--engine", "libcosim", "--out", "s.csv"],
+        ["reference", "--out", "r.csv"],
+        [
+            "study",
+            "speed",
+            "--lengths",
+            "1",
+            "--speeds",
+            "10,20,30",
+            "--workers",
+            "2",
+            "--no-progress",
+            "--out",
+            "study",
+        ],
+    ],
+    ids=["simulate", "libcosim", "reference", "study-2-workers"],
+)
 def test_a_run_leaves_nothing_in_the_temporary_folder(args, tmp, tmp_path):
     r = _qcfmu(tmp, *args, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -44,15 +65,39 @@ def test_a_run_leaves_nothing_in_the_temporary_folder(args, tmp, tmp_path):
 
 def test_a_failing_run_leaves_nothing(tmp, tmp_path):
     """The FMU refuses the case (too stiff for the step): exit 1, the unpacked FMUs go."""
-    r = _qcfmu(tmp, "simulate", "--param", "M_u=1e-4", "--param", "M_s=1e-4", "--param",
-               "C_s=1e7", "--out", "s.csv", cwd=tmp_path)
+    r = _qcfmu(
+        tmp,
+        "simulate",
+        "--param",
+        "M_u=1e-4",
+        "--param",
+        "M_s=1e-4",
+        "--param",
+        "C_s=1e7",
+        "--out",
+        "s.csv",
+        cwd=tmp_path,
+    )
     assert r.returncode == 1 and "too stiff" in r.stderr, r.stderr
     assert sorted(os.listdir(tmp)) == []
 
 
 def test_a_failing_libcosim_run_leaves_nothing(tmp, tmp_path):
-    r = _qcfmu(tmp, "simulate", "--engine", "libcosim", "--param", "M_u=1e-4", "--param",
-               "M_s=1e-4", "--param", "C_s=1e7", "--out", "s.csv", cwd=tmp_path)
+    r = _qcfmu(
+        tmp,
+        "simulate",
+        "--engine",
+        "libcosim",
+        "--param",
+        "M_u=1e-4",
+        "--param",
+        "M_s=1e-4",
+        "--param",
+        "C_s=1e7",
+        "--out",
+        "s.csv",
+        cwd=tmp_path,
+    )
     assert r.returncode != 0, r.stderr
     assert sorted(os.listdir(tmp)) == []
 
@@ -60,12 +105,29 @@ def test_a_failing_libcosim_run_leaves_nothing(tmp, tmp_path):
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 130)])
 def test_an_interrupted_run_leaves_nothing(sig, code, tmp, tmp_path):
     env = dict(os.environ, TMPDIR=str(tmp))
-    proc = subprocess.Popen([sys.executable, "-m", "qcfmu", "simulate", "--road", "iso8608",
-                             "--length", "5000", "--speed-kmh", "36", "--out", "s.csv"],
-                            cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "qcfmu",
+            "simulate",
+            "--road",
+            "iso8608",
+            "--length",
+            "5000",
+            "--speed-kmh",
+            "36",
+            "--out",
+            "s.csv",
+        ],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
-        deadline = time.time() + 120      # until both FMUs are unpacked: the run is under way
+        deadline = time.time() + 120  # until both FMUs are unpacked: the run is under way
         while time.time() < deadline and proc.poll() is None:
             if len(list(tmp.glob("qcfmu-*/fmu-*"))) == 2:
                 break

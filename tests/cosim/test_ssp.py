@@ -21,15 +21,15 @@ import zipfile
 import numpy as np
 import pytest
 
-from qcfmu.cli import app as cli
+from helpers import DISPLACEMENTS, max_error
 from qcfmu import reference
+from qcfmu.cli import app as cli
+from qcfmu.core.parameters import car_parameters
+from qcfmu.core.road import RoadSpec
 from qcfmu.cosim import ssp
 from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
 from qcfmu.fmu.build import DEFAULT_DEST
-from qcfmu.core.parameters import car_parameters
 from qcfmu.results import Result
-from qcfmu.core.road import RoadSpec
-from helpers import DISPLACEMENTS, max_error
 
 COMMITTED = DEFAULT_DEST / ssp.DEFAULT_SSP_NAME
 
@@ -44,11 +44,14 @@ def test_committed_ssp_is_not_stale(tmp_path):
     fresh = ssp.export_ssp(tmp_path / ssp.DEFAULT_SSP_NAME, car_fmu=CAR_FMU, road_fmu=ROAD_FMU)
     if fresh.read_bytes() != COMMITTED.read_bytes():
         with zipfile.ZipFile(COMMITTED) as a, zipfile.ZipFile(fresh) as b:
-            differ = sorted(n for n in set(a.namelist()) | set(b.namelist())
-                            if n not in a.namelist() or n not in b.namelist()
-                            or a.read(n) != b.read(n))
-        pytest.fail(f"fmus/{ssp.DEFAULT_SSP_NAME} is stale (differs in {differ}); "
-                    f"run python build_fmu.py")
+            differ = sorted(
+                n
+                for n in set(a.namelist()) | set(b.namelist())
+                if n not in a.namelist() or n not in b.namelist() or a.read(n) != b.read(n)
+            )
+        pytest.fail(
+            f"fmus/{ssp.DEFAULT_SSP_NAME} is stale (differs in {differ}); run python build_fmu.py"
+        )
 
 
 def test_archive_is_reproducible_sorted_and_timestamp_free(tmp_path):
@@ -58,8 +61,11 @@ def test_archive_is_reproducible_sorted_and_timestamp_free(tmp_path):
     with zipfile.ZipFile(a) as zf:
         infos = zf.infolist()
     names = [i.filename for i in infos]
-    assert names == sorted(names) == sorted([ssp.SSD_NAME, ssp.CAR_SOURCE, ssp.ROAD_SOURCE,
-                                             ssp.CAR_SSV, ssp.ROAD_SSV])
+    assert (
+        names
+        == sorted(names)
+        == sorted([ssp.SSD_NAME, ssp.CAR_SOURCE, ssp.ROAD_SOURCE, ssp.CAR_SSV, ssp.ROAD_SSV])
+    )
     assert {i.date_time for i in infos} == {(1980, 1, 1, 0, 0, 0)}
 
 
@@ -77,7 +83,7 @@ def test_schema_validation_catches_a_broken_archive(tmp_path):
                 data = data.replace(b'version="1.0"', b'version="one"', 1)
                 data = data.replace(b'kind="output"', b'kind="sideways"', 1)
             if name == ssp.CAR_SOURCE:
-                continue                                       # a referenced file missing
+                continue  # a referenced file missing
             dst.writestr(name, data)
     problems = ssp.validate_ssp(bad)
     text = "\n".join(problems)
@@ -93,12 +99,19 @@ def test_archive_holds_the_coupled_system_of_the_paper_default_case():
     ns = ssp.NS
     assert root.get("version") == "1.0" and root.get("name") == "QuarterCarOnBump"
     comps = {c.get("name"): c for c in root.iter(f"{{{ns['ssd']}}}Component")}
-    assert {n: c.get("source") for n, c in comps.items()} == {"road": ssp.ROAD_SOURCE,
-                                                             "car": ssp.CAR_SOURCE}
-    conns = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
-              c.get("endConnector")) for c in root.iter(f"{{{ns['ssd']}}}Connection")]
-    assert conns == [("road", "z", "car", "z_y"), ("road", "v", "car", "v_y"),
-                     ("road", "a", "car", "a_y")]
+    assert {n: c.get("source") for n, c in comps.items()} == {
+        "road": ssp.ROAD_SOURCE,
+        "car": ssp.CAR_SOURCE,
+    }
+    conns = [
+        (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+        for c in root.iter(f"{{{ns['ssd']}}}Connection")
+    ]
+    assert conns == [
+        ("road", "z", "car", "z_y"),
+        ("road", "v", "car", "v_y"),
+        ("road", "a", "car", "a_y"),
+    ]
     start, stop, step = ssp.read_experiment(COMMITTED)
     assert (start, step) == (0.0, 1e-3) and stop == RoadSpec().default_stop_time
 
@@ -123,23 +136,23 @@ def fmpy_rows():
 def test_runs_in_libcosim_with_the_fixed_step_master_error(fmpy_rows):
     lc = ssp.simulate_libcosim(COMMITTED)
     n = int(round(RoadSpec().default_stop_time / 1e-3))
-    assert len(lc.time) == n + 1 and lc.meta["comm_step"] == 1e-3   # the annotation's step
-    assert ref_error(lc) < 5e-9                          # measured 3.4e-9 m
-    assert 5e-9 < ref_error(lc, ("tire_deflection",)) < 1.2e-8   # left-hand feedthrough
+    assert len(lc.time) == n + 1 and lc.meta["comm_step"] == 1e-3  # the annotation's step
+    assert ref_error(lc) < 5e-9  # measured 3.4e-9 m
+    assert 5e-9 < ref_error(lc, ("tire_deflection",)) < 1.2e-8  # left-hand feedthrough
     # fmpy's rows, moved to the time their values belong to, are libcosim's rows 1..n
     m = min(n, len(fmpy_rows.time))
     for s in (*DISPLACEMENTS, "tire_deflection", "a_u", "z_y"):
-        assert np.max(np.abs(fmpy_rows[s][:m] - lc[s][1:m + 1])) < 1e-11, s
+        assert np.max(np.abs(fmpy_rows[s][:m] - lc[s][1 : m + 1])) < 1e-11, s
 
 
 def test_runs_in_fmpy_simulate_ssp_and_its_time_stamps_are_one_step_early(fmpy_rows):
     res = fmpy_rows
     n = int(round(RoadSpec().default_stop_time / 1e-3))
-    assert len(res.time) in (n, n + 1) and res.time[0] == 0.0   # no row for the initial state
+    assert len(res.time) in (n, n + 1) and res.time[0] == 0.0  # no row for the initial state
     as_stamped = ref_error(res)
     moved = ref_error(Result(time=res.time + 1e-3, signals=res.signals))
-    assert 5e-4 < as_stamped < 5e-3                      # measured 1.1e-3 m
-    assert moved < 5e-9                                  # measured 3.4e-9 m
+    assert 5e-4 < as_stamped < 5e-3  # measured 1.1e-3 m
+    assert moved < 5e-9  # measured 3.4e-9 m
 
 
 def test_cli_export_ssp(tmp_path, capsys):

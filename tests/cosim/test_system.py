@@ -23,8 +23,9 @@ def test_connections_join_road_outputs_to_car_inputs():
 
 def test_a_connection_to_a_missing_variable_is_refused():
     with pytest.raises(ValueError, match="does not join an output of road to an input of car"):
-        system.System("bad", (system.ROAD, system.CAR),
-                      (system.Connection("road", "z", "car", "tire_force"),))
+        system.System(
+            "bad", (system.ROAD, system.CAR), (system.Connection("road", "z", "car", "tire_force"),)
+        )
     with pytest.raises(KeyError, match="no component 'wheel'"):
         system.QUARTER_CAR_ON_ROAD.component("wheel")
 
@@ -37,12 +38,13 @@ def test_outputs_are_the_car_models_and_the_result_columns():
 
 def test_feedthrough_outputs_are_those_the_equations_make_depend_on_the_inputs():
     car = CarModel(car_parameters())
-    direct = {n for n, dz, dF in zip(OUTPUT_NAMES, car.feedthrough_z, car.feedthrough_F)
-              if dz or dF}
+    direct = {
+        n for n, dz, dF in zip(OUTPUT_NAMES, car.feedthrough_z, car.feedthrough_F) if dz or dF
+    }
     assert direct == {"a_s", "a_u", "tire_deflection", "tire_force"}
     # contact: 1 while tire_force >= 0, so it depends on z_y too (not linearly)
     assert set(system.FEEDTHROUGH) == direct | {"contact"}
-    assert np.count_nonzero(car.feedthrough_F) == 2          # a_s and a_u
+    assert np.count_nonzero(car.feedthrough_F) == 2  # a_s and a_u
 
 
 def test_fmu_files_are_package_data():
@@ -54,6 +56,7 @@ def test_fmu_files_are_package_data():
 def test_environment_overrides_the_fmu_location(tmp_path):
     code = "from qcfmu.cosim import system; print(system.CAR_FMU); print(system.ROAD_FMU)"
     env = {"QCFMU_CAR_FMU": str(tmp_path / "car.fmu"), "PATH": ""}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
     assert out[0] == str(tmp_path / "car.fmu") and out[1] == str(system.ROAD_FMU)

@@ -36,9 +36,11 @@ def test_committed_fmu_is_not_stale(name, rebuilt):
     fresh = rebuilt[name].read_bytes()
     if committed != fresh:
         with zipfile.ZipFile(FMU_FILES[name]) as a, zipfile.ZipFile(rebuilt[name]) as b:
-            differ = sorted(n for n in set(a.namelist()) | set(b.namelist())
-                            if n not in a.namelist() or n not in b.namelist()
-                            or a.read(n) != b.read(n))
+            differ = sorted(
+                n
+                for n in set(a.namelist()) | set(b.namelist())
+                if n not in a.namelist() or n not in b.namelist() or a.read(n) != b.read(n)
+            )
         pytest.fail(f"fmus/{name}.fmu is stale (differs in {differ}); run python build_fmu.py")
 
 

@@ -31,4 +31,4 @@ def endurance():
 def test_instantiate_run_free_cycles_do_not_grow_memory(endurance, path):
     r = endurance.endurance(Path(path), count=300, warmup=50, steps=20, sample=50)
     assert r["growth_mb"] < 2.0, r
-    assert r["slope_kb_per_cycle"] < 3.0, r      # ~0.1 kB measured; 49 kB before the fix
+    assert r["slope_kb_per_cycle"] < 3.0, r  # ~0.1 kB measured; 49 kB before the fix

@@ -22,12 +22,12 @@ import numpy as np
 import pytest
 from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
 
-from qcfmu.cosim import master as cosim
-from helpers import DISCARD, H, OK
-from qcfmu.fmu.interface import QUARTER_CAR
+from helpers import DISCARD, OK, H
 from qcfmu.core.car import CarModel
 from qcfmu.core.parameters import car_parameters
 from qcfmu.core.road import Road, RoadSpec
+from qcfmu.cosim import master as cosim
+from qcfmu.fmu.interface import QUARTER_CAR
 
 NAN, INF = math.nan, math.inf
 
@@ -155,15 +155,15 @@ def test_too_stiff_for_the_step_is_discarded_not_silently_wrong(car, mass):
     assert "cannot be integrated" in car.log and "equilibrium check" in car.log
     assert f"M_u = {mass!r} kg" in car.log and "too stiff" in car.log
     _, (z_u,) = car.get_real("z_u")
-    assert z_u == 0.0                              # state untouched
-    if mass == 1e-6:                               # a smaller step passes the check
+    assert z_u == 0.0  # state untouched
+    if mass == 1e-6:  # a smaller step passes the check
         assert car.step(h=1e-6) == OK, car.log
 
 
 def test_stiffness_check_reruns_when_the_tunable_damper_changes(car):
     assert car.init(M_u=1e-4, M_s=1e-4) == OK
-    assert car.step() == OK, car.log               # passes at the default damping
-    car.set_real("C_s", 1e7)                        # now far stiffer (damping / mass = 1e11)
+    assert car.step() == OK, car.log  # passes at the default damping
+    car.set_real("C_s", 1e7)  # now far stiffer (damping / mass = 1e11)
     st = car.step()
     assert st == DISCARD and "cannot be integrated" in car.log
     assert_car_recovers(car)
@@ -207,6 +207,7 @@ def test_road_parameter_changed_after_initialisation(road):
 
 # -- 2. non-finite or huge inputs ----------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", ["z_y", "v_y", "a_y", "F_act"])
 @pytest.mark.parametrize("value", [NAN, INF, -INF])
 def test_non_finite_input_discards_the_step_only(car, name, value):
@@ -222,8 +223,17 @@ def test_non_finite_input_discards_the_step_only(car, name, value):
     assert_car_recovers(car)
 
 
-@pytest.mark.parametrize("name, value", [("z_y", 1e300), ("v_y", -1e300), ("a_y", 1e300),
-                                         ("F_act", 1e300), ("z_y", 1e7), ("z_y", 1.7e308)])
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("z_y", 1e300),
+        ("v_y", -1e300),
+        ("a_y", 1e300),
+        ("F_act", 1e300),
+        ("z_y", 1e7),
+        ("z_y", 1.7e308),
+    ],
+)
 def test_huge_input_makes_the_state_diverge_and_is_refused(car, name, value):
     assert car.init() == OK
     assert car.set_real(name, value) == OK
@@ -248,6 +258,7 @@ def test_huge_inputs_raise_no_numpy_warning_in_the_host(car, recwarn):
 
 # -- 3. doStep arguments ----------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("h", [0.0, -1e-3, NAN, INF, -INF, 1e300])
 def test_bad_communication_step_discards_the_step_only(car, road, h):
     for fmu in (car, road):
@@ -255,9 +266,10 @@ def test_bad_communication_step_discards_the_step_only(car, road, h):
         assert fmu.step() == OK
         st = fmu.step(h=h)
         assert st == DISCARD
-        assert f"communicationStepSize = {h!r} s is outside its allowed range (0, 1e+06] s" \
-            in fmu.log
-        assert fmu.step() == OK, fmu.log      # state untouched: the master may go on
+        assert (
+            f"communicationStepSize = {h!r} s is outside its allowed range (0, 1e+06] s" in fmu.log
+        )
+        assert fmu.step() == OK, fmu.log  # state untouched: the master may go on
     assert_car_recovers(car)
     assert_road_recovers(road)
 
@@ -266,7 +278,7 @@ def test_bad_communication_step_discards_the_step_only(car, road, h):
 def test_current_time_not_the_expected_one(car, road, t):
     for fmu in (car, road):
         assert fmu.init() == OK
-        assert fmu.step() == OK          # now at t = 0.001
+        assert fmu.step() == OK  # now at t = 0.001
         st = fmu.step(t=t)
         assert st == DISCARD
         assert f"currentCommunicationPoint = {t!r} s" in fmu.log
@@ -316,16 +328,17 @@ def test_negative_start_time_is_fine(car):
     assert car.init(start=-2.5) == OK
     car.set_real("z_y", 0.01)
     assert car.step() == OK and car.t == pytest.approx(-2.499)
-    assert car.step(t=0.0) == DISCARD          # it is at -2.499, not 0
+    assert car.step(t=0.0) == DISCARD  # it is at -2.499, not 0
 
 
 # -- 4. value references and types ----------------------------------------------------------
+
 
 def test_get_real_with_bad_value_references(car):
     assert car.init() == OK
     for vr in (len(QUARTER_CAR), 999, 2**32 - 1):
         st, vals = car.get_real("z_h", vr)
-        assert st == OK                       # never Fatal; the bad one reads NaN
+        assert st == OK  # never Fatal; the bad one reads NaN
         assert vals[0] == 0.0 and math.isnan(vals[1])
         assert f"value reference {vr}, which does not exist" in car.log
         assert f"0..{len(QUARTER_CAR) - 1}" in car.log
@@ -337,16 +350,20 @@ def test_road_get_real_of_an_integer_variable(road):
     assert road.init() == OK
     st, vals = road.get_real("profile")
     assert st == OK and math.isnan(vals[0])
-    assert "profile (value reference 0) is of type Integer, not Real; use fmi2GetInteger" \
-        in road.log
+    assert (
+        "profile (value reference 0) is of type Integer, not Real; use fmi2GetInteger" in road.log
+    )
     assert_road_recovers(road)
 
 
-@pytest.mark.parametrize("target, needle", [
-    ("z_h", "z_h (value reference 15) is an output; it cannot be set"),
-    (999, "value reference 999, which does not exist"),
-    (2**32 - 1, "value reference 4294967295, which does not exist"),
-])
+@pytest.mark.parametrize(
+    "target, needle",
+    [
+        ("z_h", "z_h (value reference 15) is an output; it cannot be set"),
+        (999, "value reference 999, which does not exist"),
+        (2**32 - 1, "value reference 4294967295, which does not exist"),
+    ],
+)
 def test_set_real_on_outputs_and_missing_references(car, target, needle):
     assert car.init() == OK
     assert car.set_real(target, 1.25) == OK
@@ -358,15 +375,18 @@ def test_set_real_on_outputs_and_missing_references(car, target, needle):
 def test_set_real_on_the_road_profile_integer(road):
     assert road.call("fmi2Reset") == OK
     assert road.set_real("profile", 2.0) == OK
-    assert "profile (value reference 0) is of type Integer, not Real; use fmi2SetInteger" \
-        in road.log
+    assert (
+        "profile (value reference 0) is of type Integer, not Real; use fmi2SetInteger" in road.log
+    )
     assert_road_recovers(road)
 
 
 def test_set_integer_on_a_real_variable_and_missing_reference(car, road):
-    for fmu, target, needle in ((car, "M_h", "M_h (value reference 0) is of type Real"),
-                                (car, 77, "value reference 77, which does not exist"),
-                                (road, "height", "height (value reference 1) is of type Real")):
+    for fmu, target, needle in (
+        (car, "M_h", "M_h (value reference 0) is of type Real"),
+        (car, 77, "value reference 77, which does not exist"),
+        (road, "height", "height (value reference 1) is of type Real"),
+    ):
         assert fmu.call("fmi2Reset") == OK
         assert fmu.set_integer(target, 3) == OK
         assert needle in fmu.log and "(value 3 ignored)" in fmu.log
@@ -386,9 +406,11 @@ def test_get_integer_boolean_string(car, road):
     for fmu, name in ((car, "M_h"), (road, "height")):
         assert fmu.init() == OK
         refs, n = fmu.refs(name, 5000)
-        for fn, kind, arr in (("fmi2GetInteger", "Integer", fmi2Integer),
-                              ("fmi2GetBoolean", "Boolean", fmi2Boolean),
-                              ("fmi2GetString", "String", fmi2String)):
+        for fn, kind, arr in (
+            ("fmi2GetInteger", "Integer", fmi2Integer),
+            ("fmi2GetBoolean", "Boolean", fmi2Boolean),
+            ("fmi2GetString", "String", fmi2String),
+        ):
             out = (arr * 2)()
             assert fmu.call(fn, refs, n, out) == OK
             assert f"{name} (value reference" in fmu.log and f"not {kind}" in fmu.log
@@ -419,6 +441,7 @@ def test_zero_length_calls_are_harmless(car):
 
 # -- 5. FMU state functions with garbage ----------------------------------------------------
 
+
 def _deserialize(fmu, data: bytes):
     state = ctypes.c_void_p()
     buf = (ctypes.c_char * len(data)).from_buffer_copy(data)
@@ -426,8 +449,17 @@ def _deserialize(fmu, data: bytes):
     return st, state
 
 
-@pytest.mark.parametrize("data", [b"", b"\x00\xff garbage", b"[1, 2, 3]", b"{}",
-                                  b'{"p": 1}', json.dumps({"x": "y" * 10}).encode()])
+@pytest.mark.parametrize(
+    "data",
+    [
+        b"",
+        b"\x00\xff garbage",
+        b"[1, 2, 3]",
+        b"{}",
+        b'{"p": 1}',
+        json.dumps({"x": "y" * 10}).encode(),
+    ],
+)
 def test_garbage_state_is_reported_not_applied(car, road, data):
     for fmu in (car, road):
         assert fmu.init() == OK
@@ -452,7 +484,7 @@ def test_good_state_after_a_fault_restores_a_working_instance(car):
     assert car.call("fmi2GetFMUstate", ctypes.byref(state)) == OK
     t_saved = car.t
     car.set_real("z_y", NAN)
-    car.set_real("K_s", 1.0)                  # a fault (fixed parameter)
+    car.set_real("K_s", 1.0)  # a fault (fixed parameter)
     assert car.step() == DISCARD
     assert car.call("fmi2SetFMUstate", state) == OK, car.log
     car.t = t_saved
@@ -464,6 +496,7 @@ def test_good_state_after_a_fault_restores_a_working_instance(car):
 
 
 # -- 6. no fmi2Error/fmi2Fatal anywhere; many faults in one instance --------------------------
+
 
 def test_a_storm_of_bad_calls_never_kills_the_instance(car):
     """Every bad call above, one after another on one instance, then a reset and a good run."""
@@ -503,6 +536,6 @@ def test_master_raises_fmu_error_with_the_fmus_message(car):
     session = cosim.session()
     road = RoadSpec.from_kmh(20.0)
     with pytest.raises(ValueError, match="M_h"):
-        session.run(road, {"M_h": 0.0})       # the API checks first; the FMU never sees it
-    r = session.run(road, stop_time=0.2)       # and the session still works
+        session.run(road, {"M_h": 0.0})  # the API checks first; the FMU never sees it
+    r = session.run(road, stop_time=0.2)  # and the session still works
     assert np.isfinite(r["z_h"]).all()

@@ -9,10 +9,10 @@ import ctypes
 import json
 
 import pytest
+from test_fmu_faults import assert_car_recovers, assert_refused
 
 from helpers import DISCARD, OK
 from qcfmu.fmu.slave import ALLOWED, State
-from test_fmu_faults import assert_car_recovers, assert_refused
 
 
 @pytest.fixture(scope="module")
@@ -38,9 +38,15 @@ def _state(fmu):
 
 
 def test_every_call_has_a_state_mask():
-    assert set(ALLOWED) >= {"fmi2SetupExperiment", "fmi2EnterInitializationMode",
-                            "fmi2ExitInitializationMode", "fmi2DoStep", "fmi2Terminate",
-                            "fmi2SetReal", "fmi2GetReal"}
+    assert set(ALLOWED) >= {
+        "fmi2SetupExperiment",
+        "fmi2EnterInitializationMode",
+        "fmi2ExitInitializationMode",
+        "fmi2DoStep",
+        "fmi2Terminate",
+        "fmi2SetReal",
+        "fmi2GetReal",
+    }
     assert ALLOWED["fmi2DoStep"] == State.STEP_COMPLETE
     assert State.ERROR not in ALLOWED["fmi2SetReal"]
     assert all(s in ALLOWED["fmi2GetReal"] for s in State)
@@ -60,17 +66,21 @@ def test_the_state_follows_the_call_sequence(car, road):
         assert _state(fmu)["state"] == "TERMINATED"
 
 
-@pytest.mark.parametrize("call, args, state", [
-    ("fmi2SetupExperiment", (0, 0.0, 0.0, 0, 0.0), "STEP_COMPLETE"),
-    ("fmi2EnterInitializationMode", (), "STEP_COMPLETE"),
-    ("fmi2ExitInitializationMode", (), "STEP_COMPLETE"),
-])
-def test_a_call_in_the_wrong_state_is_refused_and_the_instance_enters_error(car, road, call,
-                                                                            args, state):
+@pytest.mark.parametrize(
+    "call, args, state",
+    [
+        ("fmi2SetupExperiment", (0, 0.0, 0.0, 0, 0.0), "STEP_COMPLETE"),
+        ("fmi2EnterInitializationMode", (), "STEP_COMPLETE"),
+        ("fmi2ExitInitializationMode", (), "STEP_COMPLETE"),
+    ],
+)
+def test_a_call_in_the_wrong_state_is_refused_and_the_instance_enters_error(
+    car, road, call, args, state
+):
     for fmu in (car, road):
         assert fmu.init() == OK
         assert fmu.step() == OK
-        assert fmu.call(call, *args) == OK       # pythonfmu cannot answer fmi2Error here
+        assert fmu.call(call, *args) == OK  # pythonfmu cannot answer fmi2Error here
         assert f"{call}: illegal call sequence: not allowed in state {state}" in fmu.log
         assert _state(fmu)["state"] == "ERROR"
         assert_refused(fmu, "illegal call sequence", call)
@@ -98,7 +108,7 @@ def test_sets_after_terminate_are_refused(car):
 
 def test_in_error_sets_are_checked_but_not_applied(car):
     assert car.init() == OK
-    assert car.set_real("K_s", 1.0) == OK                # a fault: K_s is fixed now
+    assert car.set_real("K_s", 1.0) == OK  # a fault: K_s is fixed now
     assert car.set_real("z_y", 0.02) == OK
     assert "fmi2SetReal refused: z_y (value reference" in car.log and "0.02 ignored" in car.log
     _, (z_y,) = car.get_real("z_y")

@@ -15,14 +15,30 @@ import math
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
 from qcfmu.core.parameters import CAR_PARAMETERS
+from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
 
 H = 1e-3
-CAR_OUT = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u", "a_h", "a_b", "a_s", "a_u",
-           "tire_deflection", "tire_force", "suspension_travel")
+CAR_OUT = (
+    "z_h",
+    "z_b",
+    "z_s",
+    "z_u",
+    "v_h",
+    "v_b",
+    "v_s",
+    "v_u",
+    "a_h",
+    "a_b",
+    "a_s",
+    "a_u",
+    "tire_deflection",
+    "tire_force",
+    "suspension_travel",
+)
 
 
 class Fmu:
@@ -38,9 +54,12 @@ class Fmu:
 
     def new(self):
         self.count += 1
-        s = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                      modelIdentifier=self.md.coSimulation.modelIdentifier,
-                      instanceName=f"{self.md.coSimulation.modelIdentifier}_{self.count}")
+        s = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=f"{self.md.coSimulation.modelIdentifier}_{self.count}",
+        )
         s.instantiate()
         self.live.append(s)
         return s
@@ -51,7 +70,7 @@ def car():
     f = Fmu(CAR_FMU)
     yield f
     for s in f.live:
-        s.fmi2FreeInstance(s.component)   # fmpy's freeInstance would also dlclose
+        s.fmi2FreeInstance(s.component)  # fmpy's freeInstance would also dlclose
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +111,7 @@ class Pair:
         for _ in range(n):
             self.feed()
             t = self.k * H
-            self.c.doStep(t, H)              # fmpy raises on fmi2Discard or worse
+            self.c.doStep(t, H)  # fmpy raises on fmi2Discard or worse
             self.r.doStep(t, H)
             self.k += 1
             self.feed()
@@ -118,9 +137,9 @@ def fresh_pair(car, road, params=None):
 
 def test_save_continue_restore_continue_is_bitwise_identical(car, road):
     p = fresh_pair(car, road)
-    p.run(355)                               # just before the bump (t0 = 0.36 s)
+    p.run(355)  # just before the bump (t0 = 0.36 s)
     state = p.get_state()
-    first = p.run(400)                       # over the bump
+    first = p.run(400)  # over the bump
     assert np.abs(first[:, 0]).max() > 1e-3  # something happened
     p.set_state(state)
     again = p.run(400)
@@ -136,19 +155,19 @@ def test_save_continue_restore_continue_is_bitwise_identical(car, road):
 
 def test_serialized_state_continues_identically_in_a_fresh_instance(car, road):
     p = fresh_pair(car, road, {"K_s": 15000.0, "C_s": 1200.0})
-    p.run(420)                               # inside the bump: road hold and car state non-zero
+    p.run(420)  # inside the bump: road hold and car state non-zero
     sc, sr, k = p.get_state()
     blob_c, blob_r = p.c.serializeFMUstate(sc), p.r.serializeFMUstate(sr)
     reference = p.run(300)
 
-    q = Pair(car, road)                      # never initialised: the state carries it all
+    q = Pair(car, road)  # never initialised: the state carries it all
     q.c.setFMUstate(q.c.deSerializeFMUstate(blob_c))
     q.r.setFMUstate(q.r.deSerializeFMUstate(blob_r))
     q.k = k
     assert q.c.getReal([car.vr["K_s"], car.vr["C_s"]]) == [15000.0, 1200.0]
     assert np.array_equal(q.run(300), reference)
 
-    state = json.loads(blob_c)               # what pythonfmu stores: our dict, as JSON
+    state = json.loads(blob_c)  # what pythonfmu stores: our dict, as JSON
     assert set(state) >= {"p", "u", "x", "time", "zy_eff", "F_eff", "initialized", "fault"}
     assert state["time"] == k * H and state["initialized"] is True and state["fault"] is None
     assert len(state["x"]) == 8
@@ -156,13 +175,13 @@ def test_serialized_state_continues_identically_in_a_fresh_instance(car, road):
 
 def test_state_round_trips_nan_none_and_a_fault(car):
     s = car.new()
-    s.setReal([car.vr["M_h"]], [math.nan])   # accepted now, refused at initialisation
+    s.setReal([car.vr["M_h"]], [math.nan])  # accepted now, refused at initialisation
     blob = s.serializeFMUstate(s.getFMUstate())
     assert b"NaN" in blob and json.loads(blob)["fault"] is None
     t = car.new()
     t.setFMUstate(t.deSerializeFMUstate(blob))
     assert math.isnan(t.getReal([car.vr["M_h"]])[0])
-    for inst in (s, t):                      # both fail the same way at initialisation
+    for inst in (s, t):  # both fail the same way at initialisation
         inst.setupExperiment(startTime=0.0)
         inst.enterInitializationMode()
         inst.exitInitializationMode()
@@ -172,8 +191,8 @@ def test_state_round_trips_nan_none_and_a_fault(car):
     u = car.new()
     u.setFMUstate(u.deSerializeFMUstate(faulty))
     assert json.loads(u.serializeFMUstate(u.getFMUstate()))["fault"] == message
-    with pytest.raises(Exception):
-        u.doStep(0.0, H)                     # the fault travels with the state: fmi2Discard
+    with pytest.raises(FMICallException):
+        u.doStep(0.0, H)  # the fault travels with the state: fmi2Discard
 
 
 def test_reset_returns_to_the_initial_state_and_runs_again_identically(car, road):
@@ -184,10 +203,10 @@ def test_reset_returns_to_the_initial_state_and_runs_again_identically(car, road
     names = [q.name for q in CAR_PARAMETERS]
     assert p.c.getReal([car.vr[n] for n in names]) == [q.default for q in CAR_PARAMETERS]
     assert p.c.getReal([car.vr[n] for n in ("z_y", "v_y", "a_y", "F_act")]) == [0.0] * 4
-    assert p.c.getReal(p.cout[:12]) == [0.0] * 12          # state 0
+    assert p.c.getReal(p.cout[:12]) == [0.0] * 12  # state 0
     assert json.loads(p.c.serializeFMUstate(p.c.getFMUstate()))["time"] == 0.0
-    with pytest.raises(Exception):
-        p.c.doStep(0.5, H)                   # not initialised again yet: refused
+    with pytest.raises(FMICallException):
+        p.c.doStep(0.5, H)  # not initialised again yet: refused
     initialise(p.c, {"K_s": 12000.0}, car.vr)
     initialise(p.r)
     p.k = 0
@@ -200,7 +219,7 @@ def test_instances_with_different_parameters_stay_independent(car, road):
     params = [{"K_s": 20000.0}, {"K_s": 10000.0, "C_s": 800.0}, {"M_h": 25.0}]
     pairs = [fresh_pair(car, road, p) for p in params]
     runs = [[] for _ in pairs]
-    for _ in range(6):                       # interleaved, 100 steps at a time
+    for _ in range(6):  # interleaved, 100 steps at a time
         for i, p in enumerate(pairs):
             runs[i].append(p.run(100))
     runs = [np.vstack(r) for r in runs]

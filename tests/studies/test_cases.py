@@ -14,15 +14,17 @@ import numpy as np
 import pytest
 
 from qcfmu.cli import app as cli
-from qcfmu.studies import findings
+from qcfmu.core.parameters import ParameterError
+from qcfmu.cosim.master import FmuError
 from qcfmu.studies import cases as studies
 from qcfmu.studies import executor as study_exec
-from qcfmu.cosim.master import FmuError
-from qcfmu.core.parameters import ParameterError
+from qcfmu.studies import findings
 from qcfmu.studies.store import RowStore, read_rows
 
-REQUIRED = ("length speed_kmh K_s C_s rms_a_h rms_a_b rms_a_s max_abs_z_h rms_tire_deflection "
-            "max_abs_tire_deflection min_tire_force contact_lost_s").split()
+REQUIRED = (
+    "length speed_kmh K_s C_s rms_a_h rms_a_b rms_a_s max_abs_z_h rms_tire_deflection "
+    "max_abs_tire_deflection min_tire_force contact_lost_s"
+).split()
 NUMERIC_SKIP = {"comfort_h"}
 
 
@@ -50,6 +52,7 @@ def small(tmp_path_factory):
 
 # ------------------------------------------------------------------ grids
 
+
 def test_parse_grid_forms_and_errors():
     chk = studies.check_speed_kmh
     assert studies.parse_grid("5:40:1", "--speeds", chk) == tuple(float(v) for v in range(5, 41))
@@ -65,8 +68,21 @@ def test_parse_grid_forms_and_errors():
 
 
 def test_bad_input_is_one_line_exit_2(capsys, tmp_path):
-    assert cli.main(["study", "damping", "--dampings", "500:3000:50", "--param", "C_s=10",
-                     "--out", str(tmp_path / "x")]) == 2
+    assert (
+        cli.main(
+            [
+                "study",
+                "damping",
+                "--dampings",
+                "500:3000:50",
+                "--param",
+                "C_s=10",
+                "--out",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )
     assert "grid variable of the damping study" in capsys.readouterr().err
     assert cli.main(["study", "speed", "--lengths", "1,-2", "--out", str(tmp_path / "y")]) == 2
     err = capsys.readouterr().err
@@ -77,6 +93,7 @@ def test_bad_input_is_one_line_exit_2(capsys, tmp_path):
 
 # ------------------------------------------------------------------- rows
 
+
 @pytest.mark.slow
 def test_csv_columns_and_values(small):
     out, summary = small
@@ -84,17 +101,25 @@ def test_csv_columns_and_values(small):
         header, rows, dropped = read_rows(out / f"{name}.csv")
         assert dropped == 0 and len(rows) == n
         assert set(REQUIRED) <= set(header)
-        assert {"rms_a_u", "max_abs_suspension_travel", "window_start", "window_end",
-                "ref_rms_a_h", "ref_max_abs_z_h", "ref_max_abs_tire_deflection"} <= set(header)
+        assert {
+            "rms_a_u",
+            "max_abs_suspension_travel",
+            "window_start",
+            "window_end",
+            "ref_rms_a_h",
+            "ref_max_abs_z_h",
+            "ref_max_abs_tire_deflection",
+        } <= set(header)
         keys = [(r["length"], r["speed_kmh"], r["K_s"], r["C_s"]) for r in rows]
-        assert keys == sorted(keys)                                  # rewritten sorted
+        assert keys == sorted(keys)  # rewritten sorted
         for r in rows:
             for c in header:
                 if c not in NUMERIC_SKIP:
                     assert np.isfinite(r[c]), c
             assert r["window_start"] == pytest.approx(1.0 / (r["speed_kmh"] / 3.6))
             assert r["window_end"] == pytest.approx(
-                (1.0 + r["length"]) / (r["speed_kmh"] / 3.6) + 3.0, abs=1.5e-3)
+                (1.0 + r["length"]) / (r["speed_kmh"] / 3.6) + 3.0, abs=1.5e-3
+            )
     assert summary.ok and summary.computed == {"speed": 4, "damping": 4}
 
 
@@ -121,7 +146,6 @@ def test_cosim_curves_lie_on_reference_curves(small):
 # ----------------------------------------------------------------- resume
 
 
-
 def test_resume_recomputes_only_missing_rows(tmp_path, monkeypatch, count_cases):
     calls = count_cases()
     spec = speed_spec(speeds=(10.0, 20.0, 30.0), lengths=(1.0,))
@@ -133,18 +157,21 @@ def test_resume_recomputes_only_missing_rows(tmp_path, monkeypatch, count_cases)
     # Drop the 20 km/h row and leave half a row at the end, as a killed writer would.
     csv.write_text(lines[0] + lines[1] + lines[3] + lines[2][: len(lines[2]) // 2])
     summary = run([spec], tmp_path)
-    assert calls[3:] == [(1.0, 20.0, 20000.0, 1649.03)]            # only the missing case
+    assert calls[3:] == [(1.0, 20.0, 20000.0, 1649.03)]  # only the missing case
     assert summary.reused["speed"] == 2 and summary.computed["speed"] == 1
-    assert read_rows(csv)[1] == before                              # bit for bit
+    assert read_rows(csv)[1] == before  # bit for bit
     run([spec], tmp_path)
-    assert len(calls) == 4                                          # all done: nothing runs
+    assert len(calls) == 4  # all done: nothing runs
 
 
 def test_resume_refuses_other_settings_unless_restart(tmp_path, monkeypatch, count_cases):
     calls = count_cases()
     run([speed_spec(speeds=(10.0,), lengths=(1.0,))], tmp_path)
-    with pytest.raises(ValueError, match=r"other settings \(height_m: file has 0.1, this run "
-                                         r"has 0.05\).*--restart"):
+    with pytest.raises(
+        ValueError,
+        match=r"other settings \(height_m: file has 0.1, this run "
+        r"has 0.05\).*--restart",
+    ):
         run([speed_spec(speeds=(10.0,), lengths=(1.0,), height=0.05)], tmp_path)
     s = run([speed_spec(speeds=(10.0,), lengths=(1.0,), height=0.05)], tmp_path, restart=True)
     assert s.computed["speed"] == 1 and len(calls) == 2
@@ -154,10 +181,23 @@ def test_resume_refuses_other_settings_unless_restart(tmp_path, monkeypatch, cou
 @pytest.mark.slow
 def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch, count_cases):
     out = tmp_path / "run"
-    args = ["study", "speed", "--lengths", "1", "--speeds", "5:12:1", "--out", str(out),
-            "--no-progress"]
-    proc = subprocess.Popen([sys.executable, "-m", "qcfmu", *args, "--workers", "2"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    args = [
+        "study",
+        "speed",
+        "--lengths",
+        "1",
+        "--speeds",
+        "5:12:1",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "qcfmu", *args, "--workers", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     csv = out / "speed.csv"
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None:
@@ -165,7 +205,7 @@ def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch, count
             break
         time.sleep(0.05)
     assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)                                  # Ctrl-C
+    proc.send_signal(signal.SIGINT)  # Ctrl-C
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "rerun the same command to resume" in err
@@ -173,7 +213,7 @@ def test_interrupted_cli_run_keeps_rows_and_resumes(tmp_path, monkeypatch, count
     assert 2 <= len(kept) < 8
     calls = count_cases()
     assert cli.main([*args, "--workers", "1"]) == 0
-    assert {k[1] for k in calls} == set(np.arange(5.0, 13.0)) - kept   # no recomputation
+    assert {k[1] for k in calls} == set(np.arange(5.0, 13.0)) - kept  # no recomputation
     assert len(read_rows(csv)[1]) == 8
 
 
@@ -201,17 +241,34 @@ def _running(pid):
 @pytest.mark.slow
 def test_sigkill_of_the_run_leaves_no_workers_behind(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "qcfmu", "study", "speed", "--lengths",
-                             "1", "--speeds", "5:12:1", "--out", str(out), "--no-progress",
-                             "--workers", "2"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "qcfmu",
+            "study",
+            "speed",
+            "--lengths",
+            "1",
+            "--speeds",
+            "5:12:1",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--workers",
+            "2",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     csv = out / "speed.csv"
     deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None and not (
-            csv.exists() and read_rows(csv)[1]):
+    while (
+        time.time() < deadline and proc.poll() is None and not (csv.exists() and read_rows(csv)[1])
+    ):
         time.sleep(0.05)
     family = _descendants(proc.pid)
-    assert proc.poll() is None and len(family) >= 3          # forkserver, tracker, workers
+    assert proc.poll() is None and len(family) >= 3  # forkserver, tracker, workers
     proc.kill()
     proc.wait(timeout=30)
     deadline = time.time() + 20
@@ -222,7 +279,7 @@ def test_sigkill_of_the_run_leaves_no_workers_behind(tmp_path):
 
 def _die_on_three(x):
     if x == 3:
-        os._exit(7)              # the worker process dies, as if killed
+        os._exit(7)  # the worker process dies, as if killed
     return x * x
 
 
@@ -238,7 +295,7 @@ def _die_once(arg):
     x, marker = arg
     if x == 3 and not os.path.exists(marker):
         open(marker, "w").close()
-        os._exit(7)              # killed once, e.g. from outside
+        os._exit(7)  # killed once, e.g. from outside
     return x * x
 
 
@@ -252,6 +309,7 @@ def test_case_of_a_worker_killed_once_is_rerun(tmp_path):
 
 # --------------------------------------------------------------- failures
 
+
 @pytest.mark.slow
 def test_failed_case_is_reported_and_others_complete(tmp_path, monkeypatch, capsys):
     real = studies.simulate_case
@@ -262,8 +320,21 @@ def test_failed_case_is_reported_and_others_complete(tmp_path, monkeypatch, caps
         return real(case)
 
     monkeypatch.setattr(studies, "simulate_case", flaky)
-    code = cli.main(["study", "speed", "--lengths", "1", "--speeds", "10,20,30", "--workers",
-                     "1", "--no-progress", "--out", str(tmp_path)])
+    code = cli.main(
+        [
+            "study",
+            "speed",
+            "--lengths",
+            "1",
+            "--speeds",
+            "10,20,30",
+            "--workers",
+            "1",
+            "--no-progress",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert code == 1
     err = capsys.readouterr().err
     assert "case failed: speed L=1 m, v=20 km/h" in err and "state is not finite" in err
@@ -274,13 +345,14 @@ def test_failed_case_is_reported_and_others_complete(tmp_path, monkeypatch, caps
     assert f["type"] == "FmuError" and f["messages"] == ["state is not finite"]
     assert "fmi2DoStep" in f["error"]
     assert sorted(r["speed_kmh"] for r in read_rows(tmp_path / "speed.csv")[1]) == [10.0, 30.0]
-    monkeypatch.setattr(studies, "simulate_case", real)               # rerun: the failed case
+    monkeypatch.setattr(studies, "simulate_case", real)  # rerun: the failed case
     s = run([speed_spec(speeds=(10.0, 20.0, 30.0), lengths=(1.0,))], tmp_path)
     assert s.computed["speed"] == 1 and s.ok
     assert not (tmp_path / "speed.failures.json").exists()
 
 
 # ---------------------------------------------------------------- backends
+
 
 def _numeric(rows):
     return [{k: v for k, v in r.items() if k not in NUMERIC_SKIP} for r in rows]
@@ -289,8 +361,10 @@ def _numeric(rows):
 @pytest.mark.slow
 def test_process_pool_and_dask_local_cluster_equal_serial(tmp_path):
     pytest.importorskip("distributed")
-    specs = [speed_spec(speeds=(10.0, 30.0), lengths=(1.0,)),
-             damping_spec(dampings=(1500.0,), stiffnesses=(2500.0,))]
+    specs = [
+        speed_spec(speeds=(10.0, 30.0), lengths=(1.0,)),
+        damping_spec(dampings=(1500.0,), stiffnesses=(2500.0,)),
+    ]
     ser = run(specs, tmp_path / "serial")
     serial = {n: _numeric(ser.stores[n].sorted_rows()) for n in ("speed", "damping")}
     pool = run(specs, tmp_path / "pool", workers=2)
@@ -306,6 +380,7 @@ def test_process_pool_and_dask_local_cluster_equal_serial(tmp_path):
 
 
 # ---------------------------------------------------------------- findings
+
 
 def _speed_curves(f):
     v = np.arange(5.0, 41.0)
@@ -334,9 +409,9 @@ def test_finding2_decision():
 
 
 def test_finding3_decision():
-    peaks = _speed_curves(lambda v, L: np.exp(-((v - 5 - 5 * L) / 10) ** 2) / L)
+    peaks = _speed_curves(lambda v, L: np.exp(-(((v - 5 - 5 * L) / 10) ** 2)) / L)
     assert findings.finding3(peaks).shown
-    wide_high = _speed_curves(lambda v, L: np.exp(-((v - 15) / 10) ** 2) * L)
+    wide_high = _speed_curves(lambda v, L: np.exp(-(((v - 15) / 10) ** 2)) * L)
     f = findings.finding3(wide_high)
     assert not f.shown and f.numbers[-1].endswith("not ordered")
     monotone = _speed_curves(lambda v, L: v / L)
@@ -355,8 +430,9 @@ def test_finding4_decision():
     assert not findings.finding4(min_at_ends).shown
     min_off = _damping_curves(lambda c, k: k / 1e4 * (1 + ((c - 2400) / 1500) ** 2))
     assert not findings.finding4(min_off).shown
-    soft_not_lowest = _damping_curves(lambda c, k: (1 + ((c - 1500) / 1500) ** 2)
-                                      * (3 if k == 2500 else k / 1e4))
+    soft_not_lowest = _damping_curves(
+        lambda c, k: (1 + ((c - 1500) / 1500) ** 2) * (3 if k == 2500 else k / 1e4)
+    )
     f = findings.finding4(soft_not_lowest)
     assert not f.shown and "at 0/51" in " ".join(f.numbers)
 
@@ -382,6 +458,7 @@ def test_finding5_decision():
 
 # ------------------------------------------------------------------ outputs
 
+
 @pytest.mark.slow
 def test_figures_written(small, tmp_path):
     from qcfmu.studies.figures import study_figures
@@ -389,8 +466,7 @@ def test_figures_written(small, tmp_path):
     out, summary = small
     paths = []
     for name in ("speed", "damping"):
-        paths += study_figures(name, summary.stores[name].sorted_rows(), tmp_path, "note",
-                               0.0209)
+        paths += study_figures(name, summary.stores[name].sorted_rows(), tmp_path, "note", 0.0209)
     assert [p.name for p in paths] == [f"fig{n:02d}.png" for n in range(6, 12)]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
@@ -403,45 +479,95 @@ def test_paper_writes_report_figures_and_csvs(tmp_path, capsys, monkeypatch):
     # the quick roughness grid of the report, smaller: classes A-E at one speed and seed
     monkeypatch.setattr(roughness, "QUICK", {"speeds_kmh": (60.0,), "seeds": (0,)})
     out = tmp_path / "paper"
-    code = cli.main(["paper", "--lengths", "2,1", "--speeds", "10,30", "--dampings",
-                     "600,2400", "--stiffnesses", "2500,20000", "--validation", "none",
-                     "--workers", "1", "--no-progress", "--out", str(out)])
+    code = cli.main(
+        [
+            "paper",
+            "--lengths",
+            "2,1",
+            "--speeds",
+            "10,30",
+            "--dampings",
+            "600,2400",
+            "--stiffnesses",
+            "2500,20000",
+            "--validation",
+            "none",
+            "--workers",
+            "1",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     names = {p.name for p in out.iterdir()}
     assert {"speed.csv", "damping.csv", "report.md", "roughness"} | {
-        f"fig{n:02d}.png" for n in range(6, 12)} <= names
+        f"fig{n:02d}.png" for n in range(6, 12)
+    } <= names
     text = (out / "report.md").read_text()
-    for needle in ("## Settings", "## Metric averaging window", "## Validation",
-                   "### Finding 1", "### Finding 5", "![fig06](fig06.png)",
-                   "![fig11](fig11.png)", "window", "### Finding 8",
-                   "## Where the wheel leaves the road", "static deflection",
-                   "## What the damping study's springs mean for a car",
-                   "## Semi-active and active suspension against the passive one"):
+    for needle in (
+        "## Settings",
+        "## Metric averaging window",
+        "## Validation",
+        "### Finding 1",
+        "### Finding 5",
+        "![fig06](fig06.png)",
+        "![fig11](fig11.png)",
+        "window",
+        "### Finding 8",
+        "## Where the wheel leaves the road",
+        "static deflection",
+        "## What the damping study's springs mean for a car",
+        "## Semi-active and active suspension against the passive one",
+    ):
         assert needle in text, needle
     assert text.count("**shown**") + text.count("**not shown**") == 8
     if studies.comfort_function() is not None:
         assert "aw_h" in text and "Wk" in text
     # the roughness study: its own section, figure and files, run on the same executor
-    for needle in ("## ISO 8608 random roads: the study the paper did not do",
-                   "![ISO 8608 roughness study](roughness/roughness.png)",
-                   "### Ride comfort and road holding on ISO 8608 random roads",
-                   "5 co-simulations through the FMUs: classes A, B, C, D, E x 1 speeds",
-                   "`roughness/roughness.csv` (5 rows)"):
+    for needle in (
+        "## ISO 8608 random roads: the study the paper did not do",
+        "![ISO 8608 roughness study](roughness/roughness.png)",
+        "### Ride comfort and road holding on ISO 8608 random roads",
+        "5 co-simulations through the FMUs: classes A, B, C, D, E x 1 speeds",
+        "`roughness/roughness.csv` (5 rows)",
+    ):
         assert needle in text, needle
     rows = read_rows(out / "roughness" / "roughness.csv")[1]
     assert [r["roughness"] for r in rows] == [1, 2, 3, 4, 5]
     assert all(r["speed_kmh"] == 60.0 and r["seed"] == 0 for r in rows)
-    for f in ("roughness_summary.csv", "roughness.png", "roughness.md",
-              "roughness.settings.json"):
+    for f in ("roughness_summary.csv", "roughness.png", "roughness.md", "roughness.settings.json"):
         assert (out / "roughness" / f).is_file(), f
 
 
 def test_paper_without_roughness(tmp_path, capsys):
     out = tmp_path / "paper"
-    code = cli.main(["paper", "--lengths", "1", "--speeds", "10", "--dampings", "600",
-                     "--stiffnesses", "2500", "--validation", "none", "--roughness", "none",
-                     "--optimize", "none", "--control", "none",
-                     "--workers", "1", "--no-progress", "--out", str(out)])
+    code = cli.main(
+        [
+            "paper",
+            "--lengths",
+            "1",
+            "--speeds",
+            "10",
+            "--dampings",
+            "600",
+            "--stiffnesses",
+            "2500",
+            "--validation",
+            "none",
+            "--roughness",
+            "none",
+            "--optimize",
+            "none",
+            "--control",
+            "none",
+            "--workers",
+            "1",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     assert not (out / "roughness").exists() and not (out / "control").exists()
     assert "ISO 8608" not in (out / "report.md").read_text()
@@ -472,8 +598,15 @@ def test_report_validation_section(small, tmp_path):
 def test_store_roundtrip_is_exact(tmp_path):
     cols = ["length", "speed_kmh", "K_s", "C_s", "x", "contact_lost", "comfort_h"]
     s = RowStore(tmp_path, "t", cols, {"a": 1})
-    row = {"length": 1.0, "speed_kmh": 10.0, "K_s": 2.0, "C_s": 3.0, "x": 0.1 + 0.2,
-           "contact_lost": 1, "comfort_h": "a little uncomfortable / fairly uncomfortable"}
+    row = {
+        "length": 1.0,
+        "speed_kmh": 10.0,
+        "K_s": 2.0,
+        "C_s": 3.0,
+        "x": 0.1 + 0.2,
+        "contact_lost": 1,
+        "comfort_h": "a little uncomfortable / fairly uncomfortable",
+    }
     s.append(row)
     s.finalize()
     assert read_rows(tmp_path / "t.csv")[1] == [row]
@@ -497,8 +630,17 @@ def test_validation_error_is_reported_not_raised(tmp_path, monkeypatch):
 def test_a_narrower_rerun_reports_and_plots_only_its_own_grid(tmp_path, monkeypatch, capsys):
     from qcfmu.studies import figures
 
-    base = ["study", "speed", "--lengths", "1", "--workers", "1", "--no-progress", "--out",
-            str(tmp_path)]
+    base = [
+        "study",
+        "speed",
+        "--lengths",
+        "1",
+        "--workers",
+        "1",
+        "--no-progress",
+        "--out",
+        str(tmp_path),
+    ]
     assert cli.main([*base, "--speeds", "10,20"]) == 0
     plotted = []
     real = figures.study_figures
@@ -513,7 +655,7 @@ def test_a_narrower_rerun_reports_and_plots_only_its_own_grid(tmp_path, monkeypa
     out = capsys.readouterr().out
     assert plotted == [[10.0]]
     assert "speed: 1 rows" in out and "1 more row(s) of other grids kept in the file" in out
-    assert len(read_rows(tmp_path / "speed.csv")[1]) == 2          # the store keeps both
+    assert len(read_rows(tmp_path / "speed.csv")[1]) == 2  # the store keeps both
     import json
 
     settings = json.loads((tmp_path / "speed.settings.json").read_text())

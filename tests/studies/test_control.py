@@ -7,12 +7,16 @@ from qcfmu.studies import control
 
 
 def test_grid_and_its_errors():
-    grid = control.cases(roads=(1, 3), seeds=(0, 1), dampings=(1000.0, 3000.0),
-                         laws=("skyhook-active", "skyhook-semi"))
+    grid = control.cases(
+        roads=(1, 3),
+        seeds=(0, 1),
+        dampings=(1000.0, 3000.0),
+        laws=("skyhook-active", "skyhook-semi"),
+    )
     # bump: one seed; ISO road: two seeds; 2 passive + 2 laws each
     assert len(grid) == 4 + 2 * 4
     semi = [c for c in grid if c.law == 5]
-    assert semi and all(c.C_s == 0.0 for c in semi)      # the controlled damper is the damper
+    assert semi and all(c.C_s == 0.0 for c in semi)  # the controlled damper is the damper
     with pytest.raises(ParameterError, match="road 7"):
         control.cases(roads=(7,))
     with pytest.raises(ParameterError, match="warmup"):
@@ -22,8 +26,9 @@ def test_grid_and_its_errors():
 
 
 def test_run_is_resumable_and_the_finding_follows_the_rows(tmp_path):
-    grid = control.cases(roads=(1,), dampings=(1000.0, 3000.0),
-                         laws=("skyhook-active", "groundhook-active"))
+    grid = control.cases(
+        roads=(1,), dampings=(1000.0, 3000.0), laws=("skyhook-active", "groundhook-active")
+    )
     res = control.run(tmp_path / "c", grid, workers=1, progress=False)
     assert res["computed"] == 4 and res["failed"] == 0
     rows = {int(r["law"]): r for r in res["rows"] if int(r["law"]) != 1}

@@ -18,14 +18,15 @@ def test_finding6_decision():
     ok = _damping_curves(lambda c, k: k / 1e4 * (1 + ((c - 1500) / 1500) ** 2))
     assert findings.finding6(ok).shown
     soft_best_low = dict(ok)
-    soft_best_low[2500.0] = (ok[2500.0][0], 0.1 * (1 + ok[2500.0][0] / 3000))   # argmin at 500
+    soft_best_low[2500.0] = (ok[2500.0][0], 0.1 * (1 + ok[2500.0][0] / 3000))  # argmin at 500
     f = findings.finding6(soft_best_low)
     assert not f.shown and "not for K_s = 2500 N/m" in f.note
-    hard_not_worst = _damping_curves(lambda c, k: (1 + ((c - 1500) / 1500) ** 2)
-                                     * (0.5 if k == 20000 else k / 1e4))
+    hard_not_worst = _damping_curves(
+        lambda c, k: (1 + ((c - 1500) / 1500) ** 2) * (0.5 if k == 20000 else k / 1e4)
+    )
     f = findings.finding6(hard_not_worst)
     assert not f.shown and "above K_s=10000 at 0/51" in " ".join(f.numbers)
-    rms = _damping_curves(lambda c, k: (1 + ((c - 800) / 1500) ** 2))
+    rms = _damping_curves(lambda c, k: 1 + ((c - 800) / 1500) ** 2)
     assert "least RMS tire deflection" in findings.finding6(ok, rms).numbers[0]
 
 
@@ -42,13 +43,18 @@ def test_finding7_decision_between_the_two_readings():
 
 
 def _rows(rms, td):
-    return [{"K_s": k, "C_s": c, "rms_a_h": rms(k, c), "max_abs_tire_deflection": td(k, c)}
-            for k in (2500.0, 10000.0, 20000.0) for c in np.arange(500.0, 3001.0, 100.0)]
+    return [
+        {"K_s": k, "C_s": c, "rms_a_h": rms(k, c), "max_abs_tire_deflection": td(k, c)}
+        for k in (2500.0, 10000.0, 20000.0)
+        for c in np.arange(500.0, 3001.0, 100.0)
+    ]
 
 
 def test_finding8_decision_and_spring_note():
-    best_there = _rows(lambda k, c: k / 1e4 + ((c - 1500) / 1000) ** 2,
-                       lambda k, c: k / 1e4 + ((c - 1500) / 1000) ** 2)
+    best_there = _rows(
+        lambda k, c: k / 1e4 + ((c - 1500) / 1000) ** 2,
+        lambda k, c: k / 1e4 + ((c - 1500) / 1000) ** 2,
+    )
     f = findings.finding8(best_there)
     assert f.shown and "1.2 m static sag" in f.note and "0.47 Hz" in f.note
     best_elsewhere = _rows(lambda k, c: k / 1e4 + c / 1000, lambda k, c: 1.0)

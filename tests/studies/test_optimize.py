@@ -15,6 +15,7 @@ from qcfmu.studies.optimize_report import where_is
 
 # ------------------------------------------------------------------ inputs
 
+
 def test_parse_variable():
     v = opt.parse_variable("K_s=5000:40000")
     assert (v.name, v.lo, v.hi, v.unit) == ("K_s", 5000.0, 40000.0, "N/m")
@@ -52,10 +53,24 @@ def test_setup_refuses_a_variable_that_is_also_fixed():
 
 def test_cases_file(tmp_path):
     f = tmp_path / "cases.json"
-    f.write_text(json.dumps({"aggregate": "worst", "cases": [
-        {"road": "bump", "height": 0.05, "length": 2, "speed_kmh": 20},
-        {"road": "iso8608", "roughness": "C", "length": 50, "speed_kmh": 60, "seeds": [0, 1],
-         "liftoff": "allowed"}]}))
+    f.write_text(
+        json.dumps(
+            {
+                "aggregate": "worst",
+                "cases": [
+                    {"road": "bump", "height": 0.05, "length": 2, "speed_kmh": 20},
+                    {
+                        "road": "iso8608",
+                        "roughness": "C",
+                        "length": 50,
+                        "speed_kmh": 60,
+                        "seeds": [0, 1],
+                        "liftoff": "allowed",
+                    },
+                ],
+            }
+        )
+    )
     cases, agg = opt.read_cases_file(f)
     assert agg == "worst"
     assert [c.name for c in cases] == ["bump_20kmh", "iso8608_60kmh_seed0", "iso8608_60kmh_seed1"]
@@ -68,15 +83,17 @@ def test_cases_file(tmp_path):
 
 # --------------------------------------------------- engineering figures
 
+
 def test_body_frequency_and_static_deflection_of_the_papers_spring():
     p = {"K_s": 2500.0}
     assert opt.static_deflection(p) == pytest.approx((20 + 45 + 240) * GRAVITY / 2500)
     assert opt.static_deflection(p) == pytest.approx(1.196, abs=1e-3)
-    assert 0.4 < opt.body_frequency(p) < 0.55                 # "a body mode near 0.5 Hz"
-    assert 1.1 < opt.body_frequency({}) < 1.3                  # the default car's
+    assert 0.4 < opt.body_frequency(p) < 0.55  # "a body mode near 0.5 Hz"
+    assert 1.1 < opt.body_frequency({}) < 1.3  # the default car's
 
 
 # --------------------------------------------------------------- the front
+
 
 def test_nondominated_knee_and_where():
     F = np.array([[1, 5], [2, 2], [5, 1], [3, 3], [2, 2]], dtype=float)
@@ -95,9 +112,15 @@ def test_nondominated_knee_and_where():
 
 # -------------------------------------------------------- runs and resume
 
+
 def _small(**kw):
-    base = dict(engine="reference", pop_size=6, generations=3, seed=7,
-                cases=[opt.bump_case(40.0, liftoff_allowed=True)])
+    base = dict(
+        engine="reference",
+        pop_size=6,
+        generations=3,
+        seed=7,
+        cases=[opt.bump_case(40.0, liftoff_allowed=True)],
+    )
     base.update(kw)
     return opt.Setup([opt.Variable("K_s", 2500, 40000), opt.Variable("C_s", 500, 4000)], **base)
 
@@ -109,7 +132,7 @@ def test_interrupted_run_continues_to_the_same_result(tmp_path, monkeypatch):
 
     def flaky(task):
         calls["n"] += 1
-        if calls["n"] == 11:                     # in the second generation
+        if calls["n"] == 11:  # in the second generation
             raise KeyboardInterrupt
         return real(task)
 
@@ -129,10 +152,12 @@ def test_interrupted_run_continues_to_the_same_result(tmp_path, monkeypatch):
 
 
 def test_cli_bad_inputs_are_one_line_errors(capsys):
-    for argv, what in ((["--var", "K_x=1:2"], "unknown car parameter 'K_x'"),
-                       (["--var", "K_s=40000:5000"], "bound range is empty"),
-                       (["--objectives", "nope"], "unknown objective"),
-                       (["--constraint", "f_body<1"], "NAME<=VALUE")):
+    for argv, what in (
+        (["--var", "K_x=1:2"], "unknown car parameter 'K_x'"),
+        (["--var", "K_s=40000:5000"], "bound range is empty"),
+        (["--objectives", "nope"], "unknown objective"),
+        (["--constraint", "f_body<1"], "NAME<=VALUE"),
+    ):
         assert main(["optimize", "--out", "unused", *argv]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and what in err, err
@@ -140,27 +165,61 @@ def test_cli_bad_inputs_are_one_line_errors(capsys):
 
 def test_cli_constraint_nothing_meets(tmp_path, capsys):
     out = tmp_path / "o"
-    code = main(["optimize", "--out", str(out), "--engine", "reference", "--pop", "4",
-                 "--generations", "1", "--workers", "1", "--no-progress",
-                 "--constraint", "max_abs_suspension_travel<=0.001"])
+    code = main(
+        [
+            "optimize",
+            "--out",
+            str(out),
+            "--engine",
+            "reference",
+            "--pop",
+            "4",
+            "--generations",
+            "1",
+            "--workers",
+            "1",
+            "--no-progress",
+            "--constraint",
+            "max_abs_suspension_travel<=0.001",
+        ]
+    )
     assert code == 1
     assert "no design met the constraints" in capsys.readouterr().out
     report = (out / "report.md").read_text()
     assert "No design met the constraints" in report
-    assert (out / "pareto.csv").read_text().count("\n") == 1        # header only
+    assert (out / "pareto.csv").read_text().count("\n") == 1  # header only
 
 
 def test_cli_through_the_fmus(tmp_path, capsys):
     out = tmp_path / "o"
-    code = main(["optimize", "--out", str(out), "--pop", "4", "--generations", "1",
-                 "--workers", "1", "--no-progress"])
+    code = main(
+        [
+            "optimize",
+            "--out",
+            str(out),
+            "--pop",
+            "4",
+            "--generations",
+            "1",
+            "--workers",
+            "1",
+            "--no-progress",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
-    for f in ("evaluations.csv", "pareto.csv", "pareto.png", "parallel.png", "knee.png",
-              "report.md", "checkpoint.pkl"):
+    for f in (
+        "evaluations.csv",
+        "pareto.csv",
+        "pareto.png",
+        "parallel.png",
+        "knee.png",
+        "report.md",
+        "checkpoint.pkl",
+    ):
         assert (out / f).is_file(), f
     _, front = opt.read_csv(out / "pareto.csv")
     assert front and sum(r["knee"] for r in front) == 1
-    assert all(r["max_rel_gap"] < 1e-5 for r in front)        # FMUs against the reference
+    assert all(r["max_rel_gap"] < 1e-5 for r in front)  # FMUs against the reference
     _, rows = opt.read_csv(out / "evaluations.csv")
     assert {r["source"] for r in rows} == {"ga", "reference-design"}
     text = (out / "report.md").read_text()
@@ -186,7 +245,7 @@ def test_paper_section(tmp_path):
     assert text.startswith("## Multi-objective design") and "### Knee point" in text
     assert "![Objective planes](optimize/pareto.png)" in text
     assert (tmp_path / "optimize" / "pareto.png").is_file() and res.front
-    assert res.check_engine == "fmpy" and res.max_gap < 1e-5    # front through the FMUs
+    assert res.check_engine == "fmpy" and res.max_gap < 1e-5  # front through the FMUs
 
 
 def test_cli_road_options_choose_one_other_case(tmp_path):
@@ -199,11 +258,29 @@ def test_cli_road_options_choose_one_other_case(tmp_path):
     s = setup()
     assert [c.name for c in s.cases] == ["bump_10kmh", "bump_40kmh"] and s.aggregate == "mean"
     assert [c.liftoff_allowed for c in s.cases] == [False, True]
-    s = setup("--road", "iso8608", "--roughness", "D", "--length", "100", "--speed-kmh", "60",
-              "--road-seed", "3", "--seed", "5", "--aggregate", "worst")
+    s = setup(
+        "--road",
+        "iso8608",
+        "--roughness",
+        "D",
+        "--length",
+        "100",
+        "--speed-kmh",
+        "60",
+        "--road-seed",
+        "3",
+        "--seed",
+        "5",
+        "--aggregate",
+        "worst",
+    )
     (case,) = s.cases
-    assert (case.road.profile, case.road.roughness, case.road.seed, case.road.speed_kmh) == \
-        ("iso8608", 4, 3, pytest.approx(60.0))
+    assert (case.road.profile, case.road.roughness, case.road.seed, case.road.speed_kmh) == (
+        "iso8608",
+        4,
+        3,
+        pytest.approx(60.0),
+    )
     assert s.seed == 5 and s.aggregate == "worst" and not case.liftoff_allowed
     f = tmp_path / "c.json"
     f.write_text(json.dumps([{"speed_kmh": 20}]))

@@ -19,9 +19,16 @@ from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("roughness") / "out"
-    return out, roughness.run_roughness_study(out, speeds_kmh=(30.0, 80.0), classes="BD",
-                                              seeds=(0, 5), duration=3.0, warmup=1.0,
-                                              progress=False, workers=2)
+    return out, roughness.run_roughness_study(
+        out,
+        speeds_kmh=(30.0, 80.0),
+        classes="BD",
+        seeds=(0, 5),
+        duration=3.0,
+        warmup=1.0,
+        progress=False,
+        workers=2,
+    )
 
 
 @pytest.mark.slow
@@ -61,16 +68,21 @@ def test_physics_of_the_results(study):
 
 
 def test_bad_grid_raises(tmp_path):
-    for kw in ({"classes": "AZ"}, {"speeds_kmh": (0.0,)}, {"seeds": (-1,)},
-               {"warmup": 5.0, "duration": 3.0}):
+    for kw in (
+        {"classes": "AZ"},
+        {"speeds_kmh": (0.0,)},
+        {"seeds": (-1,)},
+        {"warmup": 5.0, "duration": 3.0},
+    ):
         with pytest.raises(ParameterError):
             roughness.run_roughness_study(tmp_path / "x", progress=False, **kw)
 
 
 def test_cli_registers_under_study():
     parser = build_parser()
-    args = parser.parse_args(["study", "roughness", "--classes", "A-C", "--seeds", "0:2:1",
-                              "--speeds", "20,40"])
+    args = parser.parse_args(
+        ["study", "roughness", "--classes", "A-C", "--seeds", "0:2:1", "--speeds", "20,40"]
+    )
     assert args.func is study_cli._cmd_roughness
     assert list(parse_classes(args.classes)) == ["A", "B", "C"]
     assert list(seed_grid(args.seeds)) == [0, 1, 2]
@@ -81,33 +93,57 @@ def test_cli_registers_under_study():
 def test_rerun_resumes_from_the_row_store(study):
     out, res = study
     before = read_csv(res["csv"])
-    again = roughness.run_roughness_study(out, speeds_kmh=(30.0, 80.0), classes="BD",
-                                          seeds=(0, 5), duration=3.0, warmup=1.0,
-                                          progress=False, workers=1)
+    again = roughness.run_roughness_study(
+        out,
+        speeds_kmh=(30.0, 80.0),
+        classes="BD",
+        seeds=(0, 5),
+        duration=3.0,
+        warmup=1.0,
+        progress=False,
+        workers=1,
+    )
     run = again["run"]
     assert (run.reused["roughness"], run.computed["roughness"]) == (8, 0)
     after = read_csv(again["csv"])
     assert all(np.array_equal(before[k], after[k]) for k in before)
     # other fixed settings: the store refuses to mix them with the stored rows
     with pytest.raises(ValueError, match="duration_s: file has 3.0, this run has 4.0"):
-        roughness.run_roughness_study(out, speeds_kmh=(30.0,), classes="B", seeds=(0,),
-                                      duration=4.0, warmup=1.0, progress=False, workers=1)
+        roughness.run_roughness_study(
+            out,
+            speeds_kmh=(30.0,),
+            classes="B",
+            seeds=(0,),
+            duration=4.0,
+            warmup=1.0,
+            progress=False,
+            workers=1,
+        )
 
 
-@pytest.mark.parametrize("grid, message", [
-    ("20:inf:10", "--speeds '20:inf:10': speed = inf km/h is outside its allowed range "
-                  "(0, 360] km/h"),
-    ("0:3e7:1", "--speeds '0:3e7:1': speed = 0.0 km/h is outside its allowed range "
-                "(0, 360] km/h"),
-    ("1:3e2:0.01", "--speeds '1:3e2:0.01' gives 29901 values; at most 10000 are allowed"),
-])
-def test_bad_speed_grid_exits_2_with_the_same_message_in_every_study(grid, message, tmp_path,
-                                                                      capsys):
+@pytest.mark.parametrize(
+    "grid, message",
+    [
+        (
+            "20:inf:10",
+            "--speeds '20:inf:10': speed = inf km/h is outside its allowed range (0, 360] km/h",
+        ),
+        (
+            "0:3e7:1",
+            "--speeds '0:3e7:1': speed = 0.0 km/h is outside its allowed range (0, 360] km/h",
+        ),
+        ("1:3e2:0.01", "--speeds '1:3e2:0.01' gives 29901 values; at most 10000 are allowed"),
+    ],
+)
+def test_bad_speed_grid_exits_2_with_the_same_message_in_every_study(
+    grid, message, tmp_path, capsys
+):
     from qcfmu.cli.app import main
 
     for study_name in ("speed", "roughness"):
-        code = main(["study", study_name, "--speeds", grid, "--out", str(tmp_path / "o"),
-                     "--no-progress"])
+        code = main(
+            ["study", study_name, "--speeds", grid, "--out", str(tmp_path / "o"), "--no-progress"]
+        )
         err = capsys.readouterr().err
         assert code == 2, err
         assert assert_cli_error(err, message) == f"qcfmu study {study_name}: error: {message}"
@@ -132,9 +168,16 @@ def test_roughness_files_write_integers_as_integers_the_class_as_its_letter_and_
 
     from qcfmu.studies import roughness
 
-    res = roughness.run_roughness_study(tmp_path / "r", speeds_kmh=(60.0,), classes="AB",
-                                        seeds=(0,), duration=3.0, warmup=1.0, workers=1,
-                                        progress=False)
+    res = roughness.run_roughness_study(
+        tmp_path / "r",
+        speeds_kmh=(60.0,),
+        classes="AB",
+        seeds=(0,),
+        duration=3.0,
+        warmup=1.0,
+        workers=1,
+        progress=False,
+    )
     lines = Path(res["csv"]).read_text().splitlines()
     header = lines[0].split(",")
     first = dict(zip(header, lines[1].split(",")))

@@ -21,19 +21,34 @@ import time
 import psutil
 import pytest
 
+from helpers import assert_cli_error
 from qcfmu.cli import app as cli
 from qcfmu.studies import cases as studies
 from qcfmu.studies import store as study_store
 from qcfmu.studies.store import read_rows
-from helpers import assert_cli_error
 
-SPEEDS = "5:12:1"                      # 8 cases of about half a second each
+SPEEDS = "5:12:1"  # 8 cases of about half a second each
 N_CASES = 8
 
 
 def _cli(out, *extra, workers=2):
-    return [sys.executable, "-m", "qcfmu", "study", "speed", "--lengths", "1", "--speeds",
-            SPEEDS, "--out", str(out), "--no-progress", "--workers", str(workers), *extra]
+    return [
+        sys.executable,
+        "-m",
+        "qcfmu",
+        "study",
+        "speed",
+        "--lengths",
+        "1",
+        "--speeds",
+        SPEEDS,
+        "--out",
+        str(out),
+        "--no-progress",
+        "--workers",
+        str(workers),
+        *extra,
+    ]
 
 
 def _rows(csv):
@@ -57,10 +72,11 @@ def _pool_workers(pid):
     forkserver.  [] while no worker exists.
     """
     try:
-        servers = [k for k in psutil.Process(pid).children()
-                   if "forkserver" in " ".join(k.cmdline())]
+        servers = [
+            k for k in psutil.Process(pid).children() if "forkserver" in " ".join(k.cmdline())
+        ]
         return [w for s in servers for w in s.children()]
-    except psutil.Error:          # gone, or a zombie, meanwhile
+    except psutil.Error:  # gone, or a zombie, meanwhile
         return []
 
 
@@ -77,11 +93,13 @@ def _wait_workers(pid, proc, timeout=120):
 
 # -- a case the FMU refuses ------------------------------------------------------------------
 
+
 @pytest.mark.slow
 def test_failing_case_is_reported_with_its_parameters_and_the_fmu_message(tmp_path, capsys):
     """M_u = M_s = 0.1 g is in range; with C_s = 1e7 N.s/m the car is too stiff for 1 ms."""
-    spec = studies.make_spec("damping", (1.0,), (10.0,), (20000.0,), (1500.0, 1e7),
-                             params={"M_u": 1e-4, "M_s": 1e-4})
+    spec = studies.make_spec(
+        "damping", (1.0,), (10.0,), (20000.0,), (1500.0, 1e7), params={"M_u": 1e-4, "M_s": 1e-4}
+    )
     summary = studies.run([spec], tmp_path, workers=2, progress=False)
     assert summary.failed["damping"] == 1 and summary.computed["damping"] == 1
     assert not summary.ok
@@ -93,24 +111,40 @@ def test_failing_case_is_reported_with_its_parameters_and_the_fmu_message(tmp_pa
     assert "case failed: damping L=1 m, v=10 km/h, K_s=20000 N/m, C_s=1e+07 N.s/m" in err
     assert "too stiff" in err
     rows = read_rows(tmp_path / "damping.csv")[1]
-    assert [r["C_s"] for r in rows] == [1500.0]                     # the other case completed
+    assert [r["C_s"] for r in rows] == [1500.0]  # the other case completed
 
 
 @pytest.mark.slow
-def test_failing_case_through_the_cli_exits_1_and_resume_keeps_the_good_row(tmp_path, capsys,
-                                                                             monkeypatch, count_cases):
-    args = ["study", "damping", "--stiffnesses", "20000", "--dampings", "1500,1e7", "--param",
-            "M_u=1e-4", "--param", "M_s=1e-4", "--workers", "1", "--no-progress", "--out",
-            str(tmp_path)]
+def test_failing_case_through_the_cli_exits_1_and_resume_keeps_the_good_row(
+    tmp_path, capsys, monkeypatch, count_cases
+):
+    args = [
+        "study",
+        "damping",
+        "--stiffnesses",
+        "20000",
+        "--dampings",
+        "1500,1e7",
+        "--param",
+        "M_u=1e-4",
+        "--param",
+        "M_s=1e-4",
+        "--workers",
+        "1",
+        "--no-progress",
+        "--out",
+        str(tmp_path),
+    ]
     assert cli.main(args) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err and "too stiff" in err and "C_s=1e+07" in err
     calls = count_cases()
-    assert cli.main(args) == 1                                   # still failing, but...
-    assert calls == [(1.0, 10.0, 20000.0, 1e7)]                   # ...only that case reran
+    assert cli.main(args) == 1  # still failing, but...
+    assert calls == [(1.0, 10.0, 20000.0, 1e7)]  # ...only that case reran
 
 
 # -- killed workers ----------------------------------------------------------------------------
+
 
 @pytest.mark.slow
 def test_a_killed_worker_s_case_is_rerun_and_the_run_completes(tmp_path):
@@ -120,7 +154,7 @@ def test_a_killed_worker_s_case_is_rerun_and_the_run_completes(tmp_path):
         assert _wait_rows(out / "speed.csv", 1, proc), proc.communicate()
         victims = _wait_workers(proc.pid, proc)
         assert victims, "no pool worker found"
-        victims[0].send_signal(signal.SIGKILL)                    # one worker dies mid-run
+        victims[0].send_signal(signal.SIGKILL)  # one worker dies mid-run
         _, err = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
@@ -133,8 +167,9 @@ def test_a_killed_worker_s_case_is_rerun_and_the_run_completes(tmp_path):
 
 
 @pytest.mark.slow
-def test_workers_killed_again_and_again_are_reported_as_failed_cases(tmp_path, monkeypatch,
-                                                                     count_cases):
+def test_workers_killed_again_and_again_are_reported_as_failed_cases(
+    tmp_path, monkeypatch, count_cases
+):
     """After MAX_POOL_RESTARTS pool restarts the unfinished cases are failures, with parameters."""
     out = tmp_path / "run"
     proc = subprocess.Popen(_cli(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -169,14 +204,31 @@ def test_workers_killed_again_and_again_are_reported_as_failed_cases(tmp_path, m
     assert "case failed: speed L=1 m" in err and "worker process died" in err
     # the rerun (no killing) computes exactly the failed cases
     calls = count_cases()
-    assert cli.main(["study", "speed", "--lengths", "1", "--speeds", SPEEDS, "--out", str(out),
-                     "--no-progress", "--workers", "1"]) == 0
+    assert (
+        cli.main(
+            [
+                "study",
+                "speed",
+                "--lengths",
+                "1",
+                "--speeds",
+                SPEEDS,
+                "--out",
+                str(out),
+                "--no-progress",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     assert sorted(k[1] for k in calls) == sorted(f["speed_kmh"] for f in failures)
     assert len(_rows(out / "speed.csv")) == N_CASES
     assert not (out / "speed.failures.json").exists()
 
 
 # -- the whole run killed -----------------------------------------------------------------------
+
 
 def _alive(pids):
     out = []
@@ -194,13 +246,13 @@ def killed_run(tmp_path_factory):
     """A 2-worker study run SIGKILLed after 2 rows; its surviving children, then cleaned up."""
     out = tmp_path_factory.mktemp("killed") / "run"
     out.parent.mkdir(exist_ok=True)
-    with open(out.parent / "log.txt", "w") as log:   # files, not pipes: nothing to block on
+    with open(out.parent / "log.txt", "w") as log:  # files, not pipes: nothing to block on
         proc = subprocess.Popen(_cli(out), stdout=log, stderr=log)
     family = []
     try:
         assert _wait_rows(out / "speed.csv", 2, proc), (out.parent / "log.txt").read_text()
         family = [k.pid for k in psutil.Process(proc.pid).children(recursive=True)]
-        proc.send_signal(signal.SIGKILL)                       # no handler, no cleanup
+        proc.send_signal(signal.SIGKILL)  # no handler, no cleanup
         proc.wait(timeout=60)
         deadline = time.time() + 10
         while time.time() < deadline and _alive(family):
@@ -209,7 +261,7 @@ def killed_run(tmp_path_factory):
     finally:
         if proc.poll() is None:
             proc.kill()
-        for p in _alive(family):                                # only what this run started
+        for p in _alive(family):  # only what this run started
             try:
                 psutil.Process(p).kill()
             except psutil.Error:
@@ -218,17 +270,34 @@ def killed_run(tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_sigkill_of_the_run_keeps_finished_rows_and_rerun_resumes(killed_run, monkeypatch,
-                                                                  count_cases):
+def test_sigkill_of_the_run_keeps_finished_rows_and_rerun_resumes(
+    killed_run, monkeypatch, count_cases
+):
     out, kept, _ = killed_run
-    assert 2 <= len(kept) < N_CASES                             # a partial line is dropped
+    assert 2 <= len(kept) < N_CASES  # a partial line is dropped
     calls = count_cases()
-    assert cli.main(["study", "speed", "--lengths", "1", "--speeds", SPEEDS, "--out", str(out),
-                     "--no-progress", "--workers", "1"]) == 0
+    assert (
+        cli.main(
+            [
+                "study",
+                "speed",
+                "--lengths",
+                "1",
+                "--speeds",
+                SPEEDS,
+                "--out",
+                str(out),
+                "--no-progress",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     assert {k[1] for k in calls} == {float(v) for v in range(5, 13)} - kept
     rows = _rows(out / "speed.csv")
-    assert [r["speed_kmh"] for r in rows] == [float(v) for v in range(5, 13)]   # sorted, unique
-    assert not list(out.glob(".*"))                            # no temporary file left
+    assert [r["speed_kmh"] for r in rows] == [float(v) for v in range(5, 13)]  # sorted, unique
+    assert not list(out.glob(".*"))  # no temporary file left
 
 
 def test_sigkill_of_the_run_leaves_no_orphan_processes(killed_run):
@@ -237,6 +306,7 @@ def test_sigkill_of_the_run_leaves_no_orphan_processes(killed_run):
 
 
 # -- atomic files -------------------------------------------------------------------------------
+
 
 def test_a_failing_rewrite_leaves_the_old_file_whole(tmp_path, monkeypatch):
     cols = ["length", "speed_kmh", "K_s", "C_s", "x"]
@@ -260,24 +330,28 @@ def test_a_failing_rewrite_leaves_the_old_file_whole(tmp_path, monkeypatch):
     assert text.startswith(before) and text.endswith(b"\n")
     assert len(read_rows(tmp_path / "t.csv")[1]) == 2
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]
-    assert read_rows(tmp_path / "t.csv")[2] == 0                  # no dropped (partial) line
+    assert read_rows(tmp_path / "t.csv")[2] == 0  # no dropped (partial) line
 
 
 # -- bad study input ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("argv, needle", [
-    (["study", "speed", "--speeds", "0:10:1"], "speed = 0.0 km/h is outside"),
-    (["study", "speed", "--speeds", "5:40:0"], "STEP > 0"),
-    (["study", "speed", "--lengths", "nan"], "--lengths"),
-    (["study", "speed", "--param", "M_h=0"], "M_h = 0.0 is outside"),
-    (["study", "speed", "--param", "Ks=1"], "did you mean K_s?"),
-    (["study", "speed", "--comm-step", "0"], "--comm-step"),
-    (["study", "speed", "--comm-step", "0.005"], "the largest step is 0.002 s"),
-    (["study", "roughness", "--comm-step", "0.005"], "the largest step is 0.002 s"),
-    (["paper", "--comm-step", "0.004"], "the largest step is 0.002 s"),
-    (["study", "damping", "--dampings=-1,100"], "C_s = -1.0 is outside"),
-    (["study", "speed", "--car-fmu", "/nonexistent.fmu"], "does not exist"),
-])
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["study", "speed", "--speeds", "0:10:1"], "speed = 0.0 km/h is outside"),
+        (["study", "speed", "--speeds", "5:40:0"], "STEP > 0"),
+        (["study", "speed", "--lengths", "nan"], "--lengths"),
+        (["study", "speed", "--param", "M_h=0"], "M_h = 0.0 is outside"),
+        (["study", "speed", "--param", "Ks=1"], "did you mean K_s?"),
+        (["study", "speed", "--comm-step", "0"], "--comm-step"),
+        (["study", "speed", "--comm-step", "0.005"], "the largest step is 0.002 s"),
+        (["study", "roughness", "--comm-step", "0.005"], "the largest step is 0.002 s"),
+        (["paper", "--comm-step", "0.004"], "the largest step is 0.002 s"),
+        (["study", "damping", "--dampings=-1,100"], "C_s = -1.0 is outside"),
+        (["study", "speed", "--car-fmu", "/nonexistent.fmu"], "does not exist"),
+    ],
+)
 def test_bad_study_input_is_one_line_exit_2(argv, needle, tmp_path, capsys):
     code = cli.main([*argv, "--out", str(tmp_path / "out"), "--no-progress"])
     err = capsys.readouterr().err
@@ -289,6 +363,10 @@ def test_bad_study_input_is_one_line_exit_2(argv, needle, tmp_path, capsys):
 def test_study_out_that_is_a_file(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")
-    assert cli.main(["study", "speed", "--lengths", "1", "--speeds", "10", "--out", str(f),
-                     "--no-progress"]) == 2
+    assert (
+        cli.main(
+            ["study", "speed", "--lengths", "1", "--speeds", "10", "--out", str(f), "--no-progress"]
+        )
+        == 2
+    )
     assert "exists and is not a directory" in capsys.readouterr().err

@@ -14,12 +14,16 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
+import difflib
 import math
+import re
 import signal
 import sys
 import threading
 from pathlib import Path
 
+from qcfmu import __version__
 from qcfmu.cli import comfort as comfort_cli
 from qcfmu.cli import frequency as frequency_cli
 from qcfmu.cli import optimize as optimize_cli
@@ -39,12 +43,14 @@ from qcfmu.cli.options import (
     controller_from_args,
     params_from_args,
 )
-from qcfmu.core.parameters import ParameterError, car_parameters
+from qcfmu.core.parameters import LAWS, ParameterError, car_parameters
+from qcfmu.cosim.artefacts import build_all
+from qcfmu.cosim.system import CONTROLLER_FMU
+from qcfmu.results import COLUMNS, check_writable_dir, check_writable_file, progress_bar
 
 
 def _check_out(path: str) -> Path:
     """--out FILE: its directory exists and is writable, and it is not a directory."""
-    from qcfmu.results import check_writable_file
 
     try:
         return check_writable_file(path, "--out")
@@ -55,15 +61,16 @@ def _check_out(path: str) -> Path:
 @contextlib.contextmanager
 def _run_progress(desc: str, unit: str):
     """A ``progress(done, total)`` callback drawing a bar on a terminal (nothing otherwise)."""
-    from qcfmu.results import progress_bar
 
     bar = progress_bar(desc=desc, unit=unit, unit_scale=True, mininterval=0.5)
     try:
+
         def progress(done, total):
-            if bar.total != total:   # known once the run starts: draw the bar with it at once
+            if bar.total != total:  # known once the run starts: draw the bar with it at once
                 bar.total = total
                 bar.refresh()
             bar.update(done - bar.n)
+
         yield progress
     finally:
         bar.close()
@@ -71,122 +78,163 @@ def _run_progress(desc: str, unit: str):
 
 def _about(road, params, **more) -> dict:
     """Settings of a run for the CSV's .json sidecar: road, car parameters, steps."""
-    import dataclasses
 
-    from qcfmu import __version__
-
-    return {"qcfmu": __version__, **more, "road": dataclasses.asdict(road),
-            "speed_kmh": road.speed_kmh, "car_parameters": dict(params)}
+    return {
+        "qcfmu": __version__,
+        **more,
+        "road": dataclasses.asdict(road),
+        "speed_kmh": road.speed_kmh,
+        "car_parameters": dict(params),
+    }
 
 
 def _warn_if_before_profile(command: str, road, stop: float) -> None:
     """Warn (stderr) when the run ends before the wheel reaches the road profile."""
-    if math.isfinite(stop) and 0 < stop <= road.t_enter:   # (a bad stop time is refused later)
-        print(f"qcfmu {command}: warning: the run ends at {stop:g} s, before the wheel reaches "
-              f"the road profile at t = {road.t_enter:g} s (--distance {road.distance:g} m at "
-              f"{road.speed_kmh:g} km/h): every output is zero; give a later --stop-time or "
-              f"leave it out", file=sys.stderr)
+    if math.isfinite(stop) and 0 < stop <= road.t_enter:  # (a bad stop time is refused later)
+        print(
+            f"qcfmu {command}: warning: the run ends at {stop:g} s, before the wheel reaches "
+            f"the road profile at t = {road.t_enter:g} s (--distance {road.distance:g} m at "
+            f"{road.speed_kmh:g} km/h): every output is zero; give a later --stop-time or "
+            f"leave it out",
+            file=sys.stderr,
+        )
 
 
 def _cmd_reference(args) -> int:
-    from qcfmu import reference
+    from qcfmu import reference  # heavy: scipy
 
     road, params = case_from_args(args)
     out = _check_out(args.out)
     stop = road.default_stop_time if args.stop_time is None else args.stop_time
     with _run_progress("reference", "sample") as progress:
-        res = reference.solve(road, reference.output_times(stop, args.step), params,
-                              progress=progress)
-    res.to_csv(out, sidecar=_about(road, params, source="exact reference (qcfmu.reference)",
-                                   output_step_s=args.step))
-    print(f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
-          f"{road.speed_kmh:g} km/h)")
+        res = reference.solve(
+            road, reference.output_times(stop, args.step), params, progress=progress
+        )
+    res.to_csv(
+        out,
+        sidecar=_about(
+            road, params, source="exact reference (qcfmu.reference)", output_step_s=args.step
+        ),
+    )
+    print(
+        f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
+        f"{road.speed_kmh:g} km/h)"
+    )
     _warn_if_before_profile("reference", road, stop)
     return 0
 
 
 def _cmd_simulate(args) -> int:
-    from qcfmu.cosim import master as cosim
+    from qcfmu.cosim import master as cosim  # heavy: fmpy
 
     road, params = case_from_args(args)
     out = _check_out(args.out)
     h = comm_step_from_args(args)
-    step = h if args.step is None else args.step          # default: every communication step
+    step = h if args.step is None else args.step  # default: every communication step
     if not (math.isfinite(step) and step > 0):
-        raise UsageError(f"--step: output interval = {step!r} s is outside its allowed "
-                         f"range (0, inf) s")
+        raise UsageError(
+            f"--step: output interval = {step!r} s is outside its allowed range (0, inf) s"
+        )
     ratio = step / h
     every = int(round(ratio))
     if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
-        raise UsageError(f"--step: output interval = {step:g} s must be a whole multiple of "
-                         f"the communication step --comm-step {h:g} s")
+        raise UsageError(
+            f"--step: output interval = {step:g} s must be a whole multiple of "
+            f"the communication step --comm-step {h:g} s"
+        )
     ctl = controller_from_args(args)
     if args.controller is None and ctl:
-        raise UsageError(f"--param {next(iter(ctl))}: a controller parameter needs "
-                         f"--controller LAW")
+        raise UsageError(
+            f"--param {next(iter(ctl))}: a controller parameter needs --controller LAW"
+        )
     if args.controller is not None:
-        from qcfmu.cosim import network
-        from qcfmu.results import COLUMNS
+        from qcfmu.cosim import network  # heavy: fmpy
 
         if args.engine != "fmpy":
-            raise UsageError("--controller runs with --engine fmpy (libcosim: export the "
-                             "system with qcfmu export-ssp --controller and run it there)")
+            raise UsageError(
+                "--controller runs with --engine fmpy (libcosim: export the "
+                "system with qcfmu export-ssp --controller and run it there)"
+            )
         explicit = set(params_from_args(args))
         car = {n: v for n, v in params.items() if n in explicit}
         res = network.simulate_controlled(
-            road, car, {**ctl, "law": args.controller}, args.stop_time, h, every,
-            {"car": args.car_fmu, "road": args.road_fmu, "controller": args.controller_fmu})
+            road,
+            car,
+            {**ctl, "law": args.controller},
+            args.stop_time,
+            h,
+            every,
+            {"car": args.car_fmu, "road": args.road_fmu, "controller": args.controller_fmu},
+        )
         res.to_csv(out, columns=(*COLUMNS, *network.CONTROL_COLUMNS))
-        print(f"wrote {out} ({len(res.time)} rows, co-simulation road -> car <-> controller "
-              f"({args.controller}), comm step {h:g} s)")
+        print(
+            f"wrote {out} ({len(res.time)} rows, co-simulation road -> car <-> controller "
+            f"({args.controller}), comm step {h:g} s)"
+        )
         return 0
     stack = contextlib.ExitStack()
     engine = cosim
     if args.engine == "libcosim":
-        from qcfmu.cosim import libcosim as engine
+        from qcfmu.cosim import libcosim as engine  # heavy: libcosimpy
     kw = {}
-    if engine is cosim:            # libcosim runs inside one C call: no progress to show
+    if engine is cosim:  # libcosim runs inside one C call: no progress to show
         kw["progress"] = stack.enter_context(_run_progress("simulate", "step"))
     with stack:
-        res = engine.simulate(road, params, args.stop_time, h, output_every=every,
-                              car_fmu=args.car_fmu, road_fmu=args.road_fmu, **kw)
-    res.to_csv(out, sidecar=_about(road, params, source=f"co-simulation ({args.engine})",
-                                   comm_step_s=h, output_step_s=step))
-    print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step "
-          f"{h:g} s)")
+        res = engine.simulate(
+            road,
+            params,
+            args.stop_time,
+            h,
+            output_every=every,
+            car_fmu=args.car_fmu,
+            road_fmu=args.road_fmu,
+            **kw,
+        )
+    res.to_csv(
+        out,
+        sidecar=_about(
+            road, params, source=f"co-simulation ({args.engine})", comm_step_s=h, output_step_s=step
+        ),
+    )
+    print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step {h:g} s)")
     if args.stop_time is not None:
         _warn_if_before_profile("simulate", road, args.stop_time)
     return 0
 
 
 def _cmd_run(args) -> int:
-    from qcfmu.cosim import network
+    from qcfmu.cosim import network  # heavy: fmpy
 
     out = _check_out(args.out)
     res = network.run_ssp(args.system, args.record or None, args.stop_time, args.comm_step)
     res.to_csv(out, columns=tuple(res.signals))
-    print(f"wrote {out} ({len(res.time)} rows, {len(res.signals)} variables, system "
-          f"{res.meta.get('system')})")
+    print(
+        f"wrote {out} ({len(res.time)} rows, {len(res.signals)} variables, system "
+        f"{res.meta.get('system')})"
+    )
     return 0
 
 
 def _cmd_validate(args) -> int:
-    from qcfmu import validate
-    from qcfmu.results import check_writable_dir
+    from qcfmu import validate  # heavy: fmpy, scipy
 
-    try:   # before the (long) validation, not after it
+    try:  # before the (long) validation, not after it
         check_writable_dir(args.out, "--out", create=True)
     except OSError as exc:
         raise UsageError(str(exc)) from None
-    report = validate.run_validation(out_dir=Path(args.out), quick=args.quick,
-                                     engine=args.engine, car_fmu=args.car_fmu,
-                                     road_fmu=args.road_fmu)
+    report = validate.run_validation(
+        out_dir=Path(args.out),
+        quick=args.quick,
+        engine=args.engine,
+        car_fmu=args.car_fmu,
+        road_fmu=args.road_fmu,
+    )
     print(report.text())
     return 0 if report.passed else 1
 
 
 def _cmd_modes(args) -> int:
-    from qcfmu.reference import free_body_warning, modes_markdown
+    from qcfmu.reference import free_body_warning, modes_markdown  # heavy: scipy
 
     params = car_parameters(params_from_args(args))
     print(modes_markdown(params))
@@ -197,7 +245,6 @@ def _cmd_modes(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    from qcfmu.cosim.artefacts import build_all
 
     for path in build_all(args.dest):
         print(f"built {path}")
@@ -206,7 +253,6 @@ def _cmd_build(args) -> int:
 
 def _plain(text: str) -> str:
     """reST markup out of a help text: ``x`` and :func:`x` (or `~x`) become x."""
-    import re
 
     text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", text)
     return re.sub(r"``([^`]+)``", r"\1", text)
@@ -221,7 +267,7 @@ class Parser(argparse.ArgumentParser):
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("allow_abbrev", False)
-        for key in ("description", "epilog"):       # module docstrings: plain text in --help
+        for key in ("description", "epilog"):  # module docstrings: plain text in --help
             if kwargs.get(key):
                 kwargs[key] = _plain(kwargs[key])
         super().__init__(*args, **kwargs)
@@ -243,7 +289,6 @@ def _subcommand_parser(parser: argparse.ArgumentParser, args) -> argparse.Argume
 
 def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
     """'unrecognized arguments: ...' with the closest options of ``parser`` suggested."""
-    import difflib
 
     known = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
     hints = []
@@ -252,16 +297,16 @@ def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
             close = difflib.get_close_matches(word.split("=", 1)[0], known, n=2, cutoff=0.6)
             if close:
                 hints.append(f"{word.split('=', 1)[0]}: did you mean {' or '.join(close)}?")
-    return (f"unrecognized arguments: {' '.join(extra)}"
-            + (f"; {'; '.join(hints)}" if hints else ""))
+    return f"unrecognized arguments: {' '.join(extra)}" + (f"; {'; '.join(hints)}" if hints else "")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from qcfmu import __version__
 
     parser = Parser(
-        prog="qcfmu", description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
-        "FMUs, fmpy co-simulation, exact reference and the paper's studies.")
+        prog="qcfmu",
+        description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
+        "FMUs, fmpy co-simulation, exact reference and the paper's studies.",
+    )
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     parser.add_argument("--version", action="version", version=f"qcfmu {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -274,41 +319,74 @@ def build_parser() -> argparse.ArgumentParser:
 
     def fmu_options(q):
         add_fmu_options(q)
-        q.add_argument("--engine", choices=("fmpy", "libcosim"), default="fmpy",
-                       help="co-simulation master: fmpy (qcfmu.cosim.master, lands steps on the road's "
-                            "breakpoints) or libcosim (OSP, fixed-step Jacobi; default fmpy)")
+        q.add_argument(
+            "--engine",
+            choices=("fmpy", "libcosim"),
+            default="fmpy",
+            help="co-simulation master: fmpy (qcfmu.cosim.master, lands steps on the road's "
+            "breakpoints) or libcosim (OSP, fixed-step Jacobi; default fmpy)",
+        )
 
     p = sub.add_parser("simulate", help="co-simulate RoadProfile.fmu -> QuarterCar.fmu to CSV")
     add_case_options(p)
     add_comm_step_option(p)
     add_out_option(p, "simulate.csv", kind="file")
     fmu_options(p)
-    from qcfmu.core.parameters import LAWS
-    from qcfmu.cosim.system import CONTROLLER_FMU
-    p.add_argument("--controller", choices=LAWS, default=None, metavar="LAW",
-                   help=f"close the loop with SuspensionController.fmu ({', '.join(LAWS)}); "
-                        f"its parameters go through --param too (c_sky, c_gnd, alpha, c_min, "
-                        f"c_max, F_max, w_comfort, w_road, w_travel, ...); the CSV gains F_act, "
-                        f"damper_c, power; semi-active laws set C_s = 0 unless --param C_s=...")
-    p.add_argument("--controller-fmu", default=str(CONTROLLER_FMU), metavar="FMU",
-                   help="SuspensionController.fmu")
+    p.add_argument(
+        "--controller",
+        choices=LAWS,
+        default=None,
+        metavar="LAW",
+        help=f"close the loop with SuspensionController.fmu ({', '.join(LAWS)}); "
+        f"its parameters go through --param too (c_sky, c_gnd, alpha, c_min, "
+        f"c_max, F_max, w_comfort, w_road, w_travel, ...); the CSV gains F_act, "
+        f"damper_c, power; semi-active laws set C_s = 0 unless --param C_s=...",
+    )
+    p.add_argument(
+        "--controller-fmu",
+        default=str(CONTROLLER_FMU),
+        metavar="FMU",
+        help="SuspensionController.fmu",
+    )
     p.set_defaults(func=_cmd_simulate, step=None)
     for action in p._actions:
         if "--step" in action.option_strings:
-            action.help = ("output interval [s], a whole multiple of --comm-step (default: the "
-                           "communication step, every step written)")
+            action.help = (
+                "output interval [s], a whole multiple of --comm-step (default: the "
+                "communication step, every step written)"
+            )
 
-    p = sub.add_parser("run", help="run an SSP system of FMUs (any number) with qcfmu's master "
-                       "to CSV")
-    p.add_argument("system", metavar="SYSTEM.ssp", help="SSP 1.0 archive (FMUs inside; its "
-                   "DefaultExperiment with an osp:FixedStepAlgorithm gives the stop time and step)")
+    p = sub.add_parser(
+        "run", help="run an SSP system of FMUs (any number) with qcfmu's master to CSV"
+    )
+    p.add_argument(
+        "system",
+        metavar="SYSTEM.ssp",
+        help="SSP 1.0 archive (FMUs inside; its "
+        "DefaultExperiment with an osp:FixedStepAlgorithm gives the stop time and step)",
+    )
     p.add_argument("--out", default="run.csv", metavar="FILE.csv", help="output CSV")
-    p.add_argument("--record", action="append", default=[], metavar="COMPONENT.VARIABLE",
-                   help="a variable to record (repeatable; default every output)")
-    p.add_argument("--stop-time", type=float, default=None, metavar="S",
-                   help="end of the run [s] (default: the DefaultExperiment's)")
-    p.add_argument("--comm-step", type=float, default=None, metavar="S",
-                   help="communication step [s] (default: the archive's baseStepSize)")
+    p.add_argument(
+        "--record",
+        action="append",
+        default=[],
+        metavar="COMPONENT.VARIABLE",
+        help="a variable to record (repeatable; default every output)",
+    )
+    p.add_argument(
+        "--stop-time",
+        type=float,
+        default=None,
+        metavar="S",
+        help="end of the run [s] (default: the DefaultExperiment's)",
+    )
+    p.add_argument(
+        "--comm-step",
+        type=float,
+        default=None,
+        metavar="S",
+        help="communication step [s] (default: the archive's baseStepSize)",
+    )
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("validate", help="co-simulation against the exact reference; plots")
@@ -317,14 +395,20 @@ def build_parser() -> argparse.ArgumentParser:
     fmu_options(p)
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode shapes of the car")
+    p = sub.add_parser(
+        "modes", help="natural frequencies, damping ratios and mode shapes of the car"
+    )
     add_param_option(p)
     p.set_defaults(func=_cmd_modes)
 
     p = sub.add_parser("build", help="build fmus/QuarterCar.fmu and fmus/RoadProfile.fmu")
-    p.add_argument("--dest", default=None, metavar="DIR",
-                   help="output folder (default: fmus/ of the source checkout qcfmu runs from; "
-                        "required when qcfmu is installed)")
+    p.add_argument(
+        "--dest",
+        default=None,
+        metavar="DIR",
+        help="output folder (default: fmus/ of the source checkout qcfmu runs from; "
+        "required when qcfmu is installed)",
+    )
     p.set_defaults(func=_cmd_build)
 
     comfort_cli.register(sub)
@@ -346,8 +430,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:
-        _subcommand_parser(parser, args).error(_unknown_options(
-            _subcommand_parser(parser, args), extra))
+        _subcommand_parser(parser, args).error(
+            _unknown_options(_subcommand_parser(parser, args), extra)
+        )
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminated)
     try:
@@ -358,17 +443,28 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # one clear line, no traceback unless --debug
         if args.debug:
             raise
-        from qcfmu.cosim.master import FmuError
+        from qcfmu.cosim.master import FmuError  # heavy: fmpy
 
         status = 1 if isinstance(exc, FmuError) else 2
-        if isinstance(exc, (ParameterError, UsageError, FileNotFoundError, KeyError,
-                            ValueError, FmuError, PermissionError, IsADirectoryError,
-                            NotADirectoryError)):
+        if isinstance(
+            exc,
+            (
+                ParameterError,
+                UsageError,
+                FileNotFoundError,
+                KeyError,
+                ValueError,
+                FmuError,
+                PermissionError,
+                IsADirectoryError,
+                NotADirectoryError,
+            ),
+        ):
             msg = exc.args[0] if (isinstance(exc, KeyError) and exc.args) else str(exc)
         else:
             status = 1
             msg = f"{type(exc).__name__}: {exc}"
-        msg = " ".join(str(msg).split())     # one line, whatever the FMU's messages hold
+        msg = " ".join(str(msg).split())  # one line, whatever the FMU's messages hold
         where = " ".join(n for n in (args.command, getattr(args, "study", None)) if n)
         print(f"qcfmu {where}: error: {msg}", file=sys.stderr)
         return status

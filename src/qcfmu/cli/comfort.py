@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import sys
 import warnings
+from pathlib import Path
 
 from qcfmu.comfort import WEIGHTINGS, CrestFactorWarning, comfort_metrics, get_weighting
 from qcfmu.core.parameters import unknown_name_message
+from qcfmu.results import UNITS, read_csv
 
 
 def register(subparsers):
@@ -17,13 +20,20 @@ def register(subparsers):
         "comfort",
         help="ISO 2631-1 ride comfort (a_w, VDV, MTVV, crest factor) of a CSV signal",
         description="Frequency-weight one acceleration column of a CSV file (with a 'time' "
-                    "column, uniformly sampled, fs >= 500 Hz) and print ISO 2631-1 comfort "
-                    "metrics: weighted RMS a_w, VDV, MTVV, crest factor, comfort reaction.")
+        "column, uniformly sampled, fs >= 500 Hz) and print ISO 2631-1 comfort "
+        "metrics: weighted RMS a_w, VDV, MTVV, crest factor, comfort reaction.",
+    )
     p.add_argument("file", metavar="FILE.csv", help="CSV with a header row and a 'time' column [s]")
-    p.add_argument("--signal", required=True,
-                   help="acceleration column [m/s2] to evaluate, e.g. a_h (head) or a_b (seat)")
-    p.add_argument("--weighting", default="Wk",
-                   help=f"frequency weighting: {', '.join(WEIGHTINGS)} (default Wk, vertical)")
+    p.add_argument(
+        "--signal",
+        required=True,
+        help="acceleration column [m/s2] to evaluate, e.g. a_h (head) or a_b (seat)",
+    )
+    p.add_argument(
+        "--weighting",
+        default="Wk",
+        help=f"frequency weighting: {', '.join(WEIGHTINGS)} (default Wk, vertical)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(func=_cli_comfort)
     return p
@@ -31,12 +41,10 @@ def register(subparsers):
 
 def _refuse_study_table(path) -> None:
     """ValueError if ``path`` is a study table (one row per case), not a time history."""
-    import csv
-    from pathlib import Path
 
     p = Path(path)
     if not p.is_file():
-        return                                   # read_csv names the missing file
+        return  # read_csv names the missing file
     with open(p, newline="") as fh:
         header = next(csv.reader(fh), [])
     if "time" not in header and {"speed_kmh", "length"} <= set(header):
@@ -45,7 +53,8 @@ def _refuse_study_table(path) -> None:
             f"{str(path)!r} is a study table (one row per case), not a time history: "
             f"qcfmu comfort needs a CSV with a 'time' column, as `qcfmu simulate` or "
             f"`qcfmu reference` write"
-            + (f"; the table's own comfort columns are {', '.join(comfort)}" if comfort else ""))
+            + (f"; the table's own comfort columns are {', '.join(comfort)}" if comfort else "")
+        )
 
 
 def _json_value(x):
@@ -55,44 +64,57 @@ def _json_value(x):
 
 
 def _cli_comfort(args) -> int:
-    from qcfmu.results import UNITS, read_csv
 
     _refuse_study_table(args.file)
     table = read_csv(args.file)
     if "time" not in table:
-        raise ValueError(f"CSV file {str(args.file)!r} has no 'time' column "
-                         f"(columns: {', '.join(table)})")
+        raise ValueError(
+            f"CSV file {str(args.file)!r} has no 'time' column (columns: {', '.join(table)})"
+        )
     if args.signal not in table or args.signal == "time":
-        raise ValueError(unknown_name_message("signal", args.signal, [c for c in table if c != "time"])
-                         + f" in CSV file {str(args.file)!r}")
+        raise ValueError(
+            unknown_name_message("signal", args.signal, [c for c in table if c != "time"])
+            + f" in CSV file {str(args.file)!r}"
+        )
     if table[args.signal].dtype.kind not in "fiu" or table["time"].dtype.kind not in "fiu":
         which = args.signal if table[args.signal].dtype.kind not in "fiu" else "time"
-        raise ValueError(f"column {which} of CSV file {str(args.file)!r} holds text, not "
-                         f"numbers; a time history has numbers only")
+        raise ValueError(
+            f"column {which} of CSV file {str(args.file)!r} holds text, not "
+            f"numbers; a time history has numbers only"
+        )
     unit = UNITS.get(args.signal)
     if unit is not None and unit != "m/s2":
         accels = [c for c in table if UNITS.get(c) == "m/s2"]
-        raise ValueError(f"signal {args.signal} is in {unit}, not an acceleration [m/s2]; "
-                         f"choose one of: {', '.join(accels) or 'a_h, a_b, a_s, a_u'}")
+        raise ValueError(
+            f"signal {args.signal} is in {unit}, not an acceleration [m/s2]; "
+            f"choose one of: {', '.join(accels) or 'a_h, a_b, a_s, a_u'}"
+        )
     w = get_weighting(args.weighting)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", CrestFactorWarning)   # reported below instead
+        warnings.simplefilter("ignore", CrestFactorWarning)  # reported below instead
         m = comfort_metrics(table["time"], table[args.signal], w)
     if not m["a_w"] > 0:
-        print(f"qcfmu comfort: warning: {args.signal} in {args.file} is zero throughout: "
-              f"nothing to evaluate (did the run end before the wheel reached the road "
-              f"profile?); the crest factor is undefined", file=sys.stderr)
+        print(
+            f"qcfmu comfort: warning: {args.signal} in {args.file} is zero throughout: "
+            f"nothing to evaluate (did the run end before the wheel reached the road "
+            f"profile?); the crest factor is undefined",
+            file=sys.stderr,
+        )
     if args.json:
         out = {"file": str(args.file), "signal": args.signal, **m}
         print(json.dumps({k: _json_value(v) for k, v in out.items()}))
         return 0
-    print(f"ride comfort of {args.signal} in {args.file} (ISO 2631-1, weighting {w.name}: "
-          f"{w.description})")
+    print(
+        f"ride comfort of {args.signal} in {args.file} (ISO 2631-1, weighting {w.name}: "
+        f"{w.description})"
+    )
     print(f"  record        {m['duration']:.6g} s, {m['n_samples']} samples at {m['fs']:.6g} Hz")
     print(f"  a_w           {m['a_w']:.4g} m/s2   (weighted RMS)")
     print(f"  VDV           {m['vdv']:.4g} m/s^1.75")
-    print(f"  MTVV          {m['mtvv']:.4g} m/s2   ({m['mtvv_window']:.6g} s running RMS, "
-          f"window ending at {m['mtvv_time']:.6g} s)")
+    print(
+        f"  MTVV          {m['mtvv']:.4g} m/s2   ({m['mtvv_window']:.6g} s running RMS, "
+        f"window ending at {m['mtvv_time']:.6g} s)"
+    )
     print(f"  crest factor  {m['crest_factor']:.3g}   (peak {m['peak']:.4g} m/s2)")
     print(f"  comfort       {' / '.join(m['comfort'])}   (ISO 2631-1 Annex C)")
     for note in m["notes"]:

@@ -4,22 +4,29 @@ from __future__ import annotations
 
 from qcfmu.cli.options import UsageError, add_out_option, add_param_option, params_from_args
 from qcfmu.core.parameters import car_parameters
+from qcfmu.results import check_writable_dir
 
 
 def register(subparsers):
     """Add the ``frf`` subcommand to an argparse ``subparsers`` object."""
     p = subparsers.add_parser(
-        "frf", help="frequency response (transmissibility, gain and phase) of every body from "
-                    "the road, to CSV and a plot",
+        "frf",
+        help="frequency response (transmissibility, gain and phase) of every body from "
+        "the road, to CSV and a plot",
         description="Transmissibility of head, lower body, sprung mass and wheel (m per m of "
-                    "road) and of the head acceleration ((m/s2) per m) from the exact state "
-                    "space, with the natural frequencies and the ISO 2631-1 Wk-weighted head "
-                    "transmissibility. Writes DIR/frf.csv (frequency [Hz], <signal>_gain, "
-                    "<signal>_phase [deg]) and DIR/frf.png.")
+        "road) and of the head acceleration ((m/s2) per m) from the exact state "
+        "space, with the natural frequencies and the ISO 2631-1 Wk-weighted head "
+        "transmissibility. Writes DIR/frf.csv (frequency [Hz], <signal>_gain, "
+        "<signal>_phase [deg]) and DIR/frf.png.",
+    )
     add_out_option(p, "results/frf", what="output folder (created)")
-    p.add_argument("--frequencies", default=None, metavar="FMIN:FMAX[:N] | F1,F2,...",
-                   help="log-spaced band FMIN to FMAX Hz with N points (default 0.1:80:400), "
-                        "or a comma-separated list of frequencies [Hz]")
+    p.add_argument(
+        "--frequencies",
+        default=None,
+        metavar="FMIN:FMAX[:N] | F1,F2,...",
+        help="log-spaced band FMIN to FMAX Hz with N points (default 0.1:80:400), "
+        "or a comma-separated list of frequencies [Hz]",
+    )
     add_param_option(p)
     p.set_defaults(func=_cli_frf)
     return p
@@ -27,7 +34,7 @@ def register(subparsers):
 
 def parse_frequencies(text: str | None):
     """The --frequencies value as an array [Hz]; UsageError naming the option."""
-    from qcfmu import frequency
+    from qcfmu import frequency  # heavy: scipy
 
     if text is None:
         return frequency.frequencies()
@@ -44,9 +51,8 @@ def parse_frequencies(text: str | None):
 
 
 def _cli_frf(args) -> int:
-    from qcfmu import frequency
-    from qcfmu.plots import frequency_response as plot_frf
-    from qcfmu.results import check_writable_dir
+    from qcfmu import frequency  # heavy: scipy
+    from qcfmu.plots import frequency_response as plot_frf  # heavy: matplotlib
 
     params = car_parameters(params_from_args(args))
     freqs = parse_frequencies(args.frequencies)
@@ -61,6 +67,8 @@ def _cli_frf(args) -> int:
     i = int(fr.gain("z_h").argmax())
     print(f"wrote {csv} ({freqs.size} frequencies, {freqs[0]:g}-{freqs[-1]:g} Hz) and {png}")
     print(f"natural frequencies: {modes}")
-    print(f"peak head transmissibility |z_h/z_y| = {fr.gain('z_h')[i]:.3f} at "
-          f"{fr.frequency[i]:.3f} Hz")
+    print(
+        f"peak head transmissibility |z_h/z_y| = {fr.gain('z_h')[i]:.3f} at "
+        f"{fr.frequency[i]:.3f} Hz"
+    )
     return 0

@@ -3,41 +3,65 @@
 from __future__ import annotations
 
 from qcfmu.cli.options import UsageError, add_out_option, add_param_option, params_from_args
+from qcfmu.core.parameters import check_speed_kmh
+from qcfmu.results import check_writable_dir
+from qcfmu.studies import seat
+from qcfmu.studies.grid import parse_classes, seed_grid
 
 
 def register(subparsers):
     """Add the ``seat`` subcommand to an argparse ``subparsers`` object."""
-    from qcfmu.studies import seat
 
     p = subparsers.add_parser(
-        "seat", help="SEAT (seat effective amplitude transmissibility) per ISO 8608 road class, "
-                     "time domain against frequency response x road PSD",
+        "seat",
+        help="SEAT (seat effective amplitude transmissibility) per ISO 8608 road class, "
+        "time domain against frequency response x road PSD",
         description="SEAT = Wk-weighted a_w of the seat (lower body, a_b) over that of the "
-                    "floor (sprung mass, a_s), for each ISO 8608 class at one speed: from "
-                    "co-simulations of the FMUs on random roads and from the exact frequency "
-                    "response times the class's PSD (they must agree within 2 %). Writes "
-                    "DIR/seat.csv and DIR/seat.md.")
+        "floor (sprung mass, a_s), for each ISO 8608 class at one speed: from "
+        "co-simulations of the FMUs on random roads and from the exact frequency "
+        "response times the class's PSD (they must agree within 2 %). Writes "
+        "DIR/seat.csv and DIR/seat.md.",
+    )
     add_out_option(p, "results/seat")
-    p.add_argument("--speed-kmh", type=float, default=seat.DEFAULT_SPEED_KMH, metavar="KMH",
-                   help=f"vehicle speed [km/h] (default {seat.DEFAULT_SPEED_KMH:g})")
-    p.add_argument("--classes", default="A-H", metavar="CLASSES",
-                   help="ISO 8608 classes, e.g. A-H (default), ABC or A,C,E")
-    p.add_argument("--seeds", default="0,1,2", metavar="LIST",
-                   help="random-road seeds averaged in the time domain (default 0,1,2)")
-    p.add_argument("--length", type=float, default=seat.DEFAULT_LENGTH, metavar="M",
-                   help=f"random-road section [m] (default {seat.DEFAULT_LENGTH:g})")
-    p.add_argument("--warmup", type=float, default=seat.DEFAULT_WARMUP, metavar="S",
-                   help=f"start of the time-domain window [s] (default {seat.DEFAULT_WARMUP:g})")
+    p.add_argument(
+        "--speed-kmh",
+        type=float,
+        default=seat.DEFAULT_SPEED_KMH,
+        metavar="KMH",
+        help=f"vehicle speed [km/h] (default {seat.DEFAULT_SPEED_KMH:g})",
+    )
+    p.add_argument(
+        "--classes",
+        default="A-H",
+        metavar="CLASSES",
+        help="ISO 8608 classes, e.g. A-H (default), ABC or A,C,E",
+    )
+    p.add_argument(
+        "--seeds",
+        default="0,1,2",
+        metavar="LIST",
+        help="random-road seeds averaged in the time domain (default 0,1,2)",
+    )
+    p.add_argument(
+        "--length",
+        type=float,
+        default=seat.DEFAULT_LENGTH,
+        metavar="M",
+        help=f"random-road section [m] (default {seat.DEFAULT_LENGTH:g})",
+    )
+    p.add_argument(
+        "--warmup",
+        type=float,
+        default=seat.DEFAULT_WARMUP,
+        metavar="S",
+        help=f"start of the time-domain window [s] (default {seat.DEFAULT_WARMUP:g})",
+    )
     add_param_option(p)
     p.set_defaults(func=_cli_seat)
     return p
 
 
 def _cli_seat(args) -> int:
-    from qcfmu.core.parameters import check_speed_kmh
-    from qcfmu.results import check_writable_dir
-    from qcfmu.studies import seat
-    from qcfmu.studies.grid import parse_classes, seed_grid
 
     params = params_from_args(args)
     speed = check_speed_kmh(args.speed_kmh)
@@ -49,9 +73,12 @@ def _cli_seat(args) -> int:
         raise UsageError(str(exc)) from None
 
     def show(r):
-        print(f"class {r['class']}: SEAT {r['seat_time']:.4f} (time) / {r['seat_frf']:.4f} "
-              f"(FRF), {r['seat_rel_diff']:+.2%}; a_w floor {r['a_w_floor_time']:.4g} / "
-              f"{r['a_w_floor_frf']:.4g} m/s2", flush=True)
+        print(
+            f"class {r['class']}: SEAT {r['seat_time']:.4f} (time) / {r['seat_frf']:.4f} "
+            f"(FRF), {r['seat_rel_diff']:+.2%}; a_w floor {r['a_w_floor_time']:.4g} / "
+            f"{r['a_w_floor_frf']:.4g} m/s2",
+            flush=True,
+        )
 
     rows = seat.seat_study(classes, speed, params, seeds, args.length, args.warmup, progress=show)
     text = seat.markdown(rows, params, seeds, args.length, args.warmup)

@@ -13,36 +13,50 @@ def _cmd_export(args) -> int:
     road, params = case_from_args(args)
     ctl = controller_from_args(args)
     if args.controller is None and ctl:
-        raise UsageError(f"--param {next(iter(ctl))}: a controller parameter needs "
-                         f"--controller LAW")
+        raise UsageError(
+            f"--param {next(iter(ctl))}: a controller parameter needs --controller LAW"
+        )
     controller = None if args.controller is None else {**ctl, "law": args.controller}
     explicit = {a.partition("=")[0].strip() for a in args.param}
     if args.controller in SEMI_ACTIVE_LAWS and "C_s" not in explicit:
-        params = {**params, "C_s": 0.0}    # the controlled damper is the whole damper
-    out = ssp.export_ssp(args.path, road, params, args.stop_time, args.comm_step,
-                         controller=controller)
+        params = {**params, "C_s": 0.0}  # the controlled damper is the whole damper
+    out = ssp.export_ssp(
+        args.path, road, params, args.stop_time, args.comm_step, controller=controller
+    )
     problems = ssp.validate_ssp(out)
     if problems:
-        raise ValueError(f"{out} does not validate against the SSP 1.0 schema: "
-                         + "; ".join(problems[:5]))
+        raise ValueError(
+            f"{out} does not validate against the SSP 1.0 schema: " + "; ".join(problems[:5])
+        )
     start, stop, step = ssp.read_experiment(out)
     name = ssp.system_name(road, None if controller is None else {"law": law_code(args.controller)})
-    print(f"wrote {out} (SSP 1.0, validated; system {name}, 0 to {stop:g} s, "
-          f"step {step:g} s)")
+    print(f"wrote {out} (SSP 1.0, validated; system {name}, 0 to {stop:g} s, step {step:g} s)")
     return 0
 
 
 def register(subparsers) -> None:
     """Add ``export-ssp PATH.ssp`` to the qcfmu command line."""
-    p = subparsers.add_parser("export-ssp", help="write the coupled system (both FMUs, "
-                              "connections, parameters) as an SSP 1.0 archive")
+    p = subparsers.add_parser(
+        "export-ssp",
+        help="write the coupled system (both FMUs, connections, parameters) as an SSP 1.0 archive",
+    )
     p.add_argument("path", metavar="PATH.ssp", help="output archive")
     add_case_options(p, with_step=False)
-    p.add_argument("--comm-step", type=float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
-                        f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)")
+    p.add_argument(
+        "--comm-step",
+        type=float,
+        default=DEFAULT_STEP,
+        metavar="S",
+        help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
+        f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)",
+    )
     p.add_argument("--step", dest="comm_step", type=float, help=argparse.SUPPRESS)  # older name
-    p.add_argument("--controller", choices=LAWS, default=None, metavar="LAW",
-                   help="add SuspensionController.fmu with this law: the three-FMU system "
-                        "road -> car <-> controller (controller parameters via --param)")
+    p.add_argument(
+        "--controller",
+        choices=LAWS,
+        default=None,
+        metavar="LAW",
+        help="add SuspensionController.fmu with this law: the three-FMU system "
+        "road -> car <-> controller (controller parameters via --param)",
+    )
     p.set_defaults(func=_cmd_export)

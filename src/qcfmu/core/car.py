@@ -27,7 +27,7 @@ with this module.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -77,10 +77,10 @@ def link_forces(p: Mapping[str, float]) -> dict[str, np.ndarray]:
 def accelerations(p: Mapping[str, float]) -> dict[str, np.ndarray]:
     """Newton's law for each body [m/s2], as linear forms over SIGNALS.
 
-        M_h a_h = F_thorax_pelvis
-        M_b a_b = F_seat_cushion - F_thorax_pelvis
-        M_s a_s = F_suspension - F_seat_cushion + F_act
-        M_u a_u = F_tire - F_suspension - F_act
+    M_h a_h = F_thorax_pelvis
+    M_b a_b = F_seat_cushion - F_thorax_pelvis
+    M_s a_s = F_suspension - F_seat_cushion + F_act
+    M_u a_u = F_tire - F_suspension - F_act
     """
     F = link_forces(p)
     return {
@@ -116,16 +116,18 @@ def _matrix(forms: Mapping[str, np.ndarray], names: tuple[str, ...]) -> np.ndarr
 
 def system_matrices(p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
     """A (8x8) and B (8x2, columns z_y and F_act) of x' = A x + B u."""
-    rows = _matrix({**{f"z_{b}": _signals()[f"v_{b}"] for b in "hbsu"}, **accelerations(p)},
-                   ("z_h", "z_b", "z_s", "z_u", *ACCEL_NAMES))
-    return rows[:, :N_STATE].copy(), rows[:, N_STATE:N_STATE + 2].copy()
+    rows = _matrix(
+        {**{f"z_{b}": _signals()[f"v_{b}"] for b in "hbsu"}, **accelerations(p)},
+        ("z_h", "z_b", "z_s", "z_u", *ACCEL_NAMES),
+    )
+    return rows[:, :N_STATE].copy(), rows[:, N_STATE : N_STATE + 2].copy()
 
 
 def expm(M: np.ndarray) -> np.ndarray:
     """Matrix exponential by scaling and squaring of a 20-term Taylor series."""
     norm = float(np.abs(M).sum(axis=0).max())
     s = max(0, int(math.ceil(math.log2(norm / 0.25)))) if norm > 0.25 else 0
-    X = M / (2.0 ** s)
+    X = M / (2.0**s)
     n = M.shape[0]
     E = np.eye(n)
     term = np.eye(n)
@@ -171,10 +173,10 @@ class CarModel:
         self.delta_static = static_tire_deflection(self.params)
         M = np.zeros((_N_AUG, _N_AUG))
         M[:8, :8] = self.A
-        M[:8, 8] = self.B[:, 0]   # z_y drives the tire spring
+        M[:8, 8] = self.B[:, 0]  # z_y drives the tire spring
         M[:8, 11] = self.B[:, 1]  # F_act
-        M[8, 9] = 1.0             # z' = v
-        M[9, 10] = 1.0            # v' = a
+        M[8, 9] = 1.0  # z' = v
+        M[9, 10] = 1.0  # v' = a
         self.generator = M
         self._cache: dict[int, np.ndarray] = {}
         self._integrable: set[int] = set()
@@ -291,8 +293,13 @@ class CarModel:
             eF, e1 = np.zeros(13), np.zeros(13)
             eF[11], e1[12] = 1.0, 1.0
             C = self._C
-            O = C[:, :8] @ T13 + np.outer(C[:, 8], hz) + np.outer(C[:, 9], eF) + np.outer(C[:, 10], e1)
-            S = self._fused[key] = np.vstack([T13, O])
+            held = (
+                C[:, :8] @ T13
+                + np.outer(C[:, 8], hz)
+                + np.outer(C[:, 9], eF)
+                + np.outer(C[:, 10], e1)
+            )
+            S = self._fused[key] = np.vstack([T13, held])
         return S
 
     def advance(self, h: float, z: float, v: float, a: float, F: float = 0.0) -> list[float]:

@@ -43,7 +43,7 @@ OUTPUTS = (*OUTPUT_NAMES, "contact", "touchdown_velocity")
 SCAN = 2.5e-4
 #: Events are located to this accuracy [s].
 XTOL = 1.0e-14
-_N = 13   # x (8), z, v, a (road hold), F_act, 1
+_N = 13  # x (8), z, v, a (road hold), F_act, 1
 
 
 class UnilateralTire:
@@ -65,9 +65,9 @@ class UnilateralTire:
         Mc[:8, 11] = B[:, 1]
         Mc[8, 9] = Mc[9, 10] = 1.0
         Mf = Mc.copy()
-        Mf[:8, 8] = 0.0                            # the road no longer drives the wheel
-        Mf[7, 3] += p["K_t"] / p["M_u"]            # no tire spring
-        Mf[7, 12] = -p["K_t"] * delta / p["M_u"]   # no static tire push
+        Mf[:8, 8] = 0.0  # the road no longer drives the wheel
+        Mf[7, 3] += p["K_t"] / p["M_u"]  # no tire spring
+        Mf[7, 12] = -p["K_t"] * delta / p["M_u"]  # no static tire push
         self.generator = {True: Mc, False: Mf}
         gap = np.zeros(_N)
         gap[3], gap[8], gap[12] = -1.0, 1.0, delta
@@ -92,8 +92,9 @@ class UnilateralTire:
             P = self._cache[key] = expm(self.generator[mode] * d)
         return P
 
-    def step(self, x: np.ndarray, h: float, z: float, v: float, a: float,
-             F: float = 0.0) -> np.ndarray:
+    def step(
+        self, x: np.ndarray, h: float, z: float, v: float, a: float, F: float = 0.0
+    ) -> np.ndarray:
         """The state after h [s] from x, lift-offs and touchdowns resolved inside."""
         y = np.concatenate([x, [z, v, a, F, 1.0]])
         n = max(1, math.ceil(h / SCAN - 1e-9))
@@ -124,7 +125,7 @@ class UnilateralTire:
     def _event_in(self, mode: bool, y: np.ndarray, d: float, exact: bool):
         """(first s in [0, d] where the mode ends or None, the state after d in this mode)."""
         M = self.generator[mode]
-        sign = 1.0 if mode else -1.0          # the mode holds while sign * gap >= 0
+        sign = 1.0 if mode else -1.0  # the mode holds while sign * gap >= 0
         y_end = (expm(M * d) if exact else self._phi(mode, d)) @ y
         gap, rate = self.gap, self.gap_rate[mode]
         hi = None
@@ -136,7 +137,7 @@ class UnilateralTire:
                 hi = s_ext
         if hi is None:
             return None, y_end
-        if sign * float(gap @ y) <= 0:        # already on the wrong side: switch at once
+        if sign * float(gap @ y) <= 0:  # already on the wrong side: switch at once
             return 0.0, y_end
         return _newton(M, y, gap, rate, hi), y_end
 
@@ -177,5 +178,12 @@ def outputs(tire: UnilateralTire, x: np.ndarray, z_y: float, F: float = 0.0) -> 
     acc = (M[4:8] @ y).tolist()
     gap = float(tire.gap @ y)
     force = tire.K_t * gap if tire.contact else 0.0
-    return [*x.tolist(), *acc, z_y - float(x[3]), force, float(x[2] - x[3]),
-            1.0 if tire.contact else 0.0, tire.touchdown_velocity]
+    return [
+        *x.tolist(),
+        *acc,
+        z_y - float(x[3]),
+        force,
+        float(x[2] - x[3]),
+        1.0 if tire.contact else 0.0,
+        tire.touchdown_velocity,
+    ]

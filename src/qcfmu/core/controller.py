@@ -111,16 +111,18 @@ def care_gain(A: np.ndarray, b: np.ndarray, Q: np.ndarray, R: float, N: np.ndarr
         raise ParameterError(
             "lqr-active: the weights w_comfort, w_road, w_travel leave a mode of the car "
             "undamped and unobserved (the Hamiltonian has eigenvalues on the imaginary axis); "
-            "raise a weight or the car's C_s")
+            "raise a weight or the car's C_s"
+        )
     U = V[:, stable]
     try:
         P = np.real(U[n:] @ np.linalg.inv(U[:n]))
     except np.linalg.LinAlgError:
-        raise ParameterError("lqr-active: the Riccati equation has no stabilising solution "
-                             "for these weights") from None
+        raise ParameterError(
+            "lqr-active: the Riccati equation has no stabilising solution for these weights"
+        ) from None
     P = 0.5 * (P + P.T)
     g = (b @ P + N) / R
-    for _ in range(3):   # Newton-Kleinman: each step solves a Lyapunov equation
+    for _ in range(3):  # Newton-Kleinman: each step solves a Lyapunov equation
         Acl = A - np.outer(b, g)
         if not np.all(np.linalg.eigvals(Acl).real < 0):
             break
@@ -128,13 +130,16 @@ def care_gain(A: np.ndarray, b: np.ndarray, Q: np.ndarray, R: float, N: np.ndarr
         P = _lyapunov(Acl, Qcl)
         g = (b @ P + N) / R
     if not np.all(np.isfinite(g)) or not np.all(np.linalg.eigvals(A - np.outer(b, g)).real < 0):
-        raise ParameterError("lqr-active: the computed gains do not stabilise the car; "
-                             "check the weights w_comfort, w_road, w_travel")
+        raise ParameterError(
+            "lqr-active: the computed gains do not stabilise the car; "
+            "check the weights w_comfort, w_road, w_travel"
+        )
     return g
 
 
-def lqr_gain(car: Mapping[str, float], w_comfort: float, w_road: float,
-             w_travel: float) -> np.ndarray:
+def lqr_gain(
+    car: Mapping[str, float], w_comfort: float, w_road: float, w_travel: float
+) -> np.ndarray:
     """The 8 LQR gains g (F_act = -g x, state order STATE_NAMES) [N/m, N.s/m]."""
     return care_gain(*lqr_weights(car, w_comfort, w_road, w_travel))
 
@@ -147,8 +152,9 @@ class Controller:
     lqr-active (defaults when None).
     """
 
-    def __init__(self, params: Mapping[str, object] | None = None,
-                 car: Mapping[str, float] | None = None):
+    def __init__(
+        self, params: Mapping[str, object] | None = None, car: Mapping[str, float] | None = None
+    ):
         p = controller_parameters(params)
         self.params = p
         self.law = law_name(int(p["law"]))
@@ -159,8 +165,9 @@ class Controller:
             if int(p["lqr_gains"]) == 1:
                 self.gain = np.array([p[f"g_{s}"] for s in LQR_GAIN_STATES])
             else:
-                self.gain = lqr_gain(car_parameters(car), p["w_comfort"], p["w_road"],
-                                     p["w_travel"])
+                self.gain = lqr_gain(
+                    car_parameters(car), p["w_comfort"], p["w_road"], p["w_travel"]
+                )
         self._gain = self.gain.tolist()
         self._compute = getattr(self, "_" + self.law.replace("-", "_"))
 
@@ -204,8 +211,16 @@ class Controller:
 
     def _lqr_active(self, x, v_r):
         g = self._gain
-        return -(g[0] * x[0] + g[1] * x[1] + g[2] * x[2] + g[3] * x[3] + g[4] * x[4]
-                 + g[5] * x[5] + g[6] * x[6] + g[7] * x[7]), 0.0
+        return -(
+            g[0] * x[0]
+            + g[1] * x[1]
+            + g[2] * x[2]
+            + g[3] * x[3]
+            + g[4] * x[4]
+            + g[5] * x[5]
+            + g[6] * x[6]
+            + g[7] * x[7]
+        ), 0.0
 
 
 assert all(hasattr(Controller, "_" + law.replace("-", "_")) for law in LAWS)

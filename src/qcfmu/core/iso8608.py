@@ -60,7 +60,7 @@ N0 = 0.1
 #: Waviness (exponent of the PSD).
 WAVINESS = 2.0
 #: Geometric-mean Gd(n0) of each class [m^3]: 16e-6 * 4**(k-1).
-GD0: dict[str, float] = {c: 16.0e-6 * 4.0 ** i for i, c in enumerate(CLASSES)}
+GD0: dict[str, float] = {c: 16.0e-6 * 4.0**i for i, c in enumerate(CLASSES)}
 #: ISO 8608's spatial band [cycles/m] and the default number of waves (the
 #: defaults of the road parameters n_min, n_max, waves in qcfmu.core.parameters).
 N_MIN = road_spec("n_min").default
@@ -104,13 +104,13 @@ def psd(n, roughness: int | str):
 
 def band_variance(roughness: int | str, n_min: float = N_MIN, n_max: float = N_MAX) -> float:
     """Exact integral of Gd over [n_min, n_max] [m^2] (w = 2): Gd0 n0^2 (1/n_min - 1/n_max)."""
-    return gd0(roughness) * N0 ** 2 * (1.0 / n_min - 1.0 / n_max)
+    return gd0(roughness) * N0**2 * (1.0 / n_min - 1.0 / n_max)
 
 
 def phases(seed: int, waves: int) -> np.ndarray:
     """The N phases [rad] of the contract: 2 pi * default_rng(seed).random(N)."""
     raw = np.random.PCG64(np.random.SeedSequence(int(seed))).random_raw(int(waves))
-    u = (np.asarray(raw, dtype=np.uint64) >> np.uint64(11)).astype(np.float64) * 2.0 ** -53
+    u = (np.asarray(raw, dtype=np.uint64) >> np.uint64(11)).astype(np.float64) * 2.0**-53
     return 2.0 * math.pi * u
 
 
@@ -124,14 +124,14 @@ class WaveTable:
     n_min: float
     n_max: float
     dn: float
-    n: np.ndarray          # spatial frequencies [cycles/m]
+    n: np.ndarray  # spatial frequencies [cycles/m]
     amplitude: np.ndarray  # [m]
-    phase: np.ndarray      # [rad]
+    phase: np.ndarray  # [rad]
 
     @property
     def variance(self) -> float:
         """sum A_i^2 / 2 [m^2] (the raw profile's mean square)."""
-        return float(np.sum(self.amplitude ** 2) / 2.0)
+        return float(np.sum(self.amplitude**2) / 2.0)
 
 
 @lru_cache(maxsize=64)
@@ -145,16 +145,18 @@ def _table(roughness: int, seed: int, waves: int, n_min: float, n_max: float) ->
     return WaveTable(roughness, seed, waves, n_min, n_max, dn, n, amp, ph)
 
 
-def wave_table(roughness: int | str, seed: int, waves: int = WAVES, n_min: float = N_MIN,
-               n_max: float = N_MAX) -> WaveTable:
+def wave_table(
+    roughness: int | str, seed: int, waves: int = WAVES, n_min: float = N_MIN, n_max: float = N_MAX
+) -> WaveTable:
     """The wave table of the contract above (cached; arrays are read-only)."""
     k = class_code(roughness)
-    if isinstance(seed, bool) or int(seed) != seed or not 0 <= int(seed) <= 2 ** 31 - 1:
+    if isinstance(seed, bool) or int(seed) != seed or not 0 <= int(seed) <= 2**31 - 1:
         raise ValueError(f"seed = {seed!r} is outside its allowed range [0, 2147483647]")
     if isinstance(waves, bool) or int(waves) != waves or int(waves) < 1:
         raise ValueError(f"waves = {waves!r} is outside its allowed range [1, inf)")
     n_min, n_max = float(n_min), float(n_max)
     if not (math.isfinite(n_min) and math.isfinite(n_max) and 0.0 < n_min < n_max):
-        raise ValueError(f"band [n_min, n_max] = [{n_min!r}, {n_max!r}] cycles/m must satisfy "
-                         f"0 < n_min < n_max")
+        raise ValueError(
+            f"band [n_min, n_max] = [{n_min!r}, {n_max!r}] cycles/m must satisfy 0 < n_min < n_max"
+        )
     return _table(k, int(seed), int(waves), n_min, n_max)

@@ -14,9 +14,10 @@ display unit.
 
 from __future__ import annotations
 
+import difflib
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Iterable, Mapping
 
 #: Standard gravity [m/s2], used only for the static tire load.
 GRAVITY = 9.80665
@@ -43,7 +44,7 @@ class ParameterSpec:
     max: float
     tunable: bool = False
     display_unit: str | None = None
-    integer: bool = False      # an FMU Integer: check() returns an int
+    integer: bool = False  # an FMU Integer: check() returns an int
     #: Names of the integer codes min..max (a choice: check() also accepts a name).
     choices: tuple[str, ...] = ()
 
@@ -67,17 +68,20 @@ class ParameterSpec:
         except (TypeError, ValueError):
             raise ParameterError(
                 f"parameter {self.name} = {value!r} is not a number; "
-                f"allowed range {self.range_text()}") from None
+                f"allowed range {self.range_text()}"
+            ) from None
         ok_lo = x >= self.min if self.min_inclusive else x > self.min
         if not math.isfinite(x) or not ok_lo or x > self.max:
             raise ParameterError(
                 f"parameter {self.name} = {value if self.integer else x!r} is outside its "
-                f"allowed range {self.range_text()} ({self.description})")
+                f"allowed range {self.range_text()} ({self.description})"
+            )
         if self.integer:
             if isinstance(value, bool) or x != int(x):
                 raise ParameterError(
                     f"parameter {self.name} = {value!r} is not an integer; allowed range "
-                    f"{self.range_text()} ({self.description})")
+                    f"{self.range_text()} ({self.description})"
+                )
             return int(x)
         return x
 
@@ -87,8 +91,7 @@ def _mass(name, default, what):
 
 
 def _spring(name, default, what, strictly_positive=False, tunable=False):
-    return ParameterSpec(name, "N/m", what, default, 0.0, not strictly_positive,
-                         1.0e9, tunable)
+    return ParameterSpec(name, "N/m", what, default, 0.0, not strictly_positive, 1.0e9, tunable)
 
 
 def _damper(name, default, what, tunable=False):
@@ -107,8 +110,9 @@ CAR_PARAMETERS: tuple[ParameterSpec, ...] = (
     _damper("C_c", 1649.03, "seat cushion damping (lower body to sprung mass)"),
     _spring("K_s", 20000.0, "suspension stiffness (sprung to unsprung mass)"),
     _damper("C_s", 1649.03, "suspension damping (sprung to unsprung mass)", tunable=True),
-    _spring("K_t", 160000.0, "tire stiffness (wheel to road), a pure spring",
-            strictly_positive=True),
+    _spring(
+        "K_t", 160000.0, "tire stiffness (wheel to road), a pure spring", strictly_positive=True
+    ),
 )
 
 #: Model options of the car (integer codes; see ParameterSpec.choices).  In
@@ -116,10 +120,19 @@ CAR_PARAMETERS: tuple[ParameterSpec, ...] = (
 #: ``tire_contact``: 1 = linear (the paper's tire, a spring that may pull the wheel
 #: down), 2 = unilateral (the tire pushes, never pulls: the wheel may leave the road).
 CAR_OPTIONS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("tire_contact", "", "tire contact model: the tire force K_t (delta_static + "
-                  "z_y - z_u) always (linear, may pull) or only while positive (unilateral, "
-                  "the wheel lifts off)", 1, 1, True, 2, integer=True,
-                  choices=("linear", "unilateral")),
+    ParameterSpec(
+        "tire_contact",
+        "",
+        "tire contact model: the tire force K_t (delta_static + "
+        "z_y - z_u) always (linear, may pull) or only while positive (unilateral, "
+        "the wheel lifts off)",
+        1,
+        1,
+        True,
+        2,
+        integer=True,
+        choices=("linear", "unilateral"),
+    ),
 )
 #: tire_contact codes.
 LINEAR, UNILATERAL = 1, 2
@@ -137,7 +150,8 @@ def profile_code(profile: str) -> int:
         return PROFILES.index(profile) + 1
     except ValueError:
         raise ParameterError(
-            f"road profile {profile!r} is unknown; allowed: {', '.join(PROFILES)}") from None
+            f"road profile {profile!r} is unknown; allowed: {', '.join(PROFILES)}"
+        ) from None
 
 
 def profile_name(code: int) -> str:
@@ -145,7 +159,8 @@ def profile_name(code: int) -> str:
     if isinstance(code, bool) or not isinstance(code, int) or not 1 <= code <= len(PROFILES):
         raise ParameterError(
             f"profile = {code!r} is outside its allowed range [1, {len(PROFILES)}] "
-            f"({', '.join(f'{i + 1}={n}' for i, n in enumerate(PROFILES))})")
+            f"({', '.join(f'{i + 1}={n}' for i, n in enumerate(PROFILES))})"
+        )
     return PROFILES[code - 1]
 
 
@@ -153,42 +168,107 @@ def profile_name(code: int) -> str:
 #: its default is a quarter of the default length (the CLI and Python API use
 #: length/4 when no ramp is given).
 ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("height", "m", "bump height, step height, pothole depth or sine amplitude "
-                  "(>= 0)",
-                  0.1, 0.0, True, 1.0),
-    ParameterSpec("length", "m", "profile length along the road (ignored by the step; the "
-                  "sine's wavelength)",
-                  1.0, 0.0, False, 1.0e5),
-    ParameterSpec("speed", "m/s", "vehicle forward speed", 10.0 / 3.6, 0.0, False, 100.0,
-                  display_unit="km/h"),
-    ParameterSpec("distance", "m", "distance from the wheel to the profile's start at t = 0",
-                  1.0, 0.0, True, 1.0e4),
-    ParameterSpec("ramp", "m", "trapezoid ramp length on each side (<= length/2)",
-                  0.25, 0.0, False, 5.0e4),
+    ParameterSpec(
+        "height",
+        "m",
+        "bump height, step height, pothole depth or sine amplitude (>= 0)",
+        0.1,
+        0.0,
+        True,
+        1.0,
+    ),
+    ParameterSpec(
+        "length",
+        "m",
+        "profile length along the road (ignored by the step; the sine's wavelength)",
+        1.0,
+        0.0,
+        False,
+        1.0e5,
+    ),
+    ParameterSpec(
+        "speed", "m/s", "vehicle forward speed", 10.0 / 3.6, 0.0, False, 100.0, display_unit="km/h"
+    ),
+    ParameterSpec(
+        "distance",
+        "m",
+        "distance from the wheel to the profile's start at t = 0",
+        1.0,
+        0.0,
+        True,
+        1.0e4,
+    ),
+    ParameterSpec(
+        "ramp", "m", "trapezoid ramp length on each side (<= length/2)", 0.25, 0.0, False, 5.0e4
+    ),
 )
 
 #: Parameters of the ``iso8608`` random road (ISO 8608 class, seed, waves, band;
 #: see qcfmu.core.iso8608).  The other profiles ignore them.  In RoadProfile.fmu they
 #: follow the outputs, so the value references of the older variables are unchanged.
 ISO8608_PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("roughness", "", "ISO 8608 road class: 1=A, 2=B, ..., 8=H "
-                  "(Gd(0.1 cycles/m) = 16e-6 * 4**(roughness-1) m^3)",
-                  3, 1, True, 8, integer=True),
-    ParameterSpec("seed", "", "seed of the random phases (numpy PCG64; same seed, same road)",
-                  0, 0, True, 2 ** 31 - 1, integer=True),
-    ParameterSpec("waves", "", "number of cosine waves of the random road", 1000, 1, True,
-                  100000, integer=True),
-    ParameterSpec("n_min", "1/m", "lowest spatial frequency of the random road [cycles/m]",
-                  0.011, 0.0, False, 100.0),
-    ParameterSpec("n_max", "1/m", "highest spatial frequency of the random road [cycles/m] "
-                  "(> n_min)", 2.83, 0.0, False, 100.0),
+    ParameterSpec(
+        "roughness",
+        "",
+        "ISO 8608 road class: 1=A, 2=B, ..., 8=H (Gd(0.1 cycles/m) = 16e-6 * 4**(roughness-1) m^3)",
+        3,
+        1,
+        True,
+        8,
+        integer=True,
+    ),
+    ParameterSpec(
+        "seed",
+        "",
+        "seed of the random phases (numpy PCG64; same seed, same road)",
+        0,
+        0,
+        True,
+        2**31 - 1,
+        integer=True,
+    ),
+    ParameterSpec(
+        "waves",
+        "",
+        "number of cosine waves of the random road",
+        1000,
+        1,
+        True,
+        100000,
+        integer=True,
+    ),
+    ParameterSpec(
+        "n_min",
+        "1/m",
+        "lowest spatial frequency of the random road [cycles/m]",
+        0.011,
+        0.0,
+        False,
+        100.0,
+    ),
+    ParameterSpec(
+        "n_max",
+        "1/m",
+        "highest spatial frequency of the random road [cycles/m] (> n_min)",
+        2.83,
+        0.0,
+        False,
+        100.0,
+    ),
 )
 _ROAD_BY_NAME = {p.name: p for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)}
 
 #: Suspension control laws, in the order of their FMU integer codes (1-based); see
 #: qcfmu.core.controller and docs/control.md.
-LAWS: tuple[str, ...] = ("passive", "skyhook-active", "groundhook-active", "hybrid-active",
-                         "skyhook-semi", "skyhook-semi-continuous", "lqr-active")
+LAWS: tuple[str, ...] = (
+    "passive",
+    "skyhook-active",
+    "groundhook-active",
+    "hybrid-active",
+    "skyhook-semi",
+    "skyhook-semi-continuous",
+    "lqr-active",
+)
 #: The laws whose force is a controlled damper's (dissipative by construction).
 SEMI_ACTIVE_LAWS: tuple[str, ...] = ("skyhook-semi", "skyhook-semi-continuous")
 
@@ -206,7 +286,8 @@ def law_name(code: int) -> str:
     if isinstance(code, bool) or not isinstance(code, int) or not 1 <= code <= len(LAWS):
         raise ParameterError(
             f"law = {code!r} is outside its allowed range [1, {len(LAWS)}] "
-            f"({', '.join(f'{i + 1}={n}' for i, n in enumerate(LAWS))})")
+            f"({', '.join(f'{i + 1}={n}' for i, n in enumerate(LAWS))})"
+        )
     return LAWS[code - 1]
 
 
@@ -220,30 +301,96 @@ LQR_GAIN_STATES: tuple[str, ...] = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v
 #: car's own names.
 CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("law", "", f"control law: {_LAW_DOC}", 1, 1, True, len(LAWS), integer=True),
-    ParameterSpec("c_sky", "N.s/m", "skyhook damping (force -c_sky v_s)", 2500.0, 0.0, True,
-                  1.0e7),
-    ParameterSpec("c_gnd", "N.s/m", "groundhook damping (force +c_gnd v_u on M_s, -c_gnd v_u "
-                  "on M_u)", 1500.0, 0.0, True, 1.0e7),
-    ParameterSpec("alpha", "1", "hybrid blend: alpha * skyhook + (1 - alpha) * groundhook",
-                  0.5, 0.0, True, 1.0),
-    ParameterSpec("c_min", "N.s/m", "controlled damper's lowest damping (semi-active)", 300.0,
-                  0.0, True, 1.0e7),
-    ParameterSpec("c_max", "N.s/m", "controlled damper's highest damping (semi-active; "
-                  ">= c_min)", 4000.0, 0.0, True, 1.0e7),
-    ParameterSpec("F_max", "N", "actuator saturation: |F_act| <= F_max", 5000.0, 0.0, False,
-                  1.0e7),
-    ParameterSpec("w_comfort", "kg2", "LQR weight on the sprung-mass acceleration a_s^2 "
-                  "(cost w_comfort a_s^2 + w_road (z_u - z_y)^2 + w_travel (z_s - z_u)^2 + "
-                  "F_act^2)", 1.0e4, 0.0, True, 1.0e15),
-    ParameterSpec("w_road", "N2/m2", "LQR weight on the tire deflection (z_u - z_y)^2",
-                  1.0e9, 0.0, True, 1.0e20),
-    ParameterSpec("w_travel", "N2/m2", "LQR weight on the suspension travel (z_s - z_u)^2",
-                  1.0e7, 0.0, True, 1.0e20),
-    ParameterSpec("lqr_gains", "", "lqr-active gains: 0 = computed from the weights at "
-                  "initialisation, 1 = the given g_* gains", 0, 0, True, 1, integer=True),
-    *(ParameterSpec(f"g_{s}", "N/m" if s.startswith("z") else "N.s/m",
-                    f"given lqr-active gain on {s} (F_act = -sum g_x x; lqr_gains = 1)",
-                    0.0, -1.0e9, True, 1.0e9) for s in LQR_GAIN_STATES),
+    ParameterSpec("c_sky", "N.s/m", "skyhook damping (force -c_sky v_s)", 2500.0, 0.0, True, 1.0e7),
+    ParameterSpec(
+        "c_gnd",
+        "N.s/m",
+        "groundhook damping (force +c_gnd v_u on M_s, -c_gnd v_u on M_u)",
+        1500.0,
+        0.0,
+        True,
+        1.0e7,
+    ),
+    ParameterSpec(
+        "alpha",
+        "1",
+        "hybrid blend: alpha * skyhook + (1 - alpha) * groundhook",
+        0.5,
+        0.0,
+        True,
+        1.0,
+    ),
+    ParameterSpec(
+        "c_min",
+        "N.s/m",
+        "controlled damper's lowest damping (semi-active)",
+        300.0,
+        0.0,
+        True,
+        1.0e7,
+    ),
+    ParameterSpec(
+        "c_max",
+        "N.s/m",
+        "controlled damper's highest damping (semi-active; >= c_min)",
+        4000.0,
+        0.0,
+        True,
+        1.0e7,
+    ),
+    ParameterSpec("F_max", "N", "actuator saturation: |F_act| <= F_max", 5000.0, 0.0, False, 1.0e7),
+    ParameterSpec(
+        "w_comfort",
+        "kg2",
+        "LQR weight on the sprung-mass acceleration a_s^2 "
+        "(cost w_comfort a_s^2 + w_road (z_u - z_y)^2 + w_travel (z_s - z_u)^2 + "
+        "F_act^2)",
+        1.0e4,
+        0.0,
+        True,
+        1.0e15,
+    ),
+    ParameterSpec(
+        "w_road",
+        "N2/m2",
+        "LQR weight on the tire deflection (z_u - z_y)^2",
+        1.0e9,
+        0.0,
+        True,
+        1.0e20,
+    ),
+    ParameterSpec(
+        "w_travel",
+        "N2/m2",
+        "LQR weight on the suspension travel (z_s - z_u)^2",
+        1.0e7,
+        0.0,
+        True,
+        1.0e20,
+    ),
+    ParameterSpec(
+        "lqr_gains",
+        "",
+        "lqr-active gains: 0 = computed from the weights at "
+        "initialisation, 1 = the given g_* gains",
+        0,
+        0,
+        True,
+        1,
+        integer=True,
+    ),
+    *(
+        ParameterSpec(
+            f"g_{s}",
+            "N/m" if s.startswith("z") else "N.s/m",
+            f"given lqr-active gain on {s} (F_act = -sum g_x x; lqr_gains = 1)",
+            0.0,
+            -1.0e9,
+            True,
+            1.0e9,
+        )
+        for s in LQR_GAIN_STATES
+    ),
 )
 CONTROLLER_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in CONTROLLER_PARAMETERS)
 _CONTROLLER_BY_NAME = {p.name: p for p in CONTROLLER_PARAMETERS}
@@ -254,12 +401,14 @@ def controller_spec(name: str) -> ParameterSpec:
     try:
         return _CONTROLLER_BY_NAME[name]
     except KeyError:
-        raise ParameterError(unknown_name_message("controller parameter", name,
-                                                  CONTROLLER_PARAMETER_NAMES)) from None
+        raise ParameterError(
+            unknown_name_message("controller parameter", name, CONTROLLER_PARAMETER_NAMES)
+        ) from None
 
 
-def controller_parameters(overrides: Mapping[str, object] | None = None,
-                          **kw: object) -> dict[str, float]:
+def controller_parameters(
+    overrides: Mapping[str, object] | None = None, **kw: object
+) -> dict[str, float]:
     """Every controller parameter: defaults updated by ``overrides`` and ``kw``, checked.
 
     ``law`` may be given by name or code; the result holds its code.  Raises
@@ -282,7 +431,8 @@ def check_controller_combination(values: Mapping[str, float]) -> None:
     if values["c_min"] > values["c_max"]:
         raise ParameterError(
             f"c_min = {values['c_min']!r} N.s/m is above c_max = {values['c_max']!r} N.s/m: the "
-            f"controlled damper's range [c_min, c_max] must not be empty")
+            f"controlled damper's range [c_min, c_max] must not be empty"
+        )
 
 
 #: Time after the wheel leaves the profile (or meets the step) at which a run stops [s].
@@ -298,8 +448,10 @@ def check_comm_step(value: object) -> float:
     ok = isinstance(value, (int, float)) and not isinstance(value, bool)
     x = float(value) if ok else math.nan  # type: ignore[arg-type]
     if not (math.isfinite(x) and 0 < x <= MAX_COMM_STEP):
-        raise ParameterError(f"communication step = {value!r} s is outside its allowed range "
-                             f"(0, {MAX_COMM_STEP:g}] s")
+        raise ParameterError(
+            f"communication step = {value!r} s is outside its allowed range "
+            f"(0, {MAX_COMM_STEP:g}] s"
+        )
     return x
 
 
@@ -328,17 +480,18 @@ def check_speed_kmh(value: object) -> float:
     try:
         x = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise ParameterError(f"speed = {value!r} km/h is not a number; allowed range "
-                             f"(0, {sp.max * 3.6:g}] km/h") from None
-    if not (math.isfinite(x) and sp.min * 3.6 < x <= sp.max * 3.6):   # in the unit typed
-        raise ParameterError(f"speed = {x!r} km/h is outside its allowed range "
-                             f"(0, {sp.max * 3.6:g}] km/h")
+        raise ParameterError(
+            f"speed = {value!r} km/h is not a number; allowed range (0, {sp.max * 3.6:g}] km/h"
+        ) from None
+    if not (math.isfinite(x) and sp.min * 3.6 < x <= sp.max * 3.6):  # in the unit typed
+        raise ParameterError(
+            f"speed = {x!r} km/h is outside its allowed range (0, {sp.max * 3.6:g}] km/h"
+        )
     return x
 
 
 def unknown_name_message(kind: str, name: str, valid: Iterable[str]) -> str:
     """'unknown <kind> NAME; did you mean X? valid: ...'."""
-    import difflib
 
     valid = list(valid)
 
@@ -351,8 +504,10 @@ def unknown_name_message(kind: str, name: str, valid: Iterable[str]) -> str:
     close = [v for v in valid if fold(v) == fold(name)][:1]
     if not close:
         lowered = {v.lower(): v for v in valid}
-        close = [lowered[c] for c in
-                 difflib.get_close_matches(name.lower(), list(lowered), n=1, cutoff=0.5)]
+        close = [
+            lowered[c]
+            for c in difflib.get_close_matches(name.lower(), list(lowered), n=1, cutoff=0.5)
+        ]
     hint = f"; did you mean {close[0]}?" if close else ""
     return f"unknown {kind} {name!r}{hint} (valid: {', '.join(valid)})"
 
@@ -375,8 +530,12 @@ def car_parameters(overrides: Mapping[str, object] | None = None, **kw: object) 
 
 
 #: The links acting on each body (a stiffness and damping sum divides by its mass).
-_BODY_LINKS = {"M_h": ("K_p", "C_p"), "M_b": ("K_p", "C_p", "K_c", "C_c"),
-               "M_s": ("K_c", "C_c", "K_s", "C_s"), "M_u": ("K_s", "C_s", "K_t")}
+_BODY_LINKS = {
+    "M_h": ("K_p", "C_p"),
+    "M_b": ("K_p", "C_p", "K_c", "C_c"),
+    "M_s": ("K_c", "C_c", "K_s", "C_s"),
+    "M_u": ("K_s", "C_s", "K_t"),
+}
 
 
 def check_combination(values: Mapping[str, float]) -> None:
@@ -389,18 +548,20 @@ def check_combination(values: Mapping[str, float]) -> None:
     """
     for mass, links in _BODY_LINKS.items():
         m = values[mass]
-        load = max(sum(values[k] for k in links), 1.0)     # 1.0: the actuator's 1 N / mass
+        load = max(sum(values[k] for k in links), 1.0)  # 1.0: the actuator's 1 N / mass
         if not math.isfinite(load / m):
             raise ParameterError(
                 f"{mass} = {m!r} kg is too small: the equations of motion overflow "
-                f"(({' + '.join(links)}) / {mass} = {load:g} / {m!r} is not a finite number)")
+                f"(({' + '.join(links)}) / {mass} = {load:g} / {m!r} is not a finite number)"
+            )
     delta = static_tire_deflection(values)
     if not math.isfinite(delta):
         total = sum(values[m] for m in _BODY_LINKS)
         raise ParameterError(
             f"K_t = {values['K_t']!r} N/m is too soft: the static tire deflection "
             f"(M_h + M_b + M_s + M_u) g / K_t = {total:g} kg * g / {values['K_t']!r} N/m "
-            f"overflows")
+            f"overflows"
+        )
 
 
 def static_tire_deflection(params: Mapping[str, float]) -> float:
@@ -420,6 +581,9 @@ def parse_assignment(text: str) -> tuple[str, float]:
             return name, law_code(value.strip())
         return name, _CONTROLLER_BY_NAME[name].check(value.strip())
     if name not in _CAR_BY_NAME:
-        raise ParameterError(unknown_name_message(   # the car's first: most --param are
-            "car parameter", name, (*CAR_PARAMETER_NAMES, *CONTROLLER_PARAMETER_NAMES)))
+        raise ParameterError(
+            unknown_name_message(  # the car's first: most --param are
+                "car parameter", name, (*CAR_PARAMETER_NAMES, *CONTROLLER_PARAMETER_NAMES)
+            )
+        )
     return name, car_spec(name).check(value.strip())

@@ -45,14 +45,22 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
 from . import iso8608
-from .parameters import (ISO8608_PARAMETERS, PROFILES, SETTLE_TIME, ParameterError,
-                         check_speed_kmh, road_spec)
+from .parameters import (
+    ISO8608_PARAMETERS,
+    PROFILES,
+    ROAD_PARAMETERS,
+    SETTLE_TIME,
+    ParameterError,
+    check_speed_kmh,
+    profile_code,
+    road_spec,
+)
 
 #: Snap tolerance at breakpoints [s].
 SNAP = 1.0e-9
@@ -91,7 +99,8 @@ class RoadSpec:
     def __post_init__(self):
         if self.profile not in PROFILES:
             raise ParameterError(
-                f"road profile {self.profile!r} is unknown; allowed: {', '.join(PROFILES)}")
+                f"road profile {self.profile!r} is unknown; allowed: {', '.join(PROFILES)}"
+            )
         for name in ("height", "length", "speed", "distance"):
             object.__setattr__(self, name, road_spec(name).check(getattr(self, name)))
         rough = self.roughness
@@ -103,14 +112,19 @@ class RoadSpec:
         if not self.n_min < self.n_max:
             raise ParameterError(
                 f"n_max = {self.n_max!r} cycles/m is outside its allowed range (n_min = "
-                f"{self.n_min:g}, 100] cycles/m")
+                f"{self.n_min:g}, 100] cycles/m"
+            )
         # (the default never rounds to 0: the FMU checks ramp > 0 for every profile)
-        ramp = (max(self.length / 4.0, 5e-324) if self.ramp is None
-                else road_spec("ramp").check(self.ramp))
+        ramp = (
+            max(self.length / 4.0, 5e-324)
+            if self.ramp is None
+            else road_spec("ramp").check(self.ramp)
+        )
         if self.profile == "trapezoid" and ramp > self.length / 2.0 * (1 + 1e-12):
             raise ParameterError(
                 f"ramp = {ramp!r} m is outside its allowed range (0, length/2 = "
-                f"{self.length / 2.0:g}] m for the trapezoid")
+                f"{self.length / 2.0:g}] m for the trapezoid"
+            )
         object.__setattr__(self, "ramp", ramp)
         self._check_durations()
 
@@ -119,35 +133,36 @@ class RoadSpec:
         v = self.speed
         spans = [] if self.profile == "step" else [("length", self.length)]
         if self.profile == "trapezoid":
-            assert self.ramp is not None     # set by __post_init__
+            assert self.ramp is not None  # set by __post_init__
             spans.append(("ramp", self.ramp))
         if not math.isfinite(self.default_stop_time):
             raise ParameterError(
                 f"speed = {v!r} m/s is too low for distance = {self.distance!r} m and length = "
                 f"{self.length!r} m: the wheel would take {self.t_leave!r} s to pass the profile, "
-                f"not a finite time")
+                f"not a finite time"
+            )
         for what, span in spans:
             if not span / v >= MIN_DURATION:
                 raise ParameterError(
                     f"the wheel crosses the {self.profile}'s {what} ({span!r} m) in "
                     f"{span / v:.3g} s at speed = {v!r} m/s; it must take at least "
-                    f"{MIN_DURATION:g} s (a longer profile or a lower speed)")
+                    f"{MIN_DURATION:g} s (a longer profile or a lower speed)"
+                )
 
     @classmethod
-    def from_kmh(cls, speed_kmh: float, **kw) -> "RoadSpec":
+    def from_kmh(cls, speed_kmh: float, **kw) -> RoadSpec:
         return cls(speed=check_speed_kmh(speed_kmh) / 3.6, **kw)
 
     @property
     def speed_kmh(self) -> float:
         return self.speed * 3.6
 
-    def wave_table(self) -> "iso8608.WaveTable":
+    def wave_table(self) -> iso8608.WaveTable:
         """The ISO 8608 cosine waves of this spec (see qcfmu.core.iso8608)."""
         return iso8608.wave_table(self.roughness, self.seed, self.waves, self.n_min, self.n_max)
 
     def fmu_parameters(self) -> dict:
         """RoadProfile.fmu's parameters {name: value} for this spec (for any master)."""
-        from .parameters import ROAD_PARAMETERS, profile_code
 
         out = {"profile": profile_code(self.profile)}
         out.update({p.name: getattr(self, p.name) for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)})
@@ -192,19 +207,26 @@ def pieces(spec: RoadSpec) -> list[Piece]:
     t1 = t0 + L / v
     if spec.profile == "iso8608":
         tab = spec.wave_table()
-        k = 2.0 * math.pi * tab.n                       # wavenumbers [rad/m]
+        k = 2.0 * math.pi * tab.n  # wavenumbers [rad/m]
         s0 = float(np.sum(tab.amplitude * np.cos(tab.phase)))
         s_end = float(np.sum(tab.amplitude * np.cos(k * L + tab.phase)))
-        sines = tuple(zip(tab.amplitude.tolist(), (k * v).tolist(),
-                          (tab.phase + 0.5 * math.pi).tolist()))
-        return [Piece(-inf, t0, (0.0,)), Piece(t0, t1, (-s0,), sines),
-                Piece(t1, inf, (s_end - s0,))]
+        sines = tuple(
+            zip(tab.amplitude.tolist(), (k * v).tolist(), (tab.phase + 0.5 * math.pi).tolist())
+        )
+        return [
+            Piece(-inf, t0, (0.0,)),
+            Piece(t0, t1, (-s0,), sines),
+            Piece(t1, inf, (s_end - s0,)),
+        ]
     if spec.profile in ("bump", "pothole"):
         amp = h if spec.profile == "bump" else -h
-        return [Piece(-inf, t0, (0.0,)), Piece(t0, t1, (), ((amp, math.pi * v / L, 0.0),)),
-                Piece(t1, inf, (0.0,))]
+        return [
+            Piece(-inf, t0, (0.0,)),
+            Piece(t0, t1, (), ((amp, math.pi * v / L, 0.0),)),
+            Piece(t1, inf, (0.0,)),
+        ]
     # trapezoid
-    assert spec.ramp is not None     # set by RoadSpec.__post_init__
+    assert spec.ramp is not None  # set by RoadSpec.__post_init__
     tr = spec.ramp / v
     ta, tb = t0 + tr, t1 - tr
     out = [Piece(-inf, t0, (0.0,)), Piece(t0, ta, (0.0, h / tr))]
@@ -314,7 +336,9 @@ class Road:
         self._last = (i, tau, e, 0)
         return e
 
-    def evaluate(self, t: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(
+        self, t: Sequence[float] | np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorised (z_y, z_y', z_y'') at the times t [s]."""
         t = np.asarray(t, dtype=float)
         idx = np.searchsorted(self.starts, t + SNAP, side="right") - 1
@@ -325,7 +349,7 @@ class Road:
                 continue
             tau = t[m] - p.start if p.start > -math.inf else np.zeros(m.sum())
             for k, ck in enumerate(p.poly):
-                z[m] += ck * tau ** k
+                z[m] += ck * tau**k
                 if k >= 1:
                     v[m] += k * ck * tau ** (k - 1)
                 if k >= 2:
@@ -334,9 +358,9 @@ class Road:
             if arrays is not None:
                 amp, w, phi, aw, aw2 = arrays
                 where = np.nonzero(m)[0]
-                for j in range(0, where.size, 1024):   # bounded (1024 x waves) temporaries
-                    sel = where[j:j + 1024]
-                    arg = np.outer(tau[j:j + 1024], w) + phi
+                for j in range(0, where.size, 1024):  # bounded (1024 x waves) temporaries
+                    sel = where[j : j + 1024]
+                    arg = np.outer(tau[j : j + 1024], w) + phi
                     s = np.sin(arg)
                     z[sel] += s @ amp
                     v[sel] += np.cos(arg) @ aw

@@ -24,9 +24,9 @@ Units: t [s], z [m], v [m/s], a [m/s^2].  Standard library only (bundled into th
 
 from __future__ import annotations
 
-ORDER = 3            #: degree of the polynomial through the last points
-JUMP_FACTOR = 64.0   #: a miss larger than this many third differences is a discontinuity
-_FLOOR = 1e-13       #: [m] relative rounding floor of that test (times 1 + |z|)
+ORDER = 3  #: degree of the polynomial through the last points
+JUMP_FACTOR = 64.0  #: a miss larger than this many third differences is a discontinuity
+_FLOOR = 1e-13  #: [m] relative rounding floor of that test (times 1 + |z|)
 
 
 class RoadEstimate:
@@ -67,7 +67,7 @@ class RoadEstimate:
         n = len(ts)
         if n < 2:
             return 0.0, 0.0
-        d = _divided(ts, zs)        # d[j]: the j-th divided difference ending at the newest point
+        d = _divided(ts, zs)  # d[j]: the j-th divided difference ending at the newest point
         e1 = ts[-1] - ts[-2]
         v, a = d[1], 0.0
         if n >= 3:
@@ -107,4 +107,4 @@ def _span(ts: list[float]) -> float:
     if len(ts) < 4:
         return 0.0
     h = ts[-1] - ts[-2]
-    return 6.0 * h ** 3
+    return 6.0 * h**3

@@ -50,20 +50,20 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
+from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
+from qcfmu.core.road import RoadSpec
 from qcfmu.cosim import scratch
+from qcfmu.cosim.system import CAR, CAR_FMU, CAR_OUTPUTS, CONNECTIONS, ROAD, ROAD_FMU
 from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE
 from qcfmu.fmu.teardown import pin_installed_pythonfmu
-from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
 from qcfmu.results import COLUMNS, Result
-from qcfmu.core.road import RoadSpec
-from qcfmu.cosim.system import CAR, CAR_FMU, CAR_OUTPUTS, CONNECTIONS, ROAD, ROAD_FMU
 
-pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu.teardown)
+pin_installed_pythonfmu()  # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu.teardown)
 
 _NS = 1_000_000_000
 
@@ -73,13 +73,13 @@ class LibcosimError(RuntimeError):
 
 
 def _lib():
-    from libcosimpy._internal import libcosimc
+    from libcosimpy._internal import libcosimc  # heavy: libcosimpy
 
     return libcosimc()
 
 
 def last_error() -> str:
-    from libcosimpy._internal import get_last_error_message
+    from libcosimpy._internal import get_last_error_message  # heavy: libcosimpy
 
     try:
         return get_last_error_message() or "no message"
@@ -89,7 +89,7 @@ def last_error() -> str:
 
 def quiet_logging() -> None:
     """libcosim logs every warning to stderr by default; keep errors only."""
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # heavy: libcosimpy
 
     log_output_level(CosimLogLevel.ERROR)
 
@@ -100,8 +100,10 @@ def to_nanoseconds(seconds: float, what: str) -> int:
         raise ValueError(f"{what} = {seconds!r} s is outside its allowed range (0, inf) s")
     ns = round(seconds * _NS)
     if ns < 1 or abs(ns - seconds * _NS) > 1e-6 * max(1.0, abs(ns)):
-        raise ValueError(f"{what} = {seconds!r} s is not a whole number of nanoseconds; "
-                         f"libcosim counts time in integer ns (allowed: multiples of 1e-9 s)")
+        raise ValueError(
+            f"{what} = {seconds!r} s is not a whole number of nanoseconds; "
+            f"libcosim counts time in integer ns (allowed: multiples of 1e-9 s)"
+        )
     return ns
 
 
@@ -114,9 +116,16 @@ def real_samples(observer, slave: int, vr: int, n: int):
     """
     f = _lib().cosim_observer_slave_get_real_samples
     f.restype = ctypes.c_int64
-    f.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint32, ctypes.c_int64, ctypes.c_size_t,
-                  ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int64),
-                  ctypes.POINTER(ctypes.c_int64)]
+    f.argtypes = [
+        ctypes.c_void_p,
+        ctypes.c_int,
+        ctypes.c_uint32,
+        ctypes.c_int64,
+        ctypes.c_size_t,
+        ctypes.POINTER(ctypes.c_double),
+        ctypes.POINTER(ctypes.c_int64),
+        ctypes.POINTER(ctypes.c_int64),
+    ]
     values = (ctypes.c_double * n)()
     steps = (ctypes.c_int64 * n)()
     times = (ctypes.c_int64 * n)()
@@ -124,17 +133,28 @@ def real_samples(observer, slave: int, vr: int, n: int):
     got = f(ptr, slave, vr, 0, n, values, steps, times)
     if got < 0:
         raise LibcosimError(f"reading samples of variable {vr} of slave {slave}: {last_error()}")
-    return (np.frombuffer(times, dtype=np.int64)[:got].copy(),
-            np.frombuffer(steps, dtype=np.int64)[:got].copy(),
-            np.frombuffer(values, dtype=np.float64)[:got].copy())
+    return (
+        np.frombuffer(times, dtype=np.int64)[:got].copy(),
+        np.frombuffer(steps, dtype=np.int64)[:got].copy(),
+        np.frombuffer(values, dtype=np.float64)[:got].copy(),
+    )
 
 
 def variable_refs(execution, slave: int) -> dict[str, int]:
     return {v.name.decode(): v.reference for v in execution.slave_variables(slave)}
 
 
-def record(execution, observer, car: int, road: int, n_steps: int, h_ns: int, every: int = 1,
-           t_start: float = 0.0, meta: dict | None = None) -> Result:
+def record(
+    execution,
+    observer,
+    car: int,
+    road: int,
+    n_steps: int,
+    h_ns: int,
+    every: int = 1,
+    t_start: float = 0.0,
+    meta: dict | None = None,
+) -> Result:
     """Collect a finished run's samples (observer started on every output) into a Result."""
     cv, rv = variable_refs(execution, car), variable_refs(execution, road)
     n = n_steps + 1
@@ -143,29 +163,37 @@ def record(execution, observer, car: int, road: int, n_steps: int, h_ns: int, ev
     for name in CAR_OUTPUTS:
         t, steps, vals = real_samples(observer, car, cv[name], n)
         if len(vals) != n:
-            raise LibcosimError(f"libcosim observer returned {len(vals)} samples of car.{name}, "
-                                f"expected {n}")
+            raise LibcosimError(
+                f"libcosim observer returned {len(vals)} samples of car.{name}, expected {n}"
+            )
         sig[name] = vals
         times = t
     for out, inp in CONNECTIONS:
         t, steps, vals = real_samples(observer, road, rv[out], n)
         if len(vals) != n:
-            raise LibcosimError(f"libcosim observer returned {len(vals)} samples of road.{out}, "
-                                f"expected {n}")
+            raise LibcosimError(
+                f"libcosim observer returned {len(vals)} samples of road.{out}, expected {n}"
+            )
         sig[inp] = vals
     expected = np.arange(n, dtype=np.int64) * h_ns
     if not np.array_equal(times - times[0], expected):
         raise LibcosimError("libcosim observer time points are not the fixed step grid")
     sel = slice(None, None, every)
     time = t_start + (h_ns / _NS) * every * np.arange(len(range(0, n, every)))
-    return Result(time=time, signals={c: sig[c][sel].copy() for c in COLUMNS},
-                  meta={"source": "libcosim", "comm_step": h_ns / _NS,
-                        "feedthrough": "left-hand: read after doStep, before the new inputs",
-                        **(meta or {})})
+    return Result(
+        time=time,
+        signals={c: sig[c][sel].copy() for c in COLUMNS},
+        meta={
+            "source": "libcosim",
+            "comm_step": h_ns / _NS,
+            "feedthrough": "left-hand: read after doStep, before the new inputs",
+            **(meta or {}),
+        },
+    )
 
 
 def start_observing(observer, execution, car: int, road: int) -> None:
-    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimEnums import CosimVariableType  # heavy: libcosimpy
 
     cv, rv = variable_refs(execution, car), variable_refs(execution, road)
     for name in CAR_OUTPUTS:
@@ -181,22 +209,30 @@ def run_to(execution, stop_ns: int) -> None:
     ok = execution.simulate_until(stop_ns)
     status = execution.status()
     if not ok or status.error_code != 0 or status.current_time != stop_ns:
-        raise LibcosimError(f"libcosim simulation stopped at t = {status.current_time / _NS:g} s "
-                            f"(target {stop_ns / _NS:g} s): {last_error()}")
+        raise LibcosimError(
+            f"libcosim simulation stopped at t = {status.current_time / _NS:g} s "
+            f"(target {stop_ns / _NS:g} s): {last_error()}"
+        )
 
 
-def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
-             stop_time: float | None = None, comm_step: float = DEFAULT_STEP,
-             output_every: int = 1, F_act: float = 0.0,
-             car_fmu: str | Path | None = None, road_fmu: str | Path | None = None) -> Result:
+def simulate(
+    road: RoadSpec,
+    params: Mapping[str, float] | None = None,
+    stop_time: float | None = None,
+    comm_step: float = DEFAULT_STEP,
+    output_every: int = 1,
+    F_act: float = 0.0,
+    car_fmu: str | Path | None = None,
+    road_fmu: str | Path | None = None,
+) -> Result:
     """Co-simulate ``road`` -> car in libcosim from 0 to ``stop_time`` [s].
 
     Same arguments and Result columns as :func:`qcfmu.cosim.master.simulate` (start
     time 0).  ``comm_step`` must be a whole number of nanoseconds.
     """
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
+    from libcosimpy.CosimExecution import CosimExecution  # heavy: libcosimpy
+    from libcosimpy.CosimObserver import CosimObserver  # heavy: libcosimpy
+    from libcosimpy.CosimSlave import CosimLocalSlave  # heavy: libcosimpy
 
     p = car_parameters(params)
     h_ns = to_nanoseconds(comm_step, "communication step")
@@ -213,10 +249,11 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
     road_path = Path(road_fmu if road_fmu is not None else ROAD_FMU)
     for path in (car_path, road_path):
         if not path.is_file():
-            raise FileNotFoundError(f"FMU file {str(path)!r} does not exist (run `qcfmu build` "
-                                    f"or python build_fmu.py)")
+            raise FileNotFoundError(
+                f"FMU file {str(path)!r} does not exist (run `qcfmu build` or python build_fmu.py)"
+            )
     quiet_logging()
-    with scratch.redirect():       # libcosim unpacks the FMUs into $TMPDIR
+    with scratch.redirect():  # libcosim unpacks the FMUs into $TMPDIR
         execution = CosimExecution.from_step_size(h_ns)
         car = execution.add_local_slave(CosimLocalSlave(str(car_path.resolve()), CAR.name))
         rd = execution.add_local_slave(CosimLocalSlave(str(road_path.resolve()), ROAD.name))
@@ -225,9 +262,11 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
     cv, rv = variable_refs(execution, car), variable_refs(execution, rd)
     car_kinds = {v.name: v.kind for v in QUARTER_CAR}
     for name, value in p.items():
-        ok = (execution.integer_initial_value(car, cv[name], int(value))
-              if car_kinds[name] == "Integer" else
-              execution.real_initial_value(car, cv[name], float(value)))
+        ok = (
+            execution.integer_initial_value(car, cv[name], int(value))
+            if car_kinds[name] == "Integer"
+            else execution.real_initial_value(car, cv[name], float(value))
+        )
         if not ok:
             raise LibcosimError(f"setting car.{name} = {value!r}: {last_error()}")
     if F_act:
@@ -235,9 +274,11 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
             raise LibcosimError(f"setting car.F_act = {F_act!r}: {last_error()}")
     kinds = {v.name: v.kind for v in ROAD_PROFILE}
     for name, value in road.fmu_parameters().items():
-        ok = (execution.integer_initial_value(rd, rv[name], int(value))
-              if kinds[name] == "Integer" else
-              execution.real_initial_value(rd, rv[name], float(value)))
+        ok = (
+            execution.integer_initial_value(rd, rv[name], int(value))
+            if kinds[name] == "Integer"
+            else execution.real_initial_value(rd, rv[name], float(value))
+        )
         if not ok:
             raise LibcosimError(f"setting road.{name} = {value!r}: {last_error()}")
     for out, inp in CONNECTIONS:
@@ -247,8 +288,16 @@ def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
     execution.add_observer(observer)
     start_observing(observer, execution, car, rd)
     run_to(execution, n_steps * h_ns)
-    return record(execution, observer, car, rd, n_steps, h_ns, output_every,
-                  meta={"road": road, "params": dict(p), "engine": "libcosim"})
+    return record(
+        execution,
+        observer,
+        car,
+        rd,
+        n_steps,
+        h_ns,
+        output_every,
+        meta={"road": road, "params": dict(p), "engine": "libcosim"},
+    )
 
 
 class Runner:
@@ -261,7 +310,14 @@ class Runner:
     def __init__(self, car_fmu: str | Path | None = None, road_fmu: str | Path | None = None):
         self.car_fmu, self.road_fmu = car_fmu, road_fmu
 
-    def run(self, road: RoadSpec, params: Mapping[str, float] | None = None,
-            stop_time: float | None = None, comm_step: float = DEFAULT_STEP, **kw) -> Result:
-        return simulate(road, params, stop_time, comm_step, car_fmu=self.car_fmu,
-                        road_fmu=self.road_fmu, **kw)
+    def run(
+        self,
+        road: RoadSpec,
+        params: Mapping[str, float] | None = None,
+        stop_time: float | None = None,
+        comm_step: float = DEFAULT_STEP,
+        **kw,
+    ) -> Result:
+        return simulate(
+            road, params, stop_time, comm_step, car_fmu=self.car_fmu, road_fmu=self.road_fmu, **kw
+        )

@@ -28,27 +28,42 @@ import itertools
 import math
 import signal
 import threading
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 from fmpy import read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference,
-                       fmi2True)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Real,
+    fmi2True,
+    fmi2ValueReference,
+)
 
-from qcfmu.cosim import scratch
-from qcfmu.fmu.teardown import pin_installed_pythonfmu
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters, unknown_name_message
-from qcfmu.results import COLUMNS, Result, check_rows
 from qcfmu.core.road import SNAP, RoadSpec
-from qcfmu.cosim.system import (CAR, CAR_FMU, CAR_INPUTS, CAR_OUTPUTS, CONNECTIONS, ROAD, ROAD_FMU,
-                                 ROAD_OUTPUTS)
+from qcfmu.cosim import scratch
+from qcfmu.cosim.system import (
+    CAR,
+    CAR_FMU,
+    CAR_INPUTS,
+    CAR_OUTPUTS,
+    CONNECTIONS,
+    ROAD,
+    ROAD_FMU,
+    ROAD_OUTPUTS,
+)
+from qcfmu.fmu.teardown import pin_installed_pythonfmu
+from qcfmu.results import COLUMNS, Result, check_rows
 
-pin_installed_pythonfmu()   # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu.teardown)
+pin_installed_pythonfmu()  # before any FMU's bundled copy of pythonfmu (see qcfmu.fmu.teardown)
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
-_ROAD_COLUMNS = tuple(inp for _, inp in CONNECTIONS)    # the car's connected inputs
+_ROAD_COLUMNS = tuple(inp for _, inp in CONNECTIONS)  # the car's connected inputs
 assert set(COLUMNS) == {*CAR_OUTPUTS, *_ROAD_COLUMNS}, "results.COLUMNS != the system's signals"
 # The hot loop copies road outputs 0..2 to car inputs 0..2 by position:
 assert CONNECTIONS == tuple(zip(ROAD_OUTPUTS[:3], CAR_INPUTS[:3])), "connections by position"
@@ -86,23 +101,28 @@ class _Instance:
 
     def __init__(self, path: Path, name: str):
         if not Path(path).is_file():
-            raise FileNotFoundError(f"FMU file {str(path)!r} does not exist (run `qcfmu build` "
-                                    f"or python build_fmu.py)")
+            raise FileNotFoundError(
+                f"FMU file {str(path)!r} does not exist (run `qcfmu build` or python build_fmu.py)"
+            )
         self.path = Path(path)
         try:
             self.md = read_model_description(str(path))
         except Exception as exc:  # not a zip, no modelDescription.xml, bad XML, ...
-            raise ValueError(f"FMU file {str(path)!r} is not a usable FMU "
-                             f"({type(exc).__name__}: {exc})") from None
+            raise ValueError(
+                f"FMU file {str(path)!r} is not a usable FMU ({type(exc).__name__}: {exc})"
+            ) from None
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
         self.unzipdir = scratch.extract(path)
         self.messages: list[str] = []
         self.name = name
         try:
-            self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                                   modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                   instanceName=f"{name}#{next(_instance_counter)}")
+            self.slave = FMU2Slave(
+                guid=self.md.guid,
+                unzipDirectory=self.unzipdir,
+                modelIdentifier=self.md.coSimulation.modelIdentifier,
+                instanceName=f"{name}#{next(_instance_counter)}",
+            )
             self._callbacks = self._make_callbacks()
         except BaseException:
             scratch.remove(self.unzipdir)
@@ -133,10 +153,12 @@ class _Instance:
         _LOG_ROUTES[self.slave.instanceName] = self.messages
         cb = fmi2CallbackFunctions()
         cb.logger = _LOGGER
-        from fmpy import calloc, free
+        from fmpy import calloc, free  # heavy: fmpy
+
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        from fmpy.logging import addLoggerProxy
+        from fmpy.logging import addLoggerProxy  # heavy: fmpy
+
         addLoggerProxy(ctypes.byref(cb))
         return cb
 
@@ -153,7 +175,7 @@ class _Instance:
 
     def call(self, call: str, *args):
         """Run a high-level fmpy call, turning fmpy's exception into FmuError."""
-        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi1 import FMICallException  # heavy: fmpy
 
         self.messages.clear()
         try:
@@ -193,14 +215,18 @@ class Session:
         except BaseException:
             self.car.close()
             raise
-        for inst, kind, needed in ((self.car, "QuarterCar", (*CAR_INPUTS, *CAR_OUTPUTS)),
-                                   (self.road, "RoadProfile", ROAD_OUTPUTS)):
+        for inst, kind, needed in (
+            (self.car, "QuarterCar", (*CAR_INPUTS, *CAR_OUTPUTS)),
+            (self.road, "RoadProfile", ROAD_OUTPUTS),
+        ):
             missing = [n for n in needed if n not in inst.vr]
             if missing:
                 self.close()
-                raise ValueError(f"FMU file {str(inst.path)!r} (model "
-                                 f"{inst.md.coSimulation.modelIdentifier}) is not a {kind} FMU: "
-                                 f"it has no variable {missing[0]!r}")
+                raise ValueError(
+                    f"FMU file {str(inst.path)!r} (model "
+                    f"{inst.md.coSimulation.modelIdentifier}) is not a {kind} FMU: "
+                    f"it has no variable {missing[0]!r}"
+                )
         self._used = False
         self._lock = threading.Lock()
 
@@ -214,10 +240,17 @@ class Session:
     def __exit__(self, *exc):
         self.close()
 
-    def run(self, road: RoadSpec, params: Mapping[str, float] | None = None,
-            stop_time: float | None = None, comm_step: float = DEFAULT_STEP,
-            start_time: float = 0.0, output_every: int = 1,
-            F_act: float = 0.0, progress=None) -> Result:
+    def run(
+        self,
+        road: RoadSpec,
+        params: Mapping[str, float] | None = None,
+        stop_time: float | None = None,
+        comm_step: float = DEFAULT_STEP,
+        start_time: float = 0.0,
+        output_every: int = 1,
+        F_act: float = 0.0,
+        progress=None,
+    ) -> Result:
         """Co-simulate ``road`` from ``start_time`` to ``stop_time`` [s].
 
         Returns a Result on the grid t_start + k * comm_step * output_every with
@@ -228,8 +261,9 @@ class Session:
             raise TypeError(f"road must be a qcfmu.core.road.RoadSpec, not {type(road).__name__}")
         p = car_parameters(params)
         if not (isinstance(start_time, (int, float)) and math.isfinite(start_time)):
-            raise ValueError(f"start time = {start_time!r} s is outside its allowed range: a "
-                             f"finite time")
+            raise ValueError(
+                f"start time = {start_time!r} s is outside its allowed range: a finite time"
+            )
         try:
             F_act = float(F_act)
         except (TypeError, ValueError):
@@ -237,20 +271,34 @@ class Session:
         if not math.isfinite(F_act):
             raise ValueError(f"F_act = {F_act!r} N is outside its allowed range: a finite force")
         if not (isinstance(comm_step, (int, float)) and math.isfinite(comm_step) and comm_step > 0):
-            raise ValueError(f"communication step = {comm_step!r} s is outside its allowed "
-                             f"range (0, inf) s")
+            raise ValueError(
+                f"communication step = {comm_step!r} s is outside its allowed range (0, inf) s"
+            )
         stop = road.default_stop_time if stop_time is None else float(stop_time)
         if not (math.isfinite(stop) and stop > start_time):
-            raise ValueError(f"stop time = {stop!r} s must be finite and > start time "
-                             f"{start_time:g} s")
+            raise ValueError(
+                f"stop time = {stop!r} s must be finite and > start time {start_time:g} s"
+            )
         if not (isinstance(output_every, int) and output_every >= 1):
             raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
         n_steps = int(math.floor((stop - start_time) / comm_step + 1e-9))
-        check_rows(n_steps // output_every + 1, f"stop time {stop:g} s, communication step "
-                   f"{comm_step:g} s, output every {output_every} step(s)")
+        check_rows(
+            n_steps // output_every + 1,
+            f"stop time {stop:g} s, communication step "
+            f"{comm_step:g} s, output every {output_every} step(s)",
+        )
         with self._lock, _deferred_interrupts() as pending:
-            return self._run(road, p, start_time, comm_step, n_steps, output_every, float(F_act),
-                             pending, progress)
+            return self._run(
+                road,
+                p,
+                start_time,
+                comm_step,
+                n_steps,
+                output_every,
+                float(F_act),
+                pending,
+                progress,
+            )
 
     def _initialise(self, road: RoadSpec, p: Mapping[str, float], start_time: float):
         car, rd = self.car, self.road
@@ -259,14 +307,13 @@ class Session:
             rd.call("reset")
         self._used = True
         car.set_values(p)
-        rd.set_values(road.fmu_parameters())   # profile code + every road parameter, by name
+        rd.set_values(road.fmu_parameters())  # profile code + every road parameter, by name
         for inst in (car, rd):
             inst.call("setupExperiment", None, start_time)
             inst.call("enterInitializationMode")
             inst.call("exitInitializationMode")
 
-    def _run(self, road, p, t_start, h, n_steps, every, F_act, pending=(),
-             progress=None) -> Result:
+    def _run(self, road, p, t_start, h, n_steps, every, F_act, pending=(), progress=None) -> Result:
         self._initialise(road, p, t_start)
         car, rd = self.car, self.road
         road_vr = rd.refs(ROAD_OUTPUTS)
@@ -334,8 +381,11 @@ class Session:
         names = (*CAR_OUTPUTS, *_ROAD_COLUMNS)
         sig = {n: table[:, i].copy() for i, n in enumerate(names)}
         sig = {c: sig[c] for c in COLUMNS}
-        return Result(time=time, signals=sig,
-                      meta={"source": "cosim", "road": road, "params": dict(p), "comm_step": h})
+        return Result(
+            time=time,
+            signals=sig,
+            meta={"source": "cosim", "road": road, "params": dict(p), "comm_step": h},
+        )
 
 
 @contextlib.contextmanager
@@ -381,8 +431,13 @@ def session(car_fmu: str | Path = CAR_FMU, road_fmu: str | Path = ROAD_FMU) -> S
     return s
 
 
-def simulate(road: RoadSpec, params: Mapping[str, float] | None = None,
-             stop_time: float | None = None, comm_step: float = DEFAULT_STEP, **kw) -> Result:
+def simulate(
+    road: RoadSpec,
+    params: Mapping[str, float] | None = None,
+    stop_time: float | None = None,
+    comm_step: float = DEFAULT_STEP,
+    **kw,
+) -> Result:
     """Co-simulate the two FMUs (the process-wide session) and return a Result."""
     car_fmu = kw.pop("car_fmu", CAR_FMU)
     road_fmu = kw.pop("road_fmu", ROAD_FMU)

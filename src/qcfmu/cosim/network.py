@@ -48,9 +48,18 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi2 import fmi2Real, fmi2True
 
+from qcfmu.core.parameters import (
+    CAR_PARAMETER_NAMES,
+    SEMI_ACTIVE_LAWS,
+    car_parameters,
+    controller_parameters,
+    law_name,
+    unknown_name_message,
+)
 from qcfmu.core.road import SNAP
 from qcfmu.cosim.master import FmuError, _Instance
-from qcfmu.results import Result, check_rows
+from qcfmu.cosim.system import QUARTER_CAR_CONTROLLED, fmu_path
+from qcfmu.results import COLUMNS, Result, check_rows
 
 #: Name of the output by which an FMU offers its next breakpoint [s].
 NEXT_BREAK = "next_break"
@@ -64,7 +73,8 @@ class AlgebraicLoopError(ValueError):
         super().__init__(
             "algebraic loop: " + " -> ".join(self.loop) + " (each output depends directly on "
             "the input before it, through the connections); this master does not iterate: "
-            "break the loop (e.g. connect a state instead of a direct-feedthrough output)")
+            "break the loop (e.g. connect a state instead of a direct-feedthrough output)"
+        )
 
 
 @dataclass
@@ -80,19 +90,26 @@ class Network:
     inputs: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
-def from_system(system, parameters: Mapping[str, Mapping[str, float | int]] | None = None,
-                fmus: Mapping[str, str | Path] | None = None,
-                inputs: Mapping[str, Mapping[str, float]] | None = None) -> Network:
+def from_system(
+    system,
+    parameters: Mapping[str, Mapping[str, float | int]] | None = None,
+    fmus: Mapping[str, str | Path] | None = None,
+    inputs: Mapping[str, Mapping[str, float]] | None = None,
+) -> Network:
     """A Network of a :class:`qcfmu.cosim.system.System` (FMU files: ``fmus`` or the
     package data's)."""
-    from qcfmu.cosim.system import fmu_path
 
     files = {c.name: Path((fmus or {}).get(c.name) or fmu_path(c)) for c in system.components}
-    conns = [(c.source_component, c.source, c.target_component, c.target)
-             for c in system.connections]
-    return Network(system.name, files, conns,
-                   {k: dict(v) for k, v in (parameters or {}).items()},
-                   {k: dict(v) for k, v in (inputs or {}).items()})
+    conns = [
+        (c.source_component, c.source, c.target_component, c.target) for c in system.connections
+    ]
+    return Network(
+        system.name,
+        files,
+        conns,
+        {k: dict(v) for k, v in (parameters or {}).items()},
+        {k: dict(v) for k, v in (inputs or {}).items()},
+    )
 
 
 class _Stage:
@@ -140,7 +157,6 @@ class Master:
         for v in inst.md.modelVariables:
             if v.name == var:
                 return v.causality
-        from qcfmu.core.parameters import unknown_name_message
         raise KeyError(unknown_name_message(f"variable of {comp}", var, inst.vr))
 
     def _check_connections(self):
@@ -148,15 +164,18 @@ class Master:
         for sc, so, tc, ti in self.network.connections:
             for comp in (sc, tc):
                 if comp not in self.inst:
-                    raise KeyError(f"connection {sc}.{so} -> {tc}.{ti}: no component {comp!r} "
-                                   f"(components: {', '.join(self.inst)})")
+                    raise KeyError(
+                        f"connection {sc}.{so} -> {tc}.{ti}: no component {comp!r} "
+                        f"(components: {', '.join(self.inst)})"
+                    )
             if self._causality(sc, so) != "output":
                 raise ValueError(f"connection {sc}.{so} -> {tc}.{ti}: {sc}.{so} is not an output")
             if self._causality(tc, ti) != "input":
                 raise ValueError(f"connection {sc}.{so} -> {tc}.{ti}: {tc}.{ti} is not an input")
             if (tc, ti) in seen:
-                raise ValueError(f"input {tc}.{ti} is connected twice (from {seen[(tc, ti)]} and "
-                                 f"{sc}.{so})")
+                raise ValueError(
+                    f"input {tc}.{ti} is connected twice (from {seen[(tc, ti)]} and {sc}.{so})"
+                )
             seen[(tc, ti)] = f"{sc}.{so}"
 
     def dependencies(self, comp: str) -> dict[str, list[str]]:
@@ -167,8 +186,9 @@ class Master:
         for u in md.outputs:
             deps = u.dependencies
             # FMI 2.0: no dependencies attribute = depends on every input.
-            out[u.variable.name] = inputs if deps is None else [
-                d.name for d in deps if d.causality == "input"]
+            out[u.variable.name] = (
+                inputs if deps is None else [d.name for d in deps if d.causality == "input"]
+            )
         return out
 
     def _plan(self) -> list[tuple[str, str, str, str]]:
@@ -185,7 +205,7 @@ class Master:
         color: dict[str, int] = {}
         stack_path: list[str] = []
 
-        def visit(node: str) -> int:      # longest path from any source to node
+        def visit(node: str) -> int:  # longest path from any source to node
             return depth[node]
 
         preds: dict[str, list[str]] = {}
@@ -200,7 +220,7 @@ class Master:
             for p in preds.get(node, ()):
                 c = color.get(p, WHITE)
                 if c == GREY:
-                    loop = stack_path[stack_path.index(p):][::-1]
+                    loop = stack_path[stack_path.index(p) :][::-1]
                     raise AlgebraicLoopError([*loop, loop[0]])
                 if c == WHITE:
                     dfs(p)
@@ -228,24 +248,33 @@ class Master:
             inst.call("enterInitializationMode")
             inst.call("exitInitializationMode")
 
-    def run(self, stop_time: float, comm_step: float, start_time: float = 0.0,
-            record: Mapping[str, str] | Sequence[str] = (), output_every: int = 1,
-            meta: dict | None = None) -> Result:
+    def run(
+        self,
+        stop_time: float,
+        comm_step: float,
+        start_time: float = 0.0,
+        record: Mapping[str, str] | Sequence[str] = (),
+        output_every: int = 1,
+        meta: dict | None = None,
+    ) -> Result:
         """Run from ``start_time`` to ``stop_time`` [s] on the grid start + k comm_step.
 
         ``record``: variables ``component.variable`` (a sequence: the column
         names are those strings) or {column: 'component.variable'}.
         """
-        for what, value in (("communication step", comm_step), ("start time", start_time),
-                            ("stop time", stop_time)):
+        for what, value in (
+            ("communication step", comm_step),
+            ("start time", start_time),
+            ("stop time", stop_time),
+        ):
             if not (isinstance(value, (int, float)) and math.isfinite(value)):
                 raise ValueError(f"{what} = {value!r} s is not a finite number")
         if not comm_step > 0:
-            raise ValueError(f"communication step = {comm_step!r} s is outside its allowed "
-                             f"range (0, inf) s")
+            raise ValueError(
+                f"communication step = {comm_step!r} s is outside its allowed range (0, inf) s"
+            )
         if not stop_time > start_time:
-            raise ValueError(f"stop time = {stop_time!r} s must be > start time "
-                             f"{start_time:g} s")
+            raise ValueError(f"stop time = {stop_time!r} s must be > start time {start_time:g} s")
         if not (isinstance(output_every, int) and output_every >= 1):
             raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
         rec = dict(record) if isinstance(record, Mapping) else {r: r for r in record}
@@ -253,13 +282,18 @@ class Master:
         for column, full in rec.items():
             comp, _, var = full.partition(".")
             if comp not in self.inst:
-                raise KeyError(f"recorded variable {full!r}: no component {comp!r} (components: "
-                               f"{', '.join(self.inst)})")
-            self._causality(comp, var)     # KeyError naming the variable if it does not exist
+                raise KeyError(
+                    f"recorded variable {full!r}: no component {comp!r} (components: "
+                    f"{', '.join(self.inst)})"
+                )
+            self._causality(comp, var)  # KeyError naming the variable if it does not exist
             targets[column] = (comp, var)
         n_steps = int(math.floor((stop_time - start_time) / comm_step + 1e-9))
-        check_rows(n_steps // output_every + 1, f"stop time {stop_time:g} s, communication "
-                   f"step {comm_step:g} s, output every {output_every} step(s)")
+        check_rows(
+            n_steps // output_every + 1,
+            f"stop time {stop_time:g} s, communication "
+            f"step {comm_step:g} s, output every {output_every} step(s)",
+        )
         self._initialise(start_time)
         return self._loop(start_time, comm_step, n_steps, output_every, targets, meta or {})
 
@@ -272,13 +306,18 @@ class Master:
         set_inputs: dict[str, list[str]] = {}
         start: dict[str, dict[str, float]] = {}
         for comp in {tc for _, _, tc, _ in net.connections} | set(net.inputs):
-            reals = [v for v in inst[comp].md.modelVariables
-                     if v.causality == "input" and v.type == "Real"]
+            reals = [
+                v
+                for v in inst[comp].md.modelVariables
+                if v.causality == "input" and v.type == "Real"
+            ]
             set_inputs[comp] = [v.name for v in sorted(reals, key=lambda v: v.valueReference)]
             start[comp] = {v.name: float(v.start or 0.0) for v in reals}
             start[comp].update(net.inputs.get(comp, {}))
-        in_buf = {c: (fmi2Real * len(ns))(*[float(start[c][n]) for n in ns])
-                  for c, ns in set_inputs.items()}
+        in_buf = {
+            c: (fmi2Real * len(ns))(*[float(start[c][n]) for n in ns])
+            for c, ns in set_inputs.items()
+        }
         in_vr = {c: inst[c].refs(ns) for c, ns in set_inputs.items()}
         # Stages: consecutive connections of one (rank-ordered) source/target pair.
         stages: list[_Stage] = []
@@ -287,8 +326,15 @@ class Master:
         def flush():
             if group:
                 sc, tc = group[0][0], group[0][2]
-                stages.append(_Stage(inst[sc], inst[tc], [g[1] for g in group],
-                                     [g[3] for g in group], set_inputs[tc]))
+                stages.append(
+                    _Stage(
+                        inst[sc],
+                        inst[tc],
+                        [g[1] for g in group],
+                        [g[3] for g in group],
+                        set_inputs[tc],
+                    )
+                )
                 stages[-1].tc = tc
                 group.clear()
 
@@ -298,9 +344,13 @@ class Master:
             group.append(conn)
         flush()
         # Breakpoint offers.
-        breakers = [c for c, i in inst.items() if NEXT_BREAK in i.vr
-                    and i.types.get(NEXT_BREAK) == "Real"
-                    and self._causality(c, NEXT_BREAK) == "output"]
+        breakers = [
+            c
+            for c, i in inst.items()
+            if NEXT_BREAK in i.vr
+            and i.types.get(NEXT_BREAK) == "Real"
+            and self._causality(c, NEXT_BREAK) == "output"
+        ]
         columns = list(targets)
         # The schedule of one communication point: a get per stage (with the source's
         # next_break), and each target's set as late as possible -- just before the first
@@ -312,8 +362,11 @@ class Master:
             if st.src.name in pending:
                 pending.remove(st.src.name)
                 ops.append(("set", st.src.name))
-            g = {"comp": st.src.name, "names": list(st.outs),
-                 "copy": [(st.tc, slot, k) for k, slot in enumerate(st.slots)]}
+            g = {
+                "comp": st.src.name,
+                "names": list(st.outs),
+                "copy": [(st.tc, slot, k) for k, slot in enumerate(st.slots)],
+            }
             gets.append(g)
             ops.append(("get", g))
             if st.tc not in pending:
@@ -333,8 +386,11 @@ class Master:
         for i, (kind, obj) in enumerate(ops):
             if kind == "get":
                 last_get[obj["comp"]] = i
-        fresh = {c: ops[i][1] for c, i in last_get.items()
-                 if not any(k == "set" and o == c for k, o in ops[i + 1:])}
+        fresh = {
+            c: ops[i][1]
+            for c, i in last_get.items()
+            if not any(k == "set" and o == c for k, o in ops[i + 1 :])
+        }
         from_input, from_get = {}, {}
         rec_comp: dict[str, list[tuple[int, str]]] = {}
         for j, col in enumerate(columns):
@@ -353,8 +409,10 @@ class Master:
             g["inst"], g["vr"], g["n"] = ins, ins.refs(g["names"]), len(g["names"])
             g["buf"] = (fmi2Real * g["n"])()
             g["nb"] = g["names"].index(NEXT_BREAK) if NEXT_BREAK in g["names"] else -1
-        rec_calls = [(inst[c], inst[c].refs([v for _, v in jv]), [j for j, _ in jv],
-                      (fmi2Real * len(jv))()) for c, jv in rec_comp.items()]
+        rec_calls = [
+            (inst[c], inst[c].refs([v for _, v in jv]), [j for j, _ in jv], (fmi2Real * len(jv))())
+            for c, jv in rec_comp.items()
+        ]
         rec_gets = [(j, g["buf"], g["names"].index(var)) for j, (g, var) in from_get.items()]
         n_rows = n_steps // every + 1
         table = np.empty((n_rows, len(columns)))
@@ -364,12 +422,34 @@ class Master:
             if kind == "get":
                 g = obj
                 copies = [(in_buf[tc], slot, k) for tc, slot, k in g["copy"]]
-                schedule.append((True, g["inst"], g["inst"]._getReal, g["inst"].c, g["vr"],
-                                 g["n"], g["buf"], copies, g["nb"]))
+                schedule.append(
+                    (
+                        True,
+                        g["inst"],
+                        g["inst"]._getReal,
+                        g["inst"].c,
+                        g["vr"],
+                        g["n"],
+                        g["buf"],
+                        copies,
+                        g["nb"],
+                    )
+                )
             else:
                 ins = inst[obj]
-                schedule.append((False, ins, ins._setReal, ins.c, in_vr[obj],
-                                 len(set_inputs[obj]), in_buf[obj], (), -1))
+                schedule.append(
+                    (
+                        False,
+                        ins,
+                        ins._setReal,
+                        ins.c,
+                        in_vr[obj],
+                        len(set_inputs[obj]),
+                        in_buf[obj],
+                        (),
+                        -1,
+                    )
+                )
         # Inputs of components no connection targets: set once.
         for comp, ns in set_inputs.items():
             if not any(s.tc == comp for s in stages):
@@ -422,16 +502,21 @@ class Master:
                 row += 1
         time = t_start + h * every * np.arange(n_rows)
         sig = {col: table[:, j].copy() for j, col in enumerate(columns)}
-        return Result(time=time, signals=sig,
-                      meta={"source": "cosim", "system": net.name, "comm_step": h, **meta})
+        return Result(
+            time=time,
+            signals=sig,
+            meta={"source": "cosim", "system": net.name, "comm_step": h, **meta},
+        )
 
 
 # -- SSP ---------------------------------------------------------------------------------------
 
-_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-       "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+_NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
 
 
 def read_ssp(path: str | Path, folder: str | Path) -> tuple[Network, tuple[float, float, float]]:
@@ -470,8 +555,9 @@ def read_ssp(path: str | Path, folder: str | Path) -> tuple[Network, tuple[float
                 if src is None:
                     continue
                 if src not in names:
-                    raise ValueError(f"{path}: component {name!r}: parameter set {src} is not "
-                                     f"in the archive")
+                    raise ValueError(
+                        f"{path}: component {name!r}: parameter set {src} is not in the archive"
+                    )
                 pset = ET.fromstring(zf.read(src))
                 for par in pset.iterfind("ssv:Parameters/ssv:Parameter", _NS):
                     for kind, cast in (("Real", float), ("Integer", int)):
@@ -479,23 +565,38 @@ def read_ssp(path: str | Path, folder: str | Path) -> tuple[Network, tuple[float
                         if el is not None:
                             values[par.get("name")] = cast(el.get("value"))
             params[name] = values
-        conns = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
-                  c.get("endConnector"))
-                 for c in system.iterfind("ssd:Connections/ssd:Connection", _NS)]
+        conns = [
+            (
+                c.get("startElement"),
+                c.get("startConnector"),
+                c.get("endElement"),
+                c.get("endConnector"),
+            )
+            for c in system.iterfind("ssd:Connections/ssd:Connection", _NS)
+        ]
         de = root.find("ssd:DefaultExperiment", _NS)
         if de is None:
             raise ValueError(f"{path}: SystemStructure.ssd has no DefaultExperiment")
         alg = de.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", _NS)
         if alg is None or de.get("stopTime") is None:
-            raise ValueError(f"{path}: the DefaultExperiment needs a stopTime and an "
-                             f"osp:FixedStepAlgorithm baseStepSize")
-        experiment = (float(de.get("startTime", "0")), float(de.get("stopTime")),
-                      float(alg.get("baseStepSize")))
+            raise ValueError(
+                f"{path}: the DefaultExperiment needs a stopTime and an "
+                f"osp:FixedStepAlgorithm baseStepSize"
+            )
+        experiment = (
+            float(de.get("startTime", "0")),
+            float(de.get("stopTime")),
+            float(alg.get("baseStepSize")),
+        )
     return Network(system.get("name") or path.stem, components, conns, params), experiment
 
 
-def run_ssp(path: str | Path, record: Sequence[str] | None = None,
-            stop_time: float | None = None, comm_step: float | None = None) -> Result:
+def run_ssp(
+    path: str | Path,
+    record: Sequence[str] | None = None,
+    stop_time: float | None = None,
+    comm_step: float | None = None,
+) -> Result:
     """Run an SSP archive with :class:`Master` over its DefaultExperiment.
 
     ``record``: ``component.variable`` names; default every output of every
@@ -507,11 +608,16 @@ def run_ssp(path: str | Path, record: Sequence[str] | None = None,
         master = Master(net)
         try:
             if record is None:
-                record = [f"{c}.{u.variable.name}" for c, i in master.inst.items()
-                          for u in i.md.outputs]
-            return master.run(stop if stop_time is None else stop_time,
-                              step if comm_step is None else comm_step, start, record,
-                              meta={"ssp": str(path)})
+                record = [
+                    f"{c}.{u.variable.name}" for c, i in master.inst.items() for u in i.md.outputs
+                ]
+            return master.run(
+                stop if stop_time is None else stop_time,
+                step if comm_step is None else comm_step,
+                start,
+                record,
+                meta={"ssp": str(path)},
+            )
         finally:
             master.close()
     finally:
@@ -528,16 +634,19 @@ CONTROL_COLUMNS = ("F_act", "damper_c", "power")
 def controller_values(controller: Mapping[str, float], car: Mapping[str, float]) -> dict:
     """The controller FMU's parameter values: its own and the car's (lqr-active's design
     model, under the car's names; the car's options such as tire_contact are not among them)."""
-    from qcfmu.core.parameters import CAR_PARAMETER_NAMES
 
     return {**controller, **{n: car[n] for n in CAR_PARAMETER_NAMES if n in car}}
 
 
-def simulate_controlled(road, params: Mapping[str, float] | None = None,
-                        controller: Mapping[str, object] | None = None,
-                        stop_time: float | None = None, comm_step: float = 1.0e-3,
-                        output_every: int = 1, fmus: Mapping[str, str | Path] | None = None
-                        ) -> Result:
+def simulate_controlled(
+    road,
+    params: Mapping[str, float] | None = None,
+    controller: Mapping[str, object] | None = None,
+    stop_time: float | None = None,
+    comm_step: float = 1.0e-3,
+    output_every: int = 1,
+    fmus: Mapping[str, str | Path] | None = None,
+) -> Result:
     """Co-simulate road -> car <-> controller (three FMUs) and return a Result with
     results.COLUMNS and F_act, damper_c, power.
 
@@ -546,22 +655,17 @@ def simulate_controlled(road, params: Mapping[str, float] | None = None,
     ``params`` sets it: the controlled damper is then the whole damper
     (docs/control.md).  The FMUs are loaded once per process per file set.
     """
-    from qcfmu.core.parameters import (
-        SEMI_ACTIVE_LAWS,
-        car_parameters,
-        controller_parameters,
-        law_name,
-    )
-    from qcfmu.cosim.system import QUARTER_CAR_CONTROLLED
-    from qcfmu.results import COLUMNS
 
     ctl = controller_parameters(controller)
     overrides = dict(params or {})
     if law_name(int(ctl["law"])) in SEMI_ACTIVE_LAWS:
         overrides.setdefault("C_s", 0.0)
     car = car_parameters(overrides)
-    net = from_system(QUARTER_CAR_CONTROLLED, {"car": car, "road": road.fmu_parameters(),
-                                               "controller": controller_values(ctl, car)}, fmus)
+    net = from_system(
+        QUARTER_CAR_CONTROLLED,
+        {"car": car, "road": road.fmu_parameters(), "controller": controller_values(ctl, car)},
+        fmus,
+    )
     key = tuple(sorted((k, str(Path(v).resolve())) for k, v in net.components.items()))
     m = _MASTERS.get(key)
     if m is None:
@@ -570,9 +674,23 @@ def simulate_controlled(road, params: Mapping[str, float] | None = None,
     stop = road.default_stop_time if stop_time is None else float(stop_time)
     record = {c: f"car.{c}" for c in COLUMNS}
     record.update({c: f"controller.{c}" for c in CONTROL_COLUMNS})
-    return m.run(stop, comm_step, 0.0, record, output_every,
-                 meta={"road": road, "params": car, "controller": ctl})
+    return m.run(
+        stop,
+        comm_step,
+        0.0,
+        record,
+        output_every,
+        meta={"road": road, "params": car, "controller": ctl},
+    )
 
 
-__all__ = ["AlgebraicLoopError", "FmuError", "Master", "Network", "from_system", "read_ssp",
-           "run_ssp", "simulate_controlled"]
+__all__ = [
+    "AlgebraicLoopError",
+    "FmuError",
+    "Master",
+    "Network",
+    "from_system",
+    "read_ssp",
+    "run_ssp",
+    "simulate_controlled",
+]

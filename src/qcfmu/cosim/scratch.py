@@ -31,7 +31,7 @@ _ROOT: Path | None = None
 
 
 def _remove_tree(path: Path, owner: int) -> None:
-    if os.getpid() == owner:          # never from a forked child
+    if os.getpid() == owner:  # never from a forked child
         shutil.rmtree(path, ignore_errors=True)
 
 
@@ -53,7 +53,7 @@ def adopt(path: str | os.PathLike | None) -> None:
 
 def extract(fmu: str | os.PathLike) -> str:
     """Unpack ``fmu`` into a new subfolder of :func:`root`; its path."""
-    from fmpy import extract as fmpy_extract
+    from fmpy import extract as fmpy_extract  # heavy: fmpy
 
     folder = tempfile.mkdtemp(prefix="fmu-", dir=root())
     try:

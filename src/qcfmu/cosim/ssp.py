@@ -47,19 +47,32 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
-from qcfmu.cosim import scratch
-from qcfmu.fmu.model_description import _num
-from qcfmu.core.parameters import DEFAULT_STEP, car_parameters
-from qcfmu.results import COLUMNS, Result
+from qcfmu.core.parameters import DEFAULT_STEP, car_parameters, controller_parameters, law_name
 from qcfmu.core.road import RoadSpec
-from qcfmu.cosim.system import (CAR, CAR_FMU, CAR_OUTPUTS, CONNECTIONS, CONTROLLER,
-                                 CONTROLLER_FMU, QUARTER_CAR_CONTROLLED, QUARTER_CAR_ON_ROAD, ROAD,
-                                 ROAD_FMU, ROAD_OUTPUTS)
+from qcfmu.cosim import scratch
+from qcfmu.cosim.system import (
+    CAR,
+    CAR_FMU,
+    CAR_OUTPUTS,
+    CONNECTIONS,
+    CONTROLLER,
+    CONTROLLER_FMU,
+    QUARTER_CAR_CONTROLLED,
+    QUARTER_CAR_ON_ROAD,
+    ROAD,
+    ROAD_FMU,
+    ROAD_OUTPUTS,
+)
+from qcfmu.fmu.build import _write_zip, default_dest
+from qcfmu.fmu.interface import UNIT_DEFINITIONS
+from qcfmu.fmu.model_description import _num
+from qcfmu.fmu.teardown import pin_installed_pythonfmu
+from qcfmu.results import COLUMNS, Result
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -107,7 +120,6 @@ def _to_bytes(root: ET.Element) -> bytes:
 
 
 def _units(parent, prefix: str, used: set[str]) -> None:
-    from qcfmu.fmu.interface import UNIT_DEFINITIONS
 
     if not used:
         return
@@ -125,7 +137,6 @@ def _interface():
 def system_name(road: RoadSpec, controller: Mapping[str, float] | None = None) -> str:
     if controller is None:
         return f"QuarterCarOn{road.profile.capitalize()}"
-    from qcfmu.core.parameters import law_name
     law = "".join(w.capitalize() for w in law_name(int(controller["law"])).split("-"))
     return f"QuarterCar{law}On{road.profile.capitalize()}"
 
@@ -133,8 +144,10 @@ def system_name(road: RoadSpec, controller: Mapping[str, float] | None = None) -
 def controller_values(controller: Mapping[str, float], params: Mapping[str, float]) -> list:
     """The controller's parameters and its design model's (the car's) as ssv entries."""
     ctl = {v.name: v for v in CONTROLLER.info.variables}
-    out = [(n, ctl[n].kind, int(v) if ctl[n].kind == "Integer" else float(v), ctl[n].unit)
-           for n, v in controller.items()]
+    out = [
+        (n, ctl[n].kind, int(v) if ctl[n].kind == "Integer" else float(v), ctl[n].unit)
+        for n, v in controller.items()
+    ]
     return out + [(n, "Real", float(v), ctl[n].unit) for n, v in params.items() if n in ctl]
 
 
@@ -154,36 +167,55 @@ def ssv_xml(set_name: str, values: list[tuple[str, str, object, str | None]]) ->
 
 def car_values(params: Mapping[str, float]) -> list:
     car, _ = _interface()
-    return [(n, car[n].kind, int(v) if car[n].kind == "Integer" else float(v), car[n].unit)
-            for n, v in params.items()]
+    return [
+        (n, car[n].kind, int(v) if car[n].kind == "Integer" else float(v), car[n].unit)
+        for n, v in params.items()
+    ]
 
 
 def road_values(road: RoadSpec) -> list:
     _, rd = _interface()
-    return [(n, rd[n].kind, int(v) if rd[n].kind == "Integer" else float(v), rd[n].unit)
-            for n, v in road.fmu_parameters().items()]
+    return [
+        (n, rd[n].kind, int(v) if rd[n].kind == "Integer" else float(v), rd[n].unit)
+        for n, v in road.fmu_parameters().items()
+    ]
 
 
-def ssd_xml(road: RoadSpec, stop_time: float, step: float,
-            controller: Mapping[str, float] | None = None) -> bytes:
+def ssd_xml(
+    road: RoadSpec, stop_time: float, step: float, controller: Mapping[str, float] | None = None
+) -> bytes:
     """The SystemStructure.ssd of the coupled system (with a controller: three FMUs)."""
     car, rd = _interface()
     name = system_name(road, controller)
     system_desc = QUARTER_CAR_ON_ROAD if controller is None else QUARTER_CAR_CONTROLLED
-    root = _root("ssd:SystemStructureDescription", ("ssd", "ssc", "ssv", "osp"),
-                 name=name, version="1.0", generationTool="qcfmu",
-                 description="RoadProfile.fmu drives QuarterCar.fmu (Mitra & Banerjee 2013 "
-                             "4-DOF driver-seat quarter car)")
-    system = _sub(root, "ssd:System", name=name,
-                  description=f"{road.profile}: height {_num(road.height)} m, length "
-                              f"{_num(road.length)} m, speed {road.speed_kmh:g} km/h, distance "
-                              f"{_num(road.distance)} m")
+    root = _root(
+        "ssd:SystemStructureDescription",
+        ("ssd", "ssc", "ssv", "osp"),
+        name=name,
+        version="1.0",
+        generationTool="qcfmu",
+        description="RoadProfile.fmu drives QuarterCar.fmu (Mitra & Banerjee 2013 "
+        "4-DOF driver-seat quarter car)",
+    )
+    system = _sub(
+        root,
+        "ssd:System",
+        name=name,
+        description=f"{road.profile}: height {_num(road.height)} m, length "
+        f"{_num(road.length)} m, speed {road.speed_kmh:g} km/h, distance "
+        f"{_num(road.distance)} m",
+    )
     elements = _sub(system, "ssd:Elements")
     used = set()
 
     def component(cname, source, connectors, ssv):
-        c = _sub(elements, "ssd:Component", name=cname, source=source,
-                 type="application/x-fmu-sharedlibrary")
+        c = _sub(
+            elements,
+            "ssd:Component",
+            name=cname,
+            source=source,
+            type="application/x-fmu-sharedlibrary",
+        )
         cons = _sub(c, "ssd:Connectors")
         for var in connectors:
             k = _sub(cons, "ssd:Connector", name=var.name, kind=var.causality)
@@ -205,8 +237,14 @@ def ssd_xml(road: RoadSpec, stop_time: float, step: float,
         component(CONTROLLER.name, CONTROLLER_SOURCE, ctl, CONTROLLER_SSV)
     conns = _sub(system, "ssd:Connections")
     for c in system_desc.connections:
-        _sub(conns, "ssd:Connection", startElement=c.source_component, startConnector=c.source,
-             endElement=c.target_component, endConnector=c.target)
+        _sub(
+            conns,
+            "ssd:Connection",
+            startElement=c.source_component,
+            startConnector=c.source,
+            endElement=c.target_component,
+            endConnector=c.target,
+        )
     _units(root, "ssd", used)
     de = _sub(root, "ssd:DefaultExperiment", startTime="0", stopTime=_num(stop_time))
     ann = _sub(_sub(de, "ssd:Annotations"), "ssc:Annotation", type=OSP_ANNOTATION)
@@ -214,13 +252,17 @@ def ssd_xml(road: RoadSpec, stop_time: float, step: float,
     return _to_bytes(root)
 
 
-def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = None,
-            stop_time: float | None = None, step: float = DEFAULT_STEP,
-            car_fmu: str | Path | None = None, road_fmu: str | Path | None = None,
-            controller: Mapping[str, object] | None = None,
-            controller_fmu: str | Path | None = None) -> dict:
+def entries(
+    road: RoadSpec | None = None,
+    params: Mapping[str, float] | None = None,
+    stop_time: float | None = None,
+    step: float = DEFAULT_STEP,
+    car_fmu: str | Path | None = None,
+    road_fmu: str | Path | None = None,
+    controller: Mapping[str, object] | None = None,
+    controller_fmu: str | Path | None = None,
+) -> dict:
     """{archive name: bytes} of the SSP (``controller``: its parameters, for three FMUs)."""
-    from qcfmu.core.parameters import controller_parameters
 
     road = RoadSpec() if road is None else road
     p = car_parameters(params)
@@ -229,10 +271,12 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
     if not (math.isfinite(stop) and stop > 0):
         raise ValueError(f"stop time = {stop_time!r} s must be finite and > 0 s")
     if not (isinstance(step, (int, float)) and math.isfinite(step) and 0 < step <= stop):
-        raise ValueError(f"step = {step!r} s is outside its allowed range (0, stop time "
-                         f"{stop:g}] s")
-    from qcfmu.cosim.libcosim import to_nanoseconds
-    to_nanoseconds(step, "step")   # libcosim counts in ns; refuse a step it would round
+        raise ValueError(
+            f"step = {step!r} s is outside its allowed range (0, stop time {stop:g}] s"
+        )
+    from qcfmu.cosim.libcosim import to_nanoseconds  # heavy: libcosimpy
+
+    to_nanoseconds(step, "step")  # libcosim counts in ns; refuse a step it would round
     files = {}
     sources = [(CAR_SOURCE, car_fmu or CAR_FMU), (ROAD_SOURCE, road_fmu or ROAD_FMU)]
     if ctl is not None:
@@ -240,8 +284,9 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
     for name, path in sources:
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"FMU file {str(path)!r} does not exist (run `qcfmu build` "
-                                    f"or python build_fmu.py)")
+            raise FileNotFoundError(
+                f"FMU file {str(path)!r} does not exist (run `qcfmu build` or python build_fmu.py)"
+            )
         files[name] = path.read_bytes()
     files[SSD_NAME] = ssd_xml(road, stop, step, ctl)
     files[CAR_SSV] = ssv_xml(PARAMETER_SET, car_values(p))
@@ -251,16 +296,21 @@ def entries(road: RoadSpec | None = None, params: Mapping[str, float] | None = N
     return files
 
 
-def export_ssp(path: str | Path, road: RoadSpec | None = None,
-               params: Mapping[str, float] | None = None, stop_time: float | None = None,
-               step: float = DEFAULT_STEP, car_fmu: str | Path | None = None,
-               road_fmu: str | Path | None = None, controller: Mapping[str, object] | None = None,
-               controller_fmu: str | Path | None = None) -> Path:
+def export_ssp(
+    path: str | Path,
+    road: RoadSpec | None = None,
+    params: Mapping[str, float] | None = None,
+    stop_time: float | None = None,
+    step: float = DEFAULT_STEP,
+    car_fmu: str | Path | None = None,
+    road_fmu: str | Path | None = None,
+    controller: Mapping[str, object] | None = None,
+    controller_fmu: str | Path | None = None,
+) -> Path:
     """Write the SSP archive to ``path`` (atomically, reproducibly); return the path.
 
     ``controller``: the controller's parameters (``law`` by name or code): the archive
     then holds the three-FMU system road -> car <-> controller."""
-    from qcfmu.fmu.build import _write_zip
 
     path = Path(path)
     if path.suffix.lower() != ".ssp":
@@ -268,14 +318,14 @@ def export_ssp(path: str | Path, road: RoadSpec | None = None,
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise FileNotFoundError(f"output directory {str(parent)!r} does not exist")
-    _write_zip(path, entries(road, params, stop_time, step, car_fmu, road_fmu, controller,
-                             controller_fmu))
+    _write_zip(
+        path, entries(road, params, stop_time, step, car_fmu, road_fmu, controller, controller_fmu)
+    )
     return path
 
 
 def export_default(dest: str | Path | None = None) -> Path:
     """dest/QuarterCarOnBump.ssp for the paper's default case, from dest's FMUs."""
-    from qcfmu.fmu.build import default_dest
 
     dest = default_dest() if dest is None else Path(dest)
     return export_ssp(dest / DEFAULT_SSP_NAME, car_fmu=dest / CAR.fmu, road_fmu=dest / ROAD.fmu)
@@ -284,31 +334,37 @@ def export_default(dest: str | Path | None = None) -> Path:
 def export_skyhook(dest: str | Path | None = None) -> Path:
     """dest/QuarterCarSkyhook.ssp: the default case with skyhook-active control, from dest's
     FMUs (the three-FMU system)."""
-    from qcfmu.fmu.build import default_dest
 
     dest = default_dest() if dest is None else Path(dest)
-    return export_ssp(dest / SKYHOOK_SSP_NAME, car_fmu=dest / CAR.fmu, road_fmu=dest / ROAD.fmu,
-                      controller={"law": "skyhook-active"},
-                      controller_fmu=dest / CONTROLLER.fmu)
+    return export_ssp(
+        dest / SKYHOOK_SSP_NAME,
+        car_fmu=dest / CAR.fmu,
+        road_fmu=dest / ROAD.fmu,
+        controller={"law": "skyhook-active"},
+        controller_fmu=dest / CONTROLLER.fmu,
+    )
 
 
 # -- checking ----------------------------------------------------------------------
 
+
 def schema_dir() -> Path:
-    import fmpy.ssp
+    import fmpy.ssp  # heavy: fmpy
 
     return Path(fmpy.ssp.__file__).resolve().parent / "schema"
 
 
 def validate_ssp(path: str | Path) -> list[str]:
     """Problems found by the SSP 1.0 XSDs (SSD and every .ssv in the archive); [] if none."""
-    from lxml import etree
+    from lxml import etree  # heavy: lxml
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"SSP file {str(path)!r} does not exist")
-    schemas = {".ssd": "SystemStructureDescription.xsd",
-               ".ssv": "SystemStructureParameterValues.xsd"}
+    schemas = {
+        ".ssd": "SystemStructureDescription.xsd",
+        ".ssv": "SystemStructureParameterValues.xsd",
+    }
     problems = []
     with zipfile.ZipFile(path) as zf:
         names = zf.namelist()
@@ -332,8 +388,9 @@ def validate_ssp(path: str | Path) -> list[str]:
 def _component_sources(ssd: bytes):
     root = ET.fromstring(ssd)
     for c in root.iter(f"{{{NS['ssd']}}}Component"):
-        yield [c.get("source")] + [b.get("source") for b in
-                                   c.iter(f"{{{NS['ssd']}}}ParameterBinding") if b.get("source")]
+        yield [c.get("source")] + [
+            b.get("source") for b in c.iter(f"{{{NS['ssd']}}}ParameterBinding") if b.get("source")
+        ]
 
 
 def read_experiment(path: str | Path) -> tuple[float, float, float]:
@@ -346,16 +403,19 @@ def read_experiment(path: str | Path) -> tuple[float, float, float]:
     alg = de.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
     if alg is None:
         raise ValueError(f"{path}: DefaultExperiment has no osp:FixedStepAlgorithm annotation")
-    return (float(de.get("startTime", "0")), float(de.get("stopTime")),
-            float(alg.get("baseStepSize")))
+    return (
+        float(de.get("startTime", "0")),
+        float(de.get("stopTime")),
+        float(alg.get("baseStepSize")),
+    )
 
 
 def simulate_libcosim(path: str | Path) -> Result:
     """Run the archive in libcosim (``CosimExecution.from_ssp_file``) over its DefaultExperiment."""
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimExecution import CosimExecution  # heavy: libcosimpy
+    from libcosimpy.CosimObserver import CosimObserver  # heavy: libcosimpy
 
-    from qcfmu.cosim import libcosim as le
+    from qcfmu.cosim import libcosim as le  # heavy: libcosimpy
 
     path = Path(path)
     start, stop, step = read_experiment(path)
@@ -365,7 +425,7 @@ def simulate_libcosim(path: str | Path) -> Result:
     n_steps = int(math.floor(stop / (h_ns / 1e9) + 1e-9))
     le.quiet_logging()
     try:
-        with scratch.redirect():   # libcosim unpacks the archive and FMUs into $TMPDIR
+        with scratch.redirect():  # libcosim unpacks the archive and FMUs into $TMPDIR
             execution = CosimExecution.from_ssp_file(str(path.resolve()))
     except AssertionError:
         raise le.LibcosimError(f"libcosim could not load {path}: {le.last_error()}") from None
@@ -377,13 +437,20 @@ def simulate_libcosim(path: str | Path) -> Result:
     execution.add_observer(observer)
     le.start_observing(observer, execution, car, road)
     le.run_to(execution, n_steps * h_ns)
-    return le.record(execution, observer, car, road, n_steps, h_ns,
-                     meta={"source": "libcosim-ssp", "ssp": str(path)})
+    return le.record(
+        execution,
+        observer,
+        car,
+        road,
+        n_steps,
+        h_ns,
+        meta={"source": "libcosim-ssp", "ssp": str(path)},
+    )
 
 
 def fmpy_parameter_set(path: str | Path):
     """The archive's ParameterBindings as one fmpy ParameterSet named <component>.<variable>."""
-    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
+    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd  # heavy: fmpy
 
     ssd = read_ssd(str(path))
     out = ParameterSet(name="bindings")
@@ -391,8 +458,11 @@ def fmpy_parameter_set(path: str | Path):
         for binding in comp.parameterBindings:
             for pset in binding.parameterValues:
                 for p in pset.parameters:
-                    out.parameters.append(Parameter(name=f"{comp.name}.{p.name}", type=p.type,
-                                                    value=p.value, unit=p.unit))
+                    out.parameters.append(
+                        Parameter(
+                            name=f"{comp.name}.{p.name}", type=p.type, value=p.value, unit=p.unit
+                        )
+                    )
     return out
 
 
@@ -404,15 +474,18 @@ def simulate_fmpy(path: str | Path, restamp: bool = False) -> Result:
     rows as fmpy stamps them; ``restamp=True`` moves each row to the time its
     values belong to (start + (k + 1) h).
     """
-    from fmpy.ssp.simulation import simulate_ssp
-
-    from qcfmu.fmu.teardown import pin_installed_pythonfmu
+    from fmpy.ssp.simulation import simulate_ssp  # heavy: fmpy
 
     pin_installed_pythonfmu()
     start, stop, step = read_experiment(path)
-    with scratch.redirect() as tmp:   # fmpy unpacks the archive and FMUs into tempfile's folder
-        rows = simulate_ssp(str(path), start_time=start, stop_time=stop, step_size=step,
-                            parameter_set=fmpy_parameter_set(path))
+    with scratch.redirect() as tmp:  # fmpy unpacks the archive and FMUs into tempfile's folder
+        rows = simulate_ssp(
+            str(path),
+            start_time=start,
+            stop_time=stop,
+            step_size=step,
+            parameter_set=fmpy_parameter_set(path),
+        )
         scratch.remove(tmp)
     time = np.asarray(rows["time"], dtype=float)
     if restamp:
@@ -420,9 +493,11 @@ def simulate_fmpy(path: str | Path, restamp: bool = False) -> Result:
     sig = {}
     for c in COLUMNS:
         sig[c] = np.asarray(rows[f"car.{c}"], dtype=float)
-    return Result(time=time, signals=sig,
-                  meta={"source": "fmpy-ssp", "ssp": str(path), "comm_step": step,
-                        "restamped": restamp})
+    return Result(
+        time=time,
+        signals=sig,
+        meta={"source": "fmpy-ssp", "ssp": str(path), "comm_step": step, "restamped": restamp},
+    )
 
 
 # -- command line ------------------------------------------------------------------

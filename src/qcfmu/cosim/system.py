@@ -23,8 +23,12 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from qcfmu.fmu.interface import (QUARTER_CAR_INFO, ROAD_PROFILE_INFO,
-                                 SUSPENSION_CONTROLLER_INFO, FmuInfo)
+from qcfmu.fmu.interface import (
+    QUARTER_CAR_INFO,
+    ROAD_PROFILE_INFO,
+    SUSPENSION_CONTROLLER_INFO,
+    FmuInfo,
+)
 
 #: The package-data folder (inside the ``qcfmu`` package) holding the built FMUs and SSP.
 DATA_FOLDER = "fmus"
@@ -82,52 +86,67 @@ class System:
         for c in self.components:
             if c.name == name:
                 return c
-        raise KeyError(f"no component {name!r} in system {self.name} (components: "
-                       f"{', '.join(c.name for c in self.components)})")
+        raise KeyError(
+            f"no component {name!r} in system {self.name} (components: "
+            f"{', '.join(c.name for c in self.components)})"
+        )
 
     def __post_init__(self):
         for c in self.connections:
             src, dst = self.component(c.source_component), self.component(c.target_component)
             if c.source not in src.outputs or c.target not in dst.inputs:
-                raise ValueError(f"connection {c} does not join an output of "
-                                 f"{src.name} to an input of {dst.name}")
+                raise ValueError(
+                    f"connection {c} does not join an output of "
+                    f"{src.name} to an input of {dst.name}"
+                )
 
 
 ROAD = Component("road", "RoadProfile.fmu", ROAD_PROFILE_INFO)
 CAR = Component("car", "QuarterCar.fmu", QUARTER_CAR_INFO)
 
 #: The road FMU drives the car FMU: height, slope and curvature under the tire.
-QUARTER_CAR_ON_ROAD = System("QuarterCarOnRoad", (ROAD, CAR), (
-    Connection("road", "z", "car", "z_y"),
-    Connection("road", "v", "car", "v_y"),
-    Connection("road", "a", "car", "a_y"),
-))
+QUARTER_CAR_ON_ROAD = System(
+    "QuarterCarOnRoad",
+    (ROAD, CAR),
+    (
+        Connection("road", "z", "car", "z_y"),
+        Connection("road", "v", "car", "v_y"),
+        Connection("road", "a", "car", "a_y"),
+    ),
+)
 
 CONTROLLER = Component("controller", "SuspensionController.fmu", SUSPENSION_CONTROLLER_INFO)
 
 #: The road drives the car; the controller reads the car's state and closes the loop
 #: through the car's F_act (a sampled-data controller: see docs/control.md).
-QUARTER_CAR_CONTROLLED = System("QuarterCarControlled", (ROAD, CAR, CONTROLLER), (
-    *QUARTER_CAR_ON_ROAD.connections,
-    *(Connection("car", s, "controller", s) for s in CONTROLLER.inputs),
-    Connection("controller", "F_act", "car", "F_act"),
-))
+QUARTER_CAR_CONTROLLED = System(
+    "QuarterCarControlled",
+    (ROAD, CAR, CONTROLLER),
+    (
+        *QUARTER_CAR_ON_ROAD.connections,
+        *(Connection("car", s, "controller", s) for s in CONTROLLER.inputs),
+        Connection("controller", "F_act", "car", "F_act"),
+    ),
+)
 
 #: (road output, car input) pairs of the system's connections.
 CONNECTIONS: tuple[tuple[str, str], ...] = tuple(
-    (c.source, c.target) for c in QUARTER_CAR_ON_ROAD.connections)
-CAR_INPUTS = CAR.inputs            #: z_y, v_y, a_y, F_act
-CAR_OUTPUTS = CAR.outputs          #: the states, accelerations and tire/suspension signals
-FEEDTHROUGH = CAR.feedthrough      #: car outputs that depend directly on z_y or F_act
-ROAD_OUTPUTS = ROAD.outputs        #: z, v, a, next_break
+    (c.source, c.target) for c in QUARTER_CAR_ON_ROAD.connections
+)
+CAR_INPUTS = CAR.inputs  #: z_y, v_y, a_y, F_act
+CAR_OUTPUTS = CAR.outputs  #: the states, accelerations and tire/suspension signals
+FEEDTHROUGH = CAR.feedthrough  #: car outputs that depend directly on z_y or F_act
+ROAD_OUTPUTS = ROAD.outputs  #: z, v, a, next_break
 
 
 def data_file(name: str) -> Path:
     """A file of the package data folder ``qcfmu/fmus`` (it may not exist yet)."""
     folder = importlib.resources.files("qcfmu") / DATA_FOLDER
-    if not isinstance(folder, Path):   # a zipped install: FMUs must be real files to load
-        raise FileNotFoundError(f"qcfmu's package data {folder} is not a folder on disk; "
-                                f"install qcfmu unzipped (pip install qcfmu)")
+    if not isinstance(folder, Path):  # a zipped install: FMUs must be real files to load
+        raise FileNotFoundError(
+            f"qcfmu's package data {folder} is not a folder on disk; "
+            f"install qcfmu unzipped (pip install qcfmu)"
+        )
     return folder / name
 
 

@@ -25,6 +25,7 @@ tests/test_fmu_build.py fails when the committed FMUs under fmus/ are stale.
 from __future__ import annotations
 
 import hashlib
+import secrets
 import shutil
 import sys
 import tempfile
@@ -32,22 +33,39 @@ import uuid
 import zipfile
 from pathlib import Path
 
+from qcfmu import __version__
 from qcfmu.fmu import model_description, native
-from qcfmu.fmu.interface import (QUARTER_CAR_INFO, ROAD_PROFILE_INFO,
-                                 SUSPENSION_CONTROLLER_INFO, FmuInfo)
+from qcfmu.fmu.documentation import render
+from qcfmu.fmu.interface import (
+    QUARTER_CAR_INFO,
+    ROAD_PROFILE_INFO,
+    SUSPENSION_CONTROLLER_INFO,
+    FmuInfo,
+)
 
-PACKAGE_DIR = Path(__file__).resolve().parents[1]       # src/qcfmu
+PACKAGE_DIR = Path(__file__).resolve().parents[1]  # src/qcfmu
 FMU_SRC_DIR = PACKAGE_DIR / "fmu"
-_CHECKOUT = PACKAGE_DIR.parents[1]                        # repo (when run from a checkout)
+_CHECKOUT = PACKAGE_DIR.parents[1]  # repo (when run from a checkout)
 #: The source checkout's fmus/ folder; None when qcfmu runs from an installed package.
-DEFAULT_DEST: Path | None = (_CHECKOUT / "fmus" if (_CHECKOUT / "pyproject.toml").is_file()
-                             and (_CHECKOUT / "build_fmu.py").is_file() else None)
+DEFAULT_DEST: Path | None = (
+    _CHECKOUT / "fmus"
+    if (_CHECKOUT / "pyproject.toml").is_file() and (_CHECKOUT / "build_fmu.py").is_file()
+    else None
+)
 
 #: Modules of qcfmu bundled into each FMU (as package qcfmu_fmu).
-BUNDLED = ("core/__init__.py", "core/parameters.py", "core/road.py", "core/iso8608.py",
-           "core/car.py", "core/contact.py", "core/road_estimate.py", "core/controller.py",
-           "fmu/interface.py",
-           "fmu/slave.py")
+BUNDLED = (
+    "core/__init__.py",
+    "core/parameters.py",
+    "core/road.py",
+    "core/iso8608.py",
+    "core/car.py",
+    "core/contact.py",
+    "core/road_estimate.py",
+    "core/controller.py",
+    "fmu/interface.py",
+    "fmu/slave.py",
+)
 RUNTIME_PACKAGE = "qcfmu_fmu"
 REQUIREMENTS = "numpy>=1.24\n"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -88,13 +106,12 @@ _g["{cls}"] = _g[""] = _importlib.import_module("{impl}").{cls}
 
 
 def _version() -> str:
-    from qcfmu import __version__
 
     return __version__
 
 
 def _entry_template() -> str:
-    import pythonfmu
+    import pythonfmu  # heavy: pythonfmu
 
     return ENTRY_0_7_0 if pythonfmu.__version__ == "0.7.0" else ENTRY
 
@@ -118,7 +135,8 @@ def _stage(folder: Path, script: str, identifier: str) -> Path:
     (pkg / "fmu").mkdir()
     (pkg / "__init__.py").write_text(
         '"""Copy of the qcfmu modules this FMU runs (see qcfmu.fmu.build)."""\n\n'
-        f'__version__ = {_version()!r}\n')
+        f"__version__ = {_version()!r}\n"
+    )
     (pkg / "fmu" / "__init__.py").write_text("")
     for rel in BUNDLED:
         shutil.copyfile(PACKAGE_DIR / rel, pkg / rel)
@@ -132,21 +150,30 @@ def _stage(folder: Path, script: str, identifier: str) -> Path:
 def _purge_modules() -> None:
     for name in list(sys.modules):
         top = name.split(".")[0]
-        if top == RUNTIME_PACKAGE or top in {Path(s).stem for _, s in FMUS.values()} or top in {
-                _impl_name(s) for _, s in FMUS.values()}:
+        if (
+            top == RUNTIME_PACKAGE
+            or top in {Path(s).stem for _, s in FMUS.values()}
+            or top in {_impl_name(s) for _, s in FMUS.values()}
+        ):
             del sys.modules[name]
 
 
 def _raw_build(script_path: Path, out_dir: Path) -> Path:
-    from pythonfmu.builder import FmuBuilder
+    from pythonfmu.builder import FmuBuilder  # heavy: pythonfmu
 
     old_flag = sys.dont_write_bytecode
     sys.dont_write_bytecode = True
     try:
-        return Path(FmuBuilder.build_FMU(script_path, dest=out_dir,
-                                         project_files=[script_path.parent / RUNTIME_PACKAGE,
-                                                        script_path.with_name(
-                                                            _impl_name(script_path) + ".py")]))
+        return Path(
+            FmuBuilder.build_FMU(
+                script_path,
+                dest=out_dir,
+                project_files=[
+                    script_path.parent / RUNTIME_PACKAGE,
+                    script_path.with_name(_impl_name(script_path) + ".py"),
+                ],
+            )
+        )
     finally:
         sys.dont_write_bytecode = old_flag
         _purge_modules()
@@ -154,14 +181,12 @@ def _raw_build(script_path: Path, out_dir: Path) -> Path:
 
 
 def _documentation(info: FmuInfo) -> dict[str, bytes]:
-    from qcfmu.fmu.documentation import render
 
     return {f"documentation/{name}": data for name, data in render(info).items()}
 
 
 def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
     """Write the archive beside ``path``, then rename; the mode is the umask's (not 0600)."""
-    import secrets
 
     tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
     try:
@@ -169,7 +194,7 @@ def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
             for name in sorted(entries):
                 zi = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
                 zi.compress_type = zipfile.ZIP_DEFLATED
-                zi.external_attr = (0o644 << 16)
+                zi.external_attr = 0o644 << 16
                 zi.create_system = 3
                 zf.writestr(zi, entries[name], compresslevel=9)
         tmp.replace(path)
@@ -207,9 +232,11 @@ def build_one(identifier: str, dest: Path) -> Path:
 def default_dest() -> Path:
     """The checkout's fmus/; ValueError when qcfmu is installed (never write into it)."""
     if DEFAULT_DEST is None:
-        raise ValueError(f"qcfmu runs from an installed package ({PACKAGE_DIR}), not from a "
-                         f"source checkout: building will not write into the installed package; "
-                         f"give a destination folder (qcfmu build --dest DIR)")
+        raise ValueError(
+            f"qcfmu runs from an installed package ({PACKAGE_DIR}), not from a "
+            f"source checkout: building will not write into the installed package; "
+            f"give a destination folder (qcfmu build --dest DIR)"
+        )
     return DEFAULT_DEST
 
 

@@ -79,11 +79,27 @@ def render(info: FmuInfo) -> dict[str, bytes]:
     """{file name: bytes} of the FMU's documentation folder."""
     rows = []
     for vr, v in enumerate(info.variables):
-        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in (
-            v.name, vr, v.causality, v.variability, v.unit or "", "" if v.start is None else v.start,
-            "" if v.min is None else v.min, "" if v.max is None else v.max, v.description)) + "</tr>")
+        rows.append(
+            "<tr>"
+            + "".join(
+                f"<td>{html.escape(str(c))}</td>"
+                for c in (
+                    v.name,
+                    vr,
+                    v.causality,
+                    v.variability,
+                    v.unit or "",
+                    "" if v.start is None else v.start,
+                    "" if v.min is None else v.min,
+                    "" if v.max is None else v.max,
+                    v.description,
+                )
+            )
+            + "</tr>"
+        )
     body = {"QuarterCar": EQUATIONS, "SuspensionController": _CONTROL}.get(
-        info.model_identifier, _ROAD)
+        info.model_identifier, _ROAD
+    )
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{info.model_identifier}</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
@@ -93,10 +109,13 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px}}<
 <p>Part of qcfmu: the 4-DOF driver-seat quarter-car model of Mitra &amp; Banerjee (iNaCoMM 2013)
 as FMI 2.0 co-simulation FMUs. Built with pythonfmu; needs a Python 3 interpreter with numpy
 (see resources/requirements.txt).</p>
-{_RUNNING.replace('THIS', info.model_identifier)}
+{_RUNNING.replace("THIS", info.model_identifier)}
 {_CONNECTING if info.model_identifier == "QuarterCar" else ""}
-<h2>{ {"QuarterCar": "Equations of motion", "SuspensionController": "Control laws"}.get(
-    info.model_identifier, "Profiles")}</h2>
+<h2>{
+        {"QuarterCar": "Equations of motion", "SuspensionController": "Control laws"}.get(
+            info.model_identifier, "Profiles"
+        )
+    }</h2>
 <pre>{html.escape(body)}</pre>
 <h2>Variables</h2>
 <table><tr><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>unit</th>

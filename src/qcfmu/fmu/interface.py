@@ -20,6 +20,7 @@ from ..core.parameters import (
     LAWS,
     PROFILES,
     ROAD_PARAMETERS,
+    unknown_name_message,
 )
 from ..core.road import RoadSpec
 
@@ -51,12 +52,31 @@ class Var:
 def _param_var(p) -> Var:
     if p.integer:
         allowed = f"one of {p.range_text()}" if p.choices else f"allowed {p.range_text()}"
-        return Var(p.name, "Integer", "parameter", "fixed",
-                   f"{p.description}; {allowed}", p.unit or None, int(p.default),
-                   None, int(p.min), int(p.max))
-    return Var(p.name, "Real", "parameter", "tunable" if p.tunable else "fixed",
-               f"{p.description}; allowed {p.range_text()}", p.unit, p.default,
-               None, p.min, p.max, p.display_unit)
+        return Var(
+            p.name,
+            "Integer",
+            "parameter",
+            "fixed",
+            f"{p.description}; {allowed}",
+            p.unit or None,
+            int(p.default),
+            None,
+            int(p.min),
+            int(p.max),
+        )
+    return Var(
+        p.name,
+        "Real",
+        "parameter",
+        "tunable" if p.tunable else "fixed",
+        f"{p.description}; allowed {p.range_text()}",
+        p.unit,
+        p.default,
+        None,
+        p.min,
+        p.max,
+        p.display_unit,
+    )
 
 
 _CAR_PARAMS = tuple(_param_var(p) for p in CAR_PARAMETERS)
@@ -66,19 +86,58 @@ _MASSES_KT = ("M_h", "M_b", "M_s", "M_u", "K_t")
 def _out(name, unit, desc, depends=(), init_depends=None):
     if init_depends is None:
         return Var(name, "Real", "output", "continuous", desc, unit, 0.0, "exact", depends=depends)
-    return Var(name, "Real", "output", "continuous", desc, unit, None, "calculated",
-               depends=depends, init_depends=init_depends)
+    return Var(
+        name,
+        "Real",
+        "output",
+        "continuous",
+        desc,
+        unit,
+        None,
+        "calculated",
+        depends=depends,
+        init_depends=init_depends,
+    )
 
 
 QUARTER_CAR: tuple[Var, ...] = (
     *_CAR_PARAMS,
-    Var("z_y", "Real", "input", "continuous",
-        "road height under the tire at the step's start, positive up", "m", 0.0),
-    Var("v_y", "Real", "input", "continuous", "road height rate dz_y/dt at the step's start", "m/s", 0.0),
-    Var("a_y", "Real", "input", "continuous", "road height curvature d2z_y/dt2 at the step's start",
-        "m/s2", 0.0),
-    Var("F_act", "Real", "input", "continuous",
-        "actuator force between sprung and unsprung mass: +F_act on M_s (up), -F_act on M_u", "N", 0.0),
+    Var(
+        "z_y",
+        "Real",
+        "input",
+        "continuous",
+        "road height under the tire at the step's start, positive up",
+        "m",
+        0.0,
+    ),
+    Var(
+        "v_y",
+        "Real",
+        "input",
+        "continuous",
+        "road height rate dz_y/dt at the step's start",
+        "m/s",
+        0.0,
+    ),
+    Var(
+        "a_y",
+        "Real",
+        "input",
+        "continuous",
+        "road height curvature d2z_y/dt2 at the step's start",
+        "m/s2",
+        0.0,
+    ),
+    Var(
+        "F_act",
+        "Real",
+        "input",
+        "continuous",
+        "actuator force between sprung and unsprung mass: +F_act on M_s (up), -F_act on M_u",
+        "N",
+        0.0,
+    ),
     _out("z_h", "m", "head displacement from static equilibrium, positive up"),
     _out("z_b", "m", "lower body and seat displacement, positive up"),
     _out("z_s", "m", "sprung mass displacement, positive up"),
@@ -91,19 +150,47 @@ QUARTER_CAR: tuple[Var, ...] = (
     _out("a_b", "m/s2", "lower body acceleration", (), ()),
     _out("a_s", "m/s2", "sprung mass acceleration", ("F_act",), ("F_act", "M_s")),
     _out("a_u", "m/s2", "wheel acceleration", ("z_y", "F_act"), ("z_y", "F_act", "M_u", "K_t")),
-    _out("tire_deflection", "m", "dynamic tire compression z_y - z_u (positive = compressed)",
-         ("z_y",), ("z_y",)),
-    _out("tire_force", "N", "road force on the wheel K_t (delta_static + z_y - z_u), static load "
-         "included; negative = wheel has left the road", ("z_y",), ("z_y", *_MASSES_KT)),
+    _out(
+        "tire_deflection",
+        "m",
+        "dynamic tire compression z_y - z_u (positive = compressed)",
+        ("z_y",),
+        ("z_y",),
+    ),
+    _out(
+        "tire_force",
+        "N",
+        "road force on the wheel K_t (delta_static + z_y - z_u), static load "
+        "included; negative = wheel has left the road",
+        ("z_y",),
+        ("z_y", *_MASSES_KT),
+    ),
     _out("suspension_travel", "m", "z_s - z_u (positive = suspension extended)"),
     # Added with the unilateral tire, after the outputs above: earlier value references stay.
-    Var("contact", "Real", "output", "discrete",
+    Var(
+        "contact",
+        "Real",
+        "output",
+        "discrete",
         "1 while the tire pushes on the road, else 0 (linear tire: 0 where it pulls, "
-        "tire_force < 0; unilateral tire: 0 while the wheel is in the air)", "1", None,
-        "calculated", depends=("z_y",), init_depends=("z_y", *_MASSES_KT)),
-    Var("touchdown_velocity", "Real", "output", "discrete",
+        "tire_force < 0; unilateral tire: 0 while the wheel is in the air)",
+        "1",
+        None,
+        "calculated",
+        depends=("z_y",),
+        init_depends=("z_y", *_MASSES_KT),
+    ),
+    Var(
+        "touchdown_velocity",
+        "Real",
+        "output",
+        "discrete",
         "unilateral tire: closing speed v_y - v_u at the last touchdown (positive = landing; "
-        "0 before the first and always 0 for the linear tire)", "m/s", 0.0, "exact"),
+        "0 before the first and always 0 for the linear tire)",
+        "m/s",
+        0.0,
+        "exact",
+    ),
     *(_param_var(p) for p in CAR_OPTIONS),
 )
 
@@ -112,20 +199,60 @@ _PROFILE_DOC = ", ".join(f"{i + 1}={n}" for i, n in enumerate(PROFILES))
 _ROAD_PARAM_NAMES = ("profile", *(p.name for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)))
 
 ROAD_PROFILE: tuple[Var, ...] = (
-    Var("profile", "Integer", "parameter", "fixed", f"road profile: {_PROFILE_DOC}",
-        None, PROFILES.index(_ROAD_DEFAULT.profile) + 1, None, 1, len(PROFILES)),
+    Var(
+        "profile",
+        "Integer",
+        "parameter",
+        "fixed",
+        f"road profile: {_PROFILE_DOC}",
+        None,
+        PROFILES.index(_ROAD_DEFAULT.profile) + 1,
+        None,
+        1,
+        len(PROFILES),
+    ),
     *(_param_var(p) for p in ROAD_PARAMETERS),
-    Var("z", "Real", "output", "continuous",
-        "road height under the wheel, positive up (right-hand limit at breakpoints)", "m",
-        init_depends=_ROAD_PARAM_NAMES, initial="calculated"),
-    Var("v", "Real", "output", "continuous", "road height rate dz/dt (right-hand limit)", "m/s",
-        init_depends=_ROAD_PARAM_NAMES, initial="calculated"),
-    Var("a", "Real", "output", "continuous", "road height curvature d2z/dt2 (right-hand limit)",
-        "m/s2", init_depends=_ROAD_PARAM_NAMES, initial="calculated"),
-    Var("next_break", "Real", "output", "discrete",
+    Var(
+        "z",
+        "Real",
+        "output",
+        "continuous",
+        "road height under the wheel, positive up (right-hand limit at breakpoints)",
+        "m",
+        init_depends=_ROAD_PARAM_NAMES,
+        initial="calculated",
+    ),
+    Var(
+        "v",
+        "Real",
+        "output",
+        "continuous",
+        "road height rate dz/dt (right-hand limit)",
+        "m/s",
+        init_depends=_ROAD_PARAM_NAMES,
+        initial="calculated",
+    ),
+    Var(
+        "a",
+        "Real",
+        "output",
+        "continuous",
+        "road height curvature d2z/dt2 (right-hand limit)",
+        "m/s2",
+        init_depends=_ROAD_PARAM_NAMES,
+        initial="calculated",
+    ),
+    Var(
+        "next_break",
+        "Real",
+        "output",
+        "discrete",
         "time of the profile's next breakpoint after the current time (1e30 when none is left); "
-        "a master should end a communication step there", "s",
-        init_depends=_ROAD_PARAM_NAMES, initial="calculated"),
+        "a master should end a communication step there",
+        "s",
+        init_depends=_ROAD_PARAM_NAMES,
+        initial="calculated",
+    ),
     # Added with the iso8608 profile, after the outputs: earlier value references stay.
     *(_param_var(p) for p in ISO8608_PARAMETERS),
 )
@@ -133,9 +260,19 @@ ROAD_PROFILE: tuple[Var, ...] = (
 _STATE_DOC = {"z": "displacement from static equilibrium, positive up", "v": "velocity"}
 _BODY_DOC = {"h": "head", "b": "lower body", "s": "sprung mass", "u": "wheel"}
 _CONTROLLER_INPUTS = tuple(
-    Var(f"{q}_{b}", "Real", "input", "continuous", f"{_BODY_DOC[b]} {_STATE_DOC[q]} (the car's "
-        f"output {q}_{b}), sampled at each communication point", "m" if q == "z" else "m/s", 0.0)
-    for q in ("z", "v") for b in ("h", "b", "s", "u"))
+    Var(
+        f"{q}_{b}",
+        "Real",
+        "input",
+        "continuous",
+        f"{_BODY_DOC[b]} {_STATE_DOC[q]} (the car's "
+        f"output {q}_{b}), sampled at each communication point",
+        "m" if q == "z" else "m/s",
+        0.0,
+    )
+    for q in ("z", "v")
+    for b in ("h", "b", "s", "u")
+)
 _ALL_INPUTS = tuple(v.name for v in _CONTROLLER_INPUTS)
 _LAW_CODES = ", ".join(f"{i + 1}={n}" for i, n in enumerate(LAWS))
 
@@ -145,13 +282,30 @@ SUSPENSION_CONTROLLER: tuple[Var, ...] = (
     *(_param_var(p) for p in CONTROLLER_PARAMETERS),
     *_CAR_PARAMS,
     *_CONTROLLER_INPUTS,
-    _out("F_act", "N", f"actuator force for the car's F_act input (+ on M_s, - on M_u), from "
-         f"the inputs at the step's start and held over the step (zero-order hold); law "
-         f"{_LAW_CODES}; |F_act| <= F_max", _ALL_INPUTS, _ALL_INPUTS),
-    _out("damper_c", "N.s/m", "controlled damping of the semi-active laws (F_act = -damper_c "
-         "(v_s - v_u) before saturation); 0 for the other laws", ("v_s", "v_u"), ("v_s", "v_u")),
-    _out("power", "W", "F_act (v_s - v_u): power into the suspension (<= 0 for the semi-active "
-         "laws: dissipated)", _ALL_INPUTS, _ALL_INPUTS),
+    _out(
+        "F_act",
+        "N",
+        f"actuator force for the car's F_act input (+ on M_s, - on M_u), from "
+        f"the inputs at the step's start and held over the step (zero-order hold); law "
+        f"{_LAW_CODES}; |F_act| <= F_max",
+        _ALL_INPUTS,
+        _ALL_INPUTS,
+    ),
+    _out(
+        "damper_c",
+        "N.s/m",
+        "controlled damping of the semi-active laws (F_act = -damper_c "
+        "(v_s - v_u) before saturation); 0 for the other laws",
+        ("v_s", "v_u"),
+        ("v_s", "v_u"),
+    ),
+    _out(
+        "power",
+        "W",
+        "F_act (v_s - v_u): power into the suspension (<= 0 for the semi-active laws: dissipated)",
+        _ALL_INPUTS,
+        _ALL_INPUTS,
+    ),
 )
 
 #: Units used by either FMU, for UnitDefinitions: name -> (SI exponents, displayUnits).
@@ -167,7 +321,6 @@ UNIT_DEFINITIONS: dict[str, tuple[dict[str, int], dict[str, tuple[float, float]]
     "N/m": ({"kg": 1, "s": -2}, {}),
     "N.s/m": ({"kg": 1, "s": -1}, {}),
     "W": ({"kg": 1, "m": 2, "s": -3}, {}),
-    "1": ({}, {}),
     "kg2": ({"kg": 2}, {}),
     "N2/m2": ({"kg": 2, "s": -4}, {}),
 }
@@ -187,14 +340,18 @@ QUARTER_CAR_INFO = FmuInfo(
     "4-DOF driver-seat quarter-car (head, lower body + seat, sprung mass, wheel), vertical motion "
     "from static equilibrium; exact integration over each communication step for a road input "
     "held to second order (value, slope, curvature at the step's start)",
-    QUARTER_CAR, _ROAD_DEFAULT.default_stop_time)
+    QUARTER_CAR,
+    _ROAD_DEFAULT.default_stop_time,
+)
 
 ROAD_PROFILE_INFO = FmuInfo(
     "RoadProfile",
     "Road height under a wheel moving at constant speed over a bump, step, pothole, trapezoid, "
     "ISO 8608 random road or sine, with its first two time derivatives and the time of the next "
     "breakpoint",
-    ROAD_PROFILE, _ROAD_DEFAULT.default_stop_time)
+    ROAD_PROFILE,
+    _ROAD_DEFAULT.default_stop_time,
+)
 
 
 SUSPENSION_CONTROLLER_INFO = FmuInfo(
@@ -202,7 +359,9 @@ SUSPENSION_CONTROLLER_INFO = FmuInfo(
     "Sampled-data suspension controller for QuarterCar.fmu: reads the car's state at each "
     "communication point and holds the actuator force F_act over the step (zero-order hold); "
     f"laws {_LAW_CODES}",
-    SUSPENSION_CONTROLLER, _ROAD_DEFAULT.default_stop_time)
+    SUSPENSION_CONTROLLER,
+    _ROAD_DEFAULT.default_stop_time,
+)
 
 
 def value_reference(variables: tuple[Var, ...], name: str) -> int:
@@ -210,7 +369,4 @@ def value_reference(variables: tuple[Var, ...], name: str) -> int:
     for i, v in enumerate(variables):
         if v.name == name:
             return i
-    from ..core.parameters import unknown_name_message
     raise KeyError(unknown_name_message("FMU variable", name, (v.name for v in variables)))
-
-

@@ -19,7 +19,7 @@ GENERATION_DATE = "2026-01-01T00:00:00Z"
 _GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
 
 CAPABILITIES = {
-    "needsExecutionTool": "true",   # a Python interpreter (see README: non-Python importers)
+    "needsExecutionTool": "true",  # a Python interpreter (see README: non-Python importers)
     "canHandleVariableCommunicationStepSize": "true",
     "canInterpolateInputs": "false",
     "canBeInstantiatedOnlyOncePerProcess": "false",
@@ -102,14 +102,22 @@ def complete(xml_text: bytes, info: FmuInfo, guid: str | None = None) -> bytes:
     outputs = [v for v in info.variables if v.causality == "output"]
     out_node = ET.SubElement(ms, "Outputs")
     for v in outputs:
-        ET.SubElement(out_node, "Unknown", index=str(index[v.name]),
-                      dependencies=" ".join(str(index[d]) for d in v.depends))
+        ET.SubElement(
+            out_node,
+            "Unknown",
+            index=str(index[v.name]),
+            dependencies=" ".join(str(index[d]) for d in v.depends),
+        )
     initial = [v for v in outputs if v.initial == "calculated"]
     if initial:
         init_node = ET.SubElement(ms, "InitialUnknowns")
         for v in sorted(initial, key=lambda v: index[v.name]):
             deps = sorted(index[d] for d in (v.init_depends or ()))
-            ET.SubElement(init_node, "Unknown", index=str(index[v.name]),
-                          dependencies=" ".join(map(str, deps)))
+            ET.SubElement(
+                init_node,
+                "Unknown",
+                index=str(index[v.name]),
+                dependencies=" ".join(map(str, deps)),
+            )
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"

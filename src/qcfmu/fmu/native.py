@@ -30,9 +30,22 @@ RECORDED_PYTHON = "qcfmu_python.txt"
 #: Build-time environment variable naming an interpreter to record in the FMUs.
 RECORD_ENV = "QCFMU_RECORD_PYTHON"
 
-FLAGS = ("-std=c11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra",
-         "-Werror", "-fno-ident", "-ffile-prefix-map=.=.", "-Wl,--build-id=none",
-         "-Wl,-z,nodelete", "-Wl,--hash-style=gnu", "-s")
+FLAGS = (
+    "-std=c11",
+    "-O2",
+    "-fPIC",
+    "-shared",
+    "-fvisibility=hidden",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-fno-ident",
+    "-ffile-prefix-map=.=.",
+    "-Wl,--build-id=none",
+    "-Wl,-z,nodelete",
+    "-Wl,--hash-style=gnu",
+    "-s",
+)
 LIBS = ("-ldl", "-lpthread")
 
 
@@ -46,7 +59,8 @@ def compiler() -> str:
     if not name or not shutil.which(name.split()[0]):
         raise LoaderBuildError(
             "no C compiler found (set CC or install gcc): building the FMUs compiles their "
-            f"native loader {SOURCE}")
+            f"native loader {SOURCE}"
+        )
     return name
 
 
@@ -60,8 +74,12 @@ def compiler_version() -> str:
 def _compile(source_text: str, cc: str) -> bytes:
     with tempfile.TemporaryDirectory(prefix="qcfmu_loader_") as tmp:
         (Path(tmp) / "loader.c").write_text(source_text)
-        proc = subprocess.run([*cc.split(), *FLAGS, "-o", "loader.so", "loader.c", *LIBS],
-                              cwd=tmp, capture_output=True, text=True)
+        proc = subprocess.run(
+            [*cc.split(), *FLAGS, "-o", "loader.so", "loader.c", *LIBS],
+            cwd=tmp,
+            capture_output=True,
+            text=True,
+        )
         if proc.returncode != 0:
             raise LoaderBuildError(f"{cc} failed on {SOURCE}:\n{proc.stderr}")
         return (Path(tmp) / "loader.so").read_bytes()
@@ -80,8 +98,9 @@ def record_python() -> bytes | None:
         return None
     path = Path(chosen)
     if not path.is_file():
-        raise LoaderBuildError(f"{RECORD_ENV}={chosen!r} is not a file: name a Python 3.11+ "
-                               f"executable with numpy")
+        raise LoaderBuildError(
+            f"{RECORD_ENV}={chosen!r} is not a file: name a Python 3.11+ executable with numpy"
+        )
     return (str(path.absolute()) + "\n").encode()
 
 

@@ -41,15 +41,14 @@ assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTP
 
 
 class SuspensionController(Slave):
-
     info = _INFO
     description = _INFO.description
     time: float
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.controller = None      # built at fmi2ExitInitializationMode
-        self._finite = False        # the per-step fmi2SetReal saw finite inputs
+        self.controller = None  # built at fmi2ExitInitializationMode
+        self._finite = False  # the per-step fmi2SetReal saw finite inputs
 
     def set_real(self, vrs, values):
         """The master's per-step call (the whole state at once) computes the outputs here."""
@@ -57,9 +56,9 @@ class SuspensionController(Slave):
             return super().set_real(vrs, values)
         try:
             vals = self.vals
-            vals[_IN0:_IN0 + len(INPUT_NAMES)] = values
+            vals[_IN0 : _IN0 + len(INPUT_NAMES)] = values
             self.u = dict(zip(INPUT_NAMES, values))
-            vals[_OUT0:_OUT0 + 3] = self.controller.outputs(values)
+            vals[_OUT0 : _OUT0 + 3] = self.controller.outputs(values)
             self.dirty = False
             self._finite = abs(sum(values)) < math.inf
         except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu
@@ -91,13 +90,17 @@ class SuspensionController(Slave):
             return [0.0, 0.0, 0.0]
         x = [self.u[n] for n in INPUT_NAMES]
         F, c, power = self.controller.outputs(x)
-        return [F, c, power]     # NaN for a non-finite input (doStep then refuses it)
+        return [F, c, power]  # NaN for a non-finite input (doStep then refuses it)
 
     def do_step(self, current_time, step_size):
         """The fast path: initialised, the step as expected, finite inputs; else the base's."""
         t = self.time
-        if (self._finite and self.state is _READY and 0.0 < step_size <= 1.0e6
-                and abs(current_time - t) <= 1e-9 + 1e-12 * abs(t)):
+        if (
+            self._finite
+            and self.state is _READY
+            and 0.0 < step_size <= 1.0e6
+            and abs(current_time - t) <= 1e-9 + 1e-12 * abs(t)
+        ):
             self.time = current_time + step_size
             return True
         self._finite = False
@@ -106,9 +109,13 @@ class SuspensionController(Slave):
     def advance(self, t, h):
         bad = [n for n in INPUT_NAMES if not math.isfinite(self.u[n])]
         if bad:
-            self.log_error("; ".join(f"input {n} = {self.u[n]!r} is outside its allowed range: "
-                                     f"a finite value" for n in bad)
-                           + f"; step from t = {t!r} s discarded")
+            self.log_error(
+                "; ".join(
+                    f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
+                    for n in bad
+                )
+                + f"; step from t = {t!r} s discarded"
+            )
             return False
         return True
 
@@ -123,4 +130,4 @@ class SuspensionController(Slave):
         self.u = u
         for name, value in u.items():
             self.vals[self.table.vr[name]] = value
-        self.controller = None   # a pure function of the parameters: rebuilt when needed
+        self.controller = None  # a pure function of the parameters: rebuilt when needed

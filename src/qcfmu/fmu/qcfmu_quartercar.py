@@ -40,21 +40,24 @@ from qcfmu_fmu.core.parameters import (
 from qcfmu_fmu.core.road_estimate import RoadEstimate
 from qcfmu_fmu.fmu.interface import QUARTER_CAR_INFO
 
-if TYPE_CHECKING:   # the type checker reads the base class where the FMU's copy comes from
+if TYPE_CHECKING:  # the type checker reads the base class where the FMU's copy comes from
     from qcfmu.fmu.slave import Slave, State
 else:
     from qcfmu_fmu.fmu.slave import Slave, State
 
 _INFO = QUARTER_CAR_INFO
 _SPECS = {p.name: p for p in (*CAR_PARAMETERS, *CAR_OPTIONS)}
-_INPUTS = tuple(v.name for v in _INFO.variables if v.causality == "input")   # z_y v_y a_y F_act
+_INPUTS = tuple(v.name for v in _INFO.variables if v.causality == "input")  # z_y v_y a_y F_act
 _VR = {v.name: i for i, v in enumerate(_INFO.variables)}
 _OUT0 = _VR[OUTPUT_NAMES[0]]
 _VR_Z_Y = _VR["z_y"]
 _INPUT_VRS = [_VR[n] for n in _INPUTS]
 #: Outputs with direct feedthrough from z_y or F_act (indices into OUTPUT_NAMES).
-_FEEDTHROUGH = tuple(OUTPUT_NAMES.index(v.name) for v in _INFO.variables
-                     if v.causality == "output" and v.depends and v.name in OUTPUT_NAMES)
+_FEEDTHROUGH = tuple(
+    OUTPUT_NAMES.index(v.name)
+    for v in _INFO.variables
+    if v.causality == "output" and v.depends and v.name in OUTPUT_NAMES
+)
 assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
 assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUTS
 _I_FORCE = OUTPUT_NAMES.index("tire_force")
@@ -68,13 +71,14 @@ def _masses(p):
 
 
 def _overflow_message(p):
-    return (f"the parameters make the equations of motion overflow (a stiffness or damping "
-            f"divided by a mass is not finite): {_masses(p)} are too small for the stiffnesses "
-            f"and dampings")
+    return (
+        f"the parameters make the equations of motion overflow (a stiffness or damping "
+        f"divided by a mass is not finite): {_masses(p)} are too small for the stiffnesses "
+        f"and dampings"
+    )
 
 
 class QuarterCar(Slave):
-
     info = _INFO
     description = _INFO.description
 
@@ -83,11 +87,11 @@ class QuarterCar(Slave):
         self.car = CarModel(self.p)
         #: the UnilateralTire once initialised with tire_contact = unilateral
         self.tire: UnilateralTire | None = None
-        self.zy_eff = 0.0     # road height the outputs use (input, or held value after a step)
+        self.zy_eff = 0.0  # road height the outputs use (input, or held value after a step)
         self.F_eff = 0.0
         self.p_stale = False  # parameters set before initialisation, not yet in the outputs
-        self.road = RoadEstimate()     # v_y, a_y from the z_y history while they are not set
-        self.slope_connected = False   # v_y or a_y set (at any time, initial values too)
+        self.road = RoadEstimate()  # v_y, a_y from the z_y history while they are not set
+        self.slope_connected = False  # v_y or a_y set (at any time, initial values too)
 
     # -- the per-step input call ---------------------------------------------------------------
     def set_real(self, vrs, values):
@@ -99,11 +103,11 @@ class QuarterCar(Slave):
         self.slope_connected = True
         u["z_y"], u["v_y"], u["a_y"], u["F_act"] = z, v, a, F
         vals = self.vals
-        vals[_VR_Z_Y:_VR_Z_Y + 4] = values
+        vals[_VR_Z_Y : _VR_Z_Y + 4] = values
         dz, dF = z - self.zy_eff, F - self.F_eff
         self.zy_eff, self.F_eff = z, F
         if (dz or dF) and not self.dirty:
-            if abs(dz) + abs(dF) < HUGE and self.tire is None:   # linear in z_y and F_act
+            if abs(dz) + abs(dF) < HUGE and self.tire is None:  # linear in z_y and F_act
                 car = self.car
                 fz, fF = car.feedthrough_z, car.feedthrough_F
                 for i in _FEEDTHROUGH:
@@ -126,7 +130,7 @@ class QuarterCar(Slave):
         self.vals[_VR[name]] = checked
         if not self.car.try_parameters(self.p):
             self.fail(_overflow_message(self.p))
-        elif self.tire is not None:       # same contact mode, new suspension
+        elif self.tire is not None:  # same contact mode, new suspension
             old, self.tire = self.tire, UnilateralTire(self.p)
             self.tire.contact, self.tire.touchdown_velocity = old.contact, old.touchdown_velocity
         self.dirty = True
@@ -167,13 +171,13 @@ class QuarterCar(Slave):
 
     # -- outputs ---------------------------------------------------------------------------
     def compute_outputs(self):
-        if self.p_stale:    # before initialisation: the parameters set so far, when all valid
+        if self.p_stale:  # before initialisation: the parameters set so far, when all valid
             self.p_stale = False
             checked, problems = self._checked()
             if not problems:
                 self.car.try_parameters(checked)
         z, F = self.zy_eff, self.F_eff
-        with np.errstate(all="ignore"):   # absurd inputs (doStep refuses them): no warning
+        with np.errstate(all="ignore"):  # absurd inputs (doStep refuses them): no warning
             if self.tire is not None:
                 return unilateral_outputs(self.tire, self.car.x, z, F)
             out = self.car.outputs(z, F)
@@ -201,12 +205,13 @@ class QuarterCar(Slave):
         if self.tire is not None:
             return self._unilateral_step(t, h, z, v, a, F)
         if not abs(z) + abs(v) + abs(a) + abs(F) < HUGE or (
-                h != car.last_h and not car.prepared(h)):
+            h != car.last_h and not car.prepared(h)
+        ):
             return self._careful_step(t, h, z, v, a, F)
         before = car.x
-        r = car.advance(h, z, v, a, F)   # new state and outputs, held road
+        r = car.advance(h, z, v, a, F)  # new state and outputs, held road
         # |state before| <= 1e6, |inputs| < 1e50, |transition| < 1e50: no overflow here
-        if not sum(map(abs, r[:8])) < _DIVERGED:   # also NaN
+        if not sum(map(abs, r[:8])) < _DIVERGED:  # also NaN
             return self._diverged(t, h, before, car.x)
         self.zy_eff = z + (v + 0.5 * a * h) * h
         self.F_eff = F
@@ -214,7 +219,7 @@ class QuarterCar(Slave):
             self.dirty = True
         else:
             vals = self.vals
-            vals[_OUT0:_OUT0 + len(OUTPUT_NAMES)] = r[8:]
+            vals[_OUT0 : _OUT0 + len(OUTPUT_NAMES)] = r[8:]
             vals[_VR_CONTACT] = 1.0 if r[8 + _I_FORCE] >= 0 else 0.0
             self.dirty = False
         return True
@@ -222,17 +227,23 @@ class QuarterCar(Slave):
     def _bad_inputs(self, t):
         bad = [n for n in _INPUTS if not math.isfinite(self.u[n])]
         if bad:
-            self.log_error("; ".join(
-                f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
-                for n in bad) + f"; step from t = {t!r} s discarded")
+            self.log_error(
+                "; ".join(
+                    f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
+                    for n in bad
+                )
+                + f"; step from t = {t!r} s discarded"
+            )
         return bool(bad)
 
     def _finite_estimate(self, t, v, a):
         if math.isfinite(v) and math.isfinite(a):
             return True
-        self.log_error(f"the road slope and curvature estimated from the z_y history are "
-                       f"not finite (v = {v!r} m/s, a = {a!r} m/s2): z_y jumps too far for "
-                       f"its time step; step from t = {t!r} s discarded")
+        self.log_error(
+            f"the road slope and curvature estimated from the z_y history are "
+            f"not finite (v = {v!r} m/s, a = {a!r} m/s2): z_y jumps too far for "
+            f"its time step; step from t = {t!r} s discarded"
+        )
         return False
 
     def _unilateral_step(self, t, h, z, v, a, F):
@@ -271,7 +282,8 @@ class QuarterCar(Slave):
                     f"the step from t = {t!r} s with h = {h!r} s cannot be integrated: its "
                     f"transition matrix fails the equilibrium check by {residual!r} (allowed "
                     f"<= {MAX_RESIDUAL:g}; max entry {peak!r}): the car is too stiff for this step "
-                    f"({_masses(self.p)}); use a smaller step or heavier masses; step discarded")
+                    f"({_masses(self.p)}); use a smaller step or heavier masses; step discarded"
+                )
                 return False
             after = car.step(h, z, v, a, F)
             peak = float(abs(after).max())
@@ -287,9 +299,11 @@ class QuarterCar(Slave):
         with np.errstate(all="ignore"):
             peak = float(abs(after).max())
         inputs = ", ".join(f"{n} = {self.u[n]!r}" for n in _INPUTS)
-        self.fail(f"state diverged or became non-finite in the step from t = {t!r} s (h = "
-                  f"{h!r} s): max |state| = {peak!r}, allowed <= {_DIVERGED:g} (m, m/s); "
-                  f"inputs {inputs}; check parameters, inputs and the step size")
+        self.fail(
+            f"state diverged or became non-finite in the step from t = {t!r} s (h = "
+            f"{h!r} s): max |state| = {peak!r}, allowed <= {_DIVERGED:g} (m, m/s); "
+            f"inputs {inputs}; check parameters, inputs and the step size"
+        )
         return False
 
     # -- FMU state (internal state included) -------------------------------------------------
@@ -301,11 +315,18 @@ class QuarterCar(Slave):
         whether v_y, a_y are used, else the z_y history they are estimated from;
         contact, touchdown_velocity: the unilateral tire's mode (None: linear tire)."""
         tire = self.tire
-        return {"car_p": dict(self.car.params), "p_stale": self.p_stale, "u": dict(self.u),
-                "x": self.car.x.tolist(), "zy_eff": self.zy_eff, "F_eff": self.F_eff,
-                "slope_connected": self.slope_connected, "road": self.road.state(),
-                "contact": None if tire is None else tire.contact,
-                "touchdown_velocity": 0.0 if tire is None else tire.touchdown_velocity}
+        return {
+            "car_p": dict(self.car.params),
+            "p_stale": self.p_stale,
+            "u": dict(self.u),
+            "x": self.car.x.tolist(),
+            "zy_eff": self.zy_eff,
+            "F_eff": self.F_eff,
+            "slope_connected": self.slope_connected,
+            "road": self.road.state(),
+            "contact": None if tire is None else tire.contact,
+            "touchdown_velocity": 0.0 if tire is None else tire.touchdown_velocity,
+        }
 
     def restore(self, state):
         car_p, u = dict(state["car_p"]), dict(state["u"])
@@ -315,10 +336,10 @@ class QuarterCar(Slave):
         zy_eff, F_eff, p_stale = float(state["zy_eff"]), float(state["F_eff"]), state["p_stale"]
         contact = state.get("contact")
         landing = float(state.get("touchdown_velocity", 0.0))
-        self.car.set_parameters(car_p)     # checks done: the instance changes from here on
+        self.car.set_parameters(car_p)  # checks done: the instance changes from here on
         self.car.x = x
         self.tire = None
-        if contact is not None:            # initialised with the unilateral tire
+        if contact is not None:  # initialised with the unilateral tire
             self.tire = UnilateralTire(car_p)
             self.tire.contact, self.tire.touchdown_velocity = bool(contact), landing
         self.u = u
@@ -328,4 +349,3 @@ class QuarterCar(Slave):
         self.zy_eff, self.F_eff = zy_eff, F_eff
         self.slope_connected = bool(state.get("slope_connected", True))
         self.road.set_state(state.get("road", {"t": [], "z": [], "restarts": 0}))
-

@@ -17,7 +17,7 @@ from qcfmu_fmu.core.parameters import ParameterError, profile_name
 from qcfmu_fmu.core.road import NO_BREAK, Road, RoadSpec
 from qcfmu_fmu.fmu.interface import ROAD_PROFILE_INFO
 
-if TYPE_CHECKING:   # the type checker reads the base class where the FMU's copy comes from
+if TYPE_CHECKING:  # the type checker reads the base class where the FMU's copy comes from
     from qcfmu.fmu.slave import Slave
 else:
     from qcfmu_fmu.fmu.slave import Slave
@@ -26,22 +26,30 @@ _INFO = ROAD_PROFILE_INFO
 
 
 class RoadProfile(Slave):
-
     info = _INFO
     description = _INFO.description
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.road = None    # built from the parameters when first needed
+        self.road = None  # built from the parameters when first needed
 
     def _build(self):
         """The Road for the current parameters, or an error message."""
         p = self.p
         try:
-            spec = RoadSpec(profile=profile_name(p["profile"]), height=p["height"],
-                            length=p["length"], speed=p["speed"], distance=p["distance"],
-                            ramp=p["ramp"], roughness=p["roughness"], seed=p["seed"],
-                            waves=p["waves"], n_min=p["n_min"], n_max=p["n_max"])
+            spec = RoadSpec(
+                profile=profile_name(p["profile"]),
+                height=p["height"],
+                length=p["length"],
+                speed=p["speed"],
+                distance=p["distance"],
+                ramp=p["ramp"],
+                roughness=p["roughness"],
+                seed=p["seed"],
+                waves=p["waves"],
+                n_min=p["n_min"],
+                n_max=p["n_max"],
+            )
         except ParameterError as err:
             return None, str(err)
         return Road(spec), None

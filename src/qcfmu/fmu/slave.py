@@ -21,10 +21,18 @@ from __future__ import annotations
 
 import enum
 import math
-from typing import Any, Callable, ClassVar
+from collections.abc import Callable
+from typing import Any, ClassVar
 
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
-from pythonfmu import Integer, Real
+from pythonfmu import (
+    DefaultExperiment,
+    Fmi2Causality,
+    Fmi2Initial,
+    Fmi2Slave,
+    Fmi2Variability,
+    Integer,
+    Real,
+)
 from pythonfmu.enums import Fmi2Status
 
 from .. import __version__
@@ -41,15 +49,20 @@ BAD_STATE = "__qcfmu_invalid_state__"
 class State(enum.Flag):
     """Where an instance is in the FMI 2.0 co-simulation call sequence."""
 
-    INSTANTIATED = enum.auto()         #: after fmi2Instantiate or fmi2Reset
+    INSTANTIATED = enum.auto()  #: after fmi2Instantiate or fmi2Reset
     INITIALIZATION_MODE = enum.auto()  #: between fmi2Enter- and fmi2ExitInitializationMode
-    STEP_COMPLETE = enum.auto()        #: initialised; doStep allowed
-    TERMINATED = enum.auto()           #: after fmi2Terminate
-    ERROR = enum.auto()                #: holds a fault: only gets, states, terminate, reset
+    STEP_COMPLETE = enum.auto()  #: initialised; doStep allowed
+    TERMINATED = enum.auto()  #: after fmi2Terminate
+    ERROR = enum.auto()  #: holds a fault: only gets, states, terminate, reset
 
 
-_ANY = (State.INSTANTIATED | State.INITIALIZATION_MODE | State.STEP_COMPLETE | State.TERMINATED
-        | State.ERROR)
+_ANY = (
+    State.INSTANTIATED
+    | State.INITIALIZATION_MODE
+    | State.STEP_COMPLETE
+    | State.TERMINATED
+    | State.ERROR
+)
 _SETTABLE = State.INSTANTIATED | State.INITIALIZATION_MODE | State.STEP_COMPLETE
 _STEP_COMPLETE = State.STEP_COMPLETE
 
@@ -61,10 +74,16 @@ ALLOWED: dict[str, State] = {
     "fmi2ExitInitializationMode": State.INITIALIZATION_MODE,
     "fmi2DoStep": State.STEP_COMPLETE,
     "fmi2Terminate": State.STEP_COMPLETE | State.ERROR,
-    "fmi2SetReal": _SETTABLE, "fmi2SetInteger": _SETTABLE,
-    "fmi2SetBoolean": _SETTABLE, "fmi2SetString": _SETTABLE,
-    "fmi2GetReal": _ANY, "fmi2GetInteger": _ANY, "fmi2GetBoolean": _ANY, "fmi2GetString": _ANY,
-    "fmi2GetFMUstate": _ANY, "fmi2SetFMUstate": _ANY,
+    "fmi2SetReal": _SETTABLE,
+    "fmi2SetInteger": _SETTABLE,
+    "fmi2SetBoolean": _SETTABLE,
+    "fmi2SetString": _SETTABLE,
+    "fmi2GetReal": _ANY,
+    "fmi2GetInteger": _ANY,
+    "fmi2GetBoolean": _ANY,
+    "fmi2GetString": _ANY,
+    "fmi2GetFMUstate": _ANY,
+    "fmi2SetFMUstate": _ANY,
 }
 
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
@@ -97,8 +116,10 @@ class ValueTable:
         """'name (value reference n)', or why ``vr`` does not exist."""
         if 0 <= vr < len(self.names):
             return f"{self.names[vr]} (value reference {vr})"
-        return (f"value reference {vr & 0xFFFFFFFF}, which does not exist (this FMU's value "
-                f"references are 0..{len(self.names) - 1})")
+        return (
+            f"value reference {vr & 0xFFFFFFFF}, which does not exist (this FMU's value "
+            f"references are 0..{len(self.names) - 1})"
+        )
 
     def why_not(self, vr: int, kind: str, setting: bool) -> str:
         """Why ``vr`` cannot be got or set as a ``kind``."""
@@ -106,8 +127,10 @@ class ValueTable:
             return self.describe(vr)
         actual = self.kinds[vr]
         if actual != kind:
-            return (f"{self.describe(vr)} is of type {actual}, not {kind}; use "
-                    f"fmi2{'Set' if setting else 'Get'}{actual}")
+            return (
+                f"{self.describe(vr)} is of type {actual}, not {kind}; use "
+                f"fmi2{'Set' if setting else 'Get'}{actual}"
+            )
         return f"{self.describe(vr)} is an {self.causality[vr]}; it cannot be set"
 
 
@@ -130,8 +153,9 @@ class Slave(Fmi2Slave):
         super().__init__(**kwargs)
         info = self.info
         self.modelName = info.model_identifier
-        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=info.stop_time,
-                                                    step_size=info.step_size)
+        self.default_experiment = DefaultExperiment(
+            start_time=0.0, stop_time=info.stop_time, step_size=info.step_size
+        )
         self.state = State.INSTANTIATED
         self.fault: str | None = None
         self.time = 0.0
@@ -141,25 +165,30 @@ class Slave(Fmi2Slave):
         variables = info.variables
         self.p: dict[str, Any] = {v.name: v.start for v in variables if v.causality == "parameter"}
         self.u: dict[str, Any] = {v.name: v.start for v in variables if v.causality == "input"}
-        self.tunable = tuple(v.name for v in variables
-                             if v.causality == "parameter" and v.variability == "tunable")
+        self.tunable = tuple(
+            v.name for v in variables if v.causality == "parameter" and v.variability == "tunable"
+        )
         outputs = [i for i, v in enumerate(variables) if v.causality == "output"]
         self.out0, self.n_out = outputs[0], len(outputs)
         assert outputs == list(range(self.out0, self.out0 + self.n_out)), "outputs contiguous"
         for vr, var in enumerate(variables):
             setter: Callable[[Any], None] | None = None
             if var.causality == "parameter":
-                setter = (lambda value, n=var.name: self._set_parameter(n, value))
+                setter = lambda value, n=var.name: self._set_parameter(n, value)  # noqa: E731
             elif var.causality == "input":
-                setter = (lambda value, n=var.name: self._set_input(n, value))
+                setter = lambda value, n=var.name: self._set_input(n, value)  # noqa: E731
             table.setters[vr] = setter
             self._register(var, (lambda i=vr: self._value(i)), setter)
 
     def _register(self, var: Var, getter, setter) -> None:
         cls = Real if var.kind == "Real" else Integer
-        kw: dict[str, Any] = dict(causality=_CAUSALITY[var.causality],
-                                  variability=_VARIABILITY[var.variability],
-                                  description=var.description, getter=getter, setter=setter)
+        kw: dict[str, Any] = dict(
+            causality=_CAUSALITY[var.causality],
+            variability=_VARIABILITY[var.variability],
+            description=var.description,
+            getter=getter,
+            setter=setter,
+        )
         if var.initial is not None:
             kw["initial"] = _INITIAL[var.initial]
         if var.start is not None:
@@ -209,8 +238,10 @@ class Slave(Fmi2Slave):
 
     def unexpected(self, where: str, exc: BaseException) -> None:
         """A fault for an exception no check caught (a bug or a numerical accident)."""
-        self.fail(f"{where}: internal error {type(exc).__name__}: {exc}; the instance "
-                  f"refuses to step until fmi2Reset")
+        self.fail(
+            f"{where}: internal error {type(exc).__name__}: {exc}; the instance "
+            f"refuses to step until fmi2Reset"
+        )
 
     def allowed(self, call: str) -> bool:
         """Is ``call`` allowed in the current state?  If not, refuse it (ERROR)."""
@@ -233,12 +264,14 @@ class Slave(Fmi2Slave):
             self.state = State.ERROR
             self.log_error(f"{name} refused: {self.fault}; call fmi2Reset to start again")
             return
-        if call == "fmi2DoStep":   # before initialisation: that step only (the state stays)
+        if call == "fmi2DoStep":  # before initialisation: that step only (the state stays)
             self.log_error("doStep called before fmi2ExitInitializationMode; step discarded")
             return
-        self.fail(f"{call}: illegal call sequence: not allowed in state {self.state.name} "
-                  f"(allowed in {_state_names(ALLOWED[call])}); the instance refuses to step "
-                  f"until fmi2Reset")
+        self.fail(
+            f"{call}: illegal call sequence: not allowed in state {self.state.name} "
+            f"(allowed in {_state_names(ALLOWED[call])}); the instance refuses to step "
+            f"until fmi2Reset"
+        )
 
     # -- values --------------------------------------------------------------------------
     def _value(self, vr: int):
@@ -248,7 +281,7 @@ class Slave(Fmi2Slave):
 
     def refresh(self) -> None:
         """Recompute the outputs into the value table."""
-        self.vals[self.out0:self.out0 + self.n_out] = self.compute_outputs()
+        self.vals[self.out0 : self.out0 + self.n_out] = self.compute_outputs()
         self.dirty = False
 
     def _set_parameter(self, name: str, value: Any) -> None:
@@ -260,8 +293,10 @@ class Slave(Fmi2Slave):
                 if self.tunable:
                     verb = "is" if len(self.tunable) == 1 else "are"
                     only = f"; only {', '.join(self.tunable)} {verb} tunable"
-                self.fail(f"parameter {name} is fixed: it cannot change after initialisation "
-                          f"(value {value!r} ignored){only}")
+                self.fail(
+                    f"parameter {name} is fixed: it cannot change after initialisation "
+                    f"(value {value!r} ignored){only}"
+                )
             return
         self.p[name] = value
         self.vals[self.table.vr[name]] = value
@@ -313,13 +348,16 @@ class Slave(Fmi2Slave):
             for vr, value in zip(vrs, values):
                 f = setters[vr] if vr in kinds else None
                 if f is None:
-                    self.fail(f"{call}: {self.table.why_not(vr, kind, True)} (value {value!r} "
-                              f"ignored)")
+                    self.fail(
+                        f"{call}: {self.table.why_not(vr, kind, True)} (value {value!r} ignored)"
+                    )
                 elif settable:
                     f(value)
-                else:   # ERROR: checked as always, but not applied
-                    self.log_error(f"{call} refused: {self.table.describe(vr)} = {value!r} "
-                                   f"ignored: {self.fault}; call fmi2Reset to start again")
+                else:  # ERROR: checked as always, but not applied
+                    self.log_error(
+                        f"{call} refused: {self.table.describe(vr)} = {value!r} "
+                        f"ignored: {self.fault}; call fmi2Reset to start again"
+                    )
         except Exception as exc:  # noqa: BLE001
             self.unexpected(call, exc)
 
@@ -355,8 +393,10 @@ class Slave(Fmi2Slave):
             if not self.allowed("fmi2SetupExperiment"):
                 return
             if not math.isfinite(start_time):
-                self.fail(f"fmi2SetupExperiment: startTime = {start_time!r} s is outside its "
-                          f"allowed range: a finite time")
+                self.fail(
+                    f"fmi2SetupExperiment: startTime = {start_time!r} s is outside its "
+                    f"allowed range: a finite time"
+                )
                 return
             self.time = float(start_time)
             self.dirty = True
@@ -375,7 +415,7 @@ class Slave(Fmi2Slave):
             if not self.allowed("fmi2ExitInitializationMode"):
                 return
             problems = self.check_parameters()
-            for message in problems:    # each logged; the first is the fault
+            for message in problems:  # each logged; the first is the fault
                 self.fail(message)
             if not problems:
                 self.state = State.STEP_COMPLETE
@@ -384,10 +424,13 @@ class Slave(Fmi2Slave):
             self.unexpected("fmi2ExitInitializationMode", exc)
 
     def do_step(self, current_time, step_size):
-        try:    # nothing may reach pythonfmu: an exception there is fmi2Fatal
+        try:  # nothing may reach pythonfmu: an exception there is fmi2Fatal
             t = self.time
-            if (self.state is not _STEP_COMPLETE or not 0.0 < step_size <= MAX_STEP
-                    or not abs(current_time - t) <= TIME_TOLERANCE + 1e-12 * abs(t)):
+            if (
+                self.state is not _STEP_COMPLETE
+                or not 0.0 < step_size <= MAX_STEP
+                or not abs(current_time - t) <= TIME_TOLERANCE + 1e-12 * abs(t)
+            ):
                 return self._refuse_step(current_time, step_size)
             if self.advance(current_time, step_size):
                 self.time = current_time + step_size
@@ -408,17 +451,23 @@ class Slave(Fmi2Slave):
             return False
         expected = self.time
         tol = TIME_TOLERANCE + 1e-12 * abs(expected)
-        if not 0.0 < step_size <= MAX_STEP:    # also NaN
-            self.log_error(f"doStep: communicationStepSize = {step_size!r} s is outside its "
-                           f"allowed range (0, {MAX_STEP:g}] s; step discarded")
+        if not 0.0 < step_size <= MAX_STEP:  # also NaN
+            self.log_error(
+                f"doStep: communicationStepSize = {step_size!r} s is outside its "
+                f"allowed range (0, {MAX_STEP:g}] s; step discarded"
+            )
         elif not math.isfinite(current_time):
-            self.log_error(f"doStep: currentCommunicationPoint = {current_time!r} s is not "
-                           f"finite; step discarded")
+            self.log_error(
+                f"doStep: currentCommunicationPoint = {current_time!r} s is not "
+                f"finite; step discarded"
+            )
         else:
-            self.log_error(f"doStep: currentCommunicationPoint = {current_time!r} s, but the FMU "
-                           f"is at t = {expected!r} s (allowed mismatch {tol:g} s); this FMU "
-                           f"cannot rewind or skip time (use fmi2Reset or fmi2SetFMUstate); "
-                           f"step discarded")
+            self.log_error(
+                f"doStep: currentCommunicationPoint = {current_time!r} s, but the FMU "
+                f"is at t = {expected!r} s (allowed mismatch {tol:g} s); this FMU "
+                f"cannot rewind or skip time (use fmi2Reset or fmi2SetFMUstate); "
+                f"step discarded"
+            )
         return False
 
     def terminate(self):
@@ -438,9 +487,14 @@ class Slave(Fmi2Slave):
         name), initialized and fault; then the subclass's :meth:`save`.
         """
         try:
-            return {"p": dict(self.p), "time": self.time, "state": self.state.name,
-                    "initialized": self.state in State.STEP_COMPLETE | State.TERMINATED,
-                    "fault": self.fault, **self.save()}
+            return {
+                "p": dict(self.p),
+                "time": self.time,
+                "state": self.state.name,
+                "initialized": self.state in State.STEP_COMPLETE | State.TERMINATED,
+                "fault": self.fault,
+                **self.save(),
+            }
         except Exception as exc:  # noqa: BLE001
             self.unexpected("fmi2GetFMUstate", exc)
             return {BAD_STATE: f"fmi2GetFMUstate failed ({type(exc).__name__}: {exc})"}
@@ -448,8 +502,9 @@ class Slave(Fmi2Slave):
     def _set_fmu_state(self, state):
         try:
             if isinstance(state, dict) and BAD_STATE in state:
-                self.fail(f"fmi2SetFMUstate: not a usable state: {state[BAD_STATE]}; state not "
-                          f"restored")
+                self.fail(
+                    f"fmi2SetFMUstate: not a usable state: {state[BAD_STATE]}; state not restored"
+                )
                 return
             p = dict(state["p"])
             if set(p) != set(self.p):
@@ -460,18 +515,25 @@ class Slave(Fmi2Slave):
             if "state" in state:
                 lifecycle = State[state["state"]]
             else:
-                lifecycle = (State.ERROR if fault is not None else State.STEP_COMPLETE
-                             if state["initialized"] else State.INSTANTIATED)
-            self.restore(state)       # checked first, then applied: the instance changes here
+                lifecycle = (
+                    State.ERROR
+                    if fault is not None
+                    else State.STEP_COMPLETE
+                    if state["initialized"]
+                    else State.INSTANTIATED
+                )
+            self.restore(state)  # checked first, then applied: the instance changes here
             self.p = p
             for name, value in p.items():
                 self.vals[self.table.vr[name]] = value
             self.time, self.state, self.fault = time, lifecycle, fault
             self.dirty = True
         except Exception as exc:  # noqa: BLE001
-            self.fail(f"fmi2SetFMUstate: the state is not a state of this FMU "
-                      f"({type(exc).__name__}: {exc}); the instance may be partly restored: "
-                      f"set a valid state or call fmi2Reset")
+            self.fail(
+                f"fmi2SetFMUstate: the state is not a state of this FMU "
+                f"({type(exc).__name__}: {exc}); the instance may be partly restored: "
+                f"set a valid state or call fmi2Reset"
+            )
 
     @staticmethod
     def _fmu_state_to_bytes(state):
@@ -481,12 +543,15 @@ class Slave(Fmi2Slave):
             return Fmi2Slave._fmu_state_to_bytes(state)
         except Exception as exc:  # noqa: BLE001
             return Fmi2Slave._fmu_state_to_bytes(
-                {BAD_STATE: f"fmi2SerializeFMUstate failed ({type(exc).__name__}: {exc})"})
+                {BAD_STATE: f"fmi2SerializeFMUstate failed ({type(exc).__name__}: {exc})"}
+            )
 
     @staticmethod
     def _fmu_state_from_bytes(data):
         try:
             return Fmi2Slave._fmu_state_from_bytes(data)
         except Exception as exc:  # noqa: BLE001
-            return {BAD_STATE: f"fmi2DeSerializeFMUstate: these {len(data)} bytes are not a "
-                               f"serialised state of this FMU ({type(exc).__name__}: {exc})"}
+            return {
+                BAD_STATE: f"fmi2DeSerializeFMUstate: these {len(data)} bytes are not a "
+                f"serialised state of this FMU ({type(exc).__name__}: {exc})"
+            }

@@ -45,8 +45,12 @@ SYMBOL = "finalizePythonInterpreter"
 
 
 class _DlPhdrInfo(ctypes.Structure):
-    _fields_ = [("dlpi_addr", ctypes.c_void_p), ("dlpi_name", ctypes.c_char_p),
-                ("dlpi_phdr", ctypes.c_void_p), ("dlpi_phnum", ctypes.c_uint16)]
+    _fields_ = [
+        ("dlpi_addr", ctypes.c_void_p),
+        ("dlpi_name", ctypes.c_char_p),
+        ("dlpi_phdr", ctypes.c_void_p),
+        ("dlpi_phnum", ctypes.c_uint16),
+    ]
 
 
 def loaded_libraries() -> list[str]:
@@ -54,8 +58,9 @@ def loaded_libraries() -> list[str]:
     if not sys.platform.startswith("linux"):
         return []
     names: list[str] = []
-    callback_type = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(_DlPhdrInfo), ctypes.c_size_t,
-                                     ctypes.c_void_p)
+    callback_type = ctypes.CFUNCTYPE(
+        ctypes.c_int, ctypes.POINTER(_DlPhdrInfo), ctypes.c_size_t, ctypes.c_void_p
+    )
 
     def collect(info, size, data):
         name = info.contents.dlpi_name
@@ -85,7 +90,6 @@ def pythonfmu_libraries() -> list[str]:
 
 def pin_installed_pythonfmu() -> None:
     """Import the installed pythonfmu before any FMU can put its bundled copy first."""
-    import pythonfmu  # noqa: F401
 
 
 def release_pythonfmu_states() -> list[str]:

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from qcfmu.comfort import weighted
 from qcfmu.core.parameters import (
     DEFAULT_STEP,
     LAWS,
@@ -45,19 +46,35 @@ from qcfmu.core.parameters import (
     car_parameters,
     law_code,
 )
+from qcfmu.core.road import RoadSpec
+from qcfmu.metrics import time_below_zero
+from qcfmu.studies.executor import check_workers, execute
+from qcfmu.studies.store import RowStore
 
-ROADS = {1: "city bump 10 km/h", 2: "city bump 40 km/h", 3: "ISO 8608 C 50 km/h",
-         4: "ISO 8608 C 90 km/h"}
+ROADS = {
+    1: "city bump 10 km/h",
+    2: "city bump 40 km/h",
+    3: "ISO 8608 C 50 km/h",
+    4: "ISO 8608 C 90 km/h",
+}
 CONTROLLED = tuple(law for law in LAWS if law != "passive")
-DEFAULT_DAMPINGS = (250.0, 500.0, 750.0, 1000.0, 1250.0, 1649.03, 2000.0, 2500.0, 3000.0,
-                    4000.0)
+DEFAULT_DAMPINGS = (250.0, 500.0, 750.0, 1000.0, 1250.0, 1649.03, 2000.0, 2500.0, 3000.0, 4000.0)
 QUICK_DAMPINGS = (500.0, 1000.0, 1649.03, 2500.0, 4000.0)
 DEFAULT_SEEDS = (0, 1, 2)
 DEFAULT_DURATION = 10.0
 DEFAULT_WARMUP = 2.0
 KEY = ("road", "seed", "law", "C_s")
-METRICS = ("aw_h", "vdv_h", "rms_td", "max_td", "max_travel", "contact_lost_s", "peak_F",
-           "mean_power", "dissipated_J")
+METRICS = (
+    "aw_h",
+    "vdv_h",
+    "rms_td",
+    "max_td",
+    "max_travel",
+    "contact_lost_s",
+    "peak_F",
+    "mean_power",
+    "dissipated_J",
+)
 COLUMNS = (*KEY, *METRICS)
 
 
@@ -76,41 +93,39 @@ class ControlCase:
         return (self.road, self.seed, self.law, self.C_s)
 
     def road_spec(self):
-        from qcfmu.core.road import RoadSpec
 
         if self.road in (1, 2):
-            return RoadSpec.from_kmh(10.0 if self.road == 1 else 40.0, profile="bump",
-                                     height=0.1, length=1.0)
+            return RoadSpec.from_kmh(
+                10.0 if self.road == 1 else 40.0, profile="bump", height=0.1, length=1.0
+            )
         kmh = 50.0 if self.road == 3 else 90.0
-        return RoadSpec.from_kmh(kmh, profile="iso8608", roughness="C", seed=self.seed,
-                                 length=kmh / 3.6 * self.duration)
+        return RoadSpec.from_kmh(
+            kmh, profile="iso8608", roughness="C", seed=self.seed, length=kmh / 3.6 * self.duration
+        )
 
     def describe(self) -> str:
-        return (f"{ROADS[self.road]} seed {self.seed} {LAWS[self.law - 1]} "
-                f"C_s={self.C_s:g} N.s/m")
+        return f"{ROADS[self.road]} seed {self.seed} {LAWS[self.law - 1]} C_s={self.C_s:g} N.s/m"
 
 
 def simulate(case: ControlCase):
     """The run of one case: two FMUs for passive, three for a law."""
-    from qcfmu.cosim import master as cosim
-    from qcfmu.cosim import network
+    from qcfmu.cosim import master as cosim  # heavy: fmpy
+    from qcfmu.cosim import network  # heavy: fmpy
 
     spec = case.road_spec()
     stop = spec.default_stop_time if case.road in (1, 2) else spec.t_leave
     if case.law == 1:
-        res = cosim.session().run(spec, {"C_s": case.C_s}, stop_time=stop,
-                                  comm_step=case.comm_step)
+        res = cosim.session().run(spec, {"C_s": case.C_s}, stop_time=stop, comm_step=case.comm_step)
         res.signals["F_act"] = np.zeros_like(res.time)
         res.signals["power"] = np.zeros_like(res.time)
         return res, spec
-    return network.simulate_controlled(spec, {"C_s": case.C_s}, {"law": case.law}, stop,
-                                       case.comm_step), spec
+    return network.simulate_controlled(
+        spec, {"C_s": case.C_s}, {"law": case.law}, stop, case.comm_step
+    ), spec
 
 
 def evaluate(case: ControlCase) -> dict:
     """The row of one case (see the module docstring)."""
-    from qcfmu.comfort import weighted
-    from qcfmu.metrics import time_below_zero
 
     res, spec = simulate(case)
     t = res.time
@@ -124,54 +139,73 @@ def evaluate(case: ControlCase) -> dict:
     if case.law == 1:
         dissipated = float(np.sum(case.C_s * v_r * v_r) * h)
     else:
-        dissipated = float(-np.sum(power) * h) if LAWS[case.law - 1] in SEMI_ACTIVE_LAWS else \
-            float(np.sum(case.C_s * v_r * v_r) * h)
-    return {"road": case.road, "seed": case.seed, "law": case.law, "C_s": case.C_s,
-            "aw_h": float(np.sqrt(np.mean(aw * aw))),
-            "vdv_h": float((np.sum(aw ** 4) * h) ** 0.25),
-            "rms_td": float(np.sqrt(np.mean(td * td))), "max_td": float(np.max(np.abs(td))),
-            "max_travel": float(np.max(np.abs(res["suspension_travel"][m]))),
-            "contact_lost_s": time_below_zero(t[m], res["tire_force"][m]),
-            "peak_F": float(np.max(np.abs(res["F_act"][m]))),
-            "mean_power": float(np.mean(power)), "dissipated_J": dissipated}
+        dissipated = (
+            float(-np.sum(power) * h)
+            if LAWS[case.law - 1] in SEMI_ACTIVE_LAWS
+            else float(np.sum(case.C_s * v_r * v_r) * h)
+        )
+    return {
+        "road": case.road,
+        "seed": case.seed,
+        "law": case.law,
+        "C_s": case.C_s,
+        "aw_h": float(np.sqrt(np.mean(aw * aw))),
+        "vdv_h": float((np.sum(aw**4) * h) ** 0.25),
+        "rms_td": float(np.sqrt(np.mean(td * td))),
+        "max_td": float(np.max(np.abs(td))),
+        "max_travel": float(np.max(np.abs(res["suspension_travel"][m]))),
+        "contact_lost_s": time_below_zero(t[m], res["tire_force"][m]),
+        "peak_F": float(np.max(np.abs(res["F_act"][m]))),
+        "mean_power": float(np.mean(power)),
+        "dissipated_J": dissipated,
+    }
 
 
 def run_case_safe(case: ControlCase) -> dict:
     try:
         return {"ok": True, "row": evaluate(case)}
     except Exception as exc:  # an FmuError above all: reported, the others go on
-        return {"ok": False, "failure": {**dict(zip(KEY, case.key)),
-                                         "error": f"{type(exc).__name__}: {exc}"}}
+        return {
+            "ok": False,
+            "failure": {**dict(zip(KEY, case.key)), "error": f"{type(exc).__name__}: {exc}"},
+        }
 
 
 def init_worker() -> None:
     """Import and load what a case needs once per worker."""
-    from qcfmu.comfort import weighted  # noqa: F401 - scipy.signal takes a second
-    from qcfmu.cosim import master as cosim
+    from qcfmu.cosim import master as cosim  # heavy: fmpy
 
     cosim.session()
 
 
-def cases(roads: Sequence[int] = (1, 2, 3, 4), seeds: Sequence[int] = DEFAULT_SEEDS,
-          dampings: Sequence[float] = DEFAULT_DAMPINGS, laws: Sequence[str] = CONTROLLED,
-          duration: float = DEFAULT_DURATION, warmup: float = DEFAULT_WARMUP,
-          comm_step: float = DEFAULT_STEP) -> list[ControlCase]:
+def cases(
+    roads: Sequence[int] = (1, 2, 3, 4),
+    seeds: Sequence[int] = DEFAULT_SEEDS,
+    dampings: Sequence[float] = DEFAULT_DAMPINGS,
+    laws: Sequence[str] = CONTROLLED,
+    duration: float = DEFAULT_DURATION,
+    warmup: float = DEFAULT_WARMUP,
+    comm_step: float = DEFAULT_STEP,
+) -> list[ControlCase]:
     """Every case of the grid (the bumps have one seed: they are not random)."""
     if not dampings:
         raise ParameterError("dampings: at least one passive C_s is needed (the trade-off curve)")
     bad = [r for r in roads if r not in ROADS]
     if bad:
-        raise ParameterError(f"road {bad[0]!r} is unknown; allowed: "
-                             + ", ".join(f"{k} = {v}" for k, v in ROADS.items()))
+        raise ParameterError(
+            f"road {bad[0]!r} is unknown; allowed: "
+            + ", ".join(f"{k} = {v}" for k, v in ROADS.items())
+        )
     if not (math.isfinite(duration) and duration > 0 and 0 <= warmup < duration):
-        raise ParameterError(f"duration = {duration!r} s and warmup = {warmup!r} s: need "
-                             f"0 <= warmup < duration")
+        raise ParameterError(
+            f"duration = {duration!r} s and warmup = {warmup!r} s: need 0 <= warmup < duration"
+        )
     cs = [car_parameters(C_s=c)["C_s"] for c in dampings]
     codes = [law_code(law) for law in laws]
     out = []
     default_cs = car_parameters()["C_s"]
     for road in roads:
-        for seed in ((0,) if road in (1, 2) else tuple(int(s) for s in seeds)):
+        for seed in (0,) if road in (1, 2) else tuple(int(s) for s in seeds):
             out += [ControlCase(road, seed, 1, c, duration, warmup, comm_step) for c in cs]
             for code in codes:
                 c = 0.0 if LAWS[code - 1] in SEMI_ACTIVE_LAWS else default_cs
@@ -179,15 +213,18 @@ def cases(roads: Sequence[int] = (1, 2, 3, 4), seeds: Sequence[int] = DEFAULT_SE
     return out
 
 
-def run(out_dir: str | Path, grid: Sequence[ControlCase], workers: int | None = 1,
-        restart: bool = False, progress: bool = True) -> dict:
+def run(
+    out_dir: str | Path,
+    grid: Sequence[ControlCase],
+    workers: int | None = 1,
+    restart: bool = False,
+    progress: bool = True,
+) -> dict:
     """Compute the missing cases of ``grid`` into out_dir/control.csv; figures, finding.
 
     Returns {"rows", "csv", "figures", "finding" (text), "computed", "reused", "failed",
     "wall_s"}.
     """
-    from qcfmu.studies.executor import check_workers, execute
-    from qcfmu.studies.store import RowStore
 
     t_start = time.perf_counter()
     workers = check_workers(workers)
@@ -195,18 +232,22 @@ def run(out_dir: str | Path, grid: Sequence[ControlCase], workers: int | None = 
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {str(out)!r} exists and is not a directory")
     if not out.parent.is_dir():
-        raise FileNotFoundError(f"--out {str(out)!r}: directory {str(out.parent)!r} does not "
-                                f"exist")
+        raise FileNotFoundError(f"--out {str(out)!r}: directory {str(out.parent)!r} does not exist")
     out.mkdir(exist_ok=True)
     first = grid[0]
-    settings = {"duration_s": first.duration, "warmup_s": first.warmup,
-                "comm_step_s": first.comm_step, "roads": ROADS, "laws": list(LAWS),
-                "car": car_parameters()}
+    settings = {
+        "duration_s": first.duration,
+        "warmup_s": first.warmup,
+        "comm_step_s": first.comm_step,
+        "roads": ROADS,
+        "laws": list(LAWS),
+        "car": car_parameters(),
+    }
     store = RowStore(out, "control", COLUMNS, settings, restart, key=KEY)
     todo = [c for c in grid if c.key not in store]
     reused = len(grid) - len(todo)
     failed = []
-    from tqdm import tqdm
+    from tqdm import tqdm  # heavy: tqdm
 
     bar = tqdm(total=len(todo), desc="control", unit="run", disable=not progress, leave=False)
     try:
@@ -214,8 +255,11 @@ def run(out_dir: str | Path, grid: Sequence[ControlCase], workers: int | None = 
             if isinstance(result, dict) and result.get("ok"):
                 store.append(result["row"])
             else:
-                failure = result.get("failure") if isinstance(result, dict) else {
-                    **dict(zip(KEY, case.key)), "error": str(result)}
+                failure = (
+                    result.get("failure")
+                    if isinstance(result, dict)
+                    else {**dict(zip(KEY, case.key)), "error": str(result)}
+                )
                 store.add_failure(failure)
                 failed.append(failure)
                 bar.write(f"case failed: {case.describe()}: {failure['error']}")
@@ -224,16 +268,24 @@ def run(out_dir: str | Path, grid: Sequence[ControlCase], workers: int | None = 
         bar.close()
         store.finalize()
     rows = store.sorted_rows()
-    history = out / "control_time.png"    # depends on the settings only: drawn once
+    history = out / "control_time.png"  # depends on the settings only: drawn once
     if todo or not history.is_file():
         time_history_figure(history, first.comm_step)
     figures = [plane_figure(rows, out / "control_plane.png"), history]
-    return {"rows": rows, "csv": str(store.path), "figures": [str(f) for f in figures],
-            "finding": finding(rows), "computed": len(todo) - len(failed), "reused": reused,
-            "failed": len(failed), "wall_s": time.perf_counter() - t_start}
+    return {
+        "rows": rows,
+        "csv": str(store.path),
+        "figures": [str(f) for f in figures],
+        "finding": finding(rows),
+        "computed": len(todo) - len(failed),
+        "reused": reused,
+        "failed": len(failed),
+        "wall_s": time.perf_counter() - t_start,
+    }
 
 
 # -- analysis ---------------------------------------------------------------------------------
+
 
 def summary(rows) -> dict:
     """{road: {"passive": [(C_s, means)], law name: means}}: means over the seeds."""
@@ -255,9 +307,12 @@ def finding(rows) -> str:
     """Which law beats every passive damper on both axes (a_w at the head, RMS tire
     deflection), on which roads, and by how much -- from the rows."""
     s = summary(rows)
-    lines = ["A law *beats every passive damper* on a road when its weighted head "
-             "acceleration a_w and its RMS tire deflection are both below those of every C_s "
-             "of the passive sweep (means over the seeds).", ""]
+    lines = [
+        "A law *beats every passive damper* on a road when its weighted head "
+        "acceleration a_w and its RMS tire deflection are both below those of every C_s "
+        "of the passive sweep (means over the seeds).",
+        "",
+    ]
     winners: dict[str, list] = {}
     for road, entry in s.items():
         passive = entry["passive"]
@@ -269,19 +324,28 @@ def finding(rows) -> str:
             m = entry[law]
             if m["aw_h"] < best_aw and m["rms_td"] < best_td:
                 winners.setdefault(law, []).append(
-                    (road, 1 - m["aw_h"] / best_aw, 1 - m["rms_td"] / best_td))
+                    (road, 1 - m["aw_h"] / best_aw, 1 - m["rms_td"] / best_td)
+                )
     if not winners:
-        lines.append("- **No law** beats every passive damper on both axes on any road: each "
-                     "law trades comfort against road holding like the passive curve does, or "
-                     "lies on the passive curve's far side.")
+        lines.append(
+            "- **No law** beats every passive damper on both axes on any road: each "
+            "law trades comfort against road holding like the passive curve does, or "
+            "lies on the passive curve's far side."
+        )
     for law, wins in winners.items():
-        where = "; ".join(f"{ROADS[r]} (a_w {g_aw:.0%} below the best passive, tire "
-                          f"deflection {g_td:.0%} below the best passive)" for r, g_aw, g_td in wins)
-        lines.append(f"- **{law}** beats every passive damper on {len(wins)} of {len(s)} "
-                     f"roads: {where}.")
+        where = "; ".join(
+            f"{ROADS[r]} (a_w {g_aw:.0%} below the best passive, tire "
+            f"deflection {g_td:.0%} below the best passive)"
+            for r, g_aw, g_td in wins
+        )
+        lines.append(
+            f"- **{law}** beats every passive damper on {len(wins)} of {len(s)} roads: {where}."
+        )
     lines.append("")
-    lines.append("Per road, each law against the passive default C_s = 1649.03 N.s/m "
-                 "(change of a_w / RMS tire deflection; negative = better):")
+    lines.append(
+        "Per road, each law against the passive default C_s = 1649.03 N.s/m "
+        "(change of a_w / RMS tire deflection; negative = better):"
+    )
     lines.append("")
     lines.append("| road | " + " | ".join(CONTROLLED) + " |")
     lines.append("|---|" + "---|" * len(CONTROLLED))
@@ -290,22 +354,26 @@ def finding(rows) -> str:
         cells = []
         for law in CONTROLLED:
             m = entry.get(law)
-            cells.append("" if m is None else f"{m['aw_h'] / ref['aw_h'] - 1:+.0%} / "
-                         f"{m['rms_td'] / ref['rms_td'] - 1:+.0%}")
+            cells.append(
+                ""
+                if m is None
+                else f"{m['aw_h'] / ref['aw_h'] - 1:+.0%} / {m['rms_td'] / ref['rms_td'] - 1:+.0%}"
+            )
         lines.append(f"| {ROADS[road]} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def plane_figure(rows, path: Path) -> Path:
-    import matplotlib
+    import matplotlib  # heavy: matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: matplotlib
 
     s = summary(rows)
     n = len(s)
-    fig, axes = plt.subplots(1 if n <= 2 else 2, min(n, 2), figsize=(11, 4.2 if n <= 2 else 8),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        1 if n <= 2 else 2, min(n, 2), figsize=(11, 4.2 if n <= 2 else 8), squeeze=False
+    )
     markers = dict(zip(CONTROLLED, "o s ^ D v P".split()))
     for ax, (road, entry) in zip(axes.flat, s.items()):
         cs = [p[0] for p in entry["passive"]]
@@ -314,13 +382,20 @@ def plane_figure(rows, path: Path) -> Path:
         ax.plot(x, y, "-", color="0.4", lw=1.5, label="passive, C_s swept")
         ax.scatter(x, y, color="0.4", s=12, zorder=3)
         for c, xi, yi in zip(cs, x, y):
-            ax.annotate(f"{c:g}", (xi, yi), fontsize=6, color="0.35", xytext=(3, 3),
-                        textcoords="offset points")
+            ax.annotate(
+                f"{c:g}",
+                (xi, yi),
+                fontsize=6,
+                color="0.35",
+                xytext=(3, 3),
+                textcoords="offset points",
+            )
         for law in CONTROLLED:
             if law in entry:
                 m = entry[law]
-                ax.scatter(m["aw_h"], m["rms_td"] * 1e3, marker=markers[law], s=45, zorder=4,
-                           label=law)
+                ax.scatter(
+                    m["aw_h"], m["rms_td"] * 1e3, marker=markers[law], s=45, zorder=4, label=law
+                )
         ax.set_title(ROADS[road], fontsize=10)
         ax.set_xlabel("head a_w, Wk-weighted RMS [m/s$^2$] (comfort: lower is better)")
         ax.set_ylabel("RMS tire deflection [mm] (road holding)")
@@ -329,8 +404,11 @@ def plane_figure(rows, path: Path) -> Path:
         ax.axis("off")
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, fontsize=8, loc="center right")
-    fig.suptitle("Comfort / road-holding plane: the passive trade-off curve (C_s in N.s/m) "
-                 "and each control law", fontsize=10)
+    fig.suptitle(
+        "Comfort / road-holding plane: the passive trade-off curve (C_s in N.s/m) "
+        "and each control law",
+        fontsize=10,
+    )
     fig.tight_layout(rect=(0.0, 0.0, 0.82, 0.97))
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -339,18 +417,19 @@ def plane_figure(rows, path: Path) -> Path:
 
 def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
     """Head displacement, sprung-mass acceleration and F_act on the city bump at 10 km/h."""
-    import matplotlib
+    import matplotlib  # heavy: matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: matplotlib
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
     default_cs = car_parameters()["C_s"]
     for law in ("passive", "skyhook-active", "skyhook-semi", "lqr-active"):
         code = law_code(law)
         cs = 0.0 if law in SEMI_ACTIVE_LAWS else default_cs
-        res, spec = simulate(ControlCase(1, 0, code, cs, DEFAULT_DURATION, DEFAULT_WARMUP,
-                                         comm_step))
+        res, spec = simulate(
+            ControlCase(1, 0, code, cs, DEFAULT_DURATION, DEFAULT_WARMUP, comm_step)
+        )
         t = res.time
         axes[0].plot(t, res["z_h"] * 1e3, lw=1, label=law)
         axes[1].plot(t, res["a_s"], lw=1)
@@ -362,8 +441,11 @@ def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
     for ax in axes:
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("City bump (1 m x 0.1 m) at 10 km/h: passive (C_s = 1649 N.s/m) against "
-                 "three laws (semi-active: C_s = 0)", fontsize=10)
+    fig.suptitle(
+        "City bump (1 m x 0.1 m) at 10 km/h: passive (C_s = 1649 N.s/m) against "
+        "three laws (semi-active: C_s = 0)",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -372,32 +454,50 @@ def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
 
 def markdown(result: dict, out: Path) -> str:
     """The report section of a run."""
-    figs = [Path(f).relative_to(out).as_posix() if Path(f).is_relative_to(out) else f
-            for f in result["figures"]]
+    figs = [
+        Path(f).relative_to(out).as_posix() if Path(f).is_relative_to(out) else f
+        for f in result["figures"]
+    ]
     rows = result["rows"]
     s = summary(rows)
-    lines = ["## Semi-active and active suspension against the passive one", "",
-             "The paper's future scope, done the way system-level co-simulation does it: "
-             "SuspensionController.fmu closes the loop through the car's F_act "
-             "(docs/control.md). Passive: the C_s sweep; each law at its default parameters "
-             "(semi-active laws with C_s = 0).", "",
-             f"![comfort / road-holding plane]({figs[0]})", "",
-             f"![time histories]({figs[1]})", "",
-             "### Finding", "", result["finding"], "",
-             "### Per law (means over the seeds)", "",
-             "| road | law | a_w [m/s2] | VDV [m/s^1.75] | RMS / max tire defl. [mm] | max "
-             "travel [mm] | contact lost [s] | peak F [N] | mean power [W] | dissipated [J] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "## Semi-active and active suspension against the passive one",
+        "",
+        "The paper's future scope, done the way system-level co-simulation does it: "
+        "SuspensionController.fmu closes the loop through the car's F_act "
+        "(docs/control.md). Passive: the C_s sweep; each law at its default parameters "
+        "(semi-active laws with C_s = 0).",
+        "",
+        f"![comfort / road-holding plane]({figs[0]})",
+        "",
+        f"![time histories]({figs[1]})",
+        "",
+        "### Finding",
+        "",
+        result["finding"],
+        "",
+        "### Per law (means over the seeds)",
+        "",
+        "| road | law | a_w [m/s2] | VDV [m/s^1.75] | RMS / max tire defl. [mm] | max "
+        "travel [mm] | contact lost [s] | peak F [N] | mean power [W] | dissipated [J] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for road, entry in s.items():
         ref = min(entry["passive"], key=lambda p: abs(p[0] - 1649.03))
-        items = [(f"passive C_s={ref[0]:g}", ref[1])] + [(law, entry[law]) for law in CONTROLLED
-                                                          if law in entry]
+        items = [(f"passive C_s={ref[0]:g}", ref[1])] + [
+            (law, entry[law]) for law in CONTROLLED if law in entry
+        ]
         for name, m in items:
-            lines.append(f"| {ROADS[road]} | {name} | {m['aw_h']:.3g} | {m['vdv_h']:.3g} | "
-                         f"{m['rms_td'] * 1e3:.3g} / {m['max_td'] * 1e3:.3g} | "
-                         f"{m['max_travel'] * 1e3:.3g} | {m['contact_lost_s']:.3g} | "
-                         f"{m['peak_F']:.4g} | {m['mean_power']:.3g} | {m['dissipated_J']:.3g} |")
-    lines += ["", f"({len(rows)} rows in {Path(result['csv']).name}: {result['computed']} "
-              f"computed, {result['reused']} reused, {result['failed']} failed, "
-              f"{result['wall_s']:.0f} s.)"]
+            lines.append(
+                f"| {ROADS[road]} | {name} | {m['aw_h']:.3g} | {m['vdv_h']:.3g} | "
+                f"{m['rms_td'] * 1e3:.3g} / {m['max_td'] * 1e3:.3g} | "
+                f"{m['max_travel'] * 1e3:.3g} | {m['contact_lost_s']:.3g} | "
+                f"{m['peak_F']:.4g} | {m['mean_power']:.3g} | {m['dissipated_J']:.3g} |"
+            )
+    lines += [
+        "",
+        f"({len(rows)} rows in {Path(result['csv']).name}: {result['computed']} "
+        f"computed, {result['reused']} reused, {result['failed']} failed, "
+        f"{result['wall_s']:.0f} s.)",
+    ]
     return "\n".join(lines)

@@ -38,12 +38,16 @@ from __future__ import annotations
 import concurrent.futures as cf
 import concurrent.futures.process  # noqa: F401  (cf.process.BrokenProcessPool)
 import contextlib
+import ctypes
 import multiprocessing
 import os
 import signal
 import sys
 import threading
-from typing import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from multiprocessing.connection import wait
+
+from qcfmu.cosim import scratch
 
 MAX_POOL_RESTARTS = 2
 
@@ -88,26 +92,36 @@ def mp_context(method: str | None = None):
     if method is None:
         method = "forkserver" if "forkserver" in methods else "spawn"
     if method not in methods:
-        raise ValueError(f"start method {method!r} is not available here "
-                         f"(allowed: {', '.join(methods)})")
+        raise ValueError(
+            f"start method {method!r} is not available here (allowed: {', '.join(methods)})"
+        )
     return multiprocessing.get_context(method)
 
 
 #: Environment variables that fix the BLAS thread count when numpy loads.
-BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
-            "VECLIB_MAXIMUM_THREADS")
-_OPENBLAS_GET = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
-                 "openblas_get_num_threads64_", "openblas_get_num_threads")
+BLAS_ENV = (
+    "OPENBLAS_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+)
+_OPENBLAS_GET = (
+    "scipy_openblas_get_num_threads64_",
+    "scipy_openblas_get_num_threads",
+    "openblas_get_num_threads64_",
+    "openblas_get_num_threads",
+)
 
 
 def _openblas_libs() -> list:
     """(get, set) thread-count functions of every OpenBLAS loaded in this process (Linux)."""
-    import ctypes
 
     try:
         with open("/proc/self/maps") as fh:
-            paths = sorted({ln.split()[-1] for ln in fh
-                            if "openblas" in ln.lower() and ".so" in ln})
+            paths = sorted(
+                {ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ".so" in ln}
+            )
     except OSError:
         return []
     out = []
@@ -149,7 +163,7 @@ def _worker_start(initializer, initargs, state=None):
     _STATE = state
     # Ctrl-C goes to the whole process group; only the parent handles it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    for name in BLAS_ENV:            # before numpy loads (the initializer imports it)
+    for name in BLAS_ENV:  # before numpy loads (the initializer imports it)
         os.environ[name] = "1"
     _exit_with_parent()
     if initializer is not None:
@@ -166,7 +180,6 @@ def _exit_with_parent() -> None:
     open.  The parent-process sentinel (spawn and forkserver keep its write
     end open in the parent) becomes readable when the parent dies.
     """
-    from multiprocessing.connection import wait
 
     parent = multiprocessing.parent_process()
     sentinel = getattr(parent, "sentinel", None)
@@ -180,9 +193,16 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="qcfmu-parent-watch", daemon=True).start()
 
 
-def execute(fn: Callable, tasks: Sequence, workers: int = 1, scheduler: str | None = None,
-            initializer: Callable | None = None, initargs: tuple = (),
-            local: Callable | None = None, start_method: str | None = None) -> Iterator:
+def execute(
+    fn: Callable,
+    tasks: Sequence,
+    workers: int = 1,
+    scheduler: str | None = None,
+    initializer: Callable | None = None,
+    initargs: tuple = (),
+    local: Callable | None = None,
+    start_method: str | None = None,
+) -> Iterator:
     """Yield ``(task, fn(task))`` as tasks finish (see the module docstring)."""
     tasks = list(tasks)
     if scheduler is not None:
@@ -228,23 +248,33 @@ def _pool(fn, tasks, workers, initializer, initargs, start_method):
         else:
             batch, n = suspects[:1], 1
         done, broken, running, start_error = yield from _one_pool(
-            ctx, fn, tasks, batch, n, initializer, initargs, state)
+            ctx, fn, tasks, batch, n, initializer, initargs, state
+        )
         finished += len(done)
         if start_error is not None and not done:
             start_failures += 1
             if start_failures > MAX_POOL_RESTARTS:
                 raise PoolFailed(
                     f"worker processes could not be started {start_failures} times in a row "
-                    f"({start_error}); {finished} of {len(tasks)} tasks finished before that")
-            print(f"qcfmu: worker processes could not be started ({start_error}); starting "
-                  f"a new pool", file=sys.stderr, flush=True)
+                    f"({start_error}); {finished} of {len(tasks)} tasks finished before that"
+                )
+            print(
+                f"qcfmu: worker processes could not be started ({start_error}); starting "
+                f"a new pool",
+                file=sys.stderr,
+                flush=True,
+            )
             continue
         start_failures = 0
         if broken and finished:
             # Recovered from, but never silently: say which cases are rerun.
             lost = [i for i in running if i not in done]
-            print(f"qcfmu: a worker process died; rerunning {len(lost)} case(s) it was "
-                  f"running, each on a fresh worker", file=sys.stderr, flush=True)
+            print(
+                f"qcfmu: a worker process died; rerunning {len(lost)} case(s) it was "
+                f"running, each on a fresh worker",
+                file=sys.stderr,
+                flush=True,
+            )
         if batch is todo:
             todo = [i for i in todo if i not in done and i not in running]
             suspects += [i for i in running if i not in done]
@@ -256,11 +286,16 @@ def _pool(fn, tasks, workers, initializer, initargs, start_method):
                         "the worker processes died before finishing any task, "
                         f"{anonymous} times in a row (a crash at start-up: see the messages "
                         "above; a script that runs studies in parallel needs "
-                        "`if __name__ == '__main__':`)")
+                        "`if __name__ == '__main__':`)"
+                    )
                 for i in todo + suspects:
-                    yield tasks[i], WorkerDied(
-                        f"a worker process died before this task could run, {anonymous} "
-                        f"times in a row (killed, or crashed at start-up)")
+                    yield (
+                        tasks[i],
+                        WorkerDied(
+                            f"a worker process died before this task could run, {anonymous} "
+                            f"times in a row (killed, or crashed at start-up)"
+                        ),
+                    )
                 return
         elif batch[0] in done:
             suspects.pop(0)
@@ -269,9 +304,13 @@ def _pool(fn, tasks, workers, initializer, initargs, start_method):
             deaths[i] = deaths.get(i, 0) + 1
             if deaths[i] > MAX_POOL_RESTARTS:
                 suspects.pop(0)
-                yield tasks[i], WorkerDied(
-                    f"a worker process died while running this task, {deaths[i]} times "
-                    f"(killed, or crashed in native code)")
+                yield (
+                    tasks[i],
+                    WorkerDied(
+                        f"a worker process died while running this task, {deaths[i]} times "
+                        f"(killed, or crashed in native code)"
+                    ),
+                )
 
 
 def _one_pool(ctx, fn, tasks, batch, workers, initializer, initargs, state):
@@ -285,9 +324,12 @@ def _one_pool(ctx, fn, tasks, batch, workers, initializer, initargs, state):
     """
     for i in batch:
         state[i] = 0
-    ex = cf.ProcessPoolExecutor(max_workers=min(workers, len(batch)), mp_context=ctx,
-                                initializer=_worker_start,
-                                initargs=(initializer, initargs, state))
+    ex = cf.ProcessPoolExecutor(
+        max_workers=min(workers, len(batch)),
+        mp_context=ctx,
+        initializer=_worker_start,
+        initargs=(initializer, initargs, state),
+    )
     futures: dict = {}
     done: set[int] = set()
     broken = False
@@ -321,8 +363,7 @@ def _one_pool(ctx, fn, tasks, batch, workers, initializer, initargs, state):
             elif state[i] == 1:
                 suspects.append(i)
         if start_error is not None:
-            suspects += [i for i in batch if state[i] == 1 and i not in done
-                         and i not in suspects]
+            suspects += [i for i in batch if state[i] == 1 and i not in done and i not in suspects]
     except BaseException:
         _stop(ex)
         raise
@@ -330,7 +371,7 @@ def _one_pool(ctx, fn, tasks, batch, workers, initializer, initargs, state):
     return done, broken, suspects, start_error
 
 
-_STATE = None      # in a worker: the shared task-state array of its pool
+_STATE = None  # in a worker: the shared task-state array of its pool
 
 
 def _marked(fn, i, task):
@@ -366,36 +407,40 @@ def open_dask(scheduler: str, workers: int):
     running many batches can keep one client (close the client, then the cluster).
     """
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client, LocalCluster  # optional: dask (the cluster extra)
     except ImportError:  # pragma: no cover - depends on the installation
-        raise ValueError("--scheduler needs dask.distributed: pip install 'qcfmu[cluster]'") \
-            from None
+        raise ValueError(
+            "--scheduler needs dask.distributed: pip install 'qcfmu[cluster]'"
+        ) from None
     cluster = None
     if scheduler == "local":
-        from qcfmu.cosim import scratch
-
-        with scratch.redirect() as tmp:   # the workers' scratch space: removed at exit
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, local_directory=tmp)
+        with scratch.redirect() as tmp:  # the workers' scratch space: removed at exit
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                local_directory=tmp,
+            )
         client = Client(cluster)
     else:
         try:
             client = Client(scheduler, timeout=10)
         except OSError as exc:
-            raise ValueError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler "
-                             f"there ({exc}); give host:port of a running one, or 'local'") \
-                from None
+            raise ValueError(
+                f"--scheduler {scheduler}: cannot connect to a Dask scheduler "
+                f"there ({exc}); give host:port of a running one, or 'local'"
+            ) from None
     client.run(_worker_blas_single)
     return client, cluster
 
 
 def _dask(fn, tasks, workers, scheduler, local, initializer, initargs):
-    from distributed import as_completed
+    from distributed import as_completed  # optional: dask
 
     client, cluster = open_dask(scheduler, workers)
-    with single_threaded_blas():         # for the tasks run here, in a thread
-        yield from _dask_run(client, cluster, fn, tasks, local, initializer, initargs,
-                             as_completed)
+    with single_threaded_blas():  # for the tasks run here, in a thread
+        yield from _dask_run(client, cluster, fn, tasks, local, initializer, initargs, as_completed)
 
 
 def _dask_run(client, cluster, fn, tasks, local, initializer, initargs, as_completed):
@@ -404,12 +449,14 @@ def _dask_run(client, cluster, fn, tasks, local, initializer, initargs, as_compl
     thread_results: list = []
     thread = None
     if here:
+
         def run_here():
             for t in here:
                 try:
                     thread_results.append((t, fn(t)))
                 except BaseException as exc:  # surfaced in the main thread below
                     thread_results.append((t, exc))
+
         thread = threading.Thread(target=run_here, name="qcfmu-local-tasks", daemon=True)
         thread.start()
     try:
@@ -431,8 +478,12 @@ def _dask_run(client, cluster, fn, tasks, local, initializer, initargs, as_compl
             cluster.close()
 
 
-def open_pool(workers: int, initializer: Callable | None = None, initargs: tuple = (),
-              start_method: str | None = None) -> cf.ProcessPoolExecutor:
+def open_pool(
+    workers: int,
+    initializer: Callable | None = None,
+    initargs: tuple = (),
+    start_method: str | None = None,
+) -> cf.ProcessPoolExecutor:
     """A process pool set up as :func:`execute`'s, for a caller that runs many batches on it.
 
     Its workers start as execute's (forkserver, single-threaded BLAS, Ctrl-C
@@ -445,8 +496,12 @@ def open_pool(workers: int, initializer: Callable | None = None, initargs: tuple
     ctx = mp_context(start_method)
     if ctx.get_start_method() == "forkserver":
         ctx.set_forkserver_preload(PRELOAD)
-    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                  initializer=_worker_start, initargs=(initializer, initargs))
+    return cf.ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=ctx,
+        initializer=_worker_start,
+        initargs=(initializer, initargs),
+    )
 
 
 def close_pool(ex: cf.ProcessPoolExecutor, now: bool = False) -> None:

@@ -52,6 +52,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from qcfmu.core.parameters import GRAVITY, car_parameters
+
 EDGE = 0.25
 LEVEL_RATIO = 0.25
 MONOTONE_FRACTION = 0.8
@@ -79,7 +81,7 @@ class Finding:
     test: str
     shown: bool
     numbers: list = field(default_factory=list)
-    note: str = ""             # e.g. which curves pass when not all do
+    note: str = ""  # e.g. which curves pass when not all do
 
     @property
     def verdict(self) -> str:
@@ -110,9 +112,11 @@ def _slope(x, y) -> float:
 
 def finding1(curves: Curves) -> Finding:
     """RMS acceleration vs speed: rises, then levels off or falls (per bump length)."""
-    test = (f"per length: argmax not at the lowest speed and max > value there; LSQ slope over "
-            f"the top {EDGE:.0%} of the speed range <= {LEVEL_RATIO:g} x the slope over the "
-            f"bottom {EDGE:.0%}")
+    test = (
+        f"per length: argmax not at the lowest speed and max > value there; LSQ slope over "
+        f"the top {EDGE:.0%} of the speed range <= {LEVEL_RATIO:g} x the slope over the "
+        f"bottom {EDGE:.0%}"
+    )
     nums, ok, per = [], bool(curves), {}
     for L, (x, y) in _arrays(curves).items():
         if len(x) < 4:
@@ -127,19 +131,30 @@ def finding1(curves: Curves) -> Finding:
         levels = s_hi <= LEVEL_RATIO * s_lo
         ok &= bool(rises and levels)
         per[L] = bool(rises and levels)
-        nums.append(f"L={L:g} m: max {y[i]:.4g} m/s2 at {x[i]:g} km/h (vs {y[0]:.4g} at "
-                    f"{x[0]:g}); slope bottom {s_lo:.3g}, top {s_hi:.3g} m/s2 per km/h "
-                    f"(ratio {s_hi / s_lo if s_lo else float('nan'):.3g}) -> "
-                    f"{'yes' if rises and levels else 'no'}")
-    return Finding(1, "RMS acceleration rises with speed, then levels off or falls", "fig06",
-                   test, ok, nums, _note(per, "L = {:g} m"))
+        nums.append(
+            f"L={L:g} m: max {y[i]:.4g} m/s2 at {x[i]:g} km/h (vs {y[0]:.4g} at "
+            f"{x[0]:g}); slope bottom {s_lo:.3g}, top {s_hi:.3g} m/s2 per km/h "
+            f"(ratio {s_hi / s_lo if s_lo else float('nan'):.3g}) -> "
+            f"{'yes' if rises and levels else 'no'}"
+        )
+    return Finding(
+        1,
+        "RMS acceleration rises with speed, then levels off or falls",
+        "fig06",
+        test,
+        ok,
+        nums,
+        _note(per, "L = {:g} m"),
+    )
 
 
 def finding2(curves: Curves) -> Finding:
     """Road holding vs speed: worsens, most sharply for the narrowest bump."""
-    test = (f"per length: max |tire deflection| higher at the top speed than at the lowest and "
-            f"rising on >= {MONOTONE_FRACTION:.0%} of the speed steps; the narrowest bump has "
-            f"the largest rise (top minus lowest speed)")
+    test = (
+        f"per length: max |tire deflection| higher at the top speed than at the lowest and "
+        f"rising on >= {MONOTONE_FRACTION:.0%} of the speed steps; the narrowest bump has "
+        f"the largest rise (top minus lowest speed)"
+    )
     arr = _arrays(curves)
     nums, ok, rise, per = [], len(arr) >= 2, {}, {}
     if len(arr) < 2:
@@ -154,24 +169,37 @@ def finding2(curves: Curves) -> Finding:
         worse = rise[L] > 0 and frac >= MONOTONE_FRACTION
         ok &= bool(worse)
         per[L] = bool(worse)
-        nums.append(f"L={L:g} m: {y[0] * 1e3:.3g} -> {y[-1] * 1e3:.3g} mm ({x[0]:g} -> "
-                    f"{x[-1]:g} km/h), rise {rise[L] * 1e3:.3g} mm, rising on {frac:.0%} of "
-                    f"steps -> {'yes' if worse else 'no'}")
+        nums.append(
+            f"L={L:g} m: {y[0] * 1e3:.3g} -> {y[-1] * 1e3:.3g} mm ({x[0]:g} -> "
+            f"{x[-1]:g} km/h), rise {rise[L] * 1e3:.3g} mm, rising on {frac:.0%} of "
+            f"steps -> {'yes' if worse else 'no'}"
+        )
     if len(rise) >= 2:
         narrow = min(rise)
         sharpest = max(rise, key=rise.get)
         ok &= narrow == sharpest
-        nums.append(f"largest rise: L={sharpest:g} m (narrowest L={narrow:g} m) -> "
-                    f"{'yes' if narrow == sharpest else 'no'}")
-    return Finding(2, "Road holding worsens with speed, most sharply for the 1 m bump", "fig07",
-                   test, bool(ok), nums, _note(per, "L = {:g} m"))
+        nums.append(
+            f"largest rise: L={sharpest:g} m (narrowest L={narrow:g} m) -> "
+            f"{'yes' if narrow == sharpest else 'no'}"
+        )
+    return Finding(
+        2,
+        "Road holding worsens with speed, most sharply for the 1 m bump",
+        "fig07",
+        test,
+        bool(ok),
+        nums,
+        _note(per, "L = {:g} m"),
+    )
 
 
 def finding3(curves: Curves) -> Finding:
     """Head displacement vs speed: interior peak then a fall; narrower bumps higher at low speed."""
-    test = (f"per length: the peak of max |z_h| is at an interior speed and the value at the "
-            f"top speed is >= {FALL:.0%} below it; at the lowest speed max |z_h| strictly "
-            f"decreases as the length grows")
+    test = (
+        f"per length: the peak of max |z_h| is at an interior speed and the value at the "
+        f"top speed is >= {FALL:.0%} below it; at the lowest speed max |z_h| strictly "
+        f"decreases as the length grows"
+    )
     arr = _arrays(curves)
     nums, ok, per = [], len(arr) >= 2, {}
     for L, (x, y) in arr.items():
@@ -184,30 +212,43 @@ def finding3(curves: Curves) -> Finding:
         good = 0 < i < len(x) - 1 and fall >= FALL
         ok &= bool(good)
         per[L] = bool(good)
-        nums.append(f"L={L:g} m: peak {y[i] * 1e3:.4g} mm at {x[i]:g} km/h, {fall:.1%} lower at "
-                    f"{x[-1]:g} km/h -> {'yes' if good else 'no'}")
+        nums.append(
+            f"L={L:g} m: peak {y[i] * 1e3:.4g} mm at {x[i]:g} km/h, {fall:.1%} lower at "
+            f"{x[-1]:g} km/h -> {'yes' if good else 'no'}"
+        )
     if len(arr) >= 2:
-        v0 = max(x[0] for x, _ in arr.values())          # lowest speed every curve has
+        v0 = max(x[0] for x, _ in arr.values())  # lowest speed every curve has
         at = {L: float(np.interp(v0, x, y)) for L, (x, y) in sorted(arr.items())}
         vals = list(at.values())
         order = all(a > b for a, b in zip(vals, vals[1:]))
         ok &= order
-        nums.append(f"at {v0:g} km/h: " + ", ".join(f"L={L:g} m {v * 1e3:.4g} mm"
-                                                     for L, v in at.items())
-                    + f" -> {'narrower is larger' if order else 'not ordered'}")
+        nums.append(
+            f"at {v0:g} km/h: "
+            + ", ".join(f"L={L:g} m {v * 1e3:.4g} mm" for L, v in at.items())
+            + f" -> {'narrower is larger' if order else 'not ordered'}"
+        )
     else:
         nums.append("needs at least 2 bump lengths")
-    return Finding(3, "Head displacement peaks at a moderate speed, then falls; larger for "
-                      "narrower bumps at low speed", "fig08", test, bool(ok), nums,
-                   _note(per, "L = {:g} m"))
+    return Finding(
+        3,
+        "Head displacement peaks at a moderate speed, then falls; larger for "
+        "narrower bumps at low speed",
+        "fig08",
+        test,
+        bool(ok),
+        nums,
+        _note(per, "L = {:g} m"),
+    )
 
 
 def finding4(curves: Curves) -> Finding:
     """RMS acceleration vs C_s: bathtub near 1500 for the stiffest spring; softest lowest."""
     lo_w, hi_w = BATHTUB_WINDOW
-    test = (f"stiffest spring: argmin of RMS a_h over C_s interior and in [{lo_w:g}, {hi_w:g}] "
-            f"N.s/m, both ends >= {BATHTUB_RISE:.0%} above the minimum; softest spring below "
-            f"every other curve at every C_s")
+    test = (
+        f"stiffest spring: argmin of RMS a_h over C_s interior and in [{lo_w:g}, {hi_w:g}] "
+        f"N.s/m, both ends >= {BATHTUB_RISE:.0%} above the minimum; softest spring below "
+        f"every other curve at every C_s"
+    )
     arr = _arrays(curves)
     if len(arr) < 2:
         return Finding(4, _CLAIM4, "fig09", test, False, ["needs at least 2 spring stiffnesses"])
@@ -215,11 +256,16 @@ def finding4(curves: Curves) -> Finding:
     k_hard, k_soft = max(arr), min(arr)
     x, y = arr[k_hard]
     i = int(np.argmin(y))
-    bath = (0 < i < len(x) - 1 and lo_w <= x[i] <= hi_w
-            and min(y[0], y[-1]) >= (1 + BATHTUB_RISE) * y[i])
-    nums.append(f"K_s={k_hard:g} N/m: min {y[i]:.4g} m/s2 at C_s={x[i]:g} N.s/m; ends "
-                f"{y[0]:.4g} (C_s={x[0]:g}) and {y[-1]:.4g} (C_s={x[-1]:g}) -> "
-                f"{'bathtub' if bath else 'no'}")
+    bath = (
+        0 < i < len(x) - 1
+        and lo_w <= x[i] <= hi_w
+        and min(y[0], y[-1]) >= (1 + BATHTUB_RISE) * y[i]
+    )
+    nums.append(
+        f"K_s={k_hard:g} N/m: min {y[i]:.4g} m/s2 at C_s={x[i]:g} N.s/m; ends "
+        f"{y[0]:.4g} (C_s={x[0]:g}) and {y[-1]:.4g} (C_s={x[-1]:g}) -> "
+        f"{'bathtub' if bath else 'no'}"
+    )
     xs, ys = arr[k_soft]
     below = []
     for k, (xo, yo) in arr.items():
@@ -230,22 +276,32 @@ def finding4(curves: Curves) -> Finding:
         b = np.interp(common, xo, yo)
         below.append((k, int(np.sum(a < b)), len(common), float(np.max(a - b))))
     lowest = all(n == m and m > 0 for _, n, m, _ in below)
-    nums += [f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values ("
-             + (f"at least {-d:.3g} m/s2 lower everywhere" if d < 0 else
-                f"up to {d:.3g} m/s2 higher where it is not below") + ")"
-             for k, n, m, d in below]
+    nums += [
+        f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values ("
+        + (
+            f"at least {-d:.3g} m/s2 lower everywhere"
+            if d < 0
+            else f"up to {d:.3g} m/s2 higher where it is not below"
+        )
+        + ")"
+        for k, n, m, d in below
+    ]
     return Finding(4, _CLAIM4, "fig09", test, bool(bath and lowest), nums)
 
 
-_CLAIM4 = ("For K_s = 20000 N/m RMS acceleration vs C_s is a bathtub with its minimum near "
-           "1500 N.s/m; the soft spring (2500 N/m) gives the lowest RMS acceleration")
+_CLAIM4 = (
+    "For K_s = 20000 N/m RMS acceleration vs C_s is a bathtub with its minimum near "
+    "1500 N.s/m; the soft spring (2500 N/m) gives the lowest RMS acceleration"
+)
 
 
 def finding5(curves: Curves) -> Finding:
     """Head displacement vs C_s: steep fall up to the knee, then nearly flat (every spring)."""
-    test = (f"per spring: max |z_h| drops from the lowest C_s to C_s={KNEE:g} by >= "
-            f"{STEEP_DROP:.0%} of its starting value, and for C_s >= {KNEE:g} its range "
-            f"(max - min) is <= {FLAT_RATIO:g} x that drop")
+    test = (
+        f"per spring: max |z_h| drops from the lowest C_s to C_s={KNEE:g} by >= "
+        f"{STEEP_DROP:.0%} of its starting value, and for C_s >= {KNEE:g} its range "
+        f"(max - min) is <= {FLAT_RATIO:g} x that drop"
+    )
     arr = _arrays(curves)
     nums, ok, per = [], bool(arr), {}
     for k, (x, y) in arr.items():
@@ -260,15 +316,26 @@ def finding5(curves: Curves) -> Finding:
         good = drop >= STEEP_DROP * y[0] and rng <= FLAT_RATIO * drop
         ok &= bool(good)
         per[k] = bool(good)
-        change = (f"falls by {drop * 1e3:.3g} mm ({drop / y[0]:.1%})" if drop > 0 else
-                  f"rises by {-drop * 1e3:.3g} mm ({-drop / y[0]:.1%})")
-        spread = (f"{rng / drop:.2g} x the fall" if drop > 0 else "while it should have fallen")
-        nums.append(f"K_s={k:g} N/m: {y[0] * 1e3:.4g} mm at C_s={x[0]:g} -> {y_knee * 1e3:.4g} "
-                    f"mm at {KNEE:g}: it {change}; above {KNEE:g} it varies by "
-                    f"{rng * 1e3:.3g} mm ({spread}) -> {'yes' if good else 'no'}")
-    return Finding(5, "Head displacement falls steeply with C_s up to about 1500 N.s/m, then "
-                      "stays nearly flat", "fig11", test, bool(ok), nums,
-                   _note(per, "K_s = {:g} N/m"))
+        change = (
+            f"falls by {drop * 1e3:.3g} mm ({drop / y[0]:.1%})"
+            if drop > 0
+            else f"rises by {-drop * 1e3:.3g} mm ({-drop / y[0]:.1%})"
+        )
+        spread = f"{rng / drop:.2g} x the fall" if drop > 0 else "while it should have fallen"
+        nums.append(
+            f"K_s={k:g} N/m: {y[0] * 1e3:.4g} mm at C_s={x[0]:g} -> {y_knee * 1e3:.4g} "
+            f"mm at {KNEE:g}: it {change}; above {KNEE:g} it varies by "
+            f"{rng * 1e3:.3g} mm ({spread}) -> {'yes' if good else 'no'}"
+        )
+    return Finding(
+        5,
+        "Head displacement falls steeply with C_s up to about 1500 N.s/m, then stays nearly flat",
+        "fig11",
+        test,
+        bool(ok),
+        nums,
+        _note(per, "K_s = {:g} N/m"),
+    )
 
 
 def _order_at_every_x(arr, k_ref, below: bool):
@@ -287,9 +354,11 @@ def _order_at_every_x(arr, k_ref, below: bool):
 def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
     """Road holding vs C_s: best near 1500, best for the soft spring, worst for the hard one."""
     lo_w, hi_w = BATHTUB_WINDOW
-    test = (f"per spring: argmin over C_s of max |tire deflection| in [{lo_w:g}, {hi_w:g}] "
-            f"N.s/m; the softest spring below and the stiffest above every other curve at "
-            f"every C_s")
+    test = (
+        f"per spring: argmin over C_s of max |tire deflection| in [{lo_w:g}, {hi_w:g}] "
+        f"N.s/m; the softest spring below and the stiffest above every other curve at "
+        f"every C_s"
+    )
     arr = _arrays(curves)
     if len(arr) < 2:
         return Finding(6, _CLAIM6, "fig10", test, False, ["needs at least 2 spring stiffnesses"])
@@ -301,9 +370,13 @@ def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
         extra = ""
         if k in rms:
             xr, yr = rms[k]
-            extra = f"; least RMS tire deflection {yr.min() * 1e3:.4g} mm at C_s={xr[np.argmin(yr)]:g}"
-        nums.append(f"K_s={k:g} N/m: least max |tire deflection| {y[i] * 1e3:.4g} mm at "
-                    f"C_s={x[i]:g} N.s/m{extra} -> {'yes' if per[k] else 'no'}")
+            extra = (
+                f"; least RMS tire deflection {yr.min() * 1e3:.4g} mm at C_s={xr[np.argmin(yr)]:g}"
+            )
+        nums.append(
+            f"K_s={k:g} N/m: least max |tire deflection| {y[i] * 1e3:.4g} mm at "
+            f"C_s={x[i]:g} N.s/m{extra} -> {'yes' if per[k] else 'no'}"
+        )
     k_soft, k_hard = min(arr), max(arr)
     soft = _order_at_every_x(arr, k_soft, below=True)
     hard = _order_at_every_x(arr, k_hard, below=False)
@@ -315,15 +388,19 @@ def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
     return Finding(6, _CLAIM6, "fig10", test, bool(ok), nums, _note(per, "K_s = {:g} N/m"))
 
 
-_CLAIM6 = ("Road holding against C_s is best (least tire deflection) at about C_s = 1500 "
-           "N.s/m, best for the soft spring (2500 N/m) and worst for the hard one")
+_CLAIM6 = (
+    "Road holding against C_s is best (least tire deflection) at about C_s = 1500 "
+    "N.s/m, best for the soft spring (2500 N/m) and worst for the hard one"
+)
 
 
 def finding7(curves: Curves) -> Finding:
     """Head displacement vs spring: least for the soft spring (fig. 11) or largest (conclusion)?"""
-    test = (f"the softest spring's max |z_h| is the least of all springs at >= {MAJORITY:.0%} "
-            f"of the common C_s values (fig. 11's reading; the conclusion's reading, 'at the "
-            f"cost of high head displacement', needs it to be the largest)")
+    test = (
+        f"the softest spring's max |z_h| is the least of all springs at >= {MAJORITY:.0%} "
+        f"of the common C_s values (fig. 11's reading; the conclusion's reading, 'at the "
+        f"cost of high head displacement', needs it to be the largest)"
+    )
     arr = _arrays(curves)
     if len(arr) < 2:
         return Finding(7, _CLAIM7, "fig11", test, False, ["needs at least 2 spring stiffnesses"])
@@ -336,10 +413,15 @@ def finding7(curves: Curves) -> Finding:
     i_soft = sorted(vals).index(k_soft)
     least = float(np.mean(np.argmin(stack, axis=0) == i_soft)) if common.size else 0.0
     most = float(np.mean(np.argmax(stack, axis=0) == i_soft)) if common.size else 0.0
-    nums = [f"K_s={k:g} N/m: max |z_h| {v.min() * 1e3:.4g} to {v.max() * 1e3:.4g} mm over "
-            f"C_s {common[0]:g}-{common[-1]:g}" for k, v in sorted(vals.items())]
-    nums.append(f"K_s={k_soft:g} N/m has the least head displacement at {least:.0%} and the "
-                f"largest at {most:.0%} of {common.size} C_s values")
+    nums = [
+        f"K_s={k:g} N/m: max |z_h| {v.min() * 1e3:.4g} to {v.max() * 1e3:.4g} mm over "
+        f"C_s {common[0]:g}-{common[-1]:g}"
+        for k, v in sorted(vals.items())
+    ]
+    nums.append(
+        f"K_s={k_soft:g} N/m has the least head displacement at {least:.0%} and the "
+        f"largest at {most:.0%} of {common.size} C_s values"
+    )
     shown = common.size > 0 and least >= MAJORITY
     if shown:
         note = "fig. 11 is right; the conclusion's 'cost of high head displacement' is not"
@@ -350,8 +432,10 @@ def finding7(curves: Curves) -> Finding:
     return Finding(7, _CLAIM7, "fig11", test, bool(shown), nums, note)
 
 
-_CLAIM7 = ("Head displacement is smallest for the soft spring (fig. 11), although the "
-           "conclusion says the soft spring comes at the cost of high head displacement")
+_CLAIM7 = (
+    "Head displacement is smallest for the soft spring (fig. 11), although the "
+    "conclusion says the soft spring comes at the cost of high head displacement"
+)
 
 
 def spring_facts(stiffnesses, params: Mapping | None = None, C_s: float = RECOMMENDED[1]):
@@ -361,8 +445,7 @@ def spring_facts(stiffnesses, params: Mapping | None = None, C_s: float = RECOMM
     that K_s and C_s; the static deflection (M_h + M_b + M_s) g / K_s is how far
     the body's weight compresses the spring.
     """
-    from qcfmu.core.parameters import GRAVITY, car_parameters
-    from qcfmu.reference import modes
+    from qcfmu.reference import modes  # heavy: scipy
 
     out = {}
     for k in stiffnesses:
@@ -375,24 +458,30 @@ def spring_facts(stiffnesses, params: Mapping | None = None, C_s: float = RECOMM
 def spring_note(stiffnesses, params: Mapping | None = None) -> str:
     """One sentence per K_s: body natural frequency and static suspension deflection."""
     facts = spring_facts(stiffnesses, params)
-    parts = [f"K_s = {k:g} N/m: body mode {f:.2f} Hz, static deflection {d * 1e3:.0f} mm"
-             for k, (f, d) in sorted(facts.items())]
+    parts = [
+        f"K_s = {k:g} N/m: body mode {f:.2f} Hz, static deflection {d * 1e3:.0f} mm"
+        for k, (f, d) in sorted(facts.items())
+    ]
     text = "; ".join(parts) + " (static deflection = (M_h + M_b + M_s) g / K_s)"
     soft = min(facts)
     f, d = facts[soft]
     if d > 0.3 or f < 0.8:
-        text += (f". K_s = {soft:g} N/m means a {d:.2g} m static sag and a {f:.2g} Hz body "
-                 f"mode: no car has such a spring (passenger cars: about 1-1.5 Hz and "
-                 f"0.1-0.25 m), so its being 'best' is a property of the model, not advice")
+        text += (
+            f". K_s = {soft:g} N/m means a {d:.2g} m static sag and a {f:.2g} Hz body "
+            f"mode: no car has such a spring (passenger cars: about 1-1.5 Hz and "
+            f"0.1-0.25 m), so its being 'best' is a property of the model, not advice"
+        )
     return text
 
 
 def finding8(rms_rows, params: Mapping | None = None) -> Finding:
     """The conclusion's setting: best ride comfort and road holding at once?"""
     k0, c0 = RECOMMENDED
-    test = (f"at the grid point nearest K_s = {k0:g} N/m, C_s = {c0:g} N.s/m, both RMS a_h and "
-            f"max |tire deflection| within {BEST_TOLERANCE:.0%} of their minimum over the "
-            f"whole (K_s, C_s) grid")
+    test = (
+        f"at the grid point nearest K_s = {k0:g} N/m, C_s = {c0:g} N.s/m, both RMS a_h and "
+        f"max |tire deflection| within {BEST_TOLERANCE:.0%} of their minimum over the "
+        f"whole (K_s, C_s) grid"
+    )
     rows = list(rms_rows or [])
     if not rows:
         return Finding(8, _CLAIM8, "figs. 9-10", test, False, ["needs damping-study rows"])
@@ -406,15 +495,19 @@ def finding8(rms_rows, params: Mapping | None = None) -> Finding:
         excess = pick[metric] / best[metric] - 1.0
         good = excess <= BEST_TOLERANCE
         ok &= good
-        nums.append(f"{metric}: {pick[metric] * scale:.4g} {unit} there; grid minimum "
-                    f"{best[metric] * scale:.4g} {unit} at K_s = {best['K_s']:g}, C_s = "
-                    f"{best['C_s']:g} ({excess:+.1%}) -> {'yes' if good else 'no'}")
+        nums.append(
+            f"{metric}: {pick[metric] * scale:.4g} {unit} there; grid minimum "
+            f"{best[metric] * scale:.4g} {unit} at K_s = {best['K_s']:g}, C_s = "
+            f"{best['C_s']:g} ({excess:+.1%}) -> {'yes' if good else 'no'}"
+        )
     note = spring_note(ks, params)
     return Finding(8, _CLAIM8, "figs. 9-10", test, bool(ok), nums, note)
 
 
-_CLAIM8 = ("The conclusion: K_s = 2500 N/m with C_s = 1500 N.s/m gives the best ride comfort "
-           "and road holding")
+_CLAIM8 = (
+    "The conclusion: K_s = 2500 N/m with C_s = 1500 N.s/m gives the best ride comfort "
+    "and road holding"
+)
 
 
 def curves_of(rows, group: str, x: str, y: str) -> dict:
@@ -433,14 +526,19 @@ def evaluate(speed_rows=None, damping_rows=None, params: Mapping | None = None) 
     out = []
     if speed_rows:
         out.append(finding1(curves_of(speed_rows, "length", "speed_kmh", "rms_a_h")))
-        out.append(finding2(curves_of(speed_rows, "length", "speed_kmh",
-                                      "max_abs_tire_deflection")))
+        out.append(
+            finding2(curves_of(speed_rows, "length", "speed_kmh", "max_abs_tire_deflection"))
+        )
         out.append(finding3(curves_of(speed_rows, "length", "speed_kmh", "max_abs_z_h")))
     if damping_rows:
         out.append(finding4(curves_of(damping_rows, "K_s", "C_s", "rms_a_h")))
         out.append(finding5(curves_of(damping_rows, "K_s", "C_s", "max_abs_z_h")))
-        out.append(finding6(curves_of(damping_rows, "K_s", "C_s", "max_abs_tire_deflection"),
-                            curves_of(damping_rows, "K_s", "C_s", "rms_tire_deflection")))
+        out.append(
+            finding6(
+                curves_of(damping_rows, "K_s", "C_s", "max_abs_tire_deflection"),
+                curves_of(damping_rows, "K_s", "C_s", "rms_tire_deflection"),
+            )
+        )
         out.append(finding7(curves_of(damping_rows, "K_s", "C_s", "max_abs_z_h")))
         out.append(finding8(damping_rows, params))
     return out

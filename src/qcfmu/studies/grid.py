@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from qcfmu.core.iso8608 import CLASSES, class_code
 from qcfmu.core.parameters import ParameterError, check_speed_kmh, road_spec
 
 #: Most values one grid option may give.
@@ -21,8 +22,9 @@ MAX_VALUES = 10_000
 _FORMS = "give START:STOP:STEP (e.g. 5:40:1), a list a,b,c, or one number"
 
 
-def parse_grid(text: str, option: str, check: Callable[[float], float] = float,
-               max_values: int = MAX_VALUES) -> tuple:
+def parse_grid(
+    text: str, option: str, check: Callable[[float], float] = float, max_values: int = MAX_VALUES
+) -> tuple:
     """The values of a grid option, in order, without repeats.
 
     ``check(value)`` returns the value (as float or int) or raises
@@ -54,17 +56,20 @@ def parse_grid(text: str, option: str, check: Callable[[float], float] = float,
         checked(a)
         checked(b)
         if not (math.isfinite(s) and s > 0) or b < a:
-            raise ParameterError(f"{option} {text!r}: need START <= STOP and a finite STEP > 0 "
-                                 f"in START:STOP:STEP")
+            raise ParameterError(
+                f"{option} {text!r}: need START <= STOP and a finite STEP > 0 in START:STOP:STEP"
+            )
         n = int(math.floor((b - a) / s + 1e-9)) + 1
         if n > max_values:
-            raise ParameterError(f"{option} {text!r} gives {n} values; at most {max_values} "
-                                 f"are allowed")
+            raise ParameterError(
+                f"{option} {text!r} gives {n} values; at most {max_values} are allowed"
+            )
         values = [round(a + i * s, 12) for i in range(n)]
     else:
         if len(parts) > max_values:
-            raise ParameterError(f"{option} {text!r} gives {len(parts)} values; at most "
-                                 f"{max_values} are allowed")
+            raise ParameterError(
+                f"{option} {text!r} gives {len(parts)} values; at most {max_values} are allowed"
+            )
         values = parts
     out: list = []
     for v in values:
@@ -85,8 +90,9 @@ def seed_grid(text: str, option: str = "--seeds") -> tuple[int, ...]:
 
     def check(v: float) -> int:
         if not (math.isfinite(v) and v == int(v)):
-            raise ParameterError(f"seed = {v!r} is not a whole number; allowed range "
-                                 f"{spec.range_text()}")
+            raise ParameterError(
+                f"seed = {v!r} is not a whole number; allowed range {spec.range_text()}"
+            )
         return int(spec.check(int(v)))
 
     return parse_grid(text, option, check)
@@ -94,21 +100,26 @@ def seed_grid(text: str, option: str = "--seeds") -> tuple[int, ...]:
 
 def parse_classes(text: str, option: str = "--classes") -> tuple[str, ...]:
     """ISO 8608 class letters from ``A-E``, ``ABC``, ``A,C,E`` (or codes 1..8)."""
-    from qcfmu.core.iso8608 import CLASSES, class_code
 
     s = str(text).replace(",", "").replace(" ", "").upper()
     if "-" in s:
         if len(s) != 3:
-            raise ParameterError(f"{option} {text!r}: use a range such as A-E, or ABC, or "
-                                 f"A,C,E (classes {CLASSES[0]}..{CLASSES[-1]})")
+            raise ParameterError(
+                f"{option} {text!r}: use a range such as A-E, or ABC, or "
+                f"A,C,E (classes {CLASSES[0]}..{CLASSES[-1]})"
+            )
         i, j = CLASSES.find(s[0]), CLASSES.find(s[2])
         if i < 0 or j < i:
-            raise ParameterError(f"{option} {text!r}: use a range such as A-E, or ABC, or "
-                                 f"A,C,E (classes {CLASSES[0]}..{CLASSES[-1]})")
-        s = CLASSES[i:j + 1]
+            raise ParameterError(
+                f"{option} {text!r}: use a range such as A-E, or ABC, or "
+                f"A,C,E (classes {CLASSES[0]}..{CLASSES[-1]})"
+            )
+        s = CLASSES[i : j + 1]
     if not s:
-        raise ParameterError(f"{option} {text!r}: at least one ISO 8608 class "
-                             f"({CLASSES[0]}..{CLASSES[-1]}) is needed")
+        raise ParameterError(
+            f"{option} {text!r}: at least one ISO 8608 class "
+            f"({CLASSES[0]}..{CLASSES[-1]}) is needed"
+        )
     out: list[str] = []
     for c in s:
         try:

@@ -54,6 +54,7 @@ The CLI is ``qcfmu optimize`` (:mod:`qcfmu.cli.optimize`); figures and
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import csv
 import io
 import json
@@ -68,6 +69,8 @@ from pathlib import Path
 
 import numpy as np
 
+from qcfmu import metrics
+from qcfmu.comfort import comfort_metrics
 from qcfmu.core.parameters import (
     CAR_PARAMETER_NAMES,
     DEFAULT_STEP,
@@ -78,15 +81,26 @@ from qcfmu.core.parameters import (
     static_tire_deflection,
     unknown_name_message,
 )
+from qcfmu.core.road import RoadSpec
 from qcfmu.metrics import METRIC_NAMES, METRIC_UNITS
 from qcfmu.results import write_atomic
+from qcfmu.studies.cases import file_digest, init_worker
+from qcfmu.studies.executor import (
+    WorkerDied,
+    check_workers,
+    close_pool,
+    execute,
+    open_dask,
+    open_pool,
+)
+from qcfmu.studies.store import settings_diff
 
 #: Default design variables and their bounds (units of the parameter table).
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
-    "K_s": (2500.0, 40000.0),    # N/m: the paper's damping study spans 2500-20000
-    "C_s": (500.0, 4000.0),      # N.s/m
-    "K_c": (5000.0, 60000.0),    # N/m: seat cushion
-    "C_c": (200.0, 4000.0),      # N.s/m
+    "K_s": (2500.0, 40000.0),  # N/m: the paper's damping study spans 2500-20000
+    "C_s": (500.0, 4000.0),  # N.s/m
+    "K_c": (5000.0, 60000.0),  # N/m: seat cushion
+    "C_c": (200.0, 4000.0),  # N.s/m
 }
 DEFAULT_OBJECTIVES = ("a_w_h", "rms_tire_deflection", "max_abs_suspension_travel")
 #: Per-case figures: the studies' metrics plus ISO 2631-1 Wk a_w and VDV of the head.
@@ -109,6 +123,7 @@ MATCH_TOL = 1e-6
 
 # ------------------------------------------------------------------ inputs
 
+
 @dataclass(frozen=True)
 class Variable:
     """One design variable: a car parameter between ``lo`` and ``hi`` (its units)."""
@@ -129,8 +144,9 @@ def parse_variable(text: str) -> Variable:
     if not sep or ":" not in rng:
         raise ParameterError(f"--var {text!r} must have the form NAME=LO:HI, e.g. K_s=5000:40000")
     if name not in CAR_PARAMETER_NAMES:
-        raise ParameterError("--var: " + unknown_name_message("car parameter", name,
-                                                            CAR_PARAMETER_NAMES))
+        raise ParameterError(
+            "--var: " + unknown_name_message("car parameter", name, CAR_PARAMETER_NAMES)
+        )
     lo_t, _, hi_t = rng.partition(":")
     spec = car_spec(name)
     try:
@@ -138,8 +154,9 @@ def parse_variable(text: str) -> Variable:
     except ParameterError as exc:
         raise ParameterError(f"--var {text!r}: {exc}") from None
     if not lo < hi:
-        raise ParameterError(f"--var {text!r}: the bound range is empty; need LO < HI "
-                             f"(allowed {spec.range_text()})")
+        raise ParameterError(
+            f"--var {text!r}: the bound range is empty; need LO < HI (allowed {spec.range_text()})"
+        )
     return Variable(name, lo, hi)
 
 
@@ -149,16 +166,17 @@ def default_variables() -> list[Variable]:
 
 def parse_objectives(text: str | Sequence[str]) -> tuple[str, ...]:
     """'a,b,c' (or a sequence) of OBJECTIVES; at least one, no repeats."""
-    names = [s.strip() for s in (text.split(",") if isinstance(text, str) else text)
-             if s.strip()]
+    names = [s.strip() for s in (text.split(",") if isinstance(text, str) else text) if s.strip()]
     if not names:
-        raise ParameterError("--objectives: give at least one objective, e.g. "
-                             + ",".join(DEFAULT_OBJECTIVES))
+        raise ParameterError(
+            "--objectives: give at least one objective, e.g. " + ",".join(DEFAULT_OBJECTIVES)
+        )
     for n in names:
         if n not in OBJECTIVES:
             extra = " (it is a constraint: larger is better)" if n == "min_tire_force" else ""
-            raise ParameterError("--objectives: " + unknown_name_message(
-                "objective", n, OBJECTIVES) + extra)
+            raise ParameterError(
+                "--objectives: " + unknown_name_message("objective", n, OBJECTIVES) + extra
+            )
     if len(set(names)) != len(names):
         raise ParameterError(f"--objectives {','.join(names)}: an objective is repeated")
     return tuple(names)
@@ -190,8 +208,10 @@ def parse_constraint(text: str) -> Constraint:
             name, _, value = s.partition(op)
             break
     else:
-        raise ParameterError(f"--constraint {text!r} must have the form NAME<=VALUE or "
-                             f"NAME>=VALUE, e.g. max_abs_suspension_travel<=0.1")
+        raise ParameterError(
+            f"--constraint {text!r} must have the form NAME<=VALUE or "
+            f"NAME>=VALUE, e.g. max_abs_suspension_travel<=0.1"
+        )
     valid = (*CASE_METRICS, *DESIGN_FIGURES)
     if name not in valid:
         raise ParameterError("--constraint: " + unknown_name_message("metric", name, valid))
@@ -209,7 +229,7 @@ class LoadCase:
     """A road the design is evaluated on; ``liftoff_allowed`` exempts it from no-liftoff."""
 
     name: str
-    road: object              # qcfmu.core.road.RoadSpec
+    road: object  # qcfmu.core.road.RoadSpec
     liftoff_allowed: bool = False
 
     def describe(self) -> str:
@@ -217,13 +237,12 @@ class LoadCase:
         if r.profile == "iso8608":
             cls = "ABCDEFGH"[r.roughness - 1]
             return f"ISO 8608 class {cls} road, {r.length:g} m, seed {r.seed}, {r.speed_kmh:g} km/h"
-        return (f"{r.profile}, height {r.height:g} m, length {r.length:g} m, "
-                f"{r.speed_kmh:g} km/h")
+        return f"{r.profile}, height {r.height:g} m, length {r.length:g} m, {r.speed_kmh:g} km/h"
 
 
-def bump_case(speed_kmh: float, height: float = 0.1, length: float = 1.0,
-              liftoff_allowed: bool = False) -> LoadCase:
-    from qcfmu.core.road import RoadSpec
+def bump_case(
+    speed_kmh: float, height: float = 0.1, length: float = 1.0, liftoff_allowed: bool = False
+) -> LoadCase:
 
     road = RoadSpec.from_kmh(speed_kmh, profile="bump", height=height, length=length)
     return LoadCase(f"bump_{speed_kmh:g}kmh", road, liftoff_allowed)
@@ -234,8 +253,22 @@ def default_cases() -> list[LoadCase]:
     return [bump_case(10.0), bump_case(40.0, liftoff_allowed=True)]
 
 
-_CASE_KEYS = ("name", "road", "height", "length", "speed_kmh", "distance", "ramp", "roughness",
-              "seed", "seeds", "waves", "n_min", "n_max", "liftoff")
+_CASE_KEYS = (
+    "name",
+    "road",
+    "height",
+    "length",
+    "speed_kmh",
+    "distance",
+    "ramp",
+    "roughness",
+    "seed",
+    "seeds",
+    "waves",
+    "n_min",
+    "n_max",
+    "liftoff",
+)
 
 
 def read_cases_file(path: str | Path) -> tuple[list[LoadCase], str | None]:
@@ -247,7 +280,6 @@ def read_cases_file(path: str | Path) -> tuple[list[LoadCase], str | None]:
     also ``name``, ``distance``, ``ramp``, ``waves``, ``n_min``, ``n_max`` and
     ``"liftoff": "allowed"``.  ``seeds`` makes one case per seed.
     """
-    from qcfmu.core.road import RoadSpec
 
     p = Path(path)
     if not p.is_file():
@@ -259,11 +291,12 @@ def read_cases_file(path: str | Path) -> tuple[list[LoadCase], str | None]:
     if isinstance(data, list):
         data = {"cases": data}
     if not isinstance(data, dict) or not isinstance(data.get("cases"), list) or not data["cases"]:
-        raise ParameterError(f"--cases {str(p)!r}: needs a non-empty list \"cases\"")
+        raise ParameterError(f'--cases {str(p)!r}: needs a non-empty list "cases"')
     agg = data.get("aggregate")
     if agg is not None and agg not in AGGREGATES:
-        raise ParameterError(f"--cases {str(p)!r}: aggregate {agg!r} is not allowed: "
-                             f"{' or '.join(AGGREGATES)}")
+        raise ParameterError(
+            f"--cases {str(p)!r}: aggregate {agg!r} is not allowed: {' or '.join(AGGREGATES)}"
+        )
     out: list[LoadCase] = []
     for i, c in enumerate(data["cases"], 1):
         where = f"--cases {p.name} case {i}"
@@ -277,13 +310,26 @@ def read_cases_file(path: str | Path) -> tuple[list[LoadCase], str | None]:
         lift = c.get("liftoff", "forbidden")
         if lift not in ("allowed", "forbidden"):
             raise ParameterError(f"{where}: liftoff {lift!r} is not allowed: allowed or forbidden")
-        kw = {k: c[k] for k in ("height", "length", "distance", "ramp", "roughness", "waves",
-                                "n_min", "n_max") if k in c}
+        kw = {
+            k: c[k]
+            for k in (
+                "height",
+                "length",
+                "distance",
+                "ramp",
+                "roughness",
+                "waves",
+                "n_min",
+                "n_max",
+            )
+            if k in c
+        }
         seeds = c.get("seeds", [c.get("seed", 0)])
         for seed in seeds:
             try:
-                road = RoadSpec.from_kmh(c["speed_kmh"], profile=c.get("road", "bump"),
-                                         seed=seed, **kw)
+                road = RoadSpec.from_kmh(
+                    c["speed_kmh"], profile=c.get("road", "bump"), seed=seed, **kw
+                )
             except (ParameterError, TypeError) as exc:
                 raise ParameterError(f"{where}: {exc}") from None
             name = c.get("name") or (f"{road.profile}_{road.speed_kmh:g}kmh")
@@ -293,23 +339,25 @@ def read_cases_file(path: str | Path) -> tuple[list[LoadCase], str | None]:
     names = [c.name for c in out]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise ParameterError(f"--cases {p.name}: case name {dup[0]!r} is used twice; give "
-                             f"each case its own \"name\"")
+        raise ParameterError(
+            f'--cases {p.name}: case name {dup[0]!r} is used twice; give each case its own "name"'
+        )
     return out, agg
 
 
 # --------------------------------------------------- engineering figures
 
+
 def body_frequency(params: Mapping[str, float]) -> float:
     """Natural frequency [Hz] of the body mode (undamped; largest sprung-mass kinetic share)."""
-    from scipy.linalg import eigh
+    from scipy.linalg import eigh  # heavy: scipy
 
-    from qcfmu.reference import mechanical_matrices
+    from qcfmu.reference import mechanical_matrices  # heavy: scipy
 
     M, _, K, _ = mechanical_matrices(car_parameters(params))
     w2, phi = eigh(K, M)
-    share = (np.diag(M)[:, None] * phi ** 2)
-    share = share[2] / share.sum(axis=0)          # sprung mass = row 2 (z_s)
+    share = np.diag(M)[:, None] * phi**2
+    share = share[2] / share.sum(axis=0)  # sprung mass = row 2 (z_s)
     return float(math.sqrt(max(w2[int(np.argmax(share))], 0.0)) / (2 * math.pi))
 
 
@@ -321,14 +369,15 @@ def static_deflection(params: Mapping[str, float]) -> float:
 
 # ------------------------------------------------------------ evaluation
 
+
 @dataclass(frozen=True)
 class DesignTask:
     """Everything a worker needs to evaluate one design on every load case."""
 
     index: int
-    x: tuple                   # design variable values, in Setup.variables order
-    params: tuple              # ((name, value), ...) all 11 car parameters
-    cases: tuple               # LoadCase, ...
+    x: tuple  # design variable values, in Setup.variables order
+    params: tuple  # ((name, value), ...) all 11 car parameters
+    cases: tuple  # LoadCase, ...
     engine: str
     comm_step: float
     car_fmu: str
@@ -336,32 +385,38 @@ class DesignTask:
     output_every: int = 1
 
 
-def run_case(case: LoadCase, params: Mapping[str, float], engine: str, comm_step: float,
-             car_fmu: str, road_fmu: str, output_every: int = 1):
+def run_case(
+    case: LoadCase,
+    params: Mapping[str, float],
+    engine: str,
+    comm_step: float,
+    car_fmu: str,
+    road_fmu: str,
+    output_every: int = 1,
+):
     """The time histories of one load case (co-simulation or exact reference).
 
     Output every ``output_every`` communication steps; the reference on the same grid.
     """
     if engine == "reference":
-        from qcfmu import reference
+        from qcfmu import reference  # heavy: scipy
 
         times = reference.output_times(case.road.default_stop_time, comm_step * output_every)
         return reference.solve(case.road, times, params)
-    from qcfmu.cosim import master as cosim
+    from qcfmu.cosim import master as cosim  # heavy: fmpy
 
-    return cosim.session(car_fmu, road_fmu).run(case.road, dict(params), comm_step=comm_step,
-                                                output_every=output_every)
+    return cosim.session(car_fmu, road_fmu).run(
+        case.road, dict(params), comm_step=comm_step, output_every=output_every
+    )
 
 
 def case_metrics(result) -> dict:
     """CASE_METRICS of one run over the studies' window (a_w_h as the studies' aw_h)."""
-    from qcfmu import metrics
-    from qcfmu.comfort import comfort_metrics
 
     out = metrics.ride_metrics(result)
     m, _, _ = metrics.window(result)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")          # crest-factor warnings: a_w is still right
+        warnings.simplefilter("ignore")  # crest-factor warnings: a_w is still right
         c = comfort_metrics(result.time[m], result["a_h"][m], weighting="Wk")
     out["a_w_h"], out["vdv_h"] = float(c["a_w"]), float(c["vdv"])
     return {k: float(out[k]) for k in CASE_METRICS}
@@ -371,15 +426,27 @@ def evaluate_design(task: DesignTask) -> dict:
     """{'ok': True, 'metrics': {case: {metric: value}}} or {'ok': False, 'error': ...}."""
     try:
         params = dict(task.params)
-        per = {c.name: case_metrics(run_case(c, params, task.engine, task.comm_step,
-                                             task.car_fmu, task.road_fmu, task.output_every))
-               for c in task.cases}
+        per = {
+            c.name: case_metrics(
+                run_case(
+                    c,
+                    params,
+                    task.engine,
+                    task.comm_step,
+                    task.car_fmu,
+                    task.road_fmu,
+                    task.output_every,
+                )
+            )
+            for c in task.cases
+        }
         return {"ok": True, "metrics": per}
-    except Exception as exc:        # an FmuError above all: as data (it does not pickle)
+    except Exception as exc:  # an FmuError above all: as data (it does not pickle)
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
 
 
 # ----------------------------------------------------------------- setup
+
 
 @dataclass
 class Setup:
@@ -395,14 +462,14 @@ class Setup:
     pop_size: int = DEFAULT_POP
     generations: int = DEFAULT_GENERATIONS
     seed: int = 1
-    params: dict = field(default_factory=dict)     # fixed car parameters (overrides)
+    params: dict = field(default_factory=dict)  # fixed car parameters (overrides)
     comm_step: float = DEFAULT_STEP
     car_fmu: str = ""
     road_fmu: str = ""
-    output_every: int = 1       # metrics on the grid of every n-th communication step
+    output_every: int = 1  # metrics on the grid of every n-th communication step
 
     def __post_init__(self):
-        from qcfmu.cosim.master import CAR_FMU, ROAD_FMU
+        from qcfmu.cosim.master import CAR_FMU, ROAD_FMU  # heavy: fmpy
 
         self.car_fmu = str(self.car_fmu or CAR_FMU)
         self.road_fmu = str(self.road_fmu or ROAD_FMU)
@@ -414,34 +481,50 @@ class Setup:
             raise ParameterError(f"--var {dup[0]} is given twice")
         for n in names:
             if n in self.params:
-                raise ParameterError(f"--param {n} is a design variable; drop one of "
-                                     f"--param {n} and --var {n}")
+                raise ParameterError(
+                    f"--param {n} is a design variable; drop one of --param {n} and --var {n}"
+                )
         self.params = car_parameters(self.params)
         self.objectives = parse_objectives(self.objectives)
         if self.aggregate not in AGGREGATES:
-            raise ParameterError(f"--aggregate {self.aggregate!r} is not allowed: "
-                                 f"{' or '.join(AGGREGATES)}")
+            raise ParameterError(
+                f"--aggregate {self.aggregate!r} is not allowed: {' or '.join(AGGREGATES)}"
+            )
         if self.engine not in ENGINES:
             raise ParameterError(f"--engine {self.engine!r} is not allowed: {', '.join(ENGINES)}")
         for opt, v, lo in (("--pop", self.pop_size, 4), ("--generations", self.generations, 1)):
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= 100000:
-                raise ParameterError(f"{opt} = {v!r} is outside its allowed range: an integer "
-                                     f"in [{lo}, 100000]")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) \
-                or not 0 <= self.seed < 2 ** 32:
-            raise ParameterError(f"--seed = {self.seed!r} is outside its allowed range: an "
-                                 f"integer in [0, 2**32)")
-        if not (isinstance(self.comm_step, (int, float)) and math.isfinite(self.comm_step)
-                and 0 < self.comm_step <= 0.1):
-            raise ParameterError(f"--comm-step = {self.comm_step!r} s is outside its allowed "
-                                 f"range (0, 0.1] s")
-        if isinstance(self.output_every, bool) or not isinstance(self.output_every, int) \
-                or self.output_every < 1:
-            raise ParameterError(f"output_every = {self.output_every!r} is outside its allowed "
-                                 f"range: an integer >= 1")
+                raise ParameterError(
+                    f"{opt} = {v!r} is outside its allowed range: an integer in [{lo}, 100000]"
+                )
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, int)
+            or not 0 <= self.seed < 2**32
+        ):
+            raise ParameterError(
+                f"--seed = {self.seed!r} is outside its allowed range: an integer in [0, 2**32)"
+            )
+        if not (
+            isinstance(self.comm_step, (int, float))
+            and math.isfinite(self.comm_step)
+            and 0 < self.comm_step <= 0.1
+        ):
+            raise ParameterError(
+                f"--comm-step = {self.comm_step!r} s is outside its allowed range (0, 0.1] s"
+            )
+        if (
+            isinstance(self.output_every, bool)
+            or not isinstance(self.output_every, int)
+            or self.output_every < 1
+        ):
+            raise ParameterError(
+                f"output_every = {self.output_every!r} is outside its allowed "
+                f"range: an integer >= 1"
+            )
         if not self.cases:
             raise ParameterError("at least one load case is needed")
-        for x in (self.lower, self.upper):      # both corners are computable designs
+        for x in (self.lower, self.upper):  # both corners are computable designs
             self.design(x)
 
     @property
@@ -462,14 +545,23 @@ class Setup:
 
     def task(self, index: int, x) -> DesignTask:
         p = self.design(x)
-        return DesignTask(index, tuple(float(v) for v in x), tuple(sorted(p.items())),
-                          tuple(self.cases), self.engine, self.comm_step, self.car_fmu,
-                          self.road_fmu, self.output_every)
+        return DesignTask(
+            index,
+            tuple(float(v) for v in x),
+            tuple(sorted(p.items())),
+            tuple(self.cases),
+            self.engine,
+            self.comm_step,
+            self.car_fmu,
+            self.road_fmu,
+            self.output_every,
+        )
 
     @property
     def constraint_labels(self) -> list[str]:
-        return (["no_liftoff"] if self.no_liftoff and self.liftoff_cases else []) + \
-            [c.label for c in self.constraints]
+        return (["no_liftoff"] if self.no_liftoff and self.liftoff_cases else []) + [
+            c.label for c in self.constraints
+        ]
 
     @property
     def liftoff_cases(self) -> list:
@@ -477,45 +569,82 @@ class Setup:
 
     def case_columns(self) -> list[str]:
         """The per-case metrics kept in evaluations.csv."""
-        keep = list(dict.fromkeys([*self.objectives, "min_tire_force", "max_tire_extension",
-                                   "contact_lost_s", "rms_a_h", "a_w_h",
-                                   *(c.name for c in self.constraints
-                                     if c.name in CASE_METRICS)]))
+        keep = list(
+            dict.fromkeys(
+                [
+                    *self.objectives,
+                    "min_tire_force",
+                    "max_tire_extension",
+                    "contact_lost_s",
+                    "rms_a_h",
+                    "a_w_h",
+                    *(c.name for c in self.constraints if c.name in CASE_METRICS),
+                ]
+            )
+        )
         return [f"{m}[{c.name}]" for c in self.cases for m in keep]
 
     def columns(self) -> list[str]:
-        return (["eval", "generation", "source", *self.names, *self.objectives,
-                 *DESIGN_FIGURES, *(f"g:{g}" for g in self.constraint_labels), "feasible"]
-                + self.case_columns() + ["error"])
+        return (
+            [
+                "eval",
+                "generation",
+                "source",
+                *self.names,
+                *self.objectives,
+                *DESIGN_FIGURES,
+                *(f"g:{g}" for g in self.constraint_labels),
+                "feasible",
+            ]
+            + self.case_columns()
+            + ["error"]
+        )
 
     def settings(self) -> dict:
         """What a stored evaluation depends on: rows and checkpoints are reused only if equal."""
-        from qcfmu.studies.cases import file_digest
 
-        digests = ({"car": file_digest(self.car_fmu), "road": file_digest(self.road_fmu)}
-                   if self.engine == "fmpy" else {})
-        return json.loads(json.dumps({
-            "variables": [[v.name, v.lo, v.hi] for v in self.variables],
-            "objectives": list(self.objectives), "aggregate": self.aggregate,
-            "constraints": self.constraint_labels,
-            "cases": [[c.name, c.describe(), c.liftoff_allowed, repr(c.road)]
-                      for c in self.cases],
-            "engine": self.engine, "pop_size": self.pop_size, "seed": self.seed,
-            "car_parameters": self.params, "comm_step_s": self.comm_step,
-            "output_step_s": self.comm_step * self.output_every,
-            "metric_window": "from the wheel meeting the profile to the end of the run "
-                             "(3 s after it leaves it)",
-            "fmu_sha256": digests, "columns": self.columns(),
-        }))
+        digests = (
+            {"car": file_digest(self.car_fmu), "road": file_digest(self.road_fmu)}
+            if self.engine == "fmpy"
+            else {}
+        )
+        return json.loads(
+            json.dumps(
+                {
+                    "variables": [[v.name, v.lo, v.hi] for v in self.variables],
+                    "objectives": list(self.objectives),
+                    "aggregate": self.aggregate,
+                    "constraints": self.constraint_labels,
+                    "cases": [
+                        [c.name, c.describe(), c.liftoff_allowed, repr(c.road)] for c in self.cases
+                    ],
+                    "engine": self.engine,
+                    "pop_size": self.pop_size,
+                    "seed": self.seed,
+                    "car_parameters": self.params,
+                    "comm_step_s": self.comm_step,
+                    "output_step_s": self.comm_step * self.output_every,
+                    "metric_window": "from the wheel meeting the profile to the end of the run "
+                    "(3 s after it leaves it)",
+                    "fmu_sha256": digests,
+                    "columns": self.columns(),
+                }
+            )
+        )
 
     # -------------------------------------------------------- one design row
 
     def row(self, index: int, generation: int, source: str, x, result: dict) -> dict:
         """The evaluations.csv row of a finished design (objectives, constraints, per case)."""
         p = self.design(x)
-        row = {"eval": index, "generation": generation, "source": source,
-               **dict(zip(self.names, map(float, x))),
-               "f_body": body_frequency(p), "static_deflection": static_deflection(p)}
+        row = {
+            "eval": index,
+            "generation": generation,
+            "source": source,
+            **dict(zip(self.names, map(float, x))),
+            "f_body": body_frequency(p),
+            "static_deflection": static_deflection(p),
+        }
         if not result.get("ok"):
             row.update({k: math.nan for k in self.columns() if k not in row})
             row.update(feasible=0, error=result.get("error", "failed"))
@@ -529,11 +658,15 @@ class Setup:
         if "no_liftoff" in self.constraint_labels:
             # The wheel leaves the road where the tire stretches past its static
             # deflection (with the linear tire: -min_tire_force / total weight).
-            g["no_liftoff"] = max((per[c.name]["max_tire_extension"] - delta) / delta
-                                  for c in self.liftoff_cases)
+            g["no_liftoff"] = max(
+                (per[c.name]["max_tire_extension"] - delta) / delta for c in self.liftoff_cases
+            )
         for c in self.constraints:
-            vals = [row[c.name]] if c.name in DESIGN_FIGURES else \
-                [per[k.name][c.name] for k in self.cases]
+            vals = (
+                [row[c.name]]
+                if c.name in DESIGN_FIGURES
+                else [per[k.name][c.name] for k in self.cases]
+            )
             g[c.label] = max(c.g(v) for v in vals)
         for k, v in g.items():
             row[f"g:{k}"] = float(v)
@@ -604,7 +737,6 @@ class EvaluationStore:
     """
 
     def __init__(self, out: Path, setup: Setup, restart: bool = False):
-        from qcfmu.studies.store import settings_diff
 
         self.path = out / "evaluations.csv"
         self.settings_path = out / "evaluations.settings.json"
@@ -619,20 +751,26 @@ class EvaluationStore:
         self.rows: list[dict] = []
         if self.path.exists() or self.checkpoint_path.exists():
             if not self.settings_path.is_file():
-                raise ValueError(f"{self.path} exists but {self.settings_path.name} does not, so "
-                                 f"its rows cannot be checked; rerun with --restart or choose "
-                                 f"another --out")
-            diff = [d if len(d) <= 160 else d[:150] + " ..." for d in
-                    settings_diff(json.loads(self.settings_path.read_text()), settings)]
+                raise ValueError(
+                    f"{self.path} exists but {self.settings_path.name} does not, so "
+                    f"its rows cannot be checked; rerun with --restart or choose "
+                    f"another --out"
+                )
+            diff = [
+                d if len(d) <= 160 else d[:150] + " ..."
+                for d in settings_diff(json.loads(self.settings_path.read_text()), settings)
+            ]
             if diff:
-                raise ValueError(f"{self.path} was made with other settings "
-                                 f"({'; '.join(diff[:3])}{'; ...' if len(diff) > 3 else ''}); "
-                                 f"rerun with --restart to start again, or choose another --out")
+                raise ValueError(
+                    f"{self.path} was made with other settings "
+                    f"({'; '.join(diff[:3])}{'; ...' if len(diff) > 3 else ''}); "
+                    f"rerun with --restart to start again, or choose another --out"
+                )
             if self.path.exists():
                 _, self.rows = read_csv(self.path)
         else:
             write_atomic(self.settings_path, json.dumps(settings, indent=2) + "\n")
-        write_csv(self.path, self.columns, self.rows)     # drops a partial last line
+        write_csv(self.path, self.columns, self.rows)  # drops a partial last line
         self.by_x = {self.key(r): r for r in self.rows}
         self._fh = open(self.path, "a", newline="")
 
@@ -670,11 +808,11 @@ class OptimizationResult:
 
     setup: Setup
     out: Path
-    rows: list                 # every GA evaluation (evaluations.csv order)
-    front: list                # feasible non-dominated GA rows, sorted by the first objective
+    rows: list  # every GA evaluation (evaluations.csv order)
+    front: list  # feasible non-dominated GA rows, sorted by the first objective
     knee: dict | None
-    references: dict           # label -> row ('default car', 'paper ...')
-    check: list                # per front row: the other engine's objectives and the gap
+    references: dict  # label -> row ('default car', 'paper ...')
+    check: list  # per front row: the other engine's objectives and the gap
     generations_done: int
     resumed_generations: int
     reused_evaluations: int
@@ -705,15 +843,18 @@ class OptimizationResult:
 
 
 def _make_algorithm(setup: Setup):
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.core.problem import Problem
+    from pymoo.algorithms.moo.nsga2 import NSGA2  # heavy: pymoo
+    from pymoo.core.problem import Problem  # heavy: pymoo
 
-    problem = Problem(n_var=len(setup.variables), n_obj=len(setup.objectives),
-                      n_ieq_constr=max(len(setup.constraint_labels), 0),
-                      xl=setup.lower, xu=setup.upper)
+    problem = Problem(
+        n_var=len(setup.variables),
+        n_obj=len(setup.objectives),
+        n_ieq_constr=max(len(setup.constraint_labels), 0),
+        xl=setup.lower,
+        xu=setup.upper,
+    )
     algo = NSGA2(pop_size=setup.pop_size, eliminate_duplicates=True)
-    algo.setup(problem, termination=("n_gen", setup.generations), seed=setup.seed,
-               verbose=False)
+    algo.setup(problem, termination=("n_gen", setup.generations), seed=setup.seed, verbose=False)
     return algo, problem
 
 
@@ -724,7 +865,7 @@ def _save_checkpoint(path: Path, algo, generation: int) -> None:
 
 def _load_checkpoint(path: Path, setup: Setup):
     """(algorithm, generations done) from a checkpoint, with the run's termination."""
-    from pymoo.termination import get_termination
+    from pymoo.termination import get_termination  # heavy: pymoo
 
     data = pickle.loads(path.read_bytes())
     algo = data["algorithm"]
@@ -733,14 +874,19 @@ def _load_checkpoint(path: Path, setup: Setup):
     return algo, int(data["generation"])
 
 
-def optimize(setup: Setup, out_dir: str | Path, workers: int | None = None,
-             scheduler: str | None = None, restart: bool = False, progress: bool = True,
-             start_method: str | None = None, log=None) -> OptimizationResult:
+def optimize(
+    setup: Setup,
+    out_dir: str | Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    restart: bool = False,
+    progress: bool = True,
+    start_method: str | None = None,
+    log=None,
+) -> OptimizationResult:
     """Run (or continue) the NSGA-II; write evaluations.csv and pareto.csv; see the module doc."""
-    from pymoo.core.evaluator import Evaluator
-    from pymoo.problems.static import StaticProblem
-
-    from qcfmu.studies.executor import check_workers
+    from pymoo.core.evaluator import Evaluator  # heavy: pymoo
+    from pymoo.problems.static import StaticProblem  # heavy: pymoo
 
     t0 = time.perf_counter()
     log = log or (lambda msg: print(msg, file=sys.stderr))
@@ -749,12 +895,12 @@ def optimize(setup: Setup, out_dir: str | Path, workers: int | None = None,
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {str(out)!r} exists and is not a directory")
     if not out.parent.is_dir():
-        raise FileNotFoundError(f"--out {str(out)!r}: directory {str(out.parent)!r} does not "
-                                f"exist")
+        raise FileNotFoundError(f"--out {str(out)!r}: directory {str(out.parent)!r} does not exist")
     out.mkdir(exist_ok=True)
     store = EvaluationStore(out, setup, restart)
-    backend = (f"dask ({scheduler})" if scheduler else
-               "in-process" if workers == 1 else "process pool")
+    backend = (
+        f"dask ({scheduler})" if scheduler else "in-process" if workers == 1 else "process pool"
+    )
     resumed = 0
     if store.checkpoint_path.exists():
         algo, resumed = _load_checkpoint(store.checkpoint_path, setup)
@@ -762,8 +908,9 @@ def optimize(setup: Setup, out_dir: str | Path, workers: int | None = None,
     else:
         algo, problem = _make_algorithm(setup)
     reused = computed = 0
-    bar = _progress(setup.pop_size * (setup.generations - min(resumed, setup.generations)) + 2,
-                    progress)
+    bar = _progress(
+        setup.pop_size * (setup.generations - min(resumed, setup.generations)) + 2, progress
+    )
     generation = saved = resumed
 
     def run_tasks(tasks, generation, source):
@@ -782,8 +929,10 @@ def optimize(setup: Setup, out_dir: str | Path, workers: int | None = None,
         for task, res in runner.run(todo):
             row = setup.row(len(store.rows), generation, source, task.x, res)
             if not res["ok"]:
-                bar.write(f"design failed: {dict(zip(setup.names, task.x))}: {res['error']}",
-                          file=sys.stderr)
+                bar.write(
+                    f"design failed: {dict(zip(setup.names, task.x))}: {res['error']}",
+                    file=sys.stderr,
+                )
             store.append(row)
             rows[task.index] = row
             computed += 1
@@ -807,8 +956,9 @@ def optimize(setup: Setup, out_dir: str | Path, workers: int | None = None,
             F = np.array([[_penalised(r[o]) for o in setup.objectives] for r in rows])
             kw = {"F": F}
             if setup.constraint_labels:
-                kw["G"] = np.array([[_penalised(r[f"g:{g}"]) for g in setup.constraint_labels]
-                                    for r in rows])
+                kw["G"] = np.array(
+                    [[_penalised(r[f"g:{g}"]) for g in setup.constraint_labels] for r in rows]
+                )
             Evaluator().eval(StaticProblem(problem, **kw), pop)
             algo.tell(infills=pop)
             _save_checkpoint(store.checkpoint_path, algo, generation)
@@ -822,17 +972,32 @@ def optimize(setup: Setup, out_dir: str | Path, workers: int | None = None,
         runner.close(now=True)
         bar.close()
         store.close()
-        log(f"interrupted: {len(store.rows)} evaluations in {store.path} and the population "
+        log(
+            f"interrupted: {len(store.rows)} evaluations in {store.path} and the population "
             f"of generation {saved} in "
-            f"{store.checkpoint_path.name} are kept; rerun the same command to continue")
+            f"{store.checkpoint_path.name} are kept; rerun the same command to continue"
+        )
         raise
     finally:
         runner.close()
         bar.close()
         store.close()
-    res = OptimizationResult(setup, out, ga_rows, front, knee, references, check, generation,
-                             resumed, reused, computed, time.perf_counter() - t0, backend,
-                             workers)
+    res = OptimizationResult(
+        setup,
+        out,
+        ga_rows,
+        front,
+        knee,
+        references,
+        check,
+        generation,
+        resumed,
+        reused,
+        computed,
+        time.perf_counter() - t0,
+        backend,
+        workers,
+    )
     res.files.append(store.path)
     res.files.append(write_pareto(res))
     return res
@@ -849,22 +1014,23 @@ class Runner:
     and the next batch gets a fresh pool.  One worker: in this process.
     """
 
-    def __init__(self, setup: Setup, workers: int, scheduler: str | None = None,
-                 start_method: str | None = None):
+    def __init__(
+        self,
+        setup: Setup,
+        workers: int,
+        scheduler: str | None = None,
+        start_method: str | None = None,
+    ):
         self.initargs = (setup.car_fmu, setup.road_fmu)
         self.workers, self.scheduler, self.start_method = workers, scheduler, start_method
         self.pool = None
-        self.dask = None          # (client, cluster) while a Dask run lasts
+        self.dask = None  # (client, cluster) while a Dask run lasts
 
     def run(self, tasks: Sequence[DesignTask]):
-        import concurrent.futures as cf
-
-        from qcfmu.studies.cases import init_worker
-        from qcfmu.studies.executor import WorkerDied, execute, open_dask, open_pool
 
         tasks = list(tasks)
         if self.scheduler is not None and tasks:
-            from distributed import as_completed
+            from distributed import as_completed  # optional: dask
 
             if self.dask is None:
                 self.dask = open_dask(self.scheduler, self.workers)
@@ -876,8 +1042,7 @@ class Runner:
             return
         if self.workers > 1 and len(tasks) > 1:
             if self.pool is None:
-                self.pool = open_pool(self.workers, init_worker, self.initargs,
-                                      self.start_method)
+                self.pool = open_pool(self.workers, init_worker, self.initargs, self.start_method)
             futures = {self.pool.submit(evaluate_design, t): t for t in tasks}
             left = {id(t): t for t in tasks}
             try:
@@ -890,13 +1055,18 @@ class Runner:
             except cf.process.BrokenProcessPool:
                 self.close(now=True)
                 tasks = list(left.values())
-        for t, res in execute(evaluate_design, tasks, self.workers, None, init_worker,
-                              self.initargs, start_method=self.start_method):
-            yield t, ({"ok": False, "error": res.message} if isinstance(res, WorkerDied)
-                      else res)
+        for t, res in execute(
+            evaluate_design,
+            tasks,
+            self.workers,
+            None,
+            init_worker,
+            self.initargs,
+            start_method=self.start_method,
+        ):
+            yield t, ({"ok": False, "error": res.message} if isinstance(res, WorkerDied) else res)
 
     def close(self, now: bool = False) -> None:
-        from qcfmu.studies.executor import close_pool
 
         if self.pool is not None:
             pool, self.pool = self.pool, None
@@ -914,13 +1084,21 @@ def _penalised(v: float) -> float:
 
 
 def _progress(total: int, enabled: bool):
-    from tqdm import tqdm
+    from tqdm import tqdm  # heavy: tqdm
 
-    return tqdm(total=total, desc="optimize", unit="design", disable=not enabled,
-                file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+    return tqdm(
+        total=total,
+        desc="optimize",
+        unit="design",
+        disable=not enabled,
+        file=sys.stderr,
+        dynamic_ncols=True,
+        smoothing=0.1,
+    )
 
 
 # ----------------------------------------------------------- the front
+
 
 def nondominated(F: np.ndarray) -> np.ndarray:
     """Indices of the non-dominated rows of F (minimisation; duplicates kept once)."""
@@ -956,10 +1134,9 @@ def knee_point(front: Sequence[Mapping], objectives: Sequence[str]) -> dict | No
     return front[int(np.argmin(d))]
 
 
-def hypervolume(F: np.ndarray, ideal: np.ndarray, nadir: np.ndarray,
-                margin: float = 0.1) -> float:
+def hypervolume(F: np.ndarray, ideal: np.ndarray, nadir: np.ndarray, margin: float = 0.1) -> float:
     """Hypervolume of F (minimisation) scaled by [ideal, nadir] to [0, 1], reference 1 + margin."""
-    from pymoo.indicators.hv import HV
+    from pymoo.indicators.hv import HV  # heavy: pymoo
 
     F = np.asarray(F, dtype=float)
     span = np.where(nadir > ideal, nadir - ideal, 1.0)
@@ -972,26 +1149,46 @@ def recheck_front(setup: Setup, front: Sequence[Mapping], runner: Runner) -> lis
     if not front:
         return []
     other = "reference" if setup.engine == "fmpy" else "fmpy"
-    tasks = [DesignTask(i, tuple(r[n] for n in setup.names),
-                        tuple(sorted(setup.design([r[n] for n in setup.names]).items())),
-                        tuple(setup.cases), other, setup.comm_step, setup.car_fmu,
-                        setup.road_fmu, setup.output_every) for i, r in enumerate(front)]
+    tasks = [
+        DesignTask(
+            i,
+            tuple(r[n] for n in setup.names),
+            tuple(sorted(setup.design([r[n] for n in setup.names]).items())),
+            tuple(setup.cases),
+            other,
+            setup.comm_step,
+            setup.car_fmu,
+            setup.road_fmu,
+            setup.output_every,
+        )
+        for i, r in enumerate(front)
+    ]
     out: list[dict] = [{} for _ in front]
     for task, res in runner.run(tasks):
         row = setup.row(task.index, 0, other, task.x, res)
         r = front[task.index]
         gaps = [abs(r[o] - row[o]) / max(abs(row[o]), 1e-300) for o in setup.objectives]
-        out[task.index] = {**{f"{other}:{o}": row[o] for o in setup.objectives},
-                           f"{other}:feasible": row["feasible"],
-                           "max_rel_gap": max(gaps) if res["ok"] else math.nan}
+        out[task.index] = {
+            **{f"{other}:{o}": row[o] for o in setup.objectives},
+            f"{other}:feasible": row["feasible"],
+            "max_rel_gap": max(gaps) if res["ok"] else math.nan,
+        }
     return out
 
 
 def pareto_columns(setup: Setup, check_engine: str) -> list[str]:
-    return (["eval", "generation", "knee", *setup.names, *setup.objectives, *DESIGN_FIGURES,
-             *(f"g:{g}" for g in setup.constraint_labels),
-             *(f"{check_engine}:{o}" for o in setup.objectives), f"{check_engine}:feasible",
-             "max_rel_gap"])
+    return [
+        "eval",
+        "generation",
+        "knee",
+        *setup.names,
+        *setup.objectives,
+        *DESIGN_FIGURES,
+        *(f"g:{g}" for g in setup.constraint_labels),
+        *(f"{check_engine}:{o}" for o in setup.objectives),
+        f"{check_engine}:feasible",
+        "max_rel_gap",
+    ]
 
 
 def write_pareto(res: OptimizationResult) -> Path:

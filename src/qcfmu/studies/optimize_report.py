@@ -29,20 +29,31 @@ from pathlib import Path
 
 import matplotlib
 
+from qcfmu.core.parameters import static_tire_deflection
+from qcfmu.studies.optimize import Setup, default_variables, optimize, run_case
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
 from qcfmu.studies.optimize import MATCH_TOL, PAPER_LABEL, UNITS, OptimizationResult
 
-_STYLE = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
-          "axes.spines.top": False, "axes.spines.right": False}
+_STYLE = {
+    "figure.dpi": 110,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "font.size": 9,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+}
 #: Engineering-sense flags (the bounds suggested for --constraint).
-F_BODY_MIN = 0.9            # Hz
+F_BODY_MIN = 0.9  # Hz
 STATIC_DEFLECTION_MAX = 0.2  # m
 NEAR = 0.1
-_MARK = {"default car": dict(marker="s", color="k", ms=7),
-         PAPER_LABEL: dict(marker="D", color="tab:orange", ms=7)}
+_MARK = {
+    "default car": dict(marker="s", color="k", ms=7),
+    PAPER_LABEL: dict(marker="D", color="tab:orange", ms=7),
+}
 
 
 def _label(name: str) -> str:
@@ -67,12 +78,15 @@ def where_is(ref: Mapping, front: Sequence[Mapping], objectives: Sequence[str]):
     eps = float(np.min(np.max((p - F) / span, axis=1)))
     word = "on" if eps <= 0 else "near" if eps <= NEAR else "far"
     if ref.get("feasible") != 1:
-        word = "infeasible; in objectives " + {"on": "on the front", "near": "near the front",
-                                                "far": "far from it"}[word]
+        word = (
+            "infeasible; in objectives "
+            + {"on": "on the front", "near": "near the front", "far": "far from it"}[word]
+        )
     return word, eps
 
 
 # ---------------------------------------------------------------- figures
+
 
 def pareto_figure(res: OptimizationResult, path: Path) -> Path:
     obj = list(res.setup.objectives)
@@ -84,18 +98,38 @@ def pareto_figure(res: OptimizationResult, path: Path) -> Path:
         feas = [r for r in ok if r["feasible"] == 1]
         infeas = [r for r in ok if r["feasible"] != 1]
         for ax, (i, j) in zip(axes[0], pairs):
+
             def xy(rows, i=i, j=j):
                 if i == j:
                     return [r["eval"] for r in rows], [r[obj[i]] for r in rows]
                 return [r[obj[i]] for r in rows], [r[obj[j]] for r in rows]
-            ax.plot(*xy(feas), "o", color="0.55", ms=3, alpha=0.35, mew=0,
-                    label=f"evaluated ({len(ok)})")
+
+            ax.plot(
+                *xy(feas),
+                "o",
+                color="0.55",
+                ms=3,
+                alpha=0.35,
+                mew=0,
+                label=f"evaluated ({len(ok)})",
+            )
             if infeas:
-                ax.plot(*xy(infeas), "x", color="tab:red", ms=3, alpha=0.3,
-                        label=f"infeasible ({len(infeas)})")
+                ax.plot(
+                    *xy(infeas),
+                    "x",
+                    color="tab:red",
+                    ms=3,
+                    alpha=0.3,
+                    label=f"infeasible ({len(infeas)})",
+                )
             if res.front:
-                ax.plot(*xy(res.front), "o", color="tab:blue", ms=5,
-                        label=f"Pareto front ({len(res.front)})")
+                ax.plot(
+                    *xy(res.front),
+                    "o",
+                    color="tab:blue",
+                    ms=5,
+                    label=f"Pareto front ({len(res.front)})",
+                )
             for lab, r in res.references.items():
                 if all(math.isfinite(r[o]) for o in obj):
                     x, y = xy([r])
@@ -103,17 +137,24 @@ def pareto_figure(res: OptimizationResult, path: Path) -> Path:
             if res.knee is not None:
                 x, y = xy([res.knee])
                 ax.plot(x, y, "*", color="tab:red", ms=14, mec="k", mew=0.6, label="knee point")
-                ax.annotate("knee\n" + _design_text(res.knee, res.setup.names[:2]),
-                            (x[0], y[0]), xytext=(12, 12), textcoords="offset points",
-                            fontsize=7, arrowprops={"arrowstyle": "-", "lw": 0.6},
-                            bbox={"boxstyle": "round", "fc": "white", "ec": "0.6", "alpha": 0.85})
+                ax.annotate(
+                    "knee\n" + _design_text(res.knee, res.setup.names[:2]),
+                    (x[0], y[0]),
+                    xytext=(12, 12),
+                    textcoords="offset points",
+                    fontsize=7,
+                    arrowprops={"arrowstyle": "-", "lw": 0.6},
+                    bbox={"boxstyle": "round", "fc": "white", "ec": "0.6", "alpha": 0.85},
+                )
             ax.set_xlabel("evaluation" if i == j else _label(obj[i]))
             ax.set_ylabel(_label(obj[j]))
         axes[0][0].legend(fontsize=7, loc="best")
         agg = res.setup.aggregate
-        fig.suptitle(f"NSGA-II, designs evaluated by the {res.engine_text()}: objectives "
-                     f"({agg} over {len(res.setup.cases)} load case(s)); all minimised",
-                     fontsize=10)
+        fig.suptitle(
+            f"NSGA-II, designs evaluated by the {res.engine_text()}: objectives "
+            f"({agg} over {len(res.setup.cases)} load case(s)); all minimised",
+            fontsize=10,
+        )
         fig.tight_layout()
         fig.savefig(path, bbox_inches="tight")
         plt.close(fig)
@@ -130,8 +171,9 @@ def parallel_figure(res: OptimizationResult, path: Path) -> Path:
         if res.front:
             o = setup.objectives[0]
             vals = np.array([r[o] for r in res.front])
-            norm = plt.Normalize(vals.min(), vals.max() if vals.max() > vals.min() else
-                                 vals.min() + 1)
+            norm = plt.Normalize(
+                vals.min(), vals.max() if vals.max() > vals.min() else vals.min() + 1
+            )
             cmap = plt.get_cmap("viridis")
             for r, v in zip(res.front, vals):
                 y = (np.array([r[n] for n in names]) - lo) / (hi - lo)
@@ -145,12 +187,16 @@ def parallel_figure(res: OptimizationResult, path: Path) -> Path:
         if d is not None:
             y = (np.array([d[n] for n in names]) - lo) / (hi - lo)
             ax.plot(xs, y, "--s", color="k", lw=1.2, ms=5, mfc="none", label="default car")
-        ax.set_xticks(xs, [f"{n}\n[{v.lo:g}, {v.hi:g}] {v.unit}" for n, v in
-                           zip(names, setup.variables)], fontsize=8)
+        ax.set_xticks(
+            xs,
+            [f"{n}\n[{v.lo:g}, {v.hi:g}] {v.unit}" for n, v in zip(names, setup.variables)],
+            fontsize=8,
+        )
         ax.set_ylim(-0.05, 1.05)
         ax.set_ylabel("position in its bounds (0 = lower, 1 = upper)")
-        ax.set_title(f"Design variables along the Pareto front ({len(res.front)} designs)",
-                     fontsize=10)
+        ax.set_title(
+            f"Design variables along the Pareto front ({len(res.front)} designs)", fontsize=10
+        )
         ax.legend(fontsize=7, loc="best")
         fig.savefig(path, bbox_inches="tight")
         plt.close(fig)
@@ -159,39 +205,61 @@ def parallel_figure(res: OptimizationResult, path: Path) -> Path:
 
 def knee_figure(res: OptimizationResult, path: Path, max_cases: int = 3) -> Path | None:
     """Knee design against the default car, co-simulated through the FMUs, per load case."""
-    from qcfmu.core.parameters import static_tire_deflection
-    from qcfmu.studies.optimize import run_case
 
     if res.knee is None:
         return None
     setup = res.setup
     cases = setup.cases[:max_cases]
-    designs = {"knee point": setup.design([res.knee[n] for n in setup.names]),
-               "default car": setup.design([setup.params[n] for n in setup.names])}
-    signals = (("a_h", "head acceleration a_h [m/s²]", 1.0),
-               ("suspension_travel", "suspension travel z_s − z_u [mm]", 1e3),
-               ("tire_deflection", "tire deflection z_y − z_u [mm]", 1e3))
+    designs = {
+        "knee point": setup.design([res.knee[n] for n in setup.names]),
+        "default car": setup.design([setup.params[n] for n in setup.names]),
+    }
+    signals = (
+        ("a_h", "head acceleration a_h [m/s²]", 1.0),
+        ("suspension_travel", "suspension travel z_s − z_u [mm]", 1e3),
+        ("tire_deflection", "tire deflection z_y − z_u [mm]", 1e3),
+    )
     with plt.rc_context(_STYLE):
-        fig, axes = plt.subplots(len(signals), len(cases), figsize=(4.8 * len(cases), 7.2),
-                                 squeeze=False, sharex="col")
+        fig, axes = plt.subplots(
+            len(signals), len(cases), figsize=(4.8 * len(cases), 7.2), squeeze=False, sharex="col"
+        )
         for j, case in enumerate(cases):
             for lab, p in designs.items():
-                r = run_case(case, p, "fmpy", setup.comm_step, setup.car_fmu, setup.road_fmu,
-                             setup.output_every)
-                style = dict(color="tab:red", lw=1.3) if lab == "knee point" else \
-                    dict(color="k", lw=1.0, ls="--")
+                r = run_case(
+                    case,
+                    p,
+                    "fmpy",
+                    setup.comm_step,
+                    setup.car_fmu,
+                    setup.road_fmu,
+                    setup.output_every,
+                )
+                style = (
+                    dict(color="tab:red", lw=1.3)
+                    if lab == "knee point"
+                    else dict(color="k", lw=1.0, ls="--")
+                )
                 for i, (sig, ylab, scale) in enumerate(signals):
                     axes[i][j].plot(r.time, r[sig] * scale, label=lab, **style)
                     axes[i][j].set_ylabel(ylab)
             delta = static_tire_deflection(designs["default car"])
-            axes[2][j].axhline(-delta * 1e3, color="0.5", lw=0.8, ls=":",
-                               label=f"lift-off: −δ_st = {-delta * 1e3:.1f} mm")
+            axes[2][j].axhline(
+                -delta * 1e3,
+                color="0.5",
+                lw=0.8,
+                ls=":",
+                label=f"lift-off: −δ_st = {-delta * 1e3:.1f} mm",
+            )
             axes[2][j].legend(fontsize=7, loc="lower right")
             axes[0][j].set_title(case.describe(), fontsize=9)
             axes[-1][j].set_xlabel("time [s]")
         axes[0][0].legend(fontsize=7)
-        fig.suptitle("Knee point (" + _design_text(res.knee, setup.names)
-                     + ") against the default car, through the FMUs", fontsize=9.5)
+        fig.suptitle(
+            "Knee point ("
+            + _design_text(res.knee, setup.names)
+            + ") against the default car, through the FMUs",
+            fontsize=9.5,
+        )
         fig.tight_layout()
         fig.savefig(path, bbox_inches="tight")
         plt.close(fig)
@@ -206,6 +274,7 @@ def write_figures(res: OptimizationResult) -> list[Path]:
 
 
 # ---------------------------------------------------------------- report
+
 
 def _num(v) -> str:
     return "–" if not (isinstance(v, (int, float)) and math.isfinite(v)) else f"{v:.4g}"
@@ -226,33 +295,55 @@ def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25
     s = res.setup
     h2 = heading + "#"
     obj = list(s.objectives)
-    lines = [f"{heading} Multi-objective design of suspension and seat (NSGA-II)", "",
-             "Design variables: " + "; ".join(f"{v.name} in [{v.lo:g}, {v.hi:g}] {v.unit}"
-                                                for v in s.variables) + ".  "
-             f"Objectives (minimised, {s.aggregate} over the load cases): "
-             + ", ".join(f"`{o}`" for o in obj) + ".  Constraints (on every load case): "
-             + (", ".join(f"`{c}`" for c in s.constraint_labels) or "none") + ".", "",
-             "Load cases (metrics over the studies' window, from the wheel meeting the "
-             "profile to 3 s after it leaves it):", ""]
-    lines += [f"- `{c.name}`: {c.describe()}" + (" (lift-off allowed)" if c.liftoff_allowed
-                                                   and s.no_liftoff else "") for c in s.cases]
+    lines = [
+        f"{heading} Multi-objective design of suspension and seat (NSGA-II)",
+        "",
+        "Design variables: "
+        + "; ".join(f"{v.name} in [{v.lo:g}, {v.hi:g}] {v.unit}" for v in s.variables)
+        + ".  "
+        f"Objectives (minimised, {s.aggregate} over the load cases): "
+        + ", ".join(f"`{o}`" for o in obj)
+        + ".  Constraints (on every load case): "
+        + (", ".join(f"`{c}`" for c in s.constraint_labels) or "none")
+        + ".",
+        "",
+        "Load cases (metrics over the studies' window, from the wheel meeting the "
+        "profile to 3 s after it leaves it):",
+        "",
+    ]
+    lines += [
+        f"- `{c.name}`: {c.describe()}"
+        + (" (lift-off allowed)" if c.liftoff_allowed and s.no_liftoff else "")
+        for c in s.cases
+    ]
     n_eval = len(res.rows)
     n_feas = sum(1 for r in res.rows if r["feasible"] == 1)
-    lines += ["", f"Budget: population {s.pop_size}, {res.generations_done} generation(s), "
-              f"seed {s.seed}: {n_eval} designs evaluated ({res.engine_text()}), {n_feas} "
-              f"feasible; {res.computed_evaluations} evaluations computed in this run, "
-              f"{res.reused_evaluations} reused (the reference designs below included)"
-              + (f", {res.resumed_generations} generation(s) resumed from the checkpoint"
-                 if res.resumed_generations else "")
-              + f".  Wall time {res.wall_s:.1f} s ({res.backend}, {res.workers} worker(s)).", ""]
+    lines += [
+        "",
+        f"Budget: population {s.pop_size}, {res.generations_done} generation(s), "
+        f"seed {s.seed}: {n_eval} designs evaluated ({res.engine_text()}), {n_feas} "
+        f"feasible; {res.computed_evaluations} evaluations computed in this run, "
+        f"{res.reused_evaluations} reused (the reference designs below included)"
+        + (
+            f", {res.resumed_generations} generation(s) resumed from the checkpoint"
+            if res.resumed_generations
+            else ""
+        )
+        + f".  Wall time {res.wall_s:.1f} s ({res.backend}, {res.workers} worker(s)).",
+        "",
+    ]
     if s.no_liftoff:
         for c in s.cases:
             if c.liftoff_allowed:
                 key = f"contact_lost_s[{c.name}]"
-                lost = sum(1 for r in res.rows if math.isfinite(r.get(key, math.nan))
-                           and r[key] > 0)
-                lines += [f"On `{c.name}` (lift-off allowed) the wheel left the road in "
-                          f"{lost} of {n_eval} designs.", ""]
+                lost = sum(
+                    1 for r in res.rows if math.isfinite(r.get(key, math.nan)) and r[key] > 0
+                )
+                lines += [
+                    f"On `{c.name}` (lift-off allowed) the wheel left the road in "
+                    f"{lost} of {n_eval} designs.",
+                    "",
+                ]
     if res.infeasible:
         worst = {}
         for r in res.rows:
@@ -260,112 +351,180 @@ def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25
                 v = r.get(f"g:{g}", math.nan)
                 if math.isfinite(v) and v > 0:
                     worst[g] = worst.get(g, 0) + 1
-        lines += [f"**No design met the constraints** ({', '.join(s.constraint_labels)}): "
-                  f"none of the {n_eval} evaluated designs is feasible ("
-                  + ", ".join(f"`{g}` violated by {n}" for g, n in worst.items())
-                  + ").  There is no front; relax the constraints or widen the bounds.", ""]
+        lines += [
+            f"**No design met the constraints** ({', '.join(s.constraint_labels)}): "
+            f"none of the {n_eval} evaluated designs is feasible ("
+            + ", ".join(f"`{g}` violated by {n}" for g, n in worst.items())
+            + ").  There is no front; relax the constraints or widen the bounds.",
+            "",
+        ]
         return lines
     k = res.knee
-    lines += [f"{h2} Knee point", "",
-              f"The front has {len(res.front)} designs.  Knee point (nearest the ideal point, "
-              f"objectives scaled to [0, 1] over the front): **{_design_text(k, s.names)}**; "
-              + ", ".join(f"{o} = {k[o]:.4g} {UNITS.get(o, '')}" for o in obj)
-              + f"; body mode {k['f_body']:.2f} Hz, static suspension deflection "
-              f"{k['static_deflection']:.3f} m.", ""]
-    lines += [f"{h2} Reference designs against the front", "",
-              "| design | " + " | ".join(obj) + " | f_body [Hz] | static defl. [m] | "
-              "feasible | where |", "|---|" + "---|" * (len(obj) + 4)]
+    lines += [
+        f"{h2} Knee point",
+        "",
+        f"The front has {len(res.front)} designs.  Knee point (nearest the ideal point, "
+        f"objectives scaled to [0, 1] over the front): **{_design_text(k, s.names)}**; "
+        + ", ".join(f"{o} = {k[o]:.4g} {UNITS.get(o, '')}" for o in obj)
+        + f"; body mode {k['f_body']:.2f} Hz, static suspension deflection "
+        f"{k['static_deflection']:.3f} m.",
+        "",
+    ]
+    lines += [
+        f"{h2} Reference designs against the front",
+        "",
+        "| design | " + " | ".join(obj) + " | f_body [Hz] | static defl. [m] | feasible | where |",
+        "|---|" + "---|" * (len(obj) + 4),
+    ]
     for lab, r in res.references.items():
         word, eps = where_is(r, res.front, obj)
         eps_t = f" (eps = {eps:.3f})" if math.isfinite(eps) else ""
-        lines.append(f"| {lab} | " + " | ".join(_num(r[o]) for o in obj)
-                     + f" | {r['f_body']:.2f} | {r['static_deflection']:.3f} | "
-                     f"{'yes' if r['feasible'] == 1 else 'no'} | {word}{eps_t} |")
-    lines += ["", "*where* (against the front): eps is the smallest margin (in units of the front's span of "
-              "each objective) by which some front design beats the design in every "
-              f"objective; eps <= 0: on the front, <= {NEAR:g}: near, otherwise far.", ""]
+        lines.append(
+            f"| {lab} | "
+            + " | ".join(_num(r[o]) for o in obj)
+            + f" | {r['f_body']:.2f} | {r['static_deflection']:.3f} | "
+            f"{'yes' if r['feasible'] == 1 else 'no'} | {word}{eps_t} |"
+        )
+    lines += [
+        "",
+        "*where* (against the front): eps is the smallest margin (in units of the front's span of "
+        "each objective) by which some front design beats the design in every "
+        f"objective; eps <= 0: on the front, <= {NEAR:g}: near, otherwise far.",
+        "",
+    ]
     paper = res.references.get(PAPER_LABEL)
     if paper is not None:
         note = sense_note(paper)
         if note:
-            lines += [f"The paper's recommended K_s = 2500 N/m gives a {note}: no car has "
-                      "that (cars have a body mode of about 1–1.5 Hz and some 0.1–0.2 m of "
-                      "static deflection).  Bound it with `--constraint f_body>=0.9` or "
-                      "`--constraint static_deflection<=0.2`.", ""]
+            lines += [
+                f"The paper's recommended K_s = 2500 N/m gives a {note}: no car has "
+                "that (cars have a body mode of about 1–1.5 Hz and some 0.1–0.2 m of "
+                "static deflection).  Bound it with `--constraint f_body>=0.9` or "
+                "`--constraint static_deflection<=0.2`.",
+                "",
+            ]
     flagged = [r for r in res.front if sense_note(r)]
-    lines += [f"{h2} The front", "",
-              f"Engineering sense: {len(flagged)} of {len(res.front)} front designs have a body "
-              f"mode below {F_BODY_MIN:g} Hz or a static suspension deflection above "
-              f"{STATIC_DEFLECTION_MAX:g} m (column *note*).", "",
-              "| " + " | ".join([*s.names, *obj, "f_body [Hz]", "static defl. [m]", "note"])
-              + " |", "|" + "---|" * (len(s.names) + len(obj) + 3)]
-    shown = res.front if len(res.front) <= max_rows else \
-        [res.front[int(i)] for i in np.linspace(0, len(res.front) - 1, max_rows)]
+    lines += [
+        f"{h2} The front",
+        "",
+        f"Engineering sense: {len(flagged)} of {len(res.front)} front designs have a body "
+        f"mode below {F_BODY_MIN:g} Hz or a static suspension deflection above "
+        f"{STATIC_DEFLECTION_MAX:g} m (column *note*).",
+        "",
+        "| " + " | ".join([*s.names, *obj, "f_body [Hz]", "static defl. [m]", "note"]) + " |",
+        "|" + "---|" * (len(s.names) + len(obj) + 3),
+    ]
+    shown = (
+        res.front
+        if len(res.front) <= max_rows
+        else [res.front[int(i)] for i in np.linspace(0, len(res.front) - 1, max_rows)]
+    )
     for r in shown:
         star = " (knee)" if r is k else ""
-        lines.append("| " + " | ".join([*(f"{r[n]:.5g}" for n in s.names),
-                                        *(_num(r[o]) for o in obj), f"{r['f_body']:.2f}",
-                                        f"{r['static_deflection']:.3f}",
-                                        sense_note(r) + star]) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    *(f"{r[n]:.5g}" for n in s.names),
+                    *(_num(r[o]) for o in obj),
+                    f"{r['f_body']:.2f}",
+                    f"{r['static_deflection']:.3f}",
+                    sense_note(r) + star,
+                ]
+            )
+            + " |"
+        )
     if len(shown) < len(res.front):
-        lines.append(f"\n({len(shown)} of {len(res.front)} shown, spread along the first "
-                     f"objective; all in `pareto.csv`.)")
+        lines.append(
+            f"\n({len(shown)} of {len(res.front)} shown, spread along the first "
+            f"objective; all in `pareto.csv`.)"
+        )
     gap = res.max_gap
     verdict = "match" if gap <= MATCH_TOL else "do NOT match"
-    lines += ["", f"{h2} Check by the other engine", "",
-              f"Every front design was re-evaluated by the {res.check_engine_text()}: the "
-              f"largest relative gap of its objectives is {gap:.2e}; the engines "
-              f"{verdict} to {MATCH_TOL:g}"
-              + ("" if gap <= MATCH_TOL else
-                 " (the co-simulation's error at this communication step; a smaller "
-                 "`--comm-step` closes it, see docs/optimize.md)") + ".", ""]
+    lines += [
+        "",
+        f"{h2} Check by the other engine",
+        "",
+        f"Every front design was re-evaluated by the {res.check_engine_text()}: the "
+        f"largest relative gap of its objectives is {gap:.2e}; the engines "
+        f"{verdict} to {MATCH_TOL:g}"
+        + (
+            ""
+            if gap <= MATCH_TOL
+            else " (the co-simulation's error at this communication step; a smaller "
+            "`--comm-step` closes it, see docs/optimize.md)"
+        )
+        + ".",
+        "",
+    ]
     return lines
 
 
 def write_report(res: OptimizationResult, command: str = "qcfmu optimize") -> Path:
     lines = report_lines(res)
-    lines[1:1] = ["", f"Generated {_dt.datetime.now().isoformat(timespec='seconds')} by "
-                  f"`{command}`."]
-    figs = [("pareto.png", "Objective planes"), ("parallel.png", "Design variables along the "
-            "front"), ("knee.png", "Knee point against the default car (through the FMUs)")]
+    lines[1:1] = [
+        "",
+        f"Generated {_dt.datetime.now().isoformat(timespec='seconds')} by `{command}`.",
+    ]
+    figs = [
+        ("pareto.png", "Objective planes"),
+        ("parallel.png", "Design variables along the front"),
+        ("knee.png", "Knee point against the default car (through the FMUs)"),
+    ]
     lines += ["## Figures", ""] + [f"![{t}]({f})" for f, t in figs if (res.out / f).exists()]
-    lines += ["", "## Files", "", "- `evaluations.csv`: every design with its objectives, "
-              "constraints (`g:*`, met when <= 0) and per-case metrics",
-              "- `pareto.csv`: the front, with the other engine's objectives and the gap",
-              "- `checkpoint.pkl`: the algorithm after the last finished generation (the same "
-              "command continues from it)", ""]
+    lines += [
+        "",
+        "## Files",
+        "",
+        "- `evaluations.csv`: every design with its objectives, "
+        "constraints (`g:*`, met when <= 0) and per-case metrics",
+        "- `pareto.csv`: the front, with the other engine's objectives and the gap",
+        "- `checkpoint.pkl`: the algorithm after the last finished generation (the same "
+        "command continues from it)",
+        "",
+    ]
     path = res.out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
-
 
 
 #: The small budget of the optimisation section of ``qcfmu paper``.
 PAPER_BUDGET = {"pop_size": 8, "generations": 3, "engine": "reference"}
 
 
-def paper_section(out_dir: str | Path, params: Mapping[str, float] | None = None,
-                  workers: int | None = None, progress: bool = True, car_fmu=None,
-                  road_fmu=None) -> tuple[str, OptimizationResult]:
+def paper_section(
+    out_dir: str | Path,
+    params: Mapping[str, float] | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    car_fmu=None,
+    road_fmu=None,
+) -> tuple[str, OptimizationResult]:
     """Run a small optimisation into ``out_dir`` (resumable) and return its report section.
 
     The default problem with :data:`PAPER_BUDGET`: the exact reference evaluates the
     designs, the front is then re-evaluated through the FMUs.
     """
-    from qcfmu.studies.optimize import Setup, default_variables, optimize
 
     names = {v.name for v in default_variables()}
-    setup = Setup(default_variables(), params={k: v for k, v in (params or {}).items()
-                                               if k not in names},
-                  car_fmu=car_fmu, road_fmu=road_fmu, **PAPER_BUDGET)
+    setup = Setup(
+        default_variables(),
+        params={k: v for k, v in (params or {}).items() if k not in names},
+        car_fmu=car_fmu,
+        road_fmu=road_fmu,
+        **PAPER_BUDGET,
+    )
     out = Path(out_dir)
     res = optimize(setup, out, workers=workers, progress=progress)
-    pareto_figure(res, out / "pareto.png")        # the other figures: `qcfmu optimize`
+    pareto_figure(res, out / "pareto.png")  # the other figures: `qcfmu optimize`
     write_report(res, "qcfmu paper (optimisation section)")
     rel = out.name
     lines = report_lines(res, heading="##", max_rows=8)
-    lines += [f"![Objective planes]({rel}/pareto.png)", "",
-              f"A small budget (population {setup.pop_size}, {setup.generations} generations); "
-              f"`qcfmu optimize` runs the full search (docs/optimize.md).  Files in `{rel}/`.",
-              ""]
+    lines += [
+        f"![Objective planes]({rel}/pareto.png)",
+        "",
+        f"A small budget (population {setup.pop_size}, {setup.generations} generations); "
+        f"`qcfmu optimize` runs the full search (docs/optimize.md).  Files in `{rel}/`.",
+        "",
+    ]
     return "\n".join(lines), res

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from qcfmu.studies.executor import check_workers
 from qcfmu.studies.optimize import (
     MATCH_TOL,
     Runner,
@@ -37,48 +38,76 @@ from qcfmu.studies.optimize import (
     bump_case,
     hypervolume,
     optimize,
+    pareto_front,
     write_csv,
 )
 
 HV_TOL = 0.01
 
 
-def verification_setup(pop: int = 40, generations: int = 25, seed: int = 1,
-                       comm_step: float = 5e-4, output_every: int = 2) -> Setup:
-    return Setup([Variable("K_s", 2500.0, 40000.0), Variable("C_s", 500.0, 4000.0)],
-                 no_liftoff=False, cases=[bump_case(40.0, liftoff_allowed=True)],
-                 engine="fmpy", pop_size=pop, generations=generations, seed=seed,
-                 comm_step=comm_step, output_every=output_every)
+def verification_setup(
+    pop: int = 40,
+    generations: int = 25,
+    seed: int = 1,
+    comm_step: float = 5e-4,
+    output_every: int = 2,
+) -> Setup:
+    return Setup(
+        [Variable("K_s", 2500.0, 40000.0), Variable("C_s", 500.0, 4000.0)],
+        no_liftoff=False,
+        cases=[bump_case(40.0, liftoff_allowed=True)],
+        engine="fmpy",
+        pop_size=pop,
+        generations=generations,
+        seed=seed,
+        comm_step=comm_step,
+        output_every=output_every,
+    )
 
 
 def grid_rows(setup: Setup, n: int, runner: Runner, progress: bool = True) -> list[dict]:
     """The n x n grid of the variables' box, evaluated by the exact reference."""
-    from tqdm import tqdm
+    from tqdm import tqdm  # heavy: tqdm
 
-    ref = Setup(setup.variables, objectives=setup.objectives, no_liftoff=setup.no_liftoff,
-                cases=setup.cases, engine="reference", pop_size=setup.pop_size,
-                generations=setup.generations, seed=setup.seed, params={
-                    k: v for k, v in setup.params.items() if k not in setup.names},
-                comm_step=setup.comm_step, car_fmu=setup.car_fmu, road_fmu=setup.road_fmu,
-                output_every=setup.output_every)
+    ref = Setup(
+        setup.variables,
+        objectives=setup.objectives,
+        no_liftoff=setup.no_liftoff,
+        cases=setup.cases,
+        engine="reference",
+        pop_size=setup.pop_size,
+        generations=setup.generations,
+        seed=setup.seed,
+        params={k: v for k, v in setup.params.items() if k not in setup.names},
+        comm_step=setup.comm_step,
+        car_fmu=setup.car_fmu,
+        road_fmu=setup.road_fmu,
+        output_every=setup.output_every,
+    )
     axes = [np.linspace(v.lo, v.hi, n) for v in setup.variables]
     X = np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(axes), -1).T
     tasks = [ref.task(i, x) for i, x in enumerate(X)]
     rows: list = [None] * len(tasks)
-    with tqdm(total=len(tasks), desc="grid (reference)", unit="design", disable=not progress) \
-            as bar:
+    with tqdm(
+        total=len(tasks), desc="grid (reference)", unit="design", disable=not progress
+    ) as bar:
         for t, res in runner.run(tasks):
             rows[t.index] = ref.row(t.index, 0, "grid", t.x, res)
             bar.update(1)
     return rows
 
 
-def verify(out_dir: str | Path, grid: int = 40, pop: int = 40, generations: int = 25,
-           seed: int = 1, workers: int | None = None, progress: bool = True,
-           restart: bool = False) -> dict:
+def verify(
+    out_dir: str | Path,
+    grid: int = 40,
+    pop: int = 40,
+    generations: int = 25,
+    seed: int = 1,
+    workers: int | None = None,
+    progress: bool = True,
+    restart: bool = False,
+) -> dict:
     """Run the comparison into ``out_dir``; returns (and writes verification.json) the numbers."""
-    from qcfmu.studies.executor import check_workers
-    from qcfmu.studies.optimize import pareto_front
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -103,15 +132,23 @@ def verify(out_dir: str | Path, grid: int = 40, pop: int = 40, generations: int 
     hv_ga = hypervolume(Fa, ideal, nadir)
     rel = (hv_ga - hv_grid) / hv_grid
     out_numbers = {
-        "grid": f"{grid} x {grid}", "grid_front_points": len(gfront),
-        "ga_evaluations": len(res.rows), "ga_front_points": len(res.front),
-        "population": pop, "generations": res.generations_done, "seed": seed,
-        "hypervolume_grid": hv_grid, "hypervolume_ga": hv_ga, "hypervolume_rel_diff": rel,
+        "grid": f"{grid} x {grid}",
+        "grid_front_points": len(gfront),
+        "ga_evaluations": len(res.rows),
+        "ga_front_points": len(res.front),
+        "population": pop,
+        "generations": res.generations_done,
+        "seed": seed,
+        "hypervolume_grid": hv_grid,
+        "hypervolume_ga": hv_ga,
+        "hypervolume_rel_diff": rel,
         "hypervolume_ok": bool(abs(rel) <= HV_TOL),
         "max_rel_gap_ga_front_vs_reference": res.max_gap,
         "gap_ok": bool(res.max_gap <= MATCH_TOL),
-        "comm_step_s": setup.comm_step, "output_step_s": setup.comm_step * setup.output_every,
-        "ga_wall_s": t_ga, "grid_wall_s": t_grid,
+        "comm_step_s": setup.comm_step,
+        "output_step_s": setup.comm_step * setup.output_every,
+        "ga_wall_s": t_ga,
+        "grid_wall_s": t_grid,
         "knee": {k: res.knee[k] for k in (*setup.names, *obj)} if res.knee else None,
     }
     (out / "verification.json").write_text(json.dumps(out_numbers, indent=2) + "\n")
@@ -120,27 +157,49 @@ def verify(out_dir: str | Path, grid: int = 40, pop: int = 40, generations: int 
 
 
 def _figure(path: Path, obj, rows, gfront, front) -> Path:
-    import matplotlib
+    import matplotlib  # heavy: matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: matplotlib
 
     pairs = [(i, j) for i in range(len(obj)) for j in range(i + 1, len(obj))]
     fig, axes = plt.subplots(1, len(pairs), figsize=(4.6 * len(pairs), 4.0), squeeze=False)
     for ax, (i, j) in zip(axes[0], pairs):
         ok = [r for r in rows if math.isfinite(r[obj[i]])]
-        ax.plot([r[obj[i]] for r in ok], [r[obj[j]] for r in ok], ".", color="0.75", ms=2,
-                label="grid (reference)")
-        ax.plot([r[obj[i]] for r in gfront], [r[obj[j]] for r in gfront], "o", ms=5,
-                mfc="none", color="k", label="grid front (exact)")
-        ax.plot([r[obj[i]] for r in front], [r[obj[j]] for r in front], "o", ms=3,
-                color="tab:red", label="NSGA-II front (FMUs)")
+        ax.plot(
+            [r[obj[i]] for r in ok],
+            [r[obj[j]] for r in ok],
+            ".",
+            color="0.75",
+            ms=2,
+            label="grid (reference)",
+        )
+        ax.plot(
+            [r[obj[i]] for r in gfront],
+            [r[obj[j]] for r in gfront],
+            "o",
+            ms=5,
+            mfc="none",
+            color="k",
+            label="grid front (exact)",
+        )
+        ax.plot(
+            [r[obj[i]] for r in front],
+            [r[obj[j]] for r in front],
+            "o",
+            ms=3,
+            color="tab:red",
+            label="NSGA-II front (FMUs)",
+        )
         ax.set_xlabel(obj[i])
         ax.set_ylabel(obj[j])
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle("GA front through the FMUs against the exact front of the grid "
-                 "(K_s, C_s; city bump at 40 km/h)", fontsize=9.5)
+    fig.suptitle(
+        "GA front through the FMUs against the exact front of the grid "
+        "(K_s, C_s; city bump at 40 km/h)",
+        fontsize=9.5,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -148,18 +207,20 @@ def _figure(path: Path, obj, rows, gfront, front) -> Path:
 
 
 def markdown(n: dict) -> str:
-    return "\n".join([
-        f"- grid {n['grid']} by the exact reference: {n['grid_front_points']} front points; "
-        f"NSGA-II through the FMUs: {n['ga_evaluations']} evaluations (population "
-        f"{n['population']}, {n['generations']} generations, seed {n['seed']}), "
-        f"{n['ga_front_points']} front points",
-        f"- hypervolume (objectives scaled by the grid front's ideal and nadir, reference "
-        f"point 1.1): grid {n['hypervolume_grid']:.5f}, GA {n['hypervolume_ga']:.5f}, "
-        f"difference {n['hypervolume_rel_diff'] * 100:+.2f} % "
-        f"(**{'met' if n['hypervolume_ok'] else 'NOT met'}**: within {HV_TOL * 100:g} %)",
-        f"- GA front re-evaluated by the reference: largest relative gap "
-        f"{n['max_rel_gap_ga_front_vs_reference']:.2e} "
-        f"(**{'met' if n['gap_ok'] else 'NOT met'}**: <= {MATCH_TOL:g}; comm step "
-        f"{n['comm_step_s'] * 1e3:g} ms, output step {n['output_step_s'] * 1e3:g} ms)",
-        f"- wall time: GA {n['ga_wall_s']:.1f} s, grid {n['grid_wall_s']:.1f} s",
-    ])
+    return "\n".join(
+        [
+            f"- grid {n['grid']} by the exact reference: {n['grid_front_points']} front points; "
+            f"NSGA-II through the FMUs: {n['ga_evaluations']} evaluations (population "
+            f"{n['population']}, {n['generations']} generations, seed {n['seed']}), "
+            f"{n['ga_front_points']} front points",
+            f"- hypervolume (objectives scaled by the grid front's ideal and nadir, reference "
+            f"point 1.1): grid {n['hypervolume_grid']:.5f}, GA {n['hypervolume_ga']:.5f}, "
+            f"difference {n['hypervolume_rel_diff'] * 100:+.2f} % "
+            f"(**{'met' if n['hypervolume_ok'] else 'NOT met'}**: within {HV_TOL * 100:g} %)",
+            f"- GA front re-evaluated by the reference: largest relative gap "
+            f"{n['max_rel_gap_ga_front_vs_reference']:.2e} "
+            f"(**{'met' if n['gap_ok'] else 'NOT met'}**: <= {MATCH_TOL:g}; comm step "
+            f"{n['comm_step_s'] * 1e3:g} ms, output step {n['output_step_s'] * 1e3:g} ms)",
+            f"- wall time: GA {n['ga_wall_s']:.1f} s, grid {n['grid_wall_s']:.1f} s",
+        ]
+    )

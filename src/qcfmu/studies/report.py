@@ -14,9 +14,17 @@ from qcfmu.results import write_atomic
 from qcfmu.studies import findings as _findings
 from qcfmu.studies.cases import file_digest
 from qcfmu.studies.figures import FIGURES, max_rel_gap
+from qcfmu.studies.findings import spring_note
 
-_GAP_METRICS = ("rms_a_h", "rms_a_b", "rms_a_s", "max_abs_z_h", "rms_tire_deflection",
-                "max_abs_tire_deflection", "min_tire_force")
+_GAP_METRICS = (
+    "rms_a_h",
+    "rms_a_b",
+    "rms_a_s",
+    "max_abs_z_h",
+    "rms_tire_deflection",
+    "max_abs_tire_deflection",
+    "min_tire_force",
+)
 
 
 def _fmt_grid(values, unit: str) -> str:
@@ -29,45 +37,62 @@ def _fmt_grid(values, unit: str) -> str:
 
 
 def _settings_section(specs, summary, command: str) -> list[str]:
-    lines = ["## Settings", "", f"Command: `{command}`", "",
-             f"Run: {summary.backend}, {summary.workers} worker(s); wall time "
-             f"{summary.wall_s:.1f} s for the cases"
-             + (" and the validation" if summary.validation is not None else "") + ".", "",
-             "| study | grid | fixed | cases (reused / computed / failed) |",
-             "|---|---|---|---|"]
+    lines = [
+        "## Settings",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Run: {summary.backend}, {summary.workers} worker(s); wall time "
+        f"{summary.wall_s:.1f} s for the cases"
+        + (" and the validation" if summary.validation is not None else "")
+        + ".",
+        "",
+        "| study | grid | fixed | cases (reused / computed / failed) |",
+        "|---|---|---|---|",
+    ]
     for s in specs:
         if s.name == "speed":
-            grid = (f"v: {_fmt_grid(s.speeds_kmh, 'km/h')}; L: "
-                    f"{_fmt_grid(s.lengths, 'm')}")
+            grid = f"v: {_fmt_grid(s.speeds_kmh, 'km/h')}; L: {_fmt_grid(s.lengths, 'm')}"
             fixed = f"K_s = {s.stiffnesses[0]:g} N/m, C_s = {s.dampings[0]:g} N·s/m"
         else:
-            grid = (f"C_s: {_fmt_grid(s.dampings, 'N·s/m')}; K_s: "
-                    f"{_fmt_grid(s.stiffnesses, 'N/m')}")
+            grid = f"C_s: {_fmt_grid(s.dampings, 'N·s/m')}; K_s: {_fmt_grid(s.stiffnesses, 'N/m')}"
             fixed = f"v = {s.speeds_kmh[0]:g} km/h, L = {s.lengths[0]:g} m"
-        n = (f"{summary.reused[s.name]} / {summary.computed[s.name]} / "
-             f"{summary.failed[s.name]}")
+        n = f"{summary.reused[s.name]} / {summary.computed[s.name]} / {summary.failed[s.name]}"
         lines.append(f"| {s.name} | {grid} | {fixed} | {n} |")
     s0 = specs[0]
     p = s0.params
-    lines += ["", f"Road: half-sine bump, height h = {s0.height:g} m, the wheel starts "
-                  f"d = {s0.distance:g} m before it.  Communication and output step "
-                  f"{s0.comm_step * 1e3:g} ms.", "",
-              "Car parameters (other than the study variables): "
-              + ", ".join(f"{k} = {p[k]:g}" for k in ("M_h", "M_b", "M_s", "M_u", "K_p", "C_p",
-                                                      "K_c", "C_c", "K_t")) + " (SI units).",
-              "", f"FMUs: `{Path(s0.car_fmu).name}` (sha256 {file_digest(s0.car_fmu)}…), "
-                  f"`{Path(s0.road_fmu).name}` (sha256 {file_digest(s0.road_fmu)}…).", ""]
+    lines += [
+        "",
+        f"Road: half-sine bump, height h = {s0.height:g} m, the wheel starts "
+        f"d = {s0.distance:g} m before it.  Communication and output step "
+        f"{s0.comm_step * 1e3:g} ms.",
+        "",
+        "Car parameters (other than the study variables): "
+        + ", ".join(
+            f"{k} = {p[k]:g}"
+            for k in ("M_h", "M_b", "M_s", "M_u", "K_p", "C_p", "K_c", "C_c", "K_t")
+        )
+        + " (SI units).",
+        "",
+        f"FMUs: `{Path(s0.car_fmu).name}` (sha256 {file_digest(s0.car_fmu)}…), "
+        f"`{Path(s0.road_fmu).name}` (sha256 {file_digest(s0.road_fmu)}…).",
+        "",
+    ]
     return lines
 
 
 def _window_section(rows_by_study) -> list[str]:
-    lines = ["## Metric averaging window (docs/metrics.md)", "",
-             "Every RMS value (the time-integral RMS; max, min and contact time alike) is taken "
-             "over the window from the "
-             "moment the wheel meets the bump, t0 = d/v, to the end of the run, which is "
-             "3 s after the wheel leaves the bump (t0 + L/v + 3 s).  The window therefore "
-             "depends on the case; each CSV row records it (`window_start`, `window_end`, "
-             "in s).  A longer window lowers the RMS of the same transient.", ""]
+    lines = [
+        "## Metric averaging window (docs/metrics.md)",
+        "",
+        "Every RMS value (the time-integral RMS; max, min and contact time alike) is taken "
+        "over the window from the "
+        "moment the wheel meets the bump, t0 = d/v, to the end of the run, which is "
+        "3 s after the wheel leaves the bump (t0 + L/v + 3 s).  The window therefore "
+        "depends on the case; each CSV row records it (`window_start`, `window_end`, "
+        "in s).  A longer window lowers the RMS of the same transient.",
+        "",
+    ]
     for name, rows in rows_by_study.items():
         if not rows:
             continue
@@ -75,124 +100,188 @@ def _window_section(rows_by_study) -> list[str]:
         lo = min(rows, key=lambda r: r["window_end"] - r["window_start"])
         hi = max(rows, key=lambda r: r["window_end"] - r["window_start"])
         if (lo["window_start"], lo["window_end"]) == (hi["window_start"], hi["window_end"]):
-            lines.append(f"- {name} study: the same window for every case, "
-                         f"[{lo['window_start']:.3f}, {lo['window_end']:.3f}] s "
-                         f"({lengths[0]:.3f} s)")
+            lines.append(
+                f"- {name} study: the same window for every case, "
+                f"[{lo['window_start']:.3f}, {lo['window_end']:.3f}] s "
+                f"({lengths[0]:.3f} s)"
+            )
             continue
-        lines.append(f"- {name} study: window length {min(lengths):.3f} s to "
-                     f"{max(lengths):.3f} s (e.g. L = {lo['length']:g} m at "
-                     f"{lo['speed_kmh']:g} km/h: [{lo['window_start']:.3f}, "
-                     f"{lo['window_end']:.3f}] s; L = {hi['length']:g} m at "
-                     f"{hi['speed_kmh']:g} km/h: [{hi['window_start']:.3f}, "
-                     f"{hi['window_end']:.3f}] s)")
+        lines.append(
+            f"- {name} study: window length {min(lengths):.3f} s to "
+            f"{max(lengths):.3f} s (e.g. L = {lo['length']:g} m at "
+            f"{lo['speed_kmh']:g} km/h: [{lo['window_start']:.3f}, "
+            f"{lo['window_end']:.3f}] s; L = {hi['length']:g} m at "
+            f"{hi['speed_kmh']:g} km/h: [{hi['window_start']:.3f}, "
+            f"{hi['window_end']:.3f}] s)"
+        )
     return lines + [""]
 
 
 def _validation_section(report, out_dir: Path) -> list[str]:
     if report is None:
         return ["## Validation", "", "Not run (`--validation none`).", ""]
-    lines = ["## Validation", "",
-             f"Co-simulation of the two FMUs against the exact reference on "
-             f"{len(report.results)} cases: **{'PASSED' if report.passed else 'FAILED'}**.", "",
-             "```", report.text(), "```", ""]
+    lines = [
+        "## Validation",
+        "",
+        f"Co-simulation of the two FMUs against the exact reference on "
+        f"{len(report.results)} cases: **{'PASSED' if report.passed else 'FAILED'}**.",
+        "",
+        "```",
+        report.text(),
+        "```",
+        "",
+    ]
     for f in report.files:
         p = Path(f)
         if p.suffix == ".png":
-            lines.append(f"![{p.stem}]({p.relative_to(out_dir) if p.is_relative_to(out_dir) else p})")
+            lines.append(
+                f"![{p.stem}]({p.relative_to(out_dir) if p.is_relative_to(out_dir) else p})"
+            )
     return lines + [""]
 
 
 def _gap_section(rows_by_study) -> list[str]:
-    lines = ["## Co-simulation against the reference, case by case", "",
-             "Each case is also solved exactly (`ref_*` columns).  Largest relative gap "
-             "|co-sim − reference| / |reference| over the study:", "",
-             "| metric | " + " | ".join(rows_by_study) + " |",
-             "|---|" + "---|" * len(rows_by_study)]
+    lines = [
+        "## Co-simulation against the reference, case by case",
+        "",
+        "Each case is also solved exactly (`ref_*` columns).  Largest relative gap "
+        "|co-sim − reference| / |reference| over the study:",
+        "",
+        "| metric | " + " | ".join(rows_by_study) + " |",
+        "|---|" + "---|" * len(rows_by_study),
+    ]
     for m in _GAP_METRICS:
-        lines.append(f"| {m} | " + " | ".join(f"{max_rel_gap(r, m):.2e}" if r else "–"
-                                               for r in rows_by_study.values()) + " |")
+        lines.append(
+            f"| {m} | "
+            + " | ".join(f"{max_rel_gap(r, m):.2e}" if r else "–" for r in rows_by_study.values())
+            + " |"
+        )
     return lines + [""]
 
 
 def _figures_section(rows_by_study) -> list[str]:
-    lines = ["## Figures", "", "Open markers: FMU co-simulation; line of the same colour: "
-             "exact reference.", ""]
+    lines = [
+        "## Figures",
+        "",
+        "Open markers: FMU co-simulation; line of the same colour: exact reference.",
+        "",
+    ]
     for study, figs in FIGURES.items():
         if not rows_by_study.get(study):
             continue
         for number, _, _, _, caption in figs:
-            lines += [f"**Fig. {number}** {caption}", "", f"![fig{number:02d}](fig{number:02d}.png)",
-                      ""]
+            lines += [
+                f"**Fig. {number}** {caption}",
+                "",
+                f"![fig{number:02d}](fig{number:02d}.png)",
+                "",
+            ]
     return lines
 
 
 def _findings_section(found) -> list[str]:
-    lines = ["## The paper's findings (docs/studies.md), tested on this run's data", "",
-             "| # | finding | figure | verdict |", "|---|---|---|---|"]
+    lines = [
+        "## The paper's findings (docs/studies.md), tested on this run's data",
+        "",
+        "| # | finding | figure | verdict |",
+        "|---|---|---|---|",
+    ]
     for f in found:
         part = f" ({f.note})" if f.note else ""
         lines.append(f"| {f.number} | {f.claim} | {f.figure} | **{f.verdict}**{part} |")
     lines.append("")
     for f in found:
-        lines += [f"### Finding {f.number}: {f.verdict}", "", f"*Claim*: {f.claim}.", "",
-                  f"*Test* (`qcfmu.studies.findings.finding{f.number}`): {f.test}.", "",
-                  "*Numbers*:", ""] + [f"- {n}" for n in f.numbers] + [""]
+        lines += (
+            [
+                f"### Finding {f.number}: {f.verdict}",
+                "",
+                f"*Claim*: {f.claim}.",
+                "",
+                f"*Test* (`qcfmu.studies.findings.finding{f.number}`): {f.test}.",
+                "",
+                "*Numbers*:",
+                "",
+            ]
+            + [f"- {n}" for n in f.numbers]
+            + [""]
+        )
     return lines
 
 
 def _liftoff_section(rows_by_study, unilateral_rows=None) -> list[str]:
     """Where the linear tire pulls (the wheel leaves the road), and the unilateral tire's effect."""
-    from qcfmu.studies.liftoff import lift_off_lines, model_change_lines
+    from qcfmu.studies.liftoff import lift_off_lines, model_change_lines  # heavy: matplotlib
 
-    lines = ["## Where the wheel leaves the road", "",
-             "The paper's tire is a linear spring: where its force K_t (δ_st + z_y − z_u) would "
-             "be negative it pulls the wheel down, which no tire does.  Those cases are marked "
-             "with red crosses in the figures; their numbers are those of the linear model.", ""]
+    lines = [
+        "## Where the wheel leaves the road",
+        "",
+        "The paper's tire is a linear spring: where its force K_t (δ_st + z_y − z_u) would "
+        "be negative it pulls the wheel down, which no tire does.  Those cases are marked "
+        "with red crosses in the figures; their numbers are those of the linear model.",
+        "",
+    ]
     for study, rows in rows_by_study.items():
         if rows:
             lines += [f"**{study} study**", ""] + lift_off_lines(study, rows) + [""]
     for study, rows in (unilateral_rows or {}).items():
         if rows and rows_by_study.get(study):
-            lines += [f"**{study} study with the unilateral tire** (`tire_contact = "
-                      f"unilateral`: the tire pushes, never pulls; the wheel flies and lands).  "
-                      f"How much each figure changes (exact reference values; dashed curves "
-                      f"in the figures):", ""]
+            lines += [
+                f"**{study} study with the unilateral tire** (`tire_contact = "
+                f"unilateral`: the tire pushes, never pulls; the wheel flies and lands).  "
+                f"How much each figure changes (exact reference values; dashed curves "
+                f"in the figures):",
+                "",
+            ]
             lines += model_change_lines(study, rows_by_study[study], rows) + [""]
     return lines
 
 
 def _springs_section(rows_by_study, specs) -> list[str]:
     """What each spring stiffness of the damping study means for a car."""
-    from qcfmu.studies.findings import spring_note
 
     rows = rows_by_study.get("damping")
     if not rows:
         return []
     spec = next(s for s in specs if s.name == "damping")
-    return ["## What the damping study's springs mean for a car", "",
-            spring_note(sorted({r["K_s"] for r in rows}), spec.params) + ".", ""]
+    return [
+        "## What the damping study's springs mean for a car",
+        "",
+        spring_note(sorted({r["K_s"] for r in rows}), spec.params) + ".",
+        "",
+    ]
 
 
 def _comfort_section(rows_by_study) -> list[str]:
     rows_any = [r for rows in rows_by_study.values() for r in rows]
     if not rows_any or "aw_h" not in rows_any[0]:
         return []
-    lines = ["## ISO 2631-1 ride comfort of the head (Wk weighting)", "",
-             "`aw_h`: frequency-weighted (Wk) RMS head acceleration over the same window; "
-             "`vdv_h`: vibration dose value [m/s^1.75]; `comfort_h`: the ISO 2631-1 Annex C "
-             "reaction(s) whose range holds aw_h (`qcfmu.comfort.comfort_metrics`).", "",
-             "| study | case | RMS a_h [m/s²] | aw_h [m/s²] | vdv_h | comfort_h |",
-             "|---|---|---|---|---|---|"]
-    picks = {"speed": ("length", "speed_kmh", (10.0, 20.0, 30.0, 40.0)),
-             "damping": ("K_s", "C_s", (500.0, 1500.0, 3000.0))}
+    lines = [
+        "## ISO 2631-1 ride comfort of the head (Wk weighting)",
+        "",
+        "`aw_h`: frequency-weighted (Wk) RMS head acceleration over the same window; "
+        "`vdv_h`: vibration dose value [m/s^1.75]; `comfort_h`: the ISO 2631-1 Annex C "
+        "reaction(s) whose range holds aw_h (`qcfmu.comfort.comfort_metrics`).",
+        "",
+        "| study | case | RMS a_h [m/s²] | aw_h [m/s²] | vdv_h | comfort_h |",
+        "|---|---|---|---|---|---|",
+    ]
+    picks = {
+        "speed": ("length", "speed_kmh", (10.0, 20.0, 30.0, 40.0)),
+        "damping": ("K_s", "C_s", (500.0, 1500.0, 3000.0)),
+    }
     for study, rows in rows_by_study.items():
         group, x, at = picks[study]
         for r in rows:
             if r[x] in at:
-                case = (f"L = {r['length']:g} m, {r['speed_kmh']:g} km/h" if study == "speed"
-                        else f"K_s = {r['K_s']:g}, C_s = {r['C_s']:g}")
-                lines.append(f"| {study} | {case} | {r['rms_a_h']:.3f} | {r['aw_h']:.3f} | "
-                             f"{r['vdv_h']:.3f} | {r['comfort_h']} |")
+                case = (
+                    f"L = {r['length']:g} m, {r['speed_kmh']:g} km/h"
+                    if study == "speed"
+                    else f"K_s = {r['K_s']:g}, C_s = {r['C_s']:g}"
+                )
+                lines.append(
+                    f"| {study} | {case} | {r['rms_a_h']:.3f} | {r['aw_h']:.3f} | "
+                    f"{r['vdv_h']:.3f} | {r['comfort_h']} |"
+                )
     return lines + ["", "All rows are in the CSV files.", ""]
 
 
@@ -201,8 +290,9 @@ def _relative(path: Path, out: Path) -> str:
     return (path.relative_to(out) if path.is_relative_to(out) else path).as_posix()
 
 
-def write_report(out_dir, specs, summary, command: str = "qcfmu paper",
-                 unilateral_rows=None) -> Path:
+def write_report(
+    out_dir, specs, summary, command: str = "qcfmu paper", unilateral_rows=None
+) -> Path:
     """Write ``out_dir/report.md`` for a finished run; returns its path.
 
     ``unilateral_rows``: {study: rows} of the same studies with the unilateral tire.
@@ -210,20 +300,35 @@ def write_report(out_dir, specs, summary, command: str = "qcfmu paper",
     out = Path(out_dir)
     rows_by_study = {s.name: summary.rows(s.name) for s in specs}
     damping = next((s for s in specs if s.name == "damping"), None)
-    found = _findings.evaluate(rows_by_study.get("speed"), rows_by_study.get("damping"),
-                               damping.params if damping else None)
+    found = _findings.evaluate(
+        rows_by_study.get("speed"),
+        rows_by_study.get("damping"),
+        damping.params if damping else None,
+    )
     failures = [f for s in summary.stores.values() for f in s.failures]
-    lines = ["# Ride comfort and road holding of the 4-DOF quarter car: the paper's studies "
-             "through the FMUs", "",
-             f"Generated {_dt.datetime.now().isoformat(timespec='seconds')} by qcfmu.  "
-             "Mitra & Banerjee (iNaCoMM 2013), figs. 6–11, reproduced by co-simulating "
-             "`QuarterCar.fmu` and `RoadProfile.fmu` (FMI 2.0 co-simulation, fmpy master) and "
-             "checked case by case against the exact reference solution.", ""]
+    lines = [
+        "# Ride comfort and road holding of the 4-DOF quarter car: the paper's studies "
+        "through the FMUs",
+        "",
+        f"Generated {_dt.datetime.now().isoformat(timespec='seconds')} by qcfmu.  "
+        "Mitra & Banerjee (iNaCoMM 2013), figs. 6–11, reproduced by co-simulating "
+        "`QuarterCar.fmu` and `RoadProfile.fmu` (FMI 2.0 co-simulation, fmpy master) and "
+        "checked case by case against the exact reference solution.",
+        "",
+    ]
     shown = sum(f.shown for f in found)
-    lines += [f"**Summary**: {shown} of {len(found)} findings shown by the data; validation "
-              + ("not run" if summary.validation is None else
-                 "passed" if summary.validation.passed else "FAILED")
-              + f"; {sum(summary.failed.values())} failed case(s).", ""]
+    lines += [
+        f"**Summary**: {shown} of {len(found)} findings shown by the data; validation "
+        + (
+            "not run"
+            if summary.validation is None
+            else "passed"
+            if summary.validation.passed
+            else "FAILED"
+        )
+        + f"; {sum(summary.failed.values())} failed case(s).",
+        "",
+    ]
     lines += _settings_section(specs, summary, command)
     lines += _window_section(rows_by_study)
     lines += _validation_section(summary.validation, out)
@@ -234,9 +339,14 @@ def write_report(out_dir, specs, summary, command: str = "qcfmu paper",
     lines += _gap_section(rows_by_study)
     lines += _comfort_section(rows_by_study)
     if failures:
-        lines += ["## Failed cases", ""] + [
-            f"- {f['study']} {f['case']}: {f['error']}" for f in failures] + [""]
-    lines += ["## Files", ""] + [f"- `{_relative(s.path, out)}` ({len(s.rows)} rows), settings "
-                                 f"in `{_relative(s.settings_path, out)}`"
-                                 for s in summary.stores.values()]
+        lines += (
+            ["## Failed cases", ""]
+            + [f"- {f['study']} {f['case']}: {f['error']}" for f in failures]
+            + [""]
+        )
+    lines += ["## Files", ""] + [
+        f"- `{_relative(s.path, out)}` ({len(s.rows)} rows), settings "
+        f"in `{_relative(s.settings_path, out)}`"
+        for s in summary.stores.values()
+    ]
     return write_atomic(out / "report.md", "\n".join(lines) + "\n")

@@ -62,6 +62,7 @@ from qcfmu.core.parameters import (
     static_tire_deflection,
 )
 from qcfmu.core.road import RoadSpec
+from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 from qcfmu.results import write_atomic, write_sidecar
 from qcfmu.studies.cases import RunSummary, file_digest, run
 
@@ -69,21 +70,39 @@ NAME = "roughness"
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = tuple(float(v) for v in range(20, 101, 10))
 DEFAULT_CLASSES = "ABCDE"
 DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
-DEFAULT_DURATION = 10.0   # s of road
-DEFAULT_WARMUP = 2.0      # s excluded at the start of the section
+DEFAULT_DURATION = 10.0  # s of road
+DEFAULT_WARMUP = 2.0  # s excluded at the start of the section
 #: The quick grid of ``qcfmu paper`` (classes A-E as the default).
 QUICK = {"speeds_kmh": (30.0, 60.0, 90.0), "seeds": (0, 1)}
 
 KEY = ("roughness", "speed_kmh", "seed")
-METRICS = ("a_w_head", "rms_a_head", "rms_tire_deflection", "max_abs_tire_deflection",
-           "contact_lost_s", "rms_road")
-UNITS = {"a_w_head": "m/s2", "rms_a_head": "m/s2", "rms_tire_deflection": "m",
-         "max_abs_tire_deflection": "m", "contact_lost_s": "s", "rms_road": "m"}
+METRICS = (
+    "a_w_head",
+    "rms_a_head",
+    "rms_tire_deflection",
+    "max_abs_tire_deflection",
+    "contact_lost_s",
+    "rms_road",
+)
+UNITS = {
+    "a_w_head": "m/s2",
+    "rms_a_head": "m/s2",
+    "rms_tire_deflection": "m",
+    "max_abs_tire_deflection": "m",
+    "contact_lost_s": "s",
+    "rms_road": "m",
+}
 COLUMNS = (*KEY, "road_class", *METRICS, "window_start", "window_end")
 #: The unit of each column of roughness.csv ("1": a plain number; "text": a word).
-COLUMN_UNITS = {"roughness": "1 (ISO 8608 class code 1..8 = A..H)", "speed_kmh": "km/h",
-                "seed": "1", "road_class": "text (ISO 8608 class A..H)", **UNITS,
-                "window_start": "s", "window_end": "s"}
+COLUMN_UNITS = {
+    "roughness": "1 (ISO 8608 class code 1..8 = A..H)",
+    "speed_kmh": "km/h",
+    "seed": "1",
+    "road_class": "text (ISO 8608 class A..H)",
+    **UNITS,
+    "window_start": "s",
+    "window_end": "s",
+}
 WEIGHTING = "Wk (ISO 2631-1)"
 #: Road options a case may set besides class, seed and length (RoadSpec fields).
 ROAD_OPTIONS = ("waves", "n_min", "n_max", "distance")
@@ -93,14 +112,18 @@ def case_metrics(result, t_from: float, t_to: float) -> dict:
     """The METRICS of one run over the window [t_from, t_to] [s], with the window's ends."""
     m, t0, t1 = metrics.window(result, t_from, t_to)
     t = result.time[m]
-    aw = weighted(result.time, result["a_h"], "Wk")[m]     # filtered from t = 0 (at rest)
+    aw = weighted(result.time, result["a_h"], "Wk")[m]  # filtered from t = 0 (at rest)
     td = result["tire_deflection"][m]
-    return {"a_w_head": metrics.rms(t, aw), "rms_a_head": metrics.rms(t, result["a_h"][m]),
-            "rms_tire_deflection": metrics.rms(t, td),
-            "max_abs_tire_deflection": float(np.max(np.abs(td))),
-            "contact_lost_s": metrics.time_below_zero(t, result["tire_force"][m]),
-            "rms_road": metrics.rms(t, result["z_y"][m]),
-            "window_start": t0, "window_end": t1}
+    return {
+        "a_w_head": metrics.rms(t, aw),
+        "rms_a_head": metrics.rms(t, result["a_h"][m]),
+        "rms_tire_deflection": metrics.rms(t, td),
+        "max_abs_tire_deflection": float(np.max(np.abs(td))),
+        "contact_lost_s": metrics.time_below_zero(t, result["tire_force"][m]),
+        "rms_road": metrics.rms(t, result["z_y"][m]),
+        "window_start": t0,
+        "window_end": t1,
+    }
 
 
 @dataclass(frozen=True)
@@ -110,13 +133,13 @@ class RoughnessCase:
     roughness: int
     speed_kmh: float
     seed: int
-    duration: float        # s of road
-    warmup: float          # s
-    params: tuple          # ((name, value), ...) all 11 car parameters
-    comm_step: float       # s
+    duration: float  # s of road
+    warmup: float  # s
+    params: tuple  # ((name, value), ...) all 11 car parameters
+    comm_step: float  # s
     car_fmu: str
     road_fmu: str
-    road_options: tuple = ()   # ((name, value), ...) further RoadSpec fields
+    road_options: tuple = ()  # ((name, value), ...) further RoadSpec fields
     study: str = NAME
 
     key_columns = KEY
@@ -126,19 +149,27 @@ class RoughnessCase:
         return (self.roughness, self.speed_kmh, self.seed)
 
     def road(self):
-        return RoadSpec.from_kmh(self.speed_kmh, profile="iso8608", roughness=self.roughness,
-                                 seed=self.seed, length=self.speed_kmh / 3.6 * self.duration,
-                                 **dict(self.road_options))
+        return RoadSpec.from_kmh(
+            self.speed_kmh,
+            profile="iso8608",
+            roughness=self.roughness,
+            seed=self.seed,
+            length=self.speed_kmh / 3.6 * self.duration,
+            **dict(self.road_options),
+        )
 
     @property
     def cost(self) -> float:
         """Simulated time [s] / comm step: proportional to the run time."""
-        return (dict(self.road_options).get("distance", 1.0) / (self.speed_kmh / 3.6)
-                + self.duration) / self.comm_step
+        return (
+            dict(self.road_options).get("distance", 1.0) / (self.speed_kmh / 3.6) + self.duration
+        ) / self.comm_step
 
     def describe(self) -> str:
-        return (f"class {iso8608.CLASSES[self.roughness - 1]}, v={self.speed_kmh:g} km/h, "
-                f"seed {self.seed}")
+        return (
+            f"class {iso8608.CLASSES[self.roughness - 1]}, v={self.speed_kmh:g} km/h, "
+            f"seed {self.seed}"
+        )
 
     def evaluate(self) -> dict:
         """Co-simulate the section and evaluate it: the row of ``roughness.csv``."""
@@ -146,9 +177,14 @@ class RoughnessCase:
 
         spec = self.road()
         res = cosim.session(self.car_fmu, self.road_fmu).run(
-            spec, dict(self.params), stop_time=spec.t_leave, comm_step=self.comm_step)
-        row = {"roughness": self.roughness, "speed_kmh": self.speed_kmh, "seed": self.seed,
-               "road_class": iso8608.class_letter(self.roughness)}
+            spec, dict(self.params), stop_time=spec.t_leave, comm_step=self.comm_step
+        )
+        row = {
+            "roughness": self.roughness,
+            "speed_kmh": self.speed_kmh,
+            "seed": self.seed,
+            "road_class": iso8608.class_letter(self.roughness),
+        }
         row.update(case_metrics(res, spec.t_enter + self.warmup, spec.t_leave))
         return row
 
@@ -165,7 +201,7 @@ class RoughnessSpec:
     seeds: tuple
     duration: float = DEFAULT_DURATION
     warmup: float = DEFAULT_WARMUP
-    params: Mapping = field(default_factory=dict)   # all 11 car parameters
+    params: Mapping = field(default_factory=dict)  # all 11 car parameters
     comm_step: float = DEFAULT_STEP
     car_fmu: str = ""
     road_fmu: str = ""
@@ -180,21 +216,41 @@ class RoughnessSpec:
 
     def cases(self, with_comfort: bool = True) -> list[RoughnessCase]:
         p = tuple(sorted(self.params.items()))
-        return [RoughnessCase(c, v, s, self.duration, self.warmup, p, self.comm_step,
-                              self.car_fmu, self.road_fmu, self.road_options)
-                for c in self.classes for v in self.speeds_kmh for s in self.seeds]
+        return [
+            RoughnessCase(
+                c,
+                v,
+                s,
+                self.duration,
+                self.warmup,
+                p,
+                self.comm_step,
+                self.car_fmu,
+                self.road_fmu,
+                self.road_options,
+            )
+            for c in self.classes
+            for v in self.speeds_kmh
+            for s in self.seeds
+        ]
 
     def settings(self, with_comfort: bool = True) -> dict:
         """Everything fixed over the study: a stored row is reused only if these match."""
         tab = self.cases()[0].road().wave_table()
         return {
-            "study": self.name, "profile": "iso8608", "duration_s": self.duration,
-            "warmup_s": self.warmup, "comm_step_s": self.comm_step,
-            "output_step_s": self.comm_step, "waves": tab.waves, "n_min": tab.n_min,
-            "n_max": tab.n_max, "road_options": dict(self.road_options),
+            "study": self.name,
+            "profile": "iso8608",
+            "duration_s": self.duration,
+            "warmup_s": self.warmup,
+            "comm_step_s": self.comm_step,
+            "output_step_s": self.comm_step,
+            "waves": tab.waves,
+            "n_min": tab.n_min,
+            "n_max": tab.n_max,
+            "road_options": dict(self.road_options),
             "weighting": WEIGHTING,
             "metric_window": "from t0 + warmup (t0 = distance/speed, the wheel meets the "
-                             "section) to t0 + duration (it leaves it); time-integral RMS",
+            "section) to t0 + duration (it leaves it); time-integral RMS",
             "car_parameters": dict(sorted(self.params.items())),
             "columns": list(COLUMNS),
             "units": dict(COLUMN_UNITS),
@@ -203,16 +259,20 @@ class RoughnessSpec:
         }
 
 
-def make_spec(speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
-              classes: Sequence[str | int] | str = DEFAULT_CLASSES,
-              seeds: Sequence[int] = DEFAULT_SEEDS, duration: float = DEFAULT_DURATION,
-              warmup: float = DEFAULT_WARMUP, params: Mapping[str, float] | None = None,
-              comm_step: float = DEFAULT_STEP, car_fmu: str | Path | None = None,
-              road_fmu: str | Path | None = None,
-              road_options: Mapping[str, object] | None = None,
-              folder: str = "") -> RoughnessSpec:
+def make_spec(
+    speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
+    classes: Sequence[str | int] | str = DEFAULT_CLASSES,
+    seeds: Sequence[int] = DEFAULT_SEEDS,
+    duration: float = DEFAULT_DURATION,
+    warmup: float = DEFAULT_WARMUP,
+    params: Mapping[str, float] | None = None,
+    comm_step: float = DEFAULT_STEP,
+    car_fmu: str | Path | None = None,
+    road_fmu: str | Path | None = None,
+    road_options: Mapping[str, object] | None = None,
+    folder: str = "",
+) -> RoughnessSpec:
     """A checked RoughnessSpec; ParameterError (naming the range) before any work."""
-    from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 
     speeds = tuple(dict.fromkeys(check_speed_kmh(v) for v in speeds_kmh))
     try:
@@ -228,32 +288,53 @@ def make_spec(speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
     if not (math.isfinite(duration) and duration > 0):
         raise ParameterError(f"duration = {duration!r} s is outside its allowed range (0, inf)")
     if not (math.isfinite(warmup) and 0 <= warmup < duration):
-        raise ParameterError(f"warmup = {warmup!r} s is outside its allowed range "
-                             f"[0, duration = {duration:g})")
+        raise ParameterError(
+            f"warmup = {warmup!r} s is outside its allowed range [0, duration = {duration:g})"
+        )
     extra = dict(road_options or {})
     unknown = sorted(set(extra) - set(ROAD_OPTIONS))
     if unknown:
-        raise ParameterError(f"road option(s) {', '.join(unknown)} unknown; allowed: "
-                             f"{', '.join(ROAD_OPTIONS)}")
+        raise ParameterError(
+            f"road option(s) {', '.join(unknown)} unknown; allowed: {', '.join(ROAD_OPTIONS)}"
+        )
     comm_step = check_comm_step(comm_step)
-    check_sample_interval(comm_step)       # a_w_head: the Wk-weighted head acceleration
-    spec = RoughnessSpec(codes, speeds, seeds, duration, warmup, car_parameters(params),
-                         comm_step, str(car_fmu or CAR_FMU),
-                         str(road_fmu or ROAD_FMU), tuple(sorted(extra.items())), folder)
+    check_sample_interval(comm_step)  # a_w_head: the Wk-weighted head acceleration
+    spec = RoughnessSpec(
+        codes,
+        speeds,
+        seeds,
+        duration,
+        warmup,
+        car_parameters(params),
+        comm_step,
+        str(car_fmu or CAR_FMU),
+        str(road_fmu or ROAD_FMU),
+        tuple(sorted(extra.items())),
+        folder,
+    )
     for case in spec.cases():
-        case.road()           # a bad option or combination raises here, before any run
+        case.road()  # a bad option or combination raises here, before any run
     return spec
 
 
-def run_roughness_study(out_dir: str | Path, speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
-                        classes: Sequence[str | int] | str = DEFAULT_CLASSES,
-                        seeds: Sequence[int] = DEFAULT_SEEDS, duration: float = DEFAULT_DURATION,
-                        warmup: float = DEFAULT_WARMUP, params: Mapping[str, float] | None = None,
-                        comm_step: float = DEFAULT_STEP, progress: bool = True,
-                        car_fmu: str | Path | None = None, road_fmu: str | Path | None = None,
-                        road_options: Mapping[str, object] | None = None,
-                        workers: int | None = None, scheduler: str | None = None,
-                        restart: bool = False, start_method: str | None = None) -> dict:
+def run_roughness_study(
+    out_dir: str | Path,
+    speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
+    classes: Sequence[str | int] | str = DEFAULT_CLASSES,
+    seeds: Sequence[int] = DEFAULT_SEEDS,
+    duration: float = DEFAULT_DURATION,
+    warmup: float = DEFAULT_WARMUP,
+    params: Mapping[str, float] | None = None,
+    comm_step: float = DEFAULT_STEP,
+    progress: bool = True,
+    car_fmu: str | Path | None = None,
+    road_fmu: str | Path | None = None,
+    road_options: Mapping[str, object] | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    restart: bool = False,
+    start_method: str | None = None,
+) -> dict:
     """Run (or resume) the study into ``out_dir``; write its CSVs, figure and markdown.
 
     ``road_options``: further RoadSpec fields (``waves``, ``n_min``, ``n_max``,
@@ -261,10 +342,27 @@ def run_roughness_study(out_dir: str | Path, speeds_kmh: Sequence[float] = DEFAU
     as :func:`qcfmu.studies.cases.run`.  Returns the dict of :func:`finish`
     plus ``"run"``: the :class:`~qcfmu.studies.cases.RunSummary`.
     """
-    spec = make_spec(speeds_kmh, classes, seeds, duration, warmup, params, comm_step, car_fmu,
-                     road_fmu, road_options)
-    summary = run([spec], out_dir, workers=workers, scheduler=scheduler, restart=restart,
-                  progress=progress, start_method=start_method)
+    spec = make_spec(
+        speeds_kmh,
+        classes,
+        seeds,
+        duration,
+        warmup,
+        params,
+        comm_step,
+        car_fmu,
+        road_fmu,
+        road_options,
+    )
+    summary = run(
+        [spec],
+        out_dir,
+        workers=workers,
+        scheduler=scheduler,
+        restart=restart,
+        progress=progress,
+        start_method=start_method,
+    )
     return finish(spec, summary, out_dir)
 
 
@@ -278,48 +376,85 @@ def finish(spec: RoughnessSpec, summary: RunSummary, out_dir: str | Path) -> dic
     """
     store = summary.stores[spec.name]
     out = Path(out_dir) / spec.folder
-    rows = [store.rows[k] for k in (tuple(float(x) for x in c.key) for c in spec.cases())
-            if k in store.rows]
+    rows = [
+        store.rows[k]
+        for k in (tuple(float(x) for x in c.key) for c in spec.cases())
+        if k in store.rows
+    ]
     if not rows:
-        raise RuntimeError(f"every case of the roughness study failed; see "
-                           f"{store.failures_path}")
+        raise RuntimeError(f"every case of the roughness study failed; see {store.failures_path}")
     codes = [c for c in spec.classes if any(r["roughness"] == c for r in rows)]
     summ = _summarise(rows, codes, spec.speeds_kmh)
     sum_path = _write_summary(out / "roughness_summary.csv", summ)
     fig_path = _figure(summ, codes, out / "roughness.png", WEIGHTING, len(spec.seeds))
     tab0 = spec.cases()[0].road().wave_table()
-    setup = {"speeds_kmh": list(spec.speeds_kmh),
-             "classes": [iso8608.CLASSES[c - 1] for c in spec.classes],
-             "seeds": list(spec.seeds), "duration_s": spec.duration, "warmup_s": spec.warmup,
-             "comm_step_s": spec.comm_step, "waves": tab0.waves, "n_min": tab0.n_min,
-             "n_max": tab0.n_max, "weighting": WEIGHTING, "runs": len(rows),
-             "runtime_s": summary.wall_s, "reused": summary.reused[spec.name],
-             "computed": summary.computed[spec.name], "failed": summary.failed[spec.name]}
+    setup = {
+        "speeds_kmh": list(spec.speeds_kmh),
+        "classes": [iso8608.CLASSES[c - 1] for c in spec.classes],
+        "seeds": list(spec.seeds),
+        "duration_s": spec.duration,
+        "warmup_s": spec.warmup,
+        "comm_step_s": spec.comm_step,
+        "waves": tab0.waves,
+        "n_min": tab0.n_min,
+        "n_max": tab0.n_max,
+        "weighting": WEIGHTING,
+        "runs": len(rows),
+        "runtime_s": summary.wall_s,
+        "reused": summary.reused[spec.name],
+        "computed": summary.computed[spec.name],
+        "failed": summary.failed[spec.name],
+    }
     text = _markdown(summ, codes, list(spec.speeds_kmh), setup, spec.params)
     md_path = write_atomic(out / "roughness.md", text + "\n")
     write_atomic(out / "roughness.json", json.dumps(setup, indent=2) + "\n")
-    return {"csv": str(store.path), "summary_csv": str(sum_path), "figure": str(fig_path),
-            "markdown_file": str(md_path), "markdown": text, "runtime_s": summary.wall_s,
-            "runs": len(rows), "weighting": WEIGHTING, "run": summary}
+    return {
+        "csv": str(store.path),
+        "summary_csv": str(sum_path),
+        "figure": str(fig_path),
+        "markdown_file": str(md_path),
+        "markdown": text,
+        "runtime_s": summary.wall_s,
+        "runs": len(rows),
+        "weighting": WEIGHTING,
+        "run": summary,
+    }
 
 
 def _write_summary(path: Path, summ: dict) -> Path:
     """roughness_summary.csv: class code and seed count as integers, the class letter too,
     floats with repr (they read back bit for bit); units in the .json beside it."""
-    names = ["roughness", "road_class", "speed_kmh", "n_seeds",
-             *[k for k in summ if k not in ("roughness", "speed_kmh", "n_seeds")]]
+    names = [
+        "roughness",
+        "road_class",
+        "speed_kmh",
+        "n_seeds",
+        *[k for k in summ if k not in ("roughness", "speed_kmh", "n_seeds")],
+    ]
     lines = [",".join(names) + "\n"]
     for i in range(len(summ["speed_kmh"])):
         code = int(summ["roughness"][i])
-        cells = {"roughness": str(code), "road_class": iso8608.class_letter(code),
-                 "n_seeds": str(int(summ["n_seeds"][i]))}
+        cells = {
+            "roughness": str(code),
+            "road_class": iso8608.class_letter(code),
+            "n_seeds": str(int(summ["n_seeds"][i])),
+        }
         lines.append(",".join(cells.get(n) or repr(float(summ[n][i])) for n in names) + "\n")
-    units = {"roughness": COLUMN_UNITS["roughness"], "road_class": COLUMN_UNITS["road_class"],
-             "speed_kmh": "km/h", "n_seeds": "1",
-             **{n: UNITS[n.rsplit("_", 1)[0]] for n in names[4:]}}
+    units = {
+        "roughness": COLUMN_UNITS["roughness"],
+        "road_class": COLUMN_UNITS["road_class"],
+        "speed_kmh": "km/h",
+        "n_seeds": "1",
+        **{n: UNITS[n.rsplit("_", 1)[0]] for n in names[4:]},
+    }
     write_atomic(path, "".join(lines))
-    write_sidecar(path, names, units, text_columns=["road_class"],
-                  rows="one per (class, speed): mean, sample std, min and max over the seeds")
+    write_sidecar(
+        path,
+        names,
+        units,
+        text_columns=["road_class"],
+        rows="one per (class, speed): mean, sample std, min and max over the seeds",
+    )
     return path
 
 
@@ -336,10 +471,11 @@ def _summarise(rows, codes, speeds) -> dict:
             out["n_seeds"].append(len(sel))
             for k in METRICS:
                 x = np.array([r[k] for r in sel], dtype=float)
-                empty = x.size == 0        # every seed of this cell failed
+                empty = x.size == 0  # every seed of this cell failed
                 out[f"{k}_mean"].append(math.nan if empty else float(x.mean()))
-                out[f"{k}_std"].append(float(x.std(ddof=1)) if x.size > 1 else
-                                       math.nan if empty else 0.0)
+                out[f"{k}_std"].append(
+                    float(x.std(ddof=1)) if x.size > 1 else math.nan if empty else 0.0
+                )
                 out[f"{k}_min"].append(math.nan if empty else float(x.min()))
                 out[f"{k}_max"].append(math.nan if empty else float(x.max()))
     return {k: np.array(v, dtype=float) for k, v in out.items()}
@@ -349,34 +485,52 @@ def _figure(summary, codes, path: Path, weighting: str, n_seeds: int) -> Path:
     import matplotlib.pyplot as plt  # heavy: only when drawing
     from matplotlib.ticker import FuncFormatter
 
-    from qcfmu.plots import save, style  # matplotlib
+    from qcfmu.plots import save, style  # heavy: matplotlib; matplotlib
 
     with style():
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-        panels = (("a_w_head", f"head acceleration, {weighting} RMS [m/s$^2$]", 1.0),
-                  ("rms_tire_deflection", "dynamic tire deflection, RMS [mm]", 1e3))  # as the report
+        panels = (
+            ("a_w_head", f"head acceleration, {weighting} RMS [m/s$^2$]", 1.0),
+            ("rms_tire_deflection", "dynamic tire deflection, RMS [mm]", 1e3),
+        )  # as the report
         for ax, (key, label, scale) in zip(axes, panels):
             for c in codes:
                 m = summary["roughness"] == c
                 v = summary["speed_kmh"][m]
-                line, = ax.plot(v, summary[f"{key}_mean"][m] * scale, marker="o", ms=3,
-                                label=f"class {iso8608.CLASSES[c - 1]}")
-                ax.fill_between(v, summary[f"{key}_min"][m] * scale,
-                                summary[f"{key}_max"][m] * scale,
-                                color=line.get_color(), alpha=0.25, lw=0)
+                (line,) = ax.plot(
+                    v,
+                    summary[f"{key}_mean"][m] * scale,
+                    marker="o",
+                    ms=3,
+                    label=f"class {iso8608.CLASSES[c - 1]}",
+                )
+                ax.fill_between(
+                    v,
+                    summary[f"{key}_min"][m] * scale,
+                    summary[f"{key}_max"][m] * scale,
+                    color=line.get_color(),
+                    alpha=0.25,
+                    lw=0,
+                )
             ax.set_yscale("log")
-            plain = FuncFormatter(lambda y, _: f"{y:g}")          # 0.2, 1, 4: not 4x10^0
+            plain = FuncFormatter(lambda y, _: f"{y:g}")  # 0.2, 1, 4: not 4x10^0
             ax.yaxis.set_major_formatter(plain)
-            ax.yaxis.set_minor_formatter(FuncFormatter(          # 2 and 5 of each decade
-                lambda y, _: f"{y:g}" if f"{y:.0e}"[0] in "25" else ""))
+            ax.yaxis.set_minor_formatter(
+                FuncFormatter(  # 2 and 5 of each decade
+                    lambda y, _: f"{y:g}" if f"{y:.0e}"[0] in "25" else ""
+                )
+            )
             ax.set_xlabel("speed [km/h]")
             ax.set_ylabel(label)
             ax.grid(True, which="both", alpha=0.3)
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, title="ISO 8608", fontsize=8, loc="center right")
-        fig.suptitle(f"ISO 8608 random roads: mean of {n_seeds} seeds (shaded: min to max over "
-                     f"the seeds)" if n_seeds > 1 else "ISO 8608 random roads: one seed",
-                     fontsize=10)
+        fig.suptitle(
+            f"ISO 8608 random roads: mean of {n_seeds} seeds (shaded: min to max over the seeds)"
+            if n_seeds > 1
+            else "ISO 8608 random roads: one seed",
+            fontsize=10,
+        )
         fig.tight_layout(rect=(0.0, 0.0, 0.9, 1.0))
         return save(fig, path)
 
@@ -396,7 +550,8 @@ def _markdown(summary, codes, speeds, setup, p) -> str:
         f"{setup['weighting']}; every RMS is the time-integral RMS over that window "
         f"(docs/metrics.md). Rows: {setup['computed']} computed in this run, "
         f"{setup['reused']} reused from an earlier one"
-        + (f", {setup['failed']} failed" if setup["failed"] else "") + ".",
+        + (f", {setup['failed']} failed" if setup["failed"] else "")
+        + ".",
         "",
         "Mean over the seeds of the weighted head acceleration a_w [m/s2] (min..max):",
         "",
@@ -407,44 +562,56 @@ def _markdown(summary, codes, speeds, setup, p) -> str:
         cells = []
         for c in codes:
             i = np.nonzero((summary["roughness"] == c) & (summary["speed_kmh"] == v))[0][0]
-            cells.append(f"{summary['a_w_head_mean'][i]:.3g} "
-                         f"({summary['a_w_head_min'][i]:.3g}..{summary['a_w_head_max'][i]:.3g})")
+            cells.append(
+                f"{summary['a_w_head_mean'][i]:.3g} "
+                f"({summary['a_w_head_min'][i]:.3g}..{summary['a_w_head_max'][i]:.3g})"
+            )
         lines.append(f"| {v:g} | " + " | ".join(cells) + " |")
     lines.append("")
-    hi = np.nonzero((summary["roughness"] == codes[-1]) & (summary["speed_kmh"] == speeds[-1]))[0][0]
+    hi = np.nonzero((summary["roughness"] == codes[-1]) & (summary["speed_kmh"] == speeds[-1]))[0][
+        0
+    ]
     lo = np.nonzero((summary["roughness"] == codes[0]) & (summary["speed_kmh"] == speeds[0]))[0][0]
     for name, i in (("smoothest, slowest", lo), ("roughest, fastest", hi)):
         aw = summary["a_w_head_mean"][i]
         band = f" (ISO 2631-1 Annex C: {' / '.join(comfort_bands(aw))})"
-        lines.append(f"- {name} (class {iso8608.CLASSES[int(summary['roughness'][i]) - 1]}, "
-                     f"{summary['speed_kmh'][i]:g} km/h): a_w = {aw:.3g} m/s2{band}; RMS tire "
-                     f"deflection {summary['rms_tire_deflection_mean'][i] * 1e3:.3g} mm = "
-                     f"{summary['rms_tire_deflection_mean'][i] / delta:.2f} of the static "
-                     f"{delta * 1e3:.3g} mm, max |.| {summary['max_abs_tire_deflection_max'][i] * 1e3:.3g} mm.")
+        lines.append(
+            f"- {name} (class {iso8608.CLASSES[int(summary['roughness'][i]) - 1]}, "
+            f"{summary['speed_kmh'][i]:g} km/h): a_w = {aw:.3g} m/s2{band}; RMS tire "
+            f"deflection {summary['rms_tire_deflection_mean'][i] * 1e3:.3g} mm = "
+            f"{summary['rms_tire_deflection_mean'][i] / delta:.2f} of the static "
+            f"{delta * 1e3:.3g} mm, max |.| {summary['max_abs_tire_deflection_max'][i] * 1e3:.3g} mm."
+        )
     lost = {}
     for c, v, s in zip(summary["roughness"], summary["speed_kmh"], summary["contact_lost_s_max"]):
         if s > 0:
             lost.setdefault(iso8608.CLASSES[int(c) - 1], []).append(f"{v:g}")
     if lost:
-        lines.append("- the (linear) tire force went negative in at least one seed -- the wheel "
-                     "would lift off, so the linear model's figures are optimistic there -- for "
-                     + "; ".join(f"class {c} at {', '.join(v)} km/h" for c, v in lost.items())
-                     + ".")
+        lines.append(
+            "- the (linear) tire force went negative in at least one seed -- the wheel "
+            "would lift off, so the linear model's figures are optimistic there -- for "
+            + "; ".join(f"class {c} at {', '.join(v)} km/h" for c, v in lost.items())
+            + "."
+        )
     else:
         lines.append("- the wheel never lost contact (tire force > 0 throughout).")
     r = []
-    for a, b in zip(codes, codes[1:]):      # per class step (classes need not be adjacent)
+    for a, b in zip(codes, codes[1:]):  # per class step (classes need not be adjacent)
         ma = summary["roughness"] == a
         mb = summary["roughness"] == b
         for k in ("a_w_head", "rms_tire_deflection"):
             r.append((summary[f"{k}_mean"][mb] / summary[f"{k}_mean"][ma]) ** (1.0 / (b - a)))
     if r:
         r = np.concatenate(r)
-        lines.append(f"- one class rougher multiplies a_w and the tire deflection by "
-                     f"{r.min():.4f}..{r.max():.4f}: the same seed gives the same road shape, "
-                     f"scaled by 2 per class, and the model is linear; the spread between "
-                     f"seeds is the realisation's.")
+        lines.append(
+            f"- one class rougher multiplies a_w and the tire deflection by "
+            f"{r.min():.4f}..{r.max():.4f}: the same seed gives the same road shape, "
+            f"scaled by 2 per class, and the model is linear; the spread between "
+            f"seeds is the realisation's."
+        )
     lines.append("")
-    lines.append("Files: roughness.csv (every run), roughness_summary.csv (mean, std, min, max), "
-                 "roughness.png.")
+    lines.append(
+        "Files: roughness.csv (every run), roughness_summary.csv (mean, std, min, max), "
+        "roughness.png."
+    )
     return "\n".join(lines)

@@ -25,8 +25,8 @@ import csv
 import io
 import json
 import os
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Iterable, Mapping
 
 from qcfmu.results import write_atomic
 
@@ -76,7 +76,7 @@ def read_rows(path: str | os.PathLike) -> tuple[list[str], list[dict], int]:
     header = next(csv.reader([lines[0]]))
     rows, dropped = [], 0
     for line in lines[1:]:
-        if not line.endswith("\n"):          # a partial last line: the writer was killed
+        if not line.endswith("\n"):  # a partial last line: the writer was killed
             dropped += 1
             continue
         fields = next(csv.reader([line]), [])
@@ -105,8 +105,15 @@ def settings_diff(old: Mapping, new: Mapping, prefix: str = "") -> list[str]:
 class RowStore:
     """The rows of one study in ``<out>/<name>.csv`` (see the module docstring)."""
 
-    def __init__(self, out_dir: str | os.PathLike, name: str, columns: Iterable[str],
-                 settings: Mapping, restart: bool = False, key: Iterable[str] = KEY):
+    def __init__(
+        self,
+        out_dir: str | os.PathLike,
+        name: str,
+        columns: Iterable[str],
+        settings: Mapping,
+        restart: bool = False,
+        key: Iterable[str] = KEY,
+    ):
         self.dir = Path(out_dir)
         if not self.dir.is_dir():
             raise FileNotFoundError(f"output directory {str(self.dir)!r} does not exist")
@@ -136,21 +143,25 @@ class RowStore:
             if not self.settings_path.is_file():
                 raise ValueError(
                     f"{self.path} exists but {self.settings_path.name} (its settings) does not, "
-                    f"so its rows cannot be checked; rerun with --restart to start a new file")
+                    f"so its rows cannot be checked; rerun with --restart to start a new file"
+                )
             old = json.loads(self.settings_path.read_text())
             diff = settings_diff(old, self.settings)
             if diff:
                 raise ValueError(
                     f"{self.path} was made with other settings ({'; '.join(diff[:4])}"
                     f"{'; ...' if len(diff) > 4 else ''}); rerun with --restart to start a new "
-                    f"file, or choose another --out")
+                    f"file, or choose another --out"
+                )
             header, rows, self.dropped = read_rows(self.path)
             if header and header != self.columns:
-                raise ValueError(f"{self.path} has columns {header}, expected {self.columns}; "
-                                 f"rerun with --restart to start a new file")
+                raise ValueError(
+                    f"{self.path} has columns {header}, expected {self.columns}; "
+                    f"rerun with --restart to start a new file"
+                )
             for r in rows:
                 self.rows[row_key(r, self.key)] = r
-            self._rewrite()                 # drops any partial line before appending
+            self._rewrite()  # drops any partial line before appending
         else:
             write_atomic(self.settings_path, json.dumps(self.settings, indent=2) + "\n")
             write_atomic(self.path, ",".join(self.columns) + "\n")
