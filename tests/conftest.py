@@ -1,8 +1,36 @@
-"""Fixtures shared by the test modules."""
+"""Fixtures shared by the test modules, and the test run's own temporary folder."""
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+
 import pytest
+
+_SANDBOX: str | None = None
+
+
+def pytest_configure(config):
+    """Give the run (and every child process it starts) a temporary folder of its own.
+
+    Some tests leave files there by design or because a third-party host does (a SIGKILLed
+    study cannot clean up; Ecos never removes what it extracts); the folder is removed at the
+    end, so the README's test command leaves nothing in the temporary folder.  What qcfmu
+    itself must clean up is tested in tests/cosim/test_scratch.py.
+    """
+    global _SANDBOX
+    if _SANDBOX is None and not hasattr(config, "workerinput"):
+        _SANDBOX = tempfile.mkdtemp(prefix="qcfmu-tests-")
+        os.environ["TMPDIR"] = _SANDBOX
+        tempfile.tempdir = None  # gettempdir() reads TMPDIR again
+
+
+def pytest_unconfigure(config):
+    global _SANDBOX
+    if _SANDBOX is not None:
+        shutil.rmtree(_SANDBOX, ignore_errors=True)
+        _SANDBOX = None
 
 
 @pytest.fixture

@@ -83,3 +83,25 @@ def test_no_references_to_documents_a_user_does_not_have():
             if pattern.search(line):
                 hits.append(f"{path.name}:{n}: {line.strip()}")
     assert not hits, "\n".join(hits)
+
+
+def test_layout_lists_every_module():
+    """The README's Layout block names every module of the package, and no module that is gone."""
+    text = README.read_text()
+    block = re.search(r"## Layout\n\n```\n(.*?)\n```", text, re.S)
+    assert block, "README lacks the Layout block"
+    listed, stack = set(), []
+    for line in block.group(1).splitlines():
+        name = line.split()[0]
+        depth = (len(line) - len(line.lstrip())) // 2
+        stack[depth:] = [name]
+        listed.add("".join(stack))
+    src = README.parent / "src"
+    present = {
+        str(p.relative_to(src)).replace("qcfmu", "src/qcfmu/", 1).replace("//", "/")
+        for p in (src / "qcfmu").rglob("*.py")
+        if p.name not in ("__init__.py", "__main__.py") and "fmus" not in p.parts
+    }
+    assert present - listed == set(), f"modules missing from the README layout: {present - listed}"
+    gone = {n for n in listed if n.endswith(".py") and n not in present and n.startswith("src/")}
+    assert not gone, f"the README layout lists modules that do not exist: {gone}"

@@ -1,17 +1,14 @@
 """qcfmu: the 4-DOF driver-seat quarter-car ride-comfort model as FMI 2.0 co-simulation FMUs.
 
-Data flows one way: parameters -> road / model -> FMUs (fmi/) -> master (cosim)
--> results -> metrics -> studies -> plots.  The reference solver (reference)
-is the independent witness the co-simulation is validated against.
-Importing this package is cheap: submodules load on demand.
+Layers, lowest first (README, Layout): core (the physics bundled into the FMUs) -> fmu (the
+FMU glue) -> results -> cosim, reference, metrics, comfort -> validate, frequency, plots ->
+studies -> cli.  The reference solvers are the independent witnesses the co-simulation is
+validated against.  Importing this package is cheap: submodules load on demand.
 """
 
-import atexit
 import re
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-
-from qcfmu.fmu.teardown import release_pythonfmu_states
 
 
 def __getattr__(name: str):
@@ -30,11 +27,3 @@ def _version() -> str:
         if found is None:
             raise RuntimeError(f"no version in {pyproject}") from None
         return found.group(1)
-
-
-def _release_pythonfmu_states_at_exit():
-    """pythonfmu 0.7.0 binaries corrupt the heap at exit unless released first (qcfmu.fmu.teardown)."""
-    release_pythonfmu_states()
-
-
-atexit.register(_release_pythonfmu_states_at_exit)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,10 +31,11 @@ def _qcfmu(tmp, *args, cwd):
 
 
 @pytest.fixture
-def tmp(tmp_path):
-    folder = tmp_path / "tmp"
-    folder.mkdir()
-    return folder
+def tmp():
+    """A fresh, short temporary folder (a forkserver's socket path must stay short)."""
+    folder = Path(tempfile.mkdtemp(prefix="qs-"))
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 @pytest.mark.parametrize(

@@ -137,7 +137,7 @@ class _Instance:
             raise FmuError(f"{name} ({self.path})", "fmi2Instantiate", 4, self.messages) from None
         # Hot-loop entry points through ctypes.PyDLL: same library (dlopen returns the
         # same handle), but the GIL is not released and re-acquired around each call
-        # (pythonfmu takes it again at once), which saves ~0.5 us per call.
+        # (pythonfmu takes it again at once), which makes each call cheaper.
         f = self.slave._functions
         fast = ctypes.PyDLL(self.slave.dll._name)
         for name in ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal"):

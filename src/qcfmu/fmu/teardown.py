@@ -30,13 +30,14 @@ second copy of the same one) cannot be unloaded.
 The fix: call each loaded library's ``finalizePythonInterpreter()`` while the
 shared_ptr is still alive -- after the last FMU call, before exit.  In a
 Python host it only joins the (already finished) helper thread; the later
-destructors then find an empty shared_ptr.  Importing :mod:`qcfmu` registers
-:func:`release_pythonfmu_states` with :mod:`atexit`; a C host calls the symbol
-itself (docs/non-python-importers.md).
+destructors then find an empty shared_ptr.  Importing this module registers
+:func:`release_pythonfmu_states` with :mod:`atexit` (the masters import it); a C host needs nothing: the native loader releases the state itself
+(docs/non-python-importers.md).
 """
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import os
 import sys
@@ -108,3 +109,8 @@ def release_pythonfmu_states() -> list[str]:
         except Exception:  # noqa: BLE001 - at exit, never raise
             pass
     return done
+
+
+#: Every process that imports this module (the masters do, before they load an FMU) releases
+#: pythonfmu's state at exit, before pythonfmu's own static destructors run.
+atexit.register(release_pythonfmu_states)

@@ -218,10 +218,9 @@ def execute(
 
 
 #: Imported by the forkserver before it forks workers.  Kept light on purpose:
-#: the heavy imports (numpy, scipy, fmpy) then happen in the workers' initializer,
-#: in parallel.  Measured on 2 cores, pool start + FMU load to the first
-#: result: forkserver with this preload 0.65-1.2 s, spawn 0.75-1.4 s,
-#: forkserver preloading numpy/scipy/fmpy/qcfmu 1.2-1.6 s (serial imports).
+#: the heavy imports (scipy, fmpy, matplotlib) then happen in the workers'
+#: initializer, in parallel, which starts a pool sooner than spawning workers or
+#: preloading everything serially (CHANGELOG.md has the figures).
 PRELOAD = ["qcfmu.studies.cases"]
 
 
