@@ -49,7 +49,7 @@ def _cases(tmp: Path):
         ("speed-zero", [*ref, "--speed-kmh", "0"], 2, "speed = 0.0 km/h is outside", False),
         ("speed-negative", [*ref, "--speed-kmh", "-10"], 2, "speed = -10.0 km/h", False),
         ("speed-nan", [*ref, "--speed-kmh", "nan"], 2, "speed = nan km/h", False),
-        ("speed-too-high", [*ref, "--speed-kmh", "1000"], 2, "speed = 277.", False),
+        ("speed-too-high", [*ref, "--speed-kmh", "1000"], 2, "speed = 1000.0 km/h", False),
         ("height", [*ref, "--height", "5"], 2, "height = 5.0 is outside", False),
         ("length-zero", [*ref, "--length", "0"], 2, "length = 0.0 is outside", False),
         ("length-too-short", [*ref, "--length", "1e-5", "--speed-kmh", "360"], 2,

@@ -23,10 +23,15 @@ def _qcfmu(tmp, *args, cwd):
 
 
 @pytest.fixture
-def tmp(tmp_path):
-    folder = tmp_path / "tmp"
-    folder.mkdir()
-    return folder
+def tmp():
+    """A fresh, empty temporary folder with a short path (the forkserver's AF_UNIX socket
+    lives there, and socket paths are limited to about 100 characters)."""
+    import shutil
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="qcfmu-test-", dir="/tmp"))
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 @pytest.mark.parametrize("args", [
