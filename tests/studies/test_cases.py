@@ -415,7 +415,8 @@ def test_paper_writes_report_figures_and_csvs(tmp_path, capsys, monkeypatch):
                    "### Finding 1", "### Finding 5", "![fig06](fig06.png)",
                    "![fig11](fig11.png)", "window", "### Finding 8",
                    "## Where the wheel leaves the road", "static deflection",
-                   "## What the damping study's springs mean for a car"):
+                   "## What the damping study's springs mean for a car",
+                   "## Semi-active and active suspension against the passive one"):
         assert needle in text, needle
     assert text.count("**shown**") + text.count("**not shown**") == 8
     if studies.comfort_function() is not None:
@@ -439,10 +440,10 @@ def test_paper_without_roughness(tmp_path, capsys):
     out = tmp_path / "paper"
     code = cli.main(["paper", "--lengths", "1", "--speeds", "10", "--dampings", "600",
                      "--stiffnesses", "2500", "--validation", "none", "--roughness", "none",
-                     "--optimize", "none",
+                     "--optimize", "none", "--control", "none",
                      "--workers", "1", "--no-progress", "--out", str(out)])
     assert code == 0, capsys.readouterr().err
-    assert not (out / "roughness").exists()
+    assert not (out / "roughness").exists() and not (out / "control").exists()
     assert "ISO 8608" not in (out / "report.md").read_text()
 
 

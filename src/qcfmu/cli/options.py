@@ -18,6 +18,7 @@ import textwrap
 
 from qcfmu.core.parameters import (
     CAR_PARAMETERS,
+    CONTROLLER_PARAMETER_NAMES,
     DEFAULT_STEP,
     MAX_COMM_STEP,
     PROFILES,
@@ -168,11 +169,18 @@ def parameter_table() -> str:
     return "car parameters (--param NAME=VALUE):\n" + "\n".join([head, *rows])
 
 
+def controller_from_args(args) -> dict:
+    """The controller's ``--param`` overrides (names of the controller's parameter table)."""
+    return {n: v for n, v in (parse_assignment(a) for a in args.param)
+            if n in CONTROLLER_PARAMETER_NAMES}
+
+
 def case_from_args(args):
     """(RoadSpec, params dict) from parsed options; ParameterError on bad values."""
     from qcfmu.core.road import RoadSpec
 
-    params = car_parameters(params_from_args(args))
+    params = car_parameters({n: v for n, v in params_from_args(args).items()
+                             if n not in CONTROLLER_PARAMETER_NAMES})
     iso = {k: getattr(args, k) for k in ("roughness", "seed", "waves", "n_min", "n_max")
            if hasattr(args, k)}
     road = RoadSpec.from_kmh(args.speed_kmh, profile=args.road, height=args.height,

@@ -139,6 +139,7 @@ def register(subparsers) -> None:
     _roughness_grid(p)
     _common(p, "results/roughness", bump=False)
     p.set_defaults(func=_cmd_roughness)
+    register_control(kinds)
     p = subparsers.add_parser("paper", help="the studies, the validation and report.md",
                               description="Reproduce the paper's figs. 6-11 through the FMUs, "
                               "validate the co-simulation against the exact reference, test the "
@@ -153,6 +154,10 @@ def register(subparsers) -> None:
                    help="ISO 8608 random-road study in the report (the study the paper did not "
                         "do): quick = classes A-E at 30, 60, 90 km/h, seeds 0 and 1; full = "
                         "`qcfmu study roughness` defaults (default quick)")
+    p.add_argument("--control", choices=("quick", "full", "none"), default="quick",
+                   help="passive against controlled suspensions (SuspensionController.fmu) in the "
+                        "report: quick = one seed, 5 passive dampings, 5 s of random road; full "
+                        "= `qcfmu study control` defaults (default quick)")
     p.add_argument("--optimize", choices=("quick", "none"), default="quick",
                    help="a short multi-objective optimisation of suspension and seat in the "
                         "report (quick: a small NSGA-II budget; `qcfmu optimize` for more)")
@@ -345,6 +350,71 @@ def _roughness_into_report(res: dict, out: Path, report: Path) -> None:
     write_atomic(report, text)
 
 
+def _control_into_report(args, out: Path, report: Path) -> None:
+    """Run the control study into out/control and append its section to report.md."""
+    from qcfmu.studies import control
+
+    kw = {} if args.control == "full" else {"seeds": (0,), "dampings": control.QUICK_DAMPINGS,
+                                            "duration": 5.0}
+    grid = control.cases(comm_step=comm_step_from_args(args), **kw)
+    res = control.run(out / "control", grid, workers=args.workers, restart=args.restart,
+                      progress=not args.no_progress)
+    report.write_text(report.read_text() + "\n" + control.markdown(res, out) + "\n")
+    for f in res["figures"]:
+        print(f"wrote {f}")
+
+
+def register_control(kinds):
+    """Add ``study control`` to the ``study`` subcommands ``kinds``."""
+    from qcfmu.studies import control
+
+    p = kinds.add_parser("control", help="passive against active and semi-active suspension "
+                         "(SuspensionController.fmu) on bumps and ISO 8608 roads",
+                         description=control.__doc__,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_out_option(p, "results/control")
+    add_running_options(p)
+    g = p.add_argument_group("grid")
+    g.add_argument("--roads", default="1,2,3,4", metavar="LIST",
+                   help="roads: " + ", ".join(f"{k} = {v}" for k, v in control.ROADS.items())
+                        + " (default 1,2,3,4)")
+    g.add_argument("--seeds", default="0,1,2", metavar="GRID",
+                   help="random-road seeds (default 0,1,2; the bumps run once)")
+    g.add_argument("--dampings", default=",".join(f"{c:g}" for c in control.DEFAULT_DAMPINGS),
+                   metavar="GRID", help="passive C_s sweep [N.s/m], the trade-off curve "
+                   "(START:STOP:STEP, a,b,c or one value)")
+    g.add_argument("--duration", type=float, default=control.DEFAULT_DURATION, metavar="S",
+                   help=f"seconds of random road (default {control.DEFAULT_DURATION:g})")
+    g.add_argument("--warmup", type=float, default=control.DEFAULT_WARMUP, metavar="S",
+                   help=f"start-up transient left out of the random-road metrics [s] (default "
+                        f"{control.DEFAULT_WARMUP:g})")
+    add_comm_step_option(g, "communication and output step", max_sample_interval(),
+                         "the comfort metrics need >= 500 Hz")
+    p.set_defaults(func=_cmd_control)
+    return p
+
+
+def _cmd_control(args) -> int:
+    from qcfmu.comfort import check_sample_interval
+    from qcfmu.studies import control
+
+    h = comm_step_from_args(args)
+    check_sample_interval(h)
+    grid = control.cases(roads=[int(r) for r in parse_grid(args.roads, "--roads")],
+                         seeds=seed_grid(args.seeds),
+                         dampings=parse_grid(args.dampings, "--dampings", car_spec("C_s").check),
+                         duration=args.duration, warmup=args.warmup, comm_step=h)
+    res = control.run(args.out, grid, workers=args.workers, restart=args.restart,
+                      progress=not args.no_progress)
+    print(res["finding"])
+    print(f"wrote {res['csv']}")
+    for f in res["figures"]:
+        print(f"wrote {f}")
+    print(f"{res['computed']} runs computed, {res['reused']} reused, {res['failed']} failed "
+          f"in {res['wall_s']:.1f} s")
+    return 0 if not res["failed"] else 1
+
+
 def _optimization_into_report(args, out: Path, report: Path) -> None:
     """Run the small optimisation into out/optimize and append its section to report.md."""
     from qcfmu.studies.optimize_report import paper_section
@@ -380,6 +450,8 @@ def _cmd_paper(args) -> int:
         _print_rows(rspec.name, summary)
         _roughness_into_report(res, out, report)
         files.append(Path(res["figure"]))
+    if getattr(args, "control", "none") != "none":
+        _control_into_report(args, out, report)
     if getattr(args, "optimize", "none") != "none":
         _optimization_into_report(args, out, report)
     rows = {s.name: summary.rows(s.name) for s in specs}
