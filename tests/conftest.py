@@ -27,10 +27,27 @@ def pytest_configure(config):
 
 
 def pytest_unconfigure(config):
+    """Remove the run's temporary folder.  multiprocessing removes its own folder in there
+    (``pymp-*``) at exit, so the last of the folder goes after it."""
     global _SANDBOX
-    if _SANDBOX is not None:
+    if _SANDBOX is None:
+        return
+    import multiprocessing
+    import multiprocessing.util
+
+    own = multiprocessing.current_process()._config.get("tempdir")
+    for entry in os.scandir(_SANDBOX):
+        if entry.path != own:
+            shutil.rmtree(entry.path, ignore_errors=True) if entry.is_dir(
+                follow_symlinks=False
+            ) else os.unlink(entry.path)
+    if own and os.path.dirname(own) == _SANDBOX:
+        multiprocessing.util.Finalize(
+            None, shutil.rmtree, args=(_SANDBOX,), kwargs={"ignore_errors": True}, exitpriority=-101
+        )
+    else:
         shutil.rmtree(_SANDBOX, ignore_errors=True)
-        _SANDBOX = None
+    _SANDBOX = None
 
 
 @pytest.fixture
