@@ -48,6 +48,7 @@ from qcfmu.core.parameters import (
 )
 from qcfmu.core.road import RoadSpec
 from qcfmu.metrics import time_below_zero
+from qcfmu.cosim import scratch
 from qcfmu.studies.executor import check_workers, execute
 from qcfmu.studies.store import RowStore
 
@@ -171,10 +172,12 @@ def run_case_safe(case: ControlCase) -> dict:
         }
 
 
-def init_worker() -> None:
-    """Import and load what a case needs once per worker."""
+def init_worker(scratch_dir: str | None = None) -> None:
+    """Import and load what a case needs once per worker; FMUs unpack into the parent's
+    temporary folder (``scratch_dir``, see ``qcfmu.cosim.scratch``), which the parent removes."""
     from qcfmu.cosim import master as cosim  # heavy: fmpy
 
+    scratch.adopt(scratch_dir)
     cosim.session()
 
 
@@ -251,7 +254,9 @@ def run(
 
     bar = tqdm(total=len(todo), desc="control", unit="run", disable=not progress, leave=False)
     try:
-        for case, result in execute(run_case_safe, todo, workers, None, init_worker, ()):
+        for case, result in execute(
+            run_case_safe, todo, workers, None, init_worker, (str(scratch.root()),)
+        ):
             if isinstance(result, dict) and result.get("ok"):
                 store.append(result["row"])
             else:

@@ -84,6 +84,7 @@ from qcfmu.core.parameters import (
 from qcfmu.core.road import RoadSpec
 from qcfmu.metrics import METRIC_NAMES, METRIC_UNITS
 from qcfmu.results import write_atomic
+from qcfmu.cosim import scratch
 from qcfmu.studies.cases import file_digest, init_worker
 from qcfmu.studies.executor import (
     WorkerDied,
@@ -1021,7 +1022,7 @@ class Runner:
         scheduler: str | None = None,
         start_method: str | None = None,
     ):
-        self.initargs = (setup.car_fmu, setup.road_fmu)
+        self.initargs = (setup.car_fmu, setup.road_fmu, str(scratch.root()))
         self.workers, self.scheduler, self.start_method = workers, scheduler, start_method
         self.pool = None
         self.dask = None  # (client, cluster) while a Dask run lasts
