@@ -47,8 +47,8 @@ from qcfmu.core.parameters import (
     law_code,
 )
 from qcfmu.core.road import RoadSpec
-from qcfmu.metrics import time_below_zero
 from qcfmu.cosim import scratch
+from qcfmu.metrics import time_below_zero
 from qcfmu.studies.executor import check_workers, execute
 from qcfmu.studies.store import RowStore
 

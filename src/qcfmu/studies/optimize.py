@@ -82,9 +82,9 @@ from qcfmu.core.parameters import (
     unknown_name_message,
 )
 from qcfmu.core.road import RoadSpec
+from qcfmu.cosim import scratch
 from qcfmu.metrics import METRIC_NAMES, METRIC_UNITS
 from qcfmu.results import write_atomic
-from qcfmu.cosim import scratch
 from qcfmu.studies.cases import file_digest, init_worker
 from qcfmu.studies.executor import (
     WorkerDied,
