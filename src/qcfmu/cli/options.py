@@ -288,3 +288,21 @@ def case_from_args(args):
         **iso,
     )
     return road, params
+
+
+def add_record_options(group, duration: float, warmup: float) -> None:
+    """``--duration`` and ``--warmup`` of a random-road record [s] (roughness, control)."""
+    group.add_argument(
+        "--duration",
+        type=float,
+        default=duration,
+        metavar="S",
+        help=f"seconds of random road at each speed (default {duration:g})",
+    )
+    group.add_argument(
+        "--warmup",
+        type=float,
+        default=warmup,
+        metavar="S",
+        help=f"start-up transient left out of the metrics [s] (default {warmup:g})",
+    )

@@ -24,6 +24,7 @@ from qcfmu.cli.options import (
     add_fmu_options,
     add_out_option,
     add_param_option,
+    add_record_options,
     add_running_options,
     comm_step_from_args,
     params_from_args,
@@ -160,21 +161,7 @@ def _roughness_grid(p, prefix=""):
             help=f"random-phase seeds (default {d['seeds']}; allowed "
             f"{road_spec('seed').range_text()})",
         )
-    g.add_argument(
-        "--duration",
-        type=float,
-        default=roughness.DEFAULT_DURATION,
-        metavar="S",
-        help=f"seconds of road at each speed (default {roughness.DEFAULT_DURATION:g})",
-    )
-    g.add_argument(
-        "--warmup",
-        type=float,
-        default=roughness.DEFAULT_WARMUP,
-        metavar="S",
-        help=f"start-up transient left out of the metrics [s] (default "
-        f"{roughness.DEFAULT_WARMUP:g})",
-    )
+    add_record_options(g, roughness.DEFAULT_DURATION, roughness.DEFAULT_WARMUP)
     for name, typ, meta in (("waves", int, "N"), ("n_max", float, "1/M")):
         spec = road_spec(name)
         g.add_argument(
@@ -570,21 +557,7 @@ def register_control(kinds):
         metavar="GRID",
         help="passive C_s sweep [N.s/m], the trade-off curve (START:STOP:STEP, a,b,c or one value)",
     )
-    g.add_argument(
-        "--duration",
-        type=float,
-        default=control.DEFAULT_DURATION,
-        metavar="S",
-        help=f"seconds of random road (default {control.DEFAULT_DURATION:g})",
-    )
-    g.add_argument(
-        "--warmup",
-        type=float,
-        default=control.DEFAULT_WARMUP,
-        metavar="S",
-        help=f"start-up transient left out of the random-road metrics [s] (default "
-        f"{control.DEFAULT_WARMUP:g})",
-    )
+    add_record_options(g, control.DEFAULT_DURATION, control.DEFAULT_WARMUP)
     add_comm_step_option(
         g,
         "communication and output step",
