@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import interruptible
 from qcfmu import reference
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
@@ -87,9 +88,7 @@ def run(host, *options, steps=STEPS, env=None, car=None, wrapper=(), timeout=180
         [*wrapper, str(exe), str(car or car_dir), str(road_dir), str(steps), repr(H), *options],
         text=True,
         capture_output=True,
-        env=env or host_environment(),
-        timeout=timeout,
-        input=stdin,
+        **interruptible(env=env or host_environment(), timeout=timeout, input=stdin),
     )
 
 

@@ -36,6 +36,8 @@ def test_a_child_gets_ctrl_c_back_when_the_suite_runs_as_a_background_job():
 
 
 def test_every_test_that_sends_ctrl_c_starts_its_child_interruptible():
+    """A test file that names SIGINT (sends it, or checks a child's handler) starts its
+    children through helpers.interruptible."""
     here = Path(__file__).parent
     sends = re.compile(r"\bSIGINT\b")  # the signal a background job ignores
     offenders = []
@@ -43,6 +45,7 @@ def test_every_test_that_sends_ctrl_c_starts_its_child_interruptible():
         text = path.read_text()
         if path.name == Path(__file__).name or not sends.search(text):
             continue
-        if "Popen(" in text and "interruptible(" not in text:
+        starts_child = any(call in text for call in ("Popen(", "subprocess.run(", "check_output("))
+        if starts_child and "interruptible(" not in text:
             offenders.append(str(path.relative_to(here)))
     assert offenders == [], f"tests that signal a child without helpers.interruptible: {offenders}"

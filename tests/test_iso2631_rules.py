@@ -117,7 +117,8 @@ def _seat_run(a_b: np.ndarray, t: np.ndarray) -> Result:
     zero = np.zeros_like(t)
     names = ("a_h", "a_s", "a_u", "z_h", "tire_deflection", "suspension_travel", "z_y")
     signals = {k: zero for k in (*names, "v_s", "v_u")}
-    signals.update(a_b=a_b, tire_force=np.full_like(t, 3000.0))
+    signals.update(a_b=a_b, tire_force=np.full_like(t, 3000.0), seat_force=np.full_like(t, 700.0))
+    signals.update(stop_force=zero)
     return Result(t, signals)
 
 
