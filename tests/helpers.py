@@ -1,7 +1,8 @@
 """Helpers shared by the test modules (import as ``from helpers import ...``).
 
 - :func:`max_error`: the largest gap between two runs;
-- :data:`ALL_LINKS`, :data:`CROWDED_LINKS`: car options with every link switching;
+- :data:`ALL_LINKS`, :data:`CROWDED_LINKS`: car options with every link switching
+  (those of :mod:`qcfmu.validate`'s hardware cases);
 - :func:`assert_cli_error`: the one-line error of the command line;
 - :func:`interruptible`: Popen keywords that give a child the default Ctrl-C handler;
 - :class:`RawFmu`: an FMU instance driven through the raw FMI 2 C functions
@@ -27,23 +28,6 @@ H = 1e-3
 
 #: The four body displacements [m].
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u")
-
-#: Every link piecewise linear (docs/hardware.md), at the links' default parameters.
-ALL_LINKS = {
-    "tire_contact": "unilateral",
-    "seat_contact": "unilateral",
-    "damper": "bilinear",
-    "bump_stops": "on",
-}
-#: Several switches in one 1 ms step: a knee at 1 mm/s (zero and knee crossings
-#: microseconds apart) and stiff stops close to rest (many contacts).
-CROWDED_LINKS = {
-    **ALL_LINKS,
-    "v_knee": 1e-3,
-    "K_stop": 5e6,
-    "stop_clearance_compression": 0.03,
-    "stop_clearance_rebound": 0.03,
-}
 
 
 def max_error(a, b, names=DISPLACEMENTS) -> float:

@@ -11,6 +11,12 @@ Tolerances (at the default 1 ms step): max |error| <= 1e-6 m on every
 displacement signal; <= 1e-4 relative on the headline metrics; observed order
 >= 2 (the second-order hold gives 3 on smooth pieces; polynomial pieces are
 integrated exactly, so their error is rounding and no order is computed).
+
+The hardware cases (:func:`hardware_cases`) switch every piecewise-linear link of
+docs/hardware.md on the city bump; the reference then solves them with the links
+(qcfmu.reference_links, through :func:`qcfmu.reference.solve`), the tolerances are
+the same, the report counts each link's switches, and a unilateral tire or cushion
+force below 0 fails the case.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from qcfmu import metrics, reference
-from qcfmu.core.parameters import DEFAULT_STEP
+from qcfmu.core.parameters import DEFAULT_STEP, UNILATERAL
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim import master as cosim
 from qcfmu.results import check_writable_dir, progress_bar
@@ -43,6 +49,8 @@ SIGNALS = (
     "tire_deflection",
     "tire_force",
     "suspension_travel",
+    "seat_force",
+    "stop_force",
 )
 HEADLINE = ("rms_a_h", "max_abs_z_h", "max_abs_tire_deflection")
 TOL_DISPLACEMENT = 1e-6  # m
@@ -59,9 +67,54 @@ class Case:
     smooth: bool = True  # has a sine piece: order of convergence is meaningful
 
 
+#: Every link piecewise linear (docs/hardware.md), at the links' default parameters.
+ALL_LINKS = {
+    "tire_contact": "unilateral",
+    "seat_contact": "unilateral",
+    "damper": "bilinear",
+    "bump_stops": "on",
+}
+#: Several switches in one 1 ms step: a knee at 1 mm/s (zero and knee crossings
+#: microseconds apart) and stiff stops close to rest (many contacts).
+CROWDED_LINKS = {
+    **ALL_LINKS,
+    "v_knee": 1e-3,
+    "K_stop": 5e6,
+    "stop_clearance_compression": 0.03,
+    "stop_clearance_rebound": 0.03,
+}
+
+
+def hardware_cases(quick: bool = False) -> list[Case]:
+    """The bilinear damper, the bump stops, the unilateral seat and the unilateral tire
+    switching on the city bump (d = 0): the co-simulation against the exact reference with
+    the links (qcfmu.reference_links). No order study: the events make it meaningless."""
+    cases = [
+        Case("hardware: bump L=1 m 20 km/h d=0, all four links", _bump(20.0), ALL_LINKS, False)
+    ]
+    if not quick:
+        cases += [
+            Case(
+                "hardware: bump L=1 m 40 km/h d=0, all four links on", _bump(40.0), ALL_LINKS, False
+            ),
+            Case(
+                "hardware: bump L=1 m 20 km/h d=0, crowded switches",
+                _bump(20.0),
+                CROWDED_LINKS,
+                False,
+            ),
+        ]
+    return cases
+
+
+def _bump(kmh: float) -> RoadSpec:
+    return RoadSpec.from_kmh(kmh, length=1.0, distance=0.0)
+
+
 def default_cases(quick: bool = False) -> list[Case]:
     """Every paper bump at 10 and 40 km/h, lift-off with the unilateral tire, step, pothole,
-    trapezoid, off-grid breakpoints, an ISO 8608 class C random road."""
+    trapezoid, off-grid breakpoints, an ISO 8608 class C random road, and the
+    :func:`hardware_cases` (every piecewise-linear link switching)."""
     cases = []
     for L in (3.7, 2.0, 1.0):
         for kmh in (10.0,) if quick else (10.0, 40.0):
@@ -126,7 +179,7 @@ def default_cases(quick: bool = False) -> list[Case]:
                 {"K_s": 2500.0, "C_s": 500.0},
             )
         )
-    return cases
+    return cases + hardware_cases(quick)
 
 
 @dataclass
@@ -139,6 +192,11 @@ class CaseResult:
     observed_order: float | None
     passed: bool
     failures: list
+    switches: dict = field(default_factory=dict)  # link -> switches in the reference
+
+
+#: Unilateral links and the force each must never take below 0 [N].
+UNILATERAL_FORCES = (("tire_contact", "tire_force"), ("seat_contact", "seat_force"))
 
 
 @dataclass(frozen=True)
@@ -273,6 +331,10 @@ class ValidationReport:
                 f"{r.metric_rel_error['rms_a_h']:11.2e} {order:>6}  "
                 f"{'yes' if r.passed else 'NO'}"
             )
+            if r.switches:
+                lines.append(
+                    "    switches: " + ", ".join(f"{k} {v}" for k, v in r.switches.items())
+                )
             lines += [f"    FAIL: {f}" for f in r.failures]
         lines.append(
             f"tolerances: displacement {TOL_DISPLACEMENT:g} m, metrics "
@@ -322,6 +384,7 @@ class ValidationReport:
                     "metric_rel_error": r.metric_rel_error,
                     "step_errors": {str(k): v for k, v in r.orders.items()},
                     "observed_order": r.observed_order,
+                    "switches": r.switches,
                     "passed": r.passed,
                     "failures": r.failures,
                 }
@@ -424,7 +487,15 @@ def validate_case(
             failures.append(f"relative error of {k} = {rel[k]:.3e} > {TOL_METRIC:g}")
     if order is not None and not order >= MIN_ORDER:
         failures.append(f"observed order {order:.2f} < {MIN_ORDER:g}")
-    return (CaseResult(case, mx, rm, rel, errs, order, not failures, failures), sim, ref)
+    p = sim.meta["params"]
+    for option, force in UNILATERAL_FORCES:
+        if p[option] == UNILATERAL and not sim[force].min() >= 0.0:
+            failures.append(f"unilateral {force} = {sim[force].min():.3g} N < 0")
+    switches: dict = {}
+    for event in ref.meta.get("link_events", ()):
+        switches[event[1]] = switches.get(event[1], 0) + 1
+    result = CaseResult(case, mx, rm, rel, errs, order, not failures, failures, switches)
+    return result, sim, ref
 
 
 def run_validation(
