@@ -137,3 +137,32 @@ def test_cli_frf(tmp_path, capsys):
     assert cli.main(["frf", "--out", str(out), "--frequencies", "1,3,2"]) == 2
     assert "--frequencies" in capsys.readouterr().err
     assert cli.main(["frf", "--out", str(out), "--param", "K_s=-1"]) == 2
+
+
+def test_about_rest_keeps_the_paper_car_and_names_what_it_ignores():
+    paper = car_parameters()
+    assert frequency.about_rest() == (paper, None)
+    options = {"damper": "bilinear", "bump_stops": "on", "C_s_rebound": 3000.0}
+    p, note = frequency.about_rest(options)
+    assert p["C_s"] == (3000.0 + p["C_s_compression"]) / 2  # the describing function
+    assert "about rest" in note and "bilinear damper" in note and "bump stops" in note
+    assert "tire" not in note and "cushion" not in note
+    _, note = frequency.about_rest({"tire_contact": "unilateral", "seat_contact": "unilateral"})
+    assert "unilateral tire" in note and "seat cushion" in note and "damper" not in note
+
+
+@pytest.mark.parametrize("command", ["frf", "modes"])
+def test_frf_and_modes_say_they_linearise_about_rest(command, tmp_path, capsys):
+    extra = ["--out", str(tmp_path / "frf"), "--frequencies", "0.5:40:30"]
+    extra = extra if command == "frf" else []
+    assert cli.main([command, *extra]) == 0
+    assert "note" not in capsys.readouterr().err  # the paper's car is linear
+    links = ["--param", "damper=bilinear", "--param", "seat_contact=unilateral"]
+    assert cli.main([command, *extra, *links, "--param", "C_s_compression=1100"]) == 0
+    out, err = capsys.readouterr()
+    assert err.startswith(f"qcfmu {command}: note: linearises the car about rest")
+    assert "bilinear damper" in err and "1750 N.s/m" in err and "seat cushion" in err
+    if command == "frf":  # the damper's describing function reached the response
+        table = read_csv(tmp_path / "frf" / "frf.csv")
+        fr = frequency.response({"C_s": 1750.0}, table["frequency"])
+        np.testing.assert_allclose(table["z_s_gain"], fr.gain("z_s"), rtol=1e-15)

@@ -23,6 +23,10 @@ the tests check the FMUs' co-simulation against :func:`response` with it.
 transmissibility): the ratio of the Wk-weighted RMS acceleration of the lower
 body (on the seat) to that of the sprung mass (the floor), from the frequency
 response times a road's displacement PSD.
+
+With piecewise-linear links (docs/hardware.md) the response is that of the car
+linearised about rest (:func:`about_rest`): the tire and the cushion linear, the
+stops off, the bilinear damper replaced by its small-amplitude describing function.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from qcfmu.comfort import analog_response
-from qcfmu.core.parameters import car_parameters
+from qcfmu.core.parameters import BILINEAR, car_parameters, nonlinear_links
 from qcfmu.reference import modes, state_space
 from qcfmu.results import write_csv_atomic
 
@@ -83,6 +87,52 @@ def check_frequencies(f: Sequence[float] | np.ndarray) -> np.ndarray:
     if np.any(np.diff(arr) <= 0):
         raise ValueError("frequencies must be strictly ascending")
     return arr
+
+
+def _ignored(p: Mapping[str, float]) -> dict[str, str]:
+    """What the linearisation about rest drops, per piecewise-linear link."""
+    return {
+        "tire": "the unilateral tire's lift-off (the tire is K_t d_t: valid while the wheel "
+        "stays on the road)",
+        "seat_cushion": "the unilateral seat cushion's release and separation (the cushion is "
+        "K_c d_c + C_c (v_s - v_b): valid while the occupant stays on the seat)",
+        "damper": f"the bilinear damper's asymmetry and its high slopes beyond v_knee = "
+        f"{p['v_knee']:g} m/s (the damper is C_s = (C_s_rebound + C_s_compression) / 2 = "
+        f"{_mean_slope(p):g} N.s/m, its describing function below the knee)",
+        "bump_stops": f"the bump stops (off at rest: the suspension is free within "
+        f"{p['stop_clearance_compression'] * 1e3:g} mm of compression and "
+        f"{p['stop_clearance_rebound'] * 1e3:g} mm of extension)",
+    }
+
+
+def _mean_slope(p: Mapping[str, float]) -> float:
+    """The bilinear damper's describing function below the knee [N.s/m]: the in-phase
+    fundamental of C_s_rebound w (w > 0), C_s_compression w (w < 0) under w = W sin(wt)."""
+    return 0.5 * (p["C_s_rebound"] + p["C_s_compression"])
+
+
+def about_rest(params: Mapping[str, float] | None = None) -> tuple[dict, str | None]:
+    """The car linearised about rest (its static equilibrium) and what that ignores.
+
+    Returns (parameters, note): for the paper's linear links the parameters unchanged and
+    None; with piecewise-linear links (docs/hardware.md) the parameters whose linear terms
+    are those at rest (C_s the bilinear damper's mean low-speed slope) and a sentence
+    naming each link's behaviour the linear model leaves out.
+    """
+    p = car_parameters(params)
+    links = nonlinear_links(p)
+    if not links:
+        return p, None
+    q = dict(p)
+    if p["damper"] == BILINEAR:
+        q["C_s"] = _mean_slope(p)
+    ignored = _ignored(p)
+    note = (
+        "linearises the car about rest (its static equilibrium), so it ignores "
+        + "; ".join(ignored[link] for link in links)
+        + ". The time-domain commands (simulate, reference, the studies) solve these links."
+    )
+    return q, note
 
 
 def system(params: Mapping[str, float] | None = None):
@@ -137,8 +187,9 @@ class FrequencyResponse:
 def response(
     params: Mapping[str, float] | None = None, freqs: Sequence[float] | np.ndarray | None = None
 ) -> FrequencyResponse:
-    """The car's frequency response from the road at ``freqs`` [Hz] (default 0.1-80 Hz)."""
-    p = car_parameters(params)
+    """The car's frequency response from the road at ``freqs`` [Hz] (default 0.1-80 Hz),
+    linearised about rest (:func:`about_rest`)."""
+    p, _ = about_rest(params)
     f = frequencies() if freqs is None else check_frequencies(freqs)
     resp = system(p).frequency_response(2.0 * math.pi * f)
     H = np.asarray(resp.complex).reshape(len(_ALL), f.size)  # (outputs, freqs), one input

@@ -47,7 +47,7 @@ from qcfmu.cli.options import (
     warn_if_implausible,
 )
 from qcfmu.core.controller import Controller
-from qcfmu.core.parameters import LAWS, ParameterError, car_parameters
+from qcfmu.core.parameters import LAWS, ParameterError
 from qcfmu.cosim.ssp import build_all
 from qcfmu.cosim.system import CONTROLLER_FMU, QUARTER_CAR_CONTROLLED
 from qcfmu.results import COLUMNS, check_writable_file, locked_folder, progress_bar
@@ -233,9 +233,12 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_modes(args) -> int:
+    from qcfmu.frequency import about_rest  # heavy: scipy
     from qcfmu.reference import free_body_warning, modes_markdown  # heavy: scipy
 
-    params = car_parameters(params_from_args(args))
+    params, note = about_rest(params_from_args(args))
+    if note:
+        print(f"qcfmu modes: note: {note}", file=sys.stderr)
     print(modes_markdown(params))
     warning = free_body_warning(params)
     if warning:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from qcfmu.cli.options import UsageError, add_out_option, add_param_option, params_from_args
 from qcfmu.core.parameters import car_parameters
 from qcfmu.results import check_writable_dir
@@ -16,7 +18,9 @@ def register(subparsers):
         description="Transmissibility of head, lower body, sprung mass and wheel (m per m of "
         "road) and of the head acceleration ((m/s2) per m) from the exact state "
         "space, with the natural frequencies and the ISO 2631-1 Wk-weighted head "
-        "transmissibility. Writes DIR/frf.csv (frequency [Hz], <signal>_gain, "
+        "transmissibility. With piecewise-linear links (tire_contact, seat_contact, damper, "
+        "bump_stops) it is the car linearised about rest, and says what that ignores "
+        "(docs/hardware.md). Writes DIR/frf.csv (frequency [Hz], <signal>_gain, "
         "<signal>_phase [deg]) and DIR/frf.png.",
     )
     add_out_option(p, "results/frf", what="output folder (created)")
@@ -55,6 +59,9 @@ def _cli_frf(args) -> int:
     from qcfmu.plots import frequency_response as plot_frf  # heavy: matplotlib
 
     params = car_parameters(params_from_args(args))
+    _, note = frequency.about_rest(params)
+    if note:
+        print(f"qcfmu frf: note: {note}", file=sys.stderr)
     freqs = parse_frequencies(args.frequencies)
     try:
         out = check_writable_dir(args.out, "--out", create=True)
