@@ -15,99 +15,61 @@ from qcfmu.results import read_csv, read_sidecar
 
 CLEARANCE = 0.01  # m: the compression stop is met at 10 km/h on the city bump (default 0.07)
 LINKS = ["--param", "bump_stops=on", "--param", f"stop_clearance_compression={CLEARANCE}"]
-QUIET = ["--workers", "1", "--no-progress"]
-BUMP = ["--speeds", "10", "--lengths", "1"]
-DAMPING = ["--dampings", "1000", "--stiffnesses", "20000"]
+QUIET = " --workers 1 --no-progress"
+BUMP = " --speeds 10 --lengths 1"
+DAMPING = " --dampings 1000 --stiffnesses 20000"
+NOTHING_ELSE = " --validation none --roughness none --control none --optimize none"
 
-#: command line (after the links' options), settings file, the key of its car parameters,
+#: command line (before the links' options), settings file, the key of its car parameters,
 #: the CSV of its rows (None: no stop metric in it).
 COMMANDS = {
-    "simulate": (["simulate", "--stop-time", "1"], "run.csv", None, "run.csv"),
-    "reference": (["reference", "--stop-time", "1"], "run.csv", None, "run.csv"),
+    "simulate": ("simulate --stop-time 1", "run.csv", None, "run.csv"),
+    "reference": ("reference --stop-time 1", "run.csv", None, "run.csv"),
     "study speed": (
-        ["study", "speed", *BUMP, *QUIET],
+        "study speed" + BUMP + QUIET,
         "speed.settings.json",
         "car_parameters",
         "speed.csv",
     ),
     "study damping": (
-        ["study", "damping", *DAMPING, "--other-lengths", "none", *QUIET],
+        "study damping --other-lengths none" + DAMPING + QUIET,
         "damping.settings.json",
         "car_parameters",
         "damping.csv",
     ),
     "study hardware": (
-        ["study", "hardware", *BUMP, *QUIET],
+        "study hardware" + BUMP + QUIET,
         "hardware/speed.settings.json",
         "car_parameters",
         "hardware/speed.csv",
     ),
     "study roughness": (
-        [
-            "study",
-            "roughness",
-            "--speeds",
-            "30",
-            "--classes",
-            "D",
-            "--seeds",
-            "0",
-            "--duration",
-            "2",
-            "--warmup",
-            "0.5",
-            *QUIET,
-        ],
+        "study roughness --speeds 30 --classes D --seeds 0 --duration 2 --warmup 0.5" + QUIET,
         "roughness.settings.json",
         "car_parameters",
         "roughness.csv",
     ),
     "study control": (
-        ["study", "control", "--roads", "1", "--seeds", "0", "--dampings", "1000", *QUIET],
+        "study control --roads 1 --seeds 0 --dampings 1000" + QUIET,
         "control.settings.json",
         "car",
         None,
     ),
     "seat": (
-        ["seat", "--classes", "C", "--seeds", "0", *QUIET],
+        "seat --classes C --seeds 0" + QUIET,
         "seat_runs.settings.json",
         "car_parameters",
         None,
     ),
     "optimize": (
-        [
-            "optimize",
-            "--var",
-            "K_s=10000:30000",
-            "--pop",
-            "4",
-            "--generations",
-            "1",
-            "--engine",
-            "fmpy",
-            *QUIET,
-        ],
+        "optimize --var K_s=10000:30000 --pop 4 --generations 1 --engine fmpy --allow-liftoff"
+        + QUIET,
         "evaluations.settings.json",
         "car_parameters",
         None,
     ),
     "paper": (
-        [
-            "paper",
-            *BUMP,
-            *DAMPING,
-            "--damping-other-lengths",
-            "none",
-            "--validation",
-            "none",
-            "--roughness",
-            "none",
-            "--control",
-            "none",
-            "--optimize",
-            "none",
-            *QUIET,
-        ],
+        "paper --damping-other-lengths none" + BUMP + DAMPING + NOTHING_ELSE + QUIET,
         "speed.settings.json",
         "car_parameters",
         "speed.csv",
@@ -118,9 +80,9 @@ COMMANDS = {
 @pytest.mark.parametrize("command", list(COMMANDS))
 def test_link_parameters_reach_the_run(command, tmp_path):
     argv, settings, key, rows = COMMANDS[command]
-    target = tmp_path / ("run.csv" if argv[0] in ("simulate", "reference") else "out")
+    target = tmp_path / ("run.csv" if key is None else "out")
     links = LINKS[2:] if command == "study hardware" else LINKS  # it turns the stops on itself
-    status = cli.main([*argv, *links, "--out", str(target)])
+    status = cli.main([*argv.split(), *links, "--out", str(target)])
     assert status == 0 or command == "seat"  # seat: the FRF is linearised, its check may fail
     if key is None:  # a run's CSV: its sidecar holds the car's parameters
         car = read_sidecar(target)["car_parameters"]
