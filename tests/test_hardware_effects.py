@@ -55,6 +55,8 @@ def test_effects_table_is_generated():
         damper = by[(speed, "bilinear damper")]
         assert damper["max_compression"] > paper["max_compression"]
         assert damper["rms_a_h"] < paper["rms_a_h"]
+        assert damper["aw_h"] < paper["aw_h"] < paper["rms_a_h"] < paper["peak_a_h"]
+        assert stops["peak_a_h"] > paper["peak_a_h"]  # the stop gives harshness back
 
 
 def test_readme_lists_the_csv_columns():

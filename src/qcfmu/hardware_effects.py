@@ -3,8 +3,9 @@
 For the city bump (h = 0.1 m, L = 1 m) at each speed, the exact reference
 (:func:`qcfmu.reference.solve`) is run with the paper's linear car, with each
 link alone at its real-hardware option (docs/hardware.md) and with all four;
-reported: the RMS head acceleration, the largest compression and extension of
-the suspension and three contact times, each a metric of
+reported: the head's ISO 2631-1 Wk-weighted acceleration a_w (``aw_h``), its peak
+acceleration max |a_h| over the window, its RMS acceleration, the largest
+compression and extension of the suspension and three contact times, each a metric of
 :func:`qcfmu.metrics.ride_metrics` (the one metric window; each the time a
 margin of :func:`qcfmu.metrics.link_margins` is below zero, crossings
 interpolated between the 1 ms samples): the wheel off the road
@@ -16,6 +17,8 @@ stop (``stop_contact_s``).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+
+import numpy as np
 
 from qcfmu import metrics, reference
 from qcfmu.core.parameters import car_parameters
@@ -45,8 +48,8 @@ SPEEDS = (20.0, 40.0)
 def effects(
     speeds: Sequence[float] = SPEEDS, length: float = 1.0, step: float = 1e-3
 ) -> list[dict]:
-    """One row per speed and case: speed_kmh, case, rms_a_h [m/s2], max_compression and
-    max_extension [m], tire_off_s, seat_off_s, stop_s [s]."""
+    """One row per speed and case: speed_kmh, case, aw_h, peak_a_h, rms_a_h [m/s2],
+    max_compression and max_extension [m], tire_off_s, seat_off_s, stop_s [s]."""
     rows = []
     for speed in speeds:
         road = RoadSpec.from_kmh(speed, length=length)
@@ -61,6 +64,8 @@ def effects(
                 {
                     "speed_kmh": speed,
                     "case": label,
+                    "aw_h": m["aw_h"],
+                    "peak_a_h": float(np.abs(res["a_h"][mask]).max()),
                     "rms_a_h": m["rms_a_h"],
                     "max_compression": float(-s.min()),
                     "max_extension": float(s.max()),
@@ -82,17 +87,25 @@ def effects_markdown(rows: Sequence[Mapping] | None = None) -> str:
         out += [
             f"**{speed:g} km/h** (city bump, h = 0.1 m, L = 1 m)",
             "",
-            "| links | RMS a_h [m/s²] | max compression [mm] | max extension [mm] | "
-            "wheel off the road [ms] | occupant off the seat [ms] | on a stop [ms] |",
-            "|---|---|---|---|---|---|---|",
+            "| links | head a_w [m/s²] | peak head acceleration [m/s²] | max compression [mm] "
+            "| max extension [mm] | wheel off the road [ms] | occupant off the seat [ms] "
+            "| on a stop [ms] |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for r in block:
-            change = (r["rms_a_h"] / base["rms_a_h"] - 1.0) * 100.0
-            rms = f"{r['rms_a_h']:.3f}" + ("" if r is base else f" ({change:+.1f} %)")
             out.append(
-                f"| {r['case']} | {rms} | {r['max_compression'] * 1e3:.1f} | "
+                f"| {r['case']} | {_changed(r, base, 'aw_h')} | "
+                f"{_changed(r, base, 'peak_a_h', '.2f')} | {r['max_compression'] * 1e3:.1f} | "
                 f"{r['max_extension'] * 1e3:.1f} | {r['tire_off_s'] * 1e3:.1f} | "
                 f"{r['seat_off_s'] * 1e3:.1f} | {r['stop_s'] * 1e3:.1f} |"
             )
         out.append("")
     return "\n".join(out).rstrip() + "\n"
+
+
+def _changed(row: Mapping, base: Mapping, key: str, fmt: str = ".3f") -> str:
+    """``row[key]``, with its change against ``base`` in per cent unless it is the base."""
+    text = format(row[key], fmt)
+    if row is base:
+        return text
+    return f"{text} ({(row[key] / base[key] - 1.0) * 100.0:+.1f} %)"
