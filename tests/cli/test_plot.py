@@ -58,3 +58,43 @@ def test_plot_and_comfort_read_what_qcfmu_run_writes(tmp_path, capsys):
     assert (tmp_path / "run.png").stat().st_size > 10_000
     assert cli.main(["comfort", str(csv), "--signal", "a_h", "--json"]) == 0
     assert '"a_w"' in capsys.readouterr().out
+
+
+def _drawn(monkeypatch):
+    """{path: figure} of the figures `qcfmu plot` saves."""
+    from qcfmu import plots
+
+    drawn = {}
+    monkeypatch.setattr(plots, "save", lambda fig, path: drawn.setdefault(path, fig) and path)
+    return drawn
+
+
+def test_plot_title_and_legend_come_from_the_runs_settings(tmp_path, monkeypatch, capsys):
+    """A unilateral run's figure names its tire in the title and never says that the linear
+    tire pulls; a run whose wheel stays on the road has no lift-off entry at all."""
+    drawn = _drawn(monkeypatch)
+    runs = {
+        "flies.csv": ["--param", "tire_contact=unilateral", "--speed-kmh", "40"],
+        "stays.csv": ["--speed-kmh", "10"],
+    }
+    for name, options in runs.items():
+        csv = tmp_path / name
+        assert cli.main(["reference", *options, "--distance", "0", "--out", str(csv)]) == 0
+        assert cli.main(["plot", str(csv), "--out", str(tmp_path / f"{name}.png")]) == 0
+    capsys.readouterr()
+
+    def words(name):
+        fig = drawn[tmp_path / f"{name}.png"]
+        legend = [
+            t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()
+        ]
+        return fig.axes[0].get_title(), legend
+
+    title, legend = words("flies.csv")
+    assert title.startswith("flies.csv: exact reference") and "L = 1 m) at 40 km/h" in title
+    assert "unilateral tire" in title
+    assert "wheel off the road (in the air: unilateral tire)" in legend
+    assert not any("linear tire pulls" in t for t in legend)
+    title, legend = words("stays.csv")
+    assert "the paper's linear car" in title
+    assert not any("wheel off the road" in t for t in legend)  # it never leaves the road
