@@ -78,12 +78,14 @@ COMMANDS = {
 
 
 @pytest.mark.parametrize("command", list(COMMANDS))
-def test_link_parameters_reach_the_run(command, tmp_path):
+def test_link_parameters_reach_the_run(command, tmp_path, capsys):
     argv, settings, key, rows = COMMANDS[command]
     target = tmp_path / ("run.csv" if key is None else "out")
     links = LINKS[2:] if command == "study hardware" else LINKS  # it turns the stops on itself
     status = cli.main([*argv.split(), *links, "--out", str(target)])
     assert status == 0 or command == "seat"  # seat: the FRF is linearised, its check may fail
+    if command == "seat":
+        assert "note: its FRF side linearises the car about rest" in capsys.readouterr().err
     if key is None:  # a run's CSV: its sidecar holds the car's parameters
         car = read_sidecar(target)["car_parameters"]
         stop_force = read_csv(target)["stop_force"]

@@ -54,7 +54,11 @@ def register(subparsers):
 
 
 def _cli_seat(args) -> int:
+    from qcfmu.frequency import about_rest  # heavy: scipy
+
     params = params_from_args(args)
+    if note := about_rest(params)[1]:
+        print(f"qcfmu seat: note: its FRF side {note}", file=sys.stderr)
     spec = seat.make_spec(
         parse_classes(args.classes),
         check_speed_kmh(args.speed_kmh),
