@@ -18,6 +18,8 @@ from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
 
 from qcfmu.cosim.instance import FmuInstance
 from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE
+from qcfmu.validate import ALL_LINKS as ALL_LINKS  # re-exported: the validation's cases
+from qcfmu.validate import CROWDED_LINKS as CROWDED_LINKS
 
 #: FMI 2 status codes.
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
