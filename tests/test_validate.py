@@ -30,6 +30,7 @@ def test_hardware_case_matches_the_reference_to_1e_6_m_at_1_ms():
     assert max(r.max_error[s] for s in validate.DISPLACEMENTS) <= 1e-6
     assert set(r.switches) == {"tire", "seat_cushion", "damper", "bump_stops"}
     assert "switches: " in report.text() and report.to_dict()["cases"][0]["switches"]
+    assert " events  yes" in report.text()  # no order study across the switches
 
 
 def test_a_reference_without_the_links_fails_the_hardware_case(monkeypatch):

@@ -325,7 +325,9 @@ class ValidationReport:
         ]
         for r in self.results:
             dz = max(r.max_error[s] for s in DISPLACEMENTS)
-            order = "exact" if r.observed_order is None else f"{r.observed_order:.2f}"
+            order = f"{r.observed_order:.2f}" if r.observed_order is not None else "exact"
+            if r.observed_order is None and r.switches:
+                order = "events"  # no order study across the links' switches
             lines.append(
                 f"{r.case.name:<58} {dz:10.2e} {r.max_error['a_h']:10.2e} "
                 f"{r.metric_rel_error['rms_a_h']:11.2e} {order:>6}  "
@@ -338,7 +340,8 @@ class ValidationReport:
             lines += [f"    FAIL: {f}" for f in r.failures]
         lines.append(
             f"tolerances: displacement {TOL_DISPLACEMENT:g} m, metrics "
-            f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g}"
+            f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g} (exact: polynomial pieces; "
+            f"events: the links switch, no order study)"
         )
         if self.engine == "libcosim":
             lines += ENGINE_NOTES["libcosim"]
