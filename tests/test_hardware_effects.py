@@ -65,3 +65,40 @@ def test_readme_lists_the_csv_columns():
     readme = (ROOT / "README.md").read_text()
     listed = re.search(r"the first column is `time`, then\n`([^`]*)`", readme)
     assert listed and tuple(listed.group(1).split()) == COLUMNS
+
+
+def _out_of_contact(spec) -> dict:
+    """{length: [cases, seat_force < 0, tire lifted off]} of a study's grid, exactly."""
+    from qcfmu import metrics, reference
+
+    counts: dict = {}
+    for case in spec.cases():
+        road = case.road()
+        t = reference.output_times(road.default_stop_time, case.comm_step)
+        m = metrics.ride_metrics(reference.solve(road, t, dict(case.params)), comfort=False)
+        c = counts.setdefault(case.length, [0, 0, 0])
+        c[0] += 1
+        c[1] += m["seat_contact_lost_s"] > 0
+        c[2] += m["contact_lost_s"] > 0
+    return counts
+
+
+@pytest.mark.slow
+def test_the_seat_counts_of_the_page_are_the_default_grids():
+    """The table "Where the paper's linear seat stops being valid": the speed and damping
+    studies' default grids, the exact reference, the studies' metric window."""
+    import numpy as np
+
+    from qcfmu.studies import cases
+
+    text = PAGE.read_text()
+    speed = _out_of_contact(cases.make_spec("speed", (3.7, 2.0, 1.0), np.arange(5.0, 41.0)))
+    for L, (n, seat, tire) in speed.items():
+        assert re.search(rf"\| speed, L = {L:g} m[^|]*\| {n} \| {seat}\b[^|]*\| {tire} \|", text)
+    total = [sum(c[i] for c in speed.values()) for i in range(3)]
+    assert f"| speed, all | {total[0]} | {total[1]} | {total[2]} |" in text
+    damping = cases.make_spec(
+        "damping", (1.0,), (10.0,), (2500.0, 10000.0, 20000.0), np.arange(500.0, 3001.0, 50.0)
+    )
+    ((n, seat, tire),) = _out_of_contact(damping).values()
+    assert re.search(rf"\| damping, L = 1 m[^|]*\| {n} \| {seat} \(least[^|]*\| {tire} \|", text)
