@@ -1,9 +1,11 @@
-"""Command line of the studies: ``qcfmu study speed|damping|roughness|control`` and ``qcfmu paper``.
+"""Command line of the studies: ``qcfmu study speed|damping|roughness|control|hardware`` and
+``qcfmu paper``.
 
 ``study speed`` writes ``speed.csv`` and figs. 6-8, ``study damping`` writes
 ``damping.csv`` and figs. 9-11, ``study roughness`` writes ``roughness.csv``,
 its summary, figure and markdown section into ``--out``; the bump studies
-print the findings their data decide.  ``paper`` runs the speed and damping
+print the findings their data decide; ``study hardware`` reruns the speed study with a
+bilinear damper and bump stops and writes ``hardware.md`` (:mod:`qcfmu.studies.hardware`).  ``paper`` runs the speed and damping
 studies, the ISO 8608 roughness study (into ``roughness/``), the control
 study and the validation on one pool of workers and writes ``report.md``
 (:mod:`qcfmu.studies.paper`).  Every study is resumable: rows already in
@@ -20,6 +22,7 @@ import sys
 
 from qcfmu.cli.options import (
     add_comm_step_option,
+    add_exposure_option,
     add_fmu_options,
     add_grid_option,
     add_out_option,
@@ -30,6 +33,7 @@ from qcfmu.cli.options import (
     car_params_from_args,
     comm_step_from_args,
     controller_from_args,
+    exposure_from_args,
     fmus_from_args,
     params_from_args,
     road_options_from_args,
@@ -38,7 +42,7 @@ from qcfmu.cli.options import (
 from qcfmu.comfort import check_sample_interval, max_sample_interval
 from qcfmu.core.parameters import car_spec, road_spec
 from qcfmu.studies import cases as studies
-from qcfmu.studies import control, roughness
+from qcfmu.studies import control, findings, hardware, roughness
 from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
 
 SPEED_DEFAULTS = {"speeds": "5:40:1", "lengths": "3.7,2,1"}
@@ -47,6 +51,8 @@ DAMPING_DEFAULTS = {
     "stiffnesses": "2500,10000,20000",
     "speed_kmh": 10.0,
     "length": 1.0,
+    "other_lengths": "3.7,2",
+    "other_dampings": studies.OTHER_DAMPINGS_GRID,
 }
 ROUGHNESS_DEFAULTS = {"speeds": "20:100:10", "classes": "A-E", "seeds": "0,1,2"}
 
@@ -56,10 +62,15 @@ _OTHER_ROAD = ("road", "profile_file", "interpolation", "ramp")
 
 
 def _common(
-    p: argparse.ArgumentParser, out_default: str, bump: bool = True, other_road: bool = True
+    p: argparse.ArgumentParser,
+    out_default: str,
+    bump: bool = True,
+    tire_models: bool = True,
+    other_road: bool = True,
 ) -> None:
     """The options every study subcommand shares (and the bump's, with ``bump``; with
-    ``other_road`` too the road options that put another road in its place)."""
+    ``tire_models`` too, the bump studies' rerun with the unilateral tire; with ``other_road``
+    the road options that put another road in the bump's place)."""
     add_out_option(p, out_default)
     add_running_options(p)
     b = p.add_argument_group("bump and car" if bump else "car")
@@ -74,7 +85,7 @@ def _common(
         max_sample_interval(),
         "the comfort columns need >= 500 Hz",
     )
-    if bump:
+    if bump and tire_models:
         b.add_argument(
             "--tire-contact",
             choices=("linear", "unilateral"),
@@ -114,7 +125,12 @@ def _damping_grid(p, prefix=""):
     )
     for name, meta, what in (
         ("speed_kmh", "KMH", "speed of the damping study [km/h] (default 10)"),
-        ("length", "M", "bump length of the damping study [m] (default 1, the city bump)"),
+        (
+            "length",
+            "M",
+            "bump length of the damping study's figures and full --dampings grid [m] "
+            "(default 1, the city bump)",
+        ),
     ):
         g.add_argument(
             f"--{prefix}{name.replace('_', '-')}",
@@ -124,6 +140,23 @@ def _damping_grid(p, prefix=""):
             metavar=meta,
             help=what,
         )
+    g.add_argument(
+        f"--{prefix}other-lengths",
+        dest="damping_other_lengths",
+        default=d["other_lengths"],
+        metavar="GRID",
+        help="further bump lengths [m] the findings are decided on (the paper does not "
+        f"say which bump its damping study used; default {d['other_lengths']}, the speed "
+        "study's other bumps; none: only the one length)",
+    )
+    add_grid_option(
+        g,
+        "--other-dampings",
+        d["other_dampings"],
+        "C_s grid [N.s/m] on the other lengths: coarser than --dampings, since they "
+        "decide the findings only",
+        _range(car_spec, "C_s"),
+    )
 
 
 def _roughness_grid(p, prefix=""):
@@ -135,6 +168,7 @@ def _roughness_grid(p, prefix=""):
         add_grid_option(g, "--seeds", d["seeds"], "random-phase seeds", _range(road_spec, "seed"))
     add_record_options(g, roughness.DEFAULT_DURATION, roughness.DEFAULT_WARMUP)
     add_road_options(g, ("waves", "n_max"), defaults=False)
+    add_exposure_option(g)
 
 
 def register(subparsers) -> None:
@@ -162,7 +196,9 @@ def register(subparsers) -> None:
         "damping",
         help="figs. 9-11: C_s x K_s",
         description="Ride comfort, road holding and head displacement against "
-        "suspension damping, one curve per spring stiffness (figs. 9-11).",
+        "suspension damping, one curve per spring stiffness (figs. 9-11, on the --length "
+        "bump), and the paper's findings 4-8 decided on each bump length (--length and "
+        "--other-lengths).",
     )
     _damping_grid(p)
     _common(p, "results/study")
@@ -177,17 +213,45 @@ def register(subparsers) -> None:
     _common(p, "results/roughness", bump=False)
     p.set_defaults(func=_cmd_roughness)
     register_control(kinds)
+    p = kinds.add_parser(
+        "hardware",
+        help="figs. 6-8 again with a bilinear damper and bump stops: how much each of the "
+        "paper's findings changes",
+        description="Rerun the paper's speed study (figs. 6-8) with the real suspension "
+        "hardware of docs/hardware.md: a bilinear (asymmetric, digressive) damper and bump "
+        "and rebound stops. Both runs, the car as given into OUT/ and the hardware into "
+        "OUT/hardware/, go through the FMUs with every case checked against the exact "
+        "reference, in parallel and resumable. OUT/hardware.md states how much each of the "
+        "paper's findings changes (the verdicts on both cars side by side, with the numbers "
+        "that decide them) and how much the headline metrics change; "
+        "OUT/hardware/fig06-08.png draw the hardware with the car as given dashed. --param "
+        "sets a fixed car parameter of both runs (the links' too, e.g. --param "
+        "K_stop=300000); damper and bump_stops are the study's own. A hardware case costs "
+        "about 15 times a case of the paper's car (its exact reference locates every "
+        "switch of the links; docs/studies.md gives the time).",
+    )
+    _speed_grid(p)
+    _common(p, "results/hardware", tire_models=False)
+    p.set_defaults(func=_cmd_hardware)
     p = subparsers.add_parser(
         "paper",
         help="the studies, the validation and report.md",
         description="Reproduce the paper's figs. 6-11 through the FMUs, "
         "validate the co-simulation against the exact reference, test the "
-        "paper's five findings on the data, run the ISO 8608 roughness "
+        f"paper's {len(findings.FINDINGS)} findings on the data (those of the damping "
+        "study on each of its bump lengths), run the ISO 8608 roughness "
         "study and write report.md.",
         formatter_class=fmt,
     )
     _speed_grid(p)
     _damping_grid(p, prefix="damping-")
+    p.add_argument(
+        "--hardware",
+        action="store_true",
+        help="also rerun the speed study with a bilinear damper and bump stops and add "
+        "`qcfmu study hardware`'s section to the report (off by default: it adds as many "
+        "cases as the speed study, each about 15 times as costly)",
+    )
     p.add_argument(
         "--validation",
         choices=("full", "quick", "none"),
@@ -199,15 +263,20 @@ def register(subparsers) -> None:
         choices=("quick", "full", "none"),
         default="quick",
         help="ISO 8608 random-road study in the report (the study the paper did not "
-        "do): quick = classes A-E at 30, 60, 90 km/h, seeds 0 and 1; full = "
+        f"do): quick = classes {roughness.DEFAULT_CLASSES[0]}-{roughness.DEFAULT_CLASSES[-1]} "
+        f"at {', '.join(f'{v:g}' for v in roughness.QUICK['speeds_kmh'])} km/h, seeds "
+        f"{', '.join(str(x) for x in roughness.QUICK['seeds'])}; full = "
         "`qcfmu study roughness` defaults (default quick)",
     )
+    add_exposure_option(p)
     p.add_argument(
         "--control",
         choices=("quick", "full", "none"),
         default="quick",
         help="passive against controlled suspensions (SuspensionController.fmu) in the "
-        "report: quick = one seed, 5 passive dampings, 5 s of random road; full "
+        f"report: quick = {len(control.QUICK['seeds'])} seed(s), "
+        f"{len(control.QUICK['dampings'])} passive dampings, {control.QUICK['duration']:g} s of "
+        "random road, and the report says a quick grid decided it; full "
         "= `qcfmu study control` defaults (default quick)",
     )
     p.add_argument(
@@ -258,18 +327,31 @@ def specs_from_args(args, which, tire_contact: str | None = None) -> list:
             if "speed" in which
             else params
         )
+        length = road_spec("length").check(args.damping_length)
         specs.append(
             studies.make_spec(
                 "damping",
-                (args.damping_length,),
+                (length, *(L for L in _other_lengths(args) if L != length)),
                 (args.damping_speed_kmh,),
                 parse_grid(args.stiffnesses, "--stiffnesses", car_spec("K_s").check),
                 parse_grid(args.dampings, "--dampings", car_spec("C_s").check),
                 params=dparams,
+                other_dampings=parse_grid(
+                    args.other_dampings, "--other-dampings", car_spec("C_s").check
+                ),
                 **common,
             )
         )
     return specs
+
+
+def _other_lengths(args) -> tuple:
+    """The damping study's further bump lengths [m] ('none': none)."""
+    text = args.damping_other_lengths
+    if str(text).strip().lower() == "none":
+        return ()
+    option = "--damping-other-lengths" if args.command == "paper" else "--other-lengths"
+    return parse_grid(text, option, road_spec("length").check)
 
 
 def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
@@ -293,6 +375,7 @@ def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
         road_fmu=fmus["road"],
         road_options=road_options_from_args(args, ("waves", "n_max")),
         folder=folder,
+        exposure_hours=exposure_from_args(args),
         **kw,
     )
 
@@ -313,6 +396,13 @@ def _cmd_study(args) -> int:
     tire_models = args.tire_contact == "unilateral"
     specs = specs_from_args(args, (args.study,), "linear" if tire_models else None)
     res = studies.run_study(specs, args.out, tire_models, **running_from_args(args))
+    _print(res.lines() + [f"wrote {f}" for f in res.files] + [_timing(res.summary)])
+    return 0 if res.summary.ok else 1
+
+
+def _cmd_hardware(args) -> int:
+    (spec,) = specs_from_args(args, ("speed",))
+    res = hardware.run_hardware(spec, args.out, **running_from_args(args))
     _print(res.lines() + [f"wrote {f}" for f in res.files] + [_timing(res.summary)])
     return 0 if res.summary.ok else 1
 
@@ -375,7 +465,8 @@ def _cmd_control(args) -> int:
         controller=controller_from_args(args),
     )
     res = control.run(args.out, grid, **running_from_args(args))
-    _print([res["finding"], f"wrote {res['csv']}", *(f"wrote {f}" for f in res["figures"])])
+    note = [res["grid_note"]] if res["grid_note"] else []
+    _print([*note, res["finding"], f"wrote {res['csv']}", *(f"wrote {f}" for f in res["figures"])])
     print(
         f"{res['computed']} runs computed, {res['reused']} reused, {res['failed']} failed "
         f"in {res['wall_s']:.1f} s"
@@ -404,6 +495,7 @@ def _cmd_paper(args) -> int:
         "qcfmu " + " ".join(shlex.quote(a) for a in sys.argv[1:])
         if sys.argv[1:2] == ["paper"]
         else "qcfmu paper",
+        args.hardware,
     )
     res = run_paper(paper, args.out, **running_from_args(args))
     _print(res.lines)
