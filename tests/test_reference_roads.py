@@ -8,6 +8,9 @@ exact; on the cubic spline and the arc its error grows as h^3 times the road's j
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -16,6 +19,7 @@ from qcfmu import reference
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.master import simulate
 
+ROADS_MD = Path(__file__).resolve().parents[1] / "docs" / "roads.md"
 SIGNALS = ("z_h", "z_b", "z_s", "z_u", "z_y", "tire_deflection")
 
 
@@ -104,6 +108,12 @@ def test_validate_has_the_measured_profile_the_hump_and_the_table(tmp_path):
     assert [c.road.interpolation for c in cases] == ["linear", "cubic"]
     report = validate.run_validation(cases=cases, quick=True, progress=False, cases_closed=False)
     assert report.passed, report.text()
+    # docs/roads.md quotes these errors at 1 ms
+    quoted = re.search(r"linear profile ([\d.e-]+) m, cubic ([\d.e-]+) m", ROADS_MD.read_text())
+    for res, said in zip(report.results, map(float, quoted.groups())):
+        err = max(res.max_error[s] for s in validate.DISPLACEMENTS)
+        assert err < said * 3, (res.case.name, err, said)
+    assert err > said / 2  # the last, cubic: the hold's h^3 term (the linear one is rounding)
     names = [c.name for c in validate.default_cases()]
     assert any(n.startswith("round-top hump") for n in names)
     assert any(n.startswith("speed table") for n in names)

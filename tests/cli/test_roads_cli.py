@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from helpers import assert_cli_error
+from qcfmu.core.road import RoadSpec
 from qcfmu.results import read_csv
 
 ROADS_MD = Path(__file__).resolve().parents[2] / "docs" / "roads.md"
@@ -85,3 +86,32 @@ def test_a_bad_profile_file_is_one_line_naming_file_and_line(tmp_path):
         *("reference", "--road", "bump", "--profile", str(bad), "--out", out),
         needle="applies to the measured profile",
     )
+
+
+README = ROADS_MD.parents[1] / "README.md"
+
+
+def test_the_readme_drives_the_car_over_a_measured_road_as_it_says(measured_csv, tmp_path):
+    """README's "Your measured road": its command runs on a profile CSV, the road-fmu line
+    builds the FMU, and the obstacles' dimensions it quotes are RoadSpec's."""
+    text = README.read_text()
+    part = text[text.index("**Your measured road**") :]
+    part = part[: part.index("\n\n", part.index("Standard obstacles"))]
+    (command,) = re.search(r"```bash\n(.*?)\n```", part, re.S).group(1).splitlines()
+    words = shlex.split(command)
+    assert words[:2] == ["qcfmu", "simulate"] and "my_road.csv" in words
+    (tmp_path / "my_road.csv").write_bytes(measured_csv.read_bytes())
+    done = subprocess.run([*QCFMU, *words[1:]], cwd=tmp_path, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    run = read_csv(tmp_path / words[words.index("--out") + 1])
+    assert np.max(np.abs(run["z_y"])) > 1e-3  # the wheel met the road
+    build = shlex.split(re.search(r"`(qcfmu road-fmu [^`]+)`", part).group(1))
+    done = subprocess.run([*QCFMU, *build[1:]], cwd=tmp_path, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / build[build.index("--out") + 1]).is_file()
+    hump = re.search(r"`--road hump` \(round-top, ([\d.]+) m x ([\d.]+) mm\)", part)
+    assert hump, part
+    spec = RoadSpec(profile="hump")
+    assert (float(hump[1]), float(hump[2]) / 1000) == (spec.length, spec.height)
+    for name in ("table", "cushion"):
+        assert f"`--road {name}`" in part and RoadSpec(profile=name).height == spec.height
