@@ -15,7 +15,7 @@ from __future__ import annotations
 import signal
 
 import numpy as np
-from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2ValueReference
+from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
 
 from qcfmu.cosim.instance import FmuInstance
 from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE
@@ -150,6 +150,10 @@ class RawFmu:
         refs, n = self.refs(name)
         return self.call("fmi2SetInteger", refs, n, (fmi2Integer * 1)(value))
 
+    def set_string(self, name, value: str):
+        refs, n = self.refs(name)
+        return self.call("fmi2SetString", refs, n, (fmi2String * 1)(value.encode()))
+
     def get_real(self, *names):
         refs, n = self.refs(*names)
         out = (fmi2Real * n)()
@@ -164,7 +168,10 @@ class RawFmu:
         """Reset, set values (Real unless int), set up, enter and exit initialisation."""
         assert self.call("fmi2Reset") == OK
         for name, value in values.items():
-            st = (self.set_integer if isinstance(value, int) else self.set_real)(name, value)
+            if isinstance(value, str):
+                st = self.set_string(name, value)
+            else:
+                st = (self.set_integer if isinstance(value, int) else self.set_real)(name, value)
             assert st == OK, self.log
         assert self.setup(start) == OK, self.log
         assert self.call("fmi2EnterInitializationMode") == OK, self.log

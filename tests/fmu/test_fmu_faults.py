@@ -197,6 +197,22 @@ def test_trapezoid_ramp_longer_than_half_the_length(road):
     assert_road_recovers(road)
 
 
+def test_a_bad_profile_file_is_logged_with_its_line_and_refused(road, tmp_path):
+    """A host that sets profile_file gets the reader's line, never a crash."""
+    bad = tmp_path / "road.csv"
+    bad.write_text("distance,elevation\n0,0\n1,0.1\n1,0.2\n")
+    for name, needle in (
+        ("road.csv", f"profile file {bad}: line 4: distance 1.0 m repeats"),
+        ("missing.csv", "missing.csv: cannot be read"),
+        ("", "needs profile_file: this FMU carries no profile of its own"),
+    ):
+        path = str(tmp_path / name) if name else ""
+        assert road.init(profile=7, profile_file=path) == OK
+        assert needle in road.log, road.log
+        assert_refused(road, needle)
+    assert_road_recovers(road)
+
+
 def test_road_parameter_changed_after_initialisation(road):
     assert road.init() == OK
     assert road.set_real("speed", 5.0) == OK
