@@ -141,6 +141,8 @@ def test_the_studies_and_the_optimisers_load_case_take_the_same_profile(measured
     )
     (case,) = spec.cases()
     assert case.road() == road
+    two = studies.make_spec("speed", (1.0, 2.0), (30.0,), road_options=dict(spec.road_options))
+    assert [c.length for c in two.cases()] == [road.length]  # one length: the samples'
     assert spec.settings()["road_options"]["profile_sha256"] == road.profile_sha256
     row = studies.evaluate_case(case)
     res = simulate(road)

@@ -7,6 +7,7 @@ every sample a breakpoint; the hump a circular arc; the table and the cushion ra
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -86,6 +87,17 @@ def test_scalar_lookups_from_any_direction_agree_with_the_vectorised_ones(measur
     assert [road.piece_index(float(x)) for x in t] == (
         np.searchsorted(road.starts, t + 1e-9, side="right") - 1
     ).tolist()
+
+
+def test_a_height_or_length_for_the_measured_profile_is_refused_not_ignored(measured_csv, samples):
+    x, _ = samples
+    s = spec(measured_csv)
+    assert s.length == pytest.approx(x[-1] - x[0], rel=1e-15)
+    assert replace(s, speed=3.0).length == s.length  # its own length is no conflict
+    with pytest.raises(ParameterError, match=r"length = 3.0 m does not apply to the measured"):
+        replace(s, length=3.0)
+    with pytest.raises(ParameterError, match=rf"height = 0.2 m does not apply .* {measured_csv}"):
+        replace(s, height=0.2)
 
 
 def test_the_fmu_parameters_carry_the_file_and_the_interpolation(measured_csv):

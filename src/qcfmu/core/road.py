@@ -165,7 +165,7 @@ class RoadSpec:
         gradient = dims.get("gradient")
         if self.ramp is None and gradient is not None and self.height > 0:
             object.__setattr__(self, "ramp", self.height / gradient)
-        if self.length is None:
+        if self.length is None and self.profile != "profile":  # the profile's: its samples'
             if "plateau" in dims and self.ramp is not None:
                 length = dims["plateau"] + 2.0 * float(self.ramp)
             else:
@@ -196,7 +196,18 @@ class RoadSpec:
         samples = self.samples()
         object.__setattr__(self, "profile_file", samples.path)
         object.__setattr__(self, "profile_sha256", samples.sha256)
-        object.__setattr__(self, "length", max(samples.extent, 5e-324))
+        extent = max(samples.extent, 5e-324)
+        if self.length is not None and abs(self.length - extent) > 1e-12 * extent:
+            raise ParameterError(
+                f"length = {self.length!r} m does not apply to the measured profile: its "
+                f"length is its samples' extent, {extent:g} m in {samples.path}"
+            )
+        if self.height != road_spec("height").default:
+            raise ParameterError(
+                f"height = {self.height!r} m does not apply to the measured profile: its "
+                f"heights are the elevations in {samples.path}"
+            )
+        object.__setattr__(self, "length", extent)
 
     def samples(self) -> MeasuredProfile:
         """The measured profile's samples (read once per file; ProfileFileError if bad)."""

@@ -66,7 +66,7 @@ class RoadProfile(Slave):
             spec = RoadSpec(
                 profile=profile,
                 height=p["height"],
-                length=p["length"],
+                length=None if profile == "profile" else p["length"],  # its samples' extent
                 speed=p["speed"],
                 distance=p["distance"],
                 ramp=p["ramp"],

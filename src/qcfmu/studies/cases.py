@@ -288,7 +288,9 @@ def make_spec(
     """A checked StudySpec; for ``speed`` K_s/C_s default to ``params`` (the model defaults).
 
     ``road_options``: RoadSpec fields in place of the bump's (e.g. ``profile="profile",
-    profile_file=...`` or ``profile="hump"``); checked on the first case.
+    profile_file=...`` or ``profile="hump"``); checked on the first case.  A measured
+    profile has one length, its samples' extent, in place of ``lengths``; the obstacles
+    take ``lengths`` and ``height`` as the bump does.
     ``other_dampings``: the damping study's C_s grid on every length but the first (empty:
     the same grid on every length).
     """
@@ -309,6 +311,8 @@ def make_spec(
         dampings = (p["C_s"],)
     comm_step = check_comm_step(comm_step)
     check_sample_interval(comm_step)  # the aw_h/vdv_h columns: a weighted a_h
+    if dict(road_options or {}).get("profile") == "profile":  # one length: the samples'
+        lengths = (RoadSpec(**{"height": height, **dict(road_options or {})}).length,)
     spec = StudySpec(
         name,
         tuple(road_spec("length").check(x) for x in lengths),
