@@ -9,18 +9,21 @@ These names are a contract with users; keep them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..core.parameters import (
     CAR_OPTIONS,
     CAR_PARAMETERS,
     CONTROLLER_PARAMETERS,
     DEFAULT_STEP,
+    INTERPOLATIONS,
     ISO8608_PARAMETERS,
     LAWS,
     LINK_PARAMETERS,
+    PROFILE_PARAMETERS,
     PROFILES,
     ROAD_PARAMETERS,
+    SETTLE_TIME,
     unknown_name_message,
 )
 from ..core.road import RoadSpec
@@ -30,7 +33,7 @@ from ..core.road import RoadSpec
 class Var:
     """One FMU scalar variable.
 
-    ``kind``: 'Real' or 'Integer'.  ``depends`` (outputs): names of inputs it
+    ``kind``: 'Real', 'Integer' or 'String'.  ``depends`` (outputs): names of inputs it
     depends on directly (feedthrough); ``init_depends``: names it depends on at
     initialisation (None = not an InitialUnknown, i.e. initial="exact" or not an output).
     """
@@ -41,7 +44,7 @@ class Var:
     variability: str
     description: str
     unit: str | None = None
-    start: float | int | None = None
+    start: float | int | str | None = None
     initial: str | None = None
     min: float | None = None
     max: float | None = None
@@ -232,7 +235,23 @@ QUARTER_CAR: tuple[Var, ...] = (
 
 _ROAD_DEFAULT = RoadSpec()
 _PROFILE_DOC = ", ".join(f"{i + 1}={n}" for i, n in enumerate(PROFILES))
-_ROAD_PARAM_NAMES = ("profile", *(p.name for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)))
+_ROAD_PARAM_NAMES = (
+    "profile",
+    *(p.name for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS, *PROFILE_PARAMETERS)),
+    "profile_file",
+)
+#: The road FMU's String parameter: the measured profile's file (RoadSpec.profile_file).
+PROFILE_FILE = Var(
+    "profile_file",
+    "String",
+    "parameter",
+    "fixed",
+    "measured profile (profile = 7): path of its CSV (distance,elevation) or OpenCRG file, "
+    "absolute or relative to the host's working directory; empty: the profile this FMU "
+    "carries in its resources (an FMU made by qcfmu road-fmu)",
+    None,
+    "",
+)
 
 ROAD_PROFILE: tuple[Var, ...] = (
     Var(
@@ -291,6 +310,9 @@ ROAD_PROFILE: tuple[Var, ...] = (
     ),
     # Added with the iso8608 profile, after the outputs: earlier value references stay.
     *(_param_var(p) for p in ISO8608_PARAMETERS),
+    # Added with the measured profile, after those.
+    *(_param_var(p) for p in PROFILE_PARAMETERS),
+    PROFILE_FILE,
 )
 
 _STATE_DOC = {"z": "displacement from static equilibrium, positive up", "v": "velocity"}
@@ -399,8 +421,8 @@ QUARTER_CAR_INFO = FmuInfo(
 ROAD_PROFILE_INFO = FmuInfo(
     "RoadProfile",
     "Road height under a wheel moving at constant speed over a bump, step, pothole, trapezoid, "
-    "ISO 8608 random road or sine, with its first two time derivatives and the time of the next "
-    "breakpoint",
+    "ISO 8608 random road, sine, measured profile (CSV or OpenCRG), round-top hump, speed table "
+    "or speed cushion, with its first two time derivatives and the time of the next breakpoint",
     ROAD_PROFILE,
     _ROAD_DEFAULT.default_stop_time,
 )
@@ -423,3 +445,40 @@ def value_reference(variables: tuple[Var, ...], name: str) -> int:
         if v.name == name:
             return i
     raise KeyError(unknown_name_message("FMU variable", name, (v.name for v in variables)))
+
+
+#: A road FMU made by ``qcfmu road-fmu`` (qcfmu.fmu.build.build_road_fmu) carries its
+#: profile as resources/<MEASURED_FILE>.<csv|crg> and what it was made from as
+#: resources/<MEASURED_META> (JSON: identifier, source, sha256, interpolation, extent).
+MEASURED_FILE = "profile"
+MEASURED_META = "measured_road.json"
+
+
+def measured_road_info(meta: dict) -> FmuInfo:
+    """The interface of a road FMU that carries a measured profile: RoadProfile.fmu's
+    variables (same names, value references, types), with the measured profile as the
+    default (``profile`` = 7, the file's ``interpolation``), the model description naming
+    the source file and its sha256."""
+    source = f"{meta['source']} (sha256 {meta['sha256']})"
+    starts = {
+        "profile": PROFILES.index("profile") + 1,
+        "interpolation": 1 + INTERPOLATIONS.index(meta["interpolation"]),
+    }
+    variables = []
+    for v in ROAD_PROFILE:
+        if v.name in starts:
+            v = replace(v, start=starts[v.name])
+        elif v.name == "profile_file":
+            v = replace(v, description=f"{v.description}: here {source}")
+        variables.append(v)
+    spec = RoadSpec()
+    stop = spec.t_enter + float(meta["extent"]) / spec.speed + SETTLE_TIME
+    return FmuInfo(
+        str(meta["identifier"]),
+        f"Road height under a wheel moving at constant speed over the measured profile "
+        f"{source}, {meta['interpolation']} between its samples (docs/roads.md), or over any "
+        f"profile of RoadProfile.fmu (the same interface), with its first two time derivatives "
+        f"and the time of the next breakpoint",
+        tuple(variables),
+        stop,
+    )
