@@ -282,7 +282,7 @@ def ride_metrics(
         "max_abs_suspension_travel": _max_abs(result["suspension_travel"][m]),
         "max_touchdown_velocity": float(max(landing[m].max(), 0.0)) if landing is not None else 0.0,
         "rms_z_y": rms(t, result["z_y"][m]),
-        "rms_wheel_load_variation": rms(t, s["tire_force"] / _wheel_load(params) - 1.0),
+        "rms_wheel_load_variation": rms(t, s["tire_force"] / static_wheel_load(params) - 1.0),
         **_actuator(result, m, params),
     }
     if comfort:
@@ -292,7 +292,7 @@ def ride_metrics(
     return out
 
 
-def _wheel_load(params: Mapping) -> float:
+def static_wheel_load(params: Mapping) -> float:
     """The static wheel load (M_h + M_b + M_s + M_u) g = K_t delta_st [N] (NaN if unknown)."""
     if "K_t" not in params:
         return math.nan

@@ -34,7 +34,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from qcfmu.core.parameters import UNILATERAL, static_tire_deflection
-from qcfmu.metrics import METRICS
+from qcfmu.metrics import METRICS, static_wheel_load
 from qcfmu.plots import save, style
 from qcfmu.studies.optimize import (
     DESIGN_FIGURES,
@@ -309,6 +309,7 @@ def knee_lines(res: OptimizationResult) -> list[str]:
     """The knee design as an engineer reads it: body mode, static deflection, and per
     load case suspension travel, wheel-load variation, wheel off the road."""
     s, k = res.setup, res.knee
+    knee_x = [k[n] for n in s.names]
     lines = [
         f"Knee design: **{_design_text(k, s.names)}**; "
         + ", ".join(f"`{o}` = {_value(k[o], o)}" for o in s.objectives)
@@ -318,7 +319,7 @@ def knee_lines(res: OptimizationResult) -> list[str]:
         f"{k['static_deflection'] * 1e3:.1f} mm",
     ]
     for c in s.cases:
-        load = k[f"min_tire_force[{c.name}]"] / _wheel_load(s, k)
+        load = k[f"min_tire_force[{c.name}]"] / static_wheel_load(s.design(knee_x))
         lost = k[f"contact_lost_s[{c.name}]"]
         lines.append(
             f"- `{c.name}`: max suspension travel "
@@ -329,12 +330,6 @@ def knee_lines(res: OptimizationResult) -> list[str]:
             + (f", the wheel off the road for {lost * 1e3:.1f} ms" if lost > 0 else "")
         )
     return lines + [""]
-
-
-def _wheel_load(setup: Setup, row: Mapping) -> float:
-    """The design's static wheel load [N]: K_t delta_st."""
-    p = setup.design([row[n] for n in setup.names])
-    return p["K_t"] * static_tire_deflection(p)
 
 
 def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25) -> list[str]:
