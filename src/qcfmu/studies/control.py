@@ -65,6 +65,8 @@ CONTROLLED = tuple(law for law in LAWS if law != "passive")
 _BODIES = {"h": "head", "b": "lower body", "s": "sprung mass", "u": "wheel"}
 DEFAULT_DAMPINGS = (250.0, 500.0, 750.0, 1000.0, 1250.0, 1649.03, 2000.0, 2500.0, 3000.0, 4000.0)
 QUICK_DAMPINGS = (500.0, 1000.0, 1649.03, 2500.0, 4000.0)
+#: The quick grid of ``qcfmu paper --control quick`` (keyword arguments of :func:`cases`).
+QUICK = {"seeds": (0,), "dampings": QUICK_DAMPINGS, "duration": 5.0}
 DEFAULT_SEEDS = (0, 1, 2)
 DEFAULT_DURATION = 10.0
 DEFAULT_WARMUP = 2.0
@@ -246,15 +248,42 @@ def run_on(engine: Engine, grid: Sequence[ControlCase], folder: str = "") -> dic
 def paper_grid(size: str, comm_step: float = DEFAULT_STEP) -> list[ControlCase]:
     """The grid of ``qcfmu paper --control quick|full`` (quick: one seed, 5 passive
     dampings, 5 s of random road; full: the study's defaults)."""
-    kw = {} if size == "full" else {"seeds": (0,), "dampings": QUICK_DAMPINGS, "duration": 5.0}
+    kw = {} if size == "full" else QUICK
     return cases(comm_step=comm_step, **kw)
+
+
+def grid_note(grid: Sequence[ControlCase]) -> str:
+    """'' if ``grid`` holds the full study's seeds, passive dampings and random-road
+    duration (the defaults of :func:`cases`); else a sentence saying that a smaller grid
+    decided the finding, and how it is smaller."""
+    rough = [c for c in grid if c.road not in (1, 2)]
+    seeds = sorted({c.seed for c in rough})
+    dampings = sorted({c.C_s for c in grid if c.law == 1})
+    duration = min((c.duration for c in rough), default=DEFAULT_DURATION)
+    smaller = []
+    if rough and len(seeds) < len(DEFAULT_SEEDS):
+        smaller.append(f"{len(seeds)} seed(s) instead of {len(DEFAULT_SEEDS)}")
+    if rough and duration < DEFAULT_DURATION:
+        smaller.append(f"{duration:g} s of random road instead of {DEFAULT_DURATION:g} s")
+    if len(dampings) < len(DEFAULT_DAMPINGS):
+        smaller.append(
+            f"{len(dampings)} passive dampings instead of {len(DEFAULT_DAMPINGS)} (the best "
+            f"passive damper of a coarser sweep is easier to beat)"
+        )
+    if not smaller:
+        return ""
+    return (
+        f"**A quick grid decided this**: {', '.join(smaller)}.  The full study "
+        f"(`qcfmu study control`, or `qcfmu paper --control full`) decides on more data and "
+        f"may differ, above all where a law wins by a few per cent."
+    )
 
 
 def finish(spec: ControlSpec, summary, out: Path) -> dict:
     """Figures and finding of a finished run of ``spec`` (rows in ``out/<folder>``).
 
-    Returns {"rows", "csv", "figures", "finding" (text), "computed", "reused", "failed",
-    "wall_s"}.
+    Returns {"rows", "csv", "figures", "finding" (text), "grid_note" (:func:`grid_note`),
+    "computed", "reused", "failed", "wall_s"}.
     """
     name = study_id(spec)
     rows = summary.rows(spec)
@@ -268,6 +297,7 @@ def finish(spec: ControlSpec, summary, out: Path) -> dict:
         "csv": str(summary.stores[name].path),
         "figures": [str(f) for f in figures],
         "finding": finding(rows),
+        "grid_note": grid_note(spec.grid),
         "computed": summary.computed[name],
         "reused": summary.reused[name],
         "failed": summary.failed[name],
@@ -524,6 +554,7 @@ def markdown(result: dict, out: Path) -> str:
         "",
         "### Finding",
         "",
+        *([result["grid_note"], ""] if result.get("grid_note") else []),
         result["finding"],
         "",
         "### Per law (means over the seeds)",
