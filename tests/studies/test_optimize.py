@@ -170,6 +170,23 @@ def test_figure_axes_are_the_metrics_meanings_with_units():
     assert axis_label("f_body").replace("\n", " ").endswith("[Hz]")
 
 
+def test_pareto_figure_axes_are_words_with_units(tmp_path, monkeypatch):
+    """pareto.png: every axis says what it shows and its unit, no raw metric name."""
+    from qcfmu.studies import optimize_report as report
+
+    res = opt.optimize(_small(generations=1), tmp_path / "o", workers=1, progress=False)
+    figures = []
+    monkeypatch.setattr(report, "save", lambda fig, path: figures.append(fig) or path)
+    report.pareto_figure(res, tmp_path / "pareto.png")
+    labels = {ax.get_xlabel().replace("\n", " ") for ax in figures[0].axes} | {
+        ax.get_ylabel().replace("\n", " ") for ax in figures[0].axes
+    }
+    labels.discard("evaluation")
+    assert labels == {report.axis_label(o).replace("\n", " ") for o in opt.DEFAULT_OBJECTIVES}
+    assert all(label.endswith(("[m/s²]", "[m]", "[-]")) for label in labels), labels
+    assert not any(o in label for o in opt.DEFAULT_OBJECTIVES for label in labels)
+
+
 # --------------------------------------------------------------- the front
 
 
@@ -294,7 +311,8 @@ def test_the_default_problem_through_the_fmus_meets_its_constraints(tmp_path, ca
     for r in front:
         car = {n: r[n] for n in ("K_s", "C_s", "K_c", "C_c")}
         assert body_frequency(car) >= 1.0 and r["f_body"] == body_frequency(car)
-        assert static_deflection(car) <= 0.25 and r["g:f_body>=1"] <= 0
+        assert static_deflection(car) <= 0.25 and r["static_deflection"] == static_deflection(car)
+        assert r["g:f_body>=1"] <= 0 and r["g:static_deflection<=0.25"] <= 0
     assert all(r["max_rel_gap"] < 1e-5 for r in front)  # FMUs against the reference
     assert not any(r["check_error"] for r in front)  # every design could be checked
     _, rows, _ = read_rows(out / "evaluations.csv")
@@ -303,7 +321,16 @@ def test_the_default_problem_through_the_fmus_meets_its_constraints(tmp_path, ca
     assert paper["feasible"] == 0 and paper["g:f_body>=1"] > 0  # the paper's spring: 0.45 Hz
     text = (out / "report.md").read_text()
     assert "Knee point" in text and "paper: K_s = 2500" in text
-    assert "body mode (undamped car)" in text and "wheel-load variation" in text
+    # the knee design as an engineer reads it: its own figures, per load case
+    (knee,) = [r for r in front if r["knee"]]
+    (knee_row,) = [r for r in rows if r["eval"] == knee["eval"]]
+    assert f"body mode (undamped car): {knee['f_body']:.3f} Hz" in text
+    assert f"static suspension deflection {knee['static_deflection'] * 1e3:.1f} mm" in text
+    for case in ("bump_10kmh", "iso8608_C_60kmh"):
+        travel = knee_row[f"max_abs_suspension_travel[{case}]"]
+        load = knee_row[f"rms_wheel_load_variation[{case}]"]
+        assert f"- `{case}`: max suspension travel {travel * 1e3:.1f} mm; " in text
+        assert f"static load) {load * 100:.1f} %" in text
     assert "Each constraint's worst value on the front: `f_body>=1`" in text
 
 

@@ -44,6 +44,7 @@ from qcfmu.studies.optimize import (
     Constraint,
     OptimizationResult,
     Setup,
+    Variable,
     default_constraints,
     default_variables,
     run_case,
@@ -75,8 +76,10 @@ def axis_label(name: str) -> str:
     return textwrap.fill(f"{what} [{u}]" if u else f"{what} [-]", 44)
 
 
-def _design_text(row: Mapping, names: Sequence[str]) -> str:
-    return ", ".join(f"{n} = {row[n]:.4g}" for n in names)
+def _design_text(row: Mapping, variables: Sequence[Variable]) -> str:
+    """``K_s = 26487 N/m, C_s = 4836.4 N·s/m``: a design's variables with their units."""
+    units = {v.name: "" if v.unit == "1" else _PRETTY_UNITS.get(v.unit, v.unit) for v in variables}
+    return ", ".join(f"{n} = {row[n]:.5g} {u}".rstrip() for n, u in units.items())
 
 
 def where_is(ref: Mapping, front: Sequence[Mapping], objectives: Sequence[str]):
@@ -152,7 +155,7 @@ def pareto_figure(res: OptimizationResult, path: Path) -> Path:
                 x, y = xy([res.knee])
                 ax.plot(x, y, "*", color="tab:red", ms=14, mec="k", mew=0.6, label="knee point")
                 ax.annotate(
-                    "knee\n" + _design_text(res.knee, res.setup.names[:2]),
+                    "knee\n" + _design_text(res.knee, res.setup.variables[:2]),
                     (x[0], y[0]),
                     xytext=(12, 12),
                     textcoords="offset points",
@@ -259,7 +262,7 @@ def knee_figure(res: OptimizationResult, path: Path, max_cases: int = 3) -> Path
         axes[0][0].legend(fontsize=7)
         fig.suptitle(
             "Knee point ("
-            + _design_text(res.knee, setup.names)
+            + _design_text(res.knee, setup.variables)
             + ") against the default car, through the FMUs",
             fontsize=9.5,
         )
@@ -311,7 +314,7 @@ def knee_lines(res: OptimizationResult) -> list[str]:
     s, k = res.setup, res.knee
     knee_x = [k[n] for n in s.names]
     lines = [
-        f"Knee design: **{_design_text(k, s.names)}**; "
+        f"Knee design: **{_design_text(k, s.variables)}**; "
         + ", ".join(f"`{o}` = {_value(k[o], o)}" for o in s.objectives)
         + ".",
         "",
