@@ -4,7 +4,8 @@
 Measured in the same run:
   - a fixed budget (population 12, 4 generations, the default problem: 4
     variables, the unilateral tire on the city bump at 10 km/h and 10 s of ISO
-    8608 class C at 60 km/h, the default constraints), each as a fresh
+    8608 class C at 60 km/h, the default constraints; with ``--full`` the
+    default budget, population 24 and 12 generations), each as a fresh
     ``python -m qcfmu optimize`` process into its own empty folder, with
     ``--workers 1`` and ``--workers 2``: wall time, designs per second and the
     speed-up (target >= 1.6 x on an idle machine);
@@ -23,7 +24,7 @@ Measured in the same run:
     hypervolume within 1 %, engine gap <= 1e-6.
 Other processes on the machine distort every time here: the load average and
 the cores two busy processes get are printed before and after.
-Usage: python benchmarks/optimize.py [--default] [--verify]
+Usage: python benchmarks/optimize.py [--full] [--default] [--verify]
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from studies import free_cores  # noqa: E402  (the same measure as the studies benchmark)
 
 BUDGET = ["--pop", "12", "--generations", "4"]
+#: ``--full``: the command's own budget (``--pop`` and ``--generations`` left out).
+FULL_BUDGET: list[str] = []
 
 
 def verdict(ok: bool) -> str:
@@ -76,12 +79,12 @@ def run_cli(args: list[str], interrupt_after: float | None = None) -> tuple[floa
     return time.perf_counter() - t0, out + err, p.returncode
 
 
-def budget(workers: int) -> tuple[float, int, float]:
+def budget(workers: int, size: list[str]) -> tuple[float, int, float]:
     """(wall [s], designs, CPU [s] of the run and its workers)."""
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
         cpu = children_cpu()
         wall, text, code = run_cli(
-            ["--out", os.path.join(tmp, "o"), "--workers", str(workers), *BUDGET]
+            ["--out", os.path.join(tmp, "o"), "--workers", str(workers), *size]
         )
         cpu = children_cpu() - cpu
         if code not in (0, 1):
@@ -160,6 +163,7 @@ def default_run() -> None:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--full", action="store_true", help="the default budget on 1 and 2 workers")
     ap.add_argument("--default", action="store_true", help="also the default run with Ctrl-C")
     ap.add_argument("--verify", action="store_true", help="also the 40 x 40 grid verification")
     args = ap.parse_args()
@@ -168,7 +172,8 @@ def main():
         f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); free cores "
         f"for 2 busy processes: {cores:.2f} (2.00 = an idle machine)"
     )
-    runs = {w: budget(w) for w in (1, 2)}
+    size = FULL_BUDGET if args.full else BUDGET
+    runs = {w: budget(w, size) for w in (1, 2)}
     for w, (wall, n, cpu) in runs.items():
         # A pool's forkserver workers are not this process's children: CPU only in-process.
         extra = (
@@ -178,7 +183,7 @@ def main():
             else ""
         )
         print(
-            f"fixed budget ({' '.join(BUDGET)}), {w} worker(s): {wall:6.1f} s wall, {n} "
+            f"{' '.join(size) or 'the default budget'}, {w} worker(s): {wall:6.1f} s wall, {n} "
             f"designs, {n / wall:5.2f} designs/s{extra}"
         )
     sp = runs[1][0] / runs[2][0]
