@@ -149,7 +149,8 @@ def test_the_studies_the_control_study_and_the_optimiser_share_one_metrics_path(
     spec = cases.make_spec("damping", (1.0,), (10.0,), (20000.0,), (1649.03,))
     study = cases.evaluate_case(spec.cases()[0])
     passive = control.evaluate(control.ControlCase(1, 0, 1, 1649.03, 10.0, 2.0, 1e-3))
-    setup = opt.Setup(opt.default_variables(), cases=[opt.bump_case(10.0)])
+    tire = {"tire_contact": "linear"}  # the studies' tire (the optimiser's default is unilateral)
+    setup = opt.Setup(opt.default_variables(), cases=[opt.bump_case(10.0)], params=tire)
     design = opt.DesignCase(setup, tuple(setup.params[n] for n in setup.names), 0, 0)
     per_case = opt.evaluate_design(design)["metrics"]["bump_10kmh"]
     for k in ("aw_h", "vdv_h", "rms_tire_deflection", "max_abs_tire_deflection", "contact_lost_s"):
