@@ -293,7 +293,9 @@ def test_the_default_problem_through_the_fmus_meets_its_constraints(tmp_path, ca
     from qcfmu.reference import body_frequency, static_deflection
 
     out = tmp_path / "o"
-    argv = ["optimize", "--out", str(out), "--pop", "6", "--generations", "2"]
+    # seed 3: the first population has a spring of 10075 N/m (0.87 Hz, 0.30 m), softer and
+    # better in comfort than the front, which only the constraints keep off it
+    argv = ["optimize", "--out", str(out), "--pop", "6", "--generations", "2", "--seed", "3"]
     code = main([*argv, "--workers", "1", "--no-progress"])
     assert code == 0, capsys.readouterr().err
     for f in (
@@ -317,6 +319,9 @@ def test_the_default_problem_through_the_fmus_meets_its_constraints(tmp_path, ca
     assert not any(r["check_error"] for r in front)  # every design could be checked
     _, rows, _ = read_rows(out / "evaluations.csv")
     assert {r["source"] for r in rows} == {"ga", "reference-design"}
+    ga = [r for r in rows if r["source"] == "ga"]
+    F = np.array([[r[o] for o in opt.DEFAULT_OBJECTIVES] for r in ga])
+    assert any(ga[i]["feasible"] == 0 for i in opt.nondominated(F))  # the constraints decide
     paper = next(r for r in rows if r["K_s"] == 2500.0)
     assert paper["feasible"] == 0 and paper["g:f_body>=1"] > 0  # the paper's spring: 0.45 Hz
     text = (out / "report.md").read_text()
