@@ -244,6 +244,22 @@ LINK_PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
 )
 
+#: The option value under which a parameter acts (the others: always): {name: (option,
+#: value)}.  The bilinear damper replaces C_s by its slopes.
+ACTS_WITH: dict[str, tuple[str, int]] = {
+    **{
+        p.name: ("damper", BILINEAR)
+        for p in LINK_PARAMETERS
+        if p.name.startswith("C_s_") or p.name == "v_knee"
+    },
+    **{
+        p.name: ("bump_stops", ON)
+        for p in LINK_PARAMETERS
+        if p.name.startswith("stop_") or p.name == "K_stop"
+    },
+    "C_s": ("damper", LINEAR),
+}
+
 #: Every car parameter: the 11 of the paper, the options, the links' parameters.
 CAR_SPECS: tuple[ParameterSpec, ...] = (*CAR_PARAMETERS, *CAR_OPTIONS, *LINK_PARAMETERS)
 
@@ -438,6 +454,17 @@ LAWS: tuple[str, ...] = (
 )
 #: The laws whose force is a controlled damper's (dissipative by construction).
 SEMI_ACTIVE_LAWS: tuple[str, ...] = ("skyhook-semi", "skyhook-semi-continuous")
+#: The gains each law's force reads (qcfmu.core.controller; the saturation F_max is
+#: every law's limit, not a gain).  ``qcfmu optimize --controller LAW`` designs them.
+LAW_GAINS: dict[str, tuple[str, ...]] = {
+    "passive": (),
+    "skyhook-active": ("c_sky",),
+    "groundhook-active": ("c_gnd",),
+    "hybrid-active": ("c_sky", "c_gnd", "alpha"),
+    "skyhook-semi": ("c_min", "c_max"),
+    "skyhook-semi-continuous": ("c_sky", "c_min", "c_max"),
+    "lqr-active": ("w_body", "w_occupant", "w_road", "w_travel"),
+}
 
 
 def law_code(law: str) -> int:
