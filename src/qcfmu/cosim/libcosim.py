@@ -113,7 +113,7 @@ def to_nanoseconds(seconds: float, what: str) -> int:
 
 
 def real_samples(observer, slave: int, vr: int, n: int):
-    """(time points [ns], step numbers, values) of a time-series observer, all n of them.
+    """(time points [ns], values) of a time-series observer, all n of them.
 
     libcosimpy's ``time_series_real_samples`` trims its result by counting zero
     step numbers, which drops a sample when the first one is step 0; this
@@ -138,11 +138,7 @@ def real_samples(observer, slave: int, vr: int, n: int):
     got = f(ptr, slave, vr, 0, n, values, steps, times)
     if got < 0:
         raise LibcosimError(f"reading samples of variable {vr} of slave {slave}: {last_error()}")
-    return (
-        np.frombuffer(times, dtype=np.int64)[:got].copy(),
-        np.frombuffer(steps, dtype=np.int64)[:got].copy(),
-        np.frombuffer(values, dtype=np.float64)[:got].copy(),
-    )
+    return np.frombuffer(times, np.int64)[:got].copy(), np.frombuffer(values)[:got].copy()
 
 
 def variable_refs(execution, slave: int) -> dict[str, int]:
@@ -174,7 +170,7 @@ def observe_and_run(execution, car: int, road: int, stop: float, h_ns: int, ever
         )
     sig, times = {}, None
     for slave, comp, name, column in observed:
-        t, _, sig[column] = real_samples(observer, slave, refs[slave][name], n)
+        t, sig[column] = real_samples(observer, slave, refs[slave][name], n)
         if len(sig[column]) != n:
             raise LibcosimError(
                 f"libcosim observer returned {len(sig[column])} samples of {comp}.{name}, "

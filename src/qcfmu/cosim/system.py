@@ -199,16 +199,14 @@ def plain_names(columns, system: System = QUARTER_CAR_CONTROLLED) -> dict[str, s
         for c in system.connections
         if c.target_component == CAR.name
     }
-    out = {}
-    for column in columns:
+
+    def plain(column: str) -> str:
         comp, _, var = column.partition(".")
         if column in drives:
-            out[column] = drives[column]
-        elif var and comp in (CAR.name, CONTROLLER.name):
-            out[column] = var
-        else:
-            out[column] = column
-    return out
+            return drives[column]
+        return var if var and comp in (CAR.name, CONTROLLER.name) else column
+
+    return {c: plain(c) for c in columns}
 
 
 def data_file(name: str) -> Path:
