@@ -36,17 +36,17 @@ from qcfmu.cli.options import (
     UsageError,
     add_case_options,
     add_comm_step_option,
+    add_controller_option,
     add_fmu_options,
     add_out_option,
     add_param_option,
     car_params_from_args,
     case_from_args,
     comm_step_from_args,
-    controller_from_args,
+    law_from_args,
     params_from_args,
     warn_if_implausible,
 )
-from qcfmu.core.controller import Controller
 from qcfmu.core.parameters import LAWS, car_parameters
 from qcfmu.cosim.ssp import build_all
 from qcfmu.cosim.system import CONTROLLER_FMU, QUARTER_CAR_CONTROLLED
@@ -137,21 +137,14 @@ def _cmd_simulate(args) -> int:
             f"--step: output interval = {step:g} s must be a whole multiple of "
             f"the communication step --comm-step {h:g} s"
         )
-    ctl = controller_from_args(args)
-    if args.controller is None and ctl:
+    if args.controller is not None and args.engine != "fmpy":
         raise UsageError(
-            f"--param {next(iter(ctl))}: a controller parameter needs --controller LAW"
+            "--controller runs with --engine fmpy (libcosim: export the "
+            "system with qcfmu export-ssp --controller and run it there)"
         )
+    ctl = law_from_args(args, params)
     fmus = {"car": args.car_fmu, "road": args.road_fmu}
-    if args.controller is not None:
-        if args.engine != "fmpy":
-            raise UsageError(
-                "--controller runs with --engine fmpy (libcosim: export the "
-                "system with qcfmu export-ssp --controller and run it there)"
-            )
-        ctl["law"] = args.controller
-        # Bad LQR weights (a Riccati equation without solution) are refused here, up front.
-        Controller(ctl, params)
+    if ctl is not None:
         with _run_progress("simulate", "step") as progress:
             res = cosim.simulate(
                 road,
@@ -318,12 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_comm_step_option(p)
     add_out_option(p, "simulate.csv", kind="file")
     fmu_options(p)
-    p.add_argument(
-        "--controller",
-        choices=LAWS,
-        default=None,
-        metavar="LAW",
-        help=f"close the loop with SuspensionController.fmu ({', '.join(LAWS)}); "
+    add_controller_option(
+        p,
+        f"close the loop with SuspensionController.fmu ({', '.join(LAWS)}); "
         f"its parameters go through --param too (c_sky, c_gnd, alpha, c_min, "
         f"c_max, F_max, w_body, w_occupant, w_road, w_travel, f_washout, ...); the CSV "
         f"gains F_act, "

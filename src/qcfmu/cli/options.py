@@ -13,6 +13,8 @@
 - ``--workers``, ``--scheduler``, ``--restart``, ``--no-progress``,
   ``--start-method`` of the studies (:func:`add_running_options`);
 - the grid options of the studies (:func:`add_grid_option`);
+- ``--controller LAW`` with the controller's ``--param`` (:func:`add_controller_option`,
+  :func:`law_from_args`);
 - ``--exposure-hours`` of the health figures (:func:`add_exposure_option`);
 - the cars a command's options give (:func:`cars_from_args`), and the one warning
   when one of them is no car anyone builds (:func:`warn_if_implausible`).
@@ -27,10 +29,12 @@ from pathlib import Path
 
 from qcfmu.comfort import DEFAULT_EXPOSURE_HOURS, check_exposure_hours
 from qcfmu.core import iso8608
+from qcfmu.core.controller import Controller
 from qcfmu.core.parameters import (
     CAR_SPECS,
     CONTROLLER_PARAMETER_NAMES,
     DEFAULT_STEP,
+    LAWS,
     MAX_COMM_STEP,
     PROFILES,
     SETTLE_TIME,
@@ -343,6 +347,27 @@ def controller_from_args(args) -> dict:
         for n, v in (parse_assignment(a) for a in args.param)
         if n in CONTROLLER_PARAMETER_NAMES
     }
+
+
+def add_controller_option(parser, help: str) -> None:
+    """``--controller LAW`` (:data:`qcfmu.core.parameters.LAWS`), read by :func:`law_from_args`."""
+    parser.add_argument("--controller", choices=LAWS, default=None, metavar="LAW", help=help)
+
+
+def law_from_args(args, car: dict) -> dict | None:
+    """The controller of ``--controller LAW`` with its ``--param`` overrides (None without it,
+    UsageError if a controller parameter is given); LQR weights or a washout that fail with
+    ``car`` (car parameters) are refused here, up front (ParameterError)."""
+    ctl = controller_from_args(args)
+    if args.controller is None:
+        if ctl:
+            raise UsageError(
+                f"--param {next(iter(ctl))}: a controller parameter needs --controller LAW"
+            )
+        return None
+    controller = {**ctl, "law": args.controller}
+    Controller(controller, car)
+    return controller
 
 
 def read_run(path) -> dict:

@@ -5,9 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from qcfmu.cli.options import UsageError, add_case_options, case_from_args, controller_from_args
-from qcfmu.core.controller import Controller
-from qcfmu.core.parameters import DEFAULT_STEP, LAWS, SEMI_ACTIVE_LAWS
+from qcfmu.cli.options import (
+    UsageError,
+    add_case_options,
+    add_controller_option,
+    case_from_args,
+    law_from_args,
+)
+from qcfmu.core.parameters import DEFAULT_STEP, SEMI_ACTIVE_LAWS
 from qcfmu.cosim import ssp
 from qcfmu.cosim.system import data_file
 
@@ -26,17 +31,10 @@ def _refuse_package_data(path: str, force: bool) -> None:
 def _cmd_export(args) -> int:
     _refuse_package_data(args.path, args.force)
     road, params = case_from_args(args)
-    ctl = controller_from_args(args)
-    if args.controller is None and ctl:
-        raise UsageError(
-            f"--param {next(iter(ctl))}: a controller parameter needs --controller LAW"
-        )
-    controller = None if args.controller is None else {**ctl, "law": args.controller}
+    controller = law_from_args(args, params)  # before the archive is written
     explicit = {a.partition("=")[0].strip() for a in args.param}
     if args.controller in SEMI_ACTIVE_LAWS and "C_s" not in explicit:
         params = {**params, "C_s": 0.0}  # the controlled damper is the whole damper
-    if controller is not None:  # bad LQR weights are refused before the archive is written
-        Controller(controller, params)
     out = ssp.export_ssp(
         args.path, road, params, args.stop_time, args.comm_step, controller=controller
     )
@@ -76,12 +74,9 @@ def register(subparsers) -> None:
         f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)",
     )
     p.add_argument("--step", dest="comm_step", type=float, help=argparse.SUPPRESS)  # older name
-    p.add_argument(
-        "--controller",
-        choices=LAWS,
-        default=None,
-        metavar="LAW",
-        help="add SuspensionController.fmu with this law: the three-FMU system "
+    add_controller_option(
+        p,
+        "add SuspensionController.fmu with this law: the three-FMU system "
         "road -> car <-> controller (controller parameters via --param)",
     )
     p.set_defaults(func=_cmd_export)
