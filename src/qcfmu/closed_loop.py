@@ -289,7 +289,7 @@ def continuous(
     A, b_z, b_F, *_ = plant(p)
     fb = linear_gain(law, c, p)
     t = np.asarray(times, dtype=float)
-    Y, road = _exact_response(*_loop_matrix(A, b_z, b_F, fb), spec, t)
+    Y, road = reference.exact_response(*_loop_matrix(A, b_z, b_F, fb), spec, t)
     X = Y[:, :8]
     F = -(X @ fb.k) - fb.k_z * road[:, 0] - (Y[:, 8:] @ fb.k_q if fb.w else 0.0)
     peak = float(np.abs(F).max())
@@ -299,58 +299,6 @@ def continuous(
             f"{c['F_max']:g} N: the loop saturates and is not linear (raise F_max)"
         )
     return _result("continuous", spec, law, p, c, t, X, road, F, np.zeros_like(F))
-
-
-def _propagator(M: np.ndarray, digits: int):
-    """dt -> expm(M dt), cached by dt rounded to 10^-digits s."""
-    cache: dict[int, np.ndarray] = {}
-
-    def phi(dt: float) -> np.ndarray:
-        key = round(dt * 10.0**digits)
-        if key not in cache:
-            cache[key] = expm(M * dt)
-        return cache[key]
-
-    return phi
-
-
-def _exact_response(A, b, spec, t):
-    """States and road (z, z', z'') at times t of x' = A x + b z_y(t) from rest (exact)."""
-    n = A.shape[0]
-    X = np.zeros((t.size, n))
-    road = np.zeros((t.size, 3))
-    pieces = reference._road_generator(spec)
-    starts = np.array([pc[0] for pc in pieces])
-    which = np.searchsorted(starts, t + _SNAP, side="right") - 1
-    x = np.zeros(n)
-    for j, (start, end, G, cvec, w0) in enumerate(pieces):
-        idx = np.nonzero(which == j)[0]
-        if G is None:  # iso8608 section: a sum of cosines
-            X[idx], road[idx], x = reference._cosine_sum_response(
-                A, b, x, cvec, t[idx] - start, end - start
-            )
-            continue
-        if not math.isfinite(start):
-            road[idx] = [cvec @ w0, 0.0, 0.0]
-            continue
-        m = G.shape[0]
-        Aaug = np.zeros((n + m, n + m))
-        Aaug[:n, :n], Aaug[:n, n:], Aaug[n:, n:] = A, np.outer(b, cvec), G
-        y0 = np.concatenate([x, w0])
-        phi = _propagator(Aaug, 13)
-        y, tau_now = y0, 0.0
-        gc = G.T @ cvec
-        for i in idx:
-            dt = t[i] - start - tau_now
-            if dt != 0.0:
-                y = phi(dt) @ y
-                tau_now += dt
-            X[i] = y[:n]
-            w = y[n:]
-            road[i] = [w @ cvec, w @ gc, w @ (G.T @ gc)]
-        if math.isfinite(end):
-            x = (expm(Aaug * (end - start)) @ y0)[:n]
-    return X, road
 
 
 # -- sampled-data loop ------------------------------------------------------------------
@@ -401,7 +349,7 @@ def sampled(
     Maug = np.zeros((12, 12))
     Maug[:8, :8], Maug[:8, 8], Maug[:8, 11] = A, b_z, b_F
     Maug[8, 9] = Maug[9, 10] = 1.0
-    phi = _propagator(Maug, 13)
+    phi = reference.propagator(Maug, 13)
     X = np.zeros((s.size, 8))
     Fs, cs = np.zeros(s.size), np.zeros(s.size)
     x = np.zeros(8)  # closed-loop state (second-order) or the forced part (exact)
@@ -675,7 +623,7 @@ def _piece_exact(A, b_z, b_F, G, cvec, w, x, mode, lo, hi, t_out, out, sel):
     store(t_now, y, mode)
     while True:
         M = _aug(A, b_z, b_F, G, cvec, mode.kvec, mode.f0)
-        phi = _propagator(M, 14)
+        phi = reference.propagator(M, 14)
 
         t_a, y_a = t_now, y
         event = None

@@ -248,42 +248,33 @@ def _road_generator(spec: RoadSpec):
     return [(s, e, *gen) for s, e, gen in table]
 
 
-def solve(
-    spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | None = None, progress=None
-) -> Result:
-    """Exact response at the given times [s] (sorted, ascending) from rest.
+def propagator(M: np.ndarray, digits: int):
+    """dt [s] -> expm(M dt), cached by dt rounded to 10^-digits s."""
+    cache: dict[int, np.ndarray] = {}
 
-    The car is at static equilibrium (all zero) before the first road piece
-    that is not flat at zero, and at t = min(times, t_enter).
-    ``progress(done, total)``, if given, is called as the samples are computed.
+    def phi(dt: float) -> np.ndarray:
+        key = round(dt * 10.0**digits)
+        if key not in cache:
+            cache[key] = expm(M * dt)
+        return cache[key]
+
+    return phi
+
+
+def exact_response(A, b, spec: RoadSpec, t: np.ndarray, progress=None):
+    """(X, road) at the times t [s] (sorted) of  x' = A x + b z_y(t)  from rest, exact:
+    X the states (one row a time), road the road's (z_y [m], v_y [m/s], a_y [m/s2]).
+
+    Each road piece's generator is appended to the state and advanced by the matrix
+    exponential of the piece (cached by the time step); an ISO 8608 section is a sum of
+    cosines.  ``progress(done, total)``, if given, is called as the samples are computed.
     """
-    if not isinstance(spec, RoadSpec):
-        raise TypeError(f"spec must be a qcfmu.core.road.RoadSpec, not {type(spec).__name__}")
-    p = car_parameters(params)
-    try:
-        t = np.asarray(times, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError("times must be a 1-D sequence of numbers") from None
-    if t.ndim != 1 or t.size == 0:
-        raise ValueError("times must be a non-empty 1-D sequence")
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
-        raise ValueError("times must be finite and sorted ascending")
-    if nonlinear_links(p):
-        res = _solve_switching(spec, t, p)
-        if progress is not None:
-            progress(t.size, t.size)
-        return res
-    A, b = state_space(p)
-    M, C, K, f = mechanical_matrices(p)
-    Minv = np.linalg.inv(M)
     n = A.shape[0]
     X = np.zeros((t.size, n))
     road = np.zeros((t.size, 3))
-
     pieces = _road_generator(spec)
     starts = np.array([pc[0] for pc in pieces])
     which = np.searchsorted(starts, t + _SNAP, side="right") - 1
-
     waves = [np.count_nonzero(which == k) for k, pc in enumerate(pieces) if pc[2] is None]
     done = [0, t.size + sum(waves)]  # samples advanced (+ wave sums evaluated), total
 
@@ -313,20 +304,13 @@ def solve(
             road[idx] = [c @ w0, 0.0, 0.0]
         elif idx.size:
             Y = np.empty((idx.size, n + m))
-            tau_now, last_dt, Phi = 0.0, None, None
-            cache: dict[int, np.ndarray] = {}
+            tau_now, phi = 0.0, propagator(Aaug, 13)
             for j, tau in enumerate((t[idx] - start).tolist()):
                 if not (j + 1) & 4095:
                     tick(4096)
                 dt = tau - tau_now
                 if dt != 0.0:
-                    if dt != last_dt:
-                        key = round(dt * 1e13)
-                        Phi = cache.get(key)
-                        if Phi is None:
-                            Phi = cache[key] = expm(Aaug * dt)
-                        last_dt = dt
-                    y = Phi @ y
+                    y = phi(dt) @ y
                     tau_now = tau
                 Y[j] = y
             X[idx] = Y[:, :n]
@@ -339,13 +323,45 @@ def solve(
                 x = y[:n]
             else:
                 x = np.zeros(n)
+    if progress is not None:
+        progress(done[1], done[1])
+    return X, road
+
+
+def solve(
+    spec: RoadSpec, times: Sequence[float], params: Mapping[str, float] | None = None, progress=None
+) -> Result:
+    """Exact response at the given times [s] (sorted, ascending) from rest.
+
+    The car is at static equilibrium (all zero) before the first road piece
+    that is not flat at zero, and at t = min(times, t_enter).
+    ``progress(done, total)``, if given, is called as the samples are computed.
+    """
+    if not isinstance(spec, RoadSpec):
+        raise TypeError(f"spec must be a qcfmu.core.road.RoadSpec, not {type(spec).__name__}")
+    p = car_parameters(params)
+    try:
+        t = np.asarray(times, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("times must be a 1-D sequence of numbers") from None
+    if t.ndim != 1 or t.size == 0:
+        raise ValueError("times must be a non-empty 1-D sequence")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+        raise ValueError("times must be finite and sorted ascending")
+    if nonlinear_links(p):
+        res = _solve_switching(spec, t, p)
+        if progress is not None:
+            progress(t.size, t.size)
+        return res
+    A, b = state_space(p)
+    M, C, K, f = mechanical_matrices(p)
+    Minv = np.linalg.inv(M)
+    X, road = exact_response(A, b, spec, t, progress)
     q, qd = X[:, :4], X[:, 4:]
     z_y = road[:, 0]
     acc = (-(q @ K.T) - (qd @ C.T) + np.outer(z_y, f)) @ Minv.T
     delta = (p["M_h"] + p["M_b"] + p["M_s"] + p["M_u"]) * GRAVITY / p["K_t"]
     force = p["K_t"] * (delta + z_y - q[:, 3])
-    if progress is not None:
-        progress(done[1], done[1])
     links = linear_link_signals(p, X)
     return _result(
         spec, p, t, X, acc, road, force, (force >= 0).astype(float), np.zeros(t.size), links
