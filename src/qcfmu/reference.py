@@ -111,6 +111,19 @@ def modes(p: Mapping[str, float] | None = None):
     return sorted(out, key=lambda r: r[0])
 
 
+def propagator(M: np.ndarray, digits: int):
+    """dt [s] -> expm(M dt), cached by dt rounded to 10^-digits s."""
+    cache: dict[int, np.ndarray] = {}
+
+    def phi(dt: float) -> np.ndarray:
+        key = round(dt * 10.0**digits)
+        if key not in cache:
+            cache[key] = expm(M * dt)
+        return cache[key]
+
+    return phi
+
+
 class _CosineSum:
     """z_y = offset + sum_i amp_i cos(omega_i tau + phase_i) on a piece (tau = t - start)."""
 
@@ -177,17 +190,13 @@ def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end, tick=None):
 
     taus = np.asarray(taus, dtype=float)
     states = np.zeros((taus.size, n))
-    y, tau_now, cache = y0, 0.0, {}
+    y, tau_now, phi = y0, 0.0, propagator(Aaug, 13)
     for k, tau in enumerate(taus):
         if tick is not None and not (k + 1) & 4095:
             tick(4096)
         dt = tau - tau_now
         if dt != 0.0:
-            key = round(dt * 1e13)
-            Phi = cache.get(key)
-            if Phi is None:
-                Phi = cache[key] = expm(Aaug * dt)
-            y = Phi @ y
+            y = phi(dt) @ y
             tau_now = tau
         states[k] = y[:n]
     part = particular(taus, count=True)
@@ -246,19 +255,6 @@ def _road_generator(spec: RoadSpec):
     else:  # pragma: no cover - RoadSpec validates the profile
         raise ValueError(kind)
     return [(s, e, *gen) for s, e, gen in table]
-
-
-def propagator(M: np.ndarray, digits: int):
-    """dt [s] -> expm(M dt), cached by dt rounded to 10^-digits s."""
-    cache: dict[int, np.ndarray] = {}
-
-    def phi(dt: float) -> np.ndarray:
-        key = round(dt * 10.0**digits)
-        if key not in cache:
-            cache[key] = expm(M * dt)
-        return cache[key]
-
-    return phi
 
 
 def exact_response(A, b, spec: RoadSpec, t: np.ndarray, progress=None):

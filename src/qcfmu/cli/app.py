@@ -342,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="SSP 1.0 archive (FMUs inside; its "
         "DefaultExperiment with an osp:FixedStepAlgorithm gives the stop time and step)",
     )
-    p.add_argument("--out", default="run.csv", metavar="FILE.csv", help="output CSV")
+    add_out_option(p, "run.csv", kind="file")
     p.add_argument(
         "--record",
         action="append",

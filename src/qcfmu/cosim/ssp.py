@@ -59,7 +59,7 @@ import numpy as np
 
 from qcfmu.core.parameters import DEFAULT_STEP, car_parameters, controller_parameters, law_name
 from qcfmu.core.road import RoadSpec
-from qcfmu.cosim import scratch
+from qcfmu.cosim import libcosim, scratch
 from qcfmu.cosim.system import (
     CAR,
     CAR_FMU,
@@ -260,9 +260,7 @@ def entries(
         raise ValueError(
             f"step = {step!r} s is outside its allowed range (0, stop time {stop:g}] s"
         )
-    from qcfmu.cosim.libcosim import to_nanoseconds  # heavy: libcosimpy
-
-    to_nanoseconds(step, "step")  # libcosim counts in ns; refuse a step it would round
+    libcosim.to_nanoseconds(step, "step")  # libcosim counts in ns; refuse a step it would round
     files = {}
     sources = [(CAR_SOURCE, car_fmu or CAR_FMU), (ROAD_SOURCE, road_fmu or ROAD_FMU)]
     if ctl is not None:
@@ -462,25 +460,25 @@ def simulate_libcosim(path: str | Path) -> Result:
     """Run the archive in libcosim (``CosimExecution.from_ssp_file``) over its DefaultExperiment."""
     from libcosimpy.CosimExecution import CosimExecution  # heavy: libcosimpy
 
-    from qcfmu.cosim import libcosim as le  # heavy: libcosimpy
-
     path = Path(path)
     archive = read_ssp(path)
     if archive.start_time != 0.0:
         raise ValueError(f"{path}: startTime = {archive.start_time!r} s; only 0 is supported")
-    h_ns = le.to_nanoseconds(archive.step, "baseStepSize")
-    le.quiet_logging()
+    h_ns = libcosim.to_nanoseconds(archive.step, "baseStepSize")
+    libcosim.quiet_logging()
     try:
         with scratch.redirect():  # libcosim unpacks the archive and FMUs into $TMPDIR
             execution = CosimExecution.from_ssp_file(str(path.resolve()))
     except AssertionError:
-        raise le.LibcosimError(f"libcosim could not load {path}: {le.last_error()}") from None
+        raise libcosim.LibcosimError(
+            f"libcosim could not load {path}: {libcosim.last_error()}"
+        ) from None
     car = execution.slave_index_from_instance_name(CAR.name)
     road = execution.slave_index_from_instance_name(ROAD.name)
     if car is None or road is None:
-        raise le.LibcosimError(f"{path}: components {CAR.name!r} and {ROAD.name!r} expected")
+        raise libcosim.LibcosimError(f"{path}: components {CAR.name!r} and {ROAD.name!r} expected")
     meta = {"source": "libcosim-ssp", "ssp": str(path)}
-    return le.observe_and_run(execution, car, road, archive.stop_time, h_ns, meta=meta)
+    return libcosim.observe_and_run(execution, car, road, archive.stop_time, h_ns, meta=meta)
 
 
 def fmpy_parameter_set(archive: Archive):
