@@ -43,7 +43,6 @@ from scipy.linalg import expm
 
 from qcfmu import reference
 from qcfmu.core.parameters import (
-    GRAVITY,
     LAWS,
     LQR_STATES,
     OCCUPANT_POINTS,
@@ -244,17 +243,11 @@ def _check(spec, car, ctrl):
 def _result(source, spec, law, p, c, t, X, road, F, damper, **meta) -> Result:
     """A Result with reference.COLUMNS and F_act, damper_c, power from the states X, the
     road (z, z', z'') and the force and damping samples at times t."""
-    _, _, b_F, M, C, K, f = plant(p)
-    q, qd = X[:, :4], X[:, 4:]
-    z = road[:, 0]
-    acc = (-(q @ K.T) - (qd @ C.T) + np.outer(z, f)) @ np.linalg.inv(M).T + np.outer(F, b_F[4:])
-    delta = (p["M_h"] + p["M_b"] + p["M_s"] + p["M_u"]) * GRAVITY / p["K_t"]
-    force = p["K_t"] * (delta + z - q[:, 3])  # the linear tire (may pull)
-    links = reference.linear_link_signals(p, X)
-    contact = (force >= 0).astype(float)
-    res = reference._result(spec, p, t, X, acc, road, force, contact, np.zeros(len(t)), links)
+    b_F = plant(p)[2]
+    res = reference.linear_result(spec, p, t, X, road, np.outer(F, b_F[4:]))
     F = np.asarray(F, float)
-    res.signals.update(F_act=F, damper_c=np.asarray(damper, float), power=F * (qd[:, 2] - qd[:, 3]))
+    power = F * (X[:, 6] - X[:, 7])  # F (v_s - v_u)
+    res.signals.update(F_act=F, damper_c=np.asarray(damper, float), power=power)
     res.meta = {
         "source": f"closed-loop {source}",
         "law": law,

@@ -350,18 +350,26 @@ def solve(
             progress(t.size, t.size)
         return res
     A, b = state_space(p)
-    M, C, K, f = mechanical_matrices(p)
-    Minv = np.linalg.inv(M)
     X, road = exact_response(A, b, spec, t, progress)
+    return linear_result(spec, p, t, X, road)
+
+
+def linear_result(spec: RoadSpec, p, t, X, road, actuator=None) -> Result:
+    """The Result of the paper's linear car at times t [s] from its states X and the road
+    (z_y [m], v_y [m/s], a_y [m/s2]): the accelerations from the equations of motion
+    (plus ``actuator``, an actuator's accelerations [m/s2] of the four bodies), the linear
+    tire's force (negative: it pulls), the linear links' signals."""
+    M, C, K, f = mechanical_matrices(p)
     q, qd = X[:, :4], X[:, 4:]
     z_y = road[:, 0]
-    acc = (-(q @ K.T) - (qd @ C.T) + np.outer(z_y, f)) @ Minv.T
+    acc = (-(q @ K.T) - (qd @ C.T) + np.outer(z_y, f)) @ np.linalg.inv(M).T
+    if actuator is not None:
+        acc = acc + actuator
     delta = (p["M_h"] + p["M_b"] + p["M_s"] + p["M_u"]) * GRAVITY / p["K_t"]
     force = p["K_t"] * (delta + z_y - q[:, 3])
     links = linear_link_signals(p, X)
-    return _result(
-        spec, p, t, X, acc, road, force, (force >= 0).astype(float), np.zeros(t.size), links
-    )
+    contact = (force >= 0).astype(float)
+    return _result(spec, p, t, X, acc, road, force, contact, np.zeros(len(t)), links)
 
 
 def linear_link_signals(p: Mapping[str, float], X: np.ndarray) -> dict[str, np.ndarray]:
