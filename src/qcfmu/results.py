@@ -23,9 +23,10 @@ column order of :data:`COLUMNS` (the CSV layout of ``qcfmu reference`` and
   static load included, (M_h+M_b) g + K_c (z_s - z_b) + C_c (v_s - v_b) for the
   linear cushion (negative means it pulls the occupant down); the unilateral
   cushion's is never below 0 (docs/hardware.md).
-- ``seat_in_contact`` [1 or 0]: whether the cushion pushes on the occupant.  With
-  the linear cushion 0 where it pulls (seat_force < 0); with the unilateral
-  cushion 0 while the occupant is off it (seat_force is 0 there).
+- ``seat_contact`` [1 or 0] (the car FMU's output ``seat_in_contact``): whether the
+  cushion pushes on the occupant.  With the linear cushion 0 where it pulls
+  (seat_force < 0); with the unilateral cushion 0 while the occupant is off it
+  (seat_force is 0 there).
 - ``stop_force`` [N]: the suspension stops' force on the sprung mass, positive
   up: positive while the compression (bump) stop pushes the bodies apart,
   negative while the rebound stop pulls them together, 0 off the stops (and
@@ -147,7 +148,7 @@ def progress_bar(
 
 
 #: Most rows a run may produce (a run beyond it is refused before it starts: at
-#: 18 columns of doubles, 1e7 rows are 1.4 GB in memory and more on disk).
+#: 24 columns of doubles, time and COLUMNS, 1e7 rows are 1.9 GB in memory and more on disk).
 MAX_ROWS = 10_000_000
 
 
