@@ -25,7 +25,8 @@ import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from fmpy import read_model_description
+from fmpy import calloc, free, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -121,11 +122,9 @@ class FmuInstance:
         _LOG_ROUTES[self.slave.instanceName] = self.messages
         cb = fmi2CallbackFunctions()
         cb.logger = _LOGGER
-        from fmpy import calloc, free  # heavy: fmpy
-
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        from fmpy.logging import addLoggerProxy  # heavy: fmpy
+        from fmpy.logging import addLoggerProxy  # heavy: loads fmpy's native logging library
 
         addLoggerProxy(ctypes.byref(cb))
         return cb
@@ -151,8 +150,6 @@ class FmuInstance:
 
     def call(self, call: str, *args):
         """Run a high-level fmpy call, turning fmpy's exception into FmuError."""
-        from fmpy.fmi1 import FMICallException  # heavy: fmpy
-
         self.messages.clear()
         try:
             return getattr(self.slave, call)(*args)
