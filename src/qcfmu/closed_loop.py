@@ -39,7 +39,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import expm, solve_continuous_are
 
 from qcfmu import reference
 from qcfmu.core.parameters import (
@@ -99,8 +99,6 @@ def lqr_gain(p: Mapping[str, float], ctrl: Mapping[str, object] | None = None) -
     """g over LQR_STATES (F = -g s) minimising  w_body a_s^2 + w_occupant a_occ^2 +
     w_road d_t^2 + w_travel d_s^2 + F^2  (a_occ: a_h for occupant = head, a_b for seat;
     the weights from the controller parameters ``ctrl``), by scipy's CARE."""
-    from scipy.linalg import solve_continuous_are  # heavy: scipy
-
     c = controller_parameters(ctrl)
     A, b, _ = lqr_plant(p)
     occ = {"head": 4, "seat": 5}[OCCUPANT_POINTS[int(c["occupant"]) - 1]]

@@ -48,6 +48,7 @@ from qcfmu.cli.options import (
     warn_if_implausible,
 )
 from qcfmu.core.parameters import LAWS, car_parameters
+from qcfmu.cosim import libcosim
 from qcfmu.cosim.ssp import build_all
 from qcfmu.cosim.system import CONTROLLER_FMU, QUARTER_CAR_CONTROLLED
 from qcfmu.results import COLUMNS, check_writable_file, locked_folder, progress_bar
@@ -163,9 +164,7 @@ def _cmd_simulate(args) -> int:
         )
         return 0
     stack = contextlib.ExitStack()
-    engine = cosim
-    if args.engine == "libcosim":
-        from qcfmu.cosim import libcosim as engine  # heavy: libcosimpy
+    engine = libcosim if args.engine == "libcosim" else cosim
     kw = {}
     if engine is cosim:  # libcosim runs inside one C call: no progress to show
         kw["progress"] = stack.enter_context(_run_progress("simulate", "step"))
