@@ -63,13 +63,12 @@ _SNAP = 1.0e-9
 
 
 def plant(p: Mapping[str, float]):
-    """(A, b_z, b_F, M, C, K, f): the car's state space with the actuator input."""
-    M, C, K, f = reference.mechanical_matrices(p)
+    """(A, b_z, b_F): the car's state space  x' = A x + b_z z_y + b_F F_act  with the
+    actuator force F_act [N] (+F on the sprung mass, -F on the wheel)."""
+    M = reference.mechanical_matrices(p)[0]
     A, b_z = reference.state_space(p)
-    Minv = np.linalg.inv(M)
-    actuator = np.array([0.0, 0.0, 1.0, -1.0])  # +F on the sprung mass, -F on the wheel
-    b_F = np.concatenate([np.zeros(4), Minv @ actuator])
-    return A, b_z, b_F, M, C, K, f
+    actuator = np.array([0.0, 0.0, 1.0, -1.0])
+    return A, b_z, np.concatenate([np.zeros(4), np.linalg.inv(M) @ actuator])
 
 
 #: lqr-active's deflections d = D z + e_y z_y (z = the four displacements), in the
@@ -87,7 +86,8 @@ def lqr_plant(p: Mapping[str, float]):
     Every link force depends on displacement differences only (K 1 = f), so
     K z - f z_y = K D^-1 d.
     """
-    A_x, _, b, M, C, K, _ = plant(p)
+    A_x, _, b = plant(p)
+    M, _, K, _ = reference.mechanical_matrices(p)
     A = np.zeros((8, 8))
     A[:4, 4:] = _D
     A[4:, :4] = -np.linalg.inv(M) @ K @ np.linalg.inv(_D)
@@ -277,7 +277,7 @@ def continuous(
             f"continuous(): law {law!r} is not linear (use switching()); linear "
             f"laws: {', '.join(LINEAR_LAWS)}"
         )
-    A, b_z, b_F, *_ = plant(p)
+    A, b_z, b_F = plant(p)
     fb = linear_gain(law, c, p)
     t = np.asarray(times, dtype=float)
     Y, road = reference.exact_response(*_loop_matrix(A, b_z, b_F, fb), spec, t)
@@ -330,7 +330,7 @@ def sampled(
     stop = spec.default_stop_time if stop_time is None else float(stop_time)
     h = float(comm_step)
     s = sample_times(spec, stop, h)
-    A, b_z, b_F, *_ = plant(p)
+    A, b_z, b_F = plant(p)
     fb = linear_gain(law, c, p) if law in LINEAR_LAWS else None
     F_max = c["F_max"]
     open_loop = reference.solve(spec, s, p)  # exact open-loop states and road at samples
@@ -444,7 +444,7 @@ def switching(
             "switching() does not take lqr-active (its washout states and its road term); "
             "use continuous() (unsaturated) or sampled()"
         )
-    A, b_z, b_F, *_ = plant(p)
+    A, b_z, b_F = plant(p)
     k = linear_gain(law, c, p).k if law in LINEAR_LAWS else np.zeros(8)
     t = np.asarray(times, dtype=float)
     if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)):
