@@ -306,7 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
         )
 
     p = sub.add_parser("simulate", help="co-simulate RoadProfile.fmu -> QuarterCar.fmu to CSV")
-    add_case_options(p)
+    add_case_options(
+        p,
+        "output interval [s], a whole multiple of --comm-step (default: the "
+        "communication step, every step written)",
+    )
     add_comm_step_option(p)
     add_out_option(p, "simulate.csv", kind="file")
     fmu_options(p)
@@ -325,12 +329,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="SuspensionController.fmu",
     )
     p.set_defaults(func=_cmd_simulate, step=None)
-    for action in p._actions:
-        if "--step" in action.option_strings:
-            action.help = (
-                "output interval [s], a whole multiple of --comm-step (default: the "
-                "communication step, every step written)"
-            )
 
     p = sub.add_parser(
         "run", help="run an SSP system of FMUs (any number) with qcfmu's master to CSV"

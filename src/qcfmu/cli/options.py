@@ -164,8 +164,12 @@ def road_from_args(args, names=tuple(ROAD_OPTIONS), rename=None, **fixed) -> Roa
     return RoadSpec.from_kmh(speed, profile=profile, **kw)
 
 
-def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) -> None:
-    """The road, car-parameter and time options of reference, simulate and export-ssp."""
+def add_case_options(
+    parser: argparse.ArgumentParser,
+    step: str | None = f"output interval [s] (default {DEFAULT_STEP:g})",
+) -> None:
+    """The road, car-parameter and time options of reference, simulate and export-ssp;
+    ``step`` is the help of ``--step`` (None: no --step)."""
     add_road_options(parser.add_argument_group("road"), [n for n in ROAD_OPTIONS if n not in _ISO])
     add_road_options(
         parser.add_argument_group("ISO 8608 random road (--road iso8608; see qcfmu.core.iso8608)"),
@@ -181,14 +185,8 @@ def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) ->
         help=f"end of the run [s] (default: {SETTLE_TIME:g} s after the wheel leaves "
         f"the profile; for the step, {SETTLE_TIME:g} s after it meets it)",
     )
-    if with_step:
-        t.add_argument(
-            "--step",
-            type=float,
-            default=DEFAULT_STEP,
-            metavar="S",
-            help=f"output interval [s] (default {DEFAULT_STEP:g})",
-        )
+    if step is not None:
+        t.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S", help=step)
 
 
 def add_param_option(

@@ -64,7 +64,7 @@ def register(subparsers) -> None:
         help="overwrite an archive of qcfmu's package data (fmus/QuarterCarOnBump.ssp, "
         "fmus/QuarterCarSkyhook.ssp: `qcfmu build` writes those)",
     )
-    add_case_options(p, with_step=False)
+    add_case_options(p, step=None)
     p.add_argument(
         "--comm-step",
         type=float,
