@@ -23,7 +23,6 @@ import signal
 import sys
 import textwrap
 import threading
-from pathlib import Path
 
 from qcfmu import __version__
 from qcfmu.cli import comfort as comfort_cli
@@ -38,29 +37,22 @@ from qcfmu.cli.options import (
     UsageError,
     add_case_options,
     add_comm_step_option,
+    add_controller_option,
     add_fmu_options,
     add_out_option,
     add_param_option,
+    car_params_from_args,
     case_from_args,
     comm_step_from_args,
-    controller_from_args,
+    law_from_args,
     params_from_args,
     warn_if_implausible,
 )
-from qcfmu.core.controller import Controller
-from qcfmu.core.parameters import LAWS, ParameterError
+from qcfmu.core.parameters import LAWS
+from qcfmu.cosim import libcosim
 from qcfmu.cosim.ssp import build_all
 from qcfmu.cosim.system import CONTROLLER_FMU, QUARTER_CAR_CONTROLLED
 from qcfmu.results import COLUMNS, check_writable_file, locked_folder, progress_bar
-
-
-def _check_out(path: str) -> Path:
-    """--out FILE: its directory exists and is writable, and it is not a directory."""
-
-    try:
-        return check_writable_file(path, "--out")
-    except OSError as exc:
-        raise UsageError(str(exc)) from None
 
 
 @contextlib.contextmanager
@@ -109,7 +101,7 @@ def _cmd_reference(args) -> int:
     from qcfmu import reference  # heavy: scipy
 
     road, params = case_from_args(args)
-    out = _check_out(args.out)
+    out = check_writable_file(args.out, "--out")
     stop = road.default_stop_time if args.stop_time is None else args.stop_time
     with _run_progress("reference", "sample") as progress:
         res = reference.solve(
@@ -133,7 +125,7 @@ def _cmd_simulate(args) -> int:
     from qcfmu.cosim import master as cosim  # heavy: fmpy
 
     road, params = case_from_args(args)
-    out = _check_out(args.out)
+    out = check_writable_file(args.out, "--out")
     h = comm_step_from_args(args)
     step = h if args.step is None else args.step  # default: every communication step
     if not (math.isfinite(step) and step > 0):
@@ -147,29 +139,21 @@ def _cmd_simulate(args) -> int:
             f"--step: output interval = {step:g} s must be a whole multiple of "
             f"the communication step --comm-step {h:g} s"
         )
-    ctl = controller_from_args(args)
-    if args.controller is None and ctl:
+    if args.controller is not None and args.engine != "fmpy":
         raise UsageError(
-            f"--param {next(iter(ctl))}: a controller parameter needs --controller LAW"
+            "--controller runs with --engine fmpy (libcosim: export the "
+            "system with qcfmu export-ssp --controller and run it there)"
         )
+    ctl = law_from_args(args, params)
     fmus = {"car": args.car_fmu, "road": args.road_fmu}
-    if args.controller is not None:
-        if args.engine != "fmpy":
-            raise UsageError(
-                "--controller runs with --engine fmpy (libcosim: export the "
-                "system with qcfmu export-ssp --controller and run it there)"
-            )
-        # Bad LQR weights (a Riccati equation without solution) are refused here, up front.
-        Controller({**ctl, "law": args.controller}, params)
-        explicit = set(params_from_args(args))
-        car = {n: v for n, v in params.items() if n in explicit}
+    if ctl is not None:
         with _run_progress("simulate", "step") as progress:
             res = cosim.simulate(
                 road,
-                car,
+                car_params_from_args(args),  # the car's C_s is 0 for a semi-active law, if not set
                 args.stop_time,
                 h,
-                controller={**ctl, "law": args.controller},
+                controller=ctl,
                 output_every=every,
                 progress=progress,
                 fmus={**fmus, "controller": args.controller_fmu},
@@ -181,9 +165,7 @@ def _cmd_simulate(args) -> int:
         )
         return 0
     stack = contextlib.ExitStack()
-    engine = cosim
-    if args.engine == "libcosim":
-        from qcfmu.cosim import libcosim as engine  # heavy: libcosimpy
+    engine = libcosim if args.engine == "libcosim" else cosim
     kw = {}
     if engine is cosim:  # libcosim runs inside one C call: no progress to show
         kw["progress"] = stack.enter_context(_run_progress("simulate", "step"))
@@ -204,7 +186,7 @@ def _cmd_simulate(args) -> int:
 def _cmd_run(args) -> int:
     from qcfmu.cosim import master  # heavy: fmpy
 
-    out = _check_out(args.out)
+    out = check_writable_file(args.out, "--out")
     res = master.run_ssp(args.system, args.record or None, args.stop_time, args.comm_step)
     res.to_csv(out, columns=tuple(res.signals))
     print(
@@ -217,11 +199,8 @@ def _cmd_run(args) -> int:
 def _cmd_validate(args) -> int:
     from qcfmu import validate  # heavy: fmpy, scipy
 
-    with contextlib.ExitStack() as stack:
-        try:  # before the (long) validation, not after it; one run at a time in the folder
-            out = stack.enter_context(locked_folder(args.out))
-        except OSError as exc:
-            raise UsageError(str(exc)) from None
+    # The folder is checked and locked before the (long) validation, not after it.
+    with locked_folder(args.out) as out:
         report = validate.run_validation(
             out_dir=out,
             quick=args.quick,
@@ -331,16 +310,17 @@ def build_parser() -> argparse.ArgumentParser:
         )
 
     p = sub.add_parser("simulate", help="co-simulate RoadProfile.fmu -> QuarterCar.fmu to CSV")
-    add_case_options(p)
+    add_case_options(
+        p,
+        "output interval [s], a whole multiple of --comm-step (default: the "
+        "communication step, every step written)",
+    )
     add_comm_step_option(p)
     add_out_option(p, "simulate.csv", kind="file")
     fmu_options(p)
-    p.add_argument(
-        "--controller",
-        choices=LAWS,
-        default=None,
-        metavar="LAW",
-        help=f"close the loop with SuspensionController.fmu ({', '.join(LAWS)}); "
+    add_controller_option(
+        p,
+        f"close the loop with SuspensionController.fmu ({', '.join(LAWS)}); "
         f"its parameters go through --param too (c_sky, c_gnd, alpha, c_min, "
         f"c_max, F_max, w_body, w_occupant, w_road, w_travel, f_washout, ...); the CSV "
         f"gains F_act, "
@@ -353,12 +333,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="SuspensionController.fmu",
     )
     p.set_defaults(func=_cmd_simulate, step=None)
-    for action in p._actions:
-        if "--step" in action.option_strings:
-            action.help = (
-                "output interval [s], a whole multiple of --comm-step (default: the "
-                "communication step, every step written)"
-            )
 
     p = sub.add_parser(
         "run", help="run an SSP system of FMUs (any number) with qcfmu's master to CSV"
@@ -369,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="SSP 1.0 archive (FMUs inside; its "
         "DefaultExperiment with an osp:FixedStepAlgorithm gives the stop time and step)",
     )
-    p.add_argument("--out", default="run.csv", metavar="FILE.csv", help="output CSV")
+    add_out_option(p, "run.csv", kind="file")
     p.add_argument(
         "--record",
         action="append",
@@ -506,25 +480,12 @@ def main(argv: list[str] | None = None) -> int:
             raise
         from qcfmu.cosim.master import FmuError  # heavy: fmpy
 
-        status = 1 if isinstance(exc, FmuError) else 2
-        if isinstance(
-            exc,
-            (
-                ParameterError,
-                UsageError,
-                FileNotFoundError,
-                KeyError,
-                ValueError,
-                FmuError,
-                PermissionError,
-                IsADirectoryError,
-                NotADirectoryError,
-            ),
-        ):
+        expected = (ValueError, KeyError, FmuError, FileNotFoundError, PermissionError)
+        if isinstance(exc, (*expected, IsADirectoryError, NotADirectoryError)):
+            status = 1 if isinstance(exc, FmuError) else 2  # ParameterError is a ValueError
             msg = exc.args[0] if (isinstance(exc, KeyError) and exc.args) else str(exc)
         else:
-            status = 1
-            msg = f"{type(exc).__name__}: {exc}"
+            status, msg = 1, f"{type(exc).__name__}: {exc}"
         msg = " ".join(str(msg).split())  # one line, whatever the FMU's messages hold
         print(f"qcfmu {where}: error: {msg}", file=sys.stderr)
         return status

@@ -63,10 +63,7 @@ def _cli_frf(args) -> int:
     if note:
         print(f"qcfmu frf: note: {note}", file=sys.stderr)
     freqs = parse_frequencies(args.frequencies)
-    try:
-        out = check_writable_dir(args.out, "--out", create=True)
-    except OSError as exc:
-        raise UsageError(str(exc)) from None
+    out = check_writable_dir(args.out, "--out", create=True)
     fr = frequency.response(params, freqs)
     csv = fr.to_csv(out / "frf.csv")
     png = plot_frf(fr, out / "frf.png")

@@ -199,16 +199,14 @@ def plain_names(columns, system: System = QUARTER_CAR_CONTROLLED) -> dict[str, s
         for c in system.connections
         if c.target_component == CAR.name
     }
-    out = {}
-    for column in columns:
+
+    def plain(column: str) -> str:
         comp, _, var = column.partition(".")
         if column in drives:
-            out[column] = drives[column]
-        elif var and comp in (CAR.name, CONTROLLER.name):
-            out[column] = var
-        else:
-            out[column] = column
-    return out
+            return drives[column]
+        return var if var and comp in (CAR.name, CONTROLLER.name) else column
+
+    return {c: plain(c) for c in columns}
 
 
 def data_file(name: str) -> Path:
@@ -231,6 +229,16 @@ def fmu_path(component: Component) -> Path:
 CAR_FMU = fmu_path(CAR)
 ROAD_FMU = fmu_path(ROAD)
 CONTROLLER_FMU = fmu_path(CONTROLLER)
+
+
+def existing_fmu(path: str | os.PathLike) -> Path:
+    """``path`` as a Path; FileNotFoundError (saying how to build the FMUs) if it is no file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"FMU file {str(path)!r} does not exist (run `qcfmu build` or python build_fmu.py)"
+        )
+    return path
 
 
 def fmu_files(system: System, fmus: Mapping[str, str | Path | None] | None = None) -> dict:
