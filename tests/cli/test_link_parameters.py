@@ -62,8 +62,7 @@ COMMANDS = {
         None,
     ),
     "optimize": (
-        "optimize --var K_s=10000:30000 --pop 4 --generations 1 --engine fmpy"
-        + QUIET,
+        "optimize --var K_s=10000:30000 --pop 4 --generations 1 --engine fmpy" + QUIET,
         "evaluations.settings.json",
         "car_parameters",
         None,
