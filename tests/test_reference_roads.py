@@ -160,3 +160,26 @@ def test_the_studies_and_the_optimisers_load_case_take_the_same_profile(measured
     assert from_cli.cases()[0].road() == road
     args = parser.parse_args(["optimize", *profile, "--speed-kmh", "30"])
     assert optimize_cli._road_case(args).road == road
+
+
+def test_the_optimisers_cases_file_takes_a_measured_profile_relative_to_itself(measured_csv):
+    """A --cases JSON names its profile relative to its own folder (or absolutely), with
+    the interpolation; the load case is the RoadSpec the road options give."""
+    import json
+
+    from qcfmu.core.parameters import ParameterError
+    from qcfmu.studies import optimize
+
+    folder = measured_csv.parent / "cases"
+    folder.mkdir()
+    case = {"road": "profile", "profile_file": f"../{measured_csv.name}", "speed_kmh": 30}
+    path = folder / "cases.json"
+    path.write_text(json.dumps({"cases": [{**case, "interpolation": "cubic"}]}))
+    (one,), _ = optimize.read_cases_file(path)
+    assert one.road == measured(measured_csv, "cubic", kmh=30.0)
+    path.write_text(json.dumps([{**case, "profile_file": str(measured_csv.resolve())}]))
+    (one,), _ = optimize.read_cases_file(path)
+    assert one.road.interpolation == "linear" and one.road.profile_sha256
+    path.write_text(json.dumps([{**case, "profile_file": "missing.csv"}]))
+    with pytest.raises((ParameterError, FileNotFoundError), match="missing.csv"):
+        optimize.read_cases_file(path)

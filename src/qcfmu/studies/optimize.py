@@ -442,8 +442,21 @@ _CASE_KEYS = (
     "n_min",
     "n_max",
     "warmup",
+    "profile_file",
+    "interpolation",
 )
-_ROAD_KEYS = ("height", "length", "distance", "ramp", "roughness", "waves", "n_min", "n_max")
+_ROAD_KEYS = (
+    "height",
+    "length",
+    "distance",
+    "ramp",
+    "roughness",
+    "waves",
+    "n_min",
+    "n_max",
+    "profile_file",
+    "interpolation",
+)
 #: What became of the no-liftoff constraint (said where one asks for it).
 LIFTOFF_GONE = (
     "lift-off is physics now (the unilateral tire: a wheel in the air has lost its whole "
@@ -458,8 +471,10 @@ def read_cases_file(path: str | Path) -> tuple[list[LoadCase], str | None]:
     ``{"aggregate": "mean"|"worst", "cases": [{"road": "bump", "height": 0.1,
     "length": 1, "speed_kmh": 10}, {"road": "iso8608", "roughness": "C",
     "length": 200, "speed_kmh": 60, "seeds": [0, 1]}, ...]}``; per case
-    also ``name``, ``distance``, ``ramp``, ``waves``, ``n_min``, ``n_max`` and
-    (random roads) ``warmup`` [s].  ``seeds`` makes one case per seed.
+    also ``name``, ``distance``, ``ramp``, ``waves``, ``n_min``, ``n_max``,
+    (random roads) ``warmup`` [s] and (``"road": "profile"``, docs/roads.md)
+    ``profile_file`` (a path relative to the JSON file's folder, or absolute) and
+    ``interpolation``.  ``seeds`` makes one case per seed.
     """
 
     p = Path(path)
@@ -491,6 +506,8 @@ def read_cases_file(path: str | Path) -> tuple[list[LoadCase], str | None]:
         if "speed_kmh" not in c:
             raise ParameterError(f"{where}: needs speed_kmh")
         kw = {k: c[k] for k in _ROAD_KEYS if k in c}
+        if isinstance(kw.get("profile_file"), str):
+            kw["profile_file"] = str(p.parent / kw["profile_file"])  # an absolute path stays
         seeds = c.get("seeds", [c.get("seed", 0)])
         for seed in seeds:
             try:
