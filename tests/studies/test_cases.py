@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -546,6 +547,9 @@ def test_paper_writes_report_figures_and_csvs(tmp_path, capsys, monkeypatch):
         "`roughness/roughness.csv` (5 rows)",
     ):
         assert needle in text, needle
+    # the time of each section (tests/studies/test_sections.py): these three ran
+    for section in ("roughness", "control", "optimisation"):
+        assert re.search(rf"^\| {section} \| [0-9.]+ \| [0-9.]+ \|$", text, re.M), section
     rows = read_rows(out / "roughness" / "roughness.csv")[1]
     assert [r["roughness"] for r in rows] == [1, 2, 3, 4, 5]
     assert all(r["speed_kmh"] == 60.0 and r["seed"] == 0 for r in rows)

@@ -261,6 +261,12 @@ class Pool:
         else:
             yield from self._pool_map(fn, tasks)
 
+    def runs_here(self, task) -> bool:
+        """Does :meth:`map` run ``task`` in this process (in-process, or a Dask ``local`` one)?"""
+        if self.scheduler is not None:
+            return self.local is not None and bool(self.local(task))
+        return self.workers == 1
+
     def close(self, now: bool = False) -> None:
         """Stop the workers: at once (``now``), or once they are idle."""
         if self._ex is not None:

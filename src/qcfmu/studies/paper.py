@@ -8,7 +8,8 @@ for a section to end; the optimisation's generations then run on the same
 pool.  Each study returns its report section; this module puts them in order
 into ``report.md``: the bump studies' sections (:mod:`qcfmu.studies.report`),
 the hardware study's (with ``--hardware``), the roughness study's, the control study's,
-the optimisation's and the files.
+the optimisation's, the files and the time each section took (its wall and CPU time,
+:class:`~qcfmu.studies.runner.Sections`, also printed).
 """
 
 from __future__ import annotations
@@ -20,7 +21,10 @@ from pathlib import Path
 from qcfmu.cosim.system import CONTROLLER_FMU
 from qcfmu.results import write_atomic
 from qcfmu.studies import cases, control, hardware, roughness
-from qcfmu.studies.runner import Engine
+from qcfmu.studies.runner import Engine, Sections, study_id
+
+#: The sections of ``qcfmu paper`` whose time report.md gives, in this order.
+SECTIONS = ("cases", "validation", "roughness", "control", "optimisation", "figures", "report")
 
 
 @dataclass
@@ -47,6 +51,25 @@ class PaperResult:
     lines: list = field(default_factory=list)
 
 
+def time_section(sections: Sections) -> str:
+    """report.md's table of the wall and CPU time of each section (:data:`SECTIONS`)."""
+    return "\n".join(
+        [
+            "## Time",
+            "",
+            "Wall and CPU time of each section of this run. The cases, the validation, the "
+            "roughness and the control study share one pool of workers, the longest first: "
+            "each one's wall time runs from the start of that batch to the end of its last "
+            "case, its CPU time is that of its cases (the workers' start-up is in none). The "
+            "figures, the optimisation and the report follow in turn; their CPU time includes "
+            "that of the cases they ran on the workers. The total is the whole run from the "
+            "start of the engine.",
+            "",
+            *sections.table(SECTIONS),
+        ]
+    )
+
+
 def run_paper(paper: Paper, out_dir: str | Path, **engine) -> PaperResult:
     """Run ``paper`` into ``out_dir`` (``engine``: the options of :class:`Engine`)."""
     from qcfmu.studies import optimize as opt  # heavy: pymoo
@@ -57,7 +80,7 @@ def run_paper(paper: Paper, out_dir: str | Path, **engine) -> PaperResult:
     fmus = {"car": first.car_fmu, "road": first.road_fmu}
     loaded = {**fmus, "controller": CONTROLLER_FMU} if paper.control else fmus
     with Engine(out_dir, fmus=loaded, desc="paper", **engine) as e:
-        out = e.out
+        out, timed = e.out, e.sections.time
         side = []
         if paper.validation:
             side.append(
@@ -69,35 +92,61 @@ def run_paper(paper: Paper, out_dir: str | Path, **engine) -> PaperResult:
         speed = next((s for s in paper.specs if s.name == "speed"), None)
         if paper.hardware and speed is not None:
             specs.append(hardware.hardware(speed))
+        bump_ids = [study_id(s) for s in specs]
         if paper.roughness is not None:
             specs.append(paper.roughness)
         cspec = control.ControlSpec(tuple(paper.control), "control") if paper.control else None
         summary = e.run(specs + ([cspec] if cspec else []), side)
-        bump = cases.finish(paper.specs, summary, out, paper.tire_models)
-        urows = bump.rows("unilateral") if paper.tire_models else None
-        sections = [bump_report(out, paper.specs, summary, paper.command, urows)]
-        lines = bump.lines()
+        e.sections.shared(
+            summary,
+            {
+                "cases": bump_ids,
+                "validation": [t.describe() for t in side] or ["validation"],
+                "roughness": [study_id(paper.roughness)] if paper.roughness else [],
+                "control": [study_id(cspec)] if cspec else [],
+            },
+        )
+        sections, lines = [], []
+        with timed("figures"):
+            bump = cases.finish(paper.specs, summary, out, paper.tire_models)
+        with timed("report"):
+            urows = bump.rows("unilateral") if paper.tire_models else None
+            sections.append(bump_report(out, paper.specs, summary, paper.command, urows))
+            lines += bump.lines()
         if paper.hardware and speed is not None:
-            hres = hardware.finish(speed, summary, out, base_figures=False)
-            sections.append("\n".join(hardware.section(hres, out)))
-            lines += hres.lines()[1:]
-            bump.files += hres.files
+            with timed("figures"):
+                hres = hardware.finish(speed, summary, out, base_figures=False)
+            with timed("report"):
+                sections.append("\n".join(hardware.section(hres, out)))
+                lines += hres.lines()[1:]
+                bump.files += hres.files
         if paper.roughness is not None:
-            res = roughness.finish(paper.roughness, summary, out)
-            sections.append(roughness.paper_section(res, out))
-            lines.append(summary.line(paper.roughness))
-            bump.files.append(Path(res["figure"]))
+            with timed("figures"):
+                res = roughness.finish(paper.roughness, summary, out)
+            with timed("report"):
+                sections.append(roughness.paper_section(res, out))
+                lines.append(summary.line(paper.roughness))
+                bump.files.append(Path(res["figure"]))
         if cspec is not None:
-            res = control.finish(cspec, summary, out)
-            sections.append(control.markdown(res, out))
-            lines.append(f"control: {res['computed']} runs computed, {res['reused']} reused")
-            bump.files += [Path(f) for f in res["figures"]]
+            with timed("figures"):
+                res = control.finish(cspec, summary, out)
+            with timed("report"):
+                sections.append(control.markdown(res, out))
+                lines.append(f"control: {res['computed']} runs computed, {res['reused']} reused")
+                bump.files += [Path(f) for f in res["figures"]]
         if paper.optimize is not None:
-            ores = opt.run_on(e, paper.optimize, "optimize")
-            sections.append(paper_section(ores))
-            bump.files.append(ores.out / "report.md")
-        sections.append(files_section(e.stores.values(), out))
-    report = write_atomic(out / "report.md", "\n\n".join(s.strip() for s in sections) + "\n")
+            with timed("optimisation"):
+                ores = opt.run_on(e, paper.optimize, "optimize")
+            with timed("report"):
+                sections.append(paper_section(ores))
+                bump.files.append(ores.out / "report.md")
+        else:
+            e.sections.leave_out("optimisation")
+        with timed("report"):
+            sections.append(files_section(e.stores.values(), out))
+        sections.append(time_section(e.sections))
+        report = write_atomic(out / "report.md", "\n\n".join(s.strip() for s in sections) + "\n")
+        timing = e.sections.lines()
     if summary.validation is not None:
         passed = "PASSED" if summary.validation.passed else "FAILED"
         lines.append(f"validation: {passed} ({out / 'validation'})")
@@ -108,4 +157,5 @@ def run_paper(paper: Paper, out_dir: str | Path, **engine) -> PaperResult:
         f"{'validation' if paper.validation else 'no validation'} in {summary.wall_s:.1f} s "
         f"({summary.backend}, {summary.workers} worker(s))"
     )
+    lines += timing
     return PaperResult(report, bump, summary.ok, lines)

@@ -27,6 +27,7 @@ the workers stop, what finished is kept and a rerun resumes.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import sys
 import time
@@ -77,14 +78,20 @@ def work(task):
     """The worker function: a side task's result, or a case's row or failure as plain data.
 
     ``{'ok': True, 'row': ...}`` or ``{'ok': False, 'failure': {parameters, error,
-    messages}}``; errors come back as data (an FmuError does not pickle).
+    messages}}``, a side task's ``{'side': its result}``; each with ``cpu_s``, the CPU
+    time [s] of the thread that ran the task.  Errors come back as data (an FmuError
+    does not pickle).
     """
+    start = time.thread_time()
     if task.study is None:
-        return task.evaluate()
-    try:
-        return {"ok": True, "row": task.evaluate()}
-    except Exception as exc:  # an FmuError above all; reported, the others go on
-        return {"ok": False, "failure": failure_record(task, exc)}
+        out = {"side": task.evaluate()}
+    else:
+        try:
+            out = {"ok": True, "row": task.evaluate()}
+        except Exception as exc:  # an FmuError above all; reported, the others go on
+            out = {"ok": False, "failure": failure_record(task, exc)}
+    out["cpu_s"] = time.thread_time() - start
+    return out
 
 
 def init_worker(fmus: Mapping[str, str], scratch_dir: str | None = None) -> None:
@@ -123,6 +130,10 @@ class RunSummary:
     backend: str
     grids: dict = field(default_factory=dict)  # study -> the case keys of this run's grid
     side: dict = field(default_factory=dict)  # side task -> its result
+    #: study (or side task's describe()) -> [s] from this batch's start to its last task's end
+    finished_s: dict = field(default_factory=dict)
+    #: study (or side task's describe()) -> CPU time [s] of its tasks in this batch
+    cpu_s: dict = field(default_factory=dict)
 
     def rows(self, spec) -> list[dict]:
         """The rows of a study (a spec or its :func:`study_id`) on this run's grid, sorted by
@@ -164,6 +175,84 @@ class RunSummary:
         return text
 
 
+class Sections:
+    """The wall and CPU time [s] of each section of an engine's run (``Engine.sections``).
+
+    :meth:`time` times a section run in turn (``with engine.sections.time("figures"):``):
+    its wall time, and as CPU time this process's plus that of the tasks it ran in other
+    processes.  :meth:`shared` adds the sections whose tasks one :meth:`Engine.run`
+    batch ran side by side on the pool: each one's wall time runs from the batch's start
+    to the end of its last task, its CPU time is its tasks'.  A section timed again adds
+    to its times.  :meth:`total` is the whole run so far; :meth:`table` and
+    :meth:`lines` say it in markdown and in words.
+    """
+
+    def __init__(self, engine: Engine):
+        self.engine = engine
+        self.times: dict[str, list[float]] = {}  # section -> [wall, CPU] [s]
+        self.left_out: list[str] = []
+
+    @contextlib.contextmanager
+    def time(self, name: str):
+        wall, cpu, elsewhere = time.perf_counter(), time.process_time(), self.engine.cpu_elsewhere
+        try:
+            yield
+        finally:
+            cpu_s = time.process_time() - cpu + self.engine.cpu_elsewhere - elsewhere
+            self.add(name, time.perf_counter() - wall, cpu_s)
+
+    def add(self, name: str, wall_s: float, cpu_s: float) -> None:
+        times = self.times.setdefault(name, [0.0, 0.0])
+        times[0] += wall_s
+        times[1] += cpu_s
+
+    def shared(self, summary: RunSummary, parts: Mapping[str, Sequence[str]]) -> None:
+        """The sections of one batch: {section: the studies (:func:`study_id`) and side tasks
+        (their ``describe()``) it is made of}; a section none of whose parts ran is left out."""
+        for section, names in parts.items():
+            ran = [n for n in names if n in summary.finished_s]
+            if not ran:
+                self.leave_out(section)
+                continue
+            self.add(
+                section,
+                max(summary.finished_s[n] for n in ran),
+                sum(summary.cpu_s.get(n, 0.0) for n in ran),
+            )
+
+    def leave_out(self, name: str) -> None:
+        """Say that the run has no section ``name`` (the table says "left out")."""
+        if name not in self.left_out:
+            self.left_out.append(name)
+
+    def total(self) -> tuple[float, float]:
+        """(wall, CPU) [s] since the engine started: this process's CPU time and that of the
+        tasks run in other processes."""
+        e = self.engine
+        return time.perf_counter() - e.t_start, time.process_time() - e.cpu_start + e.cpu_elsewhere
+
+    def table(self, order: Sequence[str] = ()) -> list[str]:
+        """A markdown table: one row per section (``order`` first), then the total."""
+        wall, cpu = self.total()
+        names = [*order, *(n for n in [*self.times, *self.left_out] if n not in order)]
+        rows = ["| section | wall [s] | CPU [s] |", "|---|---:|---:|"]
+        for n in names:
+            if n in self.times:
+                rows.append(f"| {n} | {self.times[n][0]:.1f} | {self.times[n][1]:.1f} |")
+            elif n in self.left_out:
+                rows.append(f"| {n} | left out | left out |")
+        rows.append(f"| total | {wall:.1f} | {cpu:.1f} |")
+        return rows
+
+    def lines(self) -> list[str]:
+        """'time: cases 12.3 s wall, 20.1 s CPU' per section timed, and the total."""
+        wall, cpu = self.total()
+        return [f"time: {n} {w:.1f} s wall, {c:.1f} s CPU" for n, (w, c) in self.times.items()] + [
+            f"time: total {wall:.1f} s wall, {cpu:.1f} s CPU ({self.engine.backend}, "
+            f"{self.engine.workers} worker(s))"
+        ]
+
+
 class Engine:
     """One run into ``out_dir``: its lock, pool, stores and progress bar (module docstring).
 
@@ -188,7 +277,7 @@ class Engine:
     ):
         self.workers = check_workers(workers)
         self.restart = restart
-        self.t_start = time.perf_counter()
+        self.t_start, self.cpu_start = time.perf_counter(), time.process_time()
         fmus = {
             "car": str(CAR_FMU),
             "road": str(ROAD_FMU),
@@ -209,6 +298,9 @@ class Engine:
         self.computed: dict[str, int] = {}
         self.failed: dict[str, int] = {}
         self.bar = progress_bar(0, desc, "case", progress, smoothing=0.1, leave=True)
+        #: CPU time [s] of the tasks run in other processes (the pool's workers) so far
+        self.cpu_elsewhere = 0.0
+        self.sections = Sections(self)
         self._closed = False
 
     @property
@@ -289,18 +381,29 @@ class Engine:
         running = {t.describe() for t in side}
         if running:
             self.bar.set_postfix_str(", ".join(sorted(running)) + " running")
-        results = {}
+        results: dict = {}
+        start = time.perf_counter()
+        finished: dict[str, float] = {}
+        cpu: dict[str, float] = {n: 0.0 for n in grids}
         for task, result in self.pool.map(work, tasks):
+            name = task.describe() if task.study is None else owner[id(task)]
+            finished[name] = time.perf_counter() - start
+            if not isinstance(result, WorkerDied):
+                cpu[name] = cpu.get(name, 0.0) + result["cpu_s"]
+                if not self.pool.runs_here(task):
+                    self.cpu_elsewhere += result["cpu_s"]
             if task.study is None:
-                if isinstance(result, WorkerDied) and hasattr(task, "lost"):
-                    result = task.lost(result.message)
+                if isinstance(result, WorkerDied):
+                    result = task.lost(result.message) if hasattr(task, "lost") else result
+                else:
+                    result = result["side"]
                 results[task] = result
                 running.discard(task.describe())
                 self.bar.set_postfix_str(
                     ", ".join(sorted(running)) + " running" if running else "done"
                 )
                 continue
-            self._record(task, owner[id(task)], result)
+            self._record(task, name, result)
             self.bar.update(1)
         return RunSummary(
             {n: self.stores[n] for n in grids},
@@ -312,6 +415,8 @@ class Engine:
             self.backend,
             grids,
             results,
+            finished,
+            cpu,
         )
 
     def _record(self, case, name: str, result) -> None:
