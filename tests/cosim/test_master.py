@@ -14,6 +14,7 @@ import pytest
 
 from helpers import interruptible, max_error
 from qcfmu import reference
+from qcfmu.comfort import max_sample_interval
 from qcfmu.core.parameters import car_parameters, controller_parameters
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim import master as cosim
@@ -83,6 +84,19 @@ def test_error_shrinks_with_third_order():
         sim = cosim.simulate(road, comm_step=h)
         errs.append(_max_err(sim, reference.solve(road, sim.time)))
     assert np.log2(errs[0] / errs[1]) > 2.5
+
+
+def test_a_2_ms_step_keeps_the_error_below_1e_7_m_up_to_15_kmh_per_metre_of_bump():
+    """docs/numerics.md, choosing the communication step: the city bump (1 m at 10 km/h) and
+    the fastest bump of that rule (v / L = 15 km/h per m) at 2 ms against the exact reference;
+    the 1 m bump at 40 km/h (the studies' fastest) is not, which is why they keep 1 ms."""
+    errs = {}
+    for v in (10.0, 15.0, 40.0):
+        road = RoadSpec.from_kmh(v, length=1.0)
+        sim = cosim.simulate(road, comm_step=2e-3)
+        errs[v] = _max_err(sim, reference.solve(road, sim.time))
+    assert errs[10.0] < 5e-8 and errs[15.0] < 1e-7 < errs[40.0], errs
+    assert 2e-3 <= max_sample_interval("Wk")  # the comfort weighting still has 500 Hz
 
 
 def test_master_is_reused_and_reset_gives_identical_runs():
