@@ -1,25 +1,29 @@
 #!/usr/bin/env python3
-"""Wall time of the full ``qcfmu paper`` workload, cases per second, 2-vs-1 worker speed-up.
+"""Wall time of ``qcfmu paper`` (all sections, and its paper part), speed-up, cost per case.
 
 Measured in the same run, each as a fresh ``python -m qcfmu`` process into
 its own empty folder (start-up, imports, figures and report included):
-  - ``paper`` (with its ISO 8608 roughness study, ``--roughness quick``) with
-    ``--workers 1`` (in-process) and ``--workers 2`` (process pool), and all
-    cores if there are more than 2;
+  - ``qcfmu paper`` as the README's main job runs it (every section: the bump
+    studies, the validation, the roughness, control and optimisation sections)
+    on 2 workers: target <= TARGET_ALL s;
+  - its paper part (figs. 6-11, the validation, the findings, the roughness
+    study: ``--control none --optimize none``) with ``--workers 1``
+    (in-process) and ``--workers 2`` (process pool), and all cores if there
+    are more than 2: target <= TARGET_PAPER s on 2 workers, speed-up >= 1.7x;
   - the baseline of a roughness study run serially after the others:
-    ``paper --roughness none --workers 2`` plus ``study roughness`` on the
-    same quick grid with ``--workers 1``; the ratio of ``paper`` on 2 workers
+    ``--roughness none --workers 2`` plus ``study roughness`` on the same
+    quick grid with ``--workers 1``; the ratio of the paper part on 2 workers
     to that sum shows what running the roughness cases on the shared pool
     gains;
   - the cost of one case split into co-simulation, exact reference, metrics
     and comfort, in this process, on a sample of cases.
-Prints the wall times, cases per second, the speed-up 1 -> 2 workers as a
-ratio, and, before and after, the load average and the cores two busy
-processes actually get (other processes on the machine distort every number
-here; a speed-up can only be read against that).  Targets: paper <= 20 s wall on
-2 cores, speed-up >= 1.7x.
+Prints the wall and CPU times, the time of each section as ``qcfmu paper``
+prints it (its ``time:`` lines), cases per second, the speed-up 1 -> 2
+workers, and, before and after, the load average and the cores two busy
+processes actually get: the targets are for 2 idle cores, and other processes
+on the machine distort every number here (a verdict on a busy machine says
+little; the CPU times say what 2 idle cores would need at least).
 Usage: python benchmarks/studies.py [--quick] [--validation full|quick|none]
-                                   [--optimize quick|none]
 """
 
 from __future__ import annotations
@@ -30,6 +34,17 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from cosim_step import verdict  # noqa: E402
+
+#: Targets on 2 idle cores [s]: ``qcfmu paper`` with every section, and its paper part.
+TARGET_ALL = 60.0
+TARGET_PAPER = 20.0
+#: The options that leave out what is not the paper part.
+PAPER_PART = ["--control", "none", "--optimize", "none"]
 
 QUICK = ["--speeds", "5:40:5", "--dampings", "500:3000:250"]
 
@@ -68,10 +83,15 @@ def _run_measured(cmd: list[str]) -> tuple[subprocess.CompletedProcess, float]:
     return subprocess.CompletedProcess(cmd, p.returncode, out, err), sum(cpu.values())
 
 
+#: The ``time:`` lines (one per section) of the last :func:`qcfmu` run's output.
+LAST_SECTIONS: list[str] = []
+
+
 def qcfmu(command: list[str], workers: int, extra: list[str]) -> tuple[float, int, str]:
     """(wall [s], rows written, last line of stdout) of one fresh ``qcfmu`` process.
 
-    Its CPU time, worker processes included, goes to LAST_CPU.
+    Its CPU time, worker processes included, goes to LAST_CPU, its ``time:`` lines to
+    LAST_SECTIONS.
     """
     with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
         out = os.path.join(tmp, "out")
@@ -103,7 +123,9 @@ def qcfmu(command: list[str], workers: int, extra: list[str]) -> tuple[float, in
             )
             if os.path.exists(os.path.join(out, f))
         )
-    return wall, n, r.stdout.strip().splitlines()[-1]
+    lines = r.stdout.strip().splitlines()
+    LAST_SECTIONS[:] = [ln for ln in lines if ln.startswith("time: ")]
+    return wall, n, next((ln for ln in reversed(lines) if " cases " in ln), lines[-1])
 
 
 def paper(workers: int, extra: list[str]) -> tuple[float, int, str]:
@@ -197,43 +219,42 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="coarser grids (5 km/h, 250 N.s/m)")
     ap.add_argument("--validation", choices=("full", "quick", "none"), default="full")
-    ap.add_argument(
-        "--optimize",
-        choices=("quick", "none"),
-        default="none",
-        help="the optimisation section of the report (default none: the target is "
-        "the studies, the validation and the roughness study)",
-    )
     args = ap.parse_args()
-    extra = (QUICK if args.quick else []) + [
-        "--validation",
-        args.validation,
-        "--optimize",
-        args.optimize,
-    ]
+    grids = (QUICK if args.quick else []) + ["--validation", args.validation]
+    full = not args.quick and args.validation == "full"  # the targets' workload
     cores = os.cpu_count() or 1
     print(
         f"load average before: {os.getloadavg()[0]:.2f} ({cores} cores); free cores for 2 "
         f"busy processes: {free_cores():.2f} (2.00 = an idle machine)"
     )
+    every, _, last = paper(2, grids)
+    print(f"qcfmu paper (all sections), 2 workers: {every:7.2f} s wall, {LAST_CPU[0]:7.2f} s CPU")
+    print("\n".join(f"  {ln}" for ln in LAST_SECTIONS))
+    if full:
+        print(
+            f"qcfmu paper, all sections: {every:7.2f} s, target <= {TARGET_ALL:g} s: "
+            f"{verdict(every, TARGET_ALL)}"
+        )
+    extra = grids + PAPER_PART
     runs, cpu = {}, {}
     for w in sorted({1, 2, cores}):
         wall, n, last = paper(w, extra)
         runs[w] = wall
         cpu[w] = LAST_CPU[0]
         print(
-            f"paper, {w} worker(s): {wall:7.2f} s wall, {cpu[w]:7.2f} s CPU, {n} cases, "
+            f"paper part, {w} worker(s): {wall:7.2f} s wall, {cpu[w]:7.2f} s CPU, {n} cases, "
             f"{n / wall:6.2f} cases/s   [{last}]"
         )
+        if w == 2:
+            print("\n".join(f"  {ln}" for ln in LAST_SECTIONS))
     if 2 in runs:
-        full = not args.quick and args.validation == "full" and args.optimize == "none"
-        target = " (target <= 20 s)" if full else ""
-        verdict = "" if not full else " - met" if runs[2] <= 20.0 else " - NOT met"
-        print(f"wall time, 2 workers:   {runs[2]:7.2f} s{target}{verdict}")
-        print(
-            f"speed-up 1 -> 2 workers: {runs[1] / runs[2]:6.2f} x (target >= 1.7)"
-            f"{' - met' if runs[1] / runs[2] >= 1.7 else ' - NOT met'}"
-        )
+        if full:
+            print(
+                f"paper part, 2 workers: {runs[2]:7.2f} s, target <= {TARGET_PAPER:g} s: "
+                f"{verdict(runs[2], TARGET_PAPER)}"
+            )
+        speedup = runs[1] / runs[2]
+        print(f"speed-up 1 -> 2 workers: {speedup:6.2f} x, target >= 1.7: {verdict(1.7, speedup)}")
         print(
             f"CPU time, 2 workers: {cpu[2]:.2f} s: on 2 idle cores at least "
             f"{cpu[2] / 2:.2f} s wall (the CPU time does not grow much with the load)"
@@ -243,12 +264,13 @@ def main():
         serial, nr, _ = qcfmu(["study", "roughness"], 1, ROUGHNESS_QUICK)
         serial_cpu = LAST_CPU[0]
         print(
-            f"CPU time: paper --roughness none {base_cpu:.2f} s, roughness alone {serial_cpu:.2f} s"
+            f"CPU time: paper part --roughness none {base_cpu:.2f} s, roughness alone "
+            f"{serial_cpu:.2f} s"
         )
         print(
-            f"baseline, roughness serial after the rest: paper --roughness none {base:.2f} s "
-            f"({nb} cases) + study roughness --workers 1 {serial:.2f} s ({nr} cases) = "
-            f"{base + serial:.2f} s; paper on the shared pool / baseline: "
+            f"baseline, roughness serial after the rest: paper part --roughness none "
+            f"{base:.2f} s ({nb} cases) + study roughness --workers 1 {serial:.2f} s ({nr} "
+            f"cases) = {base + serial:.2f} s; paper part on the shared pool / baseline: "
             f"{runs[2] / (base + serial):.2f}"
         )
     sw, sc, pw, pc = pool_overhead()

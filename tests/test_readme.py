@@ -62,8 +62,9 @@ def test_quoted_cosimulation_gaps_are_those_of_the_worst_case():
 def test_quoted_paper_duration_is_the_benchmarks_target():
     text = " ".join(README.read_text().split())
     bench = (README.parent / "benchmarks" / "studies.py").read_text()
-    target = re.search(r"runs\[2\] <= ([0-9.]+)", bench).group(1)
-    assert f"target of at most {float(target):g} s" in text
+    for name in ("TARGET_ALL", "TARGET_PAPER"):
+        target = re.search(rf"^{name} = ([0-9.]+)$", bench, re.M).group(1)
+        assert f"target of at most {float(target):g} s" in text, name
     assert "about a minute" not in text
 
 
