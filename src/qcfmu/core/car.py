@@ -196,6 +196,7 @@ class CarModel:
         self._y13 = np.zeros(13)
         self._y13[12] = 1.0
         self._fused: dict[int, np.ndarray] = {}
+        self._fast: dict[float, np.ndarray] = {}  # step size -> fused map, while prepared
         #: d(outputs)/d(z_y) and d(outputs)/d(F_act): the direct feedthrough columns.
         self.feedthrough_z: list[float] = C[:, SIGNALS.index("z_y")].tolist()
         self.feedthrough_F: list[float] = C[:, SIGNALS.index("F_act")].tolist()
@@ -228,6 +229,8 @@ class CarModel:
                 self._cache.clear()
             T = expm(self.generator * h)[:8, :].copy()
             self._cache[key] = T
+        if key != self._last_key:
+            self._fast.clear()
         self.last_h, self._last_key, self._last_T = h, key, T
         return T
 
@@ -306,20 +309,39 @@ class CarModel:
             S = self._fused[key] = np.vstack([T13, held])
         return S
 
+    def fast_map(self, h: float) -> np.ndarray | None:
+        """:meth:`fused` of step size h if h is :meth:`prepared`, else None.
+
+        Remembered per step size as given (a master's step sizes jitter by a few
+        rounding errors around a few values), so a step of a size seen since the last
+        transition was computed costs one dictionary look-up.
+        """
+        S = self._fast.get(h)
+        if S is None and self.prepared(h):
+            if len(self._fast) > 64:
+                self._fast.clear()
+            S = self.fused(h)
+            if self.prepared(h):  # fused() may have computed (and made last) another key
+                self._fast[h] = S
+        return S
+
     def advance(self, h: float, z: float, v: float, a: float, F: float = 0.0) -> list[float]:
         """step() and outputs() in one product: returns [x(t+h) (8), OUTPUT_NAMES (15)].
 
         The outputs assume the held road z + v h + a h^2/2 at t+h; the new state
         is committed (``self.x``); the previous state array is left untouched.
         """
-        S = self.fused(h)
+        return self.advance_by(self.fused(h), z, v, a, F)
+
+    def advance_by(self, S: np.ndarray, z: float, v: float, a: float, F: float) -> list[float]:
+        """:meth:`advance` with the step's fused map S (:meth:`fused` or :meth:`fast_map`)."""
         y = self._y13
         y[:8] = self.x
         y[8] = z
         y[9] = v
         y[10] = a
         y[11] = F
-        r = S @ y
+        r = S.dot(y)  # the same BLAS product as S @ y, at half the call's cost
         self.x = r[:8]
         return r.tolist()
 

@@ -61,6 +61,8 @@ _FEEDTHROUGH = tuple(
 assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
 assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUTS
 _I_FORCE = OUTPUT_NAMES.index("tire_force")
+_R_FORCE = 8 + _I_FORCE  # tire_force in CarModel.advance's list
+_OUT_END = _OUT0 + len(OUTPUT_NAMES)
 _VR_CONTACT, _VR_FORCE = _VR["contact"], _VR["tire_force"]
 _VR_LINKS = _VR[LINK_OUTPUTS[0]]
 _READY = State.STEP_COMPLETE
@@ -214,12 +216,11 @@ class QuarterCar(Slave):
         car = self.car
         if self.links is not None:
             return self._link_step(t, h, z, v, a, F)
-        if not abs(z) + abs(v) + abs(a) + abs(F) < HUGE or (
-            h != car.last_h and not car.prepared(h)
-        ):
+        S = car.fast_map(h) if abs(z) + abs(v) + abs(a) + abs(F) < HUGE else None
+        if S is None:  # a new step size, or inputs huge or not finite
             return self._careful_step(t, h, z, v, a, F)
         before = car.x
-        r = car.advance(h, z, v, a, F)  # new state and outputs, held road
+        r = car.advance_by(S, z, v, a, F)  # new state and outputs, held road
         # |state before| <= 1e6, |inputs| < 1e50, |transition| < 1e50: no overflow here
         if not sum(map(abs, r[:8])) < _DIVERGED:  # also NaN
             return self._diverged(t, h, before, car.x)
@@ -229,8 +230,8 @@ class QuarterCar(Slave):
             self.dirty = True
         else:
             vals = self.vals
-            vals[_OUT0 : _OUT0 + len(OUTPUT_NAMES)] = r[8:]
-            vals[_VR_CONTACT] = 1.0 if r[8 + _I_FORCE] >= 0 else 0.0
+            vals[_OUT0:_OUT_END] = r[8:]
+            vals[_VR_CONTACT] = 1.0 if r[_R_FORCE] >= 0 else 0.0
             vals[_VR_LINKS : _VR_LINKS + len(LINK_OUTPUTS)] = linear_link_outputs(car.params, r)
             self.dirty = False
         return True
