@@ -11,9 +11,9 @@
   - no-FMI loop: the same arithmetic (Road.at, Road.next_break, CarModel.advance) in Python;
   - load + instantiate time per FMU (fresh extraction each time).
 Wall times are the minimum over --repeat interleaved runs.  --instructions also counts the
-instructions per step of the master and of the baseline (valgrind's callgrind, the main
-thread: the difference between two run lengths, the mean over two hash seeds), which the
-load of a shared machine does not change.
+instructions per step of the master, of the baseline and of the floor (valgrind's callgrind,
+the main thread: the difference between two run lengths, the mean over two hash seeds), which
+the load of a shared machine does not change.
 Targets (each printed with met / not met): coupled / before <= 1.03x (wall) and <= 1.0x
 (instructions: no slower); coupled / floor <= 1.3x; coupled / no-FMI <= 2x; load +
 instantiate <= 100 ms per FMU.
@@ -148,10 +148,10 @@ def load_time(path, name):
     return dt
 
 
-def instructions(src: Path | None, seconds: float, seed: int) -> float:
+def instructions(src: Path | None, seconds: float, seed: int, fmus=(CAR_FMU, ROAD_FMU)) -> float:
     """Instructions per step of a run of ``seconds``: callgrind's count of the main thread
     (the FMUs' helper threads run by the clock) for a run of ``seconds`` less that of none.
-    ``src``: the baseline's; ``seed``: PYTHONHASHSEED."""
+    ``src``: the baseline's; ``seed``: PYTHONHASHSEED; ``fmus``: the (car, road) FMU files."""
     env = dict(os.environ, PYTHONHASHSEED=str(seed))
     if src is not None:
         env["PYTHONPATH"] = str(src)
@@ -168,7 +168,7 @@ def instructions(src: Path | None, seconds: float, seed: int) -> float:
                 "--separate-threads=yes",
                 f"--callgrind-out-file={out}",
             ]
-            + [sys.executable, "-c", ONE_RUN, str(CAR_FMU), str(ROAD_FMU), str(s)],
+            + [sys.executable, "-c", ONE_RUN, *map(str, fmus), str(s)],
             capture_output=True,
             env=env,
             check=True,
@@ -179,14 +179,21 @@ def instructions(src: Path | None, seconds: float, seed: int) -> float:
     return (counts[1] - counts[0]) / round(seconds / 1e-3)
 
 
-def instruction_counts(src: Path, seeds=(1, 2), seconds: float = 2.0):
-    """(master, baseline) instructions per step, each the mean over the hash seeds."""
+def instruction_counts(src: Path, floor, seeds=(1, 2), seconds: float = 2.0):
+    """(master, baseline, floor) instructions per step, each the mean over the hash seeds;
+    ``floor``: the empty FMUs' (car, road) files, run by this tree's master."""
     if shutil.which("valgrind") is None:
         sys.exit("--instructions needs valgrind")
     with ThreadPoolExecutor(2) as pool:
-        new = [pool.submit(instructions, None, seconds, s) for s in seeds]
-        old = [pool.submit(instructions, src, seconds, s) for s in seeds]
-        return statistics.mean(f.result() for f in new), statistics.mean(f.result() for f in old)
+        runs = [
+            [pool.submit(instructions, where, seconds, s, fmus) for s in seeds]
+            for where, fmus in (
+                (None, (CAR_FMU, ROAD_FMU)),
+                (src, (CAR_FMU, ROAD_FMU)),
+                (None, floor),
+            )
+        ]
+        return tuple(statistics.mean(f.result() for f in futures) for futures in runs)
 
 
 def verdict(value: float, target: float) -> str:
@@ -217,6 +224,7 @@ def main():
             o.append(before.step(args.seconds))
             f.append(coupled(road, args.seconds, floor))
         cosim.master(QUARTER_CAR_ON_ROAD, floor).close()
+        counts = instruction_counts(src, (floor_car, floor_road)) if args.instructions else None
     before.close()
     b = [no_fmi(road, args.seconds) for _ in range(args.repeat)]
     lc = [load_time(CAR_FMU, "car") for _ in range(args.repeat)]
@@ -244,13 +252,18 @@ def main():
         f"load + instantiate RoadProfile: {min(lr) * 1e3:7.1f} ms  target <= 100: "
         f"{verdict(min(lr), 0.1)}"
     )
-    if args.instructions:
-        ni, oi = instruction_counts(src)
+    if counts is not None:
+        ni, oi, fi = counts
         print(f"instructions per step, master:  {ni:10.0f}")
         print(f"instructions per step, before:  {oi:10.0f}")
+        print(f"instructions per step, floor:   {fi:10.0f}")
         print(
             f"ratio coupled / before (instr): {ni / oi:8.3f} x   target <= 1.0: "
             f"{verdict(ni / oi, 1.0)}"
+        )
+        print(
+            f"ratio coupled / floor (instr):  {ni / fi:8.3f} x   target <= 1.3: "
+            f"{verdict(ni / fi, 1.3)}"
         )
 
 
