@@ -125,7 +125,8 @@ def qcfmu(command: list[str], workers: int, extra: list[str]) -> tuple[float, in
         )
     lines = r.stdout.strip().splitlines()
     LAST_SECTIONS[:] = [ln for ln in lines if ln.startswith("time: ")]
-    return wall, n, next((ln for ln in reversed(lines) if " cases " in ln), lines[-1])
+    summary = [ln for ln in lines if " cases " in ln and not ln.startswith("time: ")]
+    return wall, n, (summary or lines)[-1]
 
 
 def paper(workers: int, extra: list[str]) -> tuple[float, int, str]:
