@@ -11,22 +11,32 @@ Tolerances (at the default 1 ms step): max |error| <= 1e-6 m on every
 displacement signal; <= 1e-4 relative on the headline metrics; observed order
 >= 2 (the second-order hold gives 3 on smooth pieces; polynomial pieces are
 integrated exactly, so their error is rounding and no order is computed).
+
+The hardware cases (:func:`hardware_cases`) switch every piecewise-linear link of
+docs/hardware.md on the city bump; the reference then solves them with the links
+(qcfmu.reference_links, through :func:`qcfmu.reference.solve`), the tolerances are
+the same, the report counts each link's switches, and a unilateral tire or cushion
+force below 0 fails the case.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from qcfmu import metrics, reference
-from qcfmu.core.parameters import DEFAULT_STEP
-from qcfmu.core.road import RoadSpec
+from qcfmu.core.parameters import DEFAULT_STEP, INTERPOLATIONS, UNILATERAL
+from qcfmu.core.profile_file import csv_text
+from qcfmu.core.road import RoadSpec, sampled
 from qcfmu.cosim import master as cosim
-from qcfmu.results import check_writable_dir, progress_bar
+from qcfmu.cosim import scratch
+from qcfmu.results import check_writable_dir, progress_bar, write_atomic
 
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 SIGNALS = (
@@ -43,6 +53,8 @@ SIGNALS = (
     "tire_deflection",
     "tire_force",
     "suspension_travel",
+    "seat_force",
+    "stop_force",
 )
 HEADLINE = ("rms_a_h", "max_abs_z_h", "max_abs_tire_deflection")
 TOL_DISPLACEMENT = 1e-6  # m
@@ -59,9 +71,55 @@ class Case:
     smooth: bool = True  # has a sine piece: order of convergence is meaningful
 
 
+#: Every link piecewise linear (docs/hardware.md), at the links' default parameters.
+ALL_LINKS = {
+    "tire_contact": "unilateral",
+    "seat_contact": "unilateral",
+    "damper": "bilinear",
+    "bump_stops": "on",
+}
+#: Several switches in one 1 ms step: a knee at 1 mm/s (zero and knee crossings
+#: microseconds apart) and stiff stops close to rest (many contacts).
+CROWDED_LINKS = {
+    **ALL_LINKS,
+    "v_knee": 1e-3,
+    "K_stop": 5e6,
+    "stop_clearance_compression": 0.03,
+    "stop_clearance_rebound": 0.03,
+}
+
+
+def hardware_cases(quick: bool = False) -> list[Case]:
+    """The bilinear damper, the bump stops, the unilateral seat and the unilateral tire
+    switching on the city bump (d = 0): the co-simulation against the exact reference with
+    the links (qcfmu.reference_links). No order study: the events make it meaningless."""
+    cases = [
+        Case("hardware: bump L=1 m 20 km/h d=0, all four links", _bump(20.0), ALL_LINKS, False)
+    ]
+    if not quick:
+        cases += [
+            Case(
+                "hardware: bump L=1 m 40 km/h d=0, all four links on", _bump(40.0), ALL_LINKS, False
+            ),
+            Case(
+                "hardware: bump L=1 m 20 km/h d=0, crowded switches",
+                _bump(20.0),
+                CROWDED_LINKS,
+                False,
+            ),
+        ]
+    return cases
+
+
+def _bump(kmh: float) -> RoadSpec:
+    return RoadSpec.from_kmh(kmh, length=1.0, distance=0.0)
+
+
 def default_cases(quick: bool = False) -> list[Case]:
     """Every paper bump at 10 and 40 km/h, lift-off with the unilateral tire, step, pothole,
-    trapezoid, off-grid breakpoints, an ISO 8608 class C random road."""
+    trapezoid, off-grid breakpoints, an ISO 8608 class C random road, the round-top hump,
+    the speed table, and the :func:`hardware_cases` (every piecewise-linear link
+    switching); the measured profile's cases need a file: :func:`profile_cases`."""
     cases = []
     for L in (3.7, 2.0, 1.0):
         for kmh in (10.0,) if quick else (10.0, 40.0):
@@ -118,7 +176,17 @@ def default_cases(quick: bool = False) -> list[Case]:
             ),
         )
     )
+    cases.append(
+        Case("round-top hump 3.7 m x 75 mm 20 km/h", RoadSpec.from_kmh(20.0, profile="hump"))
+    )
     if not quick:
+        cases.append(
+            Case(
+                "speed table 75 mm, ramps 1:13, 7 m top, 30 km/h",
+                RoadSpec.from_kmh(30.0, profile="table"),
+                smooth=False,
+            )
+        )
         cases.append(
             Case(
                 "bump K_s=2500 C_s=500 L=1 m 10 km/h",
@@ -126,7 +194,30 @@ def default_cases(quick: bool = False) -> list[Case]:
                 {"K_s": 2500.0, "C_s": 500.0},
             )
         )
-    return cases
+    return cases + hardware_cases(quick)
+
+
+#: The measured-profile cases' road: an ISO 8608 class C road exported as samples every
+#: 5 cm (qcfmu export-profile), read back as profile = 'profile'.
+PROFILE_SOURCE = RoadSpec.from_kmh(36.0, profile="iso8608", roughness="C", seed=2, length=40.0)
+PROFILE_SPACING = 0.05
+
+
+def profile_cases(folder: str | Path) -> list[Case]:
+    """The measured profile, linear and cubic, at 36 km/h: its CSV is written to ``folder``
+    (``validation_profile.csv``, the same bytes every time)."""
+    path = Path(folder) / "validation_profile.csv"
+    write_atomic(path, csv_text(*sampled(PROFILE_SOURCE, PROFILE_SPACING)))
+    return [
+        Case(
+            f"profile {interpolation} 36 km/h (ISO 8608 C, 40 m, 5 cm)",
+            RoadSpec.from_kmh(
+                36.0, profile="profile", profile_file=str(path), interpolation=interpolation
+            ),
+            smooth=interpolation == "cubic",
+        )
+        for interpolation in INTERPOLATIONS
+    ]
 
 
 @dataclass
@@ -139,6 +230,11 @@ class CaseResult:
     observed_order: float | None
     passed: bool
     failures: list
+    switches: dict = field(default_factory=dict)  # link -> switches in the reference
+
+
+#: Unilateral links and the force each must never take below 0 [N].
+UNILATERAL_FORCES = (("tire_contact", "tire_force"), ("seat_contact", "seat_force"))
 
 
 @dataclass(frozen=True)
@@ -267,16 +363,23 @@ class ValidationReport:
         ]
         for r in self.results:
             dz = max(r.max_error[s] for s in DISPLACEMENTS)
-            order = "exact" if r.observed_order is None else f"{r.observed_order:.2f}"
+            order = f"{r.observed_order:.2f}" if r.observed_order is not None else "exact"
+            if r.observed_order is None and r.switches:
+                order = "events"  # no order study across the links' switches
             lines.append(
                 f"{r.case.name:<58} {dz:10.2e} {r.max_error['a_h']:10.2e} "
                 f"{r.metric_rel_error['rms_a_h']:11.2e} {order:>6}  "
                 f"{'yes' if r.passed else 'NO'}"
             )
+            if r.switches:
+                lines.append(
+                    "    switches: " + ", ".join(f"{k} {v}" for k, v in r.switches.items())
+                )
             lines += [f"    FAIL: {f}" for f in r.failures]
         lines.append(
             f"tolerances: displacement {TOL_DISPLACEMENT:g} m, metrics "
-            f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g}"
+            f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g} (exact: polynomial pieces; "
+            f"events: the links switch, no order study)"
         )
         if self.engine == "libcosim":
             lines += ENGINE_NOTES["libcosim"]
@@ -322,6 +425,7 @@ class ValidationReport:
                     "metric_rel_error": r.metric_rel_error,
                     "step_errors": {str(k): v for k, v in r.orders.items()},
                     "observed_order": r.observed_order,
+                    "switches": r.switches,
                     "passed": r.passed,
                     "failures": r.failures,
                 }
@@ -424,7 +528,15 @@ def validate_case(
             failures.append(f"relative error of {k} = {rel[k]:.3e} > {TOL_METRIC:g}")
     if order is not None and not order >= MIN_ORDER:
         failures.append(f"observed order {order:.2f} < {MIN_ORDER:g}")
-    return (CaseResult(case, mx, rm, rel, errs, order, not failures, failures), sim, ref)
+    p = sim.meta["params"]
+    for option, force in UNILATERAL_FORCES:
+        if p[option] == UNILATERAL and not sim[force].min() >= 0.0:
+            failures.append(f"unilateral {force} = {sim[force].min():.3g} N < 0")
+    switches: dict = {}
+    for event in ref.meta.get("link_events", ()):
+        switches[event[1]] = switches.get(event[1], 0) + 1
+    result = CaseResult(case, mx, rm, rel, errs, order, not failures, failures, switches)
+    return result, sim, ref
 
 
 def run_validation(
@@ -448,10 +560,23 @@ def run_validation(
     if engine not in ENGINES:
         raise ValueError(f"engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
     user_cases = cases
-    cases = default_cases(quick) if cases is None else cases
     out = None
     if out_dir is not None:
         out = check_writable_dir(out_dir, "output directory", create=True)  # before the work
+    scratch_dir = None
+    if cases is None:
+        if out is None:
+            scratch_dir = Path(tempfile.mkdtemp(prefix="validate-", dir=scratch.root()))
+        cases = default_cases(quick) + profile_cases(out or scratch_dir)
+    try:
+        return _run(cases, user_cases, out, quick, comm_step, progress, engine, cases_closed, fmu)
+    finally:
+        if scratch_dir is not None:
+            shutil.rmtree(scratch_dir, ignore_errors=True)
+
+
+def _run(cases, user_cases, out, quick, comm_step, progress, engine, cases_closed, fmu):
+    """run_validation's cases (see there)."""
     results, first = [], None
     steps = ORDER_STEPS[1:] if quick else ORDER_STEPS
     iterator = cases

@@ -13,6 +13,8 @@
 - ``--workers``, ``--scheduler``, ``--restart``, ``--no-progress``,
   ``--start-method`` of the studies (:func:`add_running_options`);
 - the grid options of the studies (:func:`add_grid_option`);
+- ``--controller LAW`` with the controller's ``--param`` (:func:`add_controller_option`,
+  :func:`law_from_args`);
 - ``--exposure-hours`` of the health figures (:func:`add_exposure_option`);
 - the cars a command's options give (:func:`cars_from_args`), and the one warning
   when one of them is no car anyone builds (:func:`warn_if_implausible`).
@@ -27,11 +29,15 @@ from pathlib import Path
 
 from qcfmu.comfort import DEFAULT_EXPOSURE_HOURS, check_exposure_hours
 from qcfmu.core import iso8608
+from qcfmu.core.controller import Controller
 from qcfmu.core.parameters import (
     CAR_SPECS,
     CONTROLLER_PARAMETER_NAMES,
     DEFAULT_STEP,
+    INTERPOLATIONS,
+    LAWS,
     MAX_COMM_STEP,
+    PROFILE_DIMENSIONS,
     PROFILES,
     SETTLE_TIME,
     ParameterError,
@@ -74,30 +80,64 @@ ROAD_OPTIONS = {
     "waves": (int, "N"),
     "n_min": (float, "1/M"),
     "n_max": (float, "1/M"),
+    "profile_file": (str, "FILE"),
+    "interpolation": (str, "METHOD"),
 }
 _ISO = ("roughness", "seed", "waves", "n_min", "n_max")
+_MEASURED = ("profile_file", "interpolation")
+#: Road options whose option name is not the field's: the measured profile's file.
+_OPTION_NAMES = {"profile_file": "--profile"}
 
 
-def _road_default(name: str):
+def _option(name: str, rename: dict) -> str:
+    return rename.get(name, _OPTION_NAMES.get(name, "--" + name.replace("_", "-")))
+
+
+def _road_default(name: str, profile_chosen: bool = True):
+    """The option's default; with ``profile_chosen`` (the command has ``--road``) the
+    height and length default to the profile's own (None: RoadSpec resolves them)."""
     if name == "road":
         return "bump"
     if name == "speed_kmh":
         return road_spec("speed").default * 3.6
     if name == "roughness":
         return 3
-    if name == "ramp":
-        return None  # length/4
+    if name in ("ramp", "profile_file"):
+        return None  # length/4 or the obstacle's gradient; no file
+    if name == "interpolation":
+        return INTERPOLATIONS[0]
+    if name in ("height", "length") and profile_chosen:
+        return None
     return road_spec(name).default
 
 
 def _road_help(name: str, default) -> str:
-    shown = "" if default is None else f"default {default:g}; " if name != "road" else ""
+    numeric = default is not None and not isinstance(default, str)
+    shown = f"default {default:g}; " if numeric else ""
     if name == "road":
         return "road profile" + ("" if default is None else f" (default {default})")
     if name == "speed_kmh":
         return f"vehicle speed [km/h] ({shown}allowed (0, {road_spec('speed').max * 3.6:g}] km/h)"
     if name == "ramp":
-        return "trapezoid ramp length on each side [m] (default length/4; allowed (0, length/2])"
+        return (
+            "trapezoid, table or cushion ramp length on each side [m] (default length/4; the "
+            "table and the cushion: height over their standard gradient, docs/roads.md; "
+            "allowed (0, length/2])"
+        )
+    if name == "profile_file":
+        return (
+            "measured road profile for --road profile: a CSV with the header distance,elevation "
+            "[m] or an OpenCRG .crg file (docs/roads.md)"
+        )
+    if name == "interpolation":
+        return (
+            f"how --road profile joins its samples: linear or cubic (scipy's not-a-knot cubic "
+            f"spline){' (default linear)' if default is not None else ''}"
+        )
+    if name in ("height", "length") and default is None:
+        dims = ", ".join(f"{n} {d[name]:g} m" for n, d in PROFILE_DIMENSIONS.items() if name in d)
+        p = road_spec(name)
+        return f"{p.description} [m] (default {p.default:g} m; {dims}; allowed {p.range_text()})"
     if name == "roughness":
         return (
             "ISO 8608 road class A..H (or 1..8): Gd(0.1 cycles/m) = 16e-6 * 4**(k-1) m^3, "
@@ -119,17 +159,22 @@ def add_road_options(
     optimiser's ``--road-seed``).  Read them with :func:`road_options_from_args`.
     """
     rename = rename or {}
+    chosen = "road" in names
     for name in names:
         typ, meta = ROAD_OPTIONS[name]
         default = (
-            defaults.get(name, _road_default(name))
+            defaults.get(name, _road_default(name, chosen))
             if isinstance(defaults, dict)
-            else _road_default(name)
+            else _road_default(name, chosen)
             if defaults
             else None
         )
-        option = rename.get(name, "--" + name.replace("_", "-"))
-        kw = {"choices": PROFILES} if name == "road" else {"type": typ, "metavar": meta}
+        option = _option(name, rename)
+        kw: dict = {"type": typ, "metavar": meta}
+        if name == "road":
+            kw = {"choices": PROFILES}
+        elif name == "interpolation":
+            kw = {"choices": INTERPOLATIONS}
         group.add_argument(
             option,
             dest=option[2:].replace("-", "_"),
@@ -144,7 +189,7 @@ def road_options_from_args(args, names=tuple(ROAD_OPTIONS), rename=None) -> dict
     rename = rename or {}
     out = {}
     for name in names:
-        dest = rename.get(name, "--" + name)[2:].replace("-", "_")
+        dest = _option(name, rename)[2:].replace("-", "_")
         value = getattr(args, dest, None)
         if value is not None:
             out[name] = value
@@ -160,12 +205,23 @@ def road_from_args(args, names=tuple(ROAD_OPTIONS), rename=None, **fixed) -> Roa
     return RoadSpec.from_kmh(speed, profile=profile, **kw)
 
 
-def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) -> None:
-    """The road, car-parameter and time options of reference, simulate and export-ssp."""
-    add_road_options(parser.add_argument_group("road"), [n for n in ROAD_OPTIONS if n not in _ISO])
+def add_case_options(
+    parser: argparse.ArgumentParser,
+    step: str | None = f"output interval [s] (default {DEFAULT_STEP:g})",
+) -> None:
+    """The road, car-parameter and time options of reference, simulate and export-ssp;
+    ``step`` is the help of ``--step`` (None: no --step)."""
+    add_road_options(
+        parser.add_argument_group("road"),
+        [n for n in ROAD_OPTIONS if n not in (*_ISO, *_MEASURED)],
+    )
     add_road_options(
         parser.add_argument_group("ISO 8608 random road (--road iso8608; see qcfmu.core.iso8608)"),
         _ISO,
+    )
+    add_road_options(
+        parser.add_argument_group("measured road profile (--road profile; see docs/roads.md)"),
+        _MEASURED,
     )
     add_param_option(parser, parser.add_argument_group("car parameters"))
     t = parser.add_argument_group("time")
@@ -177,14 +233,8 @@ def add_case_options(parser: argparse.ArgumentParser, with_step: bool = True) ->
         help=f"end of the run [s] (default: {SETTLE_TIME:g} s after the wheel leaves "
         f"the profile; for the step, {SETTLE_TIME:g} s after it meets it)",
     )
-    if with_step:
-        t.add_argument(
-            "--step",
-            type=float,
-            default=DEFAULT_STEP,
-            metavar="S",
-            help=f"output interval [s] (default {DEFAULT_STEP:g})",
-        )
+    if step is not None:
+        t.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S", help=step)
 
 
 def add_param_option(
@@ -343,6 +393,27 @@ def controller_from_args(args) -> dict:
         for n, v in (parse_assignment(a) for a in args.param)
         if n in CONTROLLER_PARAMETER_NAMES
     }
+
+
+def add_controller_option(parser, help: str) -> None:
+    """``--controller LAW`` (:data:`qcfmu.core.parameters.LAWS`), read by :func:`law_from_args`."""
+    parser.add_argument("--controller", choices=LAWS, default=None, metavar="LAW", help=help)
+
+
+def law_from_args(args, car: dict) -> dict | None:
+    """The controller of ``--controller LAW`` with its ``--param`` overrides (None without it,
+    UsageError if a controller parameter is given); LQR weights or a washout that fail with
+    ``car`` (car parameters) are refused here, up front (ParameterError)."""
+    ctl = controller_from_args(args)
+    if args.controller is None:
+        if ctl:
+            raise UsageError(
+                f"--param {next(iter(ctl))}: a controller parameter needs --controller LAW"
+            )
+        return None
+    controller = {**ctl, "law": args.controller}
+    Controller(controller, car)
+    return controller
 
 
 def read_run(path) -> dict:

@@ -244,14 +244,57 @@ LINK_PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
 )
 
+#: The option value under which a parameter acts (the others: always): {name: (option,
+#: value)}.  The bilinear damper replaces C_s by its slopes.
+ACTS_WITH: dict[str, tuple[str, int]] = {
+    **{
+        p.name: ("damper", BILINEAR)
+        for p in LINK_PARAMETERS
+        if p.name.startswith("C_s_") or p.name == "v_knee"
+    },
+    **{
+        p.name: ("bump_stops", ON)
+        for p in LINK_PARAMETERS
+        if p.name.startswith("stop_") or p.name == "K_stop"
+    },
+    "C_s": ("damper", LINEAR),
+}
+
 #: Every car parameter: the 11 of the paper, the options, the links' parameters.
 CAR_SPECS: tuple[ParameterSpec, ...] = (*CAR_PARAMETERS, *CAR_OPTIONS, *LINK_PARAMETERS)
 
 CAR_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in CAR_PARAMETERS)
 _CAR_BY_NAME = {p.name: p for p in CAR_SPECS}
 
-#: Road profile kinds, in the order of their FMU integer codes (1-based).
-PROFILES: tuple[str, ...] = ("bump", "step", "pothole", "trapezoid", "iso8608", "sine")
+#: Road profile kinds, in the order of their FMU integer codes (1-based): the shapes, the
+#: measured profile (``profile``: samples from a file) and the standard obstacles (hump,
+#: table, cushion; docs/roads.md).
+PROFILES: tuple[str, ...] = (
+    "bump",
+    "step",
+    "pothole",
+    "trapezoid",
+    "iso8608",
+    "sine",
+    "profile",
+    "hump",
+    "table",
+    "cushion",
+)
+
+#: The standard obstacles' defining dimensions, used when a road gives none (docs/roads.md
+#: cites where each comes from): the round-top hump (a circular arc of chord ``length``
+#: [m] and rise ``height`` [m]), the flat-topped speed table (ramps of ``gradient``
+#: rise/run, so ramp = height / gradient, either side of a ``plateau`` [m]) and the speed
+#: cushion (ramps of ``gradient``, overall ``length`` [m]).
+PROFILE_DIMENSIONS: dict[str, dict[str, float]] = {
+    "hump": {"height": 0.075, "length": 3.7},
+    "table": {"height": 0.075, "gradient": 1.0 / 13.0, "plateau": 7.0},
+    "cushion": {"height": 0.075, "gradient": 1.0 / 8.0, "length": 3.0},
+}
+
+#: How the ``profile`` road joins its samples (integer codes 1, 2 in the road FMU).
+INTERPOLATIONS: tuple[str, ...] = ("linear", "cubic")
 
 
 def profile_code(profile: str) -> int:
@@ -281,7 +324,7 @@ ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "height",
         "m",
-        "bump height, step height, pothole depth or sine amplitude (>= 0)",
+        "bump height, step height, pothole depth, sine amplitude or an obstacle's height (>= 0)",
         0.1,
         0.0,
         True,
@@ -290,7 +333,8 @@ ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "length",
         "m",
-        "profile length along the road (ignored by the step; the sine's wavelength)",
+        "profile length along the road (ignored by the step and the measured profile; the "
+        "sine's wavelength)",
         1.0,
         0.0,
         False,
@@ -316,7 +360,13 @@ ROAD_PARAMETERS: tuple[ParameterSpec, ...] = (
         1.0e4,
     ),
     ParameterSpec(
-        "ramp", "m", "trapezoid ramp length on each side (<= length/2)", 0.25, 0.0, False, 5.0e4
+        "ramp",
+        "m",
+        "trapezoid, table or cushion ramp length on each side (<= length/2)",
+        0.25,
+        0.0,
+        False,
+        5.0e4,
     ),
 )
 
@@ -373,7 +423,23 @@ ISO8608_PARAMETERS: tuple[ParameterSpec, ...] = (
         100.0,
     ),
 )
-_ROAD_BY_NAME = {p.name: p for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)}
+#: Parameters of the measured ``profile`` road (after the iso8608 ones in RoadProfile.fmu;
+#: the file's path is the FMU's String parameter ``profile_file``, see qcfmu.fmu.interface).
+PROFILE_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        "interpolation",
+        "",
+        "how the profile road joins its samples: linear (slopes jump at each sample) or "
+        "cubic (scipy's not-a-knot cubic spline)",
+        1,
+        1,
+        True,
+        len(INTERPOLATIONS),
+        integer=True,
+        choices=INTERPOLATIONS,
+    ),
+)
+_ROAD_BY_NAME = {p.name: p for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS, *PROFILE_PARAMETERS)}
 
 #: Suspension control laws, in the order of their FMU integer codes (1-based); see
 #: qcfmu.core.controller and docs/control.md.
@@ -388,6 +454,17 @@ LAWS: tuple[str, ...] = (
 )
 #: The laws whose force is a controlled damper's (dissipative by construction).
 SEMI_ACTIVE_LAWS: tuple[str, ...] = ("skyhook-semi", "skyhook-semi-continuous")
+#: The gains each law's force reads (qcfmu.core.controller; the saturation F_max is
+#: every law's limit, not a gain).  ``qcfmu optimize --controller LAW`` designs them.
+LAW_GAINS: dict[str, tuple[str, ...]] = {
+    "passive": (),
+    "skyhook-active": ("c_sky",),
+    "groundhook-active": ("c_gnd",),
+    "hybrid-active": ("c_sky", "c_gnd", "alpha"),
+    "skyhook-semi": ("c_min", "c_max"),
+    "skyhook-semi-continuous": ("c_sky", "c_min", "c_max"),
+    "lqr-active": ("w_body", "w_occupant", "w_road", "w_travel"),
+}
 
 
 def law_code(law: str) -> int:

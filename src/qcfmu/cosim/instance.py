@@ -25,7 +25,8 @@ import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from fmpy import read_model_description
+from fmpy import calloc, free, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -37,6 +38,7 @@ from fmpy.fmi2 import (
 
 from qcfmu.core.parameters import unknown_name_message
 from qcfmu.cosim import scratch
+from qcfmu.cosim.system import existing_fmu
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
@@ -73,12 +75,7 @@ class FmuInstance:
     raw fast calls (``do_step``, ``get_real``, ``set_real`` on the component ``c``)."""
 
     def __init__(self, path: str | Path, name: str):
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(
-                f"FMU file {str(path)!r} does not exist (run `qcfmu build` or python build_fmu.py)"
-            )
-        self.path = path
+        self.path = path = existing_fmu(path)
         try:
             self.md = read_model_description(str(path))
         except Exception as exc:  # not a zip, no modelDescription.xml, bad XML, ...
@@ -110,27 +107,24 @@ class FmuInstance:
             if not isinstance(exc, Exception):
                 raise
             raise FmuError(f"{name} ({self.path})", "fmi2Instantiate", 4, self.messages) from None
-        f = self.slave._functions
-        fast = ctypes.PyDLL(self.slave.dll._name)  # dlopen: the same handle, the GIL kept
-        calls = {}
-        for fn_name in ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal"):
-            fn = getattr(fast, fn_name)
-            fn.argtypes, fn.restype = f[fn_name].argtypes, f[fn_name].restype
-            calls[fn_name] = fn
-        self.do_step = calls["fmi2DoStep"]
-        self.get_real = calls["fmi2GetReal"]
-        self.set_real = calls["fmi2SetReal"]
+        lib = ctypes.PyDLL(self.slave.dll._name)  # dlopen: the same handle, the GIL kept
+
+        def fast(name: str):
+            fn, typed = getattr(lib, name), self.slave._functions[name]
+            fn.argtypes, fn.restype = typed.argtypes, typed.restype
+            return fn
+
+        self.do_step, self.get_real = fast("fmi2DoStep"), fast("fmi2GetReal")
+        self.set_real = fast("fmi2SetReal")
         self.c = self.slave.component
 
     def _make_callbacks(self):
         _LOG_ROUTES[self.slave.instanceName] = self.messages
         cb = fmi2CallbackFunctions()
         cb.logger = _LOGGER
-        from fmpy import calloc, free  # heavy: fmpy
-
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        from fmpy.logging import addLoggerProxy  # heavy: fmpy
+        from fmpy.logging import addLoggerProxy  # heavy: loads fmpy's native logging library
 
         addLoggerProxy(ctypes.byref(cb))
         return cb
@@ -156,8 +150,6 @@ class FmuInstance:
 
     def call(self, call: str, *args):
         """Run a high-level fmpy call, turning fmpy's exception into FmuError."""
-        from fmpy.fmi1 import FMICallException  # heavy: fmpy
-
         self.messages.clear()
         try:
             return getattr(self.slave, call)(*args)
@@ -165,24 +157,23 @@ class FmuInstance:
             self.fail(call, exc.status)
 
     def set_values(self, values: Mapping[str, float | int]):
-        """Set variables by name (Integer and Enumeration as int, the rest as Real)."""
+        """Set variables by name (Integer and Enumeration as int, String as str, the rest as
+        Real)."""
         for name, value in values.items():
             vr = self.variable(name).valueReference
             if self.types[name] in ("Integer", "Enumeration"):
                 self.call("setInteger", [vr], [int(value)])
+            elif self.types[name] == "String":
+                self.call("setString", [vr], [str(value)])
             else:
                 self.call("setReal", [vr], [float(value)])
 
     def close(self):
         _LOG_ROUTES.pop(self.slave.instanceName, None)
-        try:
+        with contextlib.suppress(Exception):
             self.slave.terminate()
-        except Exception:
-            pass
-        try:
+        with contextlib.suppress(Exception):
             self.slave.freeInstance()
-        except Exception:
-            pass
         scratch.remove(self.unzipdir)
 
 

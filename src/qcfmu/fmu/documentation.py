@@ -25,6 +25,16 @@ iso8608:   ISO 8608 random road of class `roughness` (1..8 = A..H) over `length`
            Gd(n) = Gd(0.1) (n / 0.1)^-2, n_i the mid-points of `waves` bins of [n_min, n_max],
            phi_i = 2 pi numpy.random.default_rng(seed).random(waves)[i];
            z = S(x) - S(0) on the section, 0 before, S(length) - S(0) after (height ignored)
+sine:      z = h sin(2 pi v (t - t0) / L) for t >= t0, else 0 (endless, wavelength L)
+profile:   a measured profile (profile_file: CSV distance,elevation or OpenCRG; empty: the file
+           in this FMU's resources, if qcfmu road-fmu made it): z = e(x) - e(x_0) at
+           x = x_0 + speed t - distance, the samples joined linearly (interpolation 1: every
+           sample a breakpoint) or by the not-a-knot cubic spline (2, scipy's definition);
+           the first height before the samples, the last after them (length ignored)
+hump:      round-top hump, the circular arc of chord L and rise h, R = (L^2/4 + h^2) / (2 h):
+           z = sqrt(R^2 - (x - L/2)^2) - (R - h), x = speed (t - t0) in [0, L), else 0
+table:     flat-topped speed table: as the trapezoid (give height, length, ramp)
+cushion:   speed cushion along the wheel's track: as the trapezoid (give height, length, ramp)
 At a breakpoint every output is the right-hand limit (pieces are half-open [start, end))."""
 
 
@@ -172,30 +182,25 @@ v_y or a_y is set, the inputs are used and the estimate never again.</p>"""
 
 def render(info: FmuInfo) -> dict[str, bytes]:
     """{file name: bytes} of the FMU's documentation folder."""
-    rows = []
-    for vr, v in enumerate(info.variables):
-        rows.append(
-            "<tr>"
-            + "".join(
-                f"<td>{html.escape(str(c))}</td>"
-                for c in (
-                    v.name,
-                    vr,
-                    v.causality,
-                    v.variability,
-                    v.unit or "",
-                    "" if v.start is None else v.start,
-                    "" if v.min is None else v.min,
-                    "" if v.max is None else v.max,
-                    v.description,
-                )
-            )
-            + "</tr>"
+
+    def cell(value) -> str:
+        return f"<td>{html.escape('' if value is None else str(value))}</td>"
+
+    rows = [
+        "<tr>"
+        + "".join(
+            cell(c) for c in (v.name, vr, v.causality, v.variability, v.unit, v.start, v.min, v.max)
         )
-    body = {
-        "QuarterCar": f"{EQUATIONS}\n\nPiecewise-linear links (the options):\n{LINK_EQUATIONS}",
-        "SuspensionController": _CONTROL,
-    }.get(info.model_identifier, _ROAD)
+        + f"{cell(v.description)}</tr>"
+        for vr, v in enumerate(info.variables)
+    ]
+    title, body = {
+        "QuarterCar": (
+            "Equations of motion",
+            f"{EQUATIONS}\n\nPiecewise-linear links (the options):\n{LINK_EQUATIONS}",
+        ),
+        "SuspensionController": ("Control laws", _CONTROL),
+    }.get(info.model_identifier, ("Profiles", _ROAD))
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{info.model_identifier}</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
@@ -211,11 +216,7 @@ as FMI 2.0 co-simulation FMUs. Built with pythonfmu; needs a Python 3 interprete
 {_platforms_html().replace("&lt;id&gt;", info.model_identifier)}
 </ul>
 {_CONNECTING if info.model_identifier == "QuarterCar" else ""}
-<h2>{
-        {"QuarterCar": "Equations of motion", "SuspensionController": "Control laws"}.get(
-            info.model_identifier, "Profiles"
-        )
-    }</h2>
+<h2>{title}</h2>
 <pre>{html.escape(body)}</pre>
 <h2>Variables</h2>
 <table><tr><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>unit</th>

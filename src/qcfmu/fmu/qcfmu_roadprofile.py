@@ -2,20 +2,31 @@
 
 Imports the FMU's own package by its placeholder name ``qcfmu_fmu`` (see qcfmu_quartercar.py).
 Interface (qcfmu_fmu.fmu.interface.ROAD_PROFILE): parameters profile (1=bump,
-2=step, 3=pothole, 4=trapezoid, 5=iso8608, 6=sine), height, length, speed, distance, ramp;
-outputs z, v, a (right-hand limits at breakpoints) and next_break; then the
-iso8608 parameters roughness, seed, waves, n_min, n_max.
+2=step, 3=pothole, 4=trapezoid, 5=iso8608, 6=sine, 7=profile, 8=hump, 9=table,
+10=cushion), height, length, speed, distance, ramp; outputs z, v, a (right-hand limits
+at breakpoints) and next_break; then the iso8608 parameters roughness, seed, waves,
+n_min, n_max; then the measured profile's interpolation and profile_file (a String:
+empty means the profile file this FMU carries in resources/, if it was made by
+``qcfmu road-fmu``: then its defaults are that profile's, see
+qcfmu_fmu.fmu.interface.measured_road_info).
 
 The lifecycle, the value table, the fault policy and the FMU state are the
 base class's (qcfmu_fmu.fmu.slave.Slave, docs/faults.md); this class binds the
 interface to qcfmu_fmu.core.road.Road.
 """
 
+import json
+import os
 from typing import TYPE_CHECKING
 
 from qcfmu_fmu.core.parameters import ParameterError, profile_name
 from qcfmu_fmu.core.road import NO_BREAK, Road, RoadSpec
-from qcfmu_fmu.fmu.interface import ROAD_PROFILE_INFO
+from qcfmu_fmu.fmu.interface import (
+    MEASURED_FILE,
+    MEASURED_META,
+    ROAD_PROFILE_INFO,
+    measured_road_info,
+)
 
 if TYPE_CHECKING:  # the type checker reads the base class where the FMU's copy comes from
     from qcfmu.fmu.slave import Slave
@@ -25,11 +36,25 @@ else:
 _INFO = ROAD_PROFILE_INFO
 
 
+def _measured_meta(resources):
+    """What a road FMU made by qcfmu road-fmu was made from (its resources), or None."""
+    if not resources:
+        return None
+    try:
+        with open(os.path.join(resources, MEASURED_META), encoding="utf-8") as f:
+            return json.load(f)
+    except FileNotFoundError:
+        return None
+
+
 class RoadProfile(Slave):
     info = _INFO
     description = _INFO.description
 
     def __init__(self, **kwargs):
+        meta = _measured_meta(kwargs.get("resources"))
+        if meta is not None:  # an FMU of a measured profile: its defaults and descriptions
+            self.info = measured_road_info(meta)
         super().__init__(**kwargs)
         self.road = None  # built from the parameters when first needed
 
@@ -37,10 +62,11 @@ class RoadProfile(Slave):
         """The Road for the current parameters, or an error message."""
         p = self.p
         try:
+            profile = profile_name(p["profile"])
             spec = RoadSpec(
-                profile=profile_name(p["profile"]),
+                profile=profile,
                 height=p["height"],
-                length=p["length"],
+                length=None if profile == "profile" else p["length"],  # its samples' extent
                 speed=p["speed"],
                 distance=p["distance"],
                 ramp=p["ramp"],
@@ -49,10 +75,25 @@ class RoadProfile(Slave):
                 waves=p["waves"],
                 n_min=p["n_min"],
                 n_max=p["n_max"],
+                interpolation=p["interpolation"],
+                profile_file=self._profile_file() if profile == "profile" else "",
             )
         except ParameterError as err:
             return None, str(err)
         return Road(spec), None
+
+    def _profile_file(self) -> str:
+        """The profile_file parameter, or (empty) the profile this FMU carries."""
+        given = str(self.p["profile_file"])
+        if given or not self.resources:
+            return given
+        for name in sorted(os.listdir(self.resources)):
+            if os.path.splitext(name)[0] == MEASURED_FILE:
+                return os.path.join(self.resources, name)
+        raise ParameterError(
+            "profile = 7 (the measured profile) needs profile_file: this FMU carries no "
+            "profile of its own (make one with qcfmu road-fmu PROFILE)"
+        )
 
     def parameter_changed(self, name):
         self.road = None

@@ -134,6 +134,9 @@ class StudyCase:
     comm_step: float  # s
     car_fmu: str
     road_fmu: str
+    #: ((name, value), ...) RoadSpec fields in place of the bump's: another profile (a
+    #: measured one: profile, profile_file, interpolation; an obstacle), from the road options
+    road_options: tuple = ()
 
     key_columns = KEY
 
@@ -145,10 +148,13 @@ class StudyCase:
 
         return RoadSpec.from_kmh(
             self.speed_kmh,
-            profile="bump",
-            height=self.height,
-            length=self.length,
-            distance=self.distance,
+            **{
+                "profile": "bump",
+                "height": self.height,
+                "length": self.length,
+                "distance": self.distance,
+                **dict(self.road_options),
+            },
         )
 
     @property
@@ -185,6 +191,7 @@ class StudySpec:
     car_fmu: str = ""
     road_fmu: str = ""
     folder: str = ""  # where its files go, relative to the run's output folder
+    road_options: tuple = ()  # ((name, value), ...) another road than the bump (StudyCase)
     #: The C_s grid of every length but the first (empty: the first's, ``dampings``).
     other_dampings: tuple = ()
 
@@ -222,8 +229,16 @@ class StudySpec:
                     self.comm_step,
                     self.car_fmu,
                     self.road_fmu,
+                    self.road_options,
                 )
             )
+        return out
+
+    def _road_settings(self) -> dict:
+        """The road options, and the measured profile's checksum (a changed file: new rows)."""
+        out = dict(self.road_options)
+        if out.get("profile_file"):
+            out["profile_sha256"] = self.cases()[0].road().profile_sha256
         return out
 
     def settings(self) -> dict:
@@ -237,7 +252,8 @@ class StudySpec:
         }
         return {
             "study": self.name,
-            "profile": "bump",
+            "profile": dict(self.road_options).get("profile", "bump"),
+            **({"road_options": self._road_settings()} if self.road_options else {}),
             "height_m": self.height,
             "distance_m": self.distance,
             "comm_step_s": self.comm_step,
@@ -266,10 +282,15 @@ def make_spec(
     comm_step: float = DEFAULT_STEP,
     car_fmu=None,
     road_fmu=None,
+    road_options: Mapping | None = None,
     other_dampings=(),
 ) -> StudySpec:
     """A checked StudySpec; for ``speed`` K_s/C_s default to ``params`` (the model defaults).
 
+    ``road_options``: RoadSpec fields in place of the bump's (e.g. ``profile="profile",
+    profile_file=...`` or ``profile="hump"``); checked on the first case.  A measured
+    profile has one length, its samples' extent, in place of ``lengths``; the obstacles
+    take ``lengths`` and ``height`` as the bump does.
     ``other_dampings``: the damping study's C_s grid on every length but the first (empty:
     the same grid on every length).
     """
@@ -290,6 +311,8 @@ def make_spec(
         dampings = (p["C_s"],)
     comm_step = check_comm_step(comm_step)
     check_sample_interval(comm_step)  # the aw_h/vdv_h columns: a weighted a_h
+    if dict(road_options or {}).get("profile") == "profile":  # one length: the samples'
+        lengths = (RoadSpec(**{"height": height, **dict(road_options or {})}).length,)
     spec = StudySpec(
         name,
         tuple(road_spec("length").check(x) for x in lengths),
@@ -302,6 +325,7 @@ def make_spec(
         float(comm_step),
         str(car_fmu or CAR_FMU),
         str(road_fmu or ROAD_FMU),
+        road_options=tuple(sorted((road_options or {}).items())),
         other_dampings=tuple(car_spec("C_s").check(x) for x in other_dampings),
     )
     for c in spec.cases()[:1]:
