@@ -25,9 +25,11 @@ from qcfmu.fmu.build import _write_zip
 from qcfmu.fmu.interface import QUARTER_CAR, ROAD_PROFILE, Var
 
 _SCRIPT = '''"""Floor FMU: the interface of {identifier}, no model behind it."""
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import (Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real,
+                       String)
 
 VARS = {vars!r}
+KINDS = {{"Real": Real, "Integer": Integer, "String": String}}
 
 
 class {identifier}(Fmi2Slave):
@@ -44,7 +46,7 @@ class {identifier}(Fmi2Slave):
                 kw["initial"] = getattr(Fmi2Initial, initial)
             if start is not None:
                 kw["start"] = start
-            self.register_variable((Real if kind == "Real" else Integer)(name, **kw))
+            self.register_variable(KINDS[kind](name, **kw))
 
     def get_real(self, vrs):
         v = self._v
