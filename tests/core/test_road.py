@@ -381,6 +381,17 @@ def test_next_break_semantics_bump():
     assert road.next_break(t1 + 100.0) == NO_BREAK
 
 
+@pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
+def test_sample_is_at_and_next_break_bit_for_bit(case):
+    """The road FMU's outputs from one piece look-up: the same numbers as at + next_break,
+    walking forward (the look-up's hint) and back."""
+    times = sample_times(case, n=200)
+    for order in (times, times[::-1]):
+        road, alone = make(case), make(case)
+        for t in map(float, order):
+            assert road.sample(t) == (*alone.at(t), alone.next_break(t)), t
+
+
 def test_next_break_step_and_trapezoid():
     step = Road(RoadSpec("step", height=0.1, speed=2.0, distance=1.0))
     assert step.next_break(0.0) == 0.5

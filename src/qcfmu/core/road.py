@@ -439,7 +439,17 @@ class Road:
 
     def at(self, t: float) -> tuple[float, float, float]:
         """(z_y [m], z_y' [m/s], z_y'' [m/s2]) at scalar time t [s]."""
+        return self._at(self.piece_index(t), t)
+
+    def sample(self, t: float) -> tuple[float, float, float, float]:
+        """(z_y, z_y', z_y'') and next_break at scalar time t [s], from one piece look-up
+        (the road FMU's outputs)."""
         i = self.piece_index(t)
+        z, v, a = self._at(i, t)
+        return z, v, a, self._breaks_list[i] if i < len(self._breaks_list) else NO_BREAK
+
+    def _at(self, i: int, t: float) -> tuple[float, float, float]:
+        """:meth:`at` in piece i (the one holding t)."""
         p = self.pieces[i]
         tau = t - p.start if p.start > -math.inf else 0.0
         z = v = a = 0.0

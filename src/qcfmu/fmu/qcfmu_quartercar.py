@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from qcfmu_fmu.core.car import HUGE, MAX_RESIDUAL, OUTPUT_NAMES, CarModel
-from qcfmu_fmu.core.hardware import LINK_OUTPUTS, OUTPUTS, HardwareCar, linear_link_outputs
+from qcfmu_fmu.core.hardware import LINK_OUTPUTS, OUTPUTS, HardwareCar, LinearLinks
 from qcfmu_fmu.core.links import LinkError
 from qcfmu_fmu.core.parameters import (
     CAR_SPECS,
@@ -65,6 +65,7 @@ _R_FORCE = 8 + _I_FORCE  # tire_force in CarModel.advance's list
 _OUT_END = _OUT0 + len(OUTPUT_NAMES)
 _VR_CONTACT, _VR_FORCE = _VR["contact"], _VR["tire_force"]
 _VR_LINKS = _VR[LINK_OUTPUTS[0]]
+_LINKS_END = _VR_LINKS + len(LINK_OUTPUTS)
 _READY = State.STEP_COMPLETE
 _DIVERGED = 1.0e6  # |state| beyond this [m or m/s] is reported as divergence
 
@@ -81,13 +82,25 @@ def _overflow_message(p):
     )
 
 
+class _LinearCar(CarModel):
+    """CarModel with what the FMU's step needs of the parameters made once per parameter
+    set: ``link_outputs(x)`` (LINK_OUTPUTS, a LinearLinks) and ``shifts``, per output with
+    direct feedthrough its value reference and d/dz_y, d/dF_act."""
+
+    def set_parameters(self, params):
+        super().set_parameters(params)
+        self.link_outputs = LinearLinks(self.params).outputs
+        fz, fF = self.feedthrough_z, self.feedthrough_F
+        self.shifts = [(_OUT0 + i, fz[i], fF[i]) for i in _FEEDTHROUGH]
+
+
 class QuarterCar(Slave):
     info = _INFO
     description = _INFO.description
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.car = CarModel(self.p)
+        self.car = _LinearCar(self.p)
         #: the HardwareCar once initialised with a piecewise-linear link (None: linear car)
         self.links: HardwareCar | None = None
         self.zy_eff = 0.0  # road height the outputs use (input, or held value after a step)
@@ -113,10 +126,8 @@ class QuarterCar(Slave):
             if not abs(dz) + abs(dF) < HUGE:
                 self.dirty = True
             elif self.links is None:  # linear in z_y and F_act
-                car = self.car
-                fz, fF = car.feedthrough_z, car.feedthrough_F
-                for i in _FEEDTHROUGH:
-                    vals[_OUT0 + i] += fz[i] * dz + fF[i] * dF
+                for vr, kz, kF in self.car.shifts:
+                    vals[vr] += kz * dz + kF * dF
                 vals[_VR_CONTACT] = 1.0 if vals[_VR_FORCE] >= 0 else 0.0
             else:  # affine too while no guard of the links' regimes fails
                 shifted = self.links.shift(dz, dF)
@@ -192,7 +203,7 @@ class QuarterCar(Slave):
             if self.links is not None:
                 return self.links.outputs(self.car.x, z, F)
             out = self.car.outputs(z, F)
-            links = linear_link_outputs(self.car.params, self.car.x)
+            links = self.car.link_outputs(self.car.x)
         return [*out, 1.0 if out[_I_FORCE] >= 0 else 0.0, 0.0, *links]
 
     # -- doStep ------------------------------------------------------------------------------
@@ -232,7 +243,7 @@ class QuarterCar(Slave):
             vals = self.vals
             vals[_OUT0:_OUT_END] = r[8:]
             vals[_VR_CONTACT] = 1.0 if r[_R_FORCE] >= 0 else 0.0
-            vals[_VR_LINKS : _VR_LINKS + len(LINK_OUTPUTS)] = linear_link_outputs(car.params, r)
+            vals[_VR_LINKS:_LINKS_END] = car.link_outputs(r)
             self.dirty = False
         return True
 

@@ -110,8 +110,7 @@ class RoadProfile(Slave):
             self.road, _ = self._build()
         if self.road is None:
             return [0.0, 0.0, 0.0, NO_BREAK]
-        z, v, a = self.road.at(self.time)
-        return [z, v, a, self.road.next_break(self.time)]
+        return self.road.sample(self.time)
 
     def advance(self, t, h):
         self.dirty = True
