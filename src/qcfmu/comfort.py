@@ -69,6 +69,7 @@ reactions (:func:`comfort_bands`, :data:`COMFORT_BANDS`).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -340,7 +341,12 @@ def digital_filter(weighting: str | Weighting, fs: float) -> np.ndarray:
     below :func:`min_sample_rate` or above :data:`MAX_SAMPLE_RATE`.
     """
     w = get_weighting(weighting)
-    fs = _check_fs(w, fs)
+    return _digital_filter(w, _check_fs(w, fs)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _digital_filter(w: Weighting, fs: float) -> np.ndarray:
+    """:func:`digital_filter` of a checked weighting and rate, designed once per pair."""
     z_inf = 2.0 * math.sqrt(6.0) - 5.0  # image of s = infinity (u = 3)
     zeros, poles = [], []
     for b, a in w.sections():
