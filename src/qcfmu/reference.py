@@ -56,7 +56,7 @@ from qcfmu.core.parameters import (
 )
 from qcfmu.core.road import RoadSpec
 from qcfmu.reference_links import solve_links
-from qcfmu.results import COLUMNS, Result, check_rows
+from qcfmu.results import COLUMNS, Result, check_time_grid
 
 _SNAP = 1.0e-9
 
@@ -571,14 +571,7 @@ def _solve_switching(spec: RoadSpec, t: np.ndarray, p) -> Result:
 
 def output_times(stop_time: float, step: float, start: float = 0.0) -> np.ndarray:
     """Uniform grid start, start+step, ..., up to stop_time (inclusive within 1e-9 s)."""
-    if not (math.isfinite(step) and step > 0):
-        raise ValueError(f"step = {step!r} s is outside its allowed range (0, inf)")
-    if not math.isfinite(start):
-        raise ValueError(f"start time = {start!r} s is outside its allowed range: a finite time")
-    if not (math.isfinite(stop_time) and stop_time > start):
-        raise ValueError(f"stop time = {stop_time!r} s must be finite and > start time {start:g} s")
-    n = int(math.floor((stop_time - start) / step + 1e-9))
-    check_rows(n + 1, f"stop time {stop_time:g} s and step {step:g} s")
+    n = check_time_grid(start, stop_time, step, step_name="step")
     return start + step * np.arange(n + 1)
 
 

@@ -40,6 +40,8 @@ import csv
 import fcntl
 import itertools
 import json
+import math
+import numbers
 import os
 import secrets
 import sys
@@ -159,6 +161,49 @@ def check_rows(n_rows: int, what: str) -> None:
             f"{what} give {n_rows:.3g} output rows; at most {MAX_ROWS:.0e} are "
             f"allowed (use a shorter run or a larger output step)"
         )
+
+
+def check_time_grid(
+    start_time: float,
+    stop_time: float,
+    step: float,
+    output_every: int = 1,
+    step_name: str = "communication step",
+) -> int:
+    """The number of whole steps on the grid start + k step up to ``stop_time`` [s]
+    (inclusive within 1e-9 step); ValueError naming the time, step or ``output_every``
+    that is outside its allowed range, or a run of more than MAX_ROWS output rows."""
+    if not (isinstance(start_time, numbers.Real) and math.isfinite(start_time)):
+        raise ValueError(
+            f"start time = {start_time!r} s is outside its allowed range: a finite time"
+        )
+    if not (isinstance(step, numbers.Real) and math.isfinite(step) and step > 0):
+        raise ValueError(f"{step_name} = {step!r} s is outside its allowed range (0, inf) s")
+    if not (
+        isinstance(stop_time, numbers.Real) and math.isfinite(stop_time) and stop_time > start_time
+    ):
+        raise ValueError(
+            f"stop time = {stop_time!r} s must be finite and > start time {start_time:g} s"
+        )
+    if not (isinstance(output_every, int) and output_every >= 1):
+        raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
+    n_steps = int(math.floor((stop_time - start_time) / step + 1e-9))
+    check_rows(
+        n_steps // output_every + 1,
+        f"stop time {stop_time:g} s, {step_name} {step:g} s, output every {output_every} step(s)",
+    )
+    return n_steps
+
+
+def check_force(value: object, name: str = "F_act") -> float:
+    """A finite force [N] as a float; ValueError naming ``name`` otherwise."""
+    try:
+        force = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r} N is not a number") from None
+    if not math.isfinite(force):
+        raise ValueError(f"{name} = {value!r} N is outside its allowed range: a finite force")
+    return force
 
 
 def check_writable_file(path: str | os.PathLike, what: str = "output file") -> Path:

@@ -68,7 +68,7 @@ from qcfmu.cosim.system import (
     existing_fmu,
     fmu_files,
 )
-from qcfmu.results import COLUMNS, Result
+from qcfmu.results import COLUMNS, Result, check_force, check_time_grid
 
 _NS = 1_000_000_000
 
@@ -211,13 +211,9 @@ def simulate(
 
     p = car_parameters(params)
     h_ns = to_nanoseconds(comm_step, "communication step")
-    stop = road.default_stop_time if stop_time is None else float(stop_time)
-    if not (math.isfinite(stop) and stop > 0):
-        raise ValueError(f"stop time = {stop_time!r} s must be finite and > start time 0 s")
-    if not (isinstance(output_every, int) and output_every >= 1):
-        raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
-    if not math.isfinite(F_act):
-        raise ValueError(f"F_act = {F_act!r} N is outside its allowed range (-inf, inf) N")
+    stop = road.default_stop_time if stop_time is None else stop_time
+    check_time_grid(0.0, stop, comm_step, output_every)
+    force = check_force(F_act)
     files = fmu_files(QUARTER_CAR_ON_ROAD, fmus)
     car_path, road_path = existing_fmu(files[CAR.name]), existing_fmu(files[ROAD.name])
     quiet_logging()
@@ -228,7 +224,7 @@ def simulate(
     if car < 0 or rd < 0:
         raise LibcosimError(f"libcosim could not load the FMUs: {last_error()}")
     cv, rv = variable_refs(execution, car), variable_refs(execution, rd)
-    car_values = {**p, "F_act": float(F_act)} if F_act else p
+    car_values = {**p, "F_act": force} if force else p
     initial_value = {
         "Integer": lambda slave, ref, v: execution.integer_initial_value(slave, ref, int(v)),
         "String": lambda slave, ref, v: execution.string_initial_value(slave, ref, str(v)),

@@ -86,7 +86,7 @@ from qcfmu.cosim.system import (
     fmu_files,
     output_column,
 )
-from qcfmu.results import COLUMNS, Result, check_rows
+from qcfmu.results import COLUMNS, Result, check_force, check_time_grid
 
 #: Name of the output by which an FMU offers its next breakpoint [s].
 NEXT_BREAK = "next_break"
@@ -249,24 +249,7 @@ class Master:
         """
         if not self.instances:
             raise RuntimeError(f"the master of {self.system.name} is closed")
-        if not (isinstance(start_time, (int, float)) and math.isfinite(start_time)):
-            raise ValueError(
-                f"start time = {start_time!r} s is outside its allowed range: a finite time"
-            )
-        if not (isinstance(comm_step, (int, float)) and math.isfinite(comm_step) and comm_step > 0):
-            raise ValueError(
-                f"communication step = {comm_step!r} s is outside its allowed range (0, inf) s"
-            )
-        if not (
-            isinstance(stop_time, (int, float))
-            and math.isfinite(stop_time)
-            and stop_time > start_time
-        ):
-            raise ValueError(
-                f"stop time = {stop_time!r} s must be finite and > start time {start_time:g} s"
-            )
-        if not (isinstance(output_every, int) and output_every >= 1):
-            raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
+        n_steps = check_time_grid(start_time, stop_time, comm_step, output_every)
         targets = self._record_targets(record)
         parameters, inputs = dict(parameters or {}), dict(inputs or {})
         for given in (parameters, inputs):
@@ -282,12 +265,6 @@ class Master:
             for name in values:
                 if self._causality(comp, name) != "input" or (comp, name) in connected:
                     raise ValueError(f"{comp}.{name} is not an unconnected input")
-        n_steps = int(math.floor((stop_time - start_time) / comm_step + 1e-9))
-        check_rows(
-            n_steps // output_every + 1,
-            f"stop time {stop_time:g} s, communication step "
-            f"{comm_step:g} s, output every {output_every} step(s)",
-        )
         with self._lock, deferred_interrupts() as pending:
             self._initialise(start_time, parameters)
             loop = _Loop(self, targets, inputs)
@@ -637,12 +614,7 @@ def simulate(
         if law_name(int(ctl["law"])) in SEMI_ACTIVE_LAWS:
             overrides.setdefault("C_s", 0.0)
     car = car_parameters(overrides)
-    try:
-        force = float(F_act)
-    except (TypeError, ValueError):
-        raise ValueError(f"F_act = {F_act!r} N is not a number") from None
-    if not math.isfinite(force):
-        raise ValueError(f"F_act = {F_act!r} N is outside its allowed range: a finite force")
+    force = check_force(F_act)
     stop = road.default_stop_time if stop_time is None else stop_time
     parameters = {CAR.name: car, "road": road.fmu_parameters()}
     meta = {"road": road, "params": dict(car)}
