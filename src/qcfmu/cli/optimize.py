@@ -20,6 +20,7 @@ from pathlib import Path
 from qcfmu.cli.options import (
     UsageError,
     add_comm_step_option,
+    add_controller_option,
     add_fmu_options,
     add_out_option,
     add_param_option,
@@ -82,14 +83,12 @@ def register(subparsers) -> None:
         f"given, these are all the variables; default {_bounds_help()})",
     )
     add_param_option(p, d, "a fixed car or controller parameter")
-    d.add_argument(
-        "--controller",
-        choices=_CONTROLLED,
-        default=None,
-        metavar="LAW",
-        help="close the loop with SuspensionController.fmu and design the law's gains "
+    add_controller_option(
+        d,
+        "close the loop with SuspensionController.fmu and design the law's gains "
         f"(default variables then: {_gains_help()}); semi-active laws set C_s = 0 unless "
         "--param C_s=... or --var C_s=...",
+        choices=_CONTROLLED,
     )
     d.add_argument(
         "--controller-fmu",

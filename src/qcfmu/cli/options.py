@@ -395,9 +395,10 @@ def controller_from_args(args) -> dict:
     }
 
 
-def add_controller_option(parser, help: str) -> None:
-    """``--controller LAW`` (:data:`qcfmu.core.parameters.LAWS`), read by :func:`law_from_args`."""
-    parser.add_argument("--controller", choices=LAWS, default=None, metavar="LAW", help=help)
+def add_controller_option(parser, help: str, choices=LAWS) -> None:
+    """``--controller LAW``, one of ``choices`` (default every law of
+    :data:`qcfmu.core.parameters.LAWS`), read by :func:`law_from_args`."""
+    parser.add_argument("--controller", choices=choices, default=None, metavar="LAW", help=help)
 
 
 def law_from_args(args, car: dict) -> dict | None:
