@@ -55,7 +55,7 @@ from qcfmu.core.parameters import (
     nonlinear_links,
 )
 from qcfmu.core.road import RoadSpec
-from qcfmu.reference_links import solve_links
+from qcfmu.reference_links import propagator, solve_links
 from qcfmu.results import COLUMNS, Result, check_time_grid
 
 _SNAP = 1.0e-9
@@ -120,19 +120,6 @@ def modes(p: Mapping[str, float] | None = None):
         wn = abs(ev)
         out.append((wn / (2 * math.pi), -ev.real / wn if wn > 0 else 1.0, ev))
     return sorted(out, key=lambda r: r[0])
-
-
-def propagator(M: np.ndarray, digits: int):
-    """dt [s] -> expm(M dt), cached by dt rounded to 10^-digits s."""
-    cache: dict[int, np.ndarray] = {}
-
-    def phi(dt: float) -> np.ndarray:
-        key = round(dt * 10.0**digits)
-        if key not in cache:
-            cache[key] = expm(M * dt)
-        return cache[key]
-
-    return phi
 
 
 class _CosineSum:

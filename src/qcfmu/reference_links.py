@@ -173,6 +173,22 @@ def without_switching_links(p: Mapping[str, float]) -> dict:
     return q
 
 
+def propagator(M: np.ndarray, digits: int, most: int | None = None):
+    """dt [s] -> expm(M dt), cached by dt rounded to 10^-digits s (at most ``most`` + 1
+    matrices: the cache is emptied when it is fuller)."""
+    cache: dict[int, np.ndarray] = {}
+
+    def phi(dt: float) -> np.ndarray:
+        key = round(dt * 10.0**digits)
+        if key not in cache:
+            if most is not None and len(cache) > most:
+                cache.clear()
+            cache[key] = expm(M * dt)
+        return cache[key]
+
+    return phi
+
+
 class _System:
     """The car on one road piece for one set of kink signs: y = [x (8), w (road), 1]."""
 
@@ -199,16 +215,7 @@ class _System:
         A[4:8, -1] = Minv @ f0
         A[8 : 8 + m, 8 : 8 + m] = G
         self.A = A
-        self._cache: dict[int, np.ndarray] = {}
-
-    def phi(self, dt: float) -> np.ndarray:
-        key = round(dt * 1e13)
-        P = self._cache.get(key)
-        if P is None:
-            if len(self._cache) > 64:
-                self._cache.clear()
-            P = self._cache[key] = expm(self.A * dt)
-        return P
+        self.phi = propagator(A, 13, most=64)
 
     def exact(self, y, s: float) -> np.ndarray:
         return expm(self.A * s) @ y
