@@ -267,6 +267,21 @@ def finding3(curves: Curves) -> Finding:
     )
 
 
+def _order_at_every_x(arr, k_ref, below: bool):
+    """[(other K_s, count where k_ref is below (above) it, common points, largest k_ref's
+    value minus the other's there (nan without common points))]."""
+    xs, ys = arr[k_ref]
+    out = []
+    for k, (xo, yo) in arr.items():
+        if k == k_ref:
+            continue
+        common = np.intersect1d(xs, xo)
+        a, b = np.interp(common, xs, ys), np.interp(common, xo, yo)
+        most = float(np.max(a - b)) if common.size else float("nan")
+        out.append((k, int(np.sum(a < b) if below else np.sum(a > b)), len(common), most))
+    return out
+
+
 def finding4(curves: Curves) -> Finding:
     """RMS acceleration vs C_s: a bathtub near 1500 for every spring; the softest lowest."""
     lo_w, hi_w = BATHTUB_WINDOW
@@ -298,15 +313,7 @@ def finding4(curves: Curves) -> Finding:
             f"and {y[-1]:.4g} (C_s={x[-1]:g}) -> {'bathtub' if per[k] else 'no'}"
         )
     k_soft = min(arr)
-    xs, ys = arr[k_soft]
-    below = []
-    for k, (xo, yo) in arr.items():
-        if k == k_soft:
-            continue
-        common = np.intersect1d(xs, xo)
-        a = np.interp(common, xs, ys)
-        b = np.interp(common, xo, yo)
-        below.append((k, int(np.sum(a < b)), len(common), float(np.max(a - b))))
+    below = _order_at_every_x(arr, k_soft, below=True)
     lowest = all(n == m and m > 0 for _, n, m, _ in below)
     nums += [
         f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values ("
@@ -371,19 +378,6 @@ def finding5(curves: Curves) -> Finding:
     )
 
 
-def _order_at_every_x(arr, k_ref, below: bool):
-    """[(other K_s, count where k_ref is below (above) it, common points)]."""
-    xs, ys = arr[k_ref]
-    out = []
-    for k, (xo, yo) in arr.items():
-        if k == k_ref:
-            continue
-        common = np.intersect1d(xs, xo)
-        a, b = np.interp(common, xs, ys), np.interp(common, xo, yo)
-        out.append((k, int(np.sum(a < b) if below else np.sum(a > b)), len(common)))
-    return out
-
-
 def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
     """Road holding vs C_s: best near 1500, best for the soft spring, worst for the hard one."""
     lo_w, hi_w = BATHTUB_WINDOW
@@ -413,10 +407,10 @@ def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
     k_soft, k_hard = min(arr), max(arr)
     soft = _order_at_every_x(arr, k_soft, below=True)
     hard = _order_at_every_x(arr, k_hard, below=False)
-    soft_best = all(n == m and m > 0 for _, n, m in soft)
-    hard_worst = all(n == m and m > 0 for _, n, m in hard)
-    nums += [f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values" for k, n, m in soft]
-    nums += [f"K_s={k_hard:g} above K_s={k:g} at {n}/{m} C_s values" for k, n, m in hard]
+    soft_best = all(n == m and m > 0 for _, n, m, _ in soft)
+    hard_worst = all(n == m and m > 0 for _, n, m, _ in hard)
+    nums += [f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values" for k, n, m, _ in soft]
+    nums += [f"K_s={k_hard:g} above K_s={k:g} at {n}/{m} C_s values" for k, n, m, _ in hard]
     ok = all(per.values()) and soft_best and hard_worst
     return Finding(6, _CLAIM6, "fig10", test, bool(ok), nums, _note(per, "K_s = {:g} N/m"))
 
