@@ -347,44 +347,22 @@ def make_spec(
 
 def run_roughness_study(
     out_dir: str | Path,
-    speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
-    classes: Sequence[str | int] | str = DEFAULT_CLASSES,
-    seeds: Sequence[int] = DEFAULT_SEEDS,
-    duration: float = DEFAULT_DURATION,
-    warmup: float = DEFAULT_WARMUP,
-    params: Mapping[str, float] | None = None,
-    comm_step: float = DEFAULT_STEP,
+    *,
     progress: bool = True,
-    car_fmu: str | Path | None = None,
-    road_fmu: str | Path | None = None,
-    road_options: Mapping[str, object] | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
     restart: bool = False,
     start_method: str | None = None,
-    exposure_hours: float = DEFAULT_EXPOSURE_HOURS,
+    **settings,
 ) -> dict:
-    """Run (or resume) the study into ``out_dir``; write its CSVs, figure and markdown.
-
-    ``road_options``: further RoadSpec fields (``waves``, ``n_min``, ``n_max``,
-    ``distance``); ``exposure_hours``: the daily exposure of the health figures [h].  ``workers``, ``scheduler``, ``restart``, ``start_method``:
-    as :class:`qcfmu.studies.runner.Engine`.  Returns the dict of :func:`finish`.
+    """Run (or resume) the study of :func:`make_spec`'s ``settings`` (``speeds_kmh``,
+    ``classes``, ``seeds``, ``duration``, ``road_options``, ``exposure_hours``, ...) into
+    ``out_dir``; write its CSVs, figure and markdown.  ``progress``, ``workers``,
+    ``scheduler``, ``restart``, ``start_method``: as :class:`qcfmu.studies.runner.Engine`.
+    Returns the dict of :func:`finish`.
     """
-    spec = make_spec(
-        speeds_kmh,
-        classes,
-        seeds,
-        duration,
-        warmup,
-        params,
-        comm_step,
-        car_fmu,
-        road_fmu,
-        road_options,
-        exposure_hours=exposure_hours,
-    )
     return run_spec(
-        spec,
+        make_spec(**settings),
         out_dir,
         workers=workers,
         scheduler=scheduler,
