@@ -120,8 +120,6 @@ LINK_METRICS = ("min_seat_force", "seat_contact_lost_s", "max_stop_force", "stop
 COMFORT_METRICS = tuple(k for k in METRICS if k.startswith(("aw_", "vdv_", "mtvv_", "a8_")))
 #: The health figures, for a daily exposure (``exposure_hours``).
 HEALTH_METRICS = ("a8_b", "vdv_daily_b")
-#: The actuator's figures (zero for a passive run).
-ACTUATOR_METRICS = ("max_abs_F_act", "mean_power", "dissipated_energy")
 #: Old metric names and today's (refused with a "did you mean").
 RENAMED = {
     "a_w_h": "aw_h",

@@ -52,7 +52,6 @@ from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 from qcfmu.metrics import METRIC_NAMES, METRIC_UNITS
 from qcfmu.studies.findings import evaluate
-from qcfmu.studies.grid import parse_grid
 from qcfmu.studies.runner import Engine, RunSummary, file_digest
 from qcfmu.studies.store import KEY, STR_COLUMNS
 
@@ -80,9 +79,8 @@ COMFORT_COLUMNS = (
     "comfort_b",
 )
 #: The default C_s grid [N.s/m] of the damping study's other bump lengths (those after the
-#: first), as the grid options write it, and its values.
+#: first), as the grid options write it.
 OTHER_DAMPINGS_GRID = "500:3000:250"
-OTHER_DAMPINGS = parse_grid(OTHER_DAMPINGS_GRID, "other dampings")
 
 
 def columns() -> list[str]:
