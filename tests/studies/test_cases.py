@@ -22,6 +22,7 @@ from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 from qcfmu.studies import cases as studies
 from qcfmu.studies import executor as study_exec
 from qcfmu.studies import findings, runner
+from qcfmu.studies.grid import parse_grid
 from qcfmu.studies.store import RowStore, read_rows
 
 REQUIRED = (
@@ -63,16 +64,16 @@ def small(tmp_path_factory):
 
 def test_parse_grid_forms_and_errors():
     chk = studies.check_speed_kmh
-    assert studies.parse_grid("5:40:1", "--speeds", chk) == tuple(float(v) for v in range(5, 41))
-    assert studies.parse_grid("0.5:1.5:0.25", "--x", float) == (0.5, 0.75, 1.0, 1.25, 1.5)
-    assert studies.parse_grid("3.7,2,1", "--lengths", float) == (3.7, 2.0, 1.0)
-    assert studies.parse_grid("10", "--speeds", chk) == (10.0,)
+    assert parse_grid("5:40:1", "--speeds", chk) == tuple(float(v) for v in range(5, 41))
+    assert parse_grid("0.5:1.5:0.25", "--x", float) == (0.5, 0.75, 1.0, 1.25, 1.5)
+    assert parse_grid("3.7,2,1", "--lengths", float) == (3.7, 2.0, 1.0)
+    assert parse_grid("10", "--speeds", chk) == (10.0,)
     with pytest.raises(ParameterError, match=r"--speeds.*speed = -5.0 km/h.*\(0, 360\] km/h"):
-        studies.parse_grid("-5:10:5", "--speeds", chk)
+        parse_grid("-5:10:5", "--speeds", chk)
     with pytest.raises(ParameterError, match="--speeds '5:1:1'.*START <= STOP"):
-        studies.parse_grid("5:1:1", "--speeds", chk)
+        parse_grid("5:1:1", "--speeds", chk)
     with pytest.raises(ParameterError, match="--lengths 'abc' is not a grid"):
-        studies.parse_grid("abc", "--lengths", float)
+        parse_grid("abc", "--lengths", float)
 
 
 def test_bad_input_is_one_line_exit_2(capsys, tmp_path):
