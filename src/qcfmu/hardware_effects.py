@@ -23,6 +23,7 @@ import numpy as np
 from qcfmu import metrics, reference
 from qcfmu.core.parameters import car_parameters
 from qcfmu.core.road import RoadSpec
+from qcfmu.reference_links import ALL_LINKS
 
 #: The cases of the table: (label, car options).
 CASES: tuple[tuple[str, dict], ...] = (
@@ -31,15 +32,7 @@ CASES: tuple[tuple[str, dict], ...] = (
     ("unilateral seat cushion", {"seat_contact": "unilateral"}),
     ("bilinear damper", {"damper": "bilinear"}),
     ("bump stops", {"bump_stops": "on"}),
-    (
-        "all four",
-        {
-            "tire_contact": "unilateral",
-            "seat_contact": "unilateral",
-            "damper": "bilinear",
-            "bump_stops": "on",
-        },
-    ),
+    ("all four", ALL_LINKS),
 )
 #: The speeds of the table [km/h].
 SPEEDS = (20.0, 40.0)

@@ -161,6 +161,15 @@ def links(p: Mapping[str, float]) -> list[_Link]:
     return out
 
 
+#: Every link piecewise linear (docs/hardware.md), at the links' default parameters.
+ALL_LINKS = {
+    "tire_contact": "unilateral",
+    "seat_contact": "unilateral",
+    "damper": "bilinear",
+    "bump_stops": "on",
+}
+
+
 def without_switching_links(p: Mapping[str, float]) -> dict:
     """p with the linear terms of the links that switch set to zero (they are added by law)."""
     q = dict(p)

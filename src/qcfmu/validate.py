@@ -36,6 +36,7 @@ from qcfmu.core.profile_file import csv_text
 from qcfmu.core.road import RoadSpec, sampled
 from qcfmu.cosim import master as cosim
 from qcfmu.cosim import scratch
+from qcfmu.reference_links import ALL_LINKS
 from qcfmu.results import check_writable_dir, progress_bar, write_atomic
 
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
@@ -71,13 +72,6 @@ class Case:
     smooth: bool = True  # has a sine piece: order of convergence is meaningful
 
 
-#: Every link piecewise linear (docs/hardware.md), at the links' default parameters.
-ALL_LINKS = {
-    "tire_contact": "unilateral",
-    "seat_contact": "unilateral",
-    "damper": "bilinear",
-    "bump_stops": "on",
-}
 #: Several switches in one 1 ms step: a knee at 1 mm/s (zero and knee crossings
 #: microseconds apart) and stiff stops close to rest (many contacts).
 CROWDED_LINKS = {
