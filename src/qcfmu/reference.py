@@ -122,6 +122,33 @@ def modes(p: Mapping[str, float] | None = None):
     return sorted(out, key=lambda r: r[0])
 
 
+def _augmented(A, b, c, G) -> np.ndarray:
+    """The car driven by a road generator: y = [x, w], x' = A x + b (c . w), w' = G w."""
+    n, m = A.shape[0], G.shape[0]
+    Aaug = np.zeros((n + m, n + m))
+    Aaug[:n, :n] = A
+    Aaug[:n, n:] = np.outer(b, c)
+    Aaug[n:, n:] = G
+    return Aaug
+
+
+def _advance(Aaug, y0, taus, tick=None) -> np.ndarray:
+    """The states y(tau) = expm(Aaug tau) y0 at ``taus`` [s] (ascending), one row each,
+    stepped from sample to sample with each gap's exponential cached; ``tick(4096)``
+    every 4096 samples."""
+    Y = np.empty((len(taus), y0.size))
+    y, tau_now, phi = y0, 0.0, propagator(Aaug, 13)
+    for j, tau in enumerate(np.asarray(taus, dtype=float).tolist()):
+        if tick is not None and not (j + 1) & 4095:
+            tick(4096)
+        dt = tau - tau_now
+        if dt != 0.0:
+            y = phi(dt) @ y
+            tau_now = tau
+        Y[j] = y
+    return Y
+
+
 class _CosineSum:
     """z_y = offset + sum_i amp_i cos(omega_i tau + phase_i) on a piece (tau = t - start)."""
 
@@ -171,10 +198,7 @@ def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end, tick=None):
         G[1 + 2 * j, 2 + 2 * j], G[2 + 2 * j, 1 + 2 * j] = om[i], -om[i]
         c[2 + 2 * j] = amp[i]
         w0[1 + 2 * j], w0[2 + 2 * j] = math.sin(ph[i]), math.cos(ph[i])
-    Aaug = np.zeros((n + m, n + m))
-    Aaug[:n, :n] = A
-    Aaug[:n, n:] = np.outer(b, c)
-    Aaug[n:, n:] = G
+    Aaug = _augmented(A, b, c, G)
     y0 = np.concatenate([x0 - Q[:, :n].sum(axis=0).real, w0])
 
     def particular(tt, count=False):
@@ -187,16 +211,7 @@ def _cosine_sum_response(A, b, x0, waves: _CosineSum, taus, tau_end, tick=None):
         return out
 
     taus = np.asarray(taus, dtype=float)
-    states = np.zeros((taus.size, n))
-    y, tau_now, phi = y0, 0.0, propagator(Aaug, 13)
-    for k, tau in enumerate(taus):
-        if tick is not None and not (k + 1) & 4095:
-            tick(4096)
-        dt = tau - tau_now
-        if dt != 0.0:
-            y = phi(dt) @ y
-            tau_now = tau
-        states[k] = y[:n]
+    states = _advance(Aaug, y0, taus, tick)[:, :n]
     part = particular(taus, count=True)
     states += part[:, :n]
     road = part[:, n:]
@@ -378,11 +393,7 @@ def exact_response(A, b, spec: RoadSpec, t: np.ndarray, progress=None):
                 A, b, x, c, t[idx] - start, end - start, tick
             )
             continue
-        m = G.shape[0]
-        Aaug = np.zeros((n + m, n + m))
-        Aaug[:n, :n] = A
-        Aaug[:n, n:] = np.outer(b, c)
-        Aaug[n:, n:] = G
+        Aaug = _augmented(A, b, c, G)
         y = np.concatenate([x, w0])  # augmented state at the piece's start
         idx = np.nonzero(which == k)[0]
         if not math.isfinite(start):
@@ -390,16 +401,7 @@ def exact_response(A, b, spec: RoadSpec, t: np.ndarray, progress=None):
             X[idx] = 0.0
             road[idx] = [c @ w0, 0.0, 0.0]
         elif idx.size:
-            Y = np.empty((idx.size, n + m))
-            tau_now, phi = 0.0, propagator(Aaug, 13)
-            for j, tau in enumerate((t[idx] - start).tolist()):
-                if not (j + 1) & 4095:
-                    tick(4096)
-                dt = tau - tau_now
-                if dt != 0.0:
-                    y = phi(dt) @ y
-                    tau_now = tau
-                Y[j] = y
+            Y = _advance(Aaug, y, t[idx] - start, tick)
             X[idx] = Y[:, :n]
             W = Y[:, n:]
             gc = G.T @ c
