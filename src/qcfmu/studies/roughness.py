@@ -615,17 +615,14 @@ def _markdown(summary, codes, speeds, setup, p, rows) -> str:
     for v in speeds:
         cells = []
         for c in codes:
-            i = np.nonzero((summary["roughness"] == c) & (summary["speed_kmh"] == v))[0][0]
+            i = _cell(summary, c, v)
             cells.append(
                 f"{summary['aw_h_mean'][i]:.3g} "
                 f"({summary['aw_h_min'][i]:.3g}..{summary['aw_h_max'][i]:.3g})"
             )
         lines.append(f"| {v:g} | " + " | ".join(cells) + " |")
     lines.append("")
-    hi = np.nonzero((summary["roughness"] == codes[-1]) & (summary["speed_kmh"] == speeds[-1]))[0][
-        0
-    ]
-    lo = np.nonzero((summary["roughness"] == codes[0]) & (summary["speed_kmh"] == speeds[0]))[0][0]
+    lo, hi = _cell(summary, codes[0], speeds[0]), _cell(summary, codes[-1], speeds[-1])
     for name, i in (("smoothest, slowest", lo), ("roughest, fastest", hi)):
         aw = summary["aw_h_mean"][i]
         band = f" (ISO 2631-1 Annex C: {' / '.join(comfort_bands(aw))})"
@@ -677,7 +674,8 @@ _MARKS = ("", " (> action)", " (> **limit**)")
 _SHOWN = 10
 
 
-def _cell(summary, code, speed):
+def _cell(summary, code, speed) -> int:
+    """The summary row of class ``code`` at ``speed``."""
     return int(np.nonzero((summary["roughness"] == code) & (summary["speed_kmh"] == speed))[0][0])
 
 
