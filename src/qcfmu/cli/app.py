@@ -145,32 +145,23 @@ def _cmd_simulate(args) -> int:
             "system with qcfmu export-ssp --controller and run it there)"
         )
     ctl = law_from_args(args, params)
-    fmus = {"car": args.car_fmu, "road": args.road_fmu}
+    fmus, kw = {"car": args.car_fmu, "road": args.road_fmu}, {}
+    if ctl is not None:  # the car's C_s is 0 for a semi-active law, if not set
+        params, kw["controller"] = car_params_from_args(args), ctl
+        fmus["controller"] = args.controller_fmu
+    stack = contextlib.ExitStack()
+    engine = libcosim if args.engine == "libcosim" else cosim
+    if engine is cosim:  # libcosim runs inside one C call: no progress to show
+        kw["progress"] = stack.enter_context(_run_progress("simulate", "step"))
+    with stack:
+        res = engine.simulate(road, params, args.stop_time, h, output_every=every, fmus=fmus, **kw)
     if ctl is not None:
-        with _run_progress("simulate", "step") as progress:
-            res = cosim.simulate(
-                road,
-                car_params_from_args(args),  # the car's C_s is 0 for a semi-active law, if not set
-                args.stop_time,
-                h,
-                controller=ctl,
-                output_every=every,
-                progress=progress,
-                fmus={**fmus, "controller": args.controller_fmu},
-            )
         res.to_csv(out, columns=(*COLUMNS, *cosim.CONTROL_COLUMNS))
         print(
             f"wrote {out} ({len(res.time)} rows, co-simulation road -> car <-> controller "
             f"({args.controller}), comm step {h:g} s)"
         )
         return 0
-    stack = contextlib.ExitStack()
-    engine = libcosim if args.engine == "libcosim" else cosim
-    kw = {}
-    if engine is cosim:  # libcosim runs inside one C call: no progress to show
-        kw["progress"] = stack.enter_context(_run_progress("simulate", "step"))
-    with stack:
-        res = engine.simulate(road, params, args.stop_time, h, output_every=every, fmus=fmus, **kw)
     res.to_csv(
         out,
         sidecar=_about(
