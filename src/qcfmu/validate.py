@@ -304,17 +304,10 @@ def validate_closed_loop(case: ClosedLoopCase, steps=CLOSED_STEPS, **fmu) -> Clo
         if i == 0:
             sd = closed_loop.sampled(case.road, stop, h, sim.meta["params"], case.controller)
             sampled_error = max(float(np.max(np.abs(sim[n] - sd[n]))) for n in names)
-            grid = sim.time
-            if law in closed_loop.LINEAR_LAWS:
-                cont, which = (
-                    closed_loop.continuous(case.road, grid, sim.meta["params"], case.controller),
-                    "continuous (exact)",
-                )
-            else:
-                cont, which = (
-                    closed_loop.switching(case.road, grid, sim.meta["params"], case.controller),
-                    "switching (event-exact)",
-                )
+            linear = law in closed_loop.LINEAR_LAWS
+            solve = closed_loop.continuous if linear else closed_loop.switching
+            which = "continuous (exact)" if linear else "switching (event-exact)"
+            cont = solve(case.road, sim.time, sim.meta["params"], case.controller)
         every = int(round(steps[0] / h))
         errors[h] = max(float(np.max(np.abs(sim[n][::every] - cont[n]))) for n in names)
     orders = [math.log2(errors[a] / errors[b]) for a, b in zip(steps, steps[1:])]
