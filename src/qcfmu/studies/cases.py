@@ -53,20 +53,11 @@ from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 from qcfmu.metrics import METRIC_NAMES, METRIC_UNITS
 from qcfmu.studies.findings import evaluate
 from qcfmu.studies.runner import Engine, RunSummary, file_digest
-from qcfmu.studies.store import KEY, STR_COLUMNS
+from qcfmu.studies.store import GAP_METRICS, KEY, STR_COLUMNS
 
 STUDIES = ("speed", "damping")
 #: The varied axes of each study (the others are fixed and part of its settings).
 GRID_AXES = {"speed": ("length", "speed_kmh"), "damping": ("length", "K_s", "C_s")}
-#: Metrics whose co-simulation / reference relative gap goes into ``max_rel_gap``.
-GAP_METRICS = (
-    "rms_a_h",
-    "rms_a_b",
-    "rms_a_s",
-    "max_abs_z_h",
-    "rms_tire_deflection",
-    "max_abs_tire_deflection",
-)
 #: The ISO 2631-1 figures of a bump row: head and seat surface, with the ratios of its
 #: section 6.3.3 (no health figures: one bump is not a day's exposure).
 #: How much more a case with switching links costs than the linear car's (its exact

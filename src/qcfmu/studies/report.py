@@ -16,16 +16,10 @@ from qcfmu.results import write_atomic
 from qcfmu.studies.figures import FIGURES, max_rel_gap
 from qcfmu.studies.findings import evaluate, spring_note
 from qcfmu.studies.runner import file_digest
+from qcfmu.studies.store import GAP_METRICS
 
-_GAP_METRICS = (
-    "rms_a_h",
-    "rms_a_b",
-    "rms_a_s",
-    "max_abs_z_h",
-    "rms_tire_deflection",
-    "max_abs_tire_deflection",
-    "min_tire_force",
-)
+#: The gaps the report tabulates: those of a row's max_rel_gap and the least tire force's.
+_GAP_METRICS = (*GAP_METRICS, "min_tire_force")
 
 
 def _fmt_grid(values, unit: str) -> str:

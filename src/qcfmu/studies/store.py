@@ -35,6 +35,15 @@ import numpy as np
 from qcfmu.results import write_atomic
 
 KEY = ("length", "speed_kmh", "K_s", "C_s")
+#: Metrics whose co-simulation / reference relative gap goes into a bump row's ``max_rel_gap``.
+GAP_METRICS = (
+    "rms_a_h",
+    "rms_a_b",
+    "rms_a_s",
+    "max_abs_z_h",
+    "rms_tire_deflection",
+    "max_abs_tire_deflection",
+)
 #: The columns of every study CSV that hold integers and text (the others hold floats).
 INT_COLUMNS = frozenset(
     {"contact_lost", "roughness", "seed", "road", "law", "eval", "generation", "feasible"}
