@@ -161,6 +161,15 @@ def links(p: Mapping[str, float]) -> list[_Link]:
     return out
 
 
+#: Every link piecewise linear (docs/hardware.md), at the links' default parameters.
+ALL_LINKS = {
+    "tire_contact": "unilateral",
+    "seat_contact": "unilateral",
+    "damper": "bilinear",
+    "bump_stops": "on",
+}
+
+
 def without_switching_links(p: Mapping[str, float]) -> dict:
     """p with the linear terms of the links that switch set to zero (they are added by law)."""
     q = dict(p)
@@ -171,6 +180,22 @@ def without_switching_links(p: Mapping[str, float]) -> dict:
     if p["damper"] == BILINEAR:
         q["C_s"] = 0.0
     return q
+
+
+def propagator(M: np.ndarray, digits: int, most: int | None = None):
+    """dt [s] -> expm(M dt), cached by dt rounded to 10^-digits s (at most ``most`` + 1
+    matrices: the cache is emptied when it is fuller)."""
+    cache: dict[int, np.ndarray] = {}
+
+    def phi(dt: float) -> np.ndarray:
+        key = round(dt * 10.0**digits)
+        if key not in cache:
+            if most is not None and len(cache) > most:
+                cache.clear()
+            cache[key] = expm(M * dt)
+        return cache[key]
+
+    return phi
 
 
 class _System:
@@ -199,16 +224,7 @@ class _System:
         A[4:8, -1] = Minv @ f0
         A[8 : 8 + m, 8 : 8 + m] = G
         self.A = A
-        self._cache: dict[int, np.ndarray] = {}
-
-    def phi(self, dt: float) -> np.ndarray:
-        key = round(dt * 1e13)
-        P = self._cache.get(key)
-        if P is None:
-            if len(self._cache) > 64:
-                self._cache.clear()
-            P = self._cache[key] = expm(self.A * dt)
-        return P
+        self.phi = propagator(A, 13, most=64)
 
     def exact(self, y, s: float) -> np.ndarray:
         return expm(self.A * s) @ y

@@ -36,6 +36,7 @@ from qcfmu.core.profile_file import csv_text
 from qcfmu.core.road import RoadSpec, sampled
 from qcfmu.cosim import master as cosim
 from qcfmu.cosim import scratch
+from qcfmu.reference_links import ALL_LINKS
 from qcfmu.results import check_writable_dir, progress_bar, write_atomic
 
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
@@ -71,13 +72,6 @@ class Case:
     smooth: bool = True  # has a sine piece: order of convergence is meaningful
 
 
-#: Every link piecewise linear (docs/hardware.md), at the links' default parameters.
-ALL_LINKS = {
-    "tire_contact": "unilateral",
-    "seat_contact": "unilateral",
-    "damper": "bilinear",
-    "bump_stops": "on",
-}
 #: Several switches in one 1 ms step: a knee at 1 mm/s (zero and knee crossings
 #: microseconds apart) and stiff stops close to rest (many contacts).
 CROWDED_LINKS = {
@@ -310,17 +304,10 @@ def validate_closed_loop(case: ClosedLoopCase, steps=CLOSED_STEPS, **fmu) -> Clo
         if i == 0:
             sd = closed_loop.sampled(case.road, stop, h, sim.meta["params"], case.controller)
             sampled_error = max(float(np.max(np.abs(sim[n] - sd[n]))) for n in names)
-            grid = sim.time
-            if law in closed_loop.LINEAR_LAWS:
-                cont, which = (
-                    closed_loop.continuous(case.road, grid, sim.meta["params"], case.controller),
-                    "continuous (exact)",
-                )
-            else:
-                cont, which = (
-                    closed_loop.switching(case.road, grid, sim.meta["params"], case.controller),
-                    "switching (event-exact)",
-                )
+            linear = law in closed_loop.LINEAR_LAWS
+            solve = closed_loop.continuous if linear else closed_loop.switching
+            which = "continuous (exact)" if linear else "switching (event-exact)"
+            cont = solve(case.road, sim.time, sim.meta["params"], case.controller)
         every = int(round(steps[0] / h))
         errors[h] = max(float(np.max(np.abs(sim[n][::every] - cont[n]))) for n in names)
     orders = [math.log2(errors[a] / errors[b]) for a, b in zip(steps, steps[1:])]
