@@ -23,12 +23,16 @@ workers, and, before and after, the load average and the cores two busy
 processes actually get: the targets are for 2 idle cores, and other processes
 on the machine distort every number here (a verdict on a busy machine says
 little; the CPU times say what 2 idle cores would need at least).
-Usage: python benchmarks/studies.py [--quick] [--validation full|quick|none]
+``--record`` writes the measured figures to :data:`RECORD` (JSON), the file the
+README's quoted durations are checked against (tests/test_readme.py).
+Usage: python benchmarks/studies.py [--quick] [--validation full|quick|none] [--record]
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
 import os
 import subprocess
 import sys
@@ -43,6 +47,8 @@ from cosim_step import verdict  # noqa: E402
 #: Targets on 2 idle cores [s]: ``qcfmu paper`` with every section, and its paper part.
 TARGET_ALL = 60.0
 TARGET_PAPER = 20.0
+#: The last measurement of ``--record``: what the README quotes.
+RECORD = Path(__file__).resolve().parent / "measured" / "studies.json"
 #: The options that leave out what is not the paper part.
 PAPER_PART = ["--control", "none", "--optimize", "none"]
 
@@ -220,15 +226,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="coarser grids (5 km/h, 250 N.s/m)")
     ap.add_argument("--validation", choices=("full", "quick", "none"), default="full")
+    ap.add_argument("--record", action="store_true", help=f"write the figures to {RECORD.name}")
     args = ap.parse_args()
     grids = (QUICK if args.quick else []) + ["--validation", args.validation]
     full = not args.quick and args.validation == "full"  # the targets' workload
     cores = os.cpu_count() or 1
+    load, free = os.getloadavg()[0], free_cores()
     print(
-        f"load average before: {os.getloadavg()[0]:.2f} ({cores} cores); free cores for 2 "
-        f"busy processes: {free_cores():.2f} (2.00 = an idle machine)"
+        f"load average before: {load:.2f} ({cores} cores); free cores for 2 "
+        f"busy processes: {free:.2f} (2.00 = an idle machine)"
     )
     every, _, last = paper(2, grids)
+    every_cpu = LAST_CPU[0]
     print(f"qcfmu paper (all sections), 2 workers: {every:7.2f} s wall, {LAST_CPU[0]:7.2f} s CPU")
     print("\n".join(f"  {ln}" for ln in LAST_SECTIONS))
     if full:
@@ -288,6 +297,20 @@ def main():
         + f"; total {total * 1e3:.0f} ms"
     )
     print(f"load average after: {os.getloadavg()[0]:.2f}; free cores: {free_cores():.2f}")
+    if args.record and full and 2 in runs:
+        figures = {
+            "date": datetime.date.today().isoformat(),
+            "cores": cores,
+            "free_cores_before": round(free, 2),
+            "paper_s": round(every, 1),
+            "paper_cpu_s": round(every_cpu, 1),
+            "paper_part_s": round(runs[2], 1),
+            "paper_part_cpu_s": round(cpu[2], 1),
+            "paper_part_1_worker_s": round(runs[1], 1),
+        }
+        RECORD.parent.mkdir(exist_ok=True)
+        RECORD.write_text(json.dumps(figures, indent=1) + "\n")
+        print(f"wrote {RECORD}")
 
 
 if __name__ == "__main__":
