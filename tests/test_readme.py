@@ -68,6 +68,20 @@ def test_quoted_paper_duration_is_the_benchmarks_target():
     assert "about a minute" not in text
 
 
+def test_quoted_paper_durations_are_the_last_measurement():
+    """The README's durations of the main job are benchmarks/studies.py --record's figures."""
+    import json
+
+    text = " ".join(README.read_text().split())
+    record = json.loads((README.parent / "benchmarks" / "measured" / "studies.json").read_text())
+    for quoted in (
+        f"`qcfmu paper` {record['paper_s']:g} s with every section ({record['paper_cpu_s']:g} s",
+        f"{record['paper_part_s']:g} s on 2 workers ({record['paper_part_1_worker_s']:g} s on 1)",
+        f"busy processes {record['free_cores_before']:g} cores",
+    ):
+        assert quoted in text, quoted
+
+
 def test_no_references_to_documents_a_user_does_not_have():
     """Code, tests and docs cite pages of docs/, never a project-internal spec or issue numbers."""
     pattern = re.compile(r"\bSPEC\b|SPEC\.md|\bSPEC section|\bissue \d|\bissue #\d|\(issue")
