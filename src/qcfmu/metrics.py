@@ -150,6 +150,12 @@ def check_metric(name: str, valid: Iterable[str], what: str = "metric") -> str:
     raise ParameterError(unknown_name_message(what, name, valid))
 
 
+def relative_gap(value: float, reference: float) -> float:
+    """|value - reference| / |reference| [-]: how far an engine's figure is from the exact
+    reference's (a reference of 0 divides by 1e-300, so any difference counts)."""
+    return abs(value - reference) / max(abs(reference), 1e-300)
+
+
 def rms(t: np.ndarray, x: np.ndarray) -> float:
     """sqrt(1/T integral x^2 dt) by the trapezoidal rule; T = t[-1] - t[0] > 0."""
     return math.sqrt(time_mean(t, x * x))

@@ -493,7 +493,7 @@ def validate_case(
     ref = reference.solve(case.road, sim.time, case.params)
     mx, rm = compare(sim, ref)
     ms, mr = metrics.ride_metrics(sim), metrics.ride_metrics(ref)
-    rel = {k: abs(ms[k] - mr[k]) / max(abs(mr[k]), 1e-300) for k in HEADLINE}
+    rel = {k: metrics.relative_gap(ms[k], mr[k]) for k in HEADLINE}
     errs = {}
     order = None
     if case.smooth and order_steps:

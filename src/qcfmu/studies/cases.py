@@ -350,7 +350,7 @@ def evaluate_case(case: StudyCase) -> dict:
     row.update({k: ms[k] for k in (*METRIC_NAMES, "window_start", "window_end")})
     row["contact_lost"] = int(ms["contact_lost"])
     row.update({f"ref_{k}": mr[k] for k in METRIC_NAMES})
-    row["max_rel_gap"] = max(abs(ms[k] - mr[k]) / max(abs(mr[k]), 1e-300) for k in GAP_METRICS)
+    row["max_rel_gap"] = max(metrics.relative_gap(ms[k], mr[k]) for k in GAP_METRICS)
     row.update({k: ms[k] for k in COMFORT_COLUMNS})
     return row
 

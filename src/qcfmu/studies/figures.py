@@ -33,7 +33,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
 
-from qcfmu.metrics import CONTACT_TIMES
+from qcfmu.metrics import CONTACT_TIMES, relative_gap
 from qcfmu.plots import CONTACT_MARKS, contact_words, links_words, mark_cases, save, style
 from qcfmu.studies.findings import spring_facts
 
@@ -102,9 +102,7 @@ def _curves(rows, group, x, y):
 
 def max_rel_gap(rows, metric: str) -> float:
     """max |co-sim - reference| / |reference| of ``metric`` over ``rows``."""
-    gaps = [
-        abs(r[metric] - r[f"ref_{metric}"]) / max(abs(r[f"ref_{metric}"]), 1e-300) for r in rows
-    ]
+    gaps = [relative_gap(r[metric], r[f"ref_{metric}"]) for r in rows]
     return max(gaps) if gaps else float("nan")
 
 

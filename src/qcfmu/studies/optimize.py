@@ -1259,7 +1259,7 @@ def recheck_front(engine: Engine, setup: Setup, front: Sequence[Mapping]) -> lis
         row = done[task]
         if isinstance(row, WorkerDied):
             row = setup.row(task.index, 0, other, task.x, {"error": row.message})
-        gaps = [abs(r[o] - row[o]) / max(abs(row[o]), 1e-300) for o in setup.objectives]
+        gaps = [metrics.relative_gap(r[o], row[o]) for o in setup.objectives]
         out.append(
             {
                 **{f"{other}:{o}": row[o] for o in setup.objectives},
