@@ -10,7 +10,7 @@ road to read back with ``--road profile --profile FILE`` (docs/roads.md).
 
 from __future__ import annotations
 
-from qcfmu.cli.options import add_road_options, road_from_args
+from qcfmu.cli.options import add_out_option, add_road_options, road_from_args
 from qcfmu.core.parameters import INTERPOLATIONS
 from qcfmu.core.profile_file import csv_text
 from qcfmu.core.road import sampled
@@ -79,5 +79,5 @@ def register(subparsers) -> None:
         metavar="M",
         help=f"distance between samples [m] (default {DEFAULT_SPACING:g})",
     )
-    p.add_argument("--out", default="profile.csv", metavar="FILE.csv", help="output CSV")
+    add_out_option(p, "profile.csv", kind="file")
     p.set_defaults(func=_cmd_export_profile)
