@@ -31,7 +31,15 @@ from pathlib import Path
 import numpy as np
 
 from qcfmu import metrics, reference
-from qcfmu.core.parameters import DEFAULT_STEP, INTERPOLATIONS, UNILATERAL
+from qcfmu.core.parameters import (
+    COARSE_STEP,
+    DEFAULT_STEP,
+    INTERPOLATIONS,
+    SWITCHING_COST,
+    UNILATERAL,
+    nonlinear_links,
+    study_step,
+)
 from qcfmu.core.profile_file import csv_text
 from qcfmu.core.road import RoadSpec, sampled
 from qcfmu.cosim import master as cosim
@@ -59,6 +67,8 @@ SIGNALS = (
 )
 HEADLINE = ("rms_a_h", "max_abs_z_h", "max_abs_tire_deflection")
 TOL_DISPLACEMENT = 1e-6  # m
+#: The studies' coarse step (core.parameters.study_step) on the cases it applies to [m].
+TOL_COARSE = 1e-7
 TOL_METRIC = 1e-4  # relative
 MIN_ORDER = 2.0
 ORDER_STEPS = (4e-3, 2e-3, 1e-3, 5e-4)
@@ -120,6 +130,8 @@ def default_cases(quick: bool = False) -> list[Case]:
             cases.append(Case(f"bump L={L:g} m {kmh:g} km/h", RoadSpec.from_kmh(kmh, length=L)))
     if quick:
         cases.append(Case("bump L=1 m 40 km/h", RoadSpec.from_kmh(40.0, length=1.0)))
+    # The fastest bump the studies run at their coarse step (v / L = 15 km/h per m).
+    cases.append(Case("bump L=1 m 15 km/h", RoadSpec.from_kmh(15.0, length=1.0)))
     # The wheel leaves the road: the unilateral tire's lift-off and touchdown.
     unilateral = {"tire_contact": "unilateral"}
     cases.append(
@@ -322,6 +334,12 @@ def validate_closed_loop(case: ClosedLoopCase, steps=CLOSED_STEPS, **fmu) -> Clo
     return ClosedLoopResult(case, sampled_error, errors, order, which, not failures, failures)
 
 
+def coarse_step_applies(case: Case) -> bool:
+    """Do the studies run ``case`` at their coarse step (core.parameters.study_step)?"""
+    road = case.road
+    return study_step(road.profile, road.speed_kmh, road.length, case.params) == COARSE_STEP
+
+
 def _max_displacement_error(res) -> float:
     """The largest max |error| over the displacements of a case [m]."""
     return max(
@@ -368,6 +386,16 @@ class ValidationReport:
             f"{TOL_METRIC:g} relative, order >= {MIN_ORDER:g} (exact: polynomial pieces; "
             f"events: the links switch, no order study)"
         )
+        coarse = [
+            r for r in self.results if coarse_step_applies(r.case) and COARSE_STEP in r.orders
+        ]
+        if coarse:
+            worst = max(coarse, key=lambda r: r.orders[COARSE_STEP])
+            lines.append(
+                f"the studies' {COARSE_STEP * 1e3:g} ms step, on the {len(coarse)} cases it is "
+                f"used for (docs/numerics.md): max |dz| {worst.orders[COARSE_STEP]:.2e} m "
+                f"({worst.case.name}), tolerance {TOL_COARSE:g} m"
+            )
         if self.engine == "libcosim":
             lines += ENGINE_NOTES["libcosim"]
         if self.closed_loop:
@@ -375,7 +403,7 @@ class ValidationReport:
                 "Closed loop road -> car <-> controller (qcfmu.cosim.master) against "
                 "the exact closed-loop references (qcfmu.closed_loop)"
             )
-            steps = list(self.closed_loop[0].step_errors)
+            steps = list(CLOSED_STEPS)
             lines.append(
                 f"{'case':<58} {'vs sampled':>10} "
                 + " ".join(f"{f'{h * 1e3:g} ms':>9}" for h in steps)
@@ -498,8 +526,10 @@ def validate_case(
     order = None
     if case.smooth and order_steps:
         for h in order_steps:
-            s = simulate(case.road, case.params, comm_step=h, fmus=_fmus(fmu))
-            r = reference.solve(case.road, s.time, case.params)
+            s, r = sim, ref
+            if h != comm_step:  # the run at comm_step is the one above
+                s = simulate(case.road, case.params, comm_step=h, fmus=_fmus(fmu))
+                r = reference.solve(case.road, s.time, case.params)
             errs[h] = max(float(np.max(np.abs(s[k] - r[k]))) for k in DISPLACEMENTS)
         hs = sorted(errs, reverse=True)
         ratios = [
@@ -515,6 +545,11 @@ def validate_case(
             failures.append(f"relative error of {k} = {rel[k]:.3e} > {TOL_METRIC:g}")
     if order is not None and not order >= MIN_ORDER:
         failures.append(f"observed order {order:.2f} < {MIN_ORDER:g}")
+    if coarse_step_applies(case) and not errs.get(COARSE_STEP, 0.0) <= TOL_COARSE:
+        failures.append(
+            f"max |error| at the studies' {COARSE_STEP * 1e3:g} ms step = "
+            f"{errs[COARSE_STEP]:.3e} m > {TOL_COARSE:g} m"
+        )
     p = sim.meta["params"]
     for option, force in UNILATERAL_FORCES:
         if p[option] == UNILATERAL and not sim[force].min() >= 0.0:
@@ -524,6 +559,69 @@ def validate_case(
         switches[event[1]] = switches.get(event[1], 0) + 1
     result = CaseResult(case, mx, rm, rel, errs, order, not failures, failures, switches)
     return result, sim, ref
+
+
+@dataclass(frozen=True)
+class CaseTask:
+    """One validation case as a task of its own (the side tasks of
+    :mod:`qcfmu.studies.runner`, ``study = None``): :meth:`run` gives ``(result, sim,
+    ref)`` (a closed-loop case's sim and ref are None); :meth:`evaluate` is :meth:`run`
+    with an error returned as the case's failure (an FmuError does not pickle)."""
+
+    case: Case | ClosedLoopCase
+    comm_step: float
+    order_steps: tuple
+    engine: str
+    fmus: tuple  # ((keyword, FMU file), ...): car_fmu=, road_fmu=, controller_fmu=
+    study = None
+
+    def describe(self) -> str:
+        return "validation"
+
+    @property
+    def closed(self) -> bool:
+        return isinstance(self.case, ClosedLoopCase)
+
+    @property
+    def cost(self) -> float:
+        """Steps of its runs (:data:`SWITCHING_COST` times that with switching links): the
+        longest start first."""
+        stop = self.case.road.default_stop_time
+        steps = self.closed_steps() if self.closed else self.open_steps()
+        return stop * steps * (SWITCHING_COST if nonlinear_links(self.case.params) else 1.0)
+
+    def open_steps(self) -> float:
+        """Steps per simulated second of an open case: its run and its order study's."""
+        order = self.order_steps if self.case.smooth else ()
+        return (1.0 + sum(1.0 for h in order if h != self.comm_step)) / self.comm_step
+
+    def closed_steps(self) -> float:
+        """Steps per simulated second of a closed-loop case (three FMUs: 1.5 times dearer)."""
+        return 1.5 * sum(1.0 / h for h in CLOSED_STEPS)
+
+    def run(self) -> tuple:
+        fmu = dict(self.fmus)
+        if self.closed:
+            return validate_closed_loop(self.case, **fmu), None, None
+        return validate_case(self.case, self.comm_step, self.order_steps, self.engine, **fmu)
+
+    def evaluate(self) -> tuple:
+        try:
+            return self.run()
+        except Exception as exc:  # the case fails, the others go on
+            return self.failed(f"{type(exc).__name__}: {exc}"), None, None
+
+    def lost(self, message: str) -> tuple:
+        """The case's result when its worker died."""
+        return self.failed(message), None, None
+
+    def failed(self, message: str):
+        """The case's result when it could not run: failed, ``message`` its failure."""
+        if self.closed:
+            return ClosedLoopResult(self.case, math.nan, {}, math.nan, "", False, [message])
+        nan = dict.fromkeys(SIGNALS, math.nan)
+        rel = dict.fromkeys(HEADLINE, math.nan)
+        return CaseResult(self.case, nan, dict(nan), rel, {}, None, False, [message])
 
 
 def run_validation(
@@ -542,62 +640,91 @@ def run_validation(
     default: True unless ``cases`` is given; fmpy engine only).
 
     ``engine``: "fmpy" (the qcfmu.cosim.master master) or "libcosim" (qcfmu.cosim.libcosim).
+    The cases run here in turn; :class:`Validation` runs them as tasks of a study run.
     """
-    fmu = {k: v for k, v in fmu.items() if v is not None}
-    if engine not in ENGINES:
-        raise ValueError(f"engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
-    user_cases = cases
-    out = None
-    if out_dir is not None:
-        out = check_writable_dir(out_dir, "output directory", create=True)  # before the work
-    scratch_dir = None
-    if cases is None:
-        if out is None:
-            scratch_dir = Path(tempfile.mkdtemp(prefix="validate-", dir=scratch.root()))
-        cases = default_cases(quick) + profile_cases(out or scratch_dir)
-    try:
-        return _run(cases, user_cases, out, quick, comm_step, progress, engine, cases_closed, fmu)
-    finally:
-        if scratch_dir is not None:
-            shutil.rmtree(scratch_dir, ignore_errors=True)
+    with Validation(out_dir, quick, comm_step, cases, engine, cases_closed, **fmu) as v:
+        tasks = v.tasks()
+        if progress:
+            tasks = progress_bar(desc="validate", unit="case", iterable=tasks)
+        return v.gather([t.run() for t in tasks])
 
 
-def _run(cases, user_cases, out, quick, comm_step, progress, engine, cases_closed, fmu):
-    """run_validation's cases (see there)."""
-    results, first = [], None
-    steps = ORDER_STEPS[1:] if quick else ORDER_STEPS
-    iterator = cases
-    if progress:
-        iterator = progress_bar(desc="validate", unit="case", iterable=cases)
-    for case in iterator:
-        res, sim, ref = validate_case(case, comm_step, steps, engine, **fmu)
-        results.append(res)
-        err = _max_displacement_error(res)
-        if first is None or err > first[3]:  # the figure shows the worst case
-            first = (case, sim, ref, err)
-    closed = []
-    if cases_closed is None:  # the default run: with the closed-loop cases
-        cases_closed = user_cases is None
-    if engine == "fmpy" and cases_closed is not False:
-        closed_cases = closed_loop_cases(quick) if cases_closed is True else cases_closed
-        for case in closed_cases:
-            closed.append(validate_closed_loop(case, **fmu))
-    report = ValidationReport(results, comm_step, engine=engine, closed_loop=closed)
-    if out is not None:
+class Validation:
+    """A validation run: its cases as :class:`CaseTask` s (:meth:`tasks`) and the report of
+    their results (:meth:`gather`, which writes validation.json and the plots into
+    ``out_dir``); the arguments are :func:`run_validation`'s.  Use it as a context manager:
+    without ``out_dir`` the measured profile's CSV goes to a scratch folder removed at the
+    end."""
+
+    def __init__(
+        self,
+        out_dir=None,
+        quick=False,
+        comm_step=DEFAULT_STEP,
+        cases=None,
+        engine="fmpy",
+        cases_closed=None,
+        **fmu,
+    ):
+        self.fmu = {k: v for k, v in fmu.items() if v is not None}
+        if engine not in ENGINES:
+            raise ValueError(f"engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
+        self.quick, self.comm_step, self.engine = quick, comm_step, engine
+        self.out = None
+        if out_dir is not None:
+            self.out = check_writable_dir(out_dir, "output directory", create=True)
+        self.scratch_dir = None
+        self.user_cases, self.cases = cases, cases
+        if cases_closed is None:  # the default run: with the closed-loop cases
+            cases_closed = cases is None
+        self.cases_closed = cases_closed
+
+    def __enter__(self):
+        if self.cases is None:
+            if self.out is None:
+                self.scratch_dir = Path(tempfile.mkdtemp(prefix="validate-", dir=scratch.root()))
+            self.cases = default_cases(self.quick) + profile_cases(self.out or self.scratch_dir)
+        return self
+
+    def __exit__(self, *exc):
+        if self.scratch_dir is not None:
+            shutil.rmtree(self.scratch_dir, ignore_errors=True)
+
+    def tasks(self) -> list[CaseTask]:
+        """One task per case: the open cases, then the closed-loop ones (fmpy only)."""
+        steps = ORDER_STEPS[1:] if self.quick else ORDER_STEPS
+        fmus = tuple(sorted(self.fmu.items()))
+        closed = []
+        if self.engine == "fmpy" and self.cases_closed is not False:
+            chosen = self.cases_closed
+            closed = closed_loop_cases(self.quick) if chosen is True else list(chosen)
+        return [
+            CaseTask(c, self.comm_step, steps, self.engine, fmus) for c in [*self.cases, *closed]
+        ]
+
+    def gather(self, outcomes) -> ValidationReport:
+        """The report of the tasks' ``(result, sim, ref)`` in :meth:`tasks`' order."""
+        results = [r for r, _, _ in outcomes if isinstance(r, CaseResult)]
+        closed = [r for r, _, _ in outcomes if isinstance(r, ClosedLoopResult)]
+        report = ValidationReport(results, self.comm_step, engine=self.engine, closed_loop=closed)
+        if self.out is not None:
+            self._write(report, [o for o in outcomes if o[1] is not None])
+        return report
+
+    def _write(self, report, runs) -> None:
         from qcfmu import plots  # heavy: matplotlib
 
+        out = self.out
         (out / "validation.json").write_text(json.dumps(report.to_dict(), indent=2))
         report.files.append(str(out / "validation.json"))
-        title = (
-            f"{first[0].name} (the worst of {len(results)} cases: max displacement "
-            f"error {first[3]:.2g} m)"
-        )
-        report.files.append(
-            str(
-                plots.validation_timeseries(
-                    first[1], first[2], title, out / "validation_timeseries.png"
-                )
+        if runs:
+            worst = max(runs, key=lambda o: _max_displacement_error(o[0]))  # the first of equals
+            title = (
+                f"{worst[0].case.name} (the worst of {len(report.results)} cases: max "
+                f"displacement error {_max_displacement_error(worst[0]):.2g} m)"
             )
-        )
+            path = plots.validation_timeseries(
+                worst[1], worst[2], title, out / "validation_timeseries.png"
+            )
+            report.files.append(str(path))
         report.files.append(str(plots.convergence(report, out / "validation_convergence.png")))
-    return report

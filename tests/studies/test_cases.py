@@ -636,10 +636,11 @@ def test_store_roundtrip_is_exact(tmp_path):
 def test_validation_error_is_reported_not_raised(tmp_path, monkeypatch):
     from qcfmu import validate
 
-    def broken(**kw):
+    def broken(*a, **kw):
         raise FmuError("road", "fmi2DoStep", 3, ["bad road"])
 
-    monkeypatch.setattr(validate, "run_validation", broken)
+    monkeypatch.setattr(validate, "validate_case", broken)
+    monkeypatch.setattr(validate, "validate_closed_loop", broken)
     s = run([speed_spec(speeds=(10.0,), lengths=(1.0,))], tmp_path, validation="quick")
     assert s.computed["speed"] == 1 and not s.ok
     assert "bad road" in s.validation.text() and s.validation.passed is False

@@ -278,3 +278,57 @@ def test_readme_and_docs_quote_the_default_grids(default_grids):
         "docs/findings.md's verdict tables are out of date; they are:\n"
         + "\n".join(verdict_tables(found))
     )
+
+
+@pytest.mark.slow
+def test_the_studies_coarse_step_keeps_every_verdict(default_grids, tmp_path_factory):
+    """docs/numerics.md, "What 2 ms changes in a row": the default grids at the studies' own
+    steps (``--comm-step auto``) against the same grids at 1 ms, the exact reference in
+    place of the co-simulation (what differs is the sampling): the same verdicts, and the
+    rows within the page's bounds."""
+    from qcfmu.cli.study import specs_from_args
+    from qcfmu.metrics import relative_gap
+    from qcfmu.studies.store import row_key
+
+    args = build_parser().parse_args(["paper", "--comm-step", "0.001"])
+    specs = specs_from_args(args, ("speed", "damping"))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(studies, "simulate_case", _reference_run)
+        summary = runner.run(specs, tmp_path_factory.mktemp("fine"), workers=1, progress=False)
+    fine = {s.name: summary.rows(s) for s in specs}
+    auto = default_grids
+    steps = [r["comm_step"] for rows in auto.values() for r in rows]
+    assert (steps.count(2e-3), len(steps)) == (292, 327)  # the page's count
+    assert all(r["comm_step"] == 1e-3 for rows in fine.values() for r in rows)
+
+    def verdicts(rows):
+        found = findings.evaluate(rows["speed"], rows["damping"])
+        return [(f.number, f.condition, f.verdict) for f in found]
+
+    assert verdicts(auto) == verdicts(fine)
+    worst: dict[str, float] = {"max": 0.0, "rms": 0.0, "contact": 0.0}
+    kinds = {
+        "max": ("max_abs_z_h", "max_abs_tire_deflection", "max_abs_suspension_travel"),
+        "rms": ("rms_a_h", "rms_a_b", "rms_tire_deflection", "aw_h", "aw_b"),
+        "contact": ("contact_lost_s", "seat_contact_lost_s"),
+    }
+    for name in fine:
+        by_key = {row_key(r): r for r in fine[name]}
+        for r in auto[name]:
+            f = by_key[row_key(r)]
+            for kind, metrics_of_kind in kinds.items():
+                for m in metrics_of_kind:
+                    if f[m] > 0:
+                        worst[kind] = max(worst[kind], relative_gap(r[m], f[m]))
+    page = (ROOT / "docs" / "numerics.md").read_text()
+    bounds = re.search(
+        r"at most ([\d.]+) % in a largest displacement.*?([\d.]+) % in an RMS or a_w.*?"
+        r"([\d.]+) % in a contact time",
+        page,
+        re.S,
+    )
+    assert bounds, "docs/numerics.md lacks the bounds of the 2 ms rows"
+    quoted = [float(b) / 100 for b in bounds.groups()]
+    assert worst["max"] <= quoted[0] and worst["rms"] <= quoted[1], (worst, quoted)
+    assert worst["contact"] <= quoted[2], (worst, quoted)
+    assert worst["max"] > quoted[0] / 2 and worst["rms"] > quoted[1] / 2, (worst, quoted)

@@ -31,6 +31,7 @@ from qcfmu.comfort import DEFAULT_EXPOSURE_HOURS, check_exposure_hours
 from qcfmu.core import iso8608
 from qcfmu.core.controller import Controller
 from qcfmu.core.parameters import (
+    AUTO_STEP,
     CAR_SPECS,
     CONTROLLER_PARAMETER_NAMES,
     DEFAULT_STEP,
@@ -264,27 +265,50 @@ def params_from_args(args) -> dict[str, float]:
 
 
 def add_comm_step_option(
-    parser, what: str = "communication step", top: float = MAX_COMM_STEP, why: str = ""
+    parser,
+    what: str = "communication step",
+    top: float = MAX_COMM_STEP,
+    why: str = "",
+    auto: str = "",
 ) -> None:
     """``--comm-step S``; read it with :func:`comm_step_from_args`.
 
     ``top``: the largest step the command accepts (the studies: what the comfort
-    weighting can filter), ``why`` says why it is below MAX_COMM_STEP.
+    weighting can filter), ``why`` says why it is below MAX_COMM_STEP.  ``auto``: the
+    words of the per-case rule ``--comm-step auto`` stands for, its default (the bump
+    studies' :func:`~qcfmu.core.parameters.study_step`); empty: no auto.
     """
+    default = AUTO_STEP if auto else f"{DEFAULT_STEP:g}"
+    choice = f"; auto: {auto}" if auto else ""
     parser.add_argument(
         "--comm-step",
-        type=float,
-        default=DEFAULT_STEP,
+        default=default,
         metavar="S",
-        help=f"{what} [s] (default {DEFAULT_STEP:g}; allowed "
-        f"(0, {top:g}]{'; ' + why if why else ''})",
+        help=f"{what} [s] (default {default}; allowed (0, {top:g}]"
+        f"{'; ' + why if why else ''}{choice})",
     )
 
 
-def comm_step_from_args(args) -> float:
-    """``--comm-step`` checked against its one allowed range."""
+def comm_step_from_args(args, auto: bool = False) -> float | str:
+    """``--comm-step`` checked against its one allowed range (AUTO_STEP as it is, with
+    ``auto``; refused without)."""
+    value = args.comm_step
+    if value == AUTO_STEP:
+        if auto:
+            return AUTO_STEP
+        raise ParameterError(
+            "--comm-step auto: only the bump studies choose a step per case; give a "
+            f"step in (0, {MAX_COMM_STEP:g}] s"
+        )
     try:
-        return check_comm_step(args.comm_step)
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"--comm-step: communication step = {value!r} s is not a number"
+            f"{' or auto' if auto else ''}"
+        ) from None
+    try:
+        return check_comm_step(value)
     except ParameterError as exc:
         raise ParameterError(f"--comm-step: {exc}") from None
 

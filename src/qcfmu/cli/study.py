@@ -40,7 +40,7 @@ from qcfmu.cli.options import (
     running_from_args,
 )
 from qcfmu.comfort import check_sample_interval, max_sample_interval
-from qcfmu.core.parameters import car_spec, road_spec
+from qcfmu.core.parameters import AUTO_STEP, DEFAULT_STEP, car_spec, road_spec
 from qcfmu.studies import cases as studies
 from qcfmu.studies import control, findings, hardware, roughness
 from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
@@ -84,6 +84,9 @@ def _common(
         "communication and output step",
         max_sample_interval(),
         "the comfort columns need >= 500 Hz",
+        auto=studies.auto_step_words() + " (the roughness and control studies: 1 ms)"
+        if bump
+        else "",
     )
     if bump and tire_models:
         b.add_argument(
@@ -306,7 +309,7 @@ def specs_from_args(args, which, tire_contact: str | None = None) -> list:
         height=args.height,
         distance=args.distance,
         road_options=other,
-        comm_step=comm_step_from_args(args),
+        comm_step=comm_step_from_args(args, auto=True),
         car_fmu=fmus["car"],
         road_fmu=fmus["road"],
     )
@@ -354,6 +357,13 @@ def _other_lengths(args) -> tuple:
     return parse_grid(text, option, road_spec("length").check)
 
 
+def fixed_step(args) -> float:
+    """``--comm-step`` of a study without a per-case rule (roughness, control): a step [s];
+    ``auto`` (``qcfmu paper``'s default) is DEFAULT_STEP there."""
+    h = comm_step_from_args(args, auto=True)
+    return DEFAULT_STEP if h == AUTO_STEP else h
+
+
 def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
     """The RoughnessSpec of parsed options; ``grid`` (quick/full) for ``qcfmu paper``."""
     if grid is None:
@@ -370,7 +380,7 @@ def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
         duration=getattr(args, "duration", roughness.DEFAULT_DURATION),
         warmup=getattr(args, "warmup", roughness.DEFAULT_WARMUP),
         params=params_from_args(args),
-        comm_step=comm_step_from_args(args),
+        comm_step=fixed_step(args),
         car_fmu=fmus["car"],
         road_fmu=fmus["road"],
         road_options=road_options_from_args(args, ("waves", "n_max")),
@@ -486,7 +496,7 @@ def _cmd_paper(args) -> int:
         None
         if args.roughness == "none"
         else roughness_spec_from_args(args, args.roughness, folder="roughness"),
-        () if args.control == "none" else control.paper_grid(args.control, specs[0].comm_step),
+        () if args.control == "none" else control.paper_grid(args.control, fixed_step(args)),
         None
         if args.optimize == "none"
         else paper_setup(params_from_args(args), fmus["car"], fmus["road"]),

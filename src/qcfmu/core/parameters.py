@@ -695,6 +695,28 @@ def check_comm_step(value: object) -> float:
     return x
 
 
+#: ``comm_step = AUTO_STEP``: each study case takes :func:`study_step` of its road and car.
+AUTO_STEP = "auto"
+#: The studies' coarse communication step [s] and the fastest road change it is accurate for:
+#: the paper's linear car on a half-sine bump or pothole crossed at v / L <= COARSE_STEP_RATE
+#: [km/h per m of bump] stays within 1e-7 m of the exact solution at COARSE_STEP (the error
+#: grows as (v / L)^3 h^3; docs/numerics.md, "Choosing the communication step"), and ISO
+#: 2631-1's Wk weighting still has its 500 Hz.
+COARSE_STEP = 2.0e-3
+COARSE_STEP_RATE = 15.0
+COARSE_STEP_PROFILES = ("bump", "pothole")
+
+
+def study_step(profile: str, speed_kmh: float, length: float, params: Mapping) -> float:
+    """The communication step [s] of a study case: COARSE_STEP for the linear car (no
+    piecewise-linear link, :func:`nonlinear_links`) on a COARSE_STEP_PROFILES road with
+    ``speed_kmh`` / ``length`` [m] <= COARSE_STEP_RATE, DEFAULT_STEP otherwise."""
+    gentle = speed_kmh <= COARSE_STEP_RATE * length * (1 + 1e-12)
+    if profile in COARSE_STEP_PROFILES and gentle and not nonlinear_links(params):
+        return COARSE_STEP
+    return DEFAULT_STEP
+
+
 def car_spec(name: str) -> ParameterSpec:
     """The spec of car parameter ``name``; the error suggests the nearest name."""
     try:
@@ -783,6 +805,12 @@ _SUSPENSION_LINKS = {
 }
 #: The names nonlinear_links() returns, in the order of the car's links.
 LINK_NAMES = ("tire", "seat_cushion", "damper", "bump_stops")
+
+
+#: How much more a run with switching links costs than the linear car's (its exact
+#: reference locates every switch): measured on the city bump at 20 and 40 km/h with the
+#: bilinear damper and the stops, 2.7 s against 0.18 s of CPU per case.
+SWITCHING_COST = 15.0
 
 
 def nonlinear_links(values: Mapping[str, float]) -> tuple[str, ...]:

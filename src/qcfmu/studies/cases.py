@@ -11,9 +11,12 @@ A study is a grid of cases ``length [m] x speed [km/h] x K_s [N/m] x C_s
   the other two lengths (3.7 and 2 m), on a coarser C_s grid (every 250 N.s/m:
   the extra lengths cost 66 cases, not 306).
 
-Each case is co-simulated through the two FMUs (``qcfmu.cosim.master``, 1 ms
-communication and output step) and evaluated exactly by ``qcfmu.reference``
-on the same grid; the row holds the ride metrics of both (``ref_*``), see
+Each case is co-simulated through the two FMUs (``qcfmu.cosim.master``) and
+evaluated exactly by ``qcfmu.reference`` on the same grid; its communication and
+output step is by default the one its accuracy allows
+(:func:`qcfmu.core.parameters.study_step`: 2 ms for the linear car where the bump
+changes slowly enough, v / L <= 15 km/h per m, else 1 ms; docs/numerics.md), recorded
+in the row's ``comm_step``; the row holds the ride metrics of both (``ref_*``), see
 :data:`qcfmu.metrics.METRIC_NAMES` and :func:`columns`, and the ISO 2631-1
 figures of the head and of the seat surface (:data:`COMFORT_COLUMNS`).  The metrics are taken over the window from the wheel
 meeting the bump (t0 = d/v) to the end of the run (3 s after it leaves the
@@ -36,8 +39,12 @@ from pathlib import Path
 from qcfmu import metrics
 from qcfmu.comfort import check_sample_interval
 from qcfmu.core.parameters import (
+    AUTO_STEP,
+    COARSE_STEP,
+    COARSE_STEP_RATE,
     DEFAULT_STEP,
     SETTLE_TIME,
+    SWITCHING_COST,
     UNILATERAL,
     ParameterError,
     car_parameters,
@@ -47,6 +54,7 @@ from qcfmu.core.parameters import (
     nonlinear_links,
     road_spec,
     static_tire_deflection,
+    study_step,
 )
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
@@ -60,10 +68,6 @@ STUDIES = ("speed", "damping")
 GRID_AXES = {"speed": ("length", "speed_kmh"), "damping": ("length", "K_s", "C_s")}
 #: The ISO 2631-1 figures of a bump row: head and seat surface, with the ratios of its
 #: section 6.3.3 (no health figures: one bump is not a day's exposure).
-#: How much more a case with switching links costs than the linear car's (its exact
-#: reference locates every switch): measured on the city bump at 20 and 40 km/h with the
-#: bilinear damper and the stops, 2.7 s against 0.18 s of CPU per case.
-SWITCHING_COST = 15.0
 COMFORT_COLUMNS = (
     *(f"{k}_{body}" for body in "hb" for k in ("aw", "vdv", "mtvv", "mtvv_ratio", "vdv_ratio")),
     "comfort_h",
@@ -82,6 +86,7 @@ def columns() -> list[str]:
         "contact_lost",
         "window_start",
         "window_end",
+        "comm_step",
         *(f"ref_{m}" for m in METRIC_NAMES),
         "max_rel_gap",
         *COMFORT_COLUMNS,
@@ -99,6 +104,7 @@ def column_units(cols) -> dict[str, str]:
         "contact_lost": "1 (0 or 1: the wheel left the road)",
         "window_start": "s",
         "window_end": "s",
+        "comm_step": "s",
         "max_rel_gap": "1",
         "comfort_h": "text",
         "comfort_b": "text",
@@ -106,6 +112,14 @@ def column_units(cols) -> dict[str, str]:
         **{f"ref_{k}": u for k, u in METRIC_UNITS.items()},
     }
     return {c: known.get(c, "") for c in cols}
+
+
+def auto_step_words() -> str:
+    """What ``comm_step = AUTO_STEP`` gives (:func:`~qcfmu.core.parameters.study_step`)."""
+    return (
+        f"{COARSE_STEP * 1e3:g} ms for the linear car on a bump or pothole with v / L <= "
+        f"{COARSE_STEP_RATE:g} km/h per m, else {DEFAULT_STEP * 1e3:g} ms"
+    )
 
 
 @dataclass(frozen=True)
@@ -176,7 +190,7 @@ class StudySpec:
     height: float = 0.1
     distance: float = 1.0
     params: Mapping = field(default_factory=dict)  # fixed car parameters (all 11)
-    comm_step: float = DEFAULT_STEP
+    comm_step: float | str = AUTO_STEP  # s, or AUTO_STEP: each case's study_step
     car_fmu: str = ""
     road_fmu: str = ""
     folder: str = ""  # where its files go, relative to the run's output folder
@@ -195,6 +209,22 @@ class StudySpec:
         if length == self.lengths[0] or not self.other_dampings:
             return self.dampings
         return self.other_dampings
+
+    @property
+    def profile(self) -> str:
+        return dict(self.road_options).get("profile", "bump")
+
+    def step(self, speed_kmh: float, length: float, params: Mapping) -> float:
+        """The communication step [s] of a case: ``comm_step``, or its study_step if auto."""
+        if self.comm_step == AUTO_STEP:
+            return study_step(self.profile, speed_kmh, length, params)
+        return float(self.comm_step)
+
+    def step_words(self) -> str:
+        """The communication step in words: '1 ms', or the auto rule."""
+        if self.comm_step != AUTO_STEP:
+            return f"{float(self.comm_step) * 1e3:g} ms"
+        return f"{auto_step_words()} (each row's comm_step; docs/numerics.md)"
 
     def cases(self) -> list[StudyCase]:
         out = []
@@ -215,7 +245,7 @@ class StudySpec:
                     self.height,
                     self.distance,
                     tuple(sorted(p.items())),
-                    self.comm_step,
+                    self.step(v, L, p),
                     self.car_fmu,
                     self.road_fmu,
                     self.road_options,
@@ -241,12 +271,14 @@ class StudySpec:
         }
         return {
             "study": self.name,
-            "profile": dict(self.road_options).get("profile", "bump"),
+            "profile": self.profile,
             **({"road_options": self._road_settings()} if self.road_options else {}),
             "height_m": self.height,
             "distance_m": self.distance,
-            "comm_step_s": self.comm_step,
-            "output_step_s": self.comm_step,
+            "comm_step_s": self.step_words() if self.comm_step == AUTO_STEP else self.comm_step,
+            "output_step_s": "each row's comm_step"
+            if self.comm_step == AUTO_STEP
+            else self.comm_step,
             "settle_time_s": SETTLE_TIME,
             "metric_window": "from t0 = distance/speed (wheel meets the bump) to the end of "
             "the run (3 s after it leaves the bump)",
@@ -268,7 +300,7 @@ def make_spec(
     height: float = 0.1,
     distance: float = 1.0,
     params: Mapping | None = None,
-    comm_step: float = DEFAULT_STEP,
+    comm_step: float | str = AUTO_STEP,
     car_fmu=None,
     road_fmu=None,
     road_options: Mapping | None = None,
@@ -281,7 +313,8 @@ def make_spec(
     profile has one length, its samples' extent, in place of ``lengths``; the obstacles
     take ``lengths`` and ``height`` as the bump does.
     ``other_dampings``: the damping study's C_s grid on every length but the first (empty:
-    the same grid on every length).
+    the same grid on every length).  ``comm_step``: a step [s], or AUTO_STEP (each case's
+    :func:`~qcfmu.core.parameters.study_step`).
     """
 
     if name not in STUDIES:
@@ -298,8 +331,9 @@ def make_spec(
         stiffnesses = (p["K_s"],)
     if dampings is None:
         dampings = (p["C_s"],)
-    comm_step = check_comm_step(comm_step)
-    check_sample_interval(comm_step)  # the aw_h/vdv_h columns: a weighted a_h
+    if comm_step != AUTO_STEP:
+        comm_step = check_comm_step(comm_step)
+    check_sample_interval(COARSE_STEP if comm_step == AUTO_STEP else comm_step)  # aw_h, vdv_h
     if dict(road_options or {}).get("profile") == "profile":  # one length: the samples'
         lengths = (RoadSpec(**{"height": height, **dict(road_options or {})}).length,)
     spec = StudySpec(
@@ -311,7 +345,7 @@ def make_spec(
         road_spec("height").check(height),
         road_spec("distance").check(distance),
         p,
-        float(comm_step),
+        comm_step,
         str(car_fmu or CAR_FMU),
         str(road_fmu or ROAD_FMU),
         road_options=tuple(sorted((road_options or {}).items())),
@@ -348,6 +382,7 @@ def evaluate_case(case: StudyCase) -> dict:
     ms, mr = metrics.ride_metrics(sim), metrics.ride_metrics(ref, comfort=False)
     row = {"length": case.length, "speed_kmh": case.speed_kmh, "K_s": case.K_s, "C_s": case.C_s}
     row.update({k: ms[k] for k in (*METRIC_NAMES, "window_start", "window_end")})
+    row["comm_step"] = case.comm_step
     row["contact_lost"] = int(ms["contact_lost"])
     row.update({f"ref_{k}": mr[k] for k in METRIC_NAMES})
     row["max_rel_gap"] = max(metrics.relative_gap(ms[k], mr[k]) for k in GAP_METRICS)
@@ -358,35 +393,42 @@ def evaluate_case(case: StudyCase) -> dict:
 # -------------------------------------------------------------- validation
 
 
-@dataclass(frozen=True)
 class ValidationTask:
-    """:func:`qcfmu.validate.run_validation` into ``out_dir`` as a side task of a run."""
+    """The validation (:class:`qcfmu.validate.Validation`) into ``out_dir`` as side tasks
+    of a run: one task per case (:meth:`parts`, run on the pool), the report gathered here
+    (:meth:`gather`); if it cannot start or finish, the report is a
+    :class:`ValidationFailed` saying why."""
 
-    out_dir: str
-    quick: bool
-    car_fmu: str
-    road_fmu: str
-    cost: float = 1e30  # scheduled first: it is the longest task
-    study = None
+    def __init__(self, out_dir: str, quick: bool, car_fmu: str, road_fmu: str):
+        self.out_dir, self.quick = out_dir, quick
+        self.fmus = {"car_fmu": car_fmu, "road_fmu": road_fmu}
+        self._validation = None
+        self._error = ""
 
     def describe(self) -> str:
         return "validation"
 
-    def lost(self, message: str) -> ValidationFailed:
-        return ValidationFailed(message)
-
-    def evaluate(self):
+    def parts(self) -> list:
+        """The validation's cases as tasks (none if it cannot start: :meth:`gather` says why)."""
         from qcfmu import validate  # heavy: fmpy, scipy
 
         try:
-            return validate.run_validation(
-                out_dir=self.out_dir,
-                quick=self.quick,
-                progress=False,
-                car_fmu=self.car_fmu,
-                road_fmu=self.road_fmu,
-            )
-        except Exception as exc:  # as data: FmuError does not pickle
+            v = validate.Validation(self.out_dir, self.quick, **self.fmus)
+            self._validation = v.__enter__()
+            return v.tasks()
+        except Exception as exc:  # as data: the report says why
+            self._error = f"{type(exc).__name__}: {exc}"
+            return []
+
+    def gather(self, outcomes):
+        """The report of the parts' outcomes (in :meth:`parts`' order)."""
+        v, self._validation = self._validation, None
+        if v is None:
+            return ValidationFailed(self._error)
+        try:
+            with v:
+                return v.gather(outcomes)
+        except Exception as exc:  # as data: the report says why
             return ValidationFailed(f"{type(exc).__name__}: {exc}")
 
 

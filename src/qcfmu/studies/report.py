@@ -68,7 +68,7 @@ def _settings_section(specs, summary, command: str) -> list[str]:
         "",
         f"Road: half-sine bump, height h = {s0.height:g} m, the wheel starts "
         f"d = {s0.distance:g} m before it.  Communication and output step "
-        f"{s0.comm_step * 1e3:g} ms.",
+        f"{s0.step_words()}.",
         "",
         "Car parameters (other than the study variables): "
         + ", ".join(

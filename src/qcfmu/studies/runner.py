@@ -17,10 +17,12 @@ between cases), one row store per study (:class:`~qcfmu.studies.store.RowStore`:
 rows appended as cases finish, reused on a rerun) and one progress bar
 (:func:`qcfmu.results.progress_bar`, drawn on a terminal only).
 :meth:`Engine.run` computes the missing cases of any number of studies at
-once, longest first, with *side tasks* (the validation: a task with
-``study = None`` whose result is returned as it is, ``lost(message)`` the
-result of one whose worker died; a result with ``passed``, the run's check,
-is :attr:`RunSummary.validation`) on the same pool.
+once, longest first, with *side tasks* on the same pool: a task with
+``study = None`` whose result is returned as it is (``lost(message)`` the
+result of one whose worker died), or a group of them (the validation: its
+``parts()`` run as side tasks, its ``gather(results)`` in this process makes the
+group's result); a result with ``passed``, the run's check, is
+:attr:`RunSummary.validation`.
 Failed cases go to ``<study>.failures.json`` and the others go on; on Ctrl-C
 the workers stop, what finished is kept and a rerun resumes.
 """
@@ -31,6 +33,7 @@ import contextlib
 import hashlib
 import sys
 import time
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -370,16 +373,18 @@ class Engine:
             self.reused[name] += len(cases) - len(missing)
             owner.update({id(c): name for c in missing})
             todo += missing
-        tasks = sorted([*side, *todo], key=lambda c: c.cost, reverse=True)  # longest first
+        parts = {id(g): g.parts() for g in side if hasattr(g, "parts")}
+        side_tasks = [p for g in side for p in parts.get(id(g), [g])]
+        tasks = sorted([*side_tasks, *todo], key=lambda c: c.cost, reverse=True)  # longest first
         if self.workers == 1 and self.pool.scheduler is None:  # in this process: rows first
-            tasks = [t for t in tasks if t.study is not None] + list(side)
+            tasks = [t for t in tasks if t.study is not None] + side_tasks
         if self.bar.n + len(todo) > (self.bar.total or 0):
             self.bar.total = self.bar.n + len(todo)
             self.bar.refresh()
-        running = {t.describe() for t in side}
+        running = Counter(t.describe() for t in side_tasks)  # side tasks left, by name
         if running:
             self.bar.set_postfix_str(", ".join(sorted(running)) + " running")
-        results: dict = {}
+        results: dict = {}  # id(side task) -> its result
         start = time.perf_counter()
         finished: dict[str, float] = {}
         cpu: dict[str, float] = {n: 0.0 for n in grids}
@@ -395,14 +400,20 @@ class Engine:
                     result = task.lost(result.message) if hasattr(task, "lost") else result
                 else:
                     result = result["side"]
-                results[task] = result
-                running.discard(task.describe())
+                results[id(task)] = result
+                running -= Counter([task.describe()])
                 self.bar.set_postfix_str(
                     ", ".join(sorted(running)) + " running" if running else "done"
                 )
                 continue
             self._record(task, name, result)
             self.bar.update(1)
+        side_results = {
+            g: g.gather([results[id(p)] for p in parts[id(g)]])
+            if id(g) in parts
+            else results[id(g)]
+            for g in side
+        }
         counts = (self.stores, self.reused, self.computed, self.failed)
         return RunSummary(
             *({n: per_study[n] for n in grids} for per_study in counts),
@@ -410,7 +421,7 @@ class Engine:
             self.workers,
             self.backend,
             grids,
-            results,
+            side_results,
             finished,
             cpu,
         )
