@@ -146,7 +146,8 @@ def test_the_studies_the_control_study_and_the_optimiser_share_one_metrics_path(
     from qcfmu.studies import cases, control
     from qcfmu.studies import optimize as opt
 
-    spec = cases.make_spec("damping", (1.0,), (10.0,), (20000.0,), (1649.03,))
+    # at the control study's and the optimiser's step (the damping study's own is 2 ms here)
+    spec = cases.make_spec("damping", (1.0,), (10.0,), (20000.0,), (1649.03,), comm_step=1e-3)
     study = cases.evaluate_case(spec.cases()[0])
     passive = control.evaluate(control.ControlCase(1, 0, 1, 1649.03, 10.0, 2.0, 1e-3))
     tire = {"tire_contact": "linear"}  # the studies' tire (the optimiser's default is unilateral)
