@@ -46,3 +46,56 @@ def test_a_reference_without_the_links_fails_the_hardware_case(monkeypatch):
     r, _, _ = validate.validate_case(case)
     assert not r.passed
     assert any("max |error| of z_" in f for f in r.failures)
+
+
+def test_a_case_that_cannot_run_fails_in_the_report_and_the_others_go_on(monkeypatch):
+    """Each case is a task (validate.CaseTask): an error or a dead worker is that case's
+    failure in the report, the other cases are validated as usual."""
+    from qcfmu.core.road import RoadSpec
+
+    good = validate.Case("bump L=1 m 10 km/h", RoadSpec.from_kmh(10.0))
+    bad = validate.Case("bump L=2 m 10 km/h", RoadSpec.from_kmh(10.0, length=2.0))
+    run = validate.validate_case
+
+    def broken(case, *a, **kw):
+        if case is bad:
+            raise RuntimeError("the FMU said no")
+        return run(case, *a, **kw)
+
+    monkeypatch.setattr(validate, "validate_case", broken)
+    with validate.Validation(cases=[good, bad, good], cases_closed=False) as v:
+        tasks = v.tasks()
+        outcomes = [t.evaluate() for t in tasks[:2]] + [tasks[2].lost("the worker died")]
+        report = v.gather(outcomes)
+    assert [r.passed for r in report.results] == [True, False, False]
+    assert report.results[1].failures == ["RuntimeError: the FMU said no"]
+    assert report.results[2].failures == ["the worker died"]
+    text = report.text()
+    assert "FAIL: RuntimeError: the FMU said no" in text and text.endswith("FAILED")
+    assert not report.passed and len(report.to_dict()["cases"]) == 3
+    with pytest.raises(RuntimeError, match="said no"):  # run() itself raises (qcfmu validate)
+        tasks[1].run()
+
+
+def test_the_coarse_step_rule_is_validated_on_its_fastest_bump():
+    """The validation's cases include the fastest bump the studies run at 2 ms (v / L = 15 km/h
+    per m), and a 2 ms error above 1e-7 m on such a case fails it."""
+    from qcfmu.core.parameters import COARSE_STEP, study_step
+
+    cases = validate.default_cases()
+    coarse = [c for c in cases if validate.coarse_step_applies(c)]
+    rates = [c.road.speed_kmh / c.road.length for c in coarse]
+    assert max(rates) == pytest.approx(15.0)
+    assert study_step("bump", 15.0, 1.0, {}) == COARSE_STEP
+    assert study_step("bump", 15.1, 1.0, {}) == study_step("iso8608", 10.0, 1.0, {}) == 1e-3
+    assert study_step("bump", 10.0, 1.0, car_parameters({"damper": "bilinear"})) == 1e-3
+    fastest = coarse[rates.index(max(rates))]
+    r, _, _ = validate.validate_case(fastest)
+    assert r.passed and r.orders[COARSE_STEP] <= validate.TOL_COARSE
+    lowered = pytest.MonkeyPatch()
+    lowered.setattr(validate, "TOL_COARSE", r.orders[COARSE_STEP] / 2)
+    try:
+        r2, _, _ = validate.validate_case(fastest)
+    finally:
+        lowered.undo()
+    assert not r2.passed and "the studies' 2 ms step" in r2.failures[0]

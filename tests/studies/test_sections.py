@@ -77,6 +77,61 @@ class Side:
         return "checked"
 
 
+@dataclass(frozen=True)
+class Part:
+    """One part of a :class:`Group`: spends ``cpu`` seconds, returns its number and pid."""
+
+    n: int
+    cpu: float
+    study = None
+
+    @property
+    def cost(self) -> float:
+        return 1e30 - self.n  # first, in order
+
+    def describe(self) -> str:
+        return "group"
+
+    def evaluate(self):
+        import os
+
+        _burn(self.cpu)
+        return (self.n, os.getpid())
+
+
+class Group:
+    """A side task made of parts run on the pool, its result gathered in the parent."""
+
+    def __init__(self, count: int, cpu: float):
+        self.count, self.cpu, self.gathered = count, cpu, None
+
+    def describe(self) -> str:
+        return "group"
+
+    def parts(self):
+        return [Part(n, self.cpu) for n in range(self.count)]
+
+    def gather(self, outcomes):
+        self.gathered = list(outcomes)
+        return sum(n for n, _ in outcomes)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_side_group_runs_its_parts_on_the_pool_and_gathers_them_in_order(tmp_path, workers):
+    import os
+
+    group = Group(6, 0.05)
+    with Engine(tmp_path / "out", workers=workers, progress=False) as e:
+        summary = e.run([BurnStudy("a", 4, 0.05)], [group, Side(0.05)])
+        e.sections.shared(summary, {"group": ["group"]})
+    assert summary.side[group] == 15 and summary.side[Side(0.05)] == "checked"
+    assert [n for n, _ in group.gathered] == list(range(6))  # the parts' order
+    pids = {pid for _, pid in group.gathered}
+    assert (pids == {os.getpid()}) if workers == 1 else (os.getpid() not in pids)
+    assert summary.cpu_s["group"] == pytest.approx(0.3, abs=0.08)  # its parts' CPU, summed
+    assert e.sections.times["group"][1] == summary.cpu_s["group"]
+
+
 @pytest.mark.parametrize("workers", [1, 2])
 def test_each_section_gets_its_tasks_cpu_and_the_serial_ones_their_own(tmp_path, workers):
     with Engine(tmp_path / "out", workers=workers, progress=False) as e:
