@@ -206,7 +206,7 @@ def case_cost(n: int = 12) -> dict:
     for c in cases[:n]:
         road, p = c.road(), dict(c.params)
         t = time.perf_counter()
-        sim = cosim.simulate(road, p)
+        sim = cosim.simulate(road, p, comm_step=c.comm_step)
         parts["co-simulation"] += time.perf_counter() - t
         t = time.perf_counter()
         ref = reference.solve(road, sim.time, p)

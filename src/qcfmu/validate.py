@@ -584,20 +584,15 @@ class CaseTask:
 
     @property
     def cost(self) -> float:
-        """Steps of its runs (:data:`SWITCHING_COST` times that with switching links): the
-        longest start first."""
-        stop = self.case.road.default_stop_time
-        steps = self.closed_steps() if self.closed else self.open_steps()
-        return stop * steps * (SWITCHING_COST if nonlinear_links(self.case.params) else 1.0)
-
-    def open_steps(self) -> float:
-        """Steps per simulated second of an open case: its run and its order study's."""
-        order = self.order_steps if self.case.smooth else ()
-        return (1.0 + sum(1.0 for h in order if h != self.comm_step)) / self.comm_step
-
-    def closed_steps(self) -> float:
-        """Steps per simulated second of a closed-loop case (three FMUs: 1.5 times dearer)."""
-        return 1.5 * sum(1.0 / h for h in CLOSED_STEPS)
+        """Steps of its runs (three FMUs: 1.5 times dearer; :data:`SWITCHING_COST` times with
+        switching links): the longest start first."""
+        if self.closed:
+            per_second = 1.5 * sum(1.0 / h for h in CLOSED_STEPS)
+        else:
+            order = self.order_steps if self.case.smooth else ()
+            per_second = 1.0 / self.comm_step + sum(1.0 / h for h in order if h != self.comm_step)
+        links = SWITCHING_COST if nonlinear_links(self.case.params) else 1.0
+        return self.case.road.default_stop_time * per_second * links
 
     def run(self) -> tuple:
         fmu = dict(self.fmus)
@@ -674,7 +669,7 @@ class Validation:
         if out_dir is not None:
             self.out = check_writable_dir(out_dir, "output directory", create=True)
         self.scratch_dir = None
-        self.user_cases, self.cases = cases, cases
+        self.cases = cases
         if cases_closed is None:  # the default run: with the closed-loop cases
             cases_closed = cases is None
         self.cases_closed = cases_closed
