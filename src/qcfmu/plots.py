@@ -34,6 +34,13 @@ STYLE = {
     "axes.spines.top": False,
     "axes.spines.right": False,
 }
+#: The four bodies' displacements and their words in the figures.
+DISPLACEMENTS = {
+    "z_h": "head z_h",
+    "z_b": "lower body z_b",
+    "z_s": "sprung mass z_s",
+    "z_u": "wheel z_u",
+}
 
 
 def style():
@@ -246,17 +253,11 @@ def frequency_response(fr, path) -> Path:
     acceleration a_h/z_y, raw and ISO 2631-1 Wk-weighted.
     """
     f = fr.frequency
-    names = {
-        "z_h": "head z_h",
-        "z_b": "lower body z_b",
-        "z_s": "sprung mass z_s",
-        "z_u": "wheel z_u",
-    }
     with style():
         fig, axes = plt.subplots(
             3, 1, figsize=(8, 9.5), sharex=True, gridspec_kw={"height_ratios": [2.2, 1.5, 2]}
         )
-        for s, label in names.items():
+        for s, label in DISPLACEMENTS.items():
             axes[0].loglog(f, fr.gain(s), lw=1.3, label=label)
             axes[1].semilogx(f, fr.phase(s), lw=1.1, label=label)
         axes[0].axhline(1.0, color="k", lw=0.6)
@@ -309,16 +310,7 @@ def run_overview(
     parameters (the words of each link's model; None: unknown).
     """
     t = table["time"]
-    disp = [
-        (c, n)
-        for c, n in (
-            ("z_h", "head z_h"),
-            ("z_b", "lower body z_b"),
-            ("z_s", "sprung mass z_s"),
-            ("z_u", "wheel z_u"),
-        )
-        if c in table
-    ]
+    disp = [(c, n) for c, n in DISPLACEMENTS.items() if c in table]
     panels = [  # (name, columns with labels, unit, scale, the link it shows)
         ("road", [("z_y", "road z_y")], "mm", 1e3, None),
         ("displacements", disp, "mm", 1e3, None),

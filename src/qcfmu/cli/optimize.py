@@ -144,28 +144,17 @@ def register(subparsers) -> None:
     )
     add_road_options(c, defaults=False, rename=_RENAME)
     g = p.add_argument_group("algorithm")
-    g.add_argument(
-        "--pop",
-        type=int,
-        default=opt.DEFAULT_POP,
-        metavar="N",
-        help=f"population size (default {opt.DEFAULT_POP})",
-    )
-    g.add_argument(
-        "--generations",
-        type=int,
-        default=opt.DEFAULT_GENERATIONS,
-        metavar="N",
-        help=f"generations (default {opt.DEFAULT_GENERATIONS}; a larger value "
-        "continues a finished run)",
-    )
-    g.add_argument(
-        "--seed",
-        type=int,
-        default=1,
-        metavar="N",
-        help="random seed of the algorithm (default 1; same seed, same run)",
-    )
+    for flag, default, what in (
+        ("--pop", opt.DEFAULT_POP, f"population size (default {opt.DEFAULT_POP})"),
+        (
+            "--generations",
+            opt.DEFAULT_GENERATIONS,
+            f"generations (default {opt.DEFAULT_GENERATIONS}; a larger value continues a "
+            "finished run)",
+        ),
+        ("--seed", 1, "random seed of the algorithm (default 1; same seed, same run)"),
+    ):
+        g.add_argument(flag, type=int, default=default, metavar="N", help=what)
     g.add_argument(
         "--engine",
         choices=opt.ENGINES,

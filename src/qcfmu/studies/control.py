@@ -54,6 +54,7 @@ from qcfmu.core.parameters import (
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CONTROLLER_FMU
 from qcfmu.studies.runner import Engine, study_id
+from qcfmu.studies.store import markdown_table
 
 ROADS = {
     1: "city bump 10 km/h",
@@ -313,15 +314,23 @@ def summary(rows) -> dict:
     out: dict = {}
     for road in sorted({int(r["road"]) for r in rows}):
         rr = [r for r in rows if int(r["road"]) == road]
-        entry: dict = {"passive": []}
-        for c in sorted({r["C_s"] for r in rr if int(r["law"]) == 1}):
-            sel = [r for r in rr if int(r["law"]) == 1 and r["C_s"] == c]
-            entry["passive"].append((c, {k: float(np.mean([r[k] for r in sel])) for k in METRICS}))
+        passive = [r for r in rr if int(r["law"]) == 1]
+        dampings = sorted({r["C_s"] for r in passive})
+        entry = {"passive": [(c, _means([r for r in passive if r["C_s"] == c])) for c in dampings]}
         for code in sorted({int(r["law"]) for r in rr if int(r["law"]) != 1}):
-            sel = [r for r in rr if int(r["law"]) == code]
-            entry[LAWS[code - 1]] = {k: float(np.mean([r[k] for r in sel])) for k in METRICS}
+            entry[LAWS[code - 1]] = _means([r for r in rr if int(r["law"]) == code])
         out[road] = entry
     return out
+
+
+def _means(rows) -> dict:
+    """Each metric's mean over ``rows`` (the seeds of a case)."""
+    return {k: float(np.mean([r[k] for r in rows])) for k in METRICS}
+
+
+def _default_passive(entry) -> dict:
+    """The means of the passive sweep's C_s nearest the car's default 1649.03 N.s/m."""
+    return min(entry["passive"], key=lambda p: abs(p[0] - 1649.03))
 
 
 def finding(rows) -> str:
@@ -362,26 +371,24 @@ def finding(rows) -> str:
         lines.append(
             f"- **{law}** beats every passive damper on {len(wins)} of {len(s)} roads: {where}."
         )
-    lines.append("")
-    lines.append(
+    lines += [
+        "",
         "Per road, each law against the passive default C_s = 1649.03 N.s/m "
-        "(change of a_w / RMS tire deflection; negative = better):"
+        "(change of a_w / RMS tire deflection; negative = better):",
+        "",
+    ]
+    changes = (
+        [ROADS[road], *(_change(entry.get(law), _default_passive(entry)[1]) for law in CONTROLLED)]
+        for road, entry in s.items()
     )
-    lines.append("")
-    lines.append("| road | " + " | ".join(CONTROLLED) + " |")
-    lines.append("|---|" + "---|" * len(CONTROLLED))
-    for road, entry in s.items():
-        ref = min(entry["passive"], key=lambda p: abs(p[0] - 1649.03))[1]
-        cells = []
-        for law in CONTROLLED:
-            m = entry.get(law)
-            cells.append(
-                ""
-                if m is None
-                else f"{m['aw_h'] / ref['aw_h'] - 1:+.0%} / {m['rms_tire_deflection'] / ref['rms_tire_deflection'] - 1:+.0%}"
-            )
-        lines.append(f"| {ROADS[road]} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return "\n".join(lines + markdown_table(["road", *CONTROLLED], changes))
+
+
+def _change(m: dict | None, ref: dict) -> str:
+    """'-12% / +3%': a law's a_w and RMS tire deflection against ``ref``'s ('' without it)."""
+    if m is None:
+        return ""
+    return f"{m['aw_h'] / ref['aw_h'] - 1:+.0%} / {m['rms_tire_deflection'] / ref['rms_tire_deflection'] - 1:+.0%}"
 
 
 def lqr_benefit(rows) -> dict:
@@ -410,17 +417,13 @@ def lqr_benefit(rows) -> dict:
 
 def lqr_benefit_markdown(rows) -> str:
     """The table of :func:`lqr_benefit` (docs/control.md quotes it)."""
-    lines = [
-        "| road | best passive C_s [N·s/m] | head a_w | RMS tire deflection | max travel "
-        "| peak F_act [N] |",
-        "|---|---|---|---|---|---|",
-    ]
-    for road, b in lqr_benefit(rows).items():
-        lines.append(
-            f"| {ROADS[road]} | {b['C_s']:g} | {-b['aw_gain']:+.0%} | {b['td_ratio'] - 1:+.0%} "
-            f"| {b['travel_ratio'] - 1:+.0%} | {b['peak_F']:.0f} |"
-        )
-    return "\n".join(lines)
+    header = ["road", "best passive C_s [N·s/m]", "head a_w", "RMS tire deflection"]
+    cells = (
+        [ROADS[road], f"{b['C_s']:g}", f"{-b['aw_gain']:+.0%}", f"{b['td_ratio'] - 1:+.0%}"]
+        + [f"{b['travel_ratio'] - 1:+.0%}", f"{b['peak_F']:.0f}"]
+        for road, b in lqr_benefit(rows).items()
+    )
+    return "\n".join(markdown_table([*header, "max travel", "peak F_act [N]"], cells))
 
 
 def lqr_gains_markdown() -> str:
@@ -428,11 +431,9 @@ def lqr_gains_markdown() -> str:
     gains = Controller({"law": "lqr-active"}, car_parameters()).gain
     meaning = {name: f"{what}: {formula}" for name, formula, what in LQR_DEFLECTIONS}
     meaning.update({f"v_{b}": f"{n} velocity, through the washout" for b, n in _BODIES.items()})
-    lines = ["| state | what | gain |", "|---|---|---|"]
-    for name, g in zip(LQR_STATES, gains):
-        unit = "N/m" if name.startswith("d") else "N·s/m"
-        lines.append(f"| {name} | {meaning[name]} | {g:.4g} {unit} |")
-    return "\n".join(lines)
+    units = {name: "N/m" if name.startswith("d") else "N·s/m" for name in LQR_STATES}
+    cells = ([n, meaning[n], f"{g:.4g} {units[n]}"] for n, g in zip(LQR_STATES, gains))
+    return "\n".join(markdown_table(["state", "what", "gain"], cells))
 
 
 def plane_figure(rows, path: Path) -> Path:
@@ -447,52 +448,47 @@ def plane_figure(rows, path: Path) -> Path:
         fig, axes = plt.subplots(
             1 if n <= 2 else 2, min(n, 2), figsize=(11, 4.2 if n <= 2 else 8), squeeze=False
         )
-        _plane(fig, axes, s)
-        return save(fig, path)
-
-
-def _plane(fig, axes, s: dict) -> None:
-    n = len(s)
-    markers = dict(zip(CONTROLLED, "o s ^ D v P".split()))
-    for ax, (road, entry) in zip(axes.flat, s.items()):
-        cs = [p[0] for p in entry["passive"]]
-        x = [p[1]["aw_h"] for p in entry["passive"]]
-        y = [p[1]["rms_tire_deflection"] * 1e3 for p in entry["passive"]]
-        ax.plot(x, y, "-", color="0.4", lw=1.5, label="passive, C_s swept")
-        ax.scatter(x, y, color="0.4", s=12, zorder=3)
-        for c, xi, yi in zip(cs, x, y):
-            ax.annotate(
-                f"{c:g}",
-                (xi, yi),
-                fontsize=6,
-                color="0.35",
-                xytext=(3, 3),
-                textcoords="offset points",
-            )
-        for law in CONTROLLED:
-            if law in entry:
-                m = entry[law]
-                ax.scatter(
-                    m["aw_h"],
-                    m["rms_tire_deflection"] * 1e3,
-                    marker=markers[law],
-                    s=45,
-                    zorder=4,
-                    label=law,
+        markers = dict(zip(CONTROLLED, "o s ^ D v P".split()))
+        for ax, (road, entry) in zip(axes.flat, s.items()):
+            cs = [p[0] for p in entry["passive"]]
+            x = [p[1]["aw_h"] for p in entry["passive"]]
+            y = [p[1]["rms_tire_deflection"] * 1e3 for p in entry["passive"]]
+            ax.plot(x, y, "-", color="0.4", lw=1.5, label="passive, C_s swept")
+            ax.scatter(x, y, color="0.4", s=12, zorder=3)
+            for c, xi, yi in zip(cs, x, y):
+                ax.annotate(
+                    f"{c:g}",
+                    (xi, yi),
+                    fontsize=6,
+                    color="0.35",
+                    xytext=(3, 3),
+                    textcoords="offset points",
                 )
-        ax.set_title(ROADS[road], fontsize=10)
-        ax.set_xlabel("head a_w, Wk-weighted RMS [m/s$^2$] (comfort: lower is better)")
-        ax.set_ylabel("RMS tire deflection [mm] (road holding)")
-    for ax in list(axes.flat)[n:]:
-        ax.axis("off")
-    handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, fontsize=8, loc="center right")
-    fig.suptitle(
-        "Comfort / road-holding plane: the passive trade-off curve (C_s in N.s/m) "
-        "and each control law",
-        fontsize=10,
-    )
-    fig.tight_layout(rect=(0.0, 0.0, 0.82, 0.97))
+            for law in CONTROLLED:
+                if law in entry:
+                    m = entry[law]
+                    ax.scatter(
+                        m["aw_h"],
+                        m["rms_tire_deflection"] * 1e3,
+                        marker=markers[law],
+                        s=45,
+                        zorder=4,
+                        label=law,
+                    )
+            ax.set_title(ROADS[road], fontsize=10)
+            ax.set_xlabel("head a_w, Wk-weighted RMS [m/s$^2$] (comfort: lower is better)")
+            ax.set_ylabel("RMS tire deflection [mm] (road holding)")
+        for ax in list(axes.flat)[n:]:
+            ax.axis("off")
+        handles, labels = axes.flat[0].get_legend_handles_labels()
+        fig.legend(handles, labels, fontsize=8, loc="center right")
+        fig.suptitle(
+            "Comfort / road-holding plane: the passive trade-off curve (C_s in N.s/m) "
+            "and each control law",
+            fontsize=10,
+        )
+        fig.tight_layout(rect=(0.0, 0.0, 0.82, 0.97))
+        return save(fig, path)
 
 
 def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
@@ -503,33 +499,29 @@ def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
 
     with style():
         fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
-        _history(fig, axes, comm_step)
-        return save(fig, path)
-
-
-def _history(fig, axes, comm_step: float) -> None:
-    default_cs = car_parameters()["C_s"]
-    for law in ("passive", "skyhook-active", "skyhook-semi", "lqr-active"):
-        code = law_code(law)
-        cs = 0.0 if law in SEMI_ACTIVE_LAWS else default_cs
-        res, spec = simulate(
-            ControlCase(1, 0, code, cs, DEFAULT_DURATION, DEFAULT_WARMUP, comm_step)
+        default_cs = car_parameters()["C_s"]
+        for law in ("passive", "skyhook-active", "skyhook-semi", "lqr-active"):
+            code = law_code(law)
+            cs = 0.0 if law in SEMI_ACTIVE_LAWS else default_cs
+            res, spec = simulate(
+                ControlCase(1, 0, code, cs, DEFAULT_DURATION, DEFAULT_WARMUP, comm_step)
+            )
+            t = res.time
+            axes[0].plot(t, res["z_h"] * 1e3, lw=1, label=law)
+            axes[1].plot(t, res["a_s"], lw=1)
+            axes[2].plot(t, res.signals.get("F_act", np.zeros_like(t)), lw=1)
+        axes[0].set_ylabel("head z_h [mm]")
+        axes[1].set_ylabel("sprung mass a_s [m/s$^2$]")
+        axes[2].set_ylabel("F_act [N]")
+        axes[2].set_xlabel("time [s]")
+        axes[0].legend(fontsize=8)
+        fig.suptitle(
+            "City bump (1 m x 0.1 m) at 10 km/h: passive (C_s = 1649 N.s/m) against "
+            "three laws (semi-active: C_s = 0)",
+            fontsize=10,
         )
-        t = res.time
-        axes[0].plot(t, res["z_h"] * 1e3, lw=1, label=law)
-        axes[1].plot(t, res["a_s"], lw=1)
-        axes[2].plot(t, res.signals.get("F_act", np.zeros_like(t)), lw=1)
-    axes[0].set_ylabel("head z_h [mm]")
-    axes[1].set_ylabel("sprung mass a_s [m/s$^2$]")
-    axes[2].set_ylabel("F_act [N]")
-    axes[2].set_xlabel("time [s]")
-    axes[0].legend(fontsize=8)
-    fig.suptitle(
-        "City bump (1 m x 0.1 m) at 10 km/h: passive (C_s = 1649 N.s/m) against "
-        "three laws (semi-active: C_s = 0)",
-        fontsize=10,
-    )
-    fig.tight_layout()
+        fig.tight_layout()
+        return save(fig, path)
 
 
 def markdown(result: dict, out: Path) -> str:
@@ -564,7 +556,7 @@ def markdown(result: dict, out: Path) -> str:
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for road, entry in s.items():
-        ref = min(entry["passive"], key=lambda p: abs(p[0] - 1649.03))
+        ref = _default_passive(entry)
         items = [(f"passive C_s={ref[0]:g}", ref[1])] + [
             (law, entry[law]) for law in CONTROLLED if law in entry
         ]

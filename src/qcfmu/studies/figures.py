@@ -37,55 +37,28 @@ from qcfmu.metrics import CONTACT_TIMES, relative_gap
 from qcfmu.plots import CONTACT_MARKS, contact_words, links_words, mark_cases, save, style
 from qcfmu.studies.findings import spring_facts
 
+#: The metric, y label, scale to display unit and what the caption calls it of each of the
+#: three figures of a study (figs. 6-8 against speed, figs. 9-11 against C_s).
+_PANELS = (
+    ("rms_a_h", "RMS head acceleration [m/s²]", 1.0, "Ride comfort (RMS acceleration)"),
+    (
+        "max_abs_tire_deflection",
+        "road holding: max |tire deflection $z_y - z_u$| [mm]",
+        1e3,
+        "Road holding",
+    ),
+    ("max_abs_z_h", "max |head displacement $z_h$| [mm]", 1e3, "Head displacement"),
+)
 #: (figure number, metric, y label, scale to display unit, caption) per study.
 FIGURES = {
-    "speed": (
-        (
-            6,
-            "rms_a_h",
-            "RMS head acceleration [m/s²]",
-            1.0,
-            "Ride comfort (RMS acceleration) vs. vehicle velocity for different bump widths",
-        ),
-        (
-            7,
-            "max_abs_tire_deflection",
-            "road holding: max |tire deflection $z_y - z_u$| [mm]",
-            1e3,
-            "Road holding vs. vehicle velocity for different bump widths",
-        ),
-        (
-            8,
-            "max_abs_z_h",
-            "max |head displacement $z_h$| [mm]",
-            1e3,
-            "Head displacement vs. vehicle velocity for different bump widths",
-        ),
-    ),
-    "damping": (
-        (
-            9,
-            "rms_a_h",
-            "RMS head acceleration [m/s²]",
-            1.0,
-            "Ride comfort (RMS acceleration) vs. damping coefficient for different spring "
-            "stiffnesses",
-        ),
-        (
-            10,
-            "max_abs_tire_deflection",
-            "road holding: max |tire deflection $z_y - z_u$| [mm]",
-            1e3,
-            "Road holding vs. damping coefficient for different spring stiffnesses",
-        ),
-        (
-            11,
-            "max_abs_z_h",
-            "max |head displacement $z_h$| [mm]",
-            1e3,
-            "Head displacement vs. damping coefficient for different spring stiffnesses",
-        ),
-    ),
+    study: tuple(
+        (first + i, metric, label, scale, f"{what} vs. {against}")
+        for i, (metric, label, scale, what) in enumerate(_PANELS)
+    )
+    for study, first, against in (
+        ("speed", 6, "vehicle velocity for different bump widths"),
+        ("damping", 9, "damping coefficient for different spring stiffnesses"),
+    )
 }
 _AXES = {
     "speed": ("length", "speed_kmh", "vehicle speed v [km/h]", "L = {:g} m"),

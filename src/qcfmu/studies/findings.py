@@ -84,6 +84,43 @@ NEAR = 0.1
 PAPER_STIFFNESSES = (2500.0, 10000.0, 20000.0)
 
 Curves = Mapping[float, tuple]
+#: Each finding's claim and the paper's figure that shows it, by number.
+CLAIMS = {
+    1: ("RMS acceleration rises with speed, then levels off or falls", "fig06"),
+    2: ("Road holding worsens with speed, most sharply for the 1 m bump", "fig07"),
+    3: (
+        "Head displacement peaks at a moderate speed (10-20 km/h), then falls; larger for "
+        "narrower bumps at low speed",
+        "fig08",
+    ),
+    4: (
+        "RMS acceleration against C_s is a bathtub with its minimum near 1500 N.s/m; the soft "
+        "spring (2500 N/m) gives the lowest RMS acceleration",
+        "fig09",
+    ),
+    5: (
+        "Head displacement falls steeply with C_s up to about 1500 N.s/m, then stays nearly flat",
+        "fig11",
+    ),
+    6: (
+        "Road holding against C_s is best (least tire deflection) at about C_s = 1500 "
+        "N.s/m, best for the soft spring (2500 N/m) and worst for the hard one",
+        "fig10",
+    ),
+    7: (
+        "Head displacement is smallest for the soft spring (fig. 11), although the "
+        "conclusion says the soft spring comes at the cost of high head displacement",
+        "fig11",
+    ),
+    8: (
+        "The conclusion: K_s = 2500 N/m with C_s = 1500 N.s/m gives the best ride comfort "
+        "and road holding",
+        "figs. 9-10",
+    ),
+}
+#: How a finding's note names a curve of the speed study and of the damping study.
+PER_LENGTH, PER_SPRING = "L = {:g} m", "K_s = {:g} N/m"
+_TWO_SPRINGS = "needs at least 2 spring stiffnesses"
 
 
 @dataclass
@@ -105,6 +142,11 @@ class Finding:
         if not self.decided:
             return "not decided"
         return "shown" if self.shown else "not shown"
+
+
+def _found(number: int, test: str, shown, numbers, note: str = "", **kw) -> Finding:
+    """Finding ``number`` (its claim and figure from :data:`CLAIMS`)."""
+    return Finding(number, *CLAIMS[number], test, bool(shown), numbers, note, **kw)
 
 
 def _note(per_curve: dict, fmt: str) -> str:
@@ -148,7 +190,6 @@ def finding1(curves: Curves) -> Finding:
         s_lo, s_hi = _slope(x[lo], y[lo]), _slope(x[hi], y[hi])
         rises = i > 0 and y[i] > y[0] and s_lo > 0
         levels = s_hi <= LEVEL_RATIO * s_lo
-        ok &= bool(rises and levels)
         per[L] = bool(rises and levels)
         nums.append(
             f"L={L:g} m: max {y[i]:.4g} m/s2 at {x[i]:g} km/h (vs {y[0]:.4g} at "
@@ -156,15 +197,7 @@ def finding1(curves: Curves) -> Finding:
             f"(ratio {s_hi / s_lo if s_lo else float('nan'):.3g}) -> "
             f"{'yes' if rises and levels else 'no'}"
         )
-    return Finding(
-        1,
-        "RMS acceleration rises with speed, then levels off or falls",
-        "fig06",
-        test,
-        ok,
-        nums,
-        _note(per, "L = {:g} m"),
-    )
+    return _found(1, test, ok and all(per.values()), nums, _note(per, PER_LENGTH))
 
 
 def finding2(curves: Curves) -> Finding:
@@ -186,7 +219,6 @@ def finding2(curves: Curves) -> Finding:
         frac = float(np.mean(np.diff(y) > 0))
         rise[L] = y[-1] - y[0]
         worse = rise[L] > 0 and frac >= MONOTONE_FRACTION
-        ok &= bool(worse)
         per[L] = bool(worse)
         nums.append(
             f"L={L:g} m: {y[0] * 1e3:.3g} -> {y[-1] * 1e3:.3g} mm ({x[0]:g} -> "
@@ -201,15 +233,7 @@ def finding2(curves: Curves) -> Finding:
             f"largest rise: L={sharpest:g} m (narrowest L={narrow:g} m) -> "
             f"{'yes' if narrow == sharpest else 'no'}"
         )
-    return Finding(
-        2,
-        "Road holding worsens with speed, most sharply for the 1 m bump",
-        "fig07",
-        test,
-        bool(ok),
-        nums,
-        _note(per, "L = {:g} m"),
-    )
+    return _found(2, test, ok and all(per.values()), nums, _note(per, PER_LENGTH))
 
 
 def finding3(curves: Curves) -> Finding:
@@ -233,7 +257,6 @@ def finding3(curves: Curves) -> Finding:
         fall = 1 - y[-1] / y[i]
         where = lo_v <= x[i] <= hi_v
         good = where and rise >= PEAK_RISE and fall >= FALL
-        ok &= bool(good)
         per[L] = bool(good)
         near = x[y >= 0.99 * y[i]]  # where it is within 1 % of the peak
         nums.append(
@@ -255,16 +278,7 @@ def finding3(curves: Curves) -> Finding:
         )
     else:
         nums.append("needs at least 2 bump lengths")
-    return Finding(
-        3,
-        "Head displacement peaks at a moderate speed (10-20 km/h), then falls; larger for "
-        "narrower bumps at low speed",
-        "fig08",
-        test,
-        bool(ok),
-        nums,
-        _note(per, "L = {:g} m"),
-    )
+    return _found(3, test, ok and all(per.values()), nums, _note(per, PER_LENGTH))
 
 
 def _order_at_every_x(arr, k_ref, below: bool):
@@ -292,7 +306,7 @@ def finding4(curves: Curves) -> Finding:
     )
     arr = _arrays(curves)
     if len(arr) < 2:
-        return Finding(4, _CLAIM4, "fig09", test, False, ["needs at least 2 spring stiffnesses"])
+        return _found(4, test, False, [_TWO_SPRINGS])
     nums, per = [], {}
     for k, (x, y) in arr.items():
         i = int(np.argmin(y))
@@ -326,13 +340,7 @@ def finding4(curves: Curves) -> Finding:
         for k, n, m, d in below
     ]
     ok = all(per.values()) and lowest
-    return Finding(4, _CLAIM4, "fig09", test, bool(ok), nums, _note(per, "K_s = {:g} N/m"))
-
-
-_CLAIM4 = (
-    "RMS acceleration against C_s is a bathtub with its minimum near 1500 N.s/m; the soft "
-    "spring (2500 N/m) gives the lowest RMS acceleration"
-)
+    return _found(4, test, ok, nums, _note(per, PER_SPRING))
 
 
 def finding5(curves: Curves) -> Finding:
@@ -354,7 +362,6 @@ def finding5(curves: Curves) -> Finding:
         after = np.concatenate(([y_knee], y[x > KNEE]))
         rng = float(after.max() - after.min())
         good = drop >= STEEP_DROP * y[0] and rng <= FLAT_RATIO * drop
-        ok &= bool(good)
         per[k] = bool(good)
         change = (
             f"falls by {drop * 1e3:.3g} mm ({drop / y[0]:.1%})"
@@ -367,15 +374,7 @@ def finding5(curves: Curves) -> Finding:
             f"mm at {KNEE:g}: it {change}; above {KNEE:g} it varies by "
             f"{rng * 1e3:.3g} mm ({spread}) -> {'yes' if good else 'no'}"
         )
-    return Finding(
-        5,
-        "Head displacement falls steeply with C_s up to about 1500 N.s/m, then stays nearly flat",
-        "fig11",
-        test,
-        bool(ok),
-        nums,
-        _note(per, "K_s = {:g} N/m"),
-    )
+    return _found(5, test, ok and all(per.values()), nums, _note(per, PER_SPRING))
 
 
 def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
@@ -388,7 +387,7 @@ def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
     )
     arr = _arrays(curves)
     if len(arr) < 2:
-        return Finding(6, _CLAIM6, "fig10", test, False, ["needs at least 2 spring stiffnesses"])
+        return _found(6, test, False, [_TWO_SPRINGS])
     nums, per = [], {}
     rms = _arrays(rms_curves) if rms_curves else {}
     for k, (x, y) in arr.items():
@@ -412,13 +411,7 @@ def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
     nums += [f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values" for k, n, m, _ in soft]
     nums += [f"K_s={k_hard:g} above K_s={k:g} at {n}/{m} C_s values" for k, n, m, _ in hard]
     ok = all(per.values()) and soft_best and hard_worst
-    return Finding(6, _CLAIM6, "fig10", test, bool(ok), nums, _note(per, "K_s = {:g} N/m"))
-
-
-_CLAIM6 = (
-    "Road holding against C_s is best (least tire deflection) at about C_s = 1500 "
-    "N.s/m, best for the soft spring (2500 N/m) and worst for the hard one"
-)
+    return _found(6, test, ok, nums, _note(per, PER_SPRING))
 
 
 def finding7(curves: Curves) -> Finding:
@@ -430,7 +423,7 @@ def finding7(curves: Curves) -> Finding:
     )
     arr = _arrays(curves)
     if len(arr) < 2:
-        return Finding(7, _CLAIM7, "fig11", test, False, ["needs at least 2 spring stiffnesses"])
+        return _found(7, test, False, [_TWO_SPRINGS])
     k_soft = min(arr)
     common = None
     for x, _ in arr.values():
@@ -456,13 +449,7 @@ def finding7(curves: Curves) -> Finding:
         note = "the conclusion is right ('high head displacement'); fig. 11's caption is not"
     else:
         note = "neither reading holds at most C_s values"
-    return Finding(7, _CLAIM7, "fig11", test, bool(shown), nums, note)
-
-
-_CLAIM7 = (
-    "Head displacement is smallest for the soft spring (fig. 11), although the "
-    "conclusion says the soft spring comes at the cost of high head displacement"
-)
+    return _found(7, test, shown, nums, note)
 
 
 def spring_facts(stiffnesses, params: Mapping | None = None):
@@ -541,7 +528,7 @@ def finding8(rms_rows, params: Mapping | None = None) -> Finding:
     )
     rows = list(rms_rows or [])
     if not rows:
-        return Finding(8, _CLAIM8, "figs. 9-10", test, False, ["needs damping-study rows"])
+        return _found(8, test, False, ["needs damping-study rows"])
     ks = sorted({r["K_s"] for r in rows})
     k_near = min(ks, key=lambda k: abs(k - k0))
     at_k = [r for r in rows if r["K_s"] == k_near]
@@ -561,7 +548,7 @@ def finding8(rms_rows, params: Mapping | None = None) -> Finding:
             f"{'; '.join(far)}: the grid does not hold the conclusion's setting, so it "
             f"cannot decide it (K_s is in N/m, C_s in N.s/m)"
         )
-        return Finding(8, _CLAIM8, "figs. 9-10", test, False, nums, note, decided=False)
+        return _found(8, test, False, nums, note, decided=False)
     ok = True
     for metric, unit, scale in (("rms_a_h", "m/s2", 1.0), ("max_abs_tire_deflection", "mm", 1e3)):
         best = min(rows, key=lambda r: r[metric])
@@ -573,13 +560,7 @@ def finding8(rms_rows, params: Mapping | None = None) -> Finding:
             f"{best[metric] * scale:.4g} {unit} at K_s = {best['K_s']:g}, C_s = "
             f"{best['C_s']:g} ({excess:+.1%}) -> {'yes' if good else 'no'}"
         )
-    return Finding(8, _CLAIM8, "figs. 9-10", test, bool(ok), nums, note)
-
-
-_CLAIM8 = (
-    "The conclusion: K_s = 2500 N/m with C_s = 1500 N.s/m gives the best ride comfort "
-    "and road holding"
-)
+    return _found(8, test, ok, nums, note)
 
 
 def curves_of(rows, group: str, x: str, y: str) -> dict:

@@ -22,7 +22,6 @@ follows its own slopes), so figs. 9-11's axis has no meaning there.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -77,14 +76,6 @@ def hardware(spec: StudySpec) -> StudySpec:
     return variant(spec, HARDWARE, FOLDER)
 
 
-def car_words(params: Mapping) -> str:
-    """The links of a car in words: 'the paper's linear car' or e.g. 'bilinear damper,
-    bump stops'."""
-    from qcfmu.plots import links_words  # heavy: matplotlib
-
-    return links_words(params) or "the paper's linear car"
-
-
 @dataclass
 class HardwareRun:
     """A finished hardware study: its two speed studies' rows, figures and report."""
@@ -105,8 +96,12 @@ class HardwareRun:
         return self.summary.rows(self.hardware_spec)
 
     def labels(self) -> tuple[str, str]:
-        """The words of the two cars (the table columns)."""
-        return car_words(self.spec.params), car_words(self.hardware_spec.params)
+        """The words of the two cars (the table columns): their links ('bilinear damper,
+        bump stops'), or 'the paper's linear car'."""
+        from qcfmu.plots import links_words  # heavy: matplotlib
+
+        cars = (self.spec.params, self.hardware_spec.params)
+        return tuple(links_words(p) or "the paper's linear car" for p in cars)
 
     def findings(self) -> tuple[list, list]:
         """The speed study's findings on either car."""

@@ -2,7 +2,7 @@
 
 The paper's tire is a linear spring: where its force K_t (delta_st + z_y - z_u)
 would be negative it pulls the wheel down, which no tire does.  A study row
-with ``contact_lost = 1`` is such a case.  :func:`lift_off_lines` says for which
+with ``contact_lost = 1`` is such a case.  :func:`contact_lines` says for which
 lengths and speeds (or springs and dampings) it happens; :func:`model_changes`
 compares each figure's metric between the linear tire and the unilateral tire
 (``tire_contact = unilateral``, the wheel leaves the road) case by case.
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from qcfmu.plots import contact_words
 from qcfmu.studies.figures import _AXES, FIGURES
+from qcfmu.studies.store import markdown_table
 
 #: The headline metrics compared between the two tire models (figs. 6-11 and the tire).
 HEADLINE = ("rms_a_h", "max_abs_tire_deflection", "max_abs_z_h", "min_tire_force", "contact_lost_s")
@@ -98,11 +99,6 @@ def contact_lines(study: str, rows, kind: str = "tire", params=None) -> list[str
     return lines
 
 
-def lift_off_lines(study: str, rows, params=None) -> list[str]:
-    """:func:`contact_lines` of the tire: where the wheel leaves the road."""
-    return contact_lines(study, rows, "tire", params)
-
-
 def model_changes(study: str, linear_rows, unilateral_rows, metrics=HEADLINE) -> list[dict]:
     """Per metric: the largest change other - base (exact reference values) over the
     cases both have, where it is, and in how many cases the two differ at all (the base:
@@ -179,14 +175,11 @@ def change_ranges(study: str, base_rows, other_rows, metrics=HEADLINE) -> list[s
     group, x, _, fmt = _AXES[study]
     other = {(r[group], r[x]): r for r in other_rows}
     curves = sorted({r[group] for r in base_rows})
-    lines = [
-        "| metric | " + " | ".join(fmt.format(g).replace("$", "") for g in curves) + " |",
-        "|---|" + "---|" * len(curves),
-    ]
+    table = []
     for m in metrics:
         unit, scale = _UNITS[m]
         relative = unit not in ("N", "ms")
-        cells = []
+        cells = [m]
         for g in curves:
             pairs = [
                 (r[f"ref_{m}"], other[(g, r[x])][f"ref_{m}"])
@@ -199,5 +192,5 @@ def change_ranges(study: str, base_rows, other_rows, metrics=HEADLINE) -> list[s
             else:
                 d = [(b - a) * scale for a, b in pairs]
                 cells.append(f"{min(d):+.4g} to {max(d):+.4g} {unit}" if d else "–")
-        lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    return lines
+        table.append(cells)
+    return markdown_table(["metric", *(fmt.format(g).replace("$", "") for g in curves)], table)

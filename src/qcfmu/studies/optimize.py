@@ -67,7 +67,7 @@ import math
 import pickle
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -134,6 +134,14 @@ DESIGN_FIGURES = {
     "f_body": "body natural frequency of the undamped car",
     "static_deflection": "static suspension deflection",
 }
+#: Per-case metrics evaluations.csv keeps besides the objectives and the constrained ones.
+KEPT_METRICS = (
+    "aw_h",
+    "rms_wheel_load_variation",
+    "min_tire_force",
+    "contact_lost_s",
+    "max_abs_suspension_travel",
+)
 #: Metrics that can be minimised (a ``min_`` figure is a constraint: larger is better).
 OBJECTIVES = tuple(m for m in CASE_METRICS if not m.startswith("min_"))
 AGGREGATES = ("mean", "worst")
@@ -150,6 +158,12 @@ RANDOM_ROAD = {"roughness": "C", "speed_kmh": 60.0, "duration": 10.0, "seed": 0}
 
 
 # ------------------------------------------------------------------ inputs
+
+
+def repeated(names: Iterable[str]) -> str | None:
+    """The first (in sorted order) of ``names`` that stands more than once, None if none does."""
+    names = list(names)
+    return min((n for n in names if names.count(n) > 1), default=None)
 
 
 def parameter_spec(name: str, option: str = "--var") -> ParameterSpec:
@@ -272,6 +286,12 @@ class Constraint:
     def label(self) -> str:
         return f"{self.name}{'<=' if self.upper else '>='}{self.bound:g}"
 
+    def values(self, row: Mapping, cases: Sequence[LoadCase]) -> list[float]:
+        """Its figure in an evaluations.csv row: the design's, or the metric on each case."""
+        if self.name in DESIGN_FIGURES:
+            return [row[self.name]]
+        return [row[f"{self.name}[{k.name}]"] for k in cases]
+
     def g(self, value: float) -> float:
         """pymoo's constraint value (<= 0 when met), scaled by |bound|."""
         scale = abs(self.bound) if self.bound != 0 else 1.0
@@ -333,10 +353,8 @@ def constraints_with_defaults(
         and not any((m.name, m.upper) == (c.name, c.upper) for m in mine)
     ]
     out = kept + mine
-    labels = [c.label for c in out]
-    dup = sorted({x for x in labels if labels.count(x) > 1})
-    if dup:
-        raise ParameterError(f"--constraint {dup[0]} is given twice")
+    if twice := repeated(c.label for c in out):
+        raise ParameterError(f"--constraint {twice} is given twice")
     return out
 
 
@@ -427,24 +445,7 @@ def default_cases() -> list[LoadCase]:
     return [bump_case(10.0), random_case()]
 
 
-_CASE_KEYS = (
-    "name",
-    "road",
-    "height",
-    "length",
-    "speed_kmh",
-    "distance",
-    "ramp",
-    "roughness",
-    "seed",
-    "seeds",
-    "waves",
-    "n_min",
-    "n_max",
-    "warmup",
-    "profile_file",
-    "interpolation",
-)
+#: The keys of a --cases file's case that are RoadSpec fields, and all its keys.
 _ROAD_KEYS = (
     "height",
     "length",
@@ -457,6 +458,7 @@ _ROAD_KEYS = (
     "profile_file",
     "interpolation",
 )
+_CASE_KEYS = ("name", "road", "speed_kmh", "seed", "seeds", "warmup", *_ROAD_KEYS)
 #: What became of the no-liftoff constraint (said where one asks for it).
 LIFTOFF_GONE = (
     "lift-off is physics now (the unilateral tire: a wheel in the air has lost its whole "
@@ -520,11 +522,9 @@ def read_cases_file(path: str | Path) -> tuple[list[LoadCase], str | None]:
                 out.append(LoadCase(name, road, c.get("warmup")))
             except (ParameterError, TypeError) as exc:
                 raise ParameterError(f"{where}: {exc}") from None
-    names = [c.name for c in out]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
+    if twice := repeated(c.name for c in out):
         raise ParameterError(
-            f'--cases {p.name}: case name {dup[0]!r} is used twice; give each case its own "name"'
+            f'--cases {p.name}: case name {twice!r} is used twice; give each case its own "name"'
         )
     return out, agg
 
@@ -580,9 +580,6 @@ def run_case(setup: Setup, case: LoadCase, x, engine: str | None = None) -> Resu
         return exact_case(case, car, ctl, setup.comm_step, setup.output_every)
     from qcfmu.cosim import master as cosim  # heavy: fmpy
 
-    fmus = {"car": setup.car_fmu, "road": setup.road_fmu}
-    if ctl is not None:
-        fmus["controller"] = setup.controller_fmu
     return cosim.simulate(
         case.road,
         car,
@@ -590,7 +587,7 @@ def run_case(setup: Setup, case: LoadCase, x, engine: str | None = None) -> Resu
         setup.comm_step,
         controller=ctl,
         output_every=setup.output_every,
-        fmus=fmus,
+        fmus=setup.fmus,
     )
 
 
@@ -705,10 +702,9 @@ class Setup:
         self.controller_fmu = str(self.controller_fmu or CONTROLLER_FMU)
         if not self.variables:
             raise ParameterError("--var: give at least one design variable")
-        names = [v.name for v in self.variables]
-        dup = sorted({n for n in names if names.count(n) > 1})
-        if dup:
-            raise ParameterError(f"--var {dup[0]} is given twice")
+        names = self.names
+        if twice := repeated(names):
+            raise ParameterError(f"--var {twice} is given twice")
         self._check_controller(names)
         for n in names:
             if n in self.params or n in self.controller_params:
@@ -786,6 +782,14 @@ class Setup:
         return [v.name for v in self.variables]
 
     @property
+    def fmus(self) -> dict[str, str]:
+        """The FMU files by component: car and road, and the controller with a law."""
+        fmus = {"car": self.car_fmu, "road": self.road_fmu}
+        if self.controller:
+            fmus["controller"] = self.controller_fmu
+        return fmus
+
+    @property
     def lower(self) -> np.ndarray:
         return np.array([v.lo for v in self.variables])
 
@@ -834,44 +838,22 @@ class Setup:
     def case_columns(self) -> list[str]:
         """The per-case metrics kept in evaluations.csv."""
         actuator = ("max_abs_F_act", "mean_power") if self.controller else ()
-        keep = list(
-            dict.fromkeys(
-                [
-                    *self.objectives,
-                    "aw_h",
-                    "rms_wheel_load_variation",
-                    "min_tire_force",
-                    "contact_lost_s",
-                    "max_abs_suspension_travel",
-                    *actuator,
-                    *(c.name for c in self.constraints if c.name in CASE_METRICS),
-                ]
-            )
-        )
+        constrained = (c.name for c in self.constraints if c.name in CASE_METRICS)
+        keep = dict.fromkeys([*self.objectives, *KEPT_METRICS, *actuator, *constrained])
         return [f"{m}[{c.name}]" for c in self.cases for m in keep]
 
+    def design_columns(self) -> list[str]:
+        """A design's variables, objectives, figures and constraint values (``g:*``)."""
+        g = [f"g:{c}" for c in self.constraint_labels]
+        return [*self.names, *self.objectives, *DESIGN_FIGURES, *g]
+
     def columns(self) -> list[str]:
-        return (
-            [
-                "eval",
-                "generation",
-                "source",
-                *self.names,
-                *self.objectives,
-                *DESIGN_FIGURES,
-                *(f"g:{g}" for g in self.constraint_labels),
-                "feasible",
-            ]
-            + self.case_columns()
-            + ["error"]
-        )
+        head = ["eval", "generation", "source", *self.design_columns(), "feasible"]
+        return head + self.case_columns() + ["error"]
 
     def settings(self) -> dict:
         """What a stored evaluation depends on: rows and checkpoints are reused only if equal."""
-        fmus = {"car": self.car_fmu, "road": self.road_fmu}
-        if self.controller:
-            fmus["controller"] = self.controller_fmu
-        digests = {k: file_digest(v) for k, v in fmus.items()} if self.engine == "fmpy" else {}
+        digests = {k: file_digest(v) for k, v in self.fmus.items()} if self.engine == "fmpy" else {}
         return {
             "variables": [[v.name, v.lo, v.hi, v.log] for v in self.variables],
             "objectives": list(self.objectives),
@@ -915,20 +897,12 @@ class Setup:
         agg = np.mean if self.aggregate == "mean" else np.max
         for o in self.objectives:
             row[o] = float(agg([per[c.name][o] for c in self.cases]))
-        g = {}
-        for c in self.constraints:
-            vals = (
-                [row[c.name]]
-                if c.name in DESIGN_FIGURES
-                else [per[k.name][c.name] for k in self.cases]
-            )
-            g[c.label] = max(c.g(v) for v in vals)
-        for k, v in g.items():
-            row[f"g:{k}"] = float(v)
-        row["feasible"] = int(all(v <= 0 for v in g.values()))
         for col in self.case_columns():
             m, _, rest = col.partition("[")
             row[col] = per[rest[:-1]][m]
+        for c in self.constraints:
+            row[f"g:{c.label}"] = float(max(map(c.g, c.values(row, self.cases))))
+        row["feasible"] = int(all(row[f"g:{g}"] <= 0 for g in self.constraint_labels))
         row["error"] = ""
         return row
 
@@ -1093,10 +1067,7 @@ def grid_rows(engine: Engine, setup: Setup, n: int, folder: str = "grid") -> lis
 def optimize(setup: Setup, out_dir: str | Path, **engine) -> OptimizationResult:
     """Run (or continue) the NSGA-II into ``out_dir`` on an engine of its own (:func:`run_on`;
     ``engine``: the options of :class:`~qcfmu.studies.runner.Engine`)."""
-    fmus = {"car": setup.car_fmu, "road": setup.road_fmu}
-    if setup.controller:
-        fmus["controller"] = setup.controller_fmu
-    with Engine(out_dir, fmus=fmus, desc="optimize", **engine) as engine:
+    with Engine(out_dir, fmus=setup.fmus, desc="optimize", **engine) as engine:
         res = run_on(engine, setup)
     res.files.append(write_pareto(res))
     return res
@@ -1272,19 +1243,9 @@ def recheck_front(engine: Engine, setup: Setup, front: Sequence[Mapping]) -> lis
 
 
 def pareto_columns(setup: Setup, check_engine: str) -> list[str]:
-    return [
-        "eval",
-        "generation",
-        "knee",
-        *setup.names,
-        *setup.objectives,
-        *DESIGN_FIGURES,
-        *(f"g:{g}" for g in setup.constraint_labels),
-        *(f"{check_engine}:{o}" for o in setup.objectives),
-        f"{check_engine}:feasible",
-        "max_rel_gap",
-        "check_error",
-    ]
+    check = [*(f"{check_engine}:{o}" for o in setup.objectives), f"{check_engine}:feasible"]
+    head = ["eval", "generation", "knee", *setup.design_columns()]
+    return head + check + ["max_rel_gap", "check_error"]
 
 
 def write_pareto(res: OptimizationResult) -> Path:

@@ -49,6 +49,7 @@ from qcfmu.studies.optimize import (
     default_variables,
     run_case,
 )
+from qcfmu.studies.store import markdown_table
 
 #: Engineering-sense flags: the default constraints' bounds.
 _SENSE = {c.name: c.bound for c in default_constraints()}
@@ -114,6 +115,16 @@ def pareto_figure(res: OptimizationResult, path: Path) -> Path:
         ok = [r for r in res.rows if all(math.isfinite(r[o]) for o in obj)]
         feas = [r for r in ok if r["feasible"] == 1]
         infeas = [r for r in ok if r["feasible"] != 1]
+        layers = [
+            (feas, "o", dict(color="0.55", ms=3, alpha=0.35, mew=0), f"evaluated ({len(ok)})")
+        ]
+        if infeas:
+            kw = dict(color="tab:red", ms=3, alpha=0.3)
+            layers.append((infeas, "x", kw, f"infeasible ({len(infeas)})"))
+        if res.front:
+            layers.append(
+                (res.front, "o", dict(color="tab:blue", ms=5), f"Pareto front ({len(res.front)})")
+            )
         for ax, (i, j) in zip(axes[0], pairs):
 
             def xy(rows, i=i, j=j):
@@ -121,32 +132,8 @@ def pareto_figure(res: OptimizationResult, path: Path) -> Path:
                     return [r["eval"] for r in rows], [r[obj[i]] for r in rows]
                 return [r[obj[i]] for r in rows], [r[obj[j]] for r in rows]
 
-            ax.plot(
-                *xy(feas),
-                "o",
-                color="0.55",
-                ms=3,
-                alpha=0.35,
-                mew=0,
-                label=f"evaluated ({len(ok)})",
-            )
-            if infeas:
-                ax.plot(
-                    *xy(infeas),
-                    "x",
-                    color="tab:red",
-                    ms=3,
-                    alpha=0.3,
-                    label=f"infeasible ({len(infeas)})",
-                )
-            if res.front:
-                ax.plot(
-                    *xy(res.front),
-                    "o",
-                    color="tab:blue",
-                    ms=5,
-                    label=f"Pareto front ({len(res.front)})",
-                )
+            for rows, marker, kw, label in layers:
+                ax.plot(*xy(rows), marker, **kw, label=label)
             for lab, r in res.references.items():
                 if all(math.isfinite(r[o]) for o in obj):
                     x, y = xy([r])
@@ -296,11 +283,17 @@ def sense_note(row: Mapping) -> str:
 
 def worst_on_front(front: Sequence[Mapping], c: Constraint, cases: Sequence) -> float:
     """A constraint's worst value over the front designs (and every load case)."""
-    if c.name in DESIGN_FIGURES:
-        vals = [r[c.name] for r in front]
-    else:
-        vals = [r[f"{c.name}[{k.name}]"] for r in front for k in cases]
+    vals = [v for r in front for v in c.values(r, cases)]
     return max(vals) if c.upper else min(vals)
+
+
+#: The design figures' columns of the report's tables.
+_FIGURE_HEADS = ("f_body [Hz]", "static defl. [m]")
+
+
+def _figures(row: Mapping) -> tuple[str, str]:
+    """A design's body mode and static deflection as the report's tables write them."""
+    return f"{row['f_body']:.2f}", f"{row['static_deflection']:.3f}"
 
 
 def _value(v: float, name: str) -> str:
@@ -416,22 +409,16 @@ def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25
             + ".",
             "",
         ]
-    lines += [
-        f"{h2} Reference designs against the front",
-        "",
-        "| design | " + " | ".join(obj) + " | f_body [Hz] | static defl. [m] | feasible | where |",
-        "|---|" + "---|" * (len(obj) + 4),
-    ]
+    refs = []
     for lab, r in res.references.items():
         word, eps = where_is(r, res.front, obj)
         eps_t = f" (eps = {eps:.3f})" if math.isfinite(eps) else ""
-        lines.append(
-            f"| {lab} | "
-            + " | ".join(_num(r[o]) for o in obj)
-            + f" | {r['f_body']:.2f} | {r['static_deflection']:.3f} | "
-            f"{'yes' if r['feasible'] == 1 else 'no'} | {word}{eps_t} |"
-        )
+        feasible = "yes" if r["feasible"] == 1 else "no"
+        refs.append([lab, *(_num(r[o]) for o in obj), *_figures(r), feasible, f"{word}{eps_t}"])
     lines += [
+        f"{h2} Reference designs against the front",
+        "",
+        *markdown_table(["design", *obj, *_FIGURE_HEADS, "feasible", "where"], refs),
         "",
         "*where* (against the front): eps is the smallest margin (in units of the front's span of "
         "each objective) by which some front design beats the design in every "
@@ -456,29 +443,18 @@ def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25
         f"mode below {F_BODY_MIN:g} Hz or a static suspension deflection above "
         f"{STATIC_DEFLECTION_MAX:g} m (column *note*).",
         "",
-        "| " + " | ".join([*s.names, *obj, "f_body [Hz]", "static defl. [m]", "note"]) + " |",
-        "|" + "---|" * (len(s.names) + len(obj) + 3),
     ]
     shown = (
         res.front
         if len(res.front) <= max_rows
         else [res.front[int(i)] for i in np.linspace(0, len(res.front) - 1, max_rows)]
     )
-    for r in shown:
-        star = " (knee)" if r is k else ""
-        lines.append(
-            "| "
-            + " | ".join(
-                [
-                    *(f"{r[n]:.5g}" for n in s.names),
-                    *(_num(r[o]) for o in obj),
-                    f"{r['f_body']:.2f}",
-                    f"{r['static_deflection']:.3f}",
-                    sense_note(r) + star,
-                ]
-            )
-            + " |"
-        )
+    cells = (
+        [*(f"{r[n]:.5g}" for n in s.names), *(_num(r[o]) for o in obj), *_figures(r)]
+        + [sense_note(r) + (" (knee)" if r is k else "")]
+        for r in shown
+    )
+    lines += markdown_table([*s.names, *obj, *_FIGURE_HEADS, "note"], cells)
     if len(shown) < len(res.front):
         lines.append(
             f"\n({len(shown)} of {len(res.front)} shown, spread along the first "

@@ -16,7 +16,7 @@ from qcfmu.results import write_atomic
 from qcfmu.studies.figures import FIGURES, max_rel_gap
 from qcfmu.studies.findings import evaluate, spring_note
 from qcfmu.studies.runner import file_digest
-from qcfmu.studies.store import GAP_METRICS
+from qcfmu.studies.store import GAP_METRICS, markdown_table
 
 #: The gaps the report tabulates: those of a row's max_rel_gap and the least tire force's.
 _GAP_METRICS = (*GAP_METRICS, "min_tire_force")
@@ -144,22 +144,19 @@ def _validation_section(report, out_dir: Path) -> list[str]:
 
 
 def _gap_section(rows_by_study) -> list[str]:
-    lines = [
+    gaps = (
+        [m, *(f"{max_rel_gap(r, m):.2e}" if r else "–" for r in rows_by_study.values())]
+        for m in _GAP_METRICS
+    )
+    return [
         "## Co-simulation against the reference, case by case",
         "",
         "Each case is also solved exactly (`ref_*` columns).  Largest relative gap "
         "|co-sim − reference| / |reference| over the study:",
         "",
-        "| metric | " + " | ".join(rows_by_study) + " |",
-        "|---|" + "---|" * len(rows_by_study),
+        *markdown_table(["metric", *rows_by_study], gaps),
+        "",
     ]
-    for m in _GAP_METRICS:
-        lines.append(
-            f"| {m} | "
-            + " | ".join(f"{max_rel_gap(r, m):.2e}" if r else "–" for r in rows_by_study.values())
-            + " |"
-        )
-    return lines + [""]
 
 
 def _figures_section(rows_by_study) -> list[str]:
@@ -278,7 +275,7 @@ def _liftoff_section(rows_by_study, unilateral_rows=None, params_by_study=None) 
     """Where the linear tire pulls (the wheel leaves the road), and the unilateral tire's effect.
 
     ``params_by_study``: {study: its car parameters} (the words of the tire's model)."""
-    from qcfmu.studies.liftoff import lift_off_lines, model_change_lines  # heavy: matplotlib
+    from qcfmu.studies.liftoff import contact_lines, model_change_lines  # heavy: matplotlib
 
     lines = [
         "## Where the wheel leaves the road",
@@ -292,7 +289,7 @@ def _liftoff_section(rows_by_study, unilateral_rows=None, params_by_study=None) 
     for study, rows in rows_by_study.items():
         for title, part in by_length(study, rows):
             params = (params_by_study or {}).get(study)
-            lines += [f"**{title}**", ""] + lift_off_lines(study, part, params) + [""]
+            lines += [f"**{title}**", ""] + contact_lines(study, part, "tire", params) + [""]
     for study, rows in (unilateral_rows or {}).items():
         if not (rows and rows_by_study.get(study)):
             continue
@@ -394,14 +391,11 @@ def _comfort_section(rows_by_study) -> list[str]:
             f"{lo_v:.3g} to {hi_v:.3g})."
         )
     lines.append("")
-    picked = []
-    for study, rows in rows_by_study.items():
-        at = _COMFORT_PICKS[study][1]
-        x = _COMFORT_PICKS[study][0]
-        picked += [(study, r) for r in rows if r[x] in at]
     judged = {True: [], False: []}
-    for study, r in picked:
-        judged[bool(ratio_rule(r["mtvv_ratio_b"], r["vdv_ratio_b"]))].append((study, r))
+    for study, rows in rows_by_study.items():
+        x, at = _COMFORT_PICKS[study]
+        for r in (r for r in rows if r[x] in at):
+            judged[bool(ratio_rule(r["mtvv_ratio_b"], r["vdv_ratio_b"]))].append((study, r))
     vdv, mtvv = ("vdv_b [m/s^1.75]", "vdv_b", ".3f"), ("mtvv_b [m/s²]", "mtvv_b", ".3f")
     for over, title, lead in (
         (
@@ -434,17 +428,13 @@ _COMFORT_TAIL = (
 def _comfort_table(pairs, lead) -> list[str]:
     """A table of (study, row) ``pairs``: study, case, the ``lead`` columns, then the rest."""
     cols = [*lead, *_COMFORT_TAIL]
-    lines = [
-        "| study | case | " + " | ".join(c[0] for c in cols) + " |",
-        "|---|---|" + "---|" * len(cols),
-    ]
-    lines += [
-        f"| {study} | {_case(study, r)} | "
-        + " | ".join(format(r[key], fmt) for _, key, fmt in cols)
-        + " |"
-        for study, r in pairs
-    ]
-    return lines
+    return markdown_table(
+        ["study", "case", *(c[0] for c in cols)],
+        (
+            [study, _case(study, r), *(format(r[k], fmt) for _, k, fmt in cols)]
+            for study, r in pairs
+        ),
+    )
 
 
 #: The cases of the comfort tables: (axis, values) per study.
@@ -546,12 +536,11 @@ def findings_side_by_side(rows: dict, other_rows: dict, labels: tuple[str, str])
     by side (``labels``: the two columns' words)."""
     base = {(f.number, f.condition): f for f in evaluate(rows.get("speed"), rows.get("damping"))}
     other = evaluate(other_rows.get("speed"), other_rows.get("damping"))
-    return [
-        f"| # | finding | data | {labels[0]} | {labels[1]} |",
-        "|---|---|---|---|---|",
-    ] + [
-        f"| {f.number} | {f.claim} | {f.condition or 'speed study'} | "
-        f"{base[(f.number, f.condition)].verdict} | {f.verdict} |"
-        for f in other
-        if (f.number, f.condition) in base
-    ]
+    return markdown_table(
+        ["#", "finding", "data", *labels],
+        (
+            [str(f.number), f.claim, f.condition or "speed study", base[key].verdict, f.verdict]
+            for f in other
+            if (key := (f.number, f.condition)) in base
+        ),
+    )

@@ -83,7 +83,7 @@ from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 from qcfmu.results import write_atomic, write_sidecar
 from qcfmu.studies.runner import Engine, RunSummary, file_digest, study_id
-from qcfmu.studies.store import write_rows
+from qcfmu.studies.store import markdown_table, write_rows
 
 NAME = "roughness"
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = tuple(float(v) for v in range(20, 101, 10))
@@ -125,6 +125,19 @@ COLUMN_UNITS = {
 WEIGHTING = "Wk (ISO 2631-1)"
 #: Road options a case may set besides class, seed and length (RoadSpec fields).
 ROAD_OPTIONS = ("waves", "n_min", "n_max", "distance")
+#: The study's settings that roughness.json repeats.
+_SETUP_SETTINGS = ("duration_s", "warmup_s", "comm_step_s", "waves", "n_min", "n_max")
+#: The settings every case of a study shares with its spec (fields of both).
+_SHARED = (
+    "duration",
+    "warmup",
+    "comm_step",
+    "car_fmu",
+    "road_fmu",
+    "road_options",
+    "metrics",
+    "exposure_hours",
+)
 
 
 @dataclass(frozen=True)
@@ -228,22 +241,9 @@ class RoughnessSpec:
 
     def cases(self) -> list[RoughnessCase]:
         p = tuple(sorted(self.params.items()))
+        shared = {k: getattr(self, k) for k in _SHARED}
         return [
-            RoughnessCase(
-                c,
-                v,
-                s,
-                self.duration,
-                self.warmup,
-                p,
-                self.comm_step,
-                self.car_fmu,
-                self.road_fmu,
-                self.road_options,
-                self.name,
-                self.metrics,
-                self.exposure_hours,
-            )
+            RoughnessCase(c, v, s, params=p, study=self.name, **shared)
             for c in self.classes
             for v in self.speeds_kmh
             for s in self.seeds
@@ -345,31 +345,19 @@ def make_spec(
     return spec
 
 
-def run_roughness_study(
-    out_dir: str | Path,
-    *,
-    progress: bool = True,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    restart: bool = False,
-    start_method: str | None = None,
-    **settings,
-) -> dict:
-    """Run (or resume) the study of :func:`make_spec`'s ``settings`` (``speeds_kmh``,
+#: The keyword arguments of :func:`run_roughness_study` that go to the engine.
+ENGINE_OPTIONS = ("progress", "workers", "scheduler", "restart", "start_method")
+
+
+def run_roughness_study(out_dir: str | Path, **options) -> dict:
+    """Run (or resume) the study of :func:`make_spec`'s settings (``speeds_kmh``,
     ``classes``, ``seeds``, ``duration``, ``road_options``, ``exposure_hours``, ...) into
-    ``out_dir``; write its CSVs, figure and markdown.  ``progress``, ``workers``,
-    ``scheduler``, ``restart``, ``start_method``: as :class:`qcfmu.studies.runner.Engine`.
-    Returns the dict of :func:`finish`.
+    ``out_dir``; write its CSVs, figure and markdown.  :data:`ENGINE_OPTIONS` (``progress``,
+    ``workers``, ``scheduler``, ``restart``, ``start_method``): as
+    :class:`qcfmu.studies.runner.Engine`.  Returns the dict of :func:`finish`.
     """
-    return run_spec(
-        make_spec(**settings),
-        out_dir,
-        workers=workers,
-        scheduler=scheduler,
-        restart=restart,
-        progress=progress,
-        start_method=start_method,
-    )
+    engine = {k: options.pop(k) for k in ENGINE_OPTIONS if k in options}
+    return run_spec(make_spec(**options), out_dir, **engine)
 
 
 def run_spec(spec: RoughnessSpec, out_dir: str | Path, **engine) -> dict:
@@ -398,17 +386,12 @@ def finish(spec: RoughnessSpec, summary: RunSummary, out_dir: str | Path) -> dic
     summ = _summarise(rows, codes, spec.speeds_kmh)
     sum_path = _write_summary(out / "roughness_summary.csv", summ)
     fig_path = _figure(summ, codes, out / "roughness.png", WEIGHTING, len(spec.seeds), spec.params)
-    tab0 = spec.cases()[0].road().wave_table()
+    fixed = spec.settings()
     setup = {
         "speeds_kmh": list(spec.speeds_kmh),
         "classes": [iso8608.CLASSES[c - 1] for c in spec.classes],
         "seeds": list(spec.seeds),
-        "duration_s": spec.duration,
-        "warmup_s": spec.warmup,
-        "comm_step_s": spec.comm_step,
-        "waves": tab0.waves,
-        "n_min": tab0.n_min,
-        "n_max": tab0.n_max,
+        **{k: fixed[k] for k in _SETUP_SETTINGS},
         "weighting": WEIGHTING,
         "exposure_hours": spec.exposure_hours,
         "runs": len(rows),
@@ -609,19 +592,10 @@ def _markdown(summary, codes, speeds, setup, p, rows) -> str:
         "",
         "Mean over the seeds of the weighted head acceleration a_w [m/s2] (min..max):",
         "",
-        "| speed [km/h] | " + " | ".join(f"class {c}" for c in letters) + " |",
-        "|---|" + "---|" * len(letters),
     ]
-    for v in speeds:
-        cells = []
-        for c in codes:
-            i = _cell(summary, c, v)
-            cells.append(
-                f"{summary['aw_h_mean'][i]:.3g} "
-                f"({summary['aw_h_min'][i]:.3g}..{summary['aw_h_max'][i]:.3g})"
-            )
-        lines.append(f"| {v:g} | " + " | ".join(cells) + " |")
-    lines.append("")
+    aw = [summary[f"aw_h_{stat}"] for stat in ("mean", "min", "max")]
+    cells = ([f"{v:g}", *(_spread(*aw, _cell(summary, c, v)) for c in codes)] for v in speeds)
+    lines += [*markdown_table(["speed [km/h]", *(f"class {c}" for c in letters)], cells), ""]
     lo, hi = _cell(summary, codes[0], speeds[0]), _cell(summary, codes[-1], speeds[-1])
     for name, i in (("smoothest, slowest", lo), ("roughest, fastest", hi)):
         aw = summary["aw_h_mean"][i]
@@ -674,6 +648,11 @@ _MARKS = ("", " (> action)", " (> **limit**)")
 _SHOWN = 10
 
 
+def _spread(mean, lo, hi, i: int) -> str:
+    """'0.123 (0.1..0.15)': the mean over the seeds of summary row ``i`` and its range."""
+    return f"{mean[i]:.3g} ({lo[i]:.3g}..{hi[i]:.3g})"
+
+
 def _cell(summary, code, speed) -> int:
     """The summary row of class ``code`` at ``speed``."""
     return int(np.nonzero((summary["roughness"] == code) & (summary["speed_kmh"] == speed))[0][0])
@@ -694,12 +673,11 @@ def _seat_markdown(summary, codes, speeds, rows, hours: float) -> str:
         f"2002/44/EC: action value {A8_ACTION:g}, limit value {A8_LIMIT:g} m/s2 (marked "
         f"where the mean is above either):",
         "",
-        "| speed [km/h] | " + " | ".join(f"class {c} a_w / A(8)" for c in letters) + " |",
-        "|---|" + "---|" * len(letters),
     ]
     first: dict[tuple, dict[str, float]] = {}  # (figure, level) -> {class: lowest speed}
+    table = []
     for v in speeds:
-        cells = []
+        cells = [f"{v:g}"]
         for c, letter in zip(codes, letters):
             i = _cell(summary, c, v)
             a8 = summary["a8_b_mean"][i]
@@ -709,8 +687,11 @@ def _seat_markdown(summary, codes, speeds, rows, hours: float) -> str:
             for key, lv in (("A(8)", level), ("the daily VDV", vlevel)):
                 for at_least in range(1, lv + 1):
                     first.setdefault((key, at_least), {}).setdefault(letter, v)
-        lines.append(f"| {v:g} | " + " | ".join(cells) + " |")
-    lines.append("")
+        table.append(cells)
+    lines += [
+        *markdown_table(["speed [km/h]", *(f"class {c} a_w / A(8)" for c in letters)], table),
+        "",
+    ]
     for what, action, limit, unit in (
         ("A(8)", A8_ACTION, A8_LIMIT, "m/s2"),
         ("the daily VDV", VDV_ACTION, VDV_LIMIT, "m/s^1.75"),
@@ -758,13 +739,11 @@ def _seat_markdown(summary, codes, speeds, rows, hours: float) -> str:
             else ":"
         ),
         "",
-        "| class | speed [km/h] | seed | VDV [m/s^1.75] | MTVV [m/s2] | a_w [m/s2] | MTVV/a_w "
-        "| VDV/(a_w T^1/4) |",
-        "|---|---|---|---|---|---|---|---|",
     ]
-    lines += [
-        f"| {r['road_class']} | {r['speed_kmh']:g} | {r['seed']} | {r['vdv_b']:.3g} | "
-        f"{r['mtvv_b']:.3g} | {r['aw_b']:.3g} | {r['mtvv_ratio_b']:.3g} | {r['vdv_ratio_b']:.3g} |"
+    header = ["class", "speed [km/h]", "seed", "VDV [m/s^1.75]", "MTVV [m/s2]", "a_w [m/s2]"]
+    cells = (
+        [r["road_class"], f"{r['speed_kmh']:g}", str(r["seed"])]
+        + [f"{r[k]:.3g}" for k in ("vdv_b", "mtvv_b", "aw_b", "mtvv_ratio_b", "vdv_ratio_b")]
         for r in over[:_SHOWN]
-    ]
-    return "\n".join(lines)
+    )
+    return "\n".join(lines + markdown_table([*header, "MTVV/a_w", "VDV/(a_w T^1/4)"], cells))

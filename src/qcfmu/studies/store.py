@@ -92,6 +92,16 @@ def write_rows(path: str | os.PathLike, columns: Iterable[str], rows: Iterable[M
     return write_atomic(path, [",".join(columns) + "\n", *(_line(columns, r) for r in rows)])
 
 
+def markdown_table(header: Iterable[str], rows: Iterable[Iterable[str]]) -> list[str]:
+    """A Markdown table (lines): the ``header`` cells, the rule and one line per row of cells."""
+    header = list(header)
+    return [_cells(header), "|" + "---|" * len(header), *(_cells(r) for r in rows)]
+
+
+def _cells(cells: Iterable[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
 def read_rows(path: str | os.PathLike) -> tuple[list[str], list[dict], int]:
     """(header, rows, n_dropped) of a study CSV; incomplete or unparsable lines are dropped."""
     path = Path(path)
