@@ -54,7 +54,7 @@ from qcfmu.core.parameters import (
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CONTROLLER_FMU
 from qcfmu.studies.runner import Engine, study_id
-from qcfmu.studies.store import markdown_table
+from qcfmu.studies.store import markdown_table, relative
 
 ROADS = {
     1: "city bump 10 km/h",
@@ -526,10 +526,7 @@ def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
 
 def markdown(result: dict, out: Path) -> str:
     """The report section of a run."""
-    figs = [
-        Path(f).relative_to(out).as_posix() if Path(f).is_relative_to(out) else f
-        for f in result["figures"]
-    ]
+    figs = [relative(f, out) for f in result["figures"]]
     rows = result["rows"]
     s = summary(rows)
     lines = [

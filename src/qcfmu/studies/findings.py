@@ -55,6 +55,7 @@ lists the decision functions, so a count of the findings comes from the code.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -425,9 +426,7 @@ def finding7(curves: Curves) -> Finding:
     if len(arr) < 2:
         return _found(7, test, False, [_TWO_SPRINGS])
     k_soft = min(arr)
-    common = None
-    for x, _ in arr.values():
-        common = x if common is None else np.intersect1d(common, x)
+    common = functools.reduce(np.intersect1d, [x for x, _ in arr.values()])
     vals = {k: np.interp(common, x, y) for k, (x, y) in arr.items()}
     stack = np.array([vals[k] for k in sorted(vals)])
     i_soft = sorted(vals).index(k_soft)

@@ -33,6 +33,7 @@ from qcfmu.core.parameters import (
     car_parameters,
     static_tire_deflection,
 )
+from qcfmu.metrics import LINK_METRICS
 from qcfmu.results import write_atomic
 from qcfmu.studies.cases import StudySpec, variant, window_note
 from qcfmu.studies.findings import evaluate
@@ -50,10 +51,7 @@ METRICS = (
     "max_abs_suspension_travel",
     "min_tire_force",
     "contact_lost_s",
-    "min_seat_force",
-    "seat_contact_lost_s",
-    "max_stop_force",
-    "stop_contact_s",
+    *LINK_METRICS,
 )
 
 

@@ -10,6 +10,7 @@ compares each figure's metric between the linear tire and the unilateral tire
 
 from __future__ import annotations
 
+from qcfmu.metrics import CONTACT_TIMES
 from qcfmu.plots import contact_words
 from qcfmu.studies.figures import _AXES, FIGURES
 from qcfmu.studies.store import markdown_table
@@ -54,17 +55,12 @@ def _runs(v):
     return out
 
 
-#: Per link: its contact time, its extreme force and the words for both (see
-#: :func:`contact_lines`).
+#: Per link: its extreme force and the words for it and for its contact time
+#: (:data:`qcfmu.metrics.CONTACT_TIMES`; see :func:`contact_lines`).
 _CONTACT = {
-    "tire": ("contact_lost_s", "min_tire_force", "least tire force", "longest time off the road"),
-    "seat": (
-        "seat_contact_lost_s",
-        "min_seat_force",
-        "least seat force",
-        "longest time off the seat",
-    ),
-    "stops": ("stop_contact_s", "max_stop_force", "largest stop force", "longest time on a stop"),
+    "tire": ("min_tire_force", "least tire force", "longest time off the road"),
+    "seat": ("min_seat_force", "least seat force", "longest time off the seat"),
+    "stops": ("max_stop_force", "largest stop force", "longest time on a stop"),
 }
 
 
@@ -72,7 +68,7 @@ def contact_lines(study: str, rows, kind: str = "tire", params=None) -> list[str
     """Markdown lines: in how many cases link ``kind`` ('tire', 'seat', 'stops') was out of
     contact (its contact time > 0), then per curve where, its extreme force and its
     longest time out; ``params``: the study's car (the words of its links' models)."""
-    time_col, force_col, force_words, time_words = _CONTACT[kind]
+    time_col, (force_col, force_words, time_words) = CONTACT_TIMES[kind], _CONTACT[kind]
     group, x, _, fmt = _AXES[study]
     unit = "km/h" if study == "speed" else "N·s/m"
     extreme = max if kind == "stops" else min

@@ -153,8 +153,6 @@ PAPER_DESIGN = {"K_s": 2500.0, "C_s": 1500.0}
 PAPER_LABEL = "paper: K_s = 2500 N/m, C_s = 1500 N·s/m"
 #: Relative gap between the engines above which a front point is reported as not matching.
 MATCH_TOL = 1e-6
-#: The default random-road case: ISO 8608 class, speed [km/h], seconds of road, seed.
-RANDOM_ROAD = {"roughness": "C", "speed_kmh": 60.0, "duration": 10.0, "seed": 0}
 
 
 # ------------------------------------------------------------------ inputs
@@ -424,12 +422,10 @@ def bump_case(speed_kmh: float, height: float = 0.1, length: float = 1.0) -> Loa
 
 
 def random_case(
-    speed_kmh: float = RANDOM_ROAD["speed_kmh"],
-    roughness: str = RANDOM_ROAD["roughness"],
-    duration: float = RANDOM_ROAD["duration"],
-    seed: int = RANDOM_ROAD["seed"],
+    speed_kmh: float = 60.0, roughness: str = "C", duration: float = 10.0, seed: int = 0
 ) -> LoadCase:
-    """``duration`` seconds of an ISO 8608 road of class ``roughness`` at ``speed_kmh``."""
+    """``duration`` [s] of an ISO 8608 road of class ``roughness`` at ``speed_kmh`` [km/h]
+    (default: the default random-road case, class C at 60 km/h for 10 s, seed 0)."""
     road = RoadSpec.from_kmh(
         speed_kmh,
         profile="iso8608",

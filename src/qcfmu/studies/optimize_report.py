@@ -36,6 +36,7 @@ import numpy as np
 from qcfmu.core.parameters import UNILATERAL, static_tire_deflection
 from qcfmu.metrics import METRICS, static_wheel_load
 from qcfmu.plots import save, style
+from qcfmu.results import write_atomic
 from qcfmu.studies.optimize import (
     DESIGN_FIGURES,
     MATCH_TOL,
@@ -511,9 +512,7 @@ def write_report(res: OptimizationResult, command: str = "qcfmu optimize") -> Pa
         "command continues from it)",
         "",
     ]
-    path = res.out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_atomic(res.out / "report.md", "\n".join(lines) + "\n")
 
 
 #: The small budget of the optimisation section of ``qcfmu paper``.

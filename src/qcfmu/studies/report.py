@@ -16,7 +16,7 @@ from qcfmu.results import write_atomic
 from qcfmu.studies.figures import FIGURES, max_rel_gap
 from qcfmu.studies.findings import evaluate, spring_note
 from qcfmu.studies.runner import file_digest
-from qcfmu.studies.store import GAP_METRICS, markdown_table
+from qcfmu.studies.store import GAP_METRICS, markdown_table, relative
 
 #: The gaps the report tabulates: those of a row's max_rel_gap and the least tire force's.
 _GAP_METRICS = (*GAP_METRICS, "min_tire_force")
@@ -99,25 +99,29 @@ def _window_section(rows_by_study) -> list[str]:
     for name, rows in rows_by_study.items():
         if not rows:
             continue
-        lengths = [r["window_end"] - r["window_start"] for r in rows]
-        lo = min(rows, key=lambda r: r["window_end"] - r["window_start"])
-        hi = max(rows, key=lambda r: r["window_end"] - r["window_start"])
+        lo, hi = min(rows, key=_window_length), max(rows, key=_window_length)
         if (lo["window_start"], lo["window_end"]) == (hi["window_start"], hi["window_end"]):
             lines.append(
-                f"- {name} study: the same window for every case, "
-                f"[{lo['window_start']:.3f}, {lo['window_end']:.3f}] s "
-                f"({lengths[0]:.3f} s)"
+                f"- {name} study: the same window for every case, {_window(lo)} "
+                f"({_window_length(lo):.3f} s)"
             )
             continue
         lines.append(
-            f"- {name} study: window length {min(lengths):.3f} s to "
-            f"{max(lengths):.3f} s (e.g. L = {lo['length']:g} m at "
-            f"{lo['speed_kmh']:g} km/h: [{lo['window_start']:.3f}, "
-            f"{lo['window_end']:.3f}] s; L = {hi['length']:g} m at "
-            f"{hi['speed_kmh']:g} km/h: [{hi['window_start']:.3f}, "
-            f"{hi['window_end']:.3f}] s)"
+            f"- {name} study: window length {_window_length(lo):.3f} s to "
+            f"{_window_length(hi):.3f} s (e.g. L = {lo['length']:g} m at {lo['speed_kmh']:g} "
+            f"km/h: {_window(lo)}; L = {hi['length']:g} m at {hi['speed_kmh']:g} km/h: "
+            f"{_window(hi)})"
         )
     return lines + [""]
+
+
+def _window_length(row) -> float:
+    return row["window_end"] - row["window_start"]
+
+
+def _window(row) -> str:
+    """'[1.000, 4.360] s': a row's metric window."""
+    return f"[{row['window_start']:.3f}, {row['window_end']:.3f}] s"
 
 
 def _validation_section(report, out_dir: Path) -> list[str]:
@@ -134,13 +138,8 @@ def _validation_section(report, out_dir: Path) -> list[str]:
         "```",
         "",
     ]
-    for f in report.files:
-        p = Path(f)
-        if p.suffix == ".png":
-            lines.append(
-                f"![{p.stem}]({p.relative_to(out_dir) if p.is_relative_to(out_dir) else p})"
-            )
-    return lines + [""]
+    figures = [Path(f) for f in report.files if Path(f).suffix == ".png"]
+    return lines + [f"![{p.stem}]({relative(p, out_dir)})" for p in figures] + [""]
 
 
 def _gap_section(rows_by_study) -> list[str]:
@@ -450,11 +449,6 @@ def _case(study: str, r) -> str:
     return f"L = {r['length']:g} m, K_s = {r['K_s']:g}, C_s = {r['C_s']:g}"
 
 
-def _relative(path: Path, out: Path) -> str:
-    path = Path(path)
-    return (path.relative_to(out) if path.is_relative_to(out) else path).as_posix()
-
-
 def bump_report(out_dir, specs, summary, command: str = "qcfmu paper", unilateral_rows=None) -> str:
     """The bump studies' sections of ``report.md`` (from its title to the comfort table).
 
@@ -515,8 +509,8 @@ def files_section(stores, out_dir) -> str:
     """The last section of ``report.md``: every study's CSV (``stores``) and its settings."""
     out = Path(out_dir)
     lines = ["## Files", ""] + [
-        f"- `{_relative(s.path, out)}` ({len(s.rows)} rows), settings "
-        f"in `{_relative(s.settings_path, out)}`"
+        f"- `{relative(s.path, out)}` ({len(s.rows)} rows), settings "
+        f"in `{relative(s.settings_path, out)}`"
         for s in stores
     ]
     return "\n".join(lines)

@@ -90,14 +90,6 @@ def make_spec(
     )
 
 
-def seat_time_domain(rows: Sequence[Mapping]) -> tuple[dict, float]:
-    """(a_w of floor and seat and SEAT over the seeds' runs, longest time off the road [s])."""
-    floor = math.sqrt(np.mean([r["aw_s"] ** 2 for r in rows]))
-    seat = math.sqrt(np.mean([r["aw_b"] ** 2 for r in rows]))
-    lost = max(r["contact_lost_s"] for r in rows)
-    return {"aw_s": floor, "aw_b": seat, "seat": seat / floor}, lost
-
-
 def seat_frequency_domain(roughness, speed_kmh: float, params: Mapping | None = None) -> dict:
     """a_w of floor and seat and SEAT from the frequency response times the class's PSD."""
     from qcfmu.frequency import seat_transmissibility  # heavy: scipy
@@ -122,17 +114,18 @@ def seat_study(spec: roughness.RoughnessSpec, engine: Engine) -> list[dict]:
         if not mine:
             continue  # every run of the class failed (listed in seat_runs.failures.json)
         letter = iso8608.class_letter(code)
-        td, lost = seat_time_domain(mine)
         fd = seat_frequency_domain(letter, speed, spec.params)
         row = {"class": letter, "speed_kmh": speed}
-        row.update({f"{k}_time": td[k] for k in ("aw_s", "aw_b", "seat")})
+        for k in ("aw_s", "aw_b"):  # the mean square over the seeds' runs
+            row[f"{k}_time"] = math.sqrt(np.mean([r[k] ** 2 for r in mine]))
+        row["seat_time"] = row["aw_b_time"] / row["aw_s_time"]
         row.update({f"{k}_frf": fd[k] for k in ("aw_s", "aw_b", "seat")})
         row["seat_rel_diff"] = row["seat_time"] / row["seat_frf"] - 1.0
         row["aw_rel_diff"] = max(
             abs(row["aw_s_time"] / row["aw_s_frf"] - 1.0),
             abs(row["aw_b_time"] / row["aw_b_frf"] - 1.0),
         )
-        row["contact_lost_s"] = lost
+        row["contact_lost_s"] = max(r["contact_lost_s"] for r in mine)  # the longest run's
         out.append(row)
     return out
 

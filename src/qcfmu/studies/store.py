@@ -102,6 +102,12 @@ def _cells(cells: Iterable[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def relative(path: str | os.PathLike, out: str | os.PathLike) -> str:
+    """A file's path in a report in folder ``out``: relative to it if inside, else as is."""
+    path = Path(path)
+    return (path.relative_to(out) if path.is_relative_to(out) else path).as_posix()
+
+
 def read_rows(path: str | os.PathLike) -> tuple[list[str], list[dict], int]:
     """(header, rows, n_dropped) of a study CSV; incomplete or unparsable lines are dropped."""
     path = Path(path)
