@@ -152,16 +152,12 @@ def draw_study_figure(
         if g in extension:
             e = extension[g]
             ax.plot(e[:, 0], e[:, 2] * scale, ":", color=c, lw=1.0, alpha=0.8)
-    if compare:
-        handles.append(
-            Line2D([], [], color="0.2", ls="--", lw=1.1, label=f"dashed: {compare_label}")
-        )
-    if extension:
-        handles.append(
-            Line2D(
-                [], [], color="0.2", ls=":", lw=1.0, label="dotted: max tire extension $z_u - z_y$"
-            )
-        )
+    for shown, ls, lw, label in (
+        (compare, "--", 1.1, f"dashed: {compare_label}"),
+        (extension, ":", 1.0, "dotted: max tire extension $z_u - z_y$"),
+    ):
+        if shown:
+            handles.append(Line2D([], [], color="0.2", ls=ls, lw=lw, label=label))
     for kind in CONTACT_MARKS:
         lost = flagged(rows, kind)
         if lost:

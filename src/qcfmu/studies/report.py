@@ -198,17 +198,11 @@ def verdict_tables(found) -> list[str]:
             continue
         conditions = list(dict.fromkeys(f.condition or "verdict" for f in group))
         by = {(f.number, f.condition or "verdict"): f for f in group}
-        lines += [
-            title,
-            "",
-            "| # | finding | figure | " + " | ".join(conditions) + " |",
-            "|---|---|---|" + "---|" * len(conditions),
-        ]
-        notes = []
+        table, notes = [], []
         for n in dict.fromkeys(f.number for f in group):
             first = next(f for f in group if f.number == n)
             cells = [f"**{by[(n, c)].verdict}**" if (n, c) in by else "–" for c in conditions]
-            lines.append(f"| {n} | {first.claim} | {first.figure} | " + " | ".join(cells) + " |")
+            table.append([str(n), first.claim, first.figure, *cells])
             said: dict[str, list[str]] = {}  # one line per note, with the lengths it holds on
             for c in conditions:
                 if (n, c) in by and by[(n, c)].note:
@@ -222,6 +216,7 @@ def verdict_tables(found) -> list[str]:
                     else f" ({', '.join(where)})"
                 )
                 notes.append(f"- {n}{on}: {note}.")
+        lines += [title, "", *markdown_table(["#", "finding", "figure", *conditions], table)]
         lines += ["", *notes, ""] if notes else [""]
     return lines
 
