@@ -340,33 +340,18 @@ def run_overview(
         for ax, (name, cols, unit, scale, link) in zip(axes[:, 0], panels):
             for c, label in cols:
                 ax.plot(t, table[c] * scale, lw=1.1, label=label)
+            marks = []  # (y, colour, width, style, label) of the panel's reference lines
             if link in ("tire", "seat"):
-                ax.axhline(
-                    0.0,
-                    color=CONTACT_MARKS[link][0],
-                    lw=0.9,
-                    ls="--",
-                    label=f"0 N: the {'lift-off' if link == 'tire' else 'separation'} threshold",
-                )
+                what = "lift-off" if link == "tire" else "separation"
+                marks.append((0.0, CONTACT_MARKS[link][0], 0.9, "--", f"0 N: the {what} threshold"))
             if link == "tire" and static_load is not None:
-                ax.axhline(
-                    static_load,
-                    color="0.5",
-                    lw=0.8,
-                    ls=":",
-                    label=f"static load {static_load:.0f} N",
-                )
+                marks.append((static_load, "0.5", 0.8, ":", f"static load {static_load:.0f} N"))
             if link == "stops" and p is not None and p["bump_stops"] == ON:
-                for j, c in enumerate(
-                    (-p["stop_clearance_compression"], p["stop_clearance_rebound"])
-                ):
-                    ax.axhline(
-                        c * scale,
-                        color=CONTACT_MARKS["stops"][0],
-                        lw=0.8,
-                        ls=":",
-                        label=None if j else "the stops' clearances",
-                    )
+                stop, compression = CONTACT_MARKS["stops"][0], p["stop_clearance_compression"]
+                marks.append((-compression * scale, stop, 0.8, ":", "the stops' clearances"))
+                marks.append((p["stop_clearance_rebound"] * scale, stop, 0.8, ":", None))
+            for y, color, lw, ls, label in marks:
+                ax.axhline(y, color=color, lw=lw, ls=ls, label=label)
             if link in off and off[link].any():
                 shade_spans(ax, t, off[link], link, contact_words(link, params))
             ax.set_ylabel(f"{name} [{unit}]", fontsize=8)

@@ -10,7 +10,7 @@ compares each figure's metric between the linear tire and the unilateral tire
 
 from __future__ import annotations
 
-from qcfmu.metrics import CONTACT_TIMES
+from qcfmu.metrics import CONTACT_TIMES, METRIC_UNITS
 from qcfmu.plots import contact_words
 from qcfmu.studies.figures import _AXES, FIGURES
 from qcfmu.studies.store import markdown_table
@@ -20,19 +20,15 @@ HEADLINE = ("rms_a_h", "max_abs_tire_deflection", "max_abs_z_h", "min_tire_force
 #: Relative change above which two cases "differ" (the two references take different
 #: integration paths, so identical physics agrees to ~1e-11 only).
 DIFFER = 1e-9
-_UNITS = {
-    "rms_a_h": ("m/s²", 1.0),
-    "max_abs_tire_deflection": ("mm", 1e3),
-    "max_abs_z_h": ("mm", 1e3),
-    "min_tire_force": ("N", 1.0),
-    "contact_lost_s": ("ms", 1e3),
-    "max_touchdown_velocity": ("m/s", 1.0),
-    "max_abs_suspension_travel": ("mm", 1e3),
-    "min_seat_force": ("N", 1.0),
-    "seat_contact_lost_s": ("ms", 1e3),
-    "max_stop_force": ("N", 1.0),
-    "stop_contact_s": ("ms", 1e3),
-}
+#: How the tables write a metric of each SI unit of :data:`qcfmu.metrics.METRIC_UNITS`:
+#: (display unit, scale from SI).
+_DISPLAY = {"m/s2": ("m/s²", 1.0), "m": ("mm", 1e3), "N": ("N", 1.0), "s": ("ms", 1e3)}
+
+
+def _unit(metric: str) -> tuple[str, float]:
+    """(display unit, scale) of ``metric`` (a unit not in :data:`_DISPLAY` as it is)."""
+    si = METRIC_UNITS[metric]
+    return _DISPLAY.get(si, (si, 1.0))
 
 
 def _ranges(values) -> str:
@@ -150,7 +146,7 @@ def model_change_lines(
         "|---|---|---|---|---|---|",
     ]
     for c in changes:
-        unit, scale = _UNITS[c["metric"]]
+        unit, scale = _unit(c["metric"])
         rel = f" ({c['change'] / abs(c['linear']):+.1%})" if c["linear"] else ""
         where = (
             f"{fmt.format(c[group])}, {c[x]:g} {'km/h' if study == 'speed' else 'N·s/m'}"
@@ -173,7 +169,7 @@ def change_ranges(study: str, base_rows, other_rows, metrics=HEADLINE) -> list[s
     curves = sorted({r[group] for r in base_rows})
     table = []
     for m in metrics:
-        unit, scale = _UNITS[m]
+        unit, scale = _unit(m)
         relative = unit not in ("N", "ms")
         cells = [m]
         for g in curves:

@@ -211,7 +211,10 @@ def knee_figure(res: OptimizationResult, path: Path, max_cases: int = 3) -> Path
         return None
     setup = res.setup
     cases = setup.cases[:max_cases]
-    designs = {"knee point": [res.knee[n] for n in setup.names], "default car": setup.defaults()}
+    designs = {  # design, line style
+        "knee point": ([res.knee[n] for n in setup.names], dict(color="tab:red", lw=1.3)),
+        "default car": (setup.defaults(), dict(color="k", lw=1.0, ls="--")),
+    }
     signals = (
         ("a_h", "head acceleration a_h [m/s²]", 1.0),
         ("suspension_travel", "suspension travel z_s − z_u [mm]", 1e3),
@@ -222,17 +225,12 @@ def knee_figure(res: OptimizationResult, path: Path, max_cases: int = 3) -> Path
             len(signals), len(cases), figsize=(4.8 * len(cases), 7.2), squeeze=False, sharex="col"
         )
         for j, case in enumerate(cases):
-            for lab, x in designs.items():
+            for lab, (x, line) in designs.items():
                 r = run_case(setup, case, x, "fmpy")
-                line = (
-                    dict(color="tab:red", lw=1.3)
-                    if lab == "knee point"
-                    else dict(color="k", lw=1.0, ls="--")
-                )
                 for i, (sig, ylab, scale) in enumerate(signals):
                     axes[i][j].plot(r.time, r[sig] * scale, label=lab, **line)
                     axes[i][j].set_ylabel(ylab)
-            delta = static_tire_deflection(setup.design(designs["default car"]))
+            delta = static_tire_deflection(setup.design(setup.defaults()))
             axes[2][j].axhline(
                 -delta * 1e3,
                 color="0.5",

@@ -43,15 +43,11 @@ DEFAULT_WARMUP = 6.0  # s: Wk filter start-up (0.4 Hz high-pass) and the car's t
 DEFAULT_SEEDS = (0, 1, 2)
 #: The metrics of each run (a class, a seed), in seat_runs.csv.
 RUN_METRICS = ("aw_s", "aw_b", "contact_lost_s")
+#: The columns of seat.csv: a_w of floor and seat and SEAT from either way, their differences.
 COLUMNS = (
     "class",
     "speed_kmh",
-    "aw_s_time",
-    "aw_b_time",
-    "seat_time",
-    "aw_s_frf",
-    "aw_b_frf",
-    "seat_frf",
+    *(f"{k}_{way}" for way in ("time", "frf") for k in ("aw_s", "aw_b", "seat")),
     "seat_rel_diff",
     "aw_rel_diff",
     "contact_lost_s",
