@@ -348,10 +348,7 @@ def finding(rows) -> str:
         passive = entry["passive"]
         best_aw = min(p[1]["aw_h"] for p in passive)
         best_td = min(p[1]["rms_tire_deflection"] for p in passive)
-        for law in CONTROLLED:
-            if law not in entry:
-                continue
-            m = entry[law]
+        for law, m in ((law, entry[law]) for law in CONTROLLED if law in entry):
             if m["aw_h"] < best_aw and m["rms_tire_deflection"] < best_td:
                 winners.setdefault(law, []).append(
                     (road, 1 - m["aw_h"] / best_aw, 1 - m["rms_tire_deflection"] / best_td)
