@@ -20,13 +20,11 @@ from qcfmu.studies.grid import parse_classes, parse_grid, seed_grid, speed_grid
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("roughness") / "out"
-    return out, roughness.run_roughness_study(
+    return out, roughness.run_spec(
+        roughness.make_spec(
+            speeds_kmh=(30.0, 80.0), classes="BD", seeds=(0, 5), duration=3.0, warmup=1.0
+        ),
         out,
-        speeds_kmh=(30.0, 80.0),
-        classes="BD",
-        seeds=(0, 5),
-        duration=3.0,
-        warmup=1.0,
         progress=False,
         workers=2,
     )
@@ -76,7 +74,7 @@ def test_bad_grid_raises(tmp_path):
         {"warmup": 5.0, "duration": 3.0},
     ):
         with pytest.raises(ParameterError):
-            roughness.run_roughness_study(tmp_path / "x", progress=False, **kw)
+            roughness.run_spec(roughness.make_spec(**kw), tmp_path / "x", progress=False)
 
 
 def test_cli_registers_under_study():
@@ -94,13 +92,11 @@ def test_cli_registers_under_study():
 def test_rerun_resumes_from_the_row_store(study):
     out, res = study
     before = read_csv(res["csv"])
-    again = roughness.run_roughness_study(
+    again = roughness.run_spec(
+        roughness.make_spec(
+            speeds_kmh=(30.0, 80.0), classes="BD", seeds=(0, 5), duration=3.0, warmup=1.0
+        ),
         out,
-        speeds_kmh=(30.0, 80.0),
-        classes="BD",
-        seeds=(0, 5),
-        duration=3.0,
-        warmup=1.0,
         progress=False,
         workers=1,
     )
@@ -110,13 +106,11 @@ def test_rerun_resumes_from_the_row_store(study):
     assert all(np.array_equal(before[k], after[k]) for k in before)
     # other fixed settings: the store refuses to mix them with the stored rows
     with pytest.raises(ValueError, match="duration_s: file has 3.0, this run has 4.0"):
-        roughness.run_roughness_study(
+        roughness.run_spec(
+            roughness.make_spec(
+                speeds_kmh=(30.0,), classes="B", seeds=(0,), duration=4.0, warmup=1.0
+            ),
             out,
-            speeds_kmh=(30.0,),
-            classes="B",
-            seeds=(0,),
-            duration=4.0,
-            warmup=1.0,
             progress=False,
             workers=1,
         )
@@ -169,13 +163,9 @@ def test_roughness_files_write_integers_as_integers_the_class_as_its_letter_and_
 
     from qcfmu.studies import roughness
 
-    res = roughness.run_roughness_study(
+    res = roughness.run_spec(
+        roughness.make_spec(speeds_kmh=(60.0,), classes="AB", seeds=(0,), duration=3.0, warmup=1.0),
         tmp_path / "r",
-        speeds_kmh=(60.0,),
-        classes="AB",
-        seeds=(0,),
-        duration=3.0,
-        warmup=1.0,
         workers=1,
         progress=False,
     )

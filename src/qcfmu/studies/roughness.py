@@ -345,21 +345,6 @@ def make_spec(
     return spec
 
 
-#: The keyword arguments of :func:`run_roughness_study` that go to the engine.
-ENGINE_OPTIONS = ("progress", "workers", "scheduler", "restart", "start_method")
-
-
-def run_roughness_study(out_dir: str | Path, **options) -> dict:
-    """Run (or resume) the study of :func:`make_spec`'s settings (``speeds_kmh``,
-    ``classes``, ``seeds``, ``duration``, ``road_options``, ``exposure_hours``, ...) into
-    ``out_dir``; write its CSVs, figure and markdown.  :data:`ENGINE_OPTIONS` (``progress``,
-    ``workers``, ``scheduler``, ``restart``, ``start_method``): as
-    :class:`qcfmu.studies.runner.Engine`.  Returns the dict of :func:`finish`.
-    """
-    engine = {k: options.pop(k) for k in ENGINE_OPTIONS if k in options}
-    return run_spec(make_spec(**options), out_dir, **engine)
-
-
 def run_spec(spec: RoughnessSpec, out_dir: str | Path, **engine) -> dict:
     """Run (or resume) ``spec`` into ``out_dir`` (``engine``: the options of
     :class:`~qcfmu.studies.runner.Engine`); the dict of :func:`finish`."""
