@@ -123,6 +123,10 @@ def draw_study_figure(
         if metric == "max_abs_tire_deflection" and rows and "max_tire_extension" in rows[0]
         else {}
     )
+    others = (  # curves drawn in each curve's colour: (curves, style, width, alpha, legend)
+        (compare, "--", 1.1, None, f"dashed: {compare_label}"),
+        (extension, ":", 1.0, 0.8, "dotted: max tire extension $z_u - z_y$"),
+    )
     n = len(curves)
     for j, (g, a) in enumerate(curves.items()):
         c, marker = colors[j % len(colors)], CURVE_MARKERS[j % len(CURVE_MARKERS)]
@@ -146,18 +150,12 @@ def draw_study_figure(
             f_body, sag = facts[g]
             label += f" (body mode {f_body:.2f} Hz, static sag {sag * 1e3:.0f} mm)"
         handles.append(Line2D([], [], color=c, lw=lw, marker=marker, mfc="none", label=label))
-        if g in compare:
-            b = compare[g]
-            ax.plot(b[:, 0], b[:, 2] * scale, "--", color=c, lw=1.1)
-        if g in extension:
-            e = extension[g]
-            ax.plot(e[:, 0], e[:, 2] * scale, ":", color=c, lw=1.0, alpha=0.8)
-    for shown, ls, lw, label in (
-        (compare, "--", 1.1, f"dashed: {compare_label}"),
-        (extension, ":", 1.0, "dotted: max tire extension $z_u - z_y$"),
-    ):
-        if shown:
-            handles.append(Line2D([], [], color="0.2", ls=ls, lw=lw, label=label))
+        for other, ls, width, alpha, _ in others:
+            if g in other:
+                ax.plot(other[g][:, 0], other[g][:, 2] * scale, ls, color=c, lw=width, alpha=alpha)
+    for other, ls, width, _, label in others:
+        if other:
+            handles.append(Line2D([], [], color="0.2", ls=ls, lw=width, label=label))
     for kind in CONTACT_MARKS:
         lost = flagged(rows, kind)
         if lost:

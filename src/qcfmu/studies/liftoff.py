@@ -97,29 +97,21 @@ def model_changes(study: str, linear_rows, unilateral_rows, metrics=HEADLINE) ->
     ``linear_rows``, the other: ``unilateral_rows``; keys ``linear``, ``unilateral``)."""
     group, x, _, _ = _AXES[study]
     uni = {(r[group], r[x]): r for r in unilateral_rows}
+    pairs = [(r, uni[(r[group], r[x])]) for r in linear_rows if (r[group], r[x]) in uni]
     out = []
     for m in metrics:
-        best, n_diff, n = None, 0, 0
-        for r in linear_rows:
-            u = uni.get((r[group], r[x]))
-            if u is None:
-                continue
-            n += 1
+        best, n_diff = None, 0
+        for r, u in pairs:
             a, b = r[f"ref_{m}"], u[f"ref_{m}"]
             d = b - a
             if abs(d) > DIFFER * max(abs(a), abs(b), 1e-300):
                 n_diff += 1
             if best is None or abs(d) > abs(best["change"]):
-                best = {
-                    "metric": m,
-                    "change": d,
-                    "linear": a,
-                    "unilateral": b,
-                    group: r[group],
-                    x: r[x],
-                }
+                best = dict(
+                    metric=m, change=d, linear=a, unilateral=b, **{group: r[group], x: r[x]}
+                )
         if best is not None:
-            best.update(cases=n, differ=n_diff)
+            best.update(cases=len(pairs), differ=n_diff)
             out.append(best)
     return out
 
