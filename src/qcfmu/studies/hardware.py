@@ -22,7 +22,6 @@ follows its own slopes), so figs. 9-11's axis has no meaning there.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +33,7 @@ from qcfmu.core.parameters import (
     car_parameters,
     static_tire_deflection,
 )
+from qcfmu.metrics import LINK_METRICS
 from qcfmu.results import write_atomic
 from qcfmu.studies.cases import StudySpec, variant, window_note
 from qcfmu.studies.findings import evaluate
@@ -51,10 +51,7 @@ METRICS = (
     "max_abs_suspension_travel",
     "min_tire_force",
     "contact_lost_s",
-    "min_seat_force",
-    "seat_contact_lost_s",
-    "max_stop_force",
-    "stop_contact_s",
+    *LINK_METRICS,
 )
 
 
@@ -77,14 +74,6 @@ def hardware(spec: StudySpec) -> StudySpec:
     return variant(spec, HARDWARE, FOLDER)
 
 
-def car_words(params: Mapping) -> str:
-    """The links of a car in words: 'the paper's linear car' or e.g. 'bilinear damper,
-    bump stops'."""
-    from qcfmu.plots import links_words  # heavy: matplotlib
-
-    return links_words(params) or "the paper's linear car"
-
-
 @dataclass
 class HardwareRun:
     """A finished hardware study: its two speed studies' rows, figures and report."""
@@ -105,8 +94,12 @@ class HardwareRun:
         return self.summary.rows(self.hardware_spec)
 
     def labels(self) -> tuple[str, str]:
-        """The words of the two cars (the table columns)."""
-        return car_words(self.spec.params), car_words(self.hardware_spec.params)
+        """The words of the two cars (the table columns): their links ('bilinear damper,
+        bump stops'), or 'the paper's linear car'."""
+        from qcfmu.plots import links_words  # heavy: matplotlib
+
+        cars = (self.spec.params, self.hardware_spec.params)
+        return tuple(links_words(p) or "the paper's linear car" for p in cars)
 
     def findings(self) -> tuple[list, list]:
         """The speed study's findings on either car."""
