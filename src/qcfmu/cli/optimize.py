@@ -13,8 +13,6 @@ docs/optimize.md.
 from __future__ import annotations
 
 import argparse
-import shlex
-import sys
 from pathlib import Path
 
 from qcfmu.cli.options import (
@@ -28,6 +26,7 @@ from qcfmu.cli.options import (
     add_running_options,
     car_params_from_args,
     comm_step_from_args,
+    command_line,
     controller_from_args,
     fmus_from_args,
     road_from_args,
@@ -224,12 +223,7 @@ def _cmd_optimize(args) -> int:
     setup = setup_from_args(args)
     res = opt.optimize(setup, args.out, **running_from_args(args))
     files = list(res.files) + write_figures(res)
-    command = (
-        "qcfmu " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-        if sys.argv[1:2] == ["optimize"]
-        else "qcfmu optimize"
-    )
-    files.append(write_report(res, command))
+    files.append(write_report(res, command_line("optimize")))
     n = len(res.rows)
     print(
         f"{n} designs + {len(res.references)} reference designs "

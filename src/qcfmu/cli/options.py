@@ -23,6 +23,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import textwrap
 from pathlib import Path
@@ -545,3 +546,11 @@ def warn_if_implausible(args, command: str) -> str | None:
     if text:
         print(f"qcfmu {command}: warning: {text}", file=sys.stderr)
     return text
+
+
+def command_line(command: str) -> str:
+    """The command line that ran ``qcfmu COMMAND`` as a user would type it again (``qcfmu
+    COMMAND`` itself when called from Python), for a report to quote."""
+    if sys.argv[1:2] != [command]:
+        return f"qcfmu {command}"
+    return "qcfmu " + " ".join(shlex.quote(a) for a in sys.argv[1:])

@@ -17,8 +17,6 @@ K_s in N/m, C_s in N.s/m.
 from __future__ import annotations
 
 import argparse
-import shlex
-import sys
 
 from qcfmu.cli.options import (
     add_comm_step_option,
@@ -32,6 +30,7 @@ from qcfmu.cli.options import (
     add_running_options,
     car_params_from_args,
     comm_step_from_args,
+    command_line,
     controller_from_args,
     exposure_from_args,
     fmus_from_args,
@@ -502,9 +501,7 @@ def _cmd_paper(args) -> int:
         else paper_setup(params_from_args(args), fmus["car"], fmus["road"]),
         None if args.validation == "none" else args.validation,
         tire_models,
-        "qcfmu " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-        if sys.argv[1:2] == ["paper"]
-        else "qcfmu paper",
+        command_line("paper"),
         args.hardware,
     )
     res = run_paper(paper, args.out, **running_from_args(args))

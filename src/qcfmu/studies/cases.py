@@ -60,7 +60,7 @@ from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 from qcfmu.metrics import METRIC_NAMES, METRIC_UNITS
 from qcfmu.studies.findings import evaluate
-from qcfmu.studies.runner import Engine, RunSummary, file_digest
+from qcfmu.studies.runner import Engine, RunSummary, file_digest, fmus_of
 from qcfmu.studies.store import GAP_METRICS, KEY, STR_COLUMNS
 
 STUDIES = ("speed", "damping")
@@ -359,17 +359,12 @@ def make_spec(
 # --------------------------------------------------------------- one case
 
 
-def _fmus(case) -> dict:
-    """The case's FMU files by component."""
-    return {"car": case.car_fmu, "road": case.road_fmu}
-
-
 def simulate_case(case: StudyCase):
     """The co-simulation of one case (a separate function so tests can replace it)."""
     from qcfmu.cosim import master as cosim  # heavy: fmpy
 
     return cosim.simulate(
-        case.road(), dict(case.params), comm_step=case.comm_step, fmus=_fmus(case)
+        case.road(), dict(case.params), comm_step=case.comm_step, fmus=fmus_of(case)
     )
 
 
@@ -502,7 +497,6 @@ def with_tire_models(specs: Sequence[StudySpec], tire_models: bool = False) -> l
 def finish(specs: Sequence[StudySpec], summary: RunSummary, out: Path, tire_models: bool = False):
     """The figures of finished bump studies (the unilateral tire's dashed, with
     ``tire_models``, and ``tire_models.md``): a :class:`BumpRun`."""
-    from qcfmu.studies.figures import study_figures  # heavy: matplotlib
     from qcfmu.studies.report import write_tire_models  # heavy: matplotlib
 
     specs = list(specs)
@@ -511,15 +505,8 @@ def finish(specs: Sequence[StudySpec], summary: RunSummary, out: Path, tire_mode
     for group, compare in ((uspecs, None), (specs, res.rows("unilateral") if uspecs else None)):
         for s in group:
             rows = figure_rows(s, summary.rows(s))
-            res.files += study_figures(
-                s.name,
-                rows,
-                res.out / s.folder,
-                note=window_note(rows),
-                static_deflection=static_tire_deflection(car_parameters(s.params)),
-                compare_rows=figure_rows(s, (compare or {}).get(s.name)),
-                params=s.params,
-            )
+            compare_rows = figure_rows(s, (compare or {}).get(s.name))
+            res.files += draw_figures(s, rows, res.out / s.folder, compare_rows)
     if uspecs:
         res.files.append(write_tire_models(res.out, res.rows(), res.rows("unilateral")))
     return res
@@ -528,10 +515,28 @@ def finish(specs: Sequence[StudySpec], summary: RunSummary, out: Path, tire_mode
 def run_study(specs: Sequence[StudySpec], out_dir, tire_models: bool = False, **engine) -> BumpRun:
     """Run bump studies into ``out_dir`` (see :func:`with_tire_models`; ``engine``: the
     options of :class:`~qcfmu.studies.runner.Engine`) and draw their figures."""
-    fmus = {"car": specs[0].car_fmu, "road": specs[0].road_fmu}
-    with Engine(out_dir, fmus=fmus, desc="+".join(s.name for s in specs), **engine) as e:
+    with Engine(
+        out_dir, fmus=fmus_of(specs[0]), desc="+".join(s.name for s in specs), **engine
+    ) as e:
         summary = e.run(with_tire_models(specs, tire_models))
         return finish(specs, summary, e.out, tire_models)
+
+
+def draw_figures(spec: StudySpec, rows, folder: Path, compare_rows=None, **kw) -> list[Path]:
+    """The figures of a bump study's ``rows`` into ``folder`` (figures.study_figures with the
+    rows' window, the car's static tire deflection and parameters; ``kw``: its options)."""
+    from qcfmu.studies.figures import study_figures  # heavy: matplotlib
+
+    return study_figures(
+        spec.name,
+        rows,
+        folder,
+        note=window_note(rows),
+        static_deflection=static_tire_deflection(car_parameters(spec.params)),
+        compare_rows=compare_rows,
+        params=spec.params,
+        **kw,
+    )
 
 
 def figure_rows(spec: StudySpec, rows):

@@ -31,13 +31,12 @@ from qcfmu.core.parameters import (
     ON,
     ParameterError,
     car_parameters,
-    static_tire_deflection,
 )
 from qcfmu.metrics import LINK_METRICS
 from qcfmu.results import write_atomic
-from qcfmu.studies.cases import StudySpec, variant, window_note
+from qcfmu.studies.cases import StudySpec, draw_figures, variant
 from qcfmu.studies.findings import evaluate
-from qcfmu.studies.runner import Engine, RunSummary, study_id
+from qcfmu.studies.runner import Engine, RunSummary, fmus_of, study_id
 
 #: The car options the hardware run sets (docs/hardware.md): the real damper and the stops.
 HARDWARE = {"damper": BILINEAR, "bump_stops": ON}
@@ -121,8 +120,7 @@ def run_hardware(spec: StudySpec, out_dir, **engine) -> HardwareRun:
     """Run the hardware study of the speed study ``spec`` into ``out_dir`` (``engine``:
     the options of :class:`~qcfmu.studies.runner.Engine`), draw and write its report."""
     other = hardware(spec)  # a bad spec is refused before the folder is taken
-    fmus = {"car": spec.car_fmu, "road": spec.road_fmu}
-    with Engine(out_dir, fmus=fmus, desc="hardware", **engine) as e:
+    with Engine(out_dir, fmus=fmus_of(spec), desc="hardware", **engine) as e:
         summary = e.run([spec, other])
         return finish(spec, summary, e.out)
 
@@ -130,22 +128,12 @@ def run_hardware(spec: StudySpec, out_dir, **engine) -> HardwareRun:
 def finish(spec: StudySpec, summary: RunSummary, out: Path, base_figures: bool = True):
     """The figures and ``hardware.md`` of a finished hardware study: a :class:`HardwareRun`
     (``base_figures``: also draw the car as given, which ``qcfmu paper`` draws itself)."""
-    from qcfmu.studies.figures import study_figures  # heavy: matplotlib
-
     run = HardwareRun(spec, summary, Path(out))
     base, other = run.rows(), run.hardware_rows()
     drawn = [(spec, base, None)] if base_figures else []
     for s, rows, compare in [*drawn, (run.hardware_spec, other, base)]:
-        run.files += study_figures(
-            "speed",
-            rows,
-            run.out / s.folder,
-            note=window_note(rows),
-            static_deflection=static_tire_deflection(car_parameters(s.params)),
-            compare_rows=compare,
-            params=s.params,
-            compare_label=f"{run.labels()[0]}, exact reference",
-        )
+        label = f"{run.labels()[0]}, exact reference"
+        run.files += draw_figures(s, rows, run.out / s.folder, compare, compare_label=label)
     text = "\n".join(section(run, run.out))
     run.files.append(write_atomic(run.out / "hardware.md", text + "\n"))
     return run

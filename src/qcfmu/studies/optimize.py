@@ -101,7 +101,7 @@ from qcfmu.metrics import METRIC_UNITS, METRICS, check_metric
 from qcfmu.results import Result, write_atomic
 from qcfmu.studies.executor import WorkerDied
 from qcfmu.studies.roughness import DEFAULT_WARMUP
-from qcfmu.studies.runner import Engine, file_digest
+from qcfmu.studies.runner import Engine, file_digest, fmus_of
 from qcfmu.studies.store import write_rows
 
 #: Default design variables and their bounds (units of the parameter table).
@@ -780,7 +780,7 @@ class Setup:
     @property
     def fmus(self) -> dict[str, str]:
         """The FMU files by component: car and road, and the controller with a law."""
-        fmus = {"car": self.car_fmu, "road": self.road_fmu}
+        fmus = fmus_of(self)
         if self.controller:
             fmus["controller"] = self.controller_fmu
         return fmus

@@ -21,7 +21,7 @@ from pathlib import Path
 from qcfmu.cosim.system import CONTROLLER_FMU
 from qcfmu.results import write_atomic
 from qcfmu.studies import cases, control, hardware, roughness
-from qcfmu.studies.runner import Engine, Sections, study_id
+from qcfmu.studies.runner import Engine, Sections, fmus_of, study_id
 
 #: The sections of ``qcfmu paper`` whose time report.md gives, in this order.
 SECTIONS = ("cases", "validation", "roughness", "control", "optimisation", "figures", "report")
@@ -77,7 +77,7 @@ def run_paper(paper: Paper, out_dir: str | Path, **engine) -> PaperResult:
     from qcfmu.studies.report import bump_report, files_section  # heavy: matplotlib
 
     first = paper.specs[0]
-    fmus = {"car": first.car_fmu, "road": first.road_fmu}
+    fmus = fmus_of(first)
     loaded = {**fmus, "controller": CONTROLLER_FMU} if paper.control else fmus
     with Engine(out_dir, fmus=loaded, desc="paper", **engine) as e:
         out, timed = e.out, e.sections.time

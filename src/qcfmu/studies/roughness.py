@@ -82,7 +82,7 @@ from qcfmu.core.parameters import (
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
 from qcfmu.results import write_atomic, write_sidecar
-from qcfmu.studies.runner import Engine, RunSummary, file_digest, study_id
+from qcfmu.studies.runner import Engine, RunSummary, file_digest, fmus_of, study_id
 from qcfmu.studies.store import markdown_table, write_rows
 
 NAME = "roughness"
@@ -197,7 +197,7 @@ class RoughnessCase:
             dict(self.params),
             spec.t_leave,
             self.comm_step,
-            fmus={"car": self.car_fmu, "road": self.road_fmu},
+            fmus=fmus_of(self),
         )
         row = {
             "roughness": self.roughness,
@@ -348,8 +348,7 @@ def make_spec(
 def run_spec(spec: RoughnessSpec, out_dir: str | Path, **engine) -> dict:
     """Run (or resume) ``spec`` into ``out_dir`` (``engine``: the options of
     :class:`~qcfmu.studies.runner.Engine`); the dict of :func:`finish`."""
-    fmus = {"car": spec.car_fmu, "road": spec.road_fmu}
-    with Engine(out_dir, fmus=fmus, desc=NAME, **engine) as e:
+    with Engine(out_dir, fmus=fmus_of(spec), desc=NAME, **engine) as e:
         return finish(spec, e.run([spec]), e.out)
 
 

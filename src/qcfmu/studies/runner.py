@@ -59,6 +59,11 @@ def file_digest(path: str | Path) -> str:
     return hashlib.sha256(existing_fmu(path).read_bytes()).hexdigest()[:16]
 
 
+def fmus_of(spec) -> dict[str, str]:
+    """The car and road FMU files of a study or a case (its ``car_fmu`` and ``road_fmu``)."""
+    return {"car": spec.car_fmu, "road": spec.road_fmu}
+
+
 def study_id(spec) -> str:
     """Where a study's rows go, relative to the run's folder: ``folder/name`` (or ``name``)."""
     return f"{spec.folder}/{spec.name}" if spec.folder else spec.name
@@ -452,6 +457,6 @@ def run(specs: Sequence, out_dir: str | Path, side: Sequence = (), **engine) -> 
     """:meth:`Engine.run` of ``specs`` on an engine of its own (``engine``: its options)."""
     fmus = engine.pop("fmus", None)
     if fmus is None and specs:
-        fmus = {"car": specs[0].car_fmu, "road": specs[0].road_fmu}
+        fmus = fmus_of(specs[0])
     with Engine(out_dir, fmus=fmus, desc="+".join(s.name for s in specs) or "cases", **engine) as e:
         return e.run(specs, side)

@@ -33,7 +33,7 @@ from qcfmu.core import iso8608
 from qcfmu.core.parameters import DEFAULT_STEP, ParameterError, car_parameters
 from qcfmu.results import write_atomic, write_csv_atomic
 from qcfmu.studies import roughness
-from qcfmu.studies.runner import Engine
+from qcfmu.studies.runner import Engine, fmus_of
 
 #: Agreement required between the two ways (relative).
 TOLERANCE = 0.02
@@ -196,8 +196,7 @@ def agreement(rows, params: Mapping | None = None) -> tuple[bool, str]:
 def run(spec: roughness.RoughnessSpec, out_dir, **engine) -> tuple[list[dict], str, list[Path]]:
     """(rows, markdown, files) of ``spec`` run into ``out_dir`` (``engine``: the options of
     :class:`~qcfmu.studies.runner.Engine`): ``seat_runs.csv``, ``seat.csv``, ``seat.md``."""
-    fmus = {"car": spec.car_fmu, "road": spec.road_fmu}
-    with Engine(out_dir, fmus=fmus, desc="seat", **engine) as e:
+    with Engine(out_dir, fmus=fmus_of(spec), desc="seat", **engine) as e:
         rows = seat_study(spec, e)
         if not rows:
             raise RuntimeError(f"every run failed; see {e.out / 'seat_runs.failures.json'}")
