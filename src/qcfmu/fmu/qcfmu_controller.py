@@ -27,7 +27,7 @@ and q) are the base class's (qcfmu_fmu.fmu.slave.Slave, docs/faults.md).
 import math
 
 from qcfmu_fmu.core.controller import INPUT_NAMES, OUTPUT_NAMES, Controller
-from qcfmu_fmu.core.parameters import CAR_PARAMETERS, CONTROLLER_PARAMETERS, ParameterError
+from qcfmu_fmu.core.parameters import CAR_PARAMETERS, CONTROLLER_PARAMETERS
 from qcfmu_fmu.fmu.interface import SUSPENSION_CONTROLLER_INFO
 from qcfmu_fmu.fmu.slave import Slave, State
 
@@ -49,21 +49,20 @@ class SuspensionController(Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.controller = None  # built at fmi2ExitInitializationMode
         self.q = [0.0] * Controller.n_washout  # the washout state (lqr-active)
         self._finite = False  # the per-step fmi2SetReal saw finite inputs
         self._x = [0.0] * len(INPUT_NAMES)  # the inputs, in INPUT_NAMES order
 
     def set_real(self, vrs, values):
         """The master's per-step call (all inputs at once) computes the outputs here."""
-        if vrs != _INPUT_VRS or self.state is not _READY or self.controller is None:
+        if vrs != _INPUT_VRS or self.state is not _READY or self.model is None:
             return super().set_real(vrs, values)
         try:
             vals = self.vals
             vals[_IN0 : _IN0 + len(INPUT_NAMES)] = values
             self.u = dict(zip(INPUT_NAMES, values))
             self._x = list(values)
-            vals[_OUT0 : _OUT0 + 3] = self.controller.outputs(values, self.q)
+            vals[_OUT0 : _OUT0 + 3] = self.model.outputs(values, self.q)
             self.dirty = False
             self._finite = abs(sum(values)) < math.inf
         except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu
@@ -72,37 +71,23 @@ class SuspensionController(Slave):
     def input_changed(self, name):
         self._x = [self.u[n] for n in INPUT_NAMES]
 
-    def _build(self):
-        """(Controller, None) for the current parameters, or (None, message)."""
-        try:
-            ctrl = {n: self.p[n] for n in _CTRL}
-            car = {n: self.p[n] for n in _CAR}
-            return Controller(ctrl, car), None
-        except ParameterError as err:
-            return None, str(err)
-
-    def parameter_changed(self, name):
-        self.controller = None
-
-    def check_parameters(self):
-        controller, problem = self._build()
-        if problem is not None:
-            return [problem]
-        self.controller = controller
-        return []
+    def build(self):
+        """The Controller of the current parameters (built at fmi2ExitInitializationMode)."""
+        ctrl = {n: self.p[n] for n in _CTRL}
+        car = {n: self.p[n] for n in _CAR}
+        return Controller(ctrl, car)
 
     def compute_outputs(self):
-        if self.controller is None:
-            self.controller, _ = self._build()
-        if self.controller is None:
+        controller = self.built()
+        if controller is None:
             return [0.0, 0.0, 0.0]
-        F, c, power = self.controller.outputs(self._x, self.q)
+        F, c, power = controller.outputs(self._x, self.q)
         return [F, c, power]  # NaN for a non-finite input (doStep then refuses it)
 
     def do_step(self, current_time, step_size):
         """The fast path: initialised, the step as expected, finite inputs; else the base's."""
         t = self.time
-        ctl = self.controller
+        ctl = self.model
         if (
             self._finite
             and ctl is not None
@@ -122,22 +107,9 @@ class SuspensionController(Slave):
         return super().do_step(current_time, step_size)
 
     def advance(self, t, h):
-        bad = [n for n in INPUT_NAMES if not math.isfinite(self.u[n])]
-        if bad:
-            self.log_error(
-                "; ".join(
-                    f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
-                    for n in bad
-                )
-                + f"; step from t = {t!r} s discarded"
-            )
+        if self.bad_inputs(t) or self.built("doStep") is None:
             return False
-        if self.controller is None:
-            self.controller, problem = self._build()
-            if self.controller is None:
-                self.fail(f"doStep: {problem}")
-                return False
-        self.controller.advance(self._x, self.q, h)
+        self.model.advance(self._x, self.q, h)
         self.dirty = True
         return True
 
@@ -158,4 +130,4 @@ class SuspensionController(Slave):
         self._finite = False  # the next doStep takes the checked path
         for name, value in u.items():
             self.vals[self.table.vr[name]] = value
-        self.controller = None  # a pure function of the parameters: rebuilt when needed
+        self.model = None  # a pure function of the parameters: rebuilt when needed

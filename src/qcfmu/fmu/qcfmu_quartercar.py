@@ -247,18 +247,6 @@ class QuarterCar(Slave):
             self.dirty = False
         return True
 
-    def _bad_inputs(self, t):
-        bad = [n for n in _INPUTS if not math.isfinite(self.u[n])]
-        if bad:
-            self.log_error(
-                "; ".join(
-                    f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
-                    for n in bad
-                )
-                + f"; step from t = {t!r} s discarded"
-            )
-        return bool(bad)
-
     def _finite_estimate(self, t, v, a):
         if math.isfinite(v) and math.isfinite(a):
             return True
@@ -272,7 +260,7 @@ class QuarterCar(Slave):
     def _link_step(self, t, h, z, v, a, F):
         """doStep with piecewise-linear links: every switch resolved inside the step."""
         if not abs(z) + abs(v) + abs(a) + abs(F) < HUGE and (
-            self._bad_inputs(t) or not self._finite_estimate(t, v, a)
+            self.bad_inputs(t) or not self._finite_estimate(t, v, a)
         ):
             return False
         car, links = self.car, self.links
@@ -306,7 +294,7 @@ class QuarterCar(Slave):
         host, whose interpreter the FMU shares, or raise under ``-W error``):
         overflow is detected from the values instead.
         """
-        if self._bad_inputs(t) or not self._finite_estimate(t, v, a):
+        if self.bad_inputs(t) or not self._finite_estimate(t, v, a):
             return False
         car = self.car
         before = car.x

@@ -56,31 +56,27 @@ class RoadProfile(Slave):
         if meta is not None:  # an FMU of a measured profile: its defaults and descriptions
             self.info = measured_road_info(meta)
         super().__init__(**kwargs)
-        self.road = None  # built from the parameters when first needed
 
-    def _build(self):
-        """The Road for the current parameters, or an error message."""
+    def build(self):
+        """The Road of the current parameters."""
         p = self.p
-        try:
-            profile = profile_name(p["profile"])
-            spec = RoadSpec(
-                profile=profile,
-                height=p["height"],
-                length=None if profile == "profile" else p["length"],  # its samples' extent
-                speed=p["speed"],
-                distance=p["distance"],
-                ramp=p["ramp"],
-                roughness=p["roughness"],
-                seed=p["seed"],
-                waves=p["waves"],
-                n_min=p["n_min"],
-                n_max=p["n_max"],
-                interpolation=p["interpolation"],
-                profile_file=self._profile_file() if profile == "profile" else "",
-            )
-        except ParameterError as err:
-            return None, str(err)
-        return Road(spec), None
+        profile = profile_name(p["profile"])
+        spec = RoadSpec(
+            profile=profile,
+            height=p["height"],
+            length=None if profile == "profile" else p["length"],  # its samples' extent
+            speed=p["speed"],
+            distance=p["distance"],
+            ramp=p["ramp"],
+            roughness=p["roughness"],
+            seed=p["seed"],
+            waves=p["waves"],
+            n_min=p["n_min"],
+            n_max=p["n_max"],
+            interpolation=p["interpolation"],
+            profile_file=self._profile_file() if profile == "profile" else "",
+        )
+        return Road(spec)
 
     def _profile_file(self) -> str:
         """The profile_file parameter, or (empty) the profile this FMU carries."""
@@ -95,22 +91,9 @@ class RoadProfile(Slave):
             "profile of its own (make one with qcfmu road-fmu PROFILE)"
         )
 
-    def parameter_changed(self, name):
-        self.road = None
-
-    def check_parameters(self):
-        road, problem = self._build()
-        if problem is not None:
-            return [problem]
-        self.road = road
-        return []
-
     def compute_outputs(self):
-        if self.road is None:
-            self.road, _ = self._build()
-        if self.road is None:
-            return [0.0, 0.0, 0.0, NO_BREAK]
-        return self.road.sample(self.time)
+        road = self.built()
+        return [0.0, 0.0, 0.0, NO_BREAK] if road is None else road.sample(self.time)
 
     def advance(self, t, h):
         self.dirty = True
@@ -119,4 +102,4 @@ class RoadProfile(Slave):
     def restore(self, state):
         # The Road object is not stored: it is a pure function of the parameters,
         # rebuilt from them when the outputs are next needed.
-        self.road = None
+        self.model = None

@@ -39,6 +39,7 @@ from pythonfmu import (
 from pythonfmu.enums import Fmi2Status
 
 from .. import __version__
+from ..core.parameters import ParameterError
 from .interface import FmuInfo, Var
 
 #: Tolerance on a doStep's currentTime against the expected time [s].
@@ -149,6 +150,7 @@ class Slave(Fmi2Slave):
     """
 
     info: FmuInfo  # set by each slave class (an instance may carry its own: a measured road)
+    model: Any = None  # what build() made of the parameters
     author = "qcfmu"
     license = "MIT"
     version = __version__
@@ -208,12 +210,24 @@ class Slave(Fmi2Slave):
         """Step from ``t`` by ``h`` (arguments already checked); False discards the step."""
         raise NotImplementedError
 
+    def build(self) -> Any:
+        """The model of the current parameters (a Road, a Controller): ParameterError if
+        they are unusable.  Kept in ``model`` (None: not built yet)."""
+        return None
+
     def check_parameters(self) -> list[str]:
-        """At fmi2ExitInitializationMode: one message per unusable parameter ([] = fine)."""
+        """At fmi2ExitInitializationMode: one message per unusable parameter ([] = fine);
+        by default :meth:`build`'s."""
+        try:
+            self.model = self.build()
+        except ParameterError as err:
+            return [str(err)]
         return []
 
     def parameter_changed(self, name: str) -> None:
-        """A parameter was set before initialisation (``self.p[name]`` is the new value)."""
+        """A parameter was set before initialisation (``self.p[name]`` is the new value);
+        by default the model is built again when next needed."""
+        self.model = None
 
     def tune(self, name: str, value: Any) -> None:
         """A tunable parameter set after initialisation: check, apply or ``fail``."""
@@ -228,7 +242,31 @@ class Slave(Fmi2Slave):
     def restore(self, state: dict[str, Any]) -> None:
         """Check and apply the subclass's part of ``state`` (raise ValueError if not ours)."""
 
+    def built(self, where: str | None = None) -> Any:
+        """The model, built when first needed; None while the parameters are unusable
+        (then, with ``where``, a fault naming it and why)."""
+        if self.model is None:
+            try:
+                self.model = self.build()
+            except ParameterError as err:
+                if where is not None:
+                    self.fail(f"{where}: {err}")
+        return self.model
+
     # -- fault policy (docs/faults.md) ------------------------------------------------------
+    def bad_inputs(self, t: float) -> bool:
+        """Whether an input is not finite; if so, the step from ``t`` is discarded (logged)."""
+        bad = [n for n, value in self.u.items() if not math.isfinite(value)]
+        if bad:
+            self.log_error(
+                "; ".join(
+                    f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
+                    for n in bad
+                )
+                + f"; step from t = {t!r} s discarded"
+            )
+        return bool(bad)
+
     def log_error(self, message: str) -> None:
         """Log at fmi2Error without a fault (a step discarded, the instance goes on)."""
         self.log(message, Fmi2Status.error)
