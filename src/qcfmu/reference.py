@@ -55,10 +55,8 @@ from qcfmu.core.parameters import (
     nonlinear_links,
 )
 from qcfmu.core.road import RoadSpec
-from qcfmu.reference_links import propagator, solve_links
+from qcfmu.reference_links import propagator, samples_by_piece, solve_links
 from qcfmu.results import COLUMNS, Result, check_time_grid
-
-_SNAP = 1.0e-9
 
 # The chain, top down: (upper body, lower body, stiffness, damping); -1 = road.
 _LINKS = (
@@ -375,9 +373,8 @@ def exact_response(A, b, spec: RoadSpec, t: np.ndarray, progress=None):
     X = np.zeros((t.size, n))
     road = np.zeros((t.size, 3))
     pieces = _road_generator(spec)
-    starts = np.array([pc[0] for pc in pieces])
-    which = np.searchsorted(starts, t + _SNAP, side="right") - 1
-    waves = [np.count_nonzero(which == k) for k, pc in enumerate(pieces) if pc[2] is None]
+    held = samples_by_piece(pieces, t)
+    waves = [idx.size for idx, pc in zip(held, pieces) if pc[2] is None]
     done = [0, t.size + sum(waves)]  # samples advanced (+ wave sums evaluated), total
 
     def tick(n_samples):
@@ -386,16 +383,14 @@ def exact_response(A, b, spec: RoadSpec, t: np.ndarray, progress=None):
             progress(done[0], done[1])
 
     x = np.zeros(n)  # state at the current piece's start
-    for k, (start, end, G, c, w0) in enumerate(pieces):
+    for idx, (start, end, G, c, w0) in zip(held, pieces):
         if G is None:  # iso8608 section: a sum of cosines (c is a _CosineSum)
-            idx = np.nonzero(which == k)[0]
             X[idx], road[idx], x = _cosine_sum_response(
                 A, b, x, c, t[idx] - start, end - start, tick
             )
             continue
         Aaug = _augmented(A, b, c, G)
         y = np.concatenate([x, w0])  # augmented state at the piece's start
-        idx = np.nonzero(which == k)[0]
         if not math.isfinite(start):
             # First piece: zero road, car at rest.
             X[idx] = 0.0
@@ -406,12 +401,8 @@ def exact_response(A, b, spec: RoadSpec, t: np.ndarray, progress=None):
             W = Y[:, n:]
             gc = G.T @ c
             road[idx] = np.column_stack([W @ c, W @ gc, W @ (G.T @ gc)])
-        if math.isfinite(end):
-            if math.isfinite(start):
-                y = expm(Aaug * (end - start)) @ np.concatenate([x, w0])
-                x = y[:n]
-            else:
-                x = np.zeros(n)
+        if math.isfinite(start) and math.isfinite(end):
+            x = (expm(Aaug * (end - start)) @ y)[:n]
     if progress is not None:
         progress(done[1], done[1])
     return X, road
@@ -451,7 +442,10 @@ def linear_result(spec: RoadSpec, p, t, X, road, actuator=None) -> Result:
     """The Result of the paper's linear car at times t [s] from its states X and the road
     (z_y [m], v_y [m/s], a_y [m/s2]): the accelerations from the equations of motion
     (plus ``actuator``, an actuator's accelerations [m/s2] of the four bodies), the linear
-    tire's force (negative: it pulls), the linear links' signals."""
+    tire's force (negative: it pulls) and the linear links' signals: seat_force =
+    (M_h + M_b) g + K_c (z_s - z_b) + C_c (v_s - v_b) [N], the cushion's push on the
+    occupant (negative: the linear cushion pulls); seat_contact = 1 where it is >= 0;
+    stop_force = 0 (no stops)."""
     M, C, K, f = mechanical_matrices(p)
     q, qd = X[:, :4], X[:, 4:]
     z_y = road[:, 0]
@@ -460,53 +454,22 @@ def linear_result(spec: RoadSpec, p, t, X, road, actuator=None) -> Result:
         acc = acc + actuator
     delta = (p["M_h"] + p["M_b"] + p["M_s"] + p["M_u"]) * GRAVITY / p["K_t"]
     force = p["K_t"] * (delta + z_y - q[:, 3])
-    links = linear_link_signals(p, X)
+    seat = (p["M_h"] + p["M_b"]) * GRAVITY + p["K_c"] * (X[:, 2] - X[:, 1])
+    seat = seat + p["C_c"] * (X[:, 6] - X[:, 5])
+    links = {"seat_force": seat, "seat_contact": (seat >= 0).astype(float)}
+    links["stop_force"] = np.zeros(len(X))
     contact = (force >= 0).astype(float)
     return _result(spec, p, t, X, acc, road, force, contact, np.zeros(len(t)), links)
 
 
-def linear_link_signals(p: Mapping[str, float], X: np.ndarray) -> dict[str, np.ndarray]:
-    """seat_force, seat_contact and stop_force of the paper's linear car at states X.
-
-    seat_force = (M_h + M_b) g + K_c (z_s - z_b) + C_c (v_s - v_b) [N], the cushion's
-    push on the occupant (negative: the linear cushion pulls); seat_contact = 1
-    where it is >= 0; stop_force = 0 (no stops).
-    """
-    seat = (p["M_h"] + p["M_b"]) * GRAVITY + p["K_c"] * (X[:, 2] - X[:, 1])
-    seat = seat + p["C_c"] * (X[:, 6] - X[:, 5])
-    return {
-        "seat_force": seat,
-        "seat_contact": (seat >= 0).astype(float),
-        "stop_force": np.zeros(len(X)),
-    }
-
-
 def _result(spec, p, t, X, acc, road, force, contact, touchdown, links) -> Result:
-    q, qd = X[:, :4], X[:, 4:]
+    """The Result of the states X (z_h ... v_u), the accelerations acc (a_h ... a_u), the
+    road (z_y, v_y, a_y), the tire's force and contact, and the links' signals."""
     z_y = road[:, 0]
-    sig = {
-        "z_h": q[:, 0],
-        "z_b": q[:, 1],
-        "z_s": q[:, 2],
-        "z_u": q[:, 3],
-        "v_h": qd[:, 0],
-        "v_b": qd[:, 1],
-        "v_s": qd[:, 2],
-        "v_u": qd[:, 3],
-        "a_h": acc[:, 0],
-        "a_b": acc[:, 1],
-        "a_s": acc[:, 2],
-        "a_u": acc[:, 3],
-        "z_y": z_y,
-        "v_y": road[:, 1],
-        "a_y": road[:, 2],
-        "tire_deflection": z_y - q[:, 3],
-        "tire_force": force,
-        "suspension_travel": q[:, 2] - q[:, 3],
-        "contact": contact,
-        "touchdown_velocity": touchdown,
-        **links,
-    }
+    sig = dict(zip(COLUMNS[:12], np.column_stack([X, acc]).T))
+    sig.update(z_y=z_y, v_y=road[:, 1], a_y=road[:, 2], tire_deflection=z_y - X[:, 3])
+    sig.update(tire_force=force, suspension_travel=X[:, 2] - X[:, 3], contact=contact)
+    sig.update(touchdown_velocity=touchdown, **links)
     assert tuple(sig) == COLUMNS
     return Result(time=t, signals=sig, meta={"source": "reference", "road": spec, "params": p})
 
@@ -535,23 +498,9 @@ def _solve_switching(spec: RoadSpec, t: np.ndarray, p) -> Result:
             "pothole, trapezoid and sine profiles with piecewise-linear links, not iso8608"
         )
     out = solve_links(_road_generator(spec), t, p, mechanical_matrices)
-    links = {
-        "seat_force": out["seat_force"],
-        "seat_contact": out["seat_contact"],
-        "stop_force": out["stop_force"],
-    }
-    res = _result(
-        spec,
-        p,
-        t,
-        out["X"],
-        out["acc"],
-        out["road"],
-        out["tire_force"],
-        out["contact"],
-        out["touchdown"],
-        links,
-    )
+    links = {name: out[name] for name in ("seat_force", "seat_contact", "stop_force")}
+    signals = ("X", "acc", "road", "tire_force", "contact", "touchdown")
+    res = _result(spec, p, t, *(out[name] for name in signals), links)
     tire = [e for e in out["events"] if e[1] == "tire"]
     res.meta["events"] = [(e[0], "touchdown" if e[3] > 0 else "lift-off", e[4]) for e in tire]
     res.meta["link_events"] = out["events"]

@@ -397,6 +397,13 @@ def _force(link: _Link, signs, y, z_y: float) -> float:
     return float(np.dot(F.a, y[:4]) + np.dot(F.b, y[4:8]) + F.c * z_y + F.e)
 
 
+def samples_by_piece(pieces, t: np.ndarray) -> list[np.ndarray]:
+    """Per road piece (start, end, ...), the indices of the times t [s] (sorted) in it:
+    a time within 1 ns before a piece's start is in that piece (right-hand limits)."""
+    which = np.searchsorted([pc[0] for pc in pieces], t + _SNAP, side="right") - 1
+    return [np.nonzero(which == k)[0] for k in range(len(pieces))]
+
+
 def solve_links(pieces, t: np.ndarray, p: Mapping[str, float], mechanical_matrices) -> dict:
     """The exact response with the switching links of p at the sample times t (from rest).
 
@@ -407,13 +414,10 @@ def solve_links(pieces, t: np.ndarray, p: Mapping[str, float], mechanical_matric
     ``events``: (time [s], link, kink index, the kink's new sign, its rate [unit/s]).
     """
     run = _Run(p, mechanical_matrices, t.size)
-    starts = np.array([pc[0] for pc in pieces])
-    which = np.searchsorted(starts, t + _SNAP, side="right") - 1
     x, t_last = np.zeros(8), float(t[-1])
-    for k, (start, end, G, c, w0) in enumerate(pieces):
+    for idx, (start, end, G, c, w0) in zip(samples_by_piece(pieces, t), pieces):
         piece = _Piece(run.base, run.links, G, c)
         y = np.concatenate([x, w0, [1.0]])
-        idx = np.nonzero(which == k)[0]
         if not math.isfinite(start):  # at rest on the flat road before the profile
             run.classify(piece, y)
             for i in idx:
