@@ -55,18 +55,7 @@ import numpy as np
 from qcfmu.core.parameters import unknown_name_message
 
 COLUMNS: tuple[str, ...] = (
-    "z_h",
-    "z_b",
-    "z_s",
-    "z_u",
-    "v_h",
-    "v_b",
-    "v_s",
-    "v_u",
-    "a_h",
-    "a_b",
-    "a_s",
-    "a_u",
+    *(f"{q}_{body}" for q in "zva" for body in "hbsu"),  # z_h z_b z_s z_u v_h ... a_u
     "z_y",
     "v_y",
     "a_y",

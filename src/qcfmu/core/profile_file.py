@@ -87,28 +87,18 @@ def read_profile(path: str | os.PathLike) -> MeasuredProfile:
     name = os.path.abspath(os.fspath(path))
     try:
         st = os.stat(name)
-    except OSError as exc:
-        raise ProfileFileError(
-            f"profile file {name}: cannot be read ({exc.strerror or exc})"
-        ) from None
-    key = (name, st.st_mtime_ns, st.st_size)
-    hit = _CACHE.get(key)
-    if hit is not None:
-        return hit
-    try:
+        key = (name, st.st_mtime_ns, st.st_size)
+        if key in _CACHE:
+            return _CACHE[key]
         with open(name, "rb") as f:
             data = f.read()
     except OSError as exc:
         raise ProfileFileError(
             f"profile file {name}: cannot be read ({exc.strerror or exc})"
         ) from None
-    if _looks_like_crg(data):
-        x, e = _read_crg(name, data)
-        kind = "crg"
-    else:
-        x, e = _read_csv(name, data)
-        kind = "csv"
-    _check_samples(name, kind, x, e)
+    kind = "crg" if _looks_like_crg(data) else "csv"
+    x, e = (_read_crg if kind == "crg" else _read_csv)(name, data)
+    _check_samples(name, x)
     for a in (x, e):
         a.setflags(write=False)
     out = MeasuredProfile(name, kind, x, e, hashlib.sha256(data).hexdigest())
@@ -118,7 +108,7 @@ def read_profile(path: str | os.PathLike) -> MeasuredProfile:
     return out
 
 
-def _check_samples(name: str, kind: str, x: np.ndarray, e: np.ndarray) -> None:
+def _check_samples(name: str, x: np.ndarray) -> None:
     if x.size < MIN_SAMPLES:
         raise _fail(
             name,

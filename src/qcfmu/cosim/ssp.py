@@ -316,6 +316,13 @@ def build_all(dest: str | Path | None = None) -> list[Path]:
 # -- reading and checking ----------------------------------------------------------
 
 
+def _existing_ssp(path: str | Path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"SSP file {str(path)!r} does not exist")
+    return path
+
+
 def schema_dir() -> Path:
     import fmpy.ssp  # heavy: fmpy
 
@@ -326,9 +333,7 @@ def validate_ssp(path: str | Path) -> list[str]:
     """Problems found by the SSP 1.0 XSDs (SSD and every .ssv in the archive); [] if none."""
     from lxml import etree  # heavy: lxml
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"SSP file {str(path)!r} does not exist")
+    path = _existing_ssp(path)
     schemas = {
         ".ssd": "SystemStructureDescription.xsd",
         ".ssv": "SystemStructureParameterValues.xsd",
@@ -393,9 +398,7 @@ def read_ssp(path: str | Path, complete: bool = True) -> Archive:
     ``complete``: a file the SSD references but the archive lacks is a ValueError
     (False: it is listed in ``Archive.missing`` and its parameters are skipped).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"SSP file {str(path)!r} does not exist")
+    path = _existing_ssp(path)
     try:
         zf = zipfile.ZipFile(path)
     except zipfile.BadZipFile:
