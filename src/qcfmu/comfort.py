@@ -86,42 +86,6 @@ def _scipy_signal():
     return signal
 
 
-__all__ = [
-    "Weighting",
-    "WEIGHTINGS",
-    "COMFORT_BANDS",
-    "CREST_FACTOR_LIMIT",
-    "MTVV_WINDOW",
-    "MTVV_RATIO_LIMIT",
-    "VDV_RATIO_LIMIT",
-    "A8_ACTION",
-    "A8_LIMIT",
-    "VDV_ACTION",
-    "VDV_LIMIT",
-    "DEFAULT_EXPOSURE_HOURS",
-    "MAX_JITTER",
-    "MIN_SAMPLES",
-    "MAX_SAMPLE_RATE",
-    "CrestFactorWarning",
-    "get_weighting",
-    "analog_response",
-    "analog_magnitude",
-    "mapped_frequency",
-    "min_sample_rate",
-    "max_sample_interval",
-    "check_sample_interval",
-    "digital_filter",
-    "digital_response",
-    "sample_rate",
-    "weighted",
-    "comfort_bands",
-    "ratio_rule",
-    "check_exposure_hours",
-    "exposure_verdict",
-    "exposure_level",
-    "EXPOSURE_LEVELS",
-]
-
 _Q_BUTTER = 1.0 / math.sqrt(2.0)
 
 
@@ -161,39 +125,21 @@ class Weighting:
         return [(np.asarray(b, float), np.asarray(a, float)) for b, a in secs]
 
 
+#: The constants of each weighting (ISO 2631-1: Wk, Wd; BS 6841: Wb): f1, f2, f3, f4 [Hz],
+#: Q4, then those of the upward step, f5 [Hz], Q5, f6 [Hz], Q6, and K (Wd has no step).
+_CONSTANTS = {
+    "Wk": (0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91, 1.0),
+    "Wd": (0.4, 100.0, 2.0, 2.0, 0.63),
+    "Wb": (0.4, 100.0, 16.0, 16.0, 0.55, 2.5, 0.9, 4.0, 0.95, 1.024),
+}
+_DESCRIPTIONS = {
+    "Wk": "vertical (z) whole-body vibration, ISO 2631-1",
+    "Wd": "horizontal (x, y) whole-body vibration, ISO 2631-1",
+    "Wb": "vertical vibration, railway vehicles (BS 6841, ISO 2631-4)",
+}
 #: The frequency weightings, by name.
 WEIGHTINGS: dict[str, Weighting] = {
-    "Wk": Weighting(
-        "Wk",
-        "vertical (z) whole-body vibration, ISO 2631-1",
-        0.4,
-        100.0,
-        12.5,
-        12.5,
-        0.63,
-        2.37,
-        0.91,
-        3.35,
-        0.91,
-        1.0,
-    ),
-    "Wd": Weighting(
-        "Wd", "horizontal (x, y) whole-body vibration, ISO 2631-1", 0.4, 100.0, 2.0, 2.0, 0.63
-    ),
-    "Wb": Weighting(
-        "Wb",
-        "vertical vibration, railway vehicles (BS 6841, ISO 2631-4)",
-        0.4,
-        100.0,
-        16.0,
-        16.0,
-        0.55,
-        2.5,
-        0.9,
-        4.0,
-        0.95,
-        1.024,
-    ),
+    name: Weighting(name, _DESCRIPTIONS[name], *constants) for name, constants in _CONSTANTS.items()
 }
 
 #: ISO 2631-1 Annex C comfort reactions: (name, lower, upper) in m/s2.  A band

@@ -123,7 +123,6 @@ def progress_bar(
 
     Nothing is printed when the output goes to a file or a pipe (logs, CI).
     """
-
     from tqdm import tqdm  # optional-looking but declared: imported only when a bar is wanted
 
     kw.setdefault("leave", False)
@@ -303,7 +302,6 @@ def _create_temporary(folder: Path, prefix: str) -> tuple[int, str]:
     could not read the results.  This creates the file exclusively (O_EXCL)
     with mode 0666, which the kernel masks with the umask, as ``open`` does.
     """
-
     for _ in range(100):
         name = str(folder / f"{prefix}{secrets.token_hex(4)}.tmp")
         try:
@@ -353,7 +351,6 @@ def write_sidecar(csv_path: str | os.PathLike, columns, units: Mapping[str, str]
     settings discoverable from the result files themselves.  ``text_columns``
     lists the columns that hold words (``numpy.loadtxt`` needs ``usecols``).
     """
-
     csv_path = Path(csv_path)
     columns = list(columns)
     doc = {

@@ -58,7 +58,6 @@ from qcfmu.results import COLUMNS, check_writable_file, locked_folder, progress_
 @contextlib.contextmanager
 def _run_progress(desc: str, unit: str):
     """A ``progress(done, total)`` callback drawing a bar on a terminal (nothing otherwise)."""
-
     bar = progress_bar(desc=desc, unit=unit, unit_scale=True, mininterval=0.5)
     try:
 
@@ -75,7 +74,6 @@ def _run_progress(desc: str, unit: str):
 
 def _about(road, params, **more) -> dict:
     """Settings of a run for the CSV's .json sidecar: road, car parameters, steps."""
-
     return {
         "qcfmu": __version__,
         **more,
@@ -218,7 +216,6 @@ def _cmd_modes(args) -> int:
 
 
 def _cmd_build(args) -> int:
-
     for path in build_all(args.dest):
         print(f"built {path}")
     return 0
@@ -226,7 +223,6 @@ def _cmd_build(args) -> int:
 
 def _plain(text: str) -> str:
     """reST markup out of a help text: ``x`` and :func:`x` (or `~x`) become x."""
-
     text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", text)
     return re.sub(r"``([^`]+)``", r"\1", text)
 
@@ -262,7 +258,6 @@ def _subcommand_parser(parser: argparse.ArgumentParser, args) -> argparse.Argume
 
 def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
     """'unrecognized arguments: ...' with the closest options of ``parser`` suggested."""
-
     known = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
     hints = []
     for word in extra:
@@ -274,7 +269,6 @@ def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-
     parser = Parser(
         prog="qcfmu",
         description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "

@@ -59,7 +59,6 @@ def register(subparsers):
 
 
 def _cli_comfort(args) -> int:
-
     table = read_run(args.file)
     if "time" not in table and {"speed_kmh", "length"} <= set(table):
         comfort = [c for c in table if c in COMFORT_METRICS or c.startswith("comfort_")]

@@ -60,7 +60,6 @@ class UsageError(ValueError):
 
 def _road_class(text: str) -> int:
     """An ISO 8608 class given as A..H or 1..8 (argparse type: the error names both)."""
-
     try:
         return iso8608.class_code(text)
     except ValueError as exc:
@@ -291,7 +290,6 @@ def comm_step_from_args(args) -> float:
 
 def add_fmu_options(parser) -> None:
     """``--car-fmu`` and ``--road-fmu`` (default: the FMUs qcfmu builds)."""
-
     parser.add_argument(
         "--car-fmu",
         default=str(CAR_FMU),

@@ -181,9 +181,8 @@ class HardwareCar:
 
     def __init__(self, params: Mapping[str, float]):
         p = self.params = dict(params)
-        base = link_forces(p)
+        self._base = link_forces(p)
         self._spring = p["K_s"] * (signals()["z_u"] - signals()["z_s"])
-        self._base = base
         self.unilateral_tire = p["tire_contact"] == UNILATERAL
         self.unilateral_seat = p["seat_contact"] == UNILATERAL
         self.car = LinkedCar((tire(p), seat_cushion(p), damper(p), bump_stops(p)), self._newton)
@@ -239,10 +238,7 @@ class HardwareCar:
         """step_vector in a buffer of this car (valid until the next call)."""
         y = self._buffer
         y[:8] = x
-        y[8] = z
-        y[9] = v
-        y[10] = a
-        y[11] = F
+        y[8:12] = z, v, a, F
         return y
 
     def step(
@@ -311,14 +307,8 @@ class HardwareCar:
         """OUTPUTS from the state, the road height and the Flow outputs (accelerations,
         the links' total forces) in the regimes."""
         tire_force, seat_force = out[4 + TIRE], out[4 + SEAT]
-        if self.unilateral_tire:
-            contact = regimes[TIRE] == 0
-        else:
-            contact = tire_force >= 0
-        if self.unilateral_seat:
-            seated = regimes[SEAT] == 0
-        else:
-            seated = seat_force >= 0
+        contact = regimes[TIRE] == 0 if self.unilateral_tire else tire_force >= 0
+        seated = regimes[SEAT] == 0 if self.unilateral_seat else seat_force >= 0
         return [
             *x,
             *out[:4],

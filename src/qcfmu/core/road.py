@@ -253,7 +253,6 @@ class RoadSpec:
 
     def fmu_parameters(self) -> dict:
         """RoadProfile.fmu's parameters {name: value} for this spec (for any master)."""
-
         out: dict[str, int | float | str] = {"profile": profile_code(self.profile)}
         out.update({p.name: getattr(self, p.name) for p in (*ROAD_PARAMETERS, *ISO8608_PARAMETERS)})
         out["interpolation"] = INTERPOLATIONS.index(self.interpolation) + 1

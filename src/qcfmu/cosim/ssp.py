@@ -128,7 +128,6 @@ def _to_bytes(root: ET.Element) -> bytes:
 
 
 def _units(parent, prefix: str, used: set[str]) -> None:
-
     if not used:
         return
     units = _sub(parent, f"{prefix}:Units")
@@ -255,7 +254,6 @@ def entries(
     controller_fmu: str | Path | None = None,
 ) -> dict:
     """{archive name: bytes} of the SSP (``controller``: its parameters, for three FMUs)."""
-
     road = RoadSpec() if road is None else road
     p = car_parameters(params)
     ctl = None if controller is None else controller_parameters(controller)
@@ -287,7 +285,6 @@ def export_ssp(path: str | Path, *args, **kwargs) -> Path:
 
     ``controller``: the controller's parameters (``law`` by name or code): the archive
     then holds the three-FMU system road -> car <-> controller."""
-
     path = Path(path)
     if path.suffix.lower() != ".ssp":
         raise ValueError(f"SSP file {str(path)!r} must end in .ssp")

@@ -240,7 +240,6 @@ def _raw_build(entry: Path, package: str, out_dir: Path, extra: tuple[Path, ...]
 
 def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
     """Write the archive beside ``path``, then rename; the mode is the umask's (not 0600)."""
-
     tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
     try:
         with zipfile.ZipFile(tmp, "x") as zf:

@@ -46,6 +46,7 @@ class SuspensionController(Slave):
     info = _INFO
     description = _INFO.description
     time: float
+    model: Controller | None  # built at fmi2ExitInitializationMode
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -107,9 +108,10 @@ class SuspensionController(Slave):
         return super().do_step(current_time, step_size)
 
     def advance(self, t, h):
-        if self.bad_inputs(t) or self.built("doStep") is None:
+        controller = None if self.bad_inputs(t) else self.built("doStep")
+        if controller is None:
             return False
-        self.model.advance(self._x, self.q, h)
+        controller.advance(self._x, self.q, h)
         self.dirty = True
         return True
 
