@@ -53,11 +53,10 @@ from qcfmu.core.parameters import (
     nonlinear_links,
 )
 from qcfmu.core.road import RoadSpec
-from qcfmu.results import Result
+from qcfmu.results import COLUMNS, Result
 
 #: Laws for which the continuous closed loop is linear (without saturation).
 LINEAR_LAWS = ("passive", "skyhook-active", "groundhook-active", "hybrid-active", "lqr-active")
-_STATES = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u")
 _VS, _VU = 6, 7
 _SNAP = 1.0e-9
 
@@ -335,7 +334,7 @@ def sampled(
     F_max = c["F_max"]
     open_loop = reference.solve(spec, s, p)  # exact open-loop states and road at samples
     z, v, a = open_loop["z_y"], open_loop["v_y"], open_loop["a_y"]
-    x_open = np.column_stack([open_loop[n] for n in _STATES])
+    x_open = np.column_stack([open_loop[n] for n in COLUMNS[:8]])  # z_h ... v_u
     # One augmented system [x, z, v, a, F]' for a held polynomial road and held F.
     Maug = np.zeros((12, 12))
     Maug[:8, :8], Maug[:8, 8], Maug[:8, 11] = A, b_z, b_F
@@ -455,9 +454,7 @@ def switching(
             "switching(method='exact') does not take the iso8608 road; use method='dop853'"
         )
     X = np.zeros((t.size, 8))
-    Z = np.zeros(t.size)
-    F = np.zeros(t.size)
-    cc = np.zeros(t.size)
+    Z, F, cc = np.zeros((3, t.size))  # z_y, F_act, damper_c
 
     def out(j, xj, zj, force):
         X[j], Z[j] = xj, zj

@@ -72,15 +72,18 @@ def _run_progress(desc: str, unit: str):
         bar.close()
 
 
-def _about(road, params, **more) -> dict:
-    """Settings of a run for the CSV's .json sidecar: road, car parameters, steps."""
-    return {
-        "qcfmu": __version__,
-        **more,
-        "road": dataclasses.asdict(road),
-        "speed_kmh": road.speed_kmh,
-        "car_parameters": dict(params),
-    }
+def _write_run(res, out, road, params, **more) -> None:
+    """The run's CSV, with the settings in its .json sidecar: road, car parameters, steps."""
+    res.to_csv(
+        out,
+        sidecar={
+            "qcfmu": __version__,
+            **more,
+            "road": dataclasses.asdict(road),
+            "speed_kmh": road.speed_kmh,
+            "car_parameters": dict(params),
+        },
+    )
 
 
 def _warn_if_before_profile(command: str, road, stop: float) -> None:
@@ -105,12 +108,8 @@ def _cmd_reference(args) -> int:
         res = reference.solve(
             road, reference.output_times(stop, args.step), params, progress=progress
         )
-    res.to_csv(
-        out,
-        sidecar=_about(
-            road, params, source="exact reference (qcfmu.reference)", output_step_s=args.step
-        ),
-    )
+    source = "exact reference (qcfmu.reference)"
+    _write_run(res, out, road, params, source=source, output_step_s=args.step)
     print(
         f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
         f"{road.speed_kmh:g} km/h)"
@@ -160,12 +159,8 @@ def _cmd_simulate(args) -> int:
             f"({args.controller}), comm step {h:g} s)"
         )
         return 0
-    res.to_csv(
-        out,
-        sidecar=_about(
-            road, params, source=f"co-simulation ({args.engine})", comm_step_s=h, output_step_s=step
-        ),
-    )
+    source = f"co-simulation ({args.engine})"
+    _write_run(res, out, road, params, source=source, comm_step_s=h, output_step_s=step)
     print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step {h:g} s)")
     if args.stop_time is not None:
         _warn_if_before_profile("simulate", road, args.stop_time)

@@ -87,8 +87,7 @@ def _in(name, unit, desc) -> Var:
 
 def _out(name, unit, desc, depends=(), init_depends=None, variability="continuous", **kw) -> Var:
     """A Real output: initial="exact" from 0 without ``init_depends``, else "calculated"."""
-    if init_depends is None:
-        return Var(name, "Real", "output", variability, desc, unit, 0.0, "exact", depends=depends)
+    exact = init_depends is None
     return Var(
         name,
         "Real",
@@ -96,8 +95,8 @@ def _out(name, unit, desc, depends=(), init_depends=None, variability="continuou
         variability,
         desc,
         unit,
-        None,
-        "calculated",
+        0.0 if exact else None,
+        "exact" if exact else "calculated",
         depends=depends,
         init_depends=init_depends,
         **kw,

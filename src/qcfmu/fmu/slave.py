@@ -370,15 +370,23 @@ class Slave(Fmi2Slave):
             self.unexpected("fmi2GetReal", exc)
             return [math.nan] * len(vrs)
 
-    def get_integer(self, vrs):
+    def _get(self, kind: str, kinds: frozenset, cast, default, vrs):
         try:
-            t = self.table
-            if not t.integer.issuperset(vrs):
-                self._bad_get("fmi2GetInteger", "Integer", vrs, 0)
-            return [int(self.vals[vr]) if vr in t.integer else 0 for vr in vrs]
+            if not kinds.issuperset(vrs):
+                self._bad_get(f"fmi2Get{kind}", kind, vrs, default)
+            return [cast(self.vals[vr]) if vr in kinds else default for vr in vrs]
         except Exception as exc:  # noqa: BLE001
-            self.unexpected("fmi2GetInteger", exc)
-            return [0] * len(vrs)
+            self.unexpected(f"fmi2Get{kind}", exc)
+            return [default] * len(vrs)
+
+    def get_integer(self, vrs):
+        return self._get("Integer", self.table.integer, int, 0, vrs)
+
+    def get_boolean(self, vrs):
+        return self._get("Boolean", frozenset(), bool, False, vrs)
+
+    def get_string(self, vrs):
+        return self._get("String", self.table.string, str, "", vrs)
 
     def _set(self, call: str, kind: str, kinds: frozenset, vrs, values) -> None:
         try:
@@ -414,27 +422,6 @@ class Slave(Fmi2Slave):
 
     def set_string(self, vrs, values):
         self._set("fmi2SetString", "String", self.table.string, vrs, values)
-
-    def get_boolean(self, vrs):
-        return self._no_such_kind("Boolean", False, vrs)
-
-    def get_string(self, vrs):
-        try:
-            t = self.table
-            if not t.string.issuperset(vrs):
-                self._bad_get("fmi2GetString", "String", vrs, "")
-            return [str(self.vals[vr]) if vr in t.string else "" for vr in vrs]
-        except Exception as exc:  # noqa: BLE001
-            self.unexpected("fmi2GetString", exc)
-            return [""] * len(vrs)
-
-    def _no_such_kind(self, kind: str, default, vrs):
-        try:
-            if len(vrs):
-                self._bad_get(f"fmi2Get{kind}", kind, vrs, default)
-        except Exception as exc:  # noqa: BLE001
-            self.unexpected(f"fmi2Get{kind}", exc)
-        return [default] * len(vrs)
 
     # -- the call sequence -------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
