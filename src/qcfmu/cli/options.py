@@ -88,8 +88,13 @@ _MEASURED = ("profile_file", "interpolation")
 _OPTION_NAMES = {"profile_file": "--profile"}
 
 
-def _option(name: str, rename: dict) -> str:
-    return rename.get(name, _OPTION_NAMES.get(name, "--" + name.replace("_", "-")))
+def _option(name: str, rename: dict | None) -> str:
+    return (rename or {}).get(name, _OPTION_NAMES.get(name, "--" + name.replace("_", "-")))
+
+
+def _dest(name: str, rename: dict | None) -> str:
+    """The attribute of the parsed arguments that holds the road option ``name``."""
+    return _option(name, rename)[2:].replace("-", "_")
 
 
 def _road_default(name: str, profile_chosen: bool = True):
@@ -157,26 +162,17 @@ def add_road_options(
     others.  ``rename``: {name: option} for an option of another name (the
     optimiser's ``--road-seed``).  Read them with :func:`road_options_from_args`.
     """
-    rename = rename or {}
     chosen = "road" in names
     for name in names:
         typ, meta = ROAD_OPTIONS[name]
-        default = (
-            defaults.get(name, _road_default(name, chosen))
-            if isinstance(defaults, dict)
-            else _road_default(name, chosen)
-            if defaults
-            else None
-        )
-        option = _option(name, rename)
-        kw: dict = {"type": typ, "metavar": meta}
-        if name == "road":
-            kw = {"choices": PROFILES}
-        elif name == "interpolation":
-            kw = {"choices": INTERPOLATIONS}
+        default = _road_default(name, chosen) if defaults else None
+        if isinstance(defaults, dict):
+            default = defaults.get(name, _road_default(name, chosen))
+        choices = {"road": PROFILES, "interpolation": INTERPOLATIONS}.get(name)
+        kw = {"choices": choices} if choices else {"type": typ, "metavar": meta}
         group.add_argument(
-            option,
-            dest=option[2:].replace("-", "_"),
+            _option(name, rename),
+            dest=_dest(name, rename),
             default=default,
             help=_road_help(name, default),
             **kw,
@@ -185,14 +181,8 @@ def add_road_options(
 
 def road_options_from_args(args, names=tuple(ROAD_OPTIONS), rename=None) -> dict:
     """The road options ``names`` of parsed ``args`` that have a value, as RoadSpec fields."""
-    rename = rename or {}
-    out = {}
-    for name in names:
-        dest = _option(name, rename)[2:].replace("-", "_")
-        value = getattr(args, dest, None)
-        if value is not None:
-            out[name] = value
-    return out
+    values = {name: getattr(args, _dest(name, rename), None) for name in names}
+    return {name: value for name, value in values.items() if value is not None}
 
 
 def road_from_args(args, names=tuple(ROAD_OPTIONS), rename=None, **fixed) -> RoadSpec:
@@ -386,11 +376,7 @@ def parameter_table() -> str:
 
 def controller_from_args(args) -> dict:
     """The controller's ``--param`` overrides (names of the controller's parameter table)."""
-    return {
-        n: v
-        for n, v in (parse_assignment(a) for a in args.param)
-        if n in CONTROLLER_PARAMETER_NAMES
-    }
+    return {n: v for n, v in params_from_args(args).items() if n in CONTROLLER_PARAMETER_NAMES}
 
 
 def add_controller_option(parser, help: str, choices=LAWS) -> None:
