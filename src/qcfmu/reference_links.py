@@ -262,6 +262,13 @@ class _Piece:
         """(s, kink row) of the first kink crossing in [0, d] from y, or None."""
         brentq = _brentq()
         sysm = self.system(signs)
+
+        def root(row, hi):  # where row . y(s) crosses zero in [0, hi], on the exact solution
+            def f(s):
+                return float(row @ sysm.exact(y, s))
+
+            return brentq(f, 0.0, hi, xtol=EVENT_XTOL, rtol=8.9e-16, maxiter=500)
+
         rows = self.rows
         rate_rows = rows @ sysm.A
         sigma = np.array([signs[li][ki] for li, ki in self.owner], dtype=float)
@@ -275,28 +282,14 @@ class _Piece:
             if k1[j] < 0:
                 hi = d
             elif r0[j] < 0 < r1[j]:  # an interior extremum towards the other side
-                s_ext = brentq(
-                    lambda s, j=j: float(rate_rows[j] @ sysm.exact(y, s)),
-                    0.0,
-                    d,
-                    xtol=EVENT_XTOL,
-                    rtol=8.9e-16,
-                    maxiter=500,
-                )
+                s_ext = root(rate_rows[j], d)
                 if sigma[j] * float(rows[j] @ sysm.exact(y, s_ext)) < 0:
                     hi = s_ext
             if hi is None:
                 continue
             if k0[j] <= 0:
                 return 0.0, j
-            s = brentq(
-                lambda s, j=j: float(rows[j] @ sysm.exact(y, s)),
-                0.0,
-                hi,
-                xtol=EVENT_XTOL,
-                rtol=8.9e-16,
-                maxiter=500,
-            )
+            s = root(rows[j], hi)
             if best is None or s < best[0]:
                 best = (s, j)
         return best
