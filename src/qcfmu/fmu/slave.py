@@ -60,14 +60,8 @@ class State(enum.Flag):
     ERROR = enum.auto()  #: holds a fault: only gets, states, terminate, reset
 
 
-_ANY = (
-    State.INSTANTIATED
-    | State.INITIALIZATION_MODE
-    | State.STEP_COMPLETE
-    | State.TERMINATED
-    | State.ERROR
-)
 _SETTABLE = State.INSTANTIATED | State.INITIALIZATION_MODE | State.STEP_COMPLETE
+_ANY = _SETTABLE | State.TERMINATED | State.ERROR
 _STEP_COMPLETE = State.STEP_COMPLETE
 
 #: The states each FMI function may be called in (fmi2Reset and fmi2FreeInstance are
@@ -78,14 +72,8 @@ ALLOWED: dict[str, State] = {
     "fmi2ExitInitializationMode": State.INITIALIZATION_MODE,
     "fmi2DoStep": State.STEP_COMPLETE,
     "fmi2Terminate": State.STEP_COMPLETE | State.ERROR,
-    "fmi2SetReal": _SETTABLE,
-    "fmi2SetInteger": _SETTABLE,
-    "fmi2SetBoolean": _SETTABLE,
-    "fmi2SetString": _SETTABLE,
-    "fmi2GetReal": _ANY,
-    "fmi2GetInteger": _ANY,
-    "fmi2GetBoolean": _ANY,
-    "fmi2GetString": _ANY,
+    **{f"fmi2Set{kind}": _SETTABLE for kind in ("Real", "Integer", "Boolean", "String")},
+    **{f"fmi2Get{kind}": _ANY for kind in ("Real", "Integer", "Boolean", "String")},
     "fmi2GetFMUstate": _ANY,
     "fmi2SetFMUstate": _ANY,
 }
@@ -298,12 +286,10 @@ class Slave(Fmi2Slave):
         Except a doStep before initialisation, which discards that step only.
         """
         name = "doStep" if call == "fmi2DoStep" else call
-        if self.state is State.ERROR:
-            self.log_error(f"{name} refused: {self.fault}; call fmi2Reset to start again")
-            return
         if self.state is State.TERMINATED:
             self.fault = "the instance is terminated (fmi2Terminate was called)"
             self.state = State.ERROR
+        if self.state is State.ERROR:
             self.log_error(f"{name} refused: {self.fault}; call fmi2Reset to start again")
             return
         if call == "fmi2DoStep":  # before initialisation: that step only (the state stays)
