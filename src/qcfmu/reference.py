@@ -672,26 +672,19 @@ def modes_markdown(p: Mapping[str, float] | None = None) -> str:
     ]
     for i, m in enumerate(mode_table(p), 1):
         body = f"{BODY_NAMES[m.body]} ({m.energy[m.body] * 100:.0f} %)"
-        shape = " : ".join(f"{x:.2f}" for x in m.shape)
+        poles = ", ".join(f"{x:.3f}" for x in m.poles)
         if m.kind == "oscillatory":
             ev = m.poles[0]
-            zeta = m.zeta if abs(m.zeta) >= 5e-4 else 0.0  # no "-0.000"
-            rows.append(
-                f"| {i} | {body} | {m.f_n:.3f} | {zeta:.3f} | "
-                f"{ev.real:.3f} ± {abs(ev.imag):.3f}j | {shape} |"
-            )
+            f_n, zeta = f"{m.f_n:.3f}", f"{m.zeta if abs(m.zeta) >= 5e-4 else 0.0:.3f}"  # no -0
+            poles = f"{ev.real:.3f} ± {abs(ev.imag):.3f}j"
         elif m.kind == "overdamped":
             tau = " and ".join(f"{1e3 / abs(x):.2f}" for x in m.poles)
-            rows.append(
-                f"| {i} | {body} | {m.f_n:.3f} (overdamped: no oscillation; time "
-                f"constants {tau} ms) | {m.zeta:.3f} | "
-                f"{', '.join(f'{x:.3f}' for x in m.poles)} | {shape} |"
-            )
+            f_n = f"{m.f_n:.3f} (overdamped: no oscillation; time constants {tau} ms)"
+            zeta = f"{m.zeta:.3f}"
         else:
-            rows.append(
-                f"| {i} | {body} | 0 (free body: no spring to the road) | — | "
-                f"{', '.join(f'{x:.3f}' for x in m.poles)} | {shape} |"
-            )
+            f_n, zeta = "0 (free body: no spring to the road)", "—"
+        shape = " : ".join(f"{x:.2f}" for x in m.shape)
+        rows.append(f"| {i} | {body} | {f_n} | {zeta} | {poles} | {shape} |")
     return "\n".join(rows)
 
 
