@@ -105,15 +105,11 @@ def links(p: Mapping[str, float]) -> list[_Link]:
         cushion = _rel(_S, _B, p["K_c"], p["C_c"])  # K_c (z_s - z_b) + C_c (v_s - v_b)
         F_c = _scaled(cushion, 1.0, load)
         free = Affine(e=-load)
-        out.append(
-            _Link(
-                "seat_cushion",
-                _B,
-                _S,
-                (d_c, F_c),
-                lambda s: cushion if s[0] > 0 and s[1] > 0 else free,
-            )
-        )
+
+        def cushion_law(s):  # signs of d_c, F_c: it pushes while both are positive
+            return cushion if s[0] > 0 and s[1] > 0 else free
+
+        out.append(_Link("seat_cushion", _B, _S, (d_c, F_c), cushion_law))
     if p["damper"] == BILINEAR:
         vk = p["v_knee"]
         w = _rel(_S, _U, 0.0, 1.0)  # v_s - v_u
@@ -149,15 +145,8 @@ def links(p: Mapping[str, float]) -> list[_Link]:
                 return _scaled(travel, -k, k * cr)
             return Affine()
 
-        out.append(
-            _Link(
-                "bump_stops",
-                _S,
-                _U,
-                (_scaled(travel, 1.0, cc), _scaled(travel, 1.0, -cr)),
-                stop_law,
-            )
-        )
+        kinks = (_scaled(travel, 1.0, cc), _scaled(travel, 1.0, -cr))  # s + cc, s - cr
+        out.append(_Link("bump_stops", _S, _U, kinks, stop_law))
     return out
 
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from qcfmu.cli.options import UsageError, read_run
 from qcfmu.core.iso8608 import class_letter
-from qcfmu.core.parameters import ParameterError, car_parameters, static_tire_deflection
+from qcfmu.core.parameters import ParameterError, car_parameters
+from qcfmu.metrics import static_wheel_load
 from qcfmu.results import check_writable_file, read_sidecar
 
 
@@ -90,12 +91,11 @@ def _cli_plot(args) -> int:
     except (OSError, ValueError, KeyError, ParameterError) as exc:
         raise UsageError(str(exc)) from None
     if params is not None:
-        load = params["K_t"] * static_tire_deflection(params)
+        load = static_wheel_load(params)
     elif "tire_force" in table and table.get("tire_deflection", [1.0])[0] == 0.0:
         load = float(table["tire_force"][0])  # the run starts at rest: the static load
     else:
-        p = car_parameters()
-        load = p["K_t"] * static_tire_deflection(p)  # the default car's
+        load = static_wheel_load(car_parameters())  # the default car's
     title = args.title or run_title(Path(args.file).name, about)
     path = run_overview(table, title, out, load, params)
     print(f"wrote {path}")

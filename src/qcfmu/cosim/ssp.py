@@ -52,7 +52,7 @@ import math
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +107,8 @@ CONTROLLER_SOURCE = f"resources/{CONTROLLER.fmu}"
 CONTROLLER_SSV = f"resources/{CONTROLLER.name}.ssv"
 #: The committed three-FMU system: the default case with skyhook-active control.
 SKYHOOK_SSP_NAME = "QuarterCarSkyhook.ssp"
+#: An ssd:Connection's attributes, in the order of a Connection's fields.
+CONNECTION_ENDS = ("startElement", "startConnector", "endElement", "endConnector")
 
 
 def _root(tag: str, prefixes: tuple[str, ...], **attrs) -> ET.Element:
@@ -220,14 +222,7 @@ def ssd_xml(
         component(CONTROLLER.name, CONTROLLER_SOURCE, ctl, CONTROLLER_SSV)
     conns = _sub(system, "ssd:Connections")
     for c in system_desc.connections:
-        _sub(
-            conns,
-            "ssd:Connection",
-            startElement=c.source_component,
-            startConnector=c.source,
-            endElement=c.target_component,
-            endConnector=c.target,
-        )
+        _sub(conns, "ssd:Connection", **dict(zip(CONNECTION_ENDS, astuple(c))))
     oms = _sub(_sub(system, "ssd:Annotations"), "ssc:Annotation", type=OMS_ANNOTATION)
     _sub(
         _sub(_sub(oms, "oms:Annotations"), "oms:SimulationInformation"),
@@ -432,12 +427,7 @@ def read_ssp(path: str | Path, complete: bool = True) -> Archive:
         if complete and missing:
             raise ValueError(f"{path}: {missing[0]} is not in the archive")
         connections = tuple(
-            Connection(
-                c.get("startElement"),
-                c.get("startConnector"),
-                c.get("endElement"),
-                c.get("endConnector"),
-            )
+            Connection(*(c.get(end) for end in CONNECTION_ENDS))
             for c in system.iterfind("ssd:Connections/ssd:Connection", NS)
         )
     de = root.find("ssd:DefaultExperiment", NS)
