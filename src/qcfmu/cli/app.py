@@ -439,9 +439,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:
-        _subcommand_parser(parser, args).error(
-            _unknown_options(_subcommand_parser(parser, args), extra)
-        )
+        command = _subcommand_parser(parser, args)
+        command.error(_unknown_options(command, extra))
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminated)
     where = " ".join(n for n in (args.command, getattr(args, "study", None)) if n)

@@ -423,23 +423,17 @@ def _read_crg(name: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
                 f"but the data holds {rows}",
             )
     kinds = [k for k, _, _ in head.channels]
-    if "u" in kinds:
-        u = table[:, kinds.index("u")]
-    else:
-        u = u0 + inc * np.arange(rows)
+    u = table[:, kinds.index("u")] if "u" in kinds else u0 + inc * np.arange(rows)
     z_cols = [(w, i) for i, (k, w, _) in enumerate(head.channels) if k == "z"]
     if head.index_sections:
         z_cols = _positions_from_numbers(name, road, z_cols)
     z_cols.sort()
     e = _at_v0(name, table, z_cols, where)
     if "slope" in kinds:
-        bad = np.nonzero(~np.isfinite(table[:, kinds.index("slope")]))[0]
-        if bad.size:
-            raise _fail(name, where[bad[0]], "reference line slope is NaN (a gap in the data)")
+        slope = table[:, kinds.index("slope")]
+        _check_finite(name, slope, where, "reference line slope is NaN (a gap in the data)")
     e = e + _reference_line_z(table, kinds, road, inc)
-    bad = np.nonzero(~np.isfinite(u))[0]
-    if bad.size:
-        raise _fail(name, where[bad[0]], "reference line u is not a number (NaN)")
+    _check_finite(name, u, where, "reference line u is not a number (NaN)")
     steps = np.diff(u)
     bad = np.nonzero(~(steps > 0))[0]
     if bad.size:
@@ -498,15 +492,18 @@ def _at_v0(name, table, z_cols, where) -> np.ndarray:
     e = np.zeros(table.shape[0])
     for col, weight in used:
         values = table[:, col]
-        bad = np.nonzero(~np.isfinite(values))[0]
-        if bad.size:
-            raise _fail(
-                name,
-                where[bad[0]],
-                "elevation at the reference line is NaN (a gap in the data)",
-            )
+        _check_finite(
+            name, values, where, "elevation at the reference line is NaN (a gap in the data)"
+        )
         e += weight * values
     return e
+
+
+def _check_finite(name: str, values: np.ndarray, where: list[str], problem: str) -> None:
+    """ProfileFileError naming the first row of ``values`` that is not finite, if any."""
+    bad = np.nonzero(~np.isfinite(values))[0]
+    if bad.size:
+        raise _fail(name, where[bad[0]], problem)
 
 
 def _reference_line_z(table, kinds, road, inc) -> np.ndarray:

@@ -35,9 +35,7 @@ def not_a_knot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     elif n == 3:
         # one parabola through the three points: its slopes at the knots
         a = (slope[1] - slope[0]) / (x[2] - x[0])  # y'' / 2
-        k = np.array(
-            [slope[0] - a * dx[0], slope[0] + a * dx[0], slope[1] + a * dx[1]], dtype=float
-        )
+        k = np.array([slope[0] - a * dx[0], slope[0] + a * dx[0], slope[1] + a * dx[1]])
     else:
         k = _slopes(dx, slope)
     t = (k[:-1] + k[1:] - 2.0 * slope) / dx
