@@ -109,14 +109,9 @@ def modes(p: Mapping[str, float] | None = None):
     Returns a list of (f_n [Hz], zeta, eigenvalue) for each oscillatory mode
     (one per complex-conjugate pair) and each real (overdamped) eigenvalue.
     """
-    A, _ = state_space(car_parameters(p))
-    lam = np.linalg.eigvals(A)
-    out = []
-    for ev in lam:
-        if ev.imag < -1e-12:
-            continue
-        wn = abs(ev)
-        out.append((wn / (2 * math.pi), -ev.real / wn if wn > 0 else 1.0, ev))
+    lam = np.linalg.eigvals(state_space(car_parameters(p))[0])
+    kept = [ev for ev in lam if not ev.imag < -1e-12]  # one of each complex pair
+    out = [(abs(ev) / (2 * math.pi), -ev.real / abs(ev) if abs(ev) > 0 else 1.0, ev) for ev in kept]
     return sorted(out, key=lambda r: r[0])
 
 
