@@ -141,10 +141,8 @@ def linear_gain(law: str, ctrl: Mapping[str, float], p: Mapping[str, float]) -> 
         k[_VS] = alpha * c_sky
         k[_VU] = -(1.0 - alpha) * c_gnd
     elif law == "lqr-active":
-        if int(ctrl["lqr_gains"]) == 1:
-            g = np.array([ctrl[f"g_{s}"] for s in LQR_STATES])
-        else:
-            g = lqr_gain(p, ctrl)
+        given = int(ctrl["lqr_gains"]) == 1
+        g = np.array([ctrl[f"g_{s}"] for s in LQR_STATES]) if given else lqr_gain(p, ctrl)
         g_d, g_v = g[:4], g[4:]
         # F = -g_d (D z + e_y z_y) - g_v (v - q)
         return Feedback(

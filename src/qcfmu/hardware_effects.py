@@ -99,6 +99,4 @@ def effects_markdown(rows: Sequence[Mapping] | None = None) -> str:
 def _changed(row: Mapping, base: Mapping, key: str, fmt: str = ".3f") -> str:
     """``row[key]``, with its change against ``base`` in per cent unless it is the base."""
     text = format(row[key], fmt)
-    if row is base:
-        return text
-    return f"{text} ({(row[key] / base[key] - 1.0) * 100.0:+.1f} %)"
+    return text if row is base else f"{text} ({(row[key] / base[key] - 1.0) * 100.0:+.1f} %)"

@@ -382,9 +382,7 @@ def ride_metrics(
 
 def static_wheel_load(params: Mapping) -> float:
     """The static wheel load (M_h + M_b + M_s + M_u) g = K_t delta_st [N] (NaN if unknown)."""
-    if "K_t" not in params:
-        return math.nan
-    return float(params["K_t"]) * static_tire_deflection(params)
+    return float(params["K_t"]) * static_tire_deflection(params) if "K_t" in params else math.nan
 
 
 def link_margins(result: Result, params: Mapping | None = None) -> dict[str, np.ndarray]:

@@ -590,16 +590,9 @@ def mode_table(p: Mapping[str, float] | None = None) -> list[Mode]:
     for a, b in pairs:
         slow = a if abs(lam[a]) <= abs(lam[b]) else b
         p1, p2 = float(lam[a].real), float(lam[b].real)
-        wn = math.sqrt(p1 * p2)
-        out.append(
-            Mode(
-                "overdamped",
-                tuple(sorted((p1, p2), reverse=True)),
-                wn / (2 * math.pi),
-                -(p1 + p2) / (2 * wn),
-                *info[slow],
-            )
-        )
+        wn, poles = math.sqrt(p1 * p2), tuple(sorted((p1, p2), reverse=True))
+        zeta = -(p1 + p2) / (2 * wn)
+        out.append(Mode("overdamped", poles, wn / (2 * math.pi), zeta, *info[slow]))
     odd = [float(lam[left[-1]].real)] if len(left) % 2 else []
     if free:  # a body no spring holds: position free (0), its velocity decays (odd pole) or not
         null = np.linalg.svd(A)[2][-1]  # the rigid-body displacement
