@@ -394,17 +394,11 @@ def comfort_bands(a_w: float) -> list[str]:
     x = float(a_w)
     if not math.isfinite(x) or x < 0:
         raise ValueError(f"a_w = {a_w!r} must be a finite number >= 0 m/s2")
-    out = []
-    for name, lo, hi in COMFORT_BANDS:
-        if lo is None:
-            ok = x < hi
-        elif hi is None:
-            ok = x > lo
-        else:
-            ok = lo <= x <= hi
-        if ok:
-            out.append(name)
-    return out
+    return [
+        name
+        for name, lo, hi in COMFORT_BANDS
+        if (x < hi if lo is None else x > lo if hi is None else lo <= x <= hi)
+    ]
 
 
 def ratio_rule(mtvv_ratio: float, vdv_ratio: float) -> str | None:

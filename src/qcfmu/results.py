@@ -210,7 +210,7 @@ def check_writable_file(path: str | os.PathLike, what: str = "output file") -> P
 def _file_target(path: str | os.PathLike, what: str) -> tuple[Path, Path]:
     """(path, its directory); FileNotFoundError / IsADirectoryError as check_writable_file."""
     path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
+    parent = path.parent  # (a bare file name's is ".")
     if not parent.is_dir():
         raise FileNotFoundError(f"{what} {str(path)!r}: directory {str(parent)!r} does not exist")
     if path.is_dir():

@@ -201,18 +201,13 @@ def add_case_options(
 ) -> None:
     """The road, car-parameter and time options of reference, simulate and export-ssp;
     ``step`` is the help of ``--step`` (None: no --step)."""
-    add_road_options(
-        parser.add_argument_group("road"),
-        [n for n in ROAD_OPTIONS if n not in (*_ISO, *_MEASURED)],
-    )
-    add_road_options(
-        parser.add_argument_group("ISO 8608 random road (--road iso8608; see qcfmu.core.iso8608)"),
-        _ISO,
-    )
-    add_road_options(
-        parser.add_argument_group("measured road profile (--road profile; see docs/roads.md)"),
-        _MEASURED,
-    )
+    groups = {
+        "road": [n for n in ROAD_OPTIONS if n not in (*_ISO, *_MEASURED)],
+        "ISO 8608 random road (--road iso8608; see qcfmu.core.iso8608)": _ISO,
+        "measured road profile (--road profile; see docs/roads.md)": _MEASURED,
+    }
+    for title, names in groups.items():
+        add_road_options(parser.add_argument_group(title), names)
     add_param_option(parser, parser.add_argument_group("car parameters"))
     t = parser.add_argument_group("time")
     t.add_argument(

@@ -283,9 +283,8 @@ def export_ssp(path: str | Path, *args, **kwargs) -> Path:
     path = Path(path)
     if path.suffix.lower() != ".ssp":
         raise ValueError(f"SSP file {str(path)!r} must end in .ssp")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise FileNotFoundError(f"output directory {str(parent)!r} does not exist")
+    if not path.parent.is_dir():  # (a bare file name's parent is ".")
+        raise FileNotFoundError(f"output directory {str(path.parent)!r} does not exist")
     _write_zip(path, entries(*args, **kwargs))
     return path
 
