@@ -113,23 +113,19 @@ def links(p: Mapping[str, float]) -> list[_Link]:
     if p["damper"] == BILINEAR:
         vk = p["v_knee"]
         w = _rel(_S, _U, 0.0, 1.0)  # v_s - v_u
+        c_r, c_c = p["C_s_rebound"], p["C_s_compression"]
+        c_rh, c_ch = p["C_s_rebound_high"], p["C_s_compression_high"]
 
         def damper_law(s, vk=vk, w=w):
             above, pos, below = s  # signs of w - v_knee, w, w + v_knee
             if above > 0:
-                F_d = _scaled(
-                    w, p["C_s_rebound_high"], (p["C_s_rebound"] - p["C_s_rebound_high"]) * vk
-                )
+                F_d = _scaled(w, c_rh, (c_r - c_rh) * vk)
             elif pos > 0:
-                F_d = _scaled(w, p["C_s_rebound"])
+                F_d = _scaled(w, c_r)
             elif below > 0:
-                F_d = _scaled(w, p["C_s_compression"])
+                F_d = _scaled(w, c_c)
             else:
-                F_d = _scaled(
-                    w,
-                    p["C_s_compression_high"],
-                    (p["C_s_compression_high"] - p["C_s_compression"]) * vk,
-                )
+                F_d = _scaled(w, c_ch, (c_ch - c_c) * vk)
             return _scaled(F_d, -1.0)  # on the sprung mass: it pulls the bodies together
 
         kinks = (_scaled(w, 1.0, -vk), w, _scaled(w, 1.0, vk))

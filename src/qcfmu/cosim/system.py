@@ -202,9 +202,7 @@ def plain_names(columns, system: System = QUARTER_CAR_CONTROLLED) -> dict[str, s
 
     def plain(column: str) -> str:
         comp, _, var = column.partition(".")
-        if column in drives:
-            return drives[column]
-        return var if var and comp in (CAR.name, CONTROLLER.name) else column
+        return drives.get(column, var if var and comp in (CAR.name, CONTROLLER.name) else column)
 
     return {c: plain(c) for c in columns}
 
