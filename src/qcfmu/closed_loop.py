@@ -537,13 +537,7 @@ class _Mode:
         if self.slide is None:
             return np.array(surfaces(self.law, self.c, self.k, x, self.sig))
         F = float(self.kvec @ x)
-        plus, minus = self.sides()
-        return np.array(
-            [
-                F - mode_force(self.law, self.c, self.k, x, plus)[0],
-                F - mode_force(self.law, self.c, self.k, x, minus)[0],
-            ]
-        )
+        return np.array([F - mode_force(self.law, self.c, self.k, x, s)[0] for s in self.sides()])
 
     def _new(self, sig, slide=None):
         return _Mode(self.law, self.c, self.k, self._A, self._b_F, sig, slide)

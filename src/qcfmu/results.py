@@ -71,15 +71,11 @@ COLUMNS: tuple[str, ...] = (
 
 UNITS: dict[str, str] = {
     **{c: "m" for c in ("z_h", "z_b", "z_s", "z_u", "z_y", "tire_deflection", "suspension_travel")},
-    **{c: "m/s" for c in ("v_h", "v_b", "v_s", "v_u", "v_y")},
+    **{c: "m/s" for c in ("v_h", "v_b", "v_s", "v_u", "v_y", "touchdown_velocity")},
     **{c: "m/s2" for c in ("a_h", "a_b", "a_s", "a_u", "a_y")},
-    "tire_force": "N",
+    **{c: "N" for c in ("tire_force", "seat_force", "stop_force")},
+    **{c: "1" for c in ("contact", "seat_contact")},
     "time": "s",
-    "contact": "1",
-    "touchdown_velocity": "m/s",
-    "seat_force": "N",
-    "seat_contact": "1",
-    "stop_force": "N",
 }
 
 

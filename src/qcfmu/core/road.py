@@ -304,15 +304,15 @@ def pieces(spec: RoadSpec) -> list[Piece]:
     if spec.profile == "profile":
         return _measured_pieces(spec)
     t1 = t0 + L / v
+
+    def between_flats(piece: Piece, after: float = 0.0) -> list[Piece]:  # z = 0, then after
+        return [Piece(-inf, t0, (0.0,)), piece, Piece(t1, inf, (after,))]
+
     if spec.profile == "hump":
         if h == 0.0:
             return [Piece(-inf, inf, (0.0,))]
         radius = (L * L / 4.0 + h * h) / (2.0 * h)
-        return [
-            Piece(-inf, t0, (0.0,)),
-            Piece(t0, t1, (h,), (), (radius, v, L / 2.0)),
-            Piece(t1, inf, (0.0,)),
-        ]
+        return between_flats(Piece(t0, t1, (h,), (), (radius, v, L / 2.0)))
     if spec.profile == "iso8608":
         tab = spec.wave_table()
         k = 2.0 * math.pi * tab.n  # wavenumbers [rad/m]
@@ -321,18 +321,10 @@ def pieces(spec: RoadSpec) -> list[Piece]:
         sines = tuple(
             zip(tab.amplitude.tolist(), (k * v).tolist(), (tab.phase + 0.5 * math.pi).tolist())
         )
-        return [
-            Piece(-inf, t0, (0.0,)),
-            Piece(t0, t1, (-s0,), sines),
-            Piece(t1, inf, (s_end - s0,)),
-        ]
+        return between_flats(Piece(t0, t1, (-s0,), sines), s_end - s0)
     if spec.profile in ("bump", "pothole"):
         amp = h if spec.profile == "bump" else -h
-        return [
-            Piece(-inf, t0, (0.0,)),
-            Piece(t0, t1, (), ((amp, math.pi * v / L, 0.0),)),
-            Piece(t1, inf, (0.0,)),
-        ]
+        return between_flats(Piece(t0, t1, (), ((amp, math.pi * v / L, 0.0),)))
     # trapezoid, table, cushion
     assert spec.ramp is not None  # set by RoadSpec.__post_init__
     tr = spec.ramp / v
