@@ -310,20 +310,16 @@ def _road_generator(spec: RoadSpec):
     def sine(amp, omega):  # amp * sin(omega tau)
         return (np.array([[0.0, omega], [-omega, 0.0]]), np.array([1.0, 0.0]), np.array([0.0, amp]))
 
-    inf = math.inf
+    inf, t1 = math.inf, t0 + L / v  # t1: where the wheel leaves an obstacle
+    flat = (-inf, t0, const(0.0))  # the road before the profile
     kind = spec.profile
     if kind == "step":
-        table = [(-inf, t0, const(0.0)), (t0, inf, const(h))]
+        table = [flat, (t0, inf, const(h))]
     elif kind in ("bump", "pothole"):
-        t1 = t0 + L / v
         amp = h if kind == "bump" else -h
-        table = [
-            (-inf, t0, const(0.0)),
-            (t0, t1, sine(amp, math.pi * v / L)),
-            (t1, inf, const(0.0)),
-        ]
+        table = [flat, (t0, t1, sine(amp, math.pi * v / L)), (t1, inf, const(0.0))]
     elif kind == "sine":
-        table = [(-inf, t0, const(0.0)), (t0, inf, sine(h, 2.0 * math.pi * v / L))]
+        table = [flat, (t0, inf, sine(h, 2.0 * math.pi * v / L))]
     elif kind == "iso8608":
         # The wave table defines the input (qcfmu.core.iso8608, shared with the road
         # FMU); its evaluation below is this module's own.
@@ -332,25 +328,23 @@ def _road_generator(spec: RoadSpec):
         amp, phase = np.array(tab.amplitude), np.array(tab.phase)
         s0 = float(np.sum(amp * np.cos(phase)))  # S(x = 0)
         s_end = float(np.sum(amp * np.cos(k * L + phase)))
-        t1 = t0 + L / v
         waves = (None, _CosineSum(amp, k * v, phase, -s0), None)
-        table = [(-inf, t0, const(0.0)), (t0, t1, waves), (t1, inf, const(s_end - s0))]
+        table = [flat, (t0, t1, waves), (t1, inf, const(s_end - s0))]
     elif kind == "profile":
         pieces, t_end, e_end = _measured(spec, t0)
-        table = [(-inf, t0, const(0.0)), *pieces, (t_end, inf, const(e_end))]
+        table = [flat, *pieces, (t_end, inf, const(e_end))]
     elif kind == "hump":
         if h == 0.0:
             table = [(-inf, inf, const(0.0))]
         else:
-            t1 = t0 + L / v
-            table = [(-inf, t0, const(0.0)), *_arc_pieces(spec, t0), (t1, inf, const(0.0))]
+            table = [flat, *_arc_pieces(spec, t0), (t1, inf, const(0.0))]
     elif kind in ("trapezoid", "table", "cushion"):
-        t_up, t_top, t_down, t_end = t0, t0 + spec.ramp / v, t0 + (L - spec.ramp) / v, t0 + L / v
+        t_top, t_down = t0 + spec.ramp / v, t0 + (L - spec.ramp) / v
         rate = h * v / spec.ramp
-        table = [(-inf, t_up, const(0.0)), (t_up, t_top, ramp(0.0, rate))]
+        table = [flat, (t0, t_top, ramp(0.0, rate))]
         if t_down > t_top:
             table.append((t_top, t_down, const(h)))
-        table += [(max(t_top, t_down), t_end, ramp(h, -rate)), (t_end, inf, const(0.0))]
+        table += [(max(t_top, t_down), t1, ramp(h, -rate)), (t1, inf, const(0.0))]
     else:  # pragma: no cover - RoadSpec validates the profile
         raise ValueError(kind)
     return [(s, e, *gen) for s, e, gen in table]
