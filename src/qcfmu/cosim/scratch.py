@@ -71,9 +71,7 @@ def sweep(directory: str | os.PathLike | None = None) -> list[Path]:
     base = Path(directory or tempfile.gettempdir())
     removed = []
     for folder in sorted(base.glob(PREFIX + "*")):
-        if not folder.is_dir() or folder.is_symlink() or folder == _ROOT:
-            continue
-        if not _orphaned(folder):
+        if not folder.is_dir() or folder.is_symlink() or folder == _ROOT or not _orphaned(folder):
             continue
         shutil.rmtree(folder, ignore_errors=True)
         removed.append(folder)

@@ -186,12 +186,9 @@ def render(info: FmuInfo) -> dict[str, bytes]:
     def cell(value) -> str:
         return f"<td>{html.escape('' if value is None else str(value))}</td>"
 
+    fields = ("causality", "variability", "unit", "start", "min", "max", "description")
     rows = [
-        "<tr>"
-        + "".join(
-            cell(c) for c in (v.name, vr, v.causality, v.variability, v.unit, v.start, v.min, v.max)
-        )
-        + f"{cell(v.description)}</tr>"
+        f"<tr>{cell(v.name)}{cell(vr)}{''.join(cell(getattr(v, f)) for f in fields)}</tr>"
         for vr, v in enumerate(info.variables)
     ]
     title, body = {
