@@ -34,6 +34,13 @@ else:
     from qcfmu_fmu.fmu.slave import Slave
 
 _INFO = ROAD_PROFILE_INFO
+#: The parameters that are RoadSpec fields of the same name (profile is a code here, and
+#: profile_file the measured profile's only).
+_FIELDS = tuple(
+    v.name
+    for v in _INFO.variables
+    if v.causality == "parameter" and v.name not in ("profile", "profile_file")
+)
 
 
 def _measured_meta(resources):
@@ -59,24 +66,11 @@ class RoadProfile(Slave):
 
     def build(self):
         """The Road of the current parameters."""
-        p = self.p
-        profile = profile_name(p["profile"])
-        spec = RoadSpec(
-            profile=profile,
-            height=p["height"],
-            length=None if profile == "profile" else p["length"],  # its samples' extent
-            speed=p["speed"],
-            distance=p["distance"],
-            ramp=p["ramp"],
-            roughness=p["roughness"],
-            seed=p["seed"],
-            waves=p["waves"],
-            n_min=p["n_min"],
-            n_max=p["n_max"],
-            interpolation=p["interpolation"],
-            profile_file=self._profile_file() if profile == "profile" else "",
-        )
-        return Road(spec)
+        profile = profile_name(self.p["profile"])
+        fields = {n: self.p[n] for n in _FIELDS}
+        if profile == "profile":  # its length is its samples' extent
+            fields.update(length=None, profile_file=self._profile_file())
+        return Road(RoadSpec(profile=profile, **fields))
 
     def _profile_file(self) -> str:
         """The profile_file parameter, or (empty) the profile this FMU carries."""
