@@ -224,11 +224,6 @@ class HardwareCar:
     def events(self) -> list[tuple[float, str, str, float]]:
         return self.car.events
 
-    def reset(self) -> None:
-        self.car.regimes = None
-        self.car.events = []
-        self.touchdown_velocity = 0.0
-
     @staticmethod
     def step_vector(x, z: float, v: float = 0.0, a: float = 0.0, F: float = 0.0) -> np.ndarray:
         """y = [x, z, v, a, F, 1] (links.N_Y values), a new array."""
