@@ -11,6 +11,7 @@ from qcfmu.cli.options import (
     add_controller_option,
     case_from_args,
     law_from_args,
+    params_from_args,
 )
 from qcfmu.core.parameters import DEFAULT_STEP, SEMI_ACTIVE_LAWS
 from qcfmu.cosim import ssp
@@ -32,8 +33,7 @@ def _cmd_export(args) -> int:
     _refuse_package_data(args.path, args.force)
     road, params = case_from_args(args)
     controller = law_from_args(args, params)  # before the archive is written
-    explicit = {a.partition("=")[0].strip() for a in args.param}
-    if args.controller in SEMI_ACTIVE_LAWS and "C_s" not in explicit:
+    if args.controller in SEMI_ACTIVE_LAWS and "C_s" not in params_from_args(args):
         params = {**params, "C_s": 0.0}  # the controlled damper is the whole damper
     out = ssp.export_ssp(
         args.path, road, params, args.stop_time, args.comm_step, controller=controller

@@ -106,9 +106,7 @@ def lqr_weights(car: Mapping[str, float], params: Mapping[str, object] | None = 
     head = OCCUPANT_POINTS[int(p["occupant"]) - 1] == "head"
     a_occ = LQR_STATES.index("v_h" if head else "v_b")
     a_s = LQR_STATES.index("v_s")
-    tire, travel = np.zeros(8), np.zeros(8)
-    tire[LQR_STATES.index("d_t")] = 1.0
-    travel[LQR_STATES.index("d_s")] = 1.0
+    tire, travel = (np.eye(8)[LQR_STATES.index(d)] for d in ("d_t", "d_s"))  # d_t, d_s
     Cz = np.array([A[a_s], A[a_occ], tire, travel])
     D = np.array([b[a_s], b[a_occ], 0.0, 0.0])
     W = np.diag([p["w_body"], p["w_occupant"], p["w_road"], p["w_travel"]])
