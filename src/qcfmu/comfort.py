@@ -78,14 +78,6 @@ import numpy as np
 
 from qcfmu.core.parameters import ParameterError, unknown_name_message
 
-
-def _scipy_signal():
-    """scipy.signal, imported on first use (it takes ~1 s; the CLI should start fast)."""
-    from scipy import signal  # heavy: scipy
-
-    return signal
-
-
 _Q_BUTTER = 1.0 / math.sqrt(2.0)
 
 
@@ -307,7 +299,9 @@ def _digital_filter(w: Weighting, fs: float) -> np.ndarray:
     e = np.exp(2j * math.pi * f_ref / fs)
     h_unit = np.abs(np.prod(1.0 - zeros / e) / np.prod(1.0 - poles / e))
     gain = float(analog_magnitude(w, mapped_frequency(f_ref, fs))) / h_unit
-    sos = _scipy_signal().zpk2sos(zeros, poles, gain)
+    from scipy.signal import zpk2sos  # heavy: scipy (~1 s to import)
+
+    sos = zpk2sos(zeros, poles, gain)
     delay = np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]])  # z^-1
     return np.vstack([sos, delay])
 
@@ -315,7 +309,9 @@ def _digital_filter(w: Weighting, fs: float) -> np.ndarray:
 def digital_response(weighting: str | Weighting, fs: float, f: np.ndarray | float) -> np.ndarray:
     """Complex response of :func:`digital_filter` at frequencies ``f`` [Hz]."""
     f = np.asarray(f, dtype=float)
-    _, h = _scipy_signal().sosfreqz(digital_filter(weighting, fs), worN=np.atleast_1d(f), fs=fs)
+    from scipy.signal import sosfreqz  # heavy: scipy
+
+    _, h = sosfreqz(digital_filter(weighting, fs), worN=np.atleast_1d(f), fs=fs)
     return h.reshape(f.shape)
 
 
@@ -386,7 +382,9 @@ def weighted(time, accel, weighting: str | Weighting = "Wk") -> np.ndarray:
     """
     w = get_weighting(weighting)
     a, fs = _validate(time, accel)
-    return _scipy_signal().sosfilt(digital_filter(w, fs), a)
+    from scipy.signal import sosfilt  # heavy: scipy
+
+    return sosfilt(digital_filter(w, fs), a)
 
 
 def comfort_bands(a_w: float) -> list[str]:

@@ -43,13 +43,6 @@ _SNAP = 1.0e-9
 _H, _B, _S, _U = range(4)  # head, lower body, sprung mass, wheel in q
 
 
-def _brentq():
-    """scipy.optimize.brentq, imported on first use (scipy.optimize takes ~1 s to import)."""
-    from scipy.optimize import brentq  # heavy: scipy
-
-    return brentq
-
-
 @dataclass(frozen=True)
 class Affine:
     """a . q + b . q' + c z_y + e: a function of the car's state and the road height."""
@@ -245,7 +238,8 @@ class _Piece:
 
     def first_crossing(self, signs, y, y_end, d, flipped):
         """(s, kink row) of the first kink crossing in [0, d] from y, or None."""
-        brentq = _brentq()
+        from scipy.optimize import brentq  # heavy: scipy (~1 s to import)
+
         sysm = self.system(signs)
 
         def root(row, hi):  # where row . y(s) crosses zero in [0, hi], on the exact solution

@@ -77,12 +77,6 @@ class LibcosimError(RuntimeError):
     """libcosim refused a call or a step; the message carries libcosim's last error."""
 
 
-def _lib():
-    from libcosimpy._internal import libcosimc  # heavy: libcosimpy
-
-    return libcosimc()
-
-
 def last_error() -> str:
     from libcosimpy._internal import get_last_error_message  # heavy: libcosimpy
 
@@ -119,7 +113,9 @@ def real_samples(observer, slave: int, vr: int, n: int):
     step numbers, which drops a sample when the first one is step 0; this
     calls libcosimc directly and trusts its returned count.
     """
-    f = _lib().cosim_observer_slave_get_real_samples
+    from libcosimpy._internal import libcosimc  # heavy: libcosimpy
+
+    f = libcosimc().cosim_observer_slave_get_real_samples
     f.restype = ctypes.c_int64
     f.argtypes = [
         ctypes.c_void_p,
