@@ -85,35 +85,21 @@ class SuspensionController(Slave):
         F, c, power = controller.outputs(self._x, self.q)
         return [F, c, power]  # NaN for a non-finite input (doStep then refuses it)
 
-    def do_step(self, current_time, step_size):
-        """The fast path: initialised, the step as expected, finite inputs; else the base's."""
-        t = self.time
-        ctl = self.model
-        if (
-            self._finite
-            and ctl is not None
-            and self.state is _READY
-            and 0.0 < step_size <= 1.0e6
-            and abs(current_time - t) <= 1e-9 + 1e-12 * abs(t)
-        ):
-            try:
-                ctl.advance(self._x, self.q, step_size)
-            except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu
-                self.unexpected(f"fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s)", exc)
-                return False
-            self.time = current_time + step_size
-            self.dirty = True
-            return True
-        self._finite = False
-        return super().do_step(current_time, step_size)
-
     def advance(self, t, h):
-        controller = None if self.bad_inputs(t) else self.built("doStep")
+        """The fast path after the per-step fmi2SetReal saw finite inputs; else checked."""
+        controller = self.model if self._finite else None
         if controller is None:
-            return False
+            self._finite = False  # the next doStep is checked too, until that fmi2SetReal
+            controller = None if self.bad_inputs(t) else self.built("doStep")
+            if controller is None:
+                return False
         controller.advance(self._x, self.q, h)
         self.dirty = True
         return True
+
+    def _refuse_step(self, current_time, step_size):
+        self._finite = False  # the next doStep is checked
+        return super()._refuse_step(current_time, step_size)
 
     def save(self):
         """The inputs and the washout state (the outputs are a function of them)."""
