@@ -57,12 +57,9 @@ def _rel(i, j, k=1.0, cv=0.0, e=0.0) -> Affine:
     """k (q_i - q_j) + cv (q_i' - q_j') + e (j = None: the road's height instead of q_j)."""
     a, b = [0.0] * 4, [0.0] * 4
     a[i], b[i] = k, cv
-    c = 0.0
-    if j is None:
-        c = -k
-    else:
+    if j is not None:
         a[j], b[j] = -k, -cv
-    return Affine(tuple(a), tuple(b), c, e)
+    return Affine(tuple(a), tuple(b), -k if j is None else 0.0, e)
 
 
 def _scaled(f: Affine, k: float, e: float = 0.0) -> Affine:

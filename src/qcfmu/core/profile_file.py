@@ -243,10 +243,9 @@ def _split_header(name: str, data: bytes) -> tuple[list[tuple[int, str]], int, i
     while pos < len(data):
         end = data.find(b"\n", pos)
         end = len(data) if end < 0 else end
-        raw = data[pos:end].rstrip(b"\r")
+        text = data[pos:end].rstrip(b"\r").decode("latin-1")
         lineno += 1
         pos = end + 1
-        text = raw.decode("latin-1")
         if text.startswith("$$$$"):
             return lines, pos, lineno + 1
         lines.append((lineno, text))
