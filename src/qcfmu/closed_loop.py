@@ -613,21 +613,18 @@ def _piece_exact(A, b_z, b_F, G, cvec, w, x, mode, lo, hi, t_out, out, sel):
             g_b = mode.g(y_b[:8])
             crossed = np.nonzero((np.sign(g_b) != mode.signs) & (g_b != 0))[0]
             if crossed.size:
-                best = None
-                for i in crossed:
 
-                    def f(tau, i=i, ya=y_a, md=mode, M=M):
-                        return md.g((expm(M * tau) @ ya)[:8])[i]
+                def crossing(i, ya=y_a, md=mode, M=M, dt=dt):  # when function i crosses zero
+                    def f(s):
+                        return md.g((expm(M * s) @ ya)[:8])[i]
 
                     fa = f(0.0)
-                    tau = (
-                        0.0
-                        if (fa == 0.0 or np.sign(fa) != mode.signs[i])
-                        else brentq(f, 0.0, dt, xtol=1e-15, rtol=1e-15)
-                    )
-                    if best is None or tau < best[0]:
-                        best = (tau, i)
-                event = (t_a + best[0], best[1], expm(M * best[0]) @ y_a)
+                    if fa == 0.0 or np.sign(fa) != md.signs[i]:
+                        return 0.0
+                    return brentq(f, 0.0, dt, xtol=1e-15, rtol=1e-15)
+
+                tau, i = min((crossing(i), i) for i in crossed)  # the first (ties: lowest i)
+                event = (t_a + tau, i, expm(M * tau) @ y_a)
                 break
             store(t_b, y_b, mode)
             t_a, y_a = t_b, y_b
