@@ -37,55 +37,28 @@ from qcfmu.metrics import CONTACT_TIMES, relative_gap
 from qcfmu.plots import CONTACT_MARKS, contact_words, links_words, mark_cases, save, style
 from qcfmu.studies.findings import spring_facts
 
+#: The metric, y label, scale to display unit and what the caption calls it of each of the
+#: three figures of a study (figs. 6-8 against speed, figs. 9-11 against C_s).
+_PANELS = (
+    ("rms_a_h", "RMS head acceleration [m/s²]", 1.0, "Ride comfort (RMS acceleration)"),
+    (
+        "max_abs_tire_deflection",
+        "road holding: max |tire deflection $z_y - z_u$| [mm]",
+        1e3,
+        "Road holding",
+    ),
+    ("max_abs_z_h", "max |head displacement $z_h$| [mm]", 1e3, "Head displacement"),
+)
 #: (figure number, metric, y label, scale to display unit, caption) per study.
 FIGURES = {
-    "speed": (
-        (
-            6,
-            "rms_a_h",
-            "RMS head acceleration [m/s²]",
-            1.0,
-            "Ride comfort (RMS acceleration) vs. vehicle velocity for different bump widths",
-        ),
-        (
-            7,
-            "max_abs_tire_deflection",
-            "road holding: max |tire deflection $z_y - z_u$| [mm]",
-            1e3,
-            "Road holding vs. vehicle velocity for different bump widths",
-        ),
-        (
-            8,
-            "max_abs_z_h",
-            "max |head displacement $z_h$| [mm]",
-            1e3,
-            "Head displacement vs. vehicle velocity for different bump widths",
-        ),
-    ),
-    "damping": (
-        (
-            9,
-            "rms_a_h",
-            "RMS head acceleration [m/s²]",
-            1.0,
-            "Ride comfort (RMS acceleration) vs. damping coefficient for different spring "
-            "stiffnesses",
-        ),
-        (
-            10,
-            "max_abs_tire_deflection",
-            "road holding: max |tire deflection $z_y - z_u$| [mm]",
-            1e3,
-            "Road holding vs. damping coefficient for different spring stiffnesses",
-        ),
-        (
-            11,
-            "max_abs_z_h",
-            "max |head displacement $z_h$| [mm]",
-            1e3,
-            "Head displacement vs. damping coefficient for different spring stiffnesses",
-        ),
-    ),
+    study: tuple(
+        (first + i, metric, label, scale, f"{what} vs. {against}")
+        for i, (metric, label, scale, what) in enumerate(_PANELS)
+    )
+    for study, first, against in (
+        ("speed", 6, "vehicle velocity for different bump widths"),
+        ("damping", 9, "damping coefficient for different spring stiffnesses"),
+    )
 }
 _AXES = {
     "speed": ("length", "speed_kmh", "vehicle speed v [km/h]", "L = {:g} m"),
@@ -150,6 +123,10 @@ def draw_study_figure(
         if metric == "max_abs_tire_deflection" and rows and "max_tire_extension" in rows[0]
         else {}
     )
+    others = (  # curves drawn in each curve's colour: (curves, style, width, alpha, legend)
+        (compare, "--", 1.1, None, f"dashed: {compare_label}"),
+        (extension, ":", 1.0, 0.8, "dotted: max tire extension $z_u - z_y$"),
+    )
     n = len(curves)
     for j, (g, a) in enumerate(curves.items()):
         c, marker = colors[j % len(colors)], CURVE_MARKERS[j % len(CURVE_MARKERS)]
@@ -173,22 +150,12 @@ def draw_study_figure(
             f_body, sag = facts[g]
             label += f" (body mode {f_body:.2f} Hz, static sag {sag * 1e3:.0f} mm)"
         handles.append(Line2D([], [], color=c, lw=lw, marker=marker, mfc="none", label=label))
-        if g in compare:
-            b = compare[g]
-            ax.plot(b[:, 0], b[:, 2] * scale, "--", color=c, lw=1.1)
-        if g in extension:
-            e = extension[g]
-            ax.plot(e[:, 0], e[:, 2] * scale, ":", color=c, lw=1.0, alpha=0.8)
-    if compare:
-        handles.append(
-            Line2D([], [], color="0.2", ls="--", lw=1.1, label=f"dashed: {compare_label}")
-        )
-    if extension:
-        handles.append(
-            Line2D(
-                [], [], color="0.2", ls=":", lw=1.0, label="dotted: max tire extension $z_u - z_y$"
-            )
-        )
+        for other, ls, width, alpha, _ in others:
+            if g in other:
+                ax.plot(other[g][:, 0], other[g][:, 2] * scale, ls, color=c, lw=width, alpha=alpha)
+    for other, ls, width, _, label in others:
+        if other:
+            handles.append(Line2D([], [], color="0.2", ls=ls, lw=width, label=label))
     for kind in CONTACT_MARKS:
         lost = flagged(rows, kind)
         if lost:

@@ -2,7 +2,7 @@
 
 The paper's tire is a linear spring: where its force K_t (delta_st + z_y - z_u)
 would be negative it pulls the wheel down, which no tire does.  A study row
-with ``contact_lost = 1`` is such a case.  :func:`lift_off_lines` says for which
+with ``contact_lost = 1`` is such a case.  :func:`contact_lines` says for which
 lengths and speeds (or springs and dampings) it happens; :func:`model_changes`
 compares each figure's metric between the linear tire and the unilateral tire
 (``tire_contact = unilateral``, the wheel leaves the road) case by case.
@@ -10,27 +10,25 @@ compares each figure's metric between the linear tire and the unilateral tire
 
 from __future__ import annotations
 
+from qcfmu.metrics import CONTACT_TIMES, METRIC_UNITS
 from qcfmu.plots import contact_words
 from qcfmu.studies.figures import _AXES, FIGURES
+from qcfmu.studies.store import markdown_table
 
 #: The headline metrics compared between the two tire models (figs. 6-11 and the tire).
 HEADLINE = ("rms_a_h", "max_abs_tire_deflection", "max_abs_z_h", "min_tire_force", "contact_lost_s")
 #: Relative change above which two cases "differ" (the two references take different
 #: integration paths, so identical physics agrees to ~1e-11 only).
 DIFFER = 1e-9
-_UNITS = {
-    "rms_a_h": ("m/s²", 1.0),
-    "max_abs_tire_deflection": ("mm", 1e3),
-    "max_abs_z_h": ("mm", 1e3),
-    "min_tire_force": ("N", 1.0),
-    "contact_lost_s": ("ms", 1e3),
-    "max_touchdown_velocity": ("m/s", 1.0),
-    "max_abs_suspension_travel": ("mm", 1e3),
-    "min_seat_force": ("N", 1.0),
-    "seat_contact_lost_s": ("ms", 1e3),
-    "max_stop_force": ("N", 1.0),
-    "stop_contact_s": ("ms", 1e3),
-}
+#: How the tables write a metric of each SI unit of :data:`qcfmu.metrics.METRIC_UNITS`:
+#: (display unit, scale from SI).
+_DISPLAY = {"m/s2": ("m/s²", 1.0), "m": ("mm", 1e3), "N": ("N", 1.0), "s": ("ms", 1e3)}
+
+
+def _unit(metric: str) -> tuple[str, float]:
+    """(display unit, scale) of ``metric`` (a unit not in :data:`_DISPLAY` as it is)."""
+    si = METRIC_UNITS[metric]
+    return _DISPLAY.get(si, (si, 1.0))
 
 
 def _ranges(values) -> str:
@@ -53,17 +51,12 @@ def _runs(v):
     return out
 
 
-#: Per link: its contact time, its extreme force and the words for both (see
-#: :func:`contact_lines`).
+#: Per link: its extreme force and the words for it and for its contact time
+#: (:data:`qcfmu.metrics.CONTACT_TIMES`; see :func:`contact_lines`).
 _CONTACT = {
-    "tire": ("contact_lost_s", "min_tire_force", "least tire force", "longest time off the road"),
-    "seat": (
-        "seat_contact_lost_s",
-        "min_seat_force",
-        "least seat force",
-        "longest time off the seat",
-    ),
-    "stops": ("stop_contact_s", "max_stop_force", "largest stop force", "longest time on a stop"),
+    "tire": ("min_tire_force", "least tire force", "longest time off the road"),
+    "seat": ("min_seat_force", "least seat force", "longest time off the seat"),
+    "stops": ("max_stop_force", "largest stop force", "longest time on a stop"),
 }
 
 
@@ -71,7 +64,7 @@ def contact_lines(study: str, rows, kind: str = "tire", params=None) -> list[str
     """Markdown lines: in how many cases link ``kind`` ('tire', 'seat', 'stops') was out of
     contact (its contact time > 0), then per curve where, its extreme force and its
     longest time out; ``params``: the study's car (the words of its links' models)."""
-    time_col, force_col, force_words, time_words = _CONTACT[kind]
+    time_col, (force_col, force_words, time_words) = CONTACT_TIMES[kind], _CONTACT[kind]
     group, x, _, fmt = _AXES[study]
     unit = "km/h" if study == "speed" else "N·s/m"
     extreme = max if kind == "stops" else min
@@ -98,40 +91,27 @@ def contact_lines(study: str, rows, kind: str = "tire", params=None) -> list[str
     return lines
 
 
-def lift_off_lines(study: str, rows, params=None) -> list[str]:
-    """:func:`contact_lines` of the tire: where the wheel leaves the road."""
-    return contact_lines(study, rows, "tire", params)
-
-
 def model_changes(study: str, linear_rows, unilateral_rows, metrics=HEADLINE) -> list[dict]:
     """Per metric: the largest change other - base (exact reference values) over the
     cases both have, where it is, and in how many cases the two differ at all (the base:
     ``linear_rows``, the other: ``unilateral_rows``; keys ``linear``, ``unilateral``)."""
     group, x, _, _ = _AXES[study]
     uni = {(r[group], r[x]): r for r in unilateral_rows}
+    pairs = [(r, uni[(r[group], r[x])]) for r in linear_rows if (r[group], r[x]) in uni]
     out = []
     for m in metrics:
-        best, n_diff, n = None, 0, 0
-        for r in linear_rows:
-            u = uni.get((r[group], r[x]))
-            if u is None:
-                continue
-            n += 1
+        best, n_diff = None, 0
+        for r, u in pairs:
             a, b = r[f"ref_{m}"], u[f"ref_{m}"]
             d = b - a
             if abs(d) > DIFFER * max(abs(a), abs(b), 1e-300):
                 n_diff += 1
             if best is None or abs(d) > abs(best["change"]):
-                best = {
-                    "metric": m,
-                    "change": d,
-                    "linear": a,
-                    "unilateral": b,
-                    group: r[group],
-                    x: r[x],
-                }
+                best = dict(
+                    metric=m, change=d, linear=a, unilateral=b, **{group: r[group], x: r[x]}
+                )
         if best is not None:
-            best.update(cases=n, differ=n_diff)
+            best.update(cases=len(pairs), differ=n_diff)
             out.append(best)
     return out
 
@@ -158,7 +138,7 @@ def model_change_lines(
         "|---|---|---|---|---|---|",
     ]
     for c in changes:
-        unit, scale = _UNITS[c["metric"]]
+        unit, scale = _unit(c["metric"])
         rel = f" ({c['change'] / abs(c['linear']):+.1%})" if c["linear"] else ""
         where = (
             f"{fmt.format(c[group])}, {c[x]:g} {'km/h' if study == 'speed' else 'N·s/m'}"
@@ -179,14 +159,11 @@ def change_ranges(study: str, base_rows, other_rows, metrics=HEADLINE) -> list[s
     group, x, _, fmt = _AXES[study]
     other = {(r[group], r[x]): r for r in other_rows}
     curves = sorted({r[group] for r in base_rows})
-    lines = [
-        "| metric | " + " | ".join(fmt.format(g).replace("$", "") for g in curves) + " |",
-        "|---|" + "---|" * len(curves),
-    ]
+    table = []
     for m in metrics:
-        unit, scale = _UNITS[m]
+        unit, scale = _unit(m)
         relative = unit not in ("N", "ms")
-        cells = []
+        cells = [m]
         for g in curves:
             pairs = [
                 (r[f"ref_{m}"], other[(g, r[x])][f"ref_{m}"])
@@ -199,5 +176,5 @@ def change_ranges(study: str, base_rows, other_rows, metrics=HEADLINE) -> list[s
             else:
                 d = [(b - a) * scale for a, b in pairs]
                 cells.append(f"{min(d):+.4g} to {max(d):+.4g} {unit}" if d else "–")
-        lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    return lines
+        table.append(cells)
+    return markdown_table(["metric", *(fmt.format(g).replace("$", "") for g in curves)], table)

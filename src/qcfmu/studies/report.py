@@ -16,7 +16,7 @@ from qcfmu.results import write_atomic
 from qcfmu.studies.figures import FIGURES, max_rel_gap
 from qcfmu.studies.findings import evaluate, spring_note
 from qcfmu.studies.runner import file_digest
-from qcfmu.studies.store import GAP_METRICS
+from qcfmu.studies.store import GAP_METRICS, markdown_table, relative
 
 #: The gaps the report tabulates: those of a row's max_rel_gap and the least tire force's.
 _GAP_METRICS = (*GAP_METRICS, "min_tire_force")
@@ -99,25 +99,29 @@ def _window_section(rows_by_study) -> list[str]:
     for name, rows in rows_by_study.items():
         if not rows:
             continue
-        lengths = [r["window_end"] - r["window_start"] for r in rows]
-        lo = min(rows, key=lambda r: r["window_end"] - r["window_start"])
-        hi = max(rows, key=lambda r: r["window_end"] - r["window_start"])
+        lo, hi = min(rows, key=_window_length), max(rows, key=_window_length)
         if (lo["window_start"], lo["window_end"]) == (hi["window_start"], hi["window_end"]):
             lines.append(
-                f"- {name} study: the same window for every case, "
-                f"[{lo['window_start']:.3f}, {lo['window_end']:.3f}] s "
-                f"({lengths[0]:.3f} s)"
+                f"- {name} study: the same window for every case, {_window(lo)} "
+                f"({_window_length(lo):.3f} s)"
             )
             continue
         lines.append(
-            f"- {name} study: window length {min(lengths):.3f} s to "
-            f"{max(lengths):.3f} s (e.g. L = {lo['length']:g} m at "
-            f"{lo['speed_kmh']:g} km/h: [{lo['window_start']:.3f}, "
-            f"{lo['window_end']:.3f}] s; L = {hi['length']:g} m at "
-            f"{hi['speed_kmh']:g} km/h: [{hi['window_start']:.3f}, "
-            f"{hi['window_end']:.3f}] s)"
+            f"- {name} study: window length {_window_length(lo):.3f} s to "
+            f"{_window_length(hi):.3f} s (e.g. L = {lo['length']:g} m at {lo['speed_kmh']:g} "
+            f"km/h: {_window(lo)}; L = {hi['length']:g} m at {hi['speed_kmh']:g} km/h: "
+            f"{_window(hi)})"
         )
     return lines + [""]
+
+
+def _window_length(row) -> float:
+    return row["window_end"] - row["window_start"]
+
+
+def _window(row) -> str:
+    """'[1.000, 4.360] s': a row's metric window."""
+    return f"[{row['window_start']:.3f}, {row['window_end']:.3f}] s"
 
 
 def _validation_section(report, out_dir: Path) -> list[str]:
@@ -134,32 +138,24 @@ def _validation_section(report, out_dir: Path) -> list[str]:
         "```",
         "",
     ]
-    for f in report.files:
-        p = Path(f)
-        if p.suffix == ".png":
-            lines.append(
-                f"![{p.stem}]({p.relative_to(out_dir) if p.is_relative_to(out_dir) else p})"
-            )
-    return lines + [""]
+    figures = [Path(f) for f in report.files if Path(f).suffix == ".png"]
+    return lines + [f"![{p.stem}]({relative(p, out_dir)})" for p in figures] + [""]
 
 
 def _gap_section(rows_by_study) -> list[str]:
-    lines = [
+    gaps = (
+        [m, *(f"{max_rel_gap(r, m):.2e}" if r else "–" for r in rows_by_study.values())]
+        for m in _GAP_METRICS
+    )
+    return [
         "## Co-simulation against the reference, case by case",
         "",
         "Each case is also solved exactly (`ref_*` columns).  Largest relative gap "
         "|co-sim − reference| / |reference| over the study:",
         "",
-        "| metric | " + " | ".join(rows_by_study) + " |",
-        "|---|" + "---|" * len(rows_by_study),
+        *markdown_table(["metric", *rows_by_study], gaps),
+        "",
     ]
-    for m in _GAP_METRICS:
-        lines.append(
-            f"| {m} | "
-            + " | ".join(f"{max_rel_gap(r, m):.2e}" if r else "–" for r in rows_by_study.values())
-            + " |"
-        )
-    return lines + [""]
 
 
 def _figures_section(rows_by_study) -> list[str]:
@@ -202,17 +198,11 @@ def verdict_tables(found) -> list[str]:
             continue
         conditions = list(dict.fromkeys(f.condition or "verdict" for f in group))
         by = {(f.number, f.condition or "verdict"): f for f in group}
-        lines += [
-            title,
-            "",
-            "| # | finding | figure | " + " | ".join(conditions) + " |",
-            "|---|---|---|" + "---|" * len(conditions),
-        ]
-        notes = []
+        table, notes = [], []
         for n in dict.fromkeys(f.number for f in group):
             first = next(f for f in group if f.number == n)
             cells = [f"**{by[(n, c)].verdict}**" if (n, c) in by else "–" for c in conditions]
-            lines.append(f"| {n} | {first.claim} | {first.figure} | " + " | ".join(cells) + " |")
+            table.append([str(n), first.claim, first.figure, *cells])
             said: dict[str, list[str]] = {}  # one line per note, with the lengths it holds on
             for c in conditions:
                 if (n, c) in by and by[(n, c)].note:
@@ -226,6 +216,7 @@ def verdict_tables(found) -> list[str]:
                     else f" ({', '.join(where)})"
                 )
                 notes.append(f"- {n}{on}: {note}.")
+        lines += [title, "", *markdown_table(["#", "finding", "figure", *conditions], table)]
         lines += ["", *notes, ""] if notes else [""]
     return lines
 
@@ -278,7 +269,7 @@ def _liftoff_section(rows_by_study, unilateral_rows=None, params_by_study=None) 
     """Where the linear tire pulls (the wheel leaves the road), and the unilateral tire's effect.
 
     ``params_by_study``: {study: its car parameters} (the words of the tire's model)."""
-    from qcfmu.studies.liftoff import lift_off_lines, model_change_lines  # heavy: matplotlib
+    from qcfmu.studies.liftoff import contact_lines, model_change_lines  # heavy: matplotlib
 
     lines = [
         "## Where the wheel leaves the road",
@@ -292,7 +283,7 @@ def _liftoff_section(rows_by_study, unilateral_rows=None, params_by_study=None) 
     for study, rows in rows_by_study.items():
         for title, part in by_length(study, rows):
             params = (params_by_study or {}).get(study)
-            lines += [f"**{title}**", ""] + lift_off_lines(study, part, params) + [""]
+            lines += [f"**{title}**", ""] + contact_lines(study, part, "tire", params) + [""]
     for study, rows in (unilateral_rows or {}).items():
         if not (rows and rows_by_study.get(study)):
             continue
@@ -394,14 +385,11 @@ def _comfort_section(rows_by_study) -> list[str]:
             f"{lo_v:.3g} to {hi_v:.3g})."
         )
     lines.append("")
-    picked = []
-    for study, rows in rows_by_study.items():
-        at = _COMFORT_PICKS[study][1]
-        x = _COMFORT_PICKS[study][0]
-        picked += [(study, r) for r in rows if r[x] in at]
     judged = {True: [], False: []}
-    for study, r in picked:
-        judged[bool(ratio_rule(r["mtvv_ratio_b"], r["vdv_ratio_b"]))].append((study, r))
+    for study, rows in rows_by_study.items():
+        x, at = _COMFORT_PICKS[study]
+        for r in (r for r in rows if r[x] in at):
+            judged[bool(ratio_rule(r["mtvv_ratio_b"], r["vdv_ratio_b"]))].append((study, r))
     vdv, mtvv = ("vdv_b [m/s^1.75]", "vdv_b", ".3f"), ("mtvv_b [m/s²]", "mtvv_b", ".3f")
     for over, title, lead in (
         (
@@ -434,17 +422,13 @@ _COMFORT_TAIL = (
 def _comfort_table(pairs, lead) -> list[str]:
     """A table of (study, row) ``pairs``: study, case, the ``lead`` columns, then the rest."""
     cols = [*lead, *_COMFORT_TAIL]
-    lines = [
-        "| study | case | " + " | ".join(c[0] for c in cols) + " |",
-        "|---|---|" + "---|" * len(cols),
-    ]
-    lines += [
-        f"| {study} | {_case(study, r)} | "
-        + " | ".join(format(r[key], fmt) for _, key, fmt in cols)
-        + " |"
-        for study, r in pairs
-    ]
-    return lines
+    return markdown_table(
+        ["study", "case", *(c[0] for c in cols)],
+        (
+            [study, _case(study, r), *(format(r[k], fmt) for _, k, fmt in cols)]
+            for study, r in pairs
+        ),
+    )
 
 
 #: The cases of the comfort tables: (axis, values) per study.
@@ -458,11 +442,6 @@ def _case(study: str, r) -> str:
     if study == "speed":
         return f"L = {r['length']:g} m, {r['speed_kmh']:g} km/h"
     return f"L = {r['length']:g} m, K_s = {r['K_s']:g}, C_s = {r['C_s']:g}"
-
-
-def _relative(path: Path, out: Path) -> str:
-    path = Path(path)
-    return (path.relative_to(out) if path.is_relative_to(out) else path).as_posix()
 
 
 def bump_report(out_dir, specs, summary, command: str = "qcfmu paper", unilateral_rows=None) -> str:
@@ -525,8 +504,8 @@ def files_section(stores, out_dir) -> str:
     """The last section of ``report.md``: every study's CSV (``stores``) and its settings."""
     out = Path(out_dir)
     lines = ["## Files", ""] + [
-        f"- `{_relative(s.path, out)}` ({len(s.rows)} rows), settings "
-        f"in `{_relative(s.settings_path, out)}`"
+        f"- `{relative(s.path, out)}` ({len(s.rows)} rows), settings "
+        f"in `{relative(s.settings_path, out)}`"
         for s in stores
     ]
     return "\n".join(lines)
@@ -546,12 +525,11 @@ def findings_side_by_side(rows: dict, other_rows: dict, labels: tuple[str, str])
     by side (``labels``: the two columns' words)."""
     base = {(f.number, f.condition): f for f in evaluate(rows.get("speed"), rows.get("damping"))}
     other = evaluate(other_rows.get("speed"), other_rows.get("damping"))
-    return [
-        f"| # | finding | data | {labels[0]} | {labels[1]} |",
-        "|---|---|---|---|---|",
-    ] + [
-        f"| {f.number} | {f.claim} | {f.condition or 'speed study'} | "
-        f"{base[(f.number, f.condition)].verdict} | {f.verdict} |"
-        for f in other
-        if (f.number, f.condition) in base
-    ]
+    return markdown_table(
+        ["#", "finding", "data", *labels],
+        (
+            [str(f.number), f.claim, f.condition or "speed study", base[key].verdict, f.verdict]
+            for f in other
+            if (key := (f.number, f.condition)) in base
+        ),
+    )
