@@ -447,11 +447,8 @@ def main(argv: list[str] | None = None) -> int:
         status = int(args.func(args) or 0)
         warn_if_implausible(args, where)  # once per run, with its results (as the others)
         return status
-    except KeyboardInterrupt:
-        print("qcfmu: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # one clear line, no traceback unless --debug
-        if _caused_by_interrupt(exc):  # Ctrl-C inside an extension's import, say
+    except (KeyboardInterrupt, Exception) as exc:  # one clear line, no traceback unless --debug
+        if _caused_by_interrupt(exc):  # Ctrl-C, or one an extension's import turned into an error
             print("qcfmu: interrupted", file=sys.stderr)
             return 130
         if args.debug:

@@ -101,25 +101,19 @@ def complete(xml_text: bytes, info: FmuInfo, guid: str | None = None) -> bytes:
     ms = _child(root, "ModelStructure")
     for child in list(ms):
         ms.remove(child)
+
+    def unknown(node: ET.Element, var, depends) -> None:  # depends: the indices it depends on
+        deps = " ".join(map(str, depends))
+        ET.SubElement(node, "Unknown", index=str(index[var.name]), dependencies=deps)
+
     outputs = [v for v in info.variables if v.causality == "output"]
     out_node = ET.SubElement(ms, "Outputs")
     for v in outputs:
-        ET.SubElement(
-            out_node,
-            "Unknown",
-            index=str(index[v.name]),
-            dependencies=" ".join(str(index[d]) for d in v.depends),
-        )
+        unknown(out_node, v, [index[d] for d in v.depends])
     initial = [v for v in outputs if v.initial == "calculated"]
     if initial:
         init_node = ET.SubElement(ms, "InitialUnknowns")
         for v in sorted(initial, key=lambda v: index[v.name]):
-            deps = sorted(index[d] for d in (v.init_depends or ()))
-            ET.SubElement(
-                init_node,
-                "Unknown",
-                index=str(index[v.name]),
-                dependencies=" ".join(map(str, deps)),
-            )
+            unknown(init_node, v, sorted(index[d] for d in (v.init_depends or ())))
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
