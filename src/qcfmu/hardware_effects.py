@@ -48,8 +48,7 @@ def effects(
         road = RoadSpec.from_kmh(speed, length=length)
         times = reference.output_times(road.default_stop_time, step)
         for label, options in CASES:
-            p = car_parameters(options)
-            res = reference.solve(road, times, p)
+            res = reference.solve(road, times, car_parameters(options))
             m = metrics.ride_metrics(res)
             mask, _, _ = metrics.window(res)
             s = res["suspension_travel"][mask]
