@@ -319,9 +319,8 @@ def comfort_metrics(
     """
     w = get_weighting(weighting)
     check_exposure_hours(exposure_hours)
-    out = comfort_figures(weighted(time, accel, w), sample_rate(time), exposure_hours)
-    out["weighting"] = w.name
-    return out
+    figures = comfort_figures(weighted(time, accel, w), sample_rate(time), exposure_hours)
+    return {**figures, "weighting": w.name}
 
 
 # ------------------------------------------------------------------ a run

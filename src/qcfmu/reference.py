@@ -587,8 +587,8 @@ def mode_table(p: Mapping[str, float] | None = None) -> list[Mode]:
     odd = [float(lam[left[-1]].real)] if len(left) % 2 else []
     if free:  # a body no spring holds: position free (0), its velocity decays (odd pole) or not
         null = np.linalg.svd(A)[2][-1]  # the rigid-body displacement
-        shape, energy = _shape_and_energy(null, masses)
-        out.append(Mode("free", (0.0,) * len(free) + tuple(odd), 0.0, float("nan"), shape, energy))
+        poles = (0.0,) * len(free) + tuple(odd)
+        out.append(Mode("free", poles, 0.0, float("nan"), *_shape_and_energy(null, masses)))
     elif odd:  # not for this chain; shown as it is
         i = left[-1]
         out.append(Mode("overdamped", (odd[0],), abs(odd[0]) / (2 * math.pi), 1.0, *info[i]))

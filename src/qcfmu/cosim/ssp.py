@@ -107,6 +107,8 @@ CONTROLLER_SOURCE = f"resources/{CONTROLLER.fmu}"
 CONTROLLER_SSV = f"resources/{CONTROLLER.name}.ssv"
 #: The committed three-FMU system: the default case with skyhook-active control.
 SKYHOOK_SSP_NAME = "QuarterCarSkyhook.ssp"
+#: An ssd:Component's type: an FMU.
+FMU_MIME_TYPE = "application/x-fmu-sharedlibrary"
 #: An ssd:Connection's attributes, in the order of a Connection's fields.
 CONNECTION_ENDS = ("startElement", "startConnector", "endElement", "endConnector")
 
@@ -194,21 +196,14 @@ def ssd_xml(
     used = set()
 
     def component(cname, source, connectors, ssv):
-        c = _sub(
-            elements,
-            "ssd:Component",
-            name=cname,
-            source=source,
-            type="application/x-fmu-sharedlibrary",
-        )
+        c = _sub(elements, "ssd:Component", name=cname, source=source, type=FMU_MIME_TYPE)
         cons = _sub(c, "ssd:Connectors")
         for var in connectors:
             k = _sub(cons, "ssd:Connector", name=var.name, kind=var.causality)
             _sub(k, "ssc:Real", unit=var.unit)
             if var.unit:
                 used.add(var.unit)
-        b = _sub(c, "ssd:ParameterBindings")
-        _sub(b, "ssd:ParameterBinding", source=ssv)
+        _sub(_sub(c, "ssd:ParameterBindings"), "ssd:ParameterBinding", source=ssv)
 
     road_outs = [rd[n] for n in ROAD_OUTPUTS]
     car_conns = [car[i] for _, i in CONNECTIONS]
