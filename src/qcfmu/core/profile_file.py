@@ -381,11 +381,8 @@ def _records(name: str, data: bytes, head: _CrgHeader) -> tuple[np.ndarray, list
         row = []
         for field in fields[:n]:
             s = field.strip()
-            if s == "**unused**":  # OpenCRG: an unused field reads as 0
-                row.append(0.0)
-                continue
-            if not s or s.startswith("*"):
-                row.append(math.nan)
+            if not s or s.startswith("*"):  # OpenCRG: "**unused**" reads as 0, a gap as NaN
+                row.append(0.0 if s == "**unused**" else math.nan)
                 continue
             try:
                 row.append(float(s.replace("D", "E").replace("d", "e")))
