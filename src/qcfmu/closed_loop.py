@@ -53,11 +53,10 @@ from qcfmu.core.parameters import (
     nonlinear_links,
 )
 from qcfmu.core.road import RoadSpec
-from qcfmu.results import Result
+from qcfmu.results import COLUMNS, Result
 
 #: Laws for which the continuous closed loop is linear (without saturation).
 LINEAR_LAWS = ("passive", "skyhook-active", "groundhook-active", "hybrid-active", "lqr-active")
-_STATES = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u")
 _VS, _VU = 6, 7
 _SNAP = 1.0e-9
 
@@ -142,10 +141,8 @@ def linear_gain(law: str, ctrl: Mapping[str, float], p: Mapping[str, float]) -> 
         k[_VS] = alpha * c_sky
         k[_VU] = -(1.0 - alpha) * c_gnd
     elif law == "lqr-active":
-        if int(ctrl["lqr_gains"]) == 1:
-            g = np.array([ctrl[f"g_{s}"] for s in LQR_STATES])
-        else:
-            g = lqr_gain(p, ctrl)
+        given = int(ctrl["lqr_gains"]) == 1
+        g = np.array([ctrl[f"g_{s}"] for s in LQR_STATES]) if given else lqr_gain(p, ctrl)
         g_d, g_v = g[:4], g[4:]
         # F = -g_d (D z + e_y z_y) - g_v (v - q)
         return Feedback(
@@ -335,7 +332,7 @@ def sampled(
     F_max = c["F_max"]
     open_loop = reference.solve(spec, s, p)  # exact open-loop states and road at samples
     z, v, a = open_loop["z_y"], open_loop["v_y"], open_loop["a_y"]
-    x_open = np.column_stack([open_loop[n] for n in _STATES])
+    x_open = np.column_stack([open_loop[n] for n in COLUMNS[:8]])  # z_h ... v_u
     # One augmented system [x, z, v, a, F]' for a held polynomial road and held F.
     Maug = np.zeros((12, 12))
     Maug[:8, :8], Maug[:8, 8], Maug[:8, 11] = A, b_z, b_F
@@ -455,9 +452,7 @@ def switching(
             "switching(method='exact') does not take the iso8608 road; use method='dop853'"
         )
     X = np.zeros((t.size, 8))
-    Z = np.zeros(t.size)
-    F = np.zeros(t.size)
-    cc = np.zeros(t.size)
+    Z, F, cc = np.zeros((3, t.size))  # z_y, F_act, damper_c
 
     def out(j, xj, zj, force):
         X[j], Z[j] = xj, zj
@@ -542,13 +537,7 @@ class _Mode:
         if self.slide is None:
             return np.array(surfaces(self.law, self.c, self.k, x, self.sig))
         F = float(self.kvec @ x)
-        plus, minus = self.sides()
-        return np.array(
-            [
-                F - mode_force(self.law, self.c, self.k, x, plus)[0],
-                F - mode_force(self.law, self.c, self.k, x, minus)[0],
-            ]
-        )
+        return np.array([F - mode_force(self.law, self.c, self.k, x, s)[0] for s in self.sides()])
 
     def _new(self, sig, slide=None):
         return _Mode(self.law, self.c, self.k, self._A, self._b_F, sig, slide)
@@ -624,21 +613,18 @@ def _piece_exact(A, b_z, b_F, G, cvec, w, x, mode, lo, hi, t_out, out, sel):
             g_b = mode.g(y_b[:8])
             crossed = np.nonzero((np.sign(g_b) != mode.signs) & (g_b != 0))[0]
             if crossed.size:
-                best = None
-                for i in crossed:
 
-                    def f(tau, i=i, ya=y_a, md=mode, M=M):
-                        return md.g((expm(M * tau) @ ya)[:8])[i]
+                def crossing(i, ya=y_a, md=mode, M=M, dt=dt):  # when function i crosses zero
+                    def f(s):
+                        return md.g((expm(M * s) @ ya)[:8])[i]
 
                     fa = f(0.0)
-                    tau = (
-                        0.0
-                        if (fa == 0.0 or np.sign(fa) != mode.signs[i])
-                        else brentq(f, 0.0, dt, xtol=1e-15, rtol=1e-15)
-                    )
-                    if best is None or tau < best[0]:
-                        best = (tau, i)
-                event = (t_a + best[0], best[1], expm(M * best[0]) @ y_a)
+                    if fa == 0.0 or np.sign(fa) != md.signs[i]:
+                        return 0.0
+                    return brentq(f, 0.0, dt, xtol=1e-15, rtol=1e-15)
+
+                tau, i = min((crossing(i), i) for i in crossed)  # the first (ties: lowest i)
+                event = (t_a + tau, i, expm(M * tau) @ y_a)
                 break
             store(t_b, y_b, mode)
             t_a, y_a = t_b, y_b

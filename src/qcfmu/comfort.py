@@ -78,50 +78,6 @@ import numpy as np
 
 from qcfmu.core.parameters import ParameterError, unknown_name_message
 
-
-def _scipy_signal():
-    """scipy.signal, imported on first use (it takes ~1 s; the CLI should start fast)."""
-    from scipy import signal  # heavy: scipy
-
-    return signal
-
-
-__all__ = [
-    "Weighting",
-    "WEIGHTINGS",
-    "COMFORT_BANDS",
-    "CREST_FACTOR_LIMIT",
-    "MTVV_WINDOW",
-    "MTVV_RATIO_LIMIT",
-    "VDV_RATIO_LIMIT",
-    "A8_ACTION",
-    "A8_LIMIT",
-    "VDV_ACTION",
-    "VDV_LIMIT",
-    "DEFAULT_EXPOSURE_HOURS",
-    "MAX_JITTER",
-    "MIN_SAMPLES",
-    "MAX_SAMPLE_RATE",
-    "CrestFactorWarning",
-    "get_weighting",
-    "analog_response",
-    "analog_magnitude",
-    "mapped_frequency",
-    "min_sample_rate",
-    "max_sample_interval",
-    "check_sample_interval",
-    "digital_filter",
-    "digital_response",
-    "sample_rate",
-    "weighted",
-    "comfort_bands",
-    "ratio_rule",
-    "check_exposure_hours",
-    "exposure_verdict",
-    "exposure_level",
-    "EXPOSURE_LEVELS",
-]
-
 _Q_BUTTER = 1.0 / math.sqrt(2.0)
 
 
@@ -161,39 +117,21 @@ class Weighting:
         return [(np.asarray(b, float), np.asarray(a, float)) for b, a in secs]
 
 
+#: The constants of each weighting (ISO 2631-1: Wk, Wd; BS 6841: Wb): f1, f2, f3, f4 [Hz],
+#: Q4, then those of the upward step, f5 [Hz], Q5, f6 [Hz], Q6, and K (Wd has no step).
+_CONSTANTS = {
+    "Wk": (0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91, 1.0),
+    "Wd": (0.4, 100.0, 2.0, 2.0, 0.63),
+    "Wb": (0.4, 100.0, 16.0, 16.0, 0.55, 2.5, 0.9, 4.0, 0.95, 1.024),
+}
+_DESCRIPTIONS = {
+    "Wk": "vertical (z) whole-body vibration, ISO 2631-1",
+    "Wd": "horizontal (x, y) whole-body vibration, ISO 2631-1",
+    "Wb": "vertical vibration, railway vehicles (BS 6841, ISO 2631-4)",
+}
 #: The frequency weightings, by name.
 WEIGHTINGS: dict[str, Weighting] = {
-    "Wk": Weighting(
-        "Wk",
-        "vertical (z) whole-body vibration, ISO 2631-1",
-        0.4,
-        100.0,
-        12.5,
-        12.5,
-        0.63,
-        2.37,
-        0.91,
-        3.35,
-        0.91,
-        1.0,
-    ),
-    "Wd": Weighting(
-        "Wd", "horizontal (x, y) whole-body vibration, ISO 2631-1", 0.4, 100.0, 2.0, 2.0, 0.63
-    ),
-    "Wb": Weighting(
-        "Wb",
-        "vertical vibration, railway vehicles (BS 6841, ISO 2631-4)",
-        0.4,
-        100.0,
-        16.0,
-        16.0,
-        0.55,
-        2.5,
-        0.9,
-        4.0,
-        0.95,
-        1.024,
-    ),
+    name: Weighting(name, _DESCRIPTIONS[name], *constants) for name, constants in _CONSTANTS.items()
 }
 
 #: ISO 2631-1 Annex C comfort reactions: (name, lower, upper) in m/s2.  A band
@@ -361,7 +299,9 @@ def _digital_filter(w: Weighting, fs: float) -> np.ndarray:
     e = np.exp(2j * math.pi * f_ref / fs)
     h_unit = np.abs(np.prod(1.0 - zeros / e) / np.prod(1.0 - poles / e))
     gain = float(analog_magnitude(w, mapped_frequency(f_ref, fs))) / h_unit
-    sos = _scipy_signal().zpk2sos(zeros, poles, gain)
+    from scipy.signal import zpk2sos  # heavy: scipy (~1 s to import)
+
+    sos = zpk2sos(zeros, poles, gain)
     delay = np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]])  # z^-1
     return np.vstack([sos, delay])
 
@@ -369,7 +309,9 @@ def _digital_filter(w: Weighting, fs: float) -> np.ndarray:
 def digital_response(weighting: str | Weighting, fs: float, f: np.ndarray | float) -> np.ndarray:
     """Complex response of :func:`digital_filter` at frequencies ``f`` [Hz]."""
     f = np.asarray(f, dtype=float)
-    _, h = _scipy_signal().sosfreqz(digital_filter(weighting, fs), worN=np.atleast_1d(f), fs=fs)
+    from scipy.signal import sosfreqz  # heavy: scipy
+
+    _, h = sosfreqz(digital_filter(weighting, fs), worN=np.atleast_1d(f), fs=fs)
     return h.reshape(f.shape)
 
 
@@ -440,7 +382,9 @@ def weighted(time, accel, weighting: str | Weighting = "Wk") -> np.ndarray:
     """
     w = get_weighting(weighting)
     a, fs = _validate(time, accel)
-    return _scipy_signal().sosfilt(digital_filter(w, fs), a)
+    from scipy.signal import sosfilt  # heavy: scipy
+
+    return sosfilt(digital_filter(w, fs), a)
 
 
 def comfort_bands(a_w: float) -> list[str]:
@@ -448,17 +392,11 @@ def comfort_bands(a_w: float) -> list[str]:
     x = float(a_w)
     if not math.isfinite(x) or x < 0:
         raise ValueError(f"a_w = {a_w!r} must be a finite number >= 0 m/s2")
-    out = []
-    for name, lo, hi in COMFORT_BANDS:
-        if lo is None:
-            ok = x < hi
-        elif hi is None:
-            ok = x > lo
-        else:
-            ok = lo <= x <= hi
-        if ok:
-            out.append(name)
-    return out
+    return [
+        name
+        for name, lo, hi in COMFORT_BANDS
+        if (x < hi if lo is None else x > lo if hi is None else lo <= x <= hi)
+    ]
 
 
 def ratio_rule(mtvv_ratio: float, vdv_ratio: float) -> str | None:

@@ -48,8 +48,7 @@ def effects(
         road = RoadSpec.from_kmh(speed, length=length)
         times = reference.output_times(road.default_stop_time, step)
         for label, options in CASES:
-            p = car_parameters(options)
-            res = reference.solve(road, times, p)
+            res = reference.solve(road, times, car_parameters(options))
             m = metrics.ride_metrics(res)
             mask, _, _ = metrics.window(res)
             s = res["suspension_travel"][mask]
@@ -99,6 +98,4 @@ def effects_markdown(rows: Sequence[Mapping] | None = None) -> str:
 def _changed(row: Mapping, base: Mapping, key: str, fmt: str = ".3f") -> str:
     """``row[key]``, with its change against ``base`` in per cent unless it is the base."""
     text = format(row[key], fmt)
-    if row is base:
-        return text
-    return f"{text} ({(row[key] / base[key] - 1.0) * 100.0:+.1f} %)"
+    return text if row is base else f"{text} ({(row[key] / base[key] - 1.0) * 100.0:+.1f} %)"

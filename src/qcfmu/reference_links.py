@@ -43,13 +43,6 @@ _SNAP = 1.0e-9
 _H, _B, _S, _U = range(4)  # head, lower body, sprung mass, wheel in q
 
 
-def _brentq():
-    """scipy.optimize.brentq, imported on first use (scipy.optimize takes ~1 s to import)."""
-    from scipy.optimize import brentq  # heavy: scipy
-
-    return brentq
-
-
 @dataclass(frozen=True)
 class Affine:
     """a . q + b . q' + c z_y + e: a function of the car's state and the road height."""
@@ -64,12 +57,9 @@ def _rel(i, j, k=1.0, cv=0.0, e=0.0) -> Affine:
     """k (q_i - q_j) + cv (q_i' - q_j') + e (j = None: the road's height instead of q_j)."""
     a, b = [0.0] * 4, [0.0] * 4
     a[i], b[i] = k, cv
-    c = 0.0
-    if j is None:
-        c = -k
-    else:
+    if j is not None:
         a[j], b[j] = -k, -cv
-    return Affine(tuple(a), tuple(b), c, e)
+    return Affine(tuple(a), tuple(b), -k if j is None else 0.0, e)
 
 
 def _scaled(f: Affine, k: float, e: float = 0.0) -> Affine:
@@ -105,35 +95,27 @@ def links(p: Mapping[str, float]) -> list[_Link]:
         cushion = _rel(_S, _B, p["K_c"], p["C_c"])  # K_c (z_s - z_b) + C_c (v_s - v_b)
         F_c = _scaled(cushion, 1.0, load)
         free = Affine(e=-load)
-        out.append(
-            _Link(
-                "seat_cushion",
-                _B,
-                _S,
-                (d_c, F_c),
-                lambda s: cushion if s[0] > 0 and s[1] > 0 else free,
-            )
-        )
+
+        def cushion_law(s):  # signs of d_c, F_c: it pushes while both are positive
+            return cushion if s[0] > 0 and s[1] > 0 else free
+
+        out.append(_Link("seat_cushion", _B, _S, (d_c, F_c), cushion_law))
     if p["damper"] == BILINEAR:
         vk = p["v_knee"]
         w = _rel(_S, _U, 0.0, 1.0)  # v_s - v_u
+        c_r, c_c = p["C_s_rebound"], p["C_s_compression"]
+        c_rh, c_ch = p["C_s_rebound_high"], p["C_s_compression_high"]
 
         def damper_law(s, vk=vk, w=w):
             above, pos, below = s  # signs of w - v_knee, w, w + v_knee
             if above > 0:
-                F_d = _scaled(
-                    w, p["C_s_rebound_high"], (p["C_s_rebound"] - p["C_s_rebound_high"]) * vk
-                )
+                F_d = _scaled(w, c_rh, (c_r - c_rh) * vk)
             elif pos > 0:
-                F_d = _scaled(w, p["C_s_rebound"])
+                F_d = _scaled(w, c_r)
             elif below > 0:
-                F_d = _scaled(w, p["C_s_compression"])
+                F_d = _scaled(w, c_c)
             else:
-                F_d = _scaled(
-                    w,
-                    p["C_s_compression_high"],
-                    (p["C_s_compression_high"] - p["C_s_compression"]) * vk,
-                )
+                F_d = _scaled(w, c_ch, (c_ch - c_c) * vk)
             return _scaled(F_d, -1.0)  # on the sprung mass: it pulls the bodies together
 
         kinks = (_scaled(w, 1.0, -vk), w, _scaled(w, 1.0, vk))
@@ -149,15 +131,8 @@ def links(p: Mapping[str, float]) -> list[_Link]:
                 return _scaled(travel, -k, k * cr)
             return Affine()
 
-        out.append(
-            _Link(
-                "bump_stops",
-                _S,
-                _U,
-                (_scaled(travel, 1.0, cc), _scaled(travel, 1.0, -cr)),
-                stop_law,
-            )
-        )
+        kinks = (_scaled(travel, 1.0, cc), _scaled(travel, 1.0, -cr))  # s + cc, s - cr
+        out.append(_Link("bump_stops", _S, _U, kinks, stop_law))
     return out
 
 
@@ -260,8 +235,16 @@ class _Piece:
 
     def first_crossing(self, signs, y, y_end, d, flipped):
         """(s, kink row) of the first kink crossing in [0, d] from y, or None."""
-        brentq = _brentq()
+        from scipy.optimize import brentq  # heavy: scipy (~1 s to import)
+
         sysm = self.system(signs)
+
+        def root(row, hi):  # where row . y(s) crosses zero in [0, hi], on the exact solution
+            def f(s):
+                return float(row @ sysm.exact(y, s))
+
+            return brentq(f, 0.0, hi, xtol=EVENT_XTOL, rtol=8.9e-16, maxiter=500)
+
         rows = self.rows
         rate_rows = rows @ sysm.A
         sigma = np.array([signs[li][ki] for li, ki in self.owner], dtype=float)
@@ -275,28 +258,14 @@ class _Piece:
             if k1[j] < 0:
                 hi = d
             elif r0[j] < 0 < r1[j]:  # an interior extremum towards the other side
-                s_ext = brentq(
-                    lambda s, j=j: float(rate_rows[j] @ sysm.exact(y, s)),
-                    0.0,
-                    d,
-                    xtol=EVENT_XTOL,
-                    rtol=8.9e-16,
-                    maxiter=500,
-                )
+                s_ext = root(rate_rows[j], d)
                 if sigma[j] * float(rows[j] @ sysm.exact(y, s_ext)) < 0:
                     hi = s_ext
             if hi is None:
                 continue
             if k0[j] <= 0:
                 return 0.0, j
-            s = brentq(
-                lambda s, j=j: float(rows[j] @ sysm.exact(y, s)),
-                0.0,
-                hi,
-                xtol=EVENT_XTOL,
-                rtol=8.9e-16,
-                maxiter=500,
-            )
+            s = root(rows[j], hi)
             if best is None or s < best[0]:
                 best = (s, j)
         return best
@@ -397,6 +366,13 @@ def _force(link: _Link, signs, y, z_y: float) -> float:
     return float(np.dot(F.a, y[:4]) + np.dot(F.b, y[4:8]) + F.c * z_y + F.e)
 
 
+def samples_by_piece(pieces, t: np.ndarray) -> list[np.ndarray]:
+    """Per road piece (start, end, ...), the indices of the times t [s] (sorted) in it:
+    a time within 1 ns before a piece's start is in that piece (right-hand limits)."""
+    which = np.searchsorted([pc[0] for pc in pieces], t + _SNAP, side="right") - 1
+    return [np.nonzero(which == k)[0] for k in range(len(pieces))]
+
+
 def solve_links(pieces, t: np.ndarray, p: Mapping[str, float], mechanical_matrices) -> dict:
     """The exact response with the switching links of p at the sample times t (from rest).
 
@@ -407,13 +383,10 @@ def solve_links(pieces, t: np.ndarray, p: Mapping[str, float], mechanical_matric
     ``events``: (time [s], link, kink index, the kink's new sign, its rate [unit/s]).
     """
     run = _Run(p, mechanical_matrices, t.size)
-    starts = np.array([pc[0] for pc in pieces])
-    which = np.searchsorted(starts, t + _SNAP, side="right") - 1
     x, t_last = np.zeros(8), float(t[-1])
-    for k, (start, end, G, c, w0) in enumerate(pieces):
+    for idx, (start, end, G, c, w0) in zip(samples_by_piece(pieces, t), pieces):
         piece = _Piece(run.base, run.links, G, c)
         y = np.concatenate([x, w0, [1.0]])
-        idx = np.nonzero(which == k)[0]
         if not math.isfinite(start):  # at rest on the flat road before the profile
             run.classify(piece, y)
             for i in idx:

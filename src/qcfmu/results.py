@@ -55,18 +55,7 @@ import numpy as np
 from qcfmu.core.parameters import unknown_name_message
 
 COLUMNS: tuple[str, ...] = (
-    "z_h",
-    "z_b",
-    "z_s",
-    "z_u",
-    "v_h",
-    "v_b",
-    "v_s",
-    "v_u",
-    "a_h",
-    "a_b",
-    "a_s",
-    "a_u",
+    *(f"{q}_{body}" for q in "zva" for body in "hbsu"),  # z_h z_b z_s z_u v_h ... a_u
     "z_y",
     "v_y",
     "a_y",
@@ -82,15 +71,11 @@ COLUMNS: tuple[str, ...] = (
 
 UNITS: dict[str, str] = {
     **{c: "m" for c in ("z_h", "z_b", "z_s", "z_u", "z_y", "tire_deflection", "suspension_travel")},
-    **{c: "m/s" for c in ("v_h", "v_b", "v_s", "v_u", "v_y")},
+    **{c: "m/s" for c in ("v_h", "v_b", "v_s", "v_u", "v_y", "touchdown_velocity")},
     **{c: "m/s2" for c in ("a_h", "a_b", "a_s", "a_u", "a_y")},
-    "tire_force": "N",
+    **{c: "N" for c in ("tire_force", "seat_force", "stop_force")},
+    **{c: "1" for c in ("contact", "seat_contact")},
     "time": "s",
-    "contact": "1",
-    "touchdown_velocity": "m/s",
-    "seat_force": "N",
-    "seat_contact": "1",
-    "stop_force": "N",
 }
 
 
@@ -134,7 +119,6 @@ def progress_bar(
 
     Nothing is printed when the output goes to a file or a pipe (logs, CI).
     """
-
     from tqdm import tqdm  # optional-looking but declared: imported only when a bar is wanted
 
     kw.setdefault("leave", False)
@@ -222,7 +206,7 @@ def check_writable_file(path: str | os.PathLike, what: str = "output file") -> P
 def _file_target(path: str | os.PathLike, what: str) -> tuple[Path, Path]:
     """(path, its directory); FileNotFoundError / IsADirectoryError as check_writable_file."""
     path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
+    parent = path.parent  # (a bare file name's is ".")
     if not parent.is_dir():
         raise FileNotFoundError(f"{what} {str(path)!r}: directory {str(parent)!r} does not exist")
     if path.is_dir():
@@ -314,7 +298,6 @@ def _create_temporary(folder: Path, prefix: str) -> tuple[int, str]:
     could not read the results.  This creates the file exclusively (O_EXCL)
     with mode 0666, which the kernel masks with the umask, as ``open`` does.
     """
-
     for _ in range(100):
         name = str(folder / f"{prefix}{secrets.token_hex(4)}.tmp")
         try:
@@ -364,7 +347,6 @@ def write_sidecar(csv_path: str | os.PathLike, columns, units: Mapping[str, str]
     settings discoverable from the result files themselves.  ``text_columns``
     lists the columns that hold words (``numpy.loadtxt`` needs ``usecols``).
     """
-
     csv_path = Path(csv_path)
     columns = list(columns)
     doc = {

@@ -58,7 +58,6 @@ from qcfmu.results import COLUMNS, check_writable_file, locked_folder, progress_
 @contextlib.contextmanager
 def _run_progress(desc: str, unit: str):
     """A ``progress(done, total)`` callback drawing a bar on a terminal (nothing otherwise)."""
-
     bar = progress_bar(desc=desc, unit=unit, unit_scale=True, mininterval=0.5)
     try:
 
@@ -73,16 +72,18 @@ def _run_progress(desc: str, unit: str):
         bar.close()
 
 
-def _about(road, params, **more) -> dict:
-    """Settings of a run for the CSV's .json sidecar: road, car parameters, steps."""
-
-    return {
-        "qcfmu": __version__,
-        **more,
-        "road": dataclasses.asdict(road),
-        "speed_kmh": road.speed_kmh,
-        "car_parameters": dict(params),
-    }
+def _write_run(res, out, road, params, **more) -> None:
+    """The run's CSV, with the settings in its .json sidecar: road, car parameters, steps."""
+    res.to_csv(
+        out,
+        sidecar={
+            "qcfmu": __version__,
+            **more,
+            "road": dataclasses.asdict(road),
+            "speed_kmh": road.speed_kmh,
+            "car_parameters": dict(params),
+        },
+    )
 
 
 def _warn_if_before_profile(command: str, road, stop: float) -> None:
@@ -107,12 +108,8 @@ def _cmd_reference(args) -> int:
         res = reference.solve(
             road, reference.output_times(stop, args.step), params, progress=progress
         )
-    res.to_csv(
-        out,
-        sidecar=_about(
-            road, params, source="exact reference (qcfmu.reference)", output_step_s=args.step
-        ),
-    )
+    source = "exact reference (qcfmu.reference)"
+    _write_run(res, out, road, params, source=source, output_step_s=args.step)
     print(
         f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
         f"{road.speed_kmh:g} km/h)"
@@ -162,12 +159,8 @@ def _cmd_simulate(args) -> int:
             f"({args.controller}), comm step {h:g} s)"
         )
         return 0
-    res.to_csv(
-        out,
-        sidecar=_about(
-            road, params, source=f"co-simulation ({args.engine})", comm_step_s=h, output_step_s=step
-        ),
-    )
+    source = f"co-simulation ({args.engine})"
+    _write_run(res, out, road, params, source=source, comm_step_s=h, output_step_s=step)
     print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step {h:g} s)")
     if args.stop_time is not None:
         _warn_if_before_profile("simulate", road, args.stop_time)
@@ -218,7 +211,6 @@ def _cmd_modes(args) -> int:
 
 
 def _cmd_build(args) -> int:
-
     for path in build_all(args.dest):
         print(f"built {path}")
     return 0
@@ -226,7 +218,6 @@ def _cmd_build(args) -> int:
 
 def _plain(text: str) -> str:
     """reST markup out of a help text: ``x`` and :func:`x` (or `~x`) become x."""
-
     text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", text)
     return re.sub(r"``([^`]+)``", r"\1", text)
 
@@ -262,7 +253,6 @@ def _subcommand_parser(parser: argparse.ArgumentParser, args) -> argparse.Argume
 
 def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
     """'unrecognized arguments: ...' with the closest options of ``parser`` suggested."""
-
     known = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
     hints = []
     for word in extra:
@@ -274,7 +264,6 @@ def _unknown_options(parser: argparse.ArgumentParser, extra: list[str]) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-
     parser = Parser(
         prog="qcfmu",
         description="4-DOF driver-seat quarter-car ride-comfort model: FMI 2.0 "
@@ -282,8 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     parser.add_argument("--version", action="version", version=f"qcfmu {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     p = sub.add_parser("reference", help="exact solution of the model to CSV")
     add_case_options(p)
@@ -450,9 +438,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:
-        _subcommand_parser(parser, args).error(
-            _unknown_options(_subcommand_parser(parser, args), extra)
-        )
+        command = _subcommand_parser(parser, args)
+        command.error(_unknown_options(command, extra))
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminated)
     where = " ".join(n for n in (args.command, getattr(args, "study", None)) if n)
@@ -460,11 +447,8 @@ def main(argv: list[str] | None = None) -> int:
         status = int(args.func(args) or 0)
         warn_if_implausible(args, where)  # once per run, with its results (as the others)
         return status
-    except KeyboardInterrupt:
-        print("qcfmu: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # one clear line, no traceback unless --debug
-        if _caused_by_interrupt(exc):  # Ctrl-C inside an extension's import, say
+    except (KeyboardInterrupt, Exception) as exc:  # one clear line, no traceback unless --debug
+        if _caused_by_interrupt(exc):  # Ctrl-C, or one an extension's import turned into an error
             print("qcfmu: interrupted", file=sys.stderr)
             return 130
         if args.debug:

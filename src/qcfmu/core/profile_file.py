@@ -87,28 +87,18 @@ def read_profile(path: str | os.PathLike) -> MeasuredProfile:
     name = os.path.abspath(os.fspath(path))
     try:
         st = os.stat(name)
-    except OSError as exc:
-        raise ProfileFileError(
-            f"profile file {name}: cannot be read ({exc.strerror or exc})"
-        ) from None
-    key = (name, st.st_mtime_ns, st.st_size)
-    hit = _CACHE.get(key)
-    if hit is not None:
-        return hit
-    try:
+        key = (name, st.st_mtime_ns, st.st_size)
+        if key in _CACHE:
+            return _CACHE[key]
         with open(name, "rb") as f:
             data = f.read()
     except OSError as exc:
         raise ProfileFileError(
             f"profile file {name}: cannot be read ({exc.strerror or exc})"
         ) from None
-    if _looks_like_crg(data):
-        x, e = _read_crg(name, data)
-        kind = "crg"
-    else:
-        x, e = _read_csv(name, data)
-        kind = "csv"
-    _check_samples(name, kind, x, e)
+    kind = "crg" if _looks_like_crg(data) else "csv"
+    x, e = (_read_crg if kind == "crg" else _read_csv)(name, data)
+    _check_samples(name, x)
     for a in (x, e):
         a.setflags(write=False)
     out = MeasuredProfile(name, kind, x, e, hashlib.sha256(data).hexdigest())
@@ -118,7 +108,7 @@ def read_profile(path: str | os.PathLike) -> MeasuredProfile:
     return out
 
 
-def _check_samples(name: str, kind: str, x: np.ndarray, e: np.ndarray) -> None:
+def _check_samples(name: str, x: np.ndarray) -> None:
     if x.size < MIN_SAMPLES:
         raise _fail(
             name,
@@ -253,10 +243,9 @@ def _split_header(name: str, data: bytes) -> tuple[list[tuple[int, str]], int, i
     while pos < len(data):
         end = data.find(b"\n", pos)
         end = len(data) if end < 0 else end
-        raw = data[pos:end].rstrip(b"\r")
+        text = data[pos:end].rstrip(b"\r").decode("latin-1")
         lineno += 1
         pos = end + 1
-        text = raw.decode("latin-1")
         if text.startswith("$$$$"):
             return lines, pos, lineno + 1
         lines.append((lineno, text))
@@ -392,11 +381,8 @@ def _records(name: str, data: bytes, head: _CrgHeader) -> tuple[np.ndarray, list
         row = []
         for field in fields[:n]:
             s = field.strip()
-            if s == "**unused**":  # OpenCRG: an unused field reads as 0
-                row.append(0.0)
-                continue
-            if not s or s.startswith("*"):
-                row.append(math.nan)
+            if not s or s.startswith("*"):  # OpenCRG: "**unused**" reads as 0, a gap as NaN
+                row.append(0.0 if s == "**unused**" else math.nan)
                 continue
             try:
                 row.append(float(s.replace("D", "E").replace("d", "e")))
@@ -433,23 +419,17 @@ def _read_crg(name: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
                 f"but the data holds {rows}",
             )
     kinds = [k for k, _, _ in head.channels]
-    if "u" in kinds:
-        u = table[:, kinds.index("u")]
-    else:
-        u = u0 + inc * np.arange(rows)
+    u = table[:, kinds.index("u")] if "u" in kinds else u0 + inc * np.arange(rows)
     z_cols = [(w, i) for i, (k, w, _) in enumerate(head.channels) if k == "z"]
     if head.index_sections:
         z_cols = _positions_from_numbers(name, road, z_cols)
     z_cols.sort()
     e = _at_v0(name, table, z_cols, where)
     if "slope" in kinds:
-        bad = np.nonzero(~np.isfinite(table[:, kinds.index("slope")]))[0]
-        if bad.size:
-            raise _fail(name, where[bad[0]], "reference line slope is NaN (a gap in the data)")
+        slope = table[:, kinds.index("slope")]
+        _check_finite(name, slope, where, "reference line slope is NaN (a gap in the data)")
     e = e + _reference_line_z(table, kinds, road, inc)
-    bad = np.nonzero(~np.isfinite(u))[0]
-    if bad.size:
-        raise _fail(name, where[bad[0]], "reference line u is not a number (NaN)")
+    _check_finite(name, u, where, "reference line u is not a number (NaN)")
     steps = np.diff(u)
     bad = np.nonzero(~(steps > 0))[0]
     if bad.size:
@@ -508,15 +488,18 @@ def _at_v0(name, table, z_cols, where) -> np.ndarray:
     e = np.zeros(table.shape[0])
     for col, weight in used:
         values = table[:, col]
-        bad = np.nonzero(~np.isfinite(values))[0]
-        if bad.size:
-            raise _fail(
-                name,
-                where[bad[0]],
-                "elevation at the reference line is NaN (a gap in the data)",
-            )
+        _check_finite(
+            name, values, where, "elevation at the reference line is NaN (a gap in the data)"
+        )
         e += weight * values
     return e
+
+
+def _check_finite(name: str, values: np.ndarray, where: list[str], problem: str) -> None:
+    """ProfileFileError naming the first row of ``values`` that is not finite, if any."""
+    bad = np.nonzero(~np.isfinite(values))[0]
+    if bad.size:
+        raise _fail(name, where[bad[0]], problem)
 
 
 def _reference_line_z(table, kinds, road, inc) -> np.ndarray:

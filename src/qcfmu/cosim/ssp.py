@@ -52,7 +52,7 @@ import math
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +107,10 @@ CONTROLLER_SOURCE = f"resources/{CONTROLLER.fmu}"
 CONTROLLER_SSV = f"resources/{CONTROLLER.name}.ssv"
 #: The committed three-FMU system: the default case with skyhook-active control.
 SKYHOOK_SSP_NAME = "QuarterCarSkyhook.ssp"
+#: An ssd:Component's type: an FMU.
+FMU_MIME_TYPE = "application/x-fmu-sharedlibrary"
+#: An ssd:Connection's attributes, in the order of a Connection's fields.
+CONNECTION_ENDS = ("startElement", "startConnector", "endElement", "endConnector")
 
 
 def _root(tag: str, prefixes: tuple[str, ...], **attrs) -> ET.Element:
@@ -128,7 +132,6 @@ def _to_bytes(root: ET.Element) -> bytes:
 
 
 def _units(parent, prefix: str, used: set[str]) -> None:
-
     if not used:
         return
     units = _sub(parent, f"{prefix}:Units")
@@ -193,21 +196,14 @@ def ssd_xml(
     used = set()
 
     def component(cname, source, connectors, ssv):
-        c = _sub(
-            elements,
-            "ssd:Component",
-            name=cname,
-            source=source,
-            type="application/x-fmu-sharedlibrary",
-        )
+        c = _sub(elements, "ssd:Component", name=cname, source=source, type=FMU_MIME_TYPE)
         cons = _sub(c, "ssd:Connectors")
         for var in connectors:
             k = _sub(cons, "ssd:Connector", name=var.name, kind=var.causality)
             _sub(k, "ssc:Real", unit=var.unit)
             if var.unit:
                 used.add(var.unit)
-        b = _sub(c, "ssd:ParameterBindings")
-        _sub(b, "ssd:ParameterBinding", source=ssv)
+        _sub(_sub(c, "ssd:ParameterBindings"), "ssd:ParameterBinding", source=ssv)
 
     road_outs = [rd[n] for n in ROAD_OUTPUTS]
     car_conns = [car[i] for _, i in CONNECTIONS]
@@ -221,14 +217,7 @@ def ssd_xml(
         component(CONTROLLER.name, CONTROLLER_SOURCE, ctl, CONTROLLER_SSV)
     conns = _sub(system, "ssd:Connections")
     for c in system_desc.connections:
-        _sub(
-            conns,
-            "ssd:Connection",
-            startElement=c.source_component,
-            startConnector=c.source,
-            endElement=c.target_component,
-            endConnector=c.target,
-        )
+        _sub(conns, "ssd:Connection", **dict(zip(CONNECTION_ENDS, astuple(c))))
     oms = _sub(_sub(system, "ssd:Annotations"), "ssc:Annotation", type=OMS_ANNOTATION)
     _sub(
         _sub(_sub(oms, "oms:Annotations"), "oms:SimulationInformation"),
@@ -255,7 +244,6 @@ def entries(
     controller_fmu: str | Path | None = None,
 ) -> dict:
     """{archive name: bytes} of the SSP (``controller``: its parameters, for three FMUs)."""
-
     road = RoadSpec() if road is None else road
     p = car_parameters(params)
     ctl = None if controller is None else controller_parameters(controller)
@@ -287,13 +275,11 @@ def export_ssp(path: str | Path, *args, **kwargs) -> Path:
 
     ``controller``: the controller's parameters (``law`` by name or code): the archive
     then holds the three-FMU system road -> car <-> controller."""
-
     path = Path(path)
     if path.suffix.lower() != ".ssp":
         raise ValueError(f"SSP file {str(path)!r} must end in .ssp")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise FileNotFoundError(f"output directory {str(parent)!r} does not exist")
+    if not path.parent.is_dir():  # (a bare file name's parent is ".")
+        raise FileNotFoundError(f"output directory {str(path.parent)!r} does not exist")
     _write_zip(path, entries(*args, **kwargs))
     return path
 
@@ -316,6 +302,13 @@ def build_all(dest: str | Path | None = None) -> list[Path]:
 # -- reading and checking ----------------------------------------------------------
 
 
+def _existing_ssp(path: str | Path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"SSP file {str(path)!r} does not exist")
+    return path
+
+
 def schema_dir() -> Path:
     import fmpy.ssp  # heavy: fmpy
 
@@ -326,9 +319,7 @@ def validate_ssp(path: str | Path) -> list[str]:
     """Problems found by the SSP 1.0 XSDs (SSD and every .ssv in the archive); [] if none."""
     from lxml import etree  # heavy: lxml
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"SSP file {str(path)!r} does not exist")
+    path = _existing_ssp(path)
     schemas = {
         ".ssd": "SystemStructureDescription.xsd",
         ".ssv": "SystemStructureParameterValues.xsd",
@@ -393,9 +384,7 @@ def read_ssp(path: str | Path, complete: bool = True) -> Archive:
     ``complete``: a file the SSD references but the archive lacks is a ValueError
     (False: it is listed in ``Archive.missing`` and its parameters are skipped).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"SSP file {str(path)!r} does not exist")
+    path = _existing_ssp(path)
     try:
         zf = zipfile.ZipFile(path)
     except zipfile.BadZipFile:
@@ -432,12 +421,7 @@ def read_ssp(path: str | Path, complete: bool = True) -> Archive:
         if complete and missing:
             raise ValueError(f"{path}: {missing[0]} is not in the archive")
         connections = tuple(
-            Connection(
-                c.get("startElement"),
-                c.get("startConnector"),
-                c.get("endElement"),
-                c.get("endConnector"),
-            )
+            Connection(*(c.get(end) for end in CONNECTION_ENDS))
             for c in system.iterfind("ssd:Connections/ssd:Connection", NS)
         )
     de = root.find("ssd:DefaultExperiment", NS)

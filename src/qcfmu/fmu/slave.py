@@ -39,6 +39,7 @@ from pythonfmu import (
 from pythonfmu.enums import Fmi2Status
 
 from .. import __version__
+from ..core.parameters import ParameterError
 from .interface import FmuInfo, Var
 
 #: Tolerance on a doStep's currentTime against the expected time [s].
@@ -59,14 +60,8 @@ class State(enum.Flag):
     ERROR = enum.auto()  #: holds a fault: only gets, states, terminate, reset
 
 
-_ANY = (
-    State.INSTANTIATED
-    | State.INITIALIZATION_MODE
-    | State.STEP_COMPLETE
-    | State.TERMINATED
-    | State.ERROR
-)
 _SETTABLE = State.INSTANTIATED | State.INITIALIZATION_MODE | State.STEP_COMPLETE
+_ANY = _SETTABLE | State.TERMINATED | State.ERROR
 _STEP_COMPLETE = State.STEP_COMPLETE
 
 #: The states each FMI function may be called in (fmi2Reset and fmi2FreeInstance are
@@ -77,14 +72,8 @@ ALLOWED: dict[str, State] = {
     "fmi2ExitInitializationMode": State.INITIALIZATION_MODE,
     "fmi2DoStep": State.STEP_COMPLETE,
     "fmi2Terminate": State.STEP_COMPLETE | State.ERROR,
-    "fmi2SetReal": _SETTABLE,
-    "fmi2SetInteger": _SETTABLE,
-    "fmi2SetBoolean": _SETTABLE,
-    "fmi2SetString": _SETTABLE,
-    "fmi2GetReal": _ANY,
-    "fmi2GetInteger": _ANY,
-    "fmi2GetBoolean": _ANY,
-    "fmi2GetString": _ANY,
+    **{f"fmi2Set{kind}": _SETTABLE for kind in ("Real", "Integer", "Boolean", "String")},
+    **{f"fmi2Get{kind}": _ANY for kind in ("Real", "Integer", "Boolean", "String")},
     "fmi2GetFMUstate": _ANY,
     "fmi2SetFMUstate": _ANY,
 }
@@ -149,6 +138,7 @@ class Slave(Fmi2Slave):
     """
 
     info: FmuInfo  # set by each slave class (an instance may carry its own: a measured road)
+    model: Any = None  # what build() made of the parameters
     author = "qcfmu"
     license = "MIT"
     version = __version__
@@ -208,12 +198,24 @@ class Slave(Fmi2Slave):
         """Step from ``t`` by ``h`` (arguments already checked); False discards the step."""
         raise NotImplementedError
 
+    def build(self) -> Any:
+        """The model of the current parameters (a Road, a Controller): ParameterError if
+        they are unusable.  Kept in ``model`` (None: not built yet)."""
+        return None
+
     def check_parameters(self) -> list[str]:
-        """At fmi2ExitInitializationMode: one message per unusable parameter ([] = fine)."""
+        """At fmi2ExitInitializationMode: one message per unusable parameter ([] = fine);
+        by default :meth:`build`'s."""
+        try:
+            self.model = self.build()
+        except ParameterError as err:
+            return [str(err)]
         return []
 
     def parameter_changed(self, name: str) -> None:
-        """A parameter was set before initialisation (``self.p[name]`` is the new value)."""
+        """A parameter was set before initialisation (``self.p[name]`` is the new value);
+        by default the model is built again when next needed."""
+        self.model = None
 
     def tune(self, name: str, value: Any) -> None:
         """A tunable parameter set after initialisation: check, apply or ``fail``."""
@@ -228,7 +230,31 @@ class Slave(Fmi2Slave):
     def restore(self, state: dict[str, Any]) -> None:
         """Check and apply the subclass's part of ``state`` (raise ValueError if not ours)."""
 
+    def built(self, where: str | None = None) -> Any:
+        """The model, built when first needed; None while the parameters are unusable
+        (then, with ``where``, a fault naming it and why)."""
+        if self.model is None:
+            try:
+                self.model = self.build()
+            except ParameterError as err:
+                if where is not None:
+                    self.fail(f"{where}: {err}")
+        return self.model
+
     # -- fault policy (docs/faults.md) ------------------------------------------------------
+    def bad_inputs(self, t: float) -> bool:
+        """Whether an input is not finite; if so, the step from ``t`` is discarded (logged)."""
+        bad = [n for n, value in self.u.items() if not math.isfinite(value)]
+        if bad:
+            self.log_error(
+                "; ".join(
+                    f"input {n} = {self.u[n]!r} is outside its allowed range: a finite value"
+                    for n in bad
+                )
+                + f"; step from t = {t!r} s discarded"
+            )
+        return bool(bad)
+
     def log_error(self, message: str) -> None:
         """Log at fmi2Error without a fault (a step discarded, the instance goes on)."""
         self.log(message, Fmi2Status.error)
@@ -260,12 +286,10 @@ class Slave(Fmi2Slave):
         Except a doStep before initialisation, which discards that step only.
         """
         name = "doStep" if call == "fmi2DoStep" else call
-        if self.state is State.ERROR:
-            self.log_error(f"{name} refused: {self.fault}; call fmi2Reset to start again")
-            return
         if self.state is State.TERMINATED:
             self.fault = "the instance is terminated (fmi2Terminate was called)"
             self.state = State.ERROR
+        if self.state is State.ERROR:
             self.log_error(f"{name} refused: {self.fault}; call fmi2Reset to start again")
             return
         if call == "fmi2DoStep":  # before initialisation: that step only (the state stays)
@@ -332,15 +356,23 @@ class Slave(Fmi2Slave):
             self.unexpected("fmi2GetReal", exc)
             return [math.nan] * len(vrs)
 
-    def get_integer(self, vrs):
+    def _get(self, kind: str, kinds: frozenset, cast, default, vrs):
         try:
-            t = self.table
-            if not t.integer.issuperset(vrs):
-                self._bad_get("fmi2GetInteger", "Integer", vrs, 0)
-            return [int(self.vals[vr]) if vr in t.integer else 0 for vr in vrs]
+            if not kinds.issuperset(vrs):
+                self._bad_get(f"fmi2Get{kind}", kind, vrs, default)
+            return [cast(self.vals[vr]) if vr in kinds else default for vr in vrs]
         except Exception as exc:  # noqa: BLE001
-            self.unexpected("fmi2GetInteger", exc)
-            return [0] * len(vrs)
+            self.unexpected(f"fmi2Get{kind}", exc)
+            return [default] * len(vrs)
+
+    def get_integer(self, vrs):
+        return self._get("Integer", self.table.integer, int, 0, vrs)
+
+    def get_boolean(self, vrs):
+        return self._get("Boolean", frozenset(), bool, False, vrs)
+
+    def get_string(self, vrs):
+        return self._get("String", self.table.string, str, "", vrs)
 
     def _set(self, call: str, kind: str, kinds: frozenset, vrs, values) -> None:
         try:
@@ -376,27 +408,6 @@ class Slave(Fmi2Slave):
 
     def set_string(self, vrs, values):
         self._set("fmi2SetString", "String", self.table.string, vrs, values)
-
-    def get_boolean(self, vrs):
-        return self._no_such_kind("Boolean", False, vrs)
-
-    def get_string(self, vrs):
-        try:
-            t = self.table
-            if not t.string.issuperset(vrs):
-                self._bad_get("fmi2GetString", "String", vrs, "")
-            return [str(self.vals[vr]) if vr in t.string else "" for vr in vrs]
-        except Exception as exc:  # noqa: BLE001
-            self.unexpected("fmi2GetString", exc)
-            return [""] * len(vrs)
-
-    def _no_such_kind(self, kind: str, default, vrs):
-        try:
-            if len(vrs):
-                self._bad_get(f"fmi2Get{kind}", kind, vrs, default)
-        except Exception as exc:  # noqa: BLE001
-            self.unexpected(f"fmi2Get{kind}", exc)
-        return [default] * len(vrs)
 
     # -- the call sequence -------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
