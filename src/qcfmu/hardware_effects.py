@@ -24,6 +24,7 @@ from qcfmu import metrics, reference
 from qcfmu.core.parameters import car_parameters
 from qcfmu.core.road import RoadSpec
 from qcfmu.reference_links import ALL_LINKS
+from qcfmu.results import markdown_table
 
 #: The cases of the table: (label, car options).
 CASES: tuple[tuple[str, dict], ...] = (
@@ -79,20 +80,22 @@ def effects_markdown(rows: Sequence[Mapping] | None = None) -> str:
         out += [
             f"**{speed:g} km/h** (city bump, h = 0.1 m, L = 1 m)",
             "",
-            "| links | head a_w [m/s²] | peak head acceleration [m/s²] | max compression [mm] "
-            "| max extension [mm] | wheel off the road [ms] | occupant off the seat [ms] "
-            "| on a stop [ms] |",
-            "|---|---|---|---|---|---|---|---|",
         ]
-        for r in block:
-            out.append(
-                f"| {r['case']} | {_changed(r, base, 'aw_h')} | "
-                f"{_changed(r, base, 'peak_a_h', '.2f')} | {r['max_compression'] * 1e3:.1f} | "
-                f"{r['max_extension'] * 1e3:.1f} | {r['tire_off_s'] * 1e3:.1f} | "
-                f"{r['seat_off_s'] * 1e3:.1f} | {r['stop_s'] * 1e3:.1f} |"
-            )
-        out.append("")
+        cells = [
+            [r["case"], _changed(r, base, "aw_h"), _changed(r, base, "peak_a_h", ".2f")]
+            + [f"{r[k] * 1e3:.1f}" for k in _DURATIONS]
+            for r in block
+        ]
+        out += [*markdown_table(EFFECT_COLUMNS, cells), ""]
     return "\n".join(out).rstrip() + "\n"
+
+
+#: The columns of the effects table, and its durations in ms (the columns after the third).
+EFFECT_COLUMNS = (
+    "links | head a_w [m/s²] | peak head acceleration [m/s²] | max compression [mm] | max "
+    "extension [mm] | wheel off the road [ms] | occupant off the seat [ms] | on a stop [ms]"
+).split(" | ")
+_DURATIONS = ("max_compression", "max_extension", "tire_off_s", "seat_off_s", "stop_s")
 
 
 def _changed(row: Mapping, base: Mapping, key: str, fmt: str = ".3f") -> str:

@@ -428,3 +428,17 @@ def read_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
         except ValueError:
             out[name] = np.array(cells, dtype=str)
     return out
+
+
+def markdown_table(
+    header: Iterable[str], rows: Iterable[Iterable[str]], align: str = ""
+) -> list[str]:
+    """A Markdown table (lines): the ``header`` cells, the rule and one line per row of cells;
+    ``align``: a letter per column, ``r`` for a right-aligned one (default: all left)."""
+    header = list(header)
+    rule = ["---:" if a == "r" else "---" for a in align.ljust(len(header), "l")]
+    return [_cells(header), "|" + "".join(f"{r}|" for r in rule), *(_cells(r) for r in rows)]
+
+
+def _cells(cells: Iterable[str]) -> str:
+    return "| " + " | ".join(cells) + " |"

@@ -53,8 +53,9 @@ from qcfmu.core.parameters import (
 )
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CONTROLLER_FMU
+from qcfmu.results import markdown_table
 from qcfmu.studies.runner import Engine, study_id
-from qcfmu.studies.store import markdown_table, relative
+from qcfmu.studies.store import relative
 
 ROADS = {
     1: "city bump 10 km/h",
@@ -521,6 +522,13 @@ def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
         return save(fig, path)
 
 
+#: The columns of the report's per-law table.
+PER_LAW_COLUMNS = (
+    "road | law | a_w [m/s2] | VDV [m/s^1.75] | RMS / max tire defl. [mm] | max travel [mm] | "
+    "contact lost [s] | peak F [N] | mean power [W] | dissipated [J]"
+).split(" | ")
+
+
 def markdown(result: dict, out: Path) -> str:
     """The report section of a run."""
     figs = [relative(f, out) for f in result["figures"]]
@@ -545,22 +553,30 @@ def markdown(result: dict, out: Path) -> str:
         "",
         "### Per law (means over the seeds)",
         "",
-        "| road | law | a_w [m/s2] | VDV [m/s^1.75] | RMS / max tire defl. [mm] | max "
-        "travel [mm] | contact lost [s] | peak F [N] | mean power [W] | dissipated [J] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    cells = []
     for road, entry in s.items():
         ref = _default_passive(entry)
         items = [(f"passive C_s={ref[0]:g}", ref[1])] + [
             (law, entry[law]) for law in CONTROLLED if law in entry
         ]
         for name, m in items:
-            lines.append(
-                f"| {ROADS[road]} | {name} | {m['aw_h']:.3g} | {m['vdv_h']:.3g} | "
-                f"{m['rms_tire_deflection'] * 1e3:.3g} / {m['max_abs_tire_deflection'] * 1e3:.3g} | "
-                f"{m['max_abs_suspension_travel'] * 1e3:.3g} | {m['contact_lost_s']:.3g} | "
-                f"{m['max_abs_F_act']:.4g} | {m['mean_power']:.3g} | {m['dissipated_energy']:.3g} |"
+            cells.append(
+                [
+                    ROADS[road],
+                    name,
+                    f"{m['aw_h']:.3g}",
+                    f"{m['vdv_h']:.3g}",
+                    f"{m['rms_tire_deflection'] * 1e3:.3g} / "
+                    f"{m['max_abs_tire_deflection'] * 1e3:.3g}",
+                    f"{m['max_abs_suspension_travel'] * 1e3:.3g}",
+                    f"{m['contact_lost_s']:.3g}",
+                    f"{m['max_abs_F_act']:.4g}",
+                    f"{m['mean_power']:.3g}",
+                    f"{m['dissipated_energy']:.3g}",
+                ]
             )
+    lines += markdown_table(PER_LAW_COLUMNS, cells)
     lines += [
         "",
         f"({len(rows)} rows in {Path(result['csv']).name}: {result['computed']} "

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 from qcfmu.metrics import CONTACT_TIMES, METRIC_UNITS
 from qcfmu.plots import contact_words
+from qcfmu.results import markdown_table
 from qcfmu.studies.figures import _AXES, FIGURES
-from qcfmu.studies.store import markdown_table
 
 #: The headline metrics compared between the two tire models (figs. 6-11 and the tire).
 HEADLINE = ("rms_a_h", "max_abs_tire_deflection", "max_abs_z_h", "min_tire_force", "contact_lost_s")
@@ -132,23 +132,32 @@ def model_change_lines(
             f"cases ({'the wheel never leaves the road; ' if tire else ''}largest relative "
             f"difference below {DIFFER:g})."
         ]
-    lines = [
-        f"| metric | figure | cases that differ | largest change ({other} − {base}) | "
-        f"where | {base} → {other} |",
-        "|---|---|---|---|---|---|",
+    header = [
+        "metric",
+        "figure",
+        "cases that differ",
+        f"largest change ({other} − {base})",
+        "where",
+        f"{base} → {other}",
     ]
+    cells = []
     for c in changes:
         unit, scale = _unit(c["metric"])
         rel = f" ({c['change'] / abs(c['linear']):+.1%})" if c["linear"] else ""
         where = (
             f"{fmt.format(c[group])}, {c[x]:g} {'km/h' if study == 'speed' else 'N·s/m'}"
         ).replace("$", "")
-        lines.append(
-            f"| {c['metric']} | {figs.get(c['metric'], '–')} | {c['differ']} of "
-            f"{c['cases']} | {c['change'] * scale:+.4g} {unit}{rel} | {where} | "
-            f"{c['linear'] * scale:.4g} → {c['unilateral'] * scale:.4g} {unit} |"
+        cells.append(
+            [
+                c["metric"],
+                figs.get(c["metric"], "–"),
+                f"{c['differ']} of {c['cases']}",
+                f"{c['change'] * scale:+.4g} {unit}{rel}",
+                where,
+                f"{c['linear'] * scale:.4g} → {c['unilateral'] * scale:.4g} {unit}",
+            ]
         )
-    return lines
+    return markdown_table(header, cells)
 
 
 def change_ranges(study: str, base_rows, other_rows, metrics=HEADLINE) -> list[str]:

@@ -36,7 +36,7 @@ import numpy as np
 from qcfmu.core.parameters import UNILATERAL, static_tire_deflection
 from qcfmu.metrics import METRICS, static_wheel_load
 from qcfmu.plots import save, style
-from qcfmu.results import write_atomic
+from qcfmu.results import markdown_table, write_atomic
 from qcfmu.studies.optimize import (
     DESIGN_FIGURES,
     MATCH_TOL,
@@ -50,7 +50,6 @@ from qcfmu.studies.optimize import (
     default_variables,
     run_case,
 )
-from qcfmu.studies.store import markdown_table
 
 #: Engineering-sense flags: the default constraints' bounds.
 _SENSE = {c.name: c.bound for c in default_constraints()}

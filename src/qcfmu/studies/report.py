@@ -12,11 +12,11 @@ import datetime as _dt
 from pathlib import Path
 
 from qcfmu.comfort import MTVV_RATIO_LIMIT, VDV_RATIO_LIMIT, ratio_rule
-from qcfmu.results import write_atomic
+from qcfmu.results import markdown_table, write_atomic
 from qcfmu.studies.figures import FIGURES, max_rel_gap
 from qcfmu.studies.findings import evaluate, spring_note
 from qcfmu.studies.runner import file_digest
-from qcfmu.studies.store import GAP_METRICS, markdown_table, relative
+from qcfmu.studies.store import GAP_METRICS, relative
 
 #: The gaps the report tabulates: those of a row's max_rel_gap and the least tire force's.
 _GAP_METRICS = (*GAP_METRICS, "min_tire_force")
@@ -42,9 +42,8 @@ def _settings_section(specs, summary, command: str) -> list[str]:
         + (" and the validation" if summary.validation is not None else "")
         + ".",
         "",
-        "| study | grid | fixed | cases (reused / computed / failed) |",
-        "|---|---|---|---|",
     ]
+    table = []
     for s in specs:
         if s.name == "speed":
             grid = f"v: {_fmt_grid(s.speeds_kmh, 'km/h')}; L: {_fmt_grid(s.lengths, 'm')}"
@@ -61,7 +60,8 @@ def _settings_section(specs, summary, command: str) -> list[str]:
             grid += f"; K_s: {_fmt_grid(s.stiffnesses, 'N/m')}"
             fixed = f"v = {s.speeds_kmh[0]:g} km/h"
         n = f"{summary.reused[s.name]} / {summary.computed[s.name]} / {summary.failed[s.name]}"
-        lines.append(f"| {s.name} | {grid} | {fixed} | {n} |")
+        table.append([s.name, grid, fixed, n])
+    lines += markdown_table(["study", "grid", "fixed", "cases (reused / computed / failed)"], table)
     s0 = specs[0]
     p = s0.params
     lines += [

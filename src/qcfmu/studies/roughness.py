@@ -81,9 +81,9 @@ from qcfmu.core.parameters import (
 )
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CAR_FMU, ROAD_FMU
-from qcfmu.results import write_atomic, write_sidecar
+from qcfmu.results import markdown_table, write_atomic, write_sidecar
 from qcfmu.studies.runner import Engine, RunSummary, file_digest, fmus_of, study_id
-from qcfmu.studies.store import markdown_table, write_rows
+from qcfmu.studies.store import write_rows
 
 NAME = "roughness"
 DEFAULT_SPEEDS_KMH: tuple[float, ...] = tuple(float(v) for v in range(20, 101, 10))

@@ -46,7 +46,7 @@ from qcfmu.cosim.system import (
     ROAD_FMU,
     existing_fmu,
 )
-from qcfmu.results import locked_folder, progress_bar
+from qcfmu.results import locked_folder, markdown_table, progress_bar
 from qcfmu.studies.executor import Pool, PoolFailed, WorkerDied, check_workers
 from qcfmu.studies.store import RowStore, key_of
 
@@ -241,14 +241,15 @@ class Sections:
         """A markdown table: one row per section (``order`` first), then the total."""
         wall, cpu = self.total()
         names = [*order, *(n for n in [*self.times, *self.left_out] if n not in order)]
-        rows = ["| section | wall [s] | CPU [s] |", "|---|---:|---:|"]
-        for n in names:
-            if n in self.times:
-                rows.append(f"| {n} | {self.times[n][0]:.1f} | {self.times[n][1]:.1f} |")
-            elif n in self.left_out:
-                rows.append(f"| {n} | left out | left out |")
-        rows.append(f"| total | {wall:.1f} | {cpu:.1f} |")
-        return rows
+        rows = [
+            [n, f"{self.times[n][0]:.1f}", f"{self.times[n][1]:.1f}"]
+            if n in self.times
+            else [n, "left out", "left out"]
+            for n in names
+            if n in self.times or n in self.left_out
+        ]
+        rows.append(["total", f"{wall:.1f}", f"{cpu:.1f}"])
+        return markdown_table(["section", "wall [s]", "CPU [s]"], rows, align="lrr")
 
     def lines(self) -> list[str]:
         """'time: cases 12.3 s wall, 20.1 s CPU' per section timed, and the total."""

@@ -31,7 +31,7 @@ import numpy as np
 
 from qcfmu.core import iso8608
 from qcfmu.core.parameters import DEFAULT_STEP, ParameterError, car_parameters
-from qcfmu.results import write_atomic, write_csv_atomic
+from qcfmu.results import markdown_table, write_atomic, write_csv_atomic
 from qcfmu.studies import roughness
 from qcfmu.studies.runner import Engine, fmus_of
 
@@ -147,17 +147,24 @@ def markdown(
         f"mean squares over the seeds of the RMS from {warmup:g} s on; *FRF*: exact frequency response × the "
         f"class's PSD.  Tire: {tire}.",
         "",
-        "| class | a_w floor time / FRF [m/s²] | a_w seat time / FRF [m/s²] | SEAT time | "
-        "SEAT FRF | SEAT difference | time off the road, longest run [s] |",
-        "|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['class']} | {r['aw_s_time']:.4g} / {r['aw_s_frf']:.4g} | "
-            f"{r['aw_b_time']:.4g} / {r['aw_b_frf']:.4g} | "
-            f"{r['seat_time']:.4f} | {r['seat_frf']:.4f} | "
-            f"{r['seat_rel_diff']:+.2%} | {r['contact_lost_s']:.3f} |"
-        )
+    header = (
+        "class | a_w floor time / FRF [m/s²] | a_w seat time / FRF [m/s²] | SEAT time | "
+        "SEAT FRF | SEAT difference | time off the road, longest run [s]"
+    ).split(" | ")
+    cells = [
+        [
+            r["class"],
+            f"{r['aw_s_time']:.4g} / {r['aw_s_frf']:.4g}",
+            f"{r['aw_b_time']:.4g} / {r['aw_b_frf']:.4g}",
+            f"{r['seat_time']:.4f}",
+            f"{r['seat_frf']:.4f}",
+            f"{r['seat_rel_diff']:+.2%}",
+            f"{r['contact_lost_s']:.3f}",
+        ]
+        for r in rows
+    ]
+    lines += markdown_table(header, cells)
     ok, _ = agreement(rows, params)
     lines += [
         "",

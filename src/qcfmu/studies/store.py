@@ -92,16 +92,6 @@ def write_rows(path: str | os.PathLike, columns: Iterable[str], rows: Iterable[M
     return write_atomic(path, [",".join(columns) + "\n", *(_line(columns, r) for r in rows)])
 
 
-def markdown_table(header: Iterable[str], rows: Iterable[Iterable[str]]) -> list[str]:
-    """A Markdown table (lines): the ``header`` cells, the rule and one line per row of cells."""
-    header = list(header)
-    return [_cells(header), "|" + "---|" * len(header), *(_cells(r) for r in rows)]
-
-
-def _cells(cells: Iterable[str]) -> str:
-    return "| " + " | ".join(cells) + " |"
-
-
 def relative(path: str | os.PathLike, out: str | os.PathLike) -> str:
     """A file's path in a report in folder ``out``: relative to it if inside, else as is."""
     path = Path(path)
