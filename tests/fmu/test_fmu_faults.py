@@ -239,6 +239,32 @@ def test_non_finite_input_discards_the_step_only(car, name, value):
     assert_car_recovers(car)
 
 
+def test_a_non_finite_controller_input_set_alone_after_the_per_step_call_is_refused():
+    """The controller's fast path (all inputs in one fmi2SetReal, checked there) is left as
+    soon as one input is set on its own: the next doStep checks every input."""
+    from helpers import RawFmu, reals
+    from qcfmu.core.controller import INPUT_NAMES
+    from qcfmu.cosim.system import CONTROLLER_FMU
+    from qcfmu.fmu.interface import SUSPENSION_CONTROLLER
+
+    fmu = RawFmu(
+        CONTROLLER_FMU, "ctl_faults", {v.name: i for i, v in enumerate(SUSPENSION_CONTROLLER)}
+    )
+    try:
+        assert fmu.init(law=2) == OK, fmu.log  # skyhook-active: the force needs the inputs
+        refs, n = fmu.refs(*INPUT_NAMES)
+        assert fmu.call("fmi2SetReal", refs, n, reals([1e-3] * n)) == OK
+        assert fmu.step() == OK, fmu.log
+        name = INPUT_NAMES[1]
+        assert fmu.set_real(name, NAN) == OK
+        assert fmu.step() == DISCARD
+        assert f"input {name} = nan is outside its allowed range: a finite value" in fmu.log
+        assert fmu.set_real(name, 0.0) == OK
+        assert fmu.step() == OK, fmu.log  # finite again: the step goes through
+    finally:
+        fmu.close()
+
+
 @pytest.mark.parametrize(
     "name, value",
     [

@@ -71,6 +71,7 @@ class SuspensionController(Slave):
 
     def input_changed(self, name):
         self._x = [self.u[n] for n in INPUT_NAMES]
+        self._finite = False  # an input set on its own: the next doStep checks them all
 
     def build(self):
         """The Controller of the current parameters (built at fmi2ExitInitializationMode)."""
