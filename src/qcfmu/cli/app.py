@@ -51,7 +51,7 @@ from qcfmu.cli.options import (
 from qcfmu.core.parameters import LAWS
 from qcfmu.cosim import libcosim
 from qcfmu.cosim.ssp import build_all
-from qcfmu.cosim.system import CONTROLLER_FMU, QUARTER_CAR_CONTROLLED
+from qcfmu.cosim.system import QUARTER_CAR_CONTROLLED
 from qcfmu.results import COLUMNS, check_writable_file, locked_folder, progress_bar
 
 
@@ -304,12 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"c_max, F_max, w_body, w_occupant, w_road, w_travel, f_washout, ...); the CSV "
         f"gains F_act, "
         f"damper_c, power; semi-active laws set C_s = 0 unless --param C_s=...",
-    )
-    p.add_argument(
-        "--controller-fmu",
-        default=str(CONTROLLER_FMU),
-        metavar="FMU",
-        help="SuspensionController.fmu",
+        fmu=True,
     )
     p.set_defaults(func=_cmd_simulate, step=None)
 

@@ -34,7 +34,6 @@ from qcfmu.cli.options import (
     running_from_args,
 )
 from qcfmu.core.parameters import LAW_GAINS, LAWS
-from qcfmu.cosim.system import CONTROLLER_FMU
 from qcfmu.studies import optimize as opt
 from qcfmu.studies.optimize import LoadCase
 
@@ -88,12 +87,7 @@ def register(subparsers) -> None:
         f"(default variables then: {_gains_help()}); semi-active laws set C_s = 0 unless "
         "--param C_s=... or --var C_s=...",
         choices=_CONTROLLED,
-    )
-    d.add_argument(
-        "--controller-fmu",
-        default=str(CONTROLLER_FMU),
-        metavar="FMU",
-        help="SuspensionController.fmu",
+        fmu=True,
     )
     d.add_argument(
         "--objectives",

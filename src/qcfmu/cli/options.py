@@ -50,7 +50,7 @@ from qcfmu.core.parameters import (
     road_spec,
 )
 from qcfmu.core.road import RoadSpec
-from qcfmu.cosim.system import CAR_FMU, ROAD_FMU, plain_names
+from qcfmu.cosim.system import CAR_FMU, CONTROLLER_FMU, ROAD_FMU, plain_names
 from qcfmu.results import read_csv
 from qcfmu.studies.findings import PAPER_STIFFNESSES
 from qcfmu.studies.grid import parse_grid
@@ -399,10 +399,18 @@ def controller_from_args(args) -> dict:
     return {n: v for n, v in params_from_args(args).items() if n in CONTROLLER_PARAMETER_NAMES}
 
 
-def add_controller_option(parser, help: str, choices=LAWS) -> None:
+def add_controller_option(parser, help: str, choices=LAWS, fmu: bool = False) -> None:
     """``--controller LAW``, one of ``choices`` (default every law of
-    :data:`qcfmu.core.parameters.LAWS`), read by :func:`law_from_args`."""
+    :data:`qcfmu.core.parameters.LAWS`), read by :func:`law_from_args`; with ``fmu``, also
+    ``--controller-fmu`` (default the SuspensionController.fmu qcfmu builds)."""
     parser.add_argument("--controller", choices=choices, default=None, metavar="LAW", help=help)
+    if fmu:
+        parser.add_argument(
+            "--controller-fmu",
+            default=str(CONTROLLER_FMU),
+            metavar="FMU",
+            help="SuspensionController.fmu",
+        )
 
 
 def law_from_args(args, car: dict) -> dict | None:
