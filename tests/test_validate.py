@@ -89,6 +89,13 @@ def test_the_coarse_step_rule_is_validated_on_its_fastest_bump():
     assert study_step("bump", 15.0, 1.0, {}) == COARSE_STEP
     assert study_step("bump", 15.1, 1.0, {}) == study_step("iso8608", 10.0, 1.0, {}) == 1e-3
     assert study_step("bump", 10.0, 1.0, car_parameters({"damper": "bilinear"})) == 1e-3
+    slow_links = validate.Case("links 10 km/h", validate._bump(10.0), validate.ALL_LINKS)
+    assert not validate.coarse_step_applies(slow_links)  # the options as the user writes them
+    linear, linked = (
+        validate.CaseTask(c, 1e-3, (), "fmpy", ()).cost
+        for c in (validate.Case("linear", validate._bump(10.0), smooth=False), slow_links)
+    )
+    assert linked == pytest.approx(linear * validate.SWITCHING_COST)
     fastest = coarse[rates.index(max(rates))]
     r, _, _ = validate.validate_case(fastest)
     assert r.passed and r.orders[COARSE_STEP] <= validate.TOL_COARSE

@@ -37,6 +37,7 @@ from qcfmu.core.parameters import (
     INTERPOLATIONS,
     SWITCHING_COST,
     UNILATERAL,
+    car_parameters,
     nonlinear_links,
     study_step,
 )
@@ -336,8 +337,8 @@ def validate_closed_loop(case: ClosedLoopCase, steps=CLOSED_STEPS, **fmu) -> Clo
 
 def coarse_step_applies(case: Case) -> bool:
     """Do the studies run ``case`` at their coarse step (core.parameters.study_step)?"""
-    road = case.road
-    return study_step(road.profile, road.speed_kmh, road.length, case.params) == COARSE_STEP
+    road, params = case.road, car_parameters(case.params)  # the options' words as their codes
+    return study_step(road.profile, road.speed_kmh, road.length, params) == COARSE_STEP
 
 
 def _max_displacement_error(res) -> float:
@@ -591,7 +592,7 @@ class CaseTask:
         else:
             order = self.order_steps if self.case.smooth else ()
             per_second = 1.0 / self.comm_step + sum(1.0 / h for h in order if h != self.comm_step)
-        links = SWITCHING_COST if nonlinear_links(self.case.params) else 1.0
+        links = SWITCHING_COST if nonlinear_links(car_parameters(self.case.params)) else 1.0
         return self.case.road.default_stop_time * per_second * links
 
     def run(self) -> tuple:

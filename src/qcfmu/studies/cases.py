@@ -269,16 +269,15 @@ class StudySpec:
             "K_s": self.stiffnesses,
             "C_s": self.dampings,
         }
+        auto = self.comm_step == AUTO_STEP
         return {
             "study": self.name,
             "profile": self.profile,
             **({"road_options": self._road_settings()} if self.road_options else {}),
             "height_m": self.height,
             "distance_m": self.distance,
-            "comm_step_s": self.step_words() if self.comm_step == AUTO_STEP else self.comm_step,
-            "output_step_s": "each row's comm_step"
-            if self.comm_step == AUTO_STEP
-            else self.comm_step,
+            "comm_step_s": self.step_words() if auto else self.comm_step,
+            "output_step_s": "each row's comm_step" if auto else self.comm_step,
             "settle_time_s": SETTLE_TIME,
             "metric_window": "from t0 = distance/speed (wheel meets the bump) to the end of "
             "the run (3 s after it leaves the bump)",
