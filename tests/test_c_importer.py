@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -370,7 +371,13 @@ def test_a_probe_that_does_not_answer_is_killed_after_the_timeout(host, tmp_path
     env = host_environment(QCFMU_PYTHON=python, QCFMU_PYTHON_TIMEOUT="1")
     proc = run(host, steps=5, env=env, timeout=120)
     assert_refused(proc, f"{python}: no answer within 1 s (QCFMU_PYTHON_TIMEOUT), so it was killed")
-    assert not any(_alive(int(pid)) for pid in pids.read_text().split())  # its group too
+    # its group too: SIGKILL cannot be caught, but on a loaded machine an orphan takes a
+    # moment to be scheduled and die
+    group = [int(pid) for pid in pids.read_text().split()]
+    deadline = time.monotonic() + 10.0
+    while any(_alive(pid) for pid in group) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(pid) for pid in group), group
 
 
 @pytest.mark.subprocess
