@@ -237,14 +237,9 @@ def cases(
 def run(out_dir: str | Path, grid: Sequence[ControlCase], **engine) -> dict:
     """Compute the missing cases of ``grid`` into out_dir/control.csv; figures, finding
     (:func:`finish`).  ``engine``: the options of :class:`~qcfmu.studies.runner.Engine`."""
+    spec = ControlSpec(tuple(grid))
     with Engine(out_dir, fmus={"controller": CONTROLLER_FMU}, desc="control", **engine) as e:
-        return run_on(e, grid)
-
-
-def run_on(engine: Engine, grid: Sequence[ControlCase], folder: str = "") -> dict:
-    """Compute the missing cases of ``grid`` on ``engine`` into ``<folder>/control.csv``."""
-    spec = ControlSpec(tuple(grid), folder)
-    return finish(spec, engine.run([spec]), engine.out)
+        return finish(spec, e.run([spec]), e.out)
 
 
 def paper_grid(size: str, comm_step: float = DEFAULT_STEP) -> list[ControlCase]:
@@ -489,6 +484,10 @@ def plane_figure(rows, path: Path) -> Path:
         return save(fig, path)
 
 
+#: The laws of the time histories (besides the passive car).
+_HISTORY_LAWS = ("skyhook-active", "skyhook-semi", "lqr-active")
+
+
 def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
     """Head displacement, sprung-mass acceleration and F_act on the city bump at 10 km/h."""
     import matplotlib.pyplot as plt  # heavy: matplotlib
@@ -497,15 +496,13 @@ def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
 
     with style():
         fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
-        default_cs = car_parameters()["C_s"]
-        for law in ("passive", "skyhook-active", "skyhook-semi", "lqr-active"):
-            code = law_code(law)
-            cs = 0.0 if law in SEMI_ACTIVE_LAWS else default_cs
-            res, spec = simulate(
-                ControlCase(1, 0, code, cs, DEFAULT_DURATION, DEFAULT_WARMUP, comm_step)
-            )
+        shown = cases(
+            (1,), dampings=(car_parameters()["C_s"],), laws=_HISTORY_LAWS, comm_step=comm_step
+        )
+        for case in shown:  # passive at the default C_s, then each law
+            res, _ = simulate(case)
             t = res.time
-            axes[0].plot(t, res["z_h"] * 1e3, lw=1, label=law)
+            axes[0].plot(t, res["z_h"] * 1e3, lw=1, label=LAWS[case.law - 1])
             axes[1].plot(t, res["a_s"], lw=1)
             axes[2].plot(t, res.signals.get("F_act", np.zeros_like(t)), lw=1)
         axes[0].set_ylabel("head z_h [mm]")
@@ -522,11 +519,18 @@ def time_history_figure(path: Path, comm_step: float = DEFAULT_STEP) -> Path:
         return save(fig, path)
 
 
-#: The columns of the report's per-law table.
-PER_LAW_COLUMNS = (
-    "road | law | a_w [m/s2] | VDV [m/s^1.75] | RMS / max tire defl. [mm] | max travel [mm] | "
-    "contact lost [s] | peak F [N] | mean power [W] | dissipated [J]"
-).split(" | ")
+#: The per-law table's columns after road and law: (header, metrics, scale, format); two
+#: metrics share a cell as "a / b".
+PER_LAW = (
+    ("a_w [m/s2]", ("aw_h",), 1.0, ".3g"),
+    ("VDV [m/s^1.75]", ("vdv_h",), 1.0, ".3g"),
+    ("RMS / max tire defl. [mm]", ("rms_tire_deflection", "max_abs_tire_deflection"), 1e3, ".3g"),
+    ("max travel [mm]", ("max_abs_suspension_travel",), 1e3, ".3g"),
+    ("contact lost [s]", ("contact_lost_s",), 1.0, ".3g"),
+    ("peak F [N]", ("max_abs_F_act",), 1.0, ".4g"),
+    ("mean power [W]", ("mean_power",), 1.0, ".3g"),
+    ("dissipated [J]", ("dissipated_energy",), 1.0, ".3g"),
+)
 
 
 def markdown(result: dict, out: Path) -> str:
@@ -561,22 +565,9 @@ def markdown(result: dict, out: Path) -> str:
             (law, entry[law]) for law in CONTROLLED if law in entry
         ]
         for name, m in items:
-            cells.append(
-                [
-                    ROADS[road],
-                    name,
-                    f"{m['aw_h']:.3g}",
-                    f"{m['vdv_h']:.3g}",
-                    f"{m['rms_tire_deflection'] * 1e3:.3g} / "
-                    f"{m['max_abs_tire_deflection'] * 1e3:.3g}",
-                    f"{m['max_abs_suspension_travel'] * 1e3:.3g}",
-                    f"{m['contact_lost_s']:.3g}",
-                    f"{m['max_abs_F_act']:.4g}",
-                    f"{m['mean_power']:.3g}",
-                    f"{m['dissipated_energy']:.3g}",
-                ]
-            )
-    lines += markdown_table(PER_LAW_COLUMNS, cells)
+            numbers = (" / ".join(f"{m[k] * k_s:{f}}" for k in ks) for _, ks, k_s, f in PER_LAW)
+            cells.append([ROADS[road], name, *numbers])
+    lines += markdown_table(["road", "law", *(c[0] for c in PER_LAW)], cells)
     lines += [
         "",
         f"({len(rows)} rows in {Path(result['csv']).name}: {result['computed']} "

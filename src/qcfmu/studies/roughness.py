@@ -127,36 +127,16 @@ WEIGHTING = "Wk (ISO 2631-1)"
 ROAD_OPTIONS = ("waves", "n_min", "n_max", "distance")
 #: The study's settings that roughness.json repeats.
 _SETUP_SETTINGS = ("duration_s", "warmup_s", "comm_step_s", "waves", "n_min", "n_max")
-#: The settings every case of a study shares with its spec (fields of both).
-_SHARED = (
-    "duration",
-    "warmup",
-    "comm_step",
-    "car_fmu",
-    "road_fmu",
-    "road_options",
-    "metrics",
-    "exposure_hours",
-)
 
 
 @dataclass(frozen=True)
 class RoughnessCase:
-    """One run: class ``roughness`` (1..8), ``speed_kmh`` [km/h], ``seed``; all a worker needs."""
+    """One run of study ``spec``: class ``roughness`` (1..8), ``speed_kmh`` [km/h], ``seed``."""
 
+    spec: RoughnessSpec
     roughness: int
     speed_kmh: float
     seed: int
-    duration: float  # s of road
-    warmup: float  # s
-    params: tuple  # ((name, value), ...) all 11 car parameters
-    comm_step: float  # s
-    car_fmu: str
-    road_fmu: str
-    road_options: tuple = ()  # ((name, value), ...) further RoadSpec fields
-    study: str = NAME
-    metrics: tuple = METRICS  # the columns of its row (qcfmu.metrics names)
-    exposure_hours: float = DEFAULT_EXPOSURE_HOURS  # h a day, of the health figures
 
     key_columns = KEY
 
@@ -164,22 +144,27 @@ class RoughnessCase:
     def key(self) -> tuple:
         return (self.roughness, self.speed_kmh, self.seed)
 
+    @property
+    def study(self) -> str:
+        return self.spec.name
+
     def road(self):
         return RoadSpec.from_kmh(
             self.speed_kmh,
             profile="iso8608",
             roughness=self.roughness,
             seed=self.seed,
-            length=self.speed_kmh / 3.6 * self.duration,
-            **dict(self.road_options),
+            length=self.speed_kmh / 3.6 * self.spec.duration,
+            **dict(self.spec.road_options),
         )
 
     @property
     def cost(self) -> float:
         """Simulated time [s] / comm step: proportional to the run time."""
+        spec = self.spec
         return (
-            dict(self.road_options).get("distance", 1.0) / (self.speed_kmh / 3.6) + self.duration
-        ) / self.comm_step
+            dict(spec.road_options).get("distance", 1.0) / (self.speed_kmh / 3.6) + spec.duration
+        ) / spec.comm_step
 
     def describe(self) -> str:
         return (
@@ -191,13 +176,13 @@ class RoughnessCase:
         """Co-simulate the section and evaluate it: the row of ``roughness.csv``."""
         from qcfmu.cosim import master as cosim  # fmpy: heavy, needed in the workers only
 
-        spec = self.road()
+        spec, road = self.spec, self.road()
         res = cosim.simulate(
-            spec,
-            dict(self.params),
-            spec.t_leave,
-            self.comm_step,
-            fmus=fmus_of(self),
+            road,
+            dict(spec.params),
+            road.t_leave,
+            spec.comm_step,
+            fmus=fmus_of(spec),
         )
         row = {
             "roughness": self.roughness,
@@ -206,9 +191,9 @@ class RoughnessCase:
             "road_class": iso8608.class_letter(self.roughness),
         }
         m = metrics.ride_metrics(
-            res, spec.t_enter + self.warmup, spec.t_leave, exposure_hours=self.exposure_hours
+            res, road.t_enter + spec.warmup, road.t_leave, exposure_hours=spec.exposure_hours
         )
-        row.update({k: m[k] for k in (*self.metrics, "window_start", "window_end")})
+        row.update({k: m[k] for k in (*spec.metrics, "window_start", "window_end")})
         return row
 
 
@@ -240,10 +225,8 @@ class RoughnessSpec:
         return [*KEY, "road_class", *self.metrics, "window_start", "window_end"]
 
     def cases(self) -> list[RoughnessCase]:
-        p = tuple(sorted(self.params.items()))
-        shared = {k: getattr(self, k) for k in _SHARED}
         return [
-            RoughnessCase(c, v, s, params=p, study=self.name, **shared)
+            RoughnessCase(self, c, v, s)
             for c in self.classes
             for v in self.speeds_kmh
             for s in self.seeds
@@ -438,26 +421,24 @@ def _write_summary(path: Path, summ: dict) -> Path:
     return path
 
 
+#: The statistics over the seeds of a summary cell (a cell whose every seed failed: NaN).
+_STATS = {
+    "mean": lambda x: float(x.mean()),
+    "std": lambda x: float(x.std(ddof=1)) if x.size > 1 else 0.0,
+    "min": lambda x: float(x.min()),
+    "max": lambda x: float(x.max()),
+}
+
+
 def _summarise(rows, codes, speeds) -> dict:
-    out: dict[str, list] = {"roughness": [], "speed_kmh": [], "n_seeds": []}
+    cells = [(c, v) for c in codes for v in speeds]
+    seeds = [[r for r in rows if (r["roughness"], r["speed_kmh"]) == cell] for cell in cells]
+    out = {"roughness": [c for c, _ in cells], "speed_kmh": [v for _, v in cells]}
+    out["n_seeds"] = [len(sel) for sel in seeds]
     for k in METRICS:
-        for stat in ("mean", "std", "min", "max"):
-            out[f"{k}_{stat}"] = []
-    for c in codes:
-        for v in speeds:
-            sel = [r for r in rows if r["roughness"] == c and r["speed_kmh"] == v]
-            out["roughness"].append(c)
-            out["speed_kmh"].append(v)
-            out["n_seeds"].append(len(sel))
-            for k in METRICS:
-                x = np.array([r[k] for r in sel], dtype=float)
-                empty = x.size == 0  # every seed of this cell failed
-                out[f"{k}_mean"].append(math.nan if empty else float(x.mean()))
-                out[f"{k}_std"].append(
-                    float(x.std(ddof=1)) if x.size > 1 else math.nan if empty else 0.0
-                )
-                out[f"{k}_min"].append(math.nan if empty else float(x.min()))
-                out[f"{k}_max"].append(math.nan if empty else float(x.max()))
+        values = [np.array([r[k] for r in sel], dtype=float) for sel in seeds]
+        for stat, f in _STATS.items():
+            out[f"{k}_{stat}"] = [f(x) if x.size else math.nan for x in values]
     return {k: np.array(v, dtype=float) for k, v in out.items()}
 
 
