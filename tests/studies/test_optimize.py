@@ -107,7 +107,7 @@ def test_controller_gains_are_the_variables():
     s = opt.Setup(opt.default_variables("lqr-active"), controller="lqr-active")
     assert s.names == ["w_body", "w_occupant", "w_road", "w_travel"]
     assert all(v.log for v in s.variables)
-    (x,) = s.values([s.search_lower])
+    (x,) = s.values([[v.search_bounds[0] for v in s.variables]])
     assert x == pytest.approx(tuple(s.lower), rel=1e-12)
     assert s.control(x)["w_road"] == pytest.approx(1e9) and s.control(x)["law"] == 7
     semi = opt.Setup(opt.default_variables("skyhook-semi"), controller="skyhook-semi")
@@ -428,7 +428,7 @@ def test_paper_section(tmp_path):
     assert text.startswith("## Multi-objective design") and "### Knee point" in text
     assert "![Objective planes](optimize/pareto.png)" in text
     assert (tmp_path / "optimize" / "pareto.png").is_file() and res.front
-    assert res.check_engine == "fmpy" and res.max_gap < 1e-5  # front through the FMUs
+    assert res.setup.check_engine == "fmpy" and res.max_gap < 1e-5  # front through the FMUs
 
 
 def test_cli_road_options_choose_one_other_case(tmp_path):

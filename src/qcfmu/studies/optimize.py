@@ -794,12 +794,9 @@ class Setup:
         return np.array([v.hi for v in self.variables])
 
     @property
-    def search_lower(self) -> np.ndarray:
-        return np.array([v.search_bounds[0] for v in self.variables])
-
-    @property
-    def search_upper(self) -> np.ndarray:
-        return np.array([v.search_bounds[1] for v in self.variables])
+    def check_engine(self) -> str:
+        """The engine that re-evaluates the front: the other one."""
+        return "reference" if self.engine == "fmpy" else "fmpy"
 
     def values(self, searched) -> list[tuple]:
         """The designs (variable values) of the points the GA searched (rows of ``searched``)."""
@@ -905,7 +902,8 @@ class Setup:
 
 # ------------------------------------------------------------- the run
 
-_ENGINE_TEXT = {"fmpy": "co-simulation of the two FMUs", "reference": "exact reference"}
+#: How the report names each engine.
+ENGINE_TEXT = {"fmpy": "co-simulation of the two FMUs", "reference": "exact reference"}
 
 
 @dataclass
@@ -928,15 +926,8 @@ class OptimizationResult:
     workers: int
     files: list = field(default_factory=list)
 
-    @property
-    def check_engine(self) -> str:
-        return "reference" if self.setup.engine == "fmpy" else "fmpy"
-
-    def engine_text(self) -> str:
-        return _ENGINE_TEXT[self.setup.engine]
-
     def check_engine_text(self) -> str:
-        return _ENGINE_TEXT[self.check_engine]
+        return ENGINE_TEXT[self.setup.check_engine]
 
     @property
     def max_gap(self) -> float:
@@ -958,21 +949,17 @@ def _make_algorithm(setup: Setup):
     from pymoo.algorithms.moo.nsga2 import NSGA2  # heavy: pymoo
     from pymoo.core.problem import Problem  # heavy: pymoo
 
+    xl, xu = (np.array(b) for b in zip(*(v.search_bounds for v in setup.variables)))
     problem = Problem(
         n_var=len(setup.variables),
         n_obj=len(setup.objectives),
         n_ieq_constr=max(len(setup.constraint_labels), 0),
-        xl=setup.search_lower,
-        xu=setup.search_upper,
+        xl=xl,
+        xu=xu,
     )
     algo = NSGA2(pop_size=setup.pop_size, eliminate_duplicates=True)
     algo.setup(problem, termination=("n_gen", setup.generations), seed=setup.seed, verbose=False)
     return algo, problem
-
-
-def _save_checkpoint(path: Path, algo, generation: int) -> None:
-    """Pickle the algorithm (population, random generator) atomically: temporary file, rename."""
-    write_atomic(path, pickle.dumps({"generation": generation, "algorithm": algo}))
 
 
 def _load_checkpoint(path: Path, setup: Setup):
@@ -1107,7 +1094,8 @@ def run_on(engine: Engine, setup: Setup, folder: str = "") -> OptimizationResult
             rows = evaluate(engine, setup, setup.values(pop.get("X")), generation, "ga", folder)
             for r in rows:
                 if r["error"]:
-                    engine.bar.write(f"design failed: {_design(setup, r)}: {r['error']}")
+                    design = ", ".join(f"{n} = {r[n]:g}" for n in setup.names)
+                    engine.bar.write(f"design failed: {design}: {r['error']}")
             F = np.array([[_penalised(r[o]) for o in setup.objectives] for r in rows])
             kw = {"F": F}
             if setup.constraint_labels:
@@ -1116,7 +1104,8 @@ def run_on(engine: Engine, setup: Setup, folder: str = "") -> OptimizationResult
                 )
             Evaluator().eval(StaticProblem(problem, **kw), pop)
             algo.tell(infills=pop)
-            _save_checkpoint(checkpoint, algo, generation)
+            # the algorithm (population, random generator), atomically
+            write_atomic(checkpoint, pickle.dumps({"generation": generation, "algorithm": algo}))
             saved = generation
             engine.bar.set_postfix_str(f"generation {generation}/{setup.generations}")
         ga_rows = sorted(
@@ -1150,10 +1139,6 @@ def run_on(engine: Engine, setup: Setup, folder: str = "") -> OptimizationResult
         engine.workers,
         [store.path],
     )
-
-
-def _design(setup: Setup, row: Mapping) -> str:
-    return ", ".join(f"{n} = {row[n]:g}" for n in setup.names)
 
 
 def _penalised(v: float) -> float:
@@ -1215,7 +1200,7 @@ def recheck_front(engine: Engine, setup: Setup, front: Sequence[Mapping]) -> lis
     """
     if not front:
         return []
-    other = "reference" if setup.engine == "fmpy" else "fmpy"
+    other = setup.check_engine
     tasks = [
         DesignCase(setup, tuple(r[n] for n in setup.names), i, 0, other, other, None)
         for i, r in enumerate(front)
@@ -1245,6 +1230,6 @@ def pareto_columns(setup: Setup, check_engine: str) -> list[str]:
 
 
 def write_pareto(res: OptimizationResult) -> Path:
-    cols = pareto_columns(res.setup, res.check_engine)
+    cols = pareto_columns(res.setup, res.setup.check_engine)
     rows = [dict(r, **c, knee=int(r is res.knee)) for r, c in zip(res.front, res.check)]
     return write_rows(res.out / "pareto.csv", cols, rows)

@@ -39,6 +39,7 @@ from qcfmu.plots import save, style
 from qcfmu.results import markdown_table, write_atomic
 from qcfmu.studies.optimize import (
     DESIGN_FIGURES,
+    ENGINE_TEXT,
     MATCH_TOL,
     PAPER_LABEL,
     UNITS,
@@ -155,7 +156,7 @@ def pareto_figure(res: OptimizationResult, path: Path) -> Path:
         axes[0][0].legend(fontsize=7, loc="best")
         agg = res.setup.aggregate
         fig.suptitle(
-            f"NSGA-II, designs evaluated by the {res.engine_text()}: objectives "
+            f"NSGA-II, designs evaluated by the {ENGINE_TEXT[res.setup.engine]}: objectives "
             f"({agg} over {len(res.setup.cases)} load case(s)); all minimised",
             fontsize=10,
         )
@@ -352,7 +353,7 @@ def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25
     lines += [
         "",
         f"Budget: population {s.pop_size}, {res.generations_done} generation(s), "
-        f"seed {s.seed}: {n_eval} designs evaluated ({res.engine_text()}), {n_feas} "
+        f"seed {s.seed}: {n_eval} designs evaluated ({ENGINE_TEXT[res.setup.engine]}), {n_feas} "
         f"feasible; {res.computed_evaluations} evaluations computed in this run, "
         f"{res.reused_evaluations} reused (the reference designs below included)"
         + (

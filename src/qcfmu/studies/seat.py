@@ -126,16 +126,12 @@ def seat_study(spec: roughness.RoughnessSpec, engine: Engine) -> list[dict]:
     return out
 
 
-def markdown(
-    rows,
-    params: Mapping | None = None,
-    seeds=DEFAULT_SEEDS,
-    length: float = DEFAULT_LENGTH,
-    warmup: float = DEFAULT_WARMUP,
-) -> str:
-    """The SEAT table as Markdown, with the agreement verdict."""
-    p = car_parameters(params)
-    tire = "unilateral" if p.get("tire_contact") == 2 else "linear"
+def markdown(rows, spec: roughness.RoughnessSpec) -> str:
+    """The SEAT table of ``spec``'s runs (:func:`make_spec`) as Markdown, with the agreement
+    verdict."""
+    seeds, warmup = spec.seeds, spec.warmup
+    length = spec.speeds_kmh[0] / 3.6 * spec.duration
+    tire = "unilateral" if car_parameters(spec.params).get("tire_contact") == 2 else "linear"
     worst = max(abs(r["seat_rel_diff"]) for r in rows)
     worst_aw = max(r["aw_rel_diff"] for r in rows)
     lines = [
@@ -165,7 +161,7 @@ def markdown(
         for r in rows
     ]
     lines += markdown_table(header, cells)
-    ok, _ = agreement(rows, params)
+    ok, _ = agreement(rows, spec.params)
     lines += [
         "",
         f"Largest difference between the two ways: SEAT {worst:.2%}, a_w "
@@ -207,8 +203,7 @@ def run(spec: roughness.RoughnessSpec, out_dir, **engine) -> tuple[list[dict], s
         rows = seat_study(spec, e)
         if not rows:
             raise RuntimeError(f"every run failed; see {e.out / 'seat_runs.failures.json'}")
-        length = spec.speeds_kmh[0] / 3.6 * spec.duration
-        text = markdown(rows, spec.params, spec.seeds, length, spec.warmup)
+        text = markdown(rows, spec)
         return rows, text, write(e.out, rows, text)
 
 
