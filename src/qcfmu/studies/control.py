@@ -54,6 +54,7 @@ from qcfmu.core.parameters import (
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CONTROLLER_FMU
 from qcfmu.results import markdown_table
+from qcfmu.studies.roughness import DEFAULT_DURATION, DEFAULT_SEEDS, DEFAULT_WARMUP
 from qcfmu.studies.runner import Engine, study_id
 from qcfmu.studies.store import relative
 
@@ -69,9 +70,6 @@ DEFAULT_DAMPINGS = (250.0, 500.0, 750.0, 1000.0, 1250.0, 1649.03, 2000.0, 2500.0
 QUICK_DAMPINGS = (500.0, 1000.0, 1649.03, 2500.0, 4000.0)
 #: The quick grid of ``qcfmu paper --control quick`` (keyword arguments of :func:`cases`).
 QUICK = {"seeds": (0,), "dampings": QUICK_DAMPINGS, "duration": 5.0}
-DEFAULT_SEEDS = (0, 1, 2)
-DEFAULT_DURATION = 10.0
-DEFAULT_WARMUP = 2.0
 KEY = ("road", "seed", "law", "C_s")
 METRICS = (
     "aw_h",

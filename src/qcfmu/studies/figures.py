@@ -35,7 +35,7 @@ from matplotlib.lines import Line2D
 
 from qcfmu.metrics import CONTACT_TIMES, relative_gap
 from qcfmu.plots import CONTACT_MARKS, contact_words, links_words, mark_cases, save, style
-from qcfmu.studies.findings import spring_facts
+from qcfmu.studies.findings import curves_of, spring_facts
 
 #: The metric, y label, scale to display unit and what the caption calls it of each of the
 #: three figures of a study (figs. 6-8 against speed, figs. 9-11 against C_s).
@@ -67,10 +67,8 @@ _AXES = {
 
 
 def _curves(rows, group, x, y):
-    out: dict = {}
-    for r in rows:
-        out.setdefault(r[group], []).append((r[x], r[y], r[f"ref_{y}"]))
-    return {g: np.array(sorted(v)) for g, v in out.items()}
+    """{curve: array of rows (x, co-simulation's y, reference's y)}, x ascending."""
+    return {g: np.column_stack(a) for g, a in curves_of(rows, group, x, y, f"ref_{y}").items()}
 
 
 def max_rel_gap(rows, metric: str) -> float:

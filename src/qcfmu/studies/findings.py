@@ -562,11 +562,12 @@ def finding8(rms_rows, params: Mapping | None = None) -> Finding:
     return _found(8, test, ok, nums, note)
 
 
-def curves_of(rows, group: str, x: str, y: str) -> dict:
-    """{group value: (x array, y array)} from study rows, x ascending."""
+def curves_of(rows, group: str, x: str, *ys: str) -> dict:
+    """{group value: (x array, y array, ...)} from study rows (a y array per column of
+    ``ys``), x ascending."""
     out: dict = {}
     for r in rows:
-        out.setdefault(r[group], []).append((r[x], r[y]))
+        out.setdefault(r[group], []).append((r[x], *(r[y] for y in ys)))
     return {g: tuple(np.array(v) for v in zip(*sorted(pts))) for g, pts in out.items()}
 
 

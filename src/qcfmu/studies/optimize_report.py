@@ -27,6 +27,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import textwrap
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -375,12 +376,9 @@ def report_lines(res: OptimizationResult, heading: str = "#", max_rows: int = 25
                 "",
             ]
     if res.infeasible:
-        worst = {}
-        for r in res.rows:
-            for g in s.constraint_labels:
-                v = r.get(f"g:{g}", math.nan)
-                if math.isfinite(v) and v > 0:
-                    worst[g] = worst.get(g, 0) + 1
+        worst = Counter(
+            g for r in res.rows for g in s.constraint_labels if 0 < r.get(f"g:{g}", 0) < math.inf
+        )
         lines += [
             f"**No design met the constraints** ({', '.join(s.constraint_labels)}): "
             f"none of the {n_eval} evaluated designs is feasible ("

@@ -193,14 +193,11 @@ class RowStore:
                 )
             for r in rows:
                 self.rows[row_key(r, self.key)] = r
-            self._rewrite()  # drops any partial line before appending
+            write_rows(self.path, self.columns, self.sorted_rows())  # drops a partial line
         else:
             write_atomic(self.settings_path, json.dumps(self.settings, indent=2) + "\n")
             write_rows(self.path, self.columns, [])
         self._fh = open(self.path, "a", newline="")
-
-    def _rewrite(self) -> None:
-        write_rows(self.path, self.columns, self.sorted_rows())
 
     def __contains__(self, key) -> bool:
         return key_of(key, self.key) in self.rows
@@ -224,7 +221,7 @@ class RowStore:
     def finalize(self) -> Path:
         """Close the append handle and rewrite the CSV sorted by key (atomically)."""
         self.close()
-        self._rewrite()
+        write_rows(self.path, self.columns, self.sorted_rows())
         if not self.failures:
             self.failures_path.unlink(missing_ok=True)
         return self.path
