@@ -54,7 +54,7 @@ from qcfmu.core.parameters import (
 from qcfmu.core.road import RoadSpec
 from qcfmu.cosim.system import CONTROLLER_FMU
 from qcfmu.results import markdown_table
-from qcfmu.studies.roughness import DEFAULT_DURATION, DEFAULT_SEEDS, DEFAULT_WARMUP
+from qcfmu.studies.roughness import DEFAULT_DURATION, DEFAULT_SEEDS, DEFAULT_WARMUP, random_road
 from qcfmu.studies.runner import Engine, study_id
 from qcfmu.studies.store import relative
 
@@ -121,10 +121,7 @@ class ControlCase:
             return RoadSpec.from_kmh(
                 10.0 if self.road == 1 else 40.0, profile="bump", height=0.1, length=1.0
             )
-        kmh = 50.0 if self.road == 3 else 90.0
-        return RoadSpec.from_kmh(
-            kmh, profile="iso8608", roughness="C", seed=self.seed, length=kmh / 3.6 * self.duration
-        )
+        return random_road(50.0 if self.road == 3 else 90.0, "C", self.seed, self.duration)
 
     def describe(self) -> str:
         return f"{ROADS[self.road]} seed {self.seed} {LAWS[self.law - 1]} C_s={self.C_s:g} N.s/m"

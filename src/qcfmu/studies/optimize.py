@@ -100,7 +100,7 @@ from qcfmu.cosim.system import CAR_FMU, CONTROLLER_FMU, ROAD_FMU
 from qcfmu.metrics import METRIC_UNITS, METRICS, check_metric
 from qcfmu.results import Result, write_atomic
 from qcfmu.studies.executor import WorkerDied
-from qcfmu.studies.roughness import DEFAULT_WARMUP
+from qcfmu.studies.roughness import DEFAULT_WARMUP, random_road
 from qcfmu.studies.runner import Engine, file_digest, fmus_of
 from qcfmu.studies.store import write_rows
 
@@ -426,13 +426,7 @@ def random_case(
 ) -> LoadCase:
     """``duration`` [s] of an ISO 8608 road of class ``roughness`` at ``speed_kmh`` [km/h]
     (default: the default random-road case, class C at 60 km/h for 10 s, seed 0)."""
-    road = RoadSpec.from_kmh(
-        speed_kmh,
-        profile="iso8608",
-        roughness=roughness,
-        length=speed_kmh / 3.6 * duration,
-        seed=seed,
-    )
+    road = random_road(speed_kmh, roughness, seed, duration)
     return LoadCase(f"iso8608_{roughness}_{speed_kmh:g}kmh", road)
 
 

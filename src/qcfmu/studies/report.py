@@ -13,6 +13,7 @@ from pathlib import Path
 
 from qcfmu.comfort import MTVV_RATIO_LIMIT, VDV_RATIO_LIMIT, ratio_rule
 from qcfmu.results import markdown_table, write_atomic
+from qcfmu.studies.cases import BumpRun
 from qcfmu.studies.figures import FIGURES, max_rel_gap
 from qcfmu.studies.findings import evaluate, spring_note
 from qcfmu.studies.runner import file_digest
@@ -337,17 +338,16 @@ def by_length(study: str, rows) -> list[tuple[str, list]]:
     return [(f"damping study, L = {L:g} m", [r for r in rows if r["length"] == L]) for L in lengths]
 
 
-def _springs_section(rows_by_study, specs) -> list[str]:
-    """What each spring stiffness of the damping study means for a car."""
+def _springs_section(rows_by_study, params) -> list[str]:
+    """What each spring stiffness of the damping study (car ``params``) means for a car."""
 
     rows = rows_by_study.get("damping")
     if not rows:
         return []
-    spec = next(s for s in specs if s.name == "damping")
     return [
         "## What the damping study's springs mean for a car",
         "",
-        spring_note(sorted({r["K_s"] for r in rows}), spec.params) + ".",
+        spring_note(sorted({r["K_s"] for r in rows}), params) + ".",
         "",
     ]
 
@@ -450,13 +450,8 @@ def bump_report(out_dir, specs, summary, command: str = "qcfmu paper", unilatera
     ``unilateral_rows``: {study: rows} of the same studies with the unilateral tire.
     """
     out = Path(out_dir)
-    rows_by_study = {s.name: summary.rows(s) for s in specs}
-    damping = next((s for s in specs if s.name == "damping"), None)
-    found = evaluate(
-        rows_by_study.get("speed"),
-        rows_by_study.get("damping"),
-        damping.params if damping else None,
-    )
+    bump = BumpRun(list(specs), summary, out)
+    rows_by_study, found = bump.rows(), bump.findings()
     failures = [f for s in summary.stores.values() for f in s.failures]
     lines = [
         "# Ride comfort and road holding of the 4-DOF quarter car: the paper's studies "
@@ -487,7 +482,7 @@ def bump_report(out_dir, specs, summary, command: str = "qcfmu paper", unilatera
     params = {s.name: s.params for s in specs}
     lines += _liftoff_section(rows_by_study, unilateral_rows, params)
     lines += seat_section(rows_by_study, params)
-    lines += _springs_section(rows_by_study, specs)
+    lines += _springs_section(rows_by_study, params.get("damping"))
     lines += _figures_section(rows_by_study)
     lines += _gap_section(rows_by_study)
     lines += _comfort_section(rows_by_study)

@@ -129,6 +129,15 @@ ROAD_OPTIONS = ("waves", "n_min", "n_max", "distance")
 _SETUP_SETTINGS = ("duration_s", "warmup_s", "comm_step_s", "waves", "n_min", "n_max")
 
 
+def random_road(speed_kmh: float, roughness, seed: int, duration: float, **options) -> RoadSpec:
+    """``duration`` [s] of an ISO 8608 road of class ``roughness`` (letter or code) at
+    ``speed_kmh`` [km/h], ``seed``; ``options``: further RoadSpec fields."""
+    length = speed_kmh / 3.6 * duration
+    return RoadSpec.from_kmh(
+        speed_kmh, profile="iso8608", roughness=roughness, seed=seed, length=length, **options
+    )
+
+
 @dataclass(frozen=True)
 class RoughnessCase:
     """One run of study ``spec``: class ``roughness`` (1..8), ``speed_kmh`` [km/h], ``seed``."""
@@ -149,14 +158,8 @@ class RoughnessCase:
         return self.spec.name
 
     def road(self):
-        return RoadSpec.from_kmh(
-            self.speed_kmh,
-            profile="iso8608",
-            roughness=self.roughness,
-            seed=self.seed,
-            length=self.speed_kmh / 3.6 * self.spec.duration,
-            **dict(self.spec.road_options),
-        )
+        options = dict(self.spec.road_options)
+        return random_road(self.speed_kmh, self.roughness, self.seed, self.spec.duration, **options)
 
     @property
     def cost(self) -> float:
@@ -340,7 +343,7 @@ def finish(spec: RoughnessSpec, summary: RunSummary, out_dir: str | Path) -> dic
 
     Uses the rows of the current grid (a stored row outside it stays in the
     CSV).  Returns {"csv", "summary_csv", "figure", "markdown_file": paths
-    (str), "markdown": the section text, "runtime_s", "runs", "weighting",
+    (str), "markdown": the section text, "runs", "weighting",
     "run": the RunSummary}.
     """
     name = study_id(spec)
@@ -376,7 +379,6 @@ def finish(spec: RoughnessSpec, summary: RunSummary, out_dir: str | Path) -> dic
         "figure": str(fig_path),
         "markdown_file": str(md_path),
         "markdown": text,
-        "runtime_s": summary.wall_s,
         "runs": len(rows),
         "weighting": WEIGHTING,
         "run": summary,
@@ -572,10 +574,9 @@ def _markdown(summary, codes, speeds, setup, p, rows) -> str:
             f"{summary['rms_tire_deflection_mean'][i] / delta:.2f} of the static "
             f"{delta * 1e3:.3g} mm, max |.| {summary['max_abs_tire_deflection_max'][i] * 1e3:.3g} mm."
         )
-    lost = {}
-    for c, v, s in zip(summary["roughness"], summary["speed_kmh"], summary["contact_lost_s_max"]):
-        if s > 0:
-            lost.setdefault(iso8608.CLASSES[int(c) - 1], []).append(f"{v:g}")
+    lost: dict[str, list[str]] = {}
+    for c, v in contact_cells(summary, codes).get("tire", []):  # off the road in a seed
+        lost.setdefault(iso8608.CLASSES[c - 1], []).append(f"{v:g}")
     if lost:
         lines.append(
             "- the (linear) tire force went negative in at least one seed -- the wheel "
