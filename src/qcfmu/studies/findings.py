@@ -283,8 +283,9 @@ def finding3(curves: Curves) -> Finding:
 
 
 def _order_at_every_x(arr, k_ref, below: bool):
-    """[(other K_s, count where k_ref is below (above) it, common points, largest k_ref's
-    value minus the other's there (nan without common points))]."""
+    """([(other K_s, count where k_ref is below (above) it, common points, largest k_ref's
+    value minus the other's there (nan without common points))], whether k_ref is below
+    (above) every other curve at every common point)."""
     xs, ys = arr[k_ref]
     out = []
     for k, (xo, yo) in arr.items():
@@ -294,7 +295,7 @@ def _order_at_every_x(arr, k_ref, below: bool):
         a, b = np.interp(common, xs, ys), np.interp(common, xo, yo)
         most = float(np.max(a - b)) if common.size else float("nan")
         out.append((k, int(np.sum(a < b) if below else np.sum(a > b)), len(common), most))
-    return out
+    return out, all(n == m and m > 0 for _, n, m, _ in out)
 
 
 def finding4(curves: Curves) -> Finding:
@@ -328,8 +329,7 @@ def finding4(curves: Curves) -> Finding:
             f"and {y[-1]:.4g} (C_s={x[-1]:g}) -> {'bathtub' if per[k] else 'no'}"
         )
     k_soft = min(arr)
-    below = _order_at_every_x(arr, k_soft, below=True)
-    lowest = all(n == m and m > 0 for _, n, m, _ in below)
+    below, lowest = _order_at_every_x(arr, k_soft, below=True)
     nums += [
         f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values ("
         + (
@@ -405,10 +405,8 @@ def finding6(curves: Curves, rms_curves: Curves | None = None) -> Finding:
             f"C_s={x[i]:g} N.s/m{extra} -> {'yes' if per[k] else 'no'}"
         )
     k_soft, k_hard = min(arr), max(arr)
-    soft = _order_at_every_x(arr, k_soft, below=True)
-    hard = _order_at_every_x(arr, k_hard, below=False)
-    soft_best = all(n == m and m > 0 for _, n, m, _ in soft)
-    hard_worst = all(n == m and m > 0 for _, n, m, _ in hard)
+    soft, soft_best = _order_at_every_x(arr, k_soft, below=True)
+    hard, hard_worst = _order_at_every_x(arr, k_hard, below=False)
     nums += [f"K_s={k_soft:g} below K_s={k:g} at {n}/{m} C_s values" for k, n, m, _ in soft]
     nums += [f"K_s={k_hard:g} above K_s={k:g} at {n}/{m} C_s values" for k, n, m, _ in hard]
     ok = all(per.values()) and soft_best and hard_worst
@@ -461,11 +459,8 @@ def spring_facts(stiffnesses, params: Mapping | None = None):
     """
     from qcfmu.reference import body_frequency, static_deflection  # heavy: scipy
 
-    out = {}
-    for k in stiffnesses:
-        p = car_parameters({**dict(params or {}), "K_s": float(k)})
-        out[float(k)] = (body_frequency(p), static_deflection(p))
-    return out
+    cars = {float(k): car_parameters({**dict(params or {}), "K_s": float(k)}) for k in stiffnesses}
+    return {k: (body_frequency(p), static_deflection(p)) for k, p in cars.items()}
 
 
 def _length(d: float) -> str:
@@ -580,23 +575,20 @@ def evaluate(speed_rows=None, damping_rows=None, params: Mapping | None = None) 
     """
     out = []
     if speed_rows:
-        out.append(finding1(curves_of(speed_rows, "length", "speed_kmh", "rms_a_h")))
-        out.append(
-            finding2(curves_of(speed_rows, "length", "speed_kmh", "max_abs_tire_deflection"))
-        )
-        out.append(finding3(curves_of(speed_rows, "length", "speed_kmh", "max_abs_z_h")))
+        vs_speed = functools.partial(curves_of, speed_rows, "length", "speed_kmh")
+        out.append(finding1(vs_speed("rms_a_h")))
+        out.append(finding2(vs_speed("max_abs_tire_deflection")))
+        out.append(finding3(vs_speed("max_abs_z_h")))
     if damping_rows:
         per_length = []
         for L in sorted({r["length"] for r in damping_rows}, reverse=True):
             rows = [r for r in damping_rows if r["length"] == L]
+            vs_damping = functools.partial(curves_of, rows, "K_s", "C_s")
             found = [
-                finding4(curves_of(rows, "K_s", "C_s", "rms_a_h")),
-                finding5(curves_of(rows, "K_s", "C_s", "max_abs_z_h")),
-                finding6(
-                    curves_of(rows, "K_s", "C_s", "max_abs_tire_deflection"),
-                    curves_of(rows, "K_s", "C_s", "rms_tire_deflection"),
-                ),
-                finding7(curves_of(rows, "K_s", "C_s", "max_abs_z_h")),
+                finding4(vs_damping("rms_a_h")),
+                finding5(vs_damping("max_abs_z_h")),
+                finding6(vs_damping("max_abs_tire_deflection"), vs_damping("rms_tire_deflection")),
+                finding7(vs_damping("max_abs_z_h")),
                 finding8(rows, params),
             ]
             for f in found:

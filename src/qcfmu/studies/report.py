@@ -12,6 +12,7 @@ import datetime as _dt
 from pathlib import Path
 
 from qcfmu.comfort import MTVV_RATIO_LIMIT, VDV_RATIO_LIMIT, ratio_rule
+from qcfmu.core.parameters import CAR_PARAMETER_NAMES
 from qcfmu.results import markdown_table, write_atomic
 from qcfmu.studies.cases import BumpRun
 from qcfmu.studies.figures import FIGURES, max_rel_gap
@@ -72,10 +73,7 @@ def _settings_section(specs, summary, command: str) -> list[str]:
         f"{s0.step_words()}.",
         "",
         "Car parameters (other than the study variables): "
-        + ", ".join(
-            f"{k} = {p[k]:g}"
-            for k in ("M_h", "M_b", "M_s", "M_u", "K_p", "C_p", "K_c", "C_c", "K_t")
-        )
+        + ", ".join(f"{k} = {p[k]:g}" for k in CAR_PARAMETER_NAMES if k not in ("K_s", "C_s"))
         + " (SI units).",
         "",
         f"FMUs: `{Path(s0.car_fmu).name}` (sha256 {file_digest(s0.car_fmu)}…), "
