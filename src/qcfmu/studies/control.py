@@ -452,17 +452,15 @@ def plane_figure(rows, path: Path) -> Path:
                     xytext=(3, 3),
                     textcoords="offset points",
                 )
-            for law in CONTROLLED:
-                if law in entry:
-                    m = entry[law]
-                    ax.scatter(
-                        m["aw_h"],
-                        m["rms_tire_deflection"] * 1e3,
-                        marker=markers[law],
-                        s=45,
-                        zorder=4,
-                        label=law,
-                    )
+            for law, m in ((law, entry[law]) for law in CONTROLLED if law in entry):
+                ax.scatter(
+                    m["aw_h"],
+                    m["rms_tire_deflection"] * 1e3,
+                    marker=markers[law],
+                    s=45,
+                    zorder=4,
+                    label=law,
+                )
             ax.set_title(ROADS[road], fontsize=10)
             ax.set_xlabel("head a_w, Wk-weighted RMS [m/s$^2$] (comfort: lower is better)")
             ax.set_ylabel("RMS tire deflection [mm] (road holding)")

@@ -105,7 +105,7 @@ def draw_study_figure(
     compare_label: str = COMPARE_LABEL,
 ):
     """Fig. ``number`` of ``study`` from its rows: the matplotlib figure (see
-    :func:`study_figure`)."""
+    :func:`study_figures`)."""
     spec = {f[0]: f for f in FIGURES[study]}[number]
     _, metric, ylabel, scale, caption = spec
     group, xcol, xlabel, fmt = _AXES[study]
@@ -196,21 +196,18 @@ def draw_study_figure(
     return fig
 
 
-def study_figure(study: str, number: int, rows, out_dir, **drawing) -> Path:
-    """Draw fig. ``number`` of ``study`` from its rows into ``out_dir/figNN.png``.
+def study_figures(study: str, rows, out_dir, **drawing) -> list[Path]:
+    """All three figures of ``study`` ('speed': 6-8, 'damping': 9-11) from its rows into
+    ``out_dir/figNN.png``; [] without rows.
 
     ``drawing``: the options of :func:`draw_study_figure` (``note``, ``static_deflection``,
     ``compare_rows``: rows of the same study with other links, drawn dashed and named
     ``compare_label``; ``params``: the study's car parameters, for the title's links, the
     words of the contact marks and the damping legend's spring facts).
     """
-    with style():
-        fig = draw_study_figure(study, number, rows, **drawing)
-        return save(fig, Path(out_dir) / f"fig{number:02d}.png")
-
-
-def study_figures(study: str, rows, out_dir, **drawing) -> list[Path]:
-    """All three figures of ``study`` ('speed': 6-8, 'damping': 9-11); [] without rows."""
-    if not rows:
-        return []
-    return [study_figure(study, f[0], rows, out_dir, **drawing) for f in FIGURES[study]]
+    files = []
+    for number, *_ in FIGURES[study] if rows else ():  # no rows, no figures
+        with style():
+            fig = draw_study_figure(study, number, rows, **drawing)
+            files.append(save(fig, Path(out_dir) / f"fig{number:02d}.png"))
+    return files

@@ -187,10 +187,9 @@ def parallel_figure(res: OptimizationResult, path: Path) -> Path:
         if res.knee is not None:
             y = (np.array([res.knee[n] for n in names]) - lo) / (hi - lo)
             ax.plot(xs, y, "-*", color="tab:red", lw=2.4, ms=12, mec="k", label="knee point")
-        d = res.references.get("default car")
-        if d is not None:
-            y = (np.array([d[n] for n in names]) - lo) / (hi - lo)
-            ax.plot(xs, y, "--s", color="k", lw=1.2, ms=5, mfc="none", label="default car")
+        d = res.references["default car"]  # always evaluated (run_on)
+        y = (np.array([d[n] for n in names]) - lo) / (hi - lo)
+        ax.plot(xs, y, "--s", color="k", lw=1.2, ms=5, mfc="none", label="default car")
         ax.set_xticks(
             xs,
             [f"{n}\n[{v.lo:g}, {v.hi:g}] {v.unit}" for n, v in zip(names, setup.variables)],

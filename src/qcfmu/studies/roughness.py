@@ -456,9 +456,7 @@ def contact_cells(summary, codes) -> dict[str, list[tuple[int, float]]]:
     'stops') was out of contact in at least one seed (its contact time's max > 0)."""
     out: dict[str, list[tuple[int, float]]] = {}
     for kind, column in metrics.CONTACT_TIMES.items():
-        worst = summary.get(f"{column}_max")
-        if worst is None:
-            continue
+        worst = summary[f"{column}_max"]  # every contact time is one of METRICS
         cells = [
             (int(c), float(v))
             for c, v, x in zip(summary["roughness"], summary["speed_kmh"], worst)
