@@ -106,3 +106,30 @@ def test_the_coarse_step_rule_is_validated_on_its_fastest_bump():
     finally:
         lowered.undo()
     assert not r2.passed and "the studies' 2 ms step" in r2.failures[0]
+
+
+def test_the_order_study_reads_a_coarser_grid_s_reference_off_a_finer_solved_one(monkeypatch):
+    """Solved on the comm step's grid and the finest; 2 ms and 4 ms read off the 1 ms grid,
+    0.75 ms (no subset of a solved grid) solved on its own: the same values as solving."""
+    import numpy as np
+
+    from qcfmu.core.road import RoadSpec
+    from qcfmu.results import Result
+
+    case = validate.Case("bump", RoadSpec.from_kmh(20.0, length=1.0))
+    sims = {
+        h: Result(np.arange(round(1.2 / h) + 1) * h, {}) for h in (4e-3, 2e-3, 1e-3, 7.5e-4, 5e-4)
+    }
+    solved = []
+    solve = reference.solve
+    monkeypatch.setattr(
+        reference, "solve", lambda road, t, p: solved.append(t.size) or solve(road, t, p)
+    )
+    refs = validate._references(case, sims, 1e-3)
+    assert sorted(solved) == sorted(sims[h].time.size for h in (1e-3, 7.5e-4, 5e-4))
+    for h, sim in sims.items():
+        direct = solve(case.road, sim.time, case.params)
+        assert refs[h].time.size == sim.time.size
+        assert np.max(np.abs(refs[h].time - sim.time)) <= 1e-12
+        for k in validate.DISPLACEMENTS:
+            assert np.max(np.abs(refs[h][k] - direct[k])) <= 1e-14, (h, k)

@@ -225,31 +225,37 @@ class _Piece:
                 rows.append(np.concatenate([k.a, k.b, k.c * c, [k.e]]))
                 self.owner.append((li, ki))
         self.rows = np.array(rows).reshape(len(rows), 8 + self.m + 1)
-        self._systems: dict[tuple, _System] = {}
+        self._systems: dict[tuple, tuple] = {}
 
-    def system(self, signs) -> _System:
+    def _kinks(self, signs) -> tuple:
+        """(system, the kinks' rates as rows over y, their signs) of one set of kink signs."""
         key = tuple(signs)
         if key not in self._systems:
-            self._systems[key] = _System(self.base, self.links, signs, self.G, self.c)
+            sysm = _System(self.base, self.links, signs, self.G, self.c)
+            sigma = np.array([signs[li][ki] for li, ki in self.owner], dtype=float)
+            self._systems[key] = (sysm, self.rows @ sysm.A, sigma)
         return self._systems[key]
+
+    def system(self, signs) -> _System:
+        return self._kinks(signs)[0]
 
     def first_crossing(self, signs, y, y_end, d, flipped):
         """(s, kink row) of the first kink crossing in [0, d] from y, or None."""
-        from scipy.optimize import brentq  # heavy: scipy (~1 s to import)
-
-        sysm = self.system(signs)
+        sysm, rate_rows, sigma = self._kinks(signs)
+        rows = self.rows
+        k0, k1 = sigma * (rows @ y), sigma * (rows @ y_end)
+        r0, r1 = sigma * (rate_rows @ y), sigma * (rate_rows @ y_end)
+        if not ((k1 < 0) | ((r0 < 0) & (r1 > 0))).any():
+            return None  # no kink ends on its other side or turns towards it
 
         def root(row, hi):  # where row . y(s) crosses zero in [0, hi], on the exact solution
+            from scipy.optimize import brentq  # heavy: scipy (~1 s to import)
+
             def f(s):
                 return float(row @ sysm.exact(y, s))
 
             return brentq(f, 0.0, hi, xtol=EVENT_XTOL, rtol=8.9e-16, maxiter=500)
 
-        rows = self.rows
-        rate_rows = rows @ sysm.A
-        sigma = np.array([signs[li][ki] for li, ki in self.owner], dtype=float)
-        k0, k1 = sigma * (rows @ y), sigma * (rows @ y_end)
-        r0, r1 = sigma * (rate_rows @ y), sigma * (rate_rows @ y_end)
         best = None
         for j in range(len(self.owner)):
             if k0[j] <= 0 and j in flipped:

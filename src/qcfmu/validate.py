@@ -46,7 +46,7 @@ from qcfmu.core.road import RoadSpec, sampled
 from qcfmu.cosim import master as cosim
 from qcfmu.cosim import scratch
 from qcfmu.reference_links import ALL_LINKS
-from qcfmu.results import check_writable_dir, progress_bar, write_atomic
+from qcfmu.results import Result, check_writable_dir, progress_bar, write_atomic
 
 DISPLACEMENTS = ("z_h", "z_b", "z_s", "z_u", "tire_deflection", "suspension_travel")
 SIGNALS = (
@@ -510,6 +510,28 @@ def _simulate(engine: str):
     raise ValueError(f"engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
 
 
+def _references(case: Case, sims: dict, comm_step: float) -> dict:
+    """{step: the exact response on the grid of sims[step]}, solved on the grids of
+    comm_step and of the finest step; any other grid is read off at every m-th sample of
+    the coarsest solved grid it is a subset of (the same times to 1e-12 s), or solved."""
+    refs = {
+        h: reference.solve(case.road, sims[h].time, case.params)
+        for h in sorted({comm_step, min(sims)}, reverse=True)
+    }
+    for h, sim in sims.items():
+        if h in refs:
+            continue
+        for g in sorted((g for g in refs if g < h), reverse=True):
+            m, solved = round(h / g), refs[g]
+            t = solved.time[::m]
+            if t.size == sim.time.size and np.max(np.abs(t - sim.time)) <= 1e-12:
+                refs[h] = Result(t, {k: v[::m] for k, v in solved.signals.items()}, solved.meta)
+                break
+        else:
+            refs[h] = reference.solve(case.road, sim.time, case.params)
+    return refs
+
+
 def validate_case(
     case: Case,
     comm_step: float = DEFAULT_STEP,
@@ -518,8 +540,12 @@ def validate_case(
     **fmu,
 ) -> tuple[CaseResult, object, object]:
     simulate = _simulate(engine)
-    sim = simulate(case.road, case.params, comm_step=comm_step, fmus=_fmus(fmu))
-    ref = reference.solve(case.road, sim.time, case.params)
+    steps = [comm_step]
+    if case.smooth and order_steps:
+        steps += [h for h in order_steps if h != comm_step]
+    sims = {h: simulate(case.road, case.params, comm_step=h, fmus=_fmus(fmu)) for h in steps}
+    refs = _references(case, sims, comm_step)
+    sim, ref = sims[comm_step], refs[comm_step]
     mx, rm = compare(sim, ref)
     ms, mr = metrics.ride_metrics(sim), metrics.ride_metrics(ref)
     rel = {k: metrics.relative_gap(ms[k], mr[k]) for k in HEADLINE}
@@ -527,10 +553,7 @@ def validate_case(
     order = None
     if case.smooth and order_steps:
         for h in order_steps:
-            s, r = sim, ref
-            if h != comm_step:  # the run at comm_step is the one above
-                s = simulate(case.road, case.params, comm_step=h, fmus=_fmus(fmu))
-                r = reference.solve(case.road, s.time, case.params)
+            s, r = sims[h], refs[h]
             errs[h] = max(float(np.max(np.abs(s[k] - r[k]))) for k in DISPLACEMENTS)
         hs = sorted(errs, reverse=True)
         ratios = [
