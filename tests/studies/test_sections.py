@@ -132,6 +132,50 @@ def test_a_side_group_runs_its_parts_on_the_pool_and_gathers_them_in_order(tmp_p
     assert e.sections.times["group"][1] == summary.cpu_s["group"]
 
 
+@dataclass(frozen=True)
+class Waits(Burn):
+    """A case that waits (30 s at most) for the file ``flag`` before it returns its row."""
+
+    flag: str = ""
+
+    def evaluate(self) -> dict:
+        import os
+
+        end = time.monotonic() + 30.0
+        while not os.path.exists(self.flag) and time.monotonic() < end:
+            time.sleep(0.01)
+        return {"n": self.n, "value": float(os.path.exists(self.flag))}
+
+
+@dataclass(frozen=True)
+class WaitingStudy(BurnStudy):
+    flag: str = ""
+
+    def cases(self):
+        return [Waits(n, 0.0, self.name, self.flag) for n in range(self.count)]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_then_hook_runs_here_once_its_studies_are_in_while_the_pool_goes_on(tmp_path, workers):
+    """b's cases wait for the file a's hook writes: they end with value 1 only if the hook ran
+    while the batch still ran (a's cases start first: the hook's tasks go first)."""
+    flag = tmp_path / "drawn"
+    seen = {}
+
+    def hook(summary):
+        seen["rows"] = len(summary.rows("a"))
+        flag.write_text("")
+        return "figures"
+
+    studies = [WaitingStudy("b", 4, 0.0, flag=str(flag)), BurnStudy("a", 3, 0.01)]
+    group = Group(2, 0.01)
+    with Engine(tmp_path / "out", workers=workers, progress=False) as e:
+        hooks = [(["a"], hook), (["group"], lambda summary: summary.side[group])]
+        summary = e.run(studies, [group], hooks)
+    assert summary.then == ["figures", 1] and seen["rows"] == 3
+    assert [r["value"] for r in summary.rows("b")] == [1.0] * 4
+
+
 @pytest.mark.parametrize("workers", [1, 2])
 def test_each_section_gets_its_tasks_cpu_and_the_serial_ones_their_own(tmp_path, workers):
     with Engine(tmp_path / "out", workers=workers, progress=False) as e:

@@ -3,9 +3,10 @@
 One :class:`~qcfmu.studies.runner.Engine` (one folder lock, one pool, one
 progress bar) runs the speed and damping studies (figs. 6-11, and again with
 the unilateral tire when asked), the ISO 8608 roughness study, the control
-study and the validation as one batch, the longest first, so no core waits
-for a section to end; the optimisation's generations then run on the same
-pool.  Each study returns its report section; this module puts them in order
+study and the validation as one batch, so no core waits for a section to end:
+the bump studies' cases and the validation's start first (longest first), and
+their figures are drawn here while the workers go on with the rest (longest
+first); the optimisation's generations then run on the same pool.  Each study returns its report section; this module puts them in order
 into ``report.md``: the bump studies' sections (:mod:`qcfmu.studies.report`),
 the hardware study's (with ``--hardware``), the roughness study's, the control study's,
 the optimisation's, the files and the time each section took (its wall and CPU time,
@@ -89,6 +90,12 @@ def run_paper(paper: Paper, out_dir: str | Path, **engine) -> PaperResult:
                 )
             )
         specs = cases.with_tire_models(paper.specs, paper.tire_models)
+
+        def bump_figures(summary):
+            with timed("figures"):
+                return cases.finish(paper.specs, summary, out, paper.tire_models)
+
+        then = [([study_id(s) for s in specs], bump_figures)]
         speed = next((s for s in paper.specs if s.name == "speed"), None)
         if paper.hardware and speed is not None:
             specs.append(hardware.hardware(speed))
@@ -96,7 +103,7 @@ def run_paper(paper: Paper, out_dir: str | Path, **engine) -> PaperResult:
         if paper.roughness is not None:
             specs.append(paper.roughness)
         cspec = control.ControlSpec(tuple(paper.control), "control") if paper.control else None
-        summary = e.run(specs + ([cspec] if cspec else []), side)
+        summary = e.run(specs + ([cspec] if cspec else []), side, then)
         e.sections.shared(
             summary,
             {
@@ -107,8 +114,7 @@ def run_paper(paper: Paper, out_dir: str | Path, **engine) -> PaperResult:
             },
         )
         sections, lines = [], []
-        with timed("figures"):
-            bump = cases.finish(paper.specs, summary, out, paper.tire_models)
+        bump = summary.then[0]
         with timed("report"):
             urows = bump.rows("unilateral") if paper.tire_models else None
             sections.append(bump_report(out, paper.specs, summary, paper.command, urows))

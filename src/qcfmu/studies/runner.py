@@ -21,8 +21,9 @@ once, longest first, with *side tasks* on the same pool: a task with
 ``study = None`` whose result is returned as it is (``lost(message)`` the
 result of one whose worker died), or a group of them (the validation: its
 ``parts()`` run as side tasks, its ``gather(results)`` in this process makes the
-group's result); a result with ``passed``, the run's check, is
-:attr:`RunSummary.validation`.
+group's result as soon as they are in); a result with ``passed``, the run's check, is
+:attr:`RunSummary.validation`.  Its ``then`` hooks (a study's figures) run in this
+process as soon as their studies are in, while the workers go on with the rest.
 Failed cases go to ``<study>.failures.json`` and the others go on; on Ctrl-C
 the workers stop, what finished is kept and a rerun resumes.
 """
@@ -145,6 +146,8 @@ class RunSummary:
     finished_s: dict = field(default_factory=dict)
     #: study (or side task's describe()) -> CPU time [s] of its tasks in this batch
     cpu_s: dict = field(default_factory=dict)
+    #: the results of :meth:`Engine.run`'s ``then`` hooks (None: not run yet)
+    then: list = field(default_factory=list)
 
     def rows(self, spec) -> list[dict]:
         """The rows of a study (a spec or its :func:`study_id`) on this run's grid, sorted by
@@ -362,12 +365,18 @@ class Engine:
             self.reused[name] = self.computed[name] = self.failed[name] = 0
         return self.stores[name]
 
-    def run(self, specs: Sequence, side: Sequence = ()) -> RunSummary:
+    def run(self, specs: Sequence, side: Sequence = (), then: Sequence = ()) -> RunSummary:
         """Compute every missing case of ``specs`` (and the ``side`` tasks) on the pool.
 
         Rows already stored (same settings) are reused, and kept even when they
         lie outside the current grid, so a finer grid adds to a coarser one;
         :meth:`RunSummary.rows` gives the rows of the grid asked for only.
+        ``then``: ``(names, fn)`` pairs; ``fn(summary)`` runs in this process as soon as
+        every task of the studies and side tasks it names (study ids, side tasks'
+        ``describe()``) is in, while the workers go on with the rest, and its result is
+        ``summary.then[i]``.  A group of side tasks is gathered as soon as its parts are in.
+        The tasks of the hooks and of the groups start first (longest first), the others
+        follow (longest first), so that this process's share overlaps the pool's.
         """
         todo, owner, grids = [], {}, {}
         for spec in specs:
@@ -380,8 +389,14 @@ class Engine:
             owner.update({id(c): name for c in missing})
             todo += missing
         parts = {id(g): g.parts() for g in side if hasattr(g, "parts")}
+        group_of = {id(p): g for g in side for p in parts.get(id(g), [])}
         side_tasks = [p for g in side for p in parts.get(id(g), [g])]
-        tasks = sorted([*side_tasks, *todo], key=lambda c: c.cost, reverse=True)  # longest first
+        for t in side_tasks:
+            owner[id(t)] = t.describe()
+        early = {n for names, _ in then for n in names} | {owner[i] for i in group_of}
+        tasks = sorted(
+            [*side_tasks, *todo], key=lambda c: (owner[id(c)] not in early, -c.cost)
+        )  # the hooks' tasks first, each part longest first
         if self.workers == 1 and self.pool.scheduler is None:  # in this process: rows first
             tasks = [t for t in tasks if t.study is not None] + side_tasks
         if self.bar.n + len(todo) > (self.bar.total or 0):
@@ -390,47 +405,63 @@ class Engine:
         running = Counter(t.describe() for t in side_tasks)  # side tasks left, by name
         if running:
             self.bar.set_postfix_str(", ".join(sorted(running)) + " running")
+        left = Counter(owner[id(t)] for t in tasks)  # tasks not in yet, by study or side task
         results: dict = {}  # id(side task) -> its result
+        side_results: dict = {}
+        hooks = [(set(names), fn) for names, fn in then]
+        done_hooks: dict[int, object] = {}
         start = time.perf_counter()
         finished: dict[str, float] = {}
         cpu: dict[str, float] = {n: 0.0 for n in grids}
+
+        def summary() -> RunSummary:
+            counts = (self.stores, self.reused, self.computed, self.failed)
+            return RunSummary(
+                *({n: per_study[n] for n in grids} for per_study in counts),
+                time.perf_counter() - self.t_start,
+                self.workers,
+                self.backend,
+                grids,
+                dict(side_results),
+                dict(finished),
+                dict(cpu),
+                [done_hooks.get(i) for i in range(len(hooks))],
+            )
+
+        def run_hooks() -> None:
+            for i, (names, fn) in enumerate(hooks):
+                if i not in done_hooks and not any(left[n] for n in names):
+                    done_hooks[i] = fn(summary())
+
+        run_hooks()  # hooks of studies with nothing to compute
         for task, result in self.pool.map(work, tasks):
-            name = task.describe() if task.study is None else owner[id(task)]
+            name = owner[id(task)]
             finished[name] = time.perf_counter() - start
             if not isinstance(result, WorkerDied):
                 cpu[name] = cpu.get(name, 0.0) + result["cpu_s"]
                 if not self.pool.runs_here(task):
                     self.cpu_elsewhere += result["cpu_s"]
+            left[name] -= 1
             if task.study is None:
                 if isinstance(result, WorkerDied):
                     result = task.lost(result.message) if hasattr(task, "lost") else result
                 else:
                     result = result["side"]
                 results[id(task)] = result
+                g = group_of.get(id(task), task)
+                if g is task:
+                    side_results[g] = result
+                elif all(id(p) in results for p in parts[id(g)]):
+                    side_results[g] = g.gather([results[id(p)] for p in parts[id(g)]])
                 running -= Counter([task.describe()])
                 self.bar.set_postfix_str(
                     ", ".join(sorted(running)) + " running" if running else "done"
                 )
-                continue
-            self._record(task, name, result)
-            self.bar.update(1)
-        side_results = {
-            g: g.gather([results[id(p)] for p in parts[id(g)]])
-            if id(g) in parts
-            else results[id(g)]
-            for g in side
-        }
-        counts = (self.stores, self.reused, self.computed, self.failed)
-        return RunSummary(
-            *({n: per_study[n] for n in grids} for per_study in counts),
-            time.perf_counter() - self.t_start,
-            self.workers,
-            self.backend,
-            grids,
-            side_results,
-            finished,
-            cpu,
-        )
+            else:
+                self._record(task, name, result)
+                self.bar.update(1)
+            run_hooks()
+        return summary()
 
     def _record(self, case, name: str, result) -> None:
         store = self.stores[name]
