@@ -49,7 +49,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -202,27 +202,77 @@ class RoughnessCase:
 
 @dataclass(frozen=True)
 class RoughnessSpec:
-    """The grid (class codes x speeds [km/h] x seeds) and the fixed settings of the study.
+    """The grid (class codes x speeds [km/h] x seeds) and the fixed settings of the study,
+    checked (ParameterError naming the range, before any work) and normalised: duplicates
+    dropped, classes as codes 1..8, ``params`` all the car's parameters.
 
-    ``folder``: where its files go, relative to the run's output folder.
+    ``folder``: where its files go, relative to the run's output folder.  ``metrics``,
+    ``name``: another study of the same runs (SEAT: the seat's and the floor's a_w, into
+    ``seat_runs.csv``).  ``exposure_hours``: the daily exposure of the health figures [h].
     """
 
-    classes: tuple
-    speeds_kmh: tuple
-    seeds: tuple
-    duration: float = DEFAULT_DURATION
-    warmup: float = DEFAULT_WARMUP
-    params: Mapping = field(default_factory=dict)  # all 11 car parameters
+    speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH
+    classes: Sequence[str | int] | str = DEFAULT_CLASSES
+    seeds: Sequence[int] = DEFAULT_SEEDS
+    duration: float = DEFAULT_DURATION  # s of road
+    warmup: float = DEFAULT_WARMUP  # s
+    params: Mapping[str, float] | None = None
     comm_step: float = DEFAULT_STEP
-    car_fmu: str = ""
-    road_fmu: str = ""
-    road_options: tuple = ()
+    car_fmu: str | Path | None = None
+    road_fmu: str | Path | None = None
+    road_options: Mapping[str, object] | tuple | None = None  # further RoadSpec fields
     folder: str = ""
+    metrics: Sequence[str] = METRICS
     name: str = NAME
-    metrics: tuple = METRICS
     exposure_hours: float = DEFAULT_EXPOSURE_HOURS  # h a day, of the health figures
 
     key_columns = KEY
+
+    def __post_init__(self):
+        speeds = tuple(dict.fromkeys(check_speed_kmh(v) for v in self.speeds_kmh))
+        try:
+            codes = tuple(dict.fromkeys(iso8608.class_code(c) for c in self.classes))
+        except ValueError as err:
+            raise ParameterError(str(err)) from None
+        seed_spec = road_spec("seed")
+        seeds = tuple(dict.fromkeys(int(seed_spec.check(s)) for s in self.seeds))
+        for what, values in (("speeds", speeds), ("classes", codes), ("seeds", seeds)):
+            if not values:
+                raise ParameterError(f"{what}: at least one value is needed")
+        duration, warmup = float(self.duration), float(self.warmup)
+        if not (math.isfinite(duration) and duration > 0):
+            raise ParameterError(f"duration = {duration!r} s is outside its allowed range (0, inf)")
+        if not (math.isfinite(warmup) and 0 <= warmup < duration):
+            raise ParameterError(
+                f"warmup = {warmup!r} s is outside its allowed range [0, duration = {duration:g})"
+            )
+        extra = dict(self.road_options or {})
+        unknown = sorted(set(extra) - set(ROAD_OPTIONS))
+        if unknown:
+            raise ParameterError(
+                f"road option(s) {', '.join(unknown)} unknown; allowed: {', '.join(ROAD_OPTIONS)}"
+            )
+        comm_step = check_comm_step(self.comm_step)
+        check_sample_interval(comm_step)  # aw_h: the Wk-weighted head acceleration
+        exposure_hours = check_exposure_hours(self.exposure_hours)
+        checked = {
+            "speeds_kmh": speeds,
+            "classes": codes,
+            "seeds": seeds,
+            "duration": duration,
+            "warmup": warmup,
+            "params": car_parameters(self.params),
+            "comm_step": comm_step,
+            "car_fmu": str(self.car_fmu or CAR_FMU),
+            "road_fmu": str(self.road_fmu or ROAD_FMU),
+            "road_options": tuple(sorted(extra.items())),
+            "metrics": tuple(self.metrics),
+            "exposure_hours": exposure_hours,
+        }
+        for k, v in checked.items():
+            object.__setattr__(self, k, v)
+        for case in self.cases():
+            case.road()  # a bad option or combination raises here, before any run
 
     def columns(self) -> list[str]:
         return [*KEY, "road_class", *self.metrics, "window_start", "window_end"]
@@ -261,74 +311,8 @@ class RoughnessSpec:
         }
 
 
-def make_spec(
-    speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
-    classes: Sequence[str | int] | str = DEFAULT_CLASSES,
-    seeds: Sequence[int] = DEFAULT_SEEDS,
-    duration: float = DEFAULT_DURATION,
-    warmup: float = DEFAULT_WARMUP,
-    params: Mapping[str, float] | None = None,
-    comm_step: float = DEFAULT_STEP,
-    car_fmu: str | Path | None = None,
-    road_fmu: str | Path | None = None,
-    road_options: Mapping[str, object] | None = None,
-    folder: str = "",
-    metrics: Sequence[str] = METRICS,
-    name: str = NAME,
-    exposure_hours: float = DEFAULT_EXPOSURE_HOURS,
-) -> RoughnessSpec:
-    """A checked RoughnessSpec; ParameterError (naming the range) before any work.
-
-    ``metrics``, ``name``: another study of the same runs (SEAT: the seat's and the
-    floor's a_w, into ``seat_runs.csv``).  ``exposure_hours``: the daily exposure of
-    the health figures [h].
-    """
-
-    speeds = tuple(dict.fromkeys(check_speed_kmh(v) for v in speeds_kmh))
-    try:
-        codes = tuple(dict.fromkeys(iso8608.class_code(c) for c in classes))
-    except ValueError as err:
-        raise ParameterError(str(err)) from None
-    seed_spec = road_spec("seed")
-    seeds = tuple(dict.fromkeys(int(seed_spec.check(s)) for s in seeds))
-    for what, values in (("speeds", speeds), ("classes", codes), ("seeds", seeds)):
-        if not values:
-            raise ParameterError(f"{what}: at least one value is needed")
-    duration, warmup = float(duration), float(warmup)
-    if not (math.isfinite(duration) and duration > 0):
-        raise ParameterError(f"duration = {duration!r} s is outside its allowed range (0, inf)")
-    if not (math.isfinite(warmup) and 0 <= warmup < duration):
-        raise ParameterError(
-            f"warmup = {warmup!r} s is outside its allowed range [0, duration = {duration:g})"
-        )
-    extra = dict(road_options or {})
-    unknown = sorted(set(extra) - set(ROAD_OPTIONS))
-    if unknown:
-        raise ParameterError(
-            f"road option(s) {', '.join(unknown)} unknown; allowed: {', '.join(ROAD_OPTIONS)}"
-        )
-    comm_step = check_comm_step(comm_step)
-    check_sample_interval(comm_step)  # aw_h: the Wk-weighted head acceleration
-    exposure_hours = check_exposure_hours(exposure_hours)
-    spec = RoughnessSpec(
-        codes,
-        speeds,
-        seeds,
-        duration,
-        warmup,
-        car_parameters(params),
-        comm_step,
-        str(car_fmu or CAR_FMU),
-        str(road_fmu or ROAD_FMU),
-        tuple(sorted(extra.items())),
-        folder,
-        name,
-        tuple(metrics),
-        exposure_hours,
-    )
-    for case in spec.cases():
-        case.road()  # a bad option or combination raises here, before any run
-    return spec
+#: The checked spec of the study from its options (:class:`RoughnessSpec`).
+make_spec = RoughnessSpec
 
 
 def run_spec(spec: RoughnessSpec, out_dir: str | Path, **engine) -> dict:
