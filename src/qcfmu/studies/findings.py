@@ -463,11 +463,6 @@ def spring_facts(stiffnesses, params: Mapping | None = None):
     return {k: (body_frequency(p), static_deflection(p)) for k, p in cars.items()}
 
 
-def _length(d: float) -> str:
-    """A static deflection [m] in words: mm below 10 m, m above."""
-    return f"{d * 1e3:.0f} mm" if d < 10 else f"{d:.4g} m"
-
-
 def spring_note(stiffnesses, params: Mapping | None = None, facts: bool = True) -> str:
     """Which springs no car has (:func:`qcfmu.reference.implausibility`) and what that
     means for the findings; with ``facts``, first one sentence per K_s: body natural
@@ -480,7 +475,8 @@ def spring_note(stiffnesses, params: Mapping | None = None, facts: bool = True) 
 
     known = spring_facts(stiffnesses, params)
     parts = [
-        f"K_s = {k:g} N/m: body mode {f:.2f} Hz, static deflection {_length(d)}"
+        f"K_s = {k:g} N/m: body mode {f:.2f} Hz, static deflection "
+        + (f"{d * 1e3:.0f} mm" if d < 10 else f"{d:.4g} m")  # mm below 10 m
         for k, (f, d) in sorted(known.items())
     ]
     said = ["; ".join(parts) + " (static deflection = (M_h + M_b + M_s) g / K_s)"] if facts else []

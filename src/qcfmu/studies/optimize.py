@@ -1217,13 +1217,9 @@ def recheck_front(engine: Engine, setup: Setup, front: Sequence[Mapping]) -> lis
     return out
 
 
-def pareto_columns(setup: Setup, check_engine: str) -> list[str]:
-    check = [*(f"{check_engine}:{o}" for o in setup.objectives), f"{check_engine}:feasible"]
-    head = ["eval", "generation", "knee", *setup.design_columns()]
-    return head + check + ["max_rel_gap", "check_error"]
-
-
 def write_pareto(res: OptimizationResult) -> Path:
-    cols = pareto_columns(res.setup, res.setup.check_engine)
+    s, other = res.setup, res.setup.check_engine
+    check = [*(f"{other}:{o}" for o in s.objectives), f"{other}:feasible"]
+    cols = ["eval", "generation", "knee", *s.design_columns(), *check, "max_rel_gap", "check_error"]
     rows = [dict(r, **c, knee=int(r is res.knee)) for r, c in zip(res.front, res.check)]
     return write_rows(res.out / "pareto.csv", cols, rows)
