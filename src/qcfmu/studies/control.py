@@ -67,9 +67,8 @@ ROADS = {
 CONTROLLED = tuple(law for law in LAWS if law != "passive")
 _BODIES = {"h": "head", "b": "lower body", "s": "sprung mass", "u": "wheel"}
 DEFAULT_DAMPINGS = (250.0, 500.0, 750.0, 1000.0, 1250.0, 1649.03, 2000.0, 2500.0, 3000.0, 4000.0)
-QUICK_DAMPINGS = (500.0, 1000.0, 1649.03, 2500.0, 4000.0)
 #: The quick grid of ``qcfmu paper --control quick`` (keyword arguments of :func:`cases`).
-QUICK = {"seeds": (0,), "dampings": QUICK_DAMPINGS, "duration": 5.0}
+QUICK = {"seeds": (0,), "dampings": (500.0, 1000.0, 1649.03, 2500.0, 4000.0), "duration": 5.0}
 KEY = ("road", "seed", "law", "C_s")
 METRICS = (
     "aw_h",

@@ -106,8 +106,7 @@ def draw_study_figure(
 ):
     """Fig. ``number`` of ``study`` from its rows: the matplotlib figure (see
     :func:`study_figures`)."""
-    spec = {f[0]: f for f in FIGURES[study]}[number]
-    _, metric, ylabel, scale, caption = spec
+    _, metric, ylabel, scale, caption = {f[0]: f for f in FIGURES[study]}[number]
     group, xcol, xlabel, fmt = _AXES[study]
     curves = _curves(rows, group, xcol, metric)
     gap = max_rel_gap(rows, metric)

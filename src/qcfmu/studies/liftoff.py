@@ -40,8 +40,7 @@ def _ranges(values) -> str:
 
 
 def _runs(v):
-    steps = sorted({round(b - a, 9) for a, b in zip(v, v[1:])})
-    step = steps[0] if steps else 0.0
+    step = min((round(b - a, 9) for a, b in zip(v, v[1:])), default=0.0)
     out, start = [], v[0]
     for a, b in zip(v, v[1:]):
         if round(b - a, 9) > step:

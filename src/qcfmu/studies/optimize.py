@@ -1146,8 +1146,6 @@ def _penalised(v: float) -> float:
 def nondominated(F: np.ndarray) -> np.ndarray:
     """Indices of the non-dominated rows of F (minimisation; duplicates kept once)."""
     F = np.asarray(F, dtype=float)
-    if len(F) == 0:
-        return np.array([], dtype=int)
     keep = []
     for i in range(len(F)):
         dominated = np.all(F <= F[i], axis=1) & np.any(F < F[i], axis=1)
@@ -1159,8 +1157,6 @@ def nondominated(F: np.ndarray) -> np.ndarray:
 def pareto_front(rows: Sequence[Mapping], objectives: Sequence[str]) -> list[dict]:
     """Feasible, non-dominated rows, sorted by the first objective."""
     feas = [r for r in rows if r["feasible"] == 1 and all(math.isfinite(r[o]) for o in objectives)]
-    if not feas:
-        return []
     F = np.array([[r[o] for o in objectives] for r in feas])
     front = [feas[i] for i in nondominated(F)]
     return sorted(front, key=lambda r: tuple(r[o] for o in objectives))

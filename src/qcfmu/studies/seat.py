@@ -40,7 +40,6 @@ TOLERANCE = 0.02
 DEFAULT_SPEED_KMH = 60.0
 DEFAULT_LENGTH = 350.0  # m: below the 355 m repeat length of the default wave table
 DEFAULT_WARMUP = 6.0  # s: Wk filter start-up (0.4 Hz high-pass) and the car's transient
-DEFAULT_SEEDS = (0, 1, 2)
 #: The metrics of each run (a class, a seed), in seat_runs.csv.
 RUN_METRICS = ("aw_s", "aw_b", "contact_lost_s")
 #: The columns of seat.csv: a_w of floor and seat and SEAT from either way, their differences.
@@ -58,7 +57,7 @@ def make_spec(
     classes: Sequence[str] = tuple(iso8608.CLASSES),
     speed_kmh: float = DEFAULT_SPEED_KMH,
     params: Mapping | None = None,
-    seeds: Sequence[int] = DEFAULT_SEEDS,
+    seeds: Sequence[int] = roughness.DEFAULT_SEEDS,
     length: float = DEFAULT_LENGTH,
     warmup: float = DEFAULT_WARMUP,
     comm_step: float = DEFAULT_STEP,
