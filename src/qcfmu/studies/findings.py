@@ -426,10 +426,9 @@ def finding7(curves: Curves) -> Finding:
     k_soft = min(arr)
     common = functools.reduce(np.intersect1d, [x for x, _ in arr.values()])
     vals = {k: np.interp(common, x, y) for k, (x, y) in arr.items()}
-    stack = np.array([vals[k] for k in sorted(vals)])
-    i_soft = sorted(vals).index(k_soft)
-    least = float(np.mean(np.argmin(stack, axis=0) == i_soft)) if common.size else 0.0
-    most = float(np.mean(np.argmax(stack, axis=0) == i_soft)) if common.size else 0.0
+    stack = np.array([vals[k] for k in sorted(vals)])  # row 0: the softest spring
+    least = float(np.mean(np.argmin(stack, axis=0) == 0)) if common.size else 0.0
+    most = float(np.mean(np.argmax(stack, axis=0) == 0)) if common.size else 0.0
     nums = [
         f"K_s={k:g} N/m: max |z_h| {v.min() * 1e3:.4g} to {v.max() * 1e3:.4g} mm over "
         f"C_s {common[0]:g}-{common[-1]:g}"

@@ -603,7 +603,6 @@ def exact_case(
 
     h = comm_step * output_every
     times = reference.output_times(case.stop_time, h)
-    unilateral = car["tire_contact"] == UNILATERAL
     linear = dict(car, tire_contact=LINEAR)
     if ctl is None:
         res = reference.solve(case.road, times, linear)
@@ -615,7 +614,7 @@ def exact_case(
                 {k: v[::output_every] for k, v in res.signals.items()},
                 res.meta,
             )
-    if unilateral:
+    if car["tire_contact"] == UNILATERAL:
         dip = car["K_t"] * float(np.max(np.abs(res["a_y"] - res["a_u"]))) * h * h / 8
         low = int(np.argmin(res["tire_force"]))
         if res["tire_force"][low] < dip:
