@@ -152,7 +152,7 @@ def run_paper(paper: Paper, out_dir: str | Path, **engine) -> PaperResult:
             sections.append(files_section(e.stores.values(), out))
         sections.append(time_section(e.sections))
         report = write_atomic(out / "report.md", "\n\n".join(s.strip() for s in sections) + "\n")
-        timing = e.sections.lines()
+        timing = e.sections.lines(SECTIONS)
     if summary.validation is not None:
         passed = "PASSED" if summary.validation.passed else "FAILED"
         lines.append(f"validation: {passed} ({out / 'validation'})")

@@ -240,24 +240,32 @@ class Sections:
         e = self.engine
         return time.perf_counter() - e.t_start, time.process_time() - e.cpu_start + e.cpu_elsewhere
 
+    def _names(self, order: Sequence[str]) -> list[str]:
+        """The sections timed or left out, ``order`` first."""
+        return [*order, *(n for n in [*self.times, *self.left_out] if n not in order)]
+
     def table(self, order: Sequence[str] = ()) -> list[str]:
         """A markdown table: one row per section (``order`` first), then the total."""
         wall, cpu = self.total()
-        names = [*order, *(n for n in [*self.times, *self.left_out] if n not in order)]
         rows = [
             [n, f"{self.times[n][0]:.1f}", f"{self.times[n][1]:.1f}"]
             if n in self.times
             else [n, "left out", "left out"]
-            for n in names
+            for n in self._names(order)
             if n in self.times or n in self.left_out
         ]
         rows.append(["total", f"{wall:.1f}", f"{cpu:.1f}"])
         return markdown_table(["section", "wall [s]", "CPU [s]"], rows, align="lrr")
 
-    def lines(self) -> list[str]:
-        """'time: cases 12.3 s wall, 20.1 s CPU' per section timed, and the total."""
+    def lines(self, order: Sequence[str] = ()) -> list[str]:
+        """'time: cases 12.3 s wall, 20.1 s CPU' per section timed (``order`` first), and the
+        total."""
         wall, cpu = self.total()
-        return [f"time: {n} {w:.1f} s wall, {c:.1f} s CPU" for n, (w, c) in self.times.items()] + [
+        return [
+            f"time: {n} {self.times[n][0]:.1f} s wall, {self.times[n][1]:.1f} s CPU"
+            for n in self._names(order)
+            if n in self.times
+        ] + [
             f"time: total {wall:.1f} s wall, {cpu:.1f} s CPU ({self.engine.backend}, "
             f"{self.engine.workers} worker(s))"
         ]
