@@ -14,7 +14,6 @@ from pathlib import Path
 from qcfmu.comfort import MTVV_RATIO_LIMIT, VDV_RATIO_LIMIT, ratio_rule
 from qcfmu.core.parameters import CAR_PARAMETER_NAMES
 from qcfmu.results import markdown_table, write_atomic
-from qcfmu.studies.cases import BumpRun
 from qcfmu.studies.figures import FIGURES, max_rel_gap
 from qcfmu.studies.findings import evaluate, spring_note
 from qcfmu.studies.runner import file_digest
@@ -448,8 +447,11 @@ def bump_report(out_dir, specs, summary, command: str = "qcfmu paper", unilatera
     ``unilateral_rows``: {study: rows} of the same studies with the unilateral tire.
     """
     out = Path(out_dir)
-    bump = BumpRun(list(specs), summary, out)
-    rows_by_study, found = bump.rows(), bump.findings()
+    rows_by_study = {s.name: summary.rows(s) for s in specs}
+    params = {s.name: s.params for s in specs}
+    found = evaluate(
+        rows_by_study.get("speed"), rows_by_study.get("damping"), params.get("damping")
+    )
     failures = [f for s in summary.stores.values() for f in s.failures]
     lines = [
         "# Ride comfort and road holding of the 4-DOF quarter car: the paper's studies "
@@ -477,7 +479,6 @@ def bump_report(out_dir, specs, summary, command: str = "qcfmu paper", unilatera
     lines += _window_section(rows_by_study)
     lines += _validation_section(summary.validation, out)
     lines += _findings_section(found)
-    params = {s.name: s.params for s in specs}
     lines += _liftoff_section(rows_by_study, unilateral_rows, params)
     lines += seat_section(rows_by_study, params)
     lines += _springs_section(rows_by_study, params.get("damping"))
