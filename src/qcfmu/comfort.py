@@ -227,20 +227,17 @@ def max_sample_interval(weighting: str | Weighting = "Wk") -> float:
     return 1.0 / min_sample_rate(weighting)
 
 
-def check_sample_interval(
-    h: float, option: str = "--comm-step", weighting: str | Weighting = "Wk"
-) -> float:
-    """``h`` [s] if a signal sampled every ``h`` can be weighted, else ParameterError.
+def check_sample_interval(h: float) -> float:
+    """``h`` [s] if a signal sampled every ``h`` can be Wk-weighted, else ParameterError.
 
-    The message names ``option``, the value and the largest allowed interval.
+    The message names ``--comm-step``, the value and the largest allowed interval.
     """
-    w = get_weighting(weighting)
-    top = max_sample_interval(w)
+    top = max_sample_interval()
     if not (isinstance(h, (int, float)) and math.isfinite(h) and 0 < h <= top * (1 + 1e-12)):
         raise ParameterError(
-            f"{option}: communication step = {h!r} s is outside its allowed range "
-            f"(0, {top:g}] s here: the comfort columns (ISO 2631-1 weighting {w.name}) need a "
-            f"sample rate of at least {min_sample_rate(w):g} Hz, so the largest step is "
+            f"--comm-step: communication step = {h!r} s is outside its allowed range "
+            f"(0, {top:g}] s here: the comfort columns (ISO 2631-1 weighting Wk) need a "
+            f"sample rate of at least {min_sample_rate('Wk'):g} Hz, so the largest step is "
             f"{top:g} s"
         )
     return float(h)

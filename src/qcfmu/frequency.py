@@ -40,6 +40,7 @@ import numpy as np
 
 from qcfmu.comfort import analog_response
 from qcfmu.core.parameters import BILINEAR, car_parameters, nonlinear_links
+from qcfmu.metrics import trapezoid
 from qcfmu.reference import modes, state_space
 from qcfmu.results import write_csv_atomic
 
@@ -251,13 +252,8 @@ def seat_transmissibility(
     fr = response(params, f)
     Gt = np.asarray(road_psd(f / speed), dtype=float) / speed
     wk2 = np.abs(analog_response("Wk", f)) ** 2
-    trap = getattr(np, "trapezoid", None) or np.trapz
     aw = {
-        s: math.sqrt(float(trap(wk2 * np.abs(fr.G[s]) ** 2 * Gt, f))) for s in ("a_h", "a_b", "a_s")
+        f"aw_{s[-1]}": math.sqrt(float(trapezoid(wk2 * np.abs(fr.G[s]) ** 2 * Gt, f)))
+        for s in ("a_b", "a_s", "a_h")
     }
-    return {
-        "aw_b": aw["a_b"],
-        "aw_s": aw["a_s"],
-        "aw_h": aw["a_h"],
-        "seat": aw["a_b"] / aw["a_s"],
-    }
+    return {**aw, "seat": aw["aw_b"] / aw["aw_s"]}

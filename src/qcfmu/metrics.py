@@ -57,7 +57,8 @@ from qcfmu.core.parameters import (
 )
 from qcfmu.results import Result
 
-_trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 has only trapz
+#: The trapezoidal integral (numpy < 2 has only trapz).
+trapezoid = getattr(np, "trapezoid", None) or np.trapz
 
 #: Every metric of a run: name -> (unit, meaning).  The order is that of the CSV columns.
 METRICS: dict[str, tuple[str, str]] = {
@@ -166,7 +167,7 @@ def time_mean(t: np.ndarray, x: np.ndarray) -> float:
     T = float(t[-1] - t[0])
     if not T > 0:
         raise ValueError("RMS needs a window of positive length")
-    return float(_trapezoid(x, t)) / T
+    return float(trapezoid(x, t)) / T
 
 
 def time_below_zero(t: np.ndarray, x: np.ndarray) -> float:
@@ -219,7 +220,7 @@ def comfort_figures(
     t = np.arange(n) * dt
     sq = aw * aw
     a_rms = rms(t, aw)
-    vdv = float(_trapezoid(sq * sq, t)) ** 0.25
+    vdv = float(trapezoid(sq * sq, t)) ** 0.25
     peak = float(np.max(np.abs(aw)))
     notes: list[str] = []
     warns: list[str] = []
@@ -455,10 +456,10 @@ def _actuator(result: Result, m: np.ndarray, params: Mapping) -> dict:
     power = result.signals.get("power")
     law = (result.meta.get("controller") or {}).get("law")
     if power is not None and law is not None and LAWS[int(law) - 1] in SEMI_ACTIVE_LAWS:
-        dissipated = -float(_trapezoid(power[m], t))
+        dissipated = -float(trapezoid(power[m], t))
     else:
         v_r = (result["v_s"] - result["v_u"])[m]
-        dissipated = float(_trapezoid(float(params.get("C_s", 0.0)) * v_r * v_r, t))
+        dissipated = float(trapezoid(float(params.get("C_s", 0.0)) * v_r * v_r, t))
     return {
         "max_abs_F_act": _max_abs(force[m]) if force is not None else 0.0,
         "mean_power": time_mean(t, power[m]) if power is not None else 0.0,

@@ -138,15 +138,6 @@ def progress_bar(
 MAX_ROWS = 10_000_000
 
 
-def check_rows(n_rows: int, what: str) -> None:
-    """ValueError if a run of ``n_rows`` output rows is beyond MAX_ROWS (``what`` says why)."""
-    if not n_rows <= MAX_ROWS:
-        raise ValueError(
-            f"{what} give {n_rows:.3g} output rows; at most {MAX_ROWS:.0e} are "
-            f"allowed (use a shorter run or a larger output step)"
-        )
-
-
 def check_time_grid(
     start_time: float,
     stop_time: float,
@@ -172,10 +163,12 @@ def check_time_grid(
     if not (isinstance(output_every, int) and output_every >= 1):
         raise ValueError(f"output_every = {output_every!r} must be an integer >= 1")
     n_steps = int(math.floor((stop_time - start_time) / step + 1e-9))
-    check_rows(
-        n_steps // output_every + 1,
-        f"stop time {stop_time:g} s, {step_name} {step:g} s, output every {output_every} step(s)",
-    )
+    if not (n_rows := n_steps // output_every + 1) <= MAX_ROWS:
+        raise ValueError(
+            f"stop time {stop_time:g} s, {step_name} {step:g} s, output every {output_every} "
+            f"step(s) give {n_rows:.3g} output rows; at most {MAX_ROWS:.0e} are "
+            f"allowed (use a shorter run or a larger output step)"
+        )
     return n_steps
 
 

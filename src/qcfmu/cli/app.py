@@ -36,11 +36,13 @@ from qcfmu.cli import study as study_cli
 from qcfmu.cli.options import (
     UsageError,
     add_case_options,
+    add_choice_option,
     add_comm_step_option,
     add_controller_option,
     add_fmu_options,
     add_out_option,
     add_param_option,
+    add_seconds_option,
     car_params_from_args,
     case_from_args,
     comm_step_from_args,
@@ -87,8 +89,9 @@ def _write_run(res, out, road, params, **more) -> None:
 
 
 def _warn_if_before_profile(command: str, road, stop: float) -> None:
-    """Warn (stderr) when the run ends before the wheel reaches the road profile."""
-    if math.isfinite(stop) and 0 < stop <= road.t_enter:  # (a bad stop time is refused later)
+    """Warn (stderr) when the run ends at ``stop`` [s] before the wheel reaches the road
+    profile (None: the default stop time, after it; a bad stop time is refused later)."""
+    if stop is not None and math.isfinite(stop) and 0 < stop <= road.t_enter:
         print(
             f"qcfmu {command}: warning: the run ends at {stop:g} s, before the wheel reaches "
             f"the road profile at t = {road.t_enter:g} s (--distance {road.distance:g} m at "
@@ -114,7 +117,7 @@ def _cmd_reference(args) -> int:
         f"wrote {out} ({len(res.time)} rows, exact reference, {road.profile} "
         f"{road.speed_kmh:g} km/h)"
     )
-    _warn_if_before_profile("reference", road, stop)
+    _warn_if_before_profile("reference", road, args.stop_time)
     return 0
 
 
@@ -154,15 +157,13 @@ def _cmd_simulate(args) -> int:
         res = engine.simulate(road, params, args.stop_time, h, output_every=every, fmus=fmus, **kw)
     if ctl is not None:
         res.to_csv(out, columns=(*COLUMNS, *cosim.CONTROL_COLUMNS))
-        print(
-            f"wrote {out} ({len(res.time)} rows, co-simulation road -> car <-> controller "
-            f"({args.controller}), comm step {h:g} s)"
-        )
-        return 0
-    source = f"co-simulation ({args.engine})"
-    _write_run(res, out, road, params, source=source, comm_step_s=h, output_step_s=step)
-    print(f"wrote {out} ({len(res.time)} rows, co-simulation ({args.engine}), comm step {h:g} s)")
-    if args.stop_time is not None:
+        how = f"road -> car <-> controller ({args.controller})"
+    else:
+        source = f"co-simulation ({args.engine})"
+        _write_run(res, out, road, params, source=source, comm_step_s=h, output_step_s=step)
+        how = f"({args.engine})"
+    print(f"wrote {out} ({len(res.time)} rows, co-simulation {how}, comm step {h:g} s)")
+    if ctl is None:
         _warn_if_before_profile("simulate", road, args.stop_time)
     return 0
 
@@ -240,14 +241,19 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
+def _children(parser: argparse.ArgumentParser) -> dict:
+    """{name: parser} of the subcommands of ``parser`` ({} for a command that runs)."""
+    subs = (a.choices for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return next(subs, {})
+
+
 def _subcommand_parser(parser: argparse.ArgumentParser, args) -> argparse.ArgumentParser:
     """The parser of the (nested) subcommand ``args`` selected: ``qcfmu study damping``."""
     for attr in ("command", "study"):
         name = getattr(args, attr, None)
-        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-        if name is None or not subs or name not in subs[0].choices:
+        if name not in _children(parser):
             break
-        parser = subs[0].choices[name]
+        parser = _children(parser)[name]
     return parser
 
 
@@ -280,11 +286,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     def fmu_options(q):
         add_fmu_options(q)
-        q.add_argument(
+        add_choice_option(
+            q,
             "--engine",
-            choices=("fmpy", "libcosim"),
-            default="fmpy",
-            help="co-simulation master: fmpy (qcfmu.cosim.master, lands steps on the road's "
+            ("fmpy", "libcosim"),
+            "co-simulation master: fmpy (qcfmu.cosim.master, lands steps on the road's "
             "breakpoints) or libcosim (OSP, fixed-step Jacobi; default fmpy)",
         )
 
@@ -325,19 +331,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="COMPONENT.VARIABLE",
         help="a variable to record (repeatable; default every output)",
     )
-    p.add_argument(
-        "--stop-time",
-        type=float,
-        default=None,
-        metavar="S",
-        help="end of the run [s] (default: the DefaultExperiment's)",
+    add_seconds_option(
+        p, "--stop-time", None, "end of the run [s] (default: the DefaultExperiment's)"
     )
-    p.add_argument(
-        "--comm-step",
-        type=float,
-        default=None,
-        metavar="S",
-        help="communication step [s] (default: the archive's baseStepSize)",
+    add_seconds_option(
+        p, "--comm-step", None, "communication step [s] (default: the archive's baseStepSize)"
     )
     p.set_defaults(func=_cmd_run)
 
@@ -404,11 +402,9 @@ def exit_status(command: str) -> str:
 
 def _leaf_parsers(parser: argparse.ArgumentParser, prefix: str = ""):
     """(command words, parser) of every subcommand that runs something, nested ones too."""
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not subs:
+    if not _children(parser):
         yield prefix.strip(), parser
-        return
-    for name, child in subs[0].choices.items():
+    for name, child in _children(parser).items():
         yield from _leaf_parsers(child, f"{prefix} {name}")
 
 

@@ -55,7 +55,6 @@ def register(subparsers):
     add_exposure_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(func=_cli_comfort)
-    return p
 
 
 def _cli_comfort(args) -> int:

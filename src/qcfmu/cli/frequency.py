@@ -33,7 +33,6 @@ def register(subparsers):
     )
     add_param_option(p)
     p.set_defaults(func=_cli_frf)
-    return p
 
 
 def parse_frequencies(text: str | None):

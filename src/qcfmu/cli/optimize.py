@@ -17,6 +17,7 @@ from pathlib import Path
 
 from qcfmu.cli.options import (
     UsageError,
+    add_choice_option,
     add_comm_step_option,
     add_controller_option,
     add_fmu_options,
@@ -148,11 +149,11 @@ def register(subparsers) -> None:
         ("--seed", 1, "random seed of the algorithm (default 1; same seed, same run)"),
     ):
         g.add_argument(flag, type=int, default=default, metavar="N", help=what)
-    g.add_argument(
+    add_choice_option(
+        g,
         "--engine",
-        choices=opt.ENGINES,
-        default="fmpy",
-        help="evaluate by co-simulating the FMUs (fmpy, default) or by the exact "
+        opt.ENGINES,
+        "evaluate by co-simulating the FMUs (fmpy, default) or by the exact "
         "reference (the front is then re-evaluated through the FMUs)",
     )
     add_running_options(p)
@@ -190,9 +191,9 @@ def setup_from_args(args):
         aggregate = aggregate or file_agg
     else:
         cases = [one] if one is not None else opt.default_cases()
-    fmus = fmus_from_args(args)
     return opt.Setup(
         variables,
+        **fmus_from_args(args),
         objectives=args.objectives,
         constraints=opt.constraints_with_defaults(args.constraint, args.drop_constraint),
         cases=cases,
@@ -205,8 +206,6 @@ def setup_from_args(args):
         controller=law,
         controller_params=controller_from_args(args),
         comm_step=comm_step_from_args(args),
-        car_fmu=fmus["car"],
-        road_fmu=fmus["road"],
         controller_fmu=args.controller_fmu,
     )
 

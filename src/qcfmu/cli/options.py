@@ -211,16 +211,18 @@ def add_case_options(
         add_road_options(parser.add_argument_group(title), names)
     add_param_option(parser, parser.add_argument_group("car parameters"))
     t = parser.add_argument_group("time")
-    t.add_argument(
-        "--stop-time",
-        type=float,
-        default=None,
-        metavar="S",
-        help=f"end of the run [s] (default: {SETTLE_TIME:g} s after the wheel leaves "
-        f"the profile; for the step, {SETTLE_TIME:g} s after it meets it)",
+    stop = (
+        f"end of the run [s] (default: {SETTLE_TIME:g} s after the wheel leaves the profile; "
+        f"for the step, {SETTLE_TIME:g} s after it meets it)"
     )
+    add_seconds_option(t, "--stop-time", None, stop)
     if step is not None:
-        t.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S", help=step)
+        add_seconds_option(t, "--step", DEFAULT_STEP, step)
+
+
+def add_seconds_option(group, option: str, default: float | None, help: str) -> None:
+    """An option that takes a time [s] (a number, shown as S)."""
+    group.add_argument(option, type=float, default=default, metavar="S", help=help)
 
 
 def add_param_option(
@@ -300,27 +302,19 @@ def comm_step_from_args(args, auto: bool = False) -> float | str:
 
 def add_fmu_options(parser) -> None:
     """``--car-fmu`` and ``--road-fmu`` (default: the FMUs qcfmu builds)."""
-    parser.add_argument(
-        "--car-fmu",
-        default=str(CAR_FMU),
-        metavar="FMU",
-        help=f"the quarter-car FMU (default {CAR_FMU})",
-    )
-    parser.add_argument(
-        "--road-fmu",
-        default=str(ROAD_FMU),
-        metavar="FMU",
-        help=f"the road-profile FMU (default {ROAD_FMU})",
-    )
+    for role, what, path in (("car", "quarter-car", CAR_FMU), ("road", "road-profile", ROAD_FMU)):
+        help = f"the {what} FMU (default {path})"
+        parser.add_argument(f"--{role}-fmu", default=str(path), metavar="FMU", help=help)
 
 
 def fmus_from_args(args) -> dict[str, str]:
-    """``--car-fmu`` and ``--road-fmu`` as {"car": path, "road": path}, each checked to exist."""
-    fmus = {"car": args.car_fmu, "road": args.road_fmu}
-    for role, path in fmus.items():
+    """``--car-fmu`` and ``--road-fmu`` as the keywords ``car_fmu=``, ``road_fmu=`` of the
+    studies and the optimiser, each checked to exist."""
+    fmus = {"car_fmu": args.car_fmu, "road_fmu": args.road_fmu}
+    for key, path in fmus.items():
         if not Path(path).is_file():
             raise FileNotFoundError(
-                f"--{role}-fmu {path!r}: file does not exist (run `qcfmu build`)"
+                f"--{key[:-4]}-fmu {path!r}: file does not exist (run `qcfmu build`)"
             )
     return fmus
 
@@ -335,6 +329,11 @@ def add_out_option(parser, default: str, kind: str = "dir", what: str | None = N
         metavar="DIR" if kind == "dir" else "FILE.csv",
         help=f"{what} (default {default})",
     )
+
+
+def add_choice_option(group, option: str, choices: tuple[str, ...], help: str) -> None:
+    """An option taking one of ``choices``, the first its default."""
+    group.add_argument(option, choices=choices, default=choices[0], help=help)
 
 
 def add_running_options(parser) -> None:
@@ -464,20 +463,11 @@ def add_grid_option(group, option: str, default: str, what: str, allowed: str = 
 
 def add_record_options(group, duration: float, warmup: float) -> None:
     """``--duration`` and ``--warmup`` of a random-road record [s] (roughness, control)."""
-    group.add_argument(
-        "--duration",
-        type=float,
-        default=duration,
-        metavar="S",
-        help=f"seconds of random road at each speed (default {duration:g})",
-    )
-    group.add_argument(
-        "--warmup",
-        type=float,
-        default=warmup,
-        metavar="S",
-        help=f"start-up transient left out of the metrics [s] (default {warmup:g})",
-    )
+    for option, default, what in (
+        ("--duration", duration, "seconds of random road at each speed"),
+        ("--warmup", warmup, "start-up transient left out of the metrics [s]"),
+    ):
+        add_seconds_option(group, option, default, f"{what} (default {default:g})")
 
 
 def add_exposure_option(group) -> None:

@@ -41,7 +41,6 @@ def register(subparsers):
         "FILE.csv.json, or the file name without it)",
     )
     p.set_defaults(func=_cli_plot)
-    return p
 
 
 def road_words(road: Mapping) -> str:

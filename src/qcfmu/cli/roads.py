@@ -10,7 +10,7 @@ road to read back with ``--road profile --profile FILE`` (docs/roads.md).
 
 from __future__ import annotations
 
-from qcfmu.cli.options import add_out_option, add_road_options, road_from_args
+from qcfmu.cli.options import add_choice_option, add_out_option, add_road_options, road_from_args
 from qcfmu.core.parameters import INTERPOLATIONS
 from qcfmu.core.profile_file import csv_text
 from qcfmu.core.road import sampled
@@ -55,11 +55,11 @@ def register(subparsers) -> None:
         metavar="NAME.fmu",
         help="the FMU to write; NAME is its model identifier (letters, digits, _)",
     )
-    p.add_argument(
+    add_choice_option(
+        p,
         "--interpolation",
-        choices=INTERPOLATIONS,
-        default=INTERPOLATIONS[0],
-        help="how the FMU joins the samples by default: linear or cubic (scipy's not-a-knot "
+        INTERPOLATIONS,
+        "how the FMU joins the samples by default: linear or cubic (scipy's not-a-knot "
         "cubic spline; default linear)",
     )
     p.set_defaults(func=_cmd_road_fmu)

@@ -10,6 +10,7 @@ from qcfmu.cli.options import (
     add_param_option,
     add_road_options,
     add_running_options,
+    add_seconds_option,
     params_from_args,
     running_from_args,
 )
@@ -40,17 +41,11 @@ def register(subparsers):
     )
     add_grid_option(g, "--classes", "A-H", "ISO 8608 classes, e.g. A-H, ABC or A,C,E")
     add_grid_option(g, "--seeds", "0,1,2", "random-road seeds averaged in the time domain")
-    g.add_argument(
-        "--warmup",
-        type=float,
-        default=seat.DEFAULT_WARMUP,
-        metavar="S",
-        help=f"start of the time-domain window [s] (default {seat.DEFAULT_WARMUP:g})",
-    )
+    warmup = f"start of the time-domain window [s] (default {seat.DEFAULT_WARMUP:g})"
+    add_seconds_option(g, "--warmup", seat.DEFAULT_WARMUP, warmup)
     add_running_options(p)
     add_param_option(p)
     p.set_defaults(func=_cli_seat)
-    return p
 
 
 def _cli_seat(args) -> int:

@@ -9,6 +9,7 @@ from qcfmu.cli.options import (
     UsageError,
     add_case_options,
     add_controller_option,
+    add_seconds_option,
     case_from_args,
     law_from_args,
     params_from_args,
@@ -65,14 +66,11 @@ def register(subparsers) -> None:
         "fmus/QuarterCarSkyhook.ssp: `qcfmu build` writes those)",
     )
     add_case_options(p, step=None)
-    p.add_argument(
-        "--comm-step",
-        type=float,
-        default=DEFAULT_STEP,
-        metavar="S",
-        help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
-        f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)",
+    step = (
+        f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm [s] (default "
+        f"{DEFAULT_STEP:g}; a whole number of nanoseconds)"
     )
+    add_seconds_option(p, "--comm-step", DEFAULT_STEP, step)
     p.add_argument("--step", dest="comm_step", type=float, help=argparse.SUPPRESS)  # older name
     add_controller_option(
         p,

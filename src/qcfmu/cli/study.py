@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 
 from qcfmu.cli.options import (
+    add_choice_option,
     add_comm_step_option,
     add_exposure_option,
     add_fmu_options,
@@ -88,11 +89,11 @@ def _common(
         else "",
     )
     if bump and tire_models:
-        b.add_argument(
+        add_choice_option(
+            b,
             "--tire-contact",
-            choices=("linear", "unilateral"),
-            default="linear",
-            help="linear (the paper's tire, default) or unilateral: also rerun the "
+            ("linear", "unilateral"),
+            "linear (the paper's tire, default) or unilateral: also rerun the "
             "study with the tire that never pulls (the wheel leaves the road) "
             "into OUT/unilateral, draw it dashed in the figures and write "
             "OUT/tire_models.md (how much each figure changes)",
@@ -161,13 +162,12 @@ def _damping_grid(p, prefix=""):
     )
 
 
-def _roughness_grid(p, prefix=""):
+def _roughness_grid(p):
     g = p.add_argument_group("ISO 8608 random roads")
     d = ROUGHNESS_DEFAULTS
-    if not prefix:  # `qcfmu paper` has --roughness quick|full|none instead
-        add_grid_option(g, "--speeds", d["speeds"], "speeds [km/h]", "(0, 360]")
-        add_grid_option(g, "--classes", d["classes"], "ISO 8608 classes, e.g. A-E, ABC or A,C,E")
-        add_grid_option(g, "--seeds", d["seeds"], "random-phase seeds", _range(road_spec, "seed"))
+    add_grid_option(g, "--speeds", d["speeds"], "speeds [km/h]", "(0, 360]")
+    add_grid_option(g, "--classes", d["classes"], "ISO 8608 classes, e.g. A-E, ABC or A,C,E")
+    add_grid_option(g, "--seeds", d["seeds"], "random-phase seeds", _range(road_spec, "seed"))
     add_record_options(g, roughness.DEFAULT_DURATION, roughness.DEFAULT_WARMUP)
     add_road_options(g, ("waves", "n_max"), defaults=False)
     add_exposure_option(g)
@@ -234,7 +234,7 @@ def register(subparsers) -> None:
     )
     _speed_grid(p)
     _common(p, "results/hardware", tire_models=False)
-    p.set_defaults(func=_cmd_hardware)
+    p.set_defaults(func=_cmd_study)
     p = subparsers.add_parser(
         "paper",
         help="the studies, the validation and report.md",
@@ -254,38 +254,38 @@ def register(subparsers) -> None:
         "`qcfmu study hardware`'s section to the report (off by default: it adds as many "
         "cases as the speed study, each about 15 times as costly)",
     )
-    p.add_argument(
+    add_choice_option(
+        p,
         "--validation",
-        choices=("full", "quick", "none"),
-        default="full",
-        help="validation cases and step sizes (default full)",
+        ("full", "quick", "none"),
+        "validation cases and step sizes (default full)",
     )
-    p.add_argument(
+    add_choice_option(
+        p,
         "--roughness",
-        choices=("quick", "full", "none"),
-        default="quick",
-        help="ISO 8608 random-road study in the report (the study the paper did not "
+        ("quick", "full", "none"),
+        "ISO 8608 random-road study in the report (the study the paper did not "
         f"do): quick = classes {roughness.DEFAULT_CLASSES[0]}-{roughness.DEFAULT_CLASSES[-1]} "
         f"at {', '.join(f'{v:g}' for v in roughness.QUICK['speeds_kmh'])} km/h, seeds "
         f"{', '.join(str(x) for x in roughness.QUICK['seeds'])}; full = "
         "`qcfmu study roughness` defaults (default quick)",
     )
     add_exposure_option(p)
-    p.add_argument(
+    add_choice_option(
+        p,
         "--control",
-        choices=("quick", "full", "none"),
-        default="quick",
-        help="passive against controlled suspensions (SuspensionController.fmu) in the "
+        ("quick", "full", "none"),
+        "passive against controlled suspensions (SuspensionController.fmu) in the "
         f"report: quick = {len(control.QUICK['seeds'])} seed(s), "
         f"{len(control.QUICK['dampings'])} passive dampings, {control.QUICK['duration']:g} s of "
         "random road, and the report says a quick grid decided it; full "
         "= `qcfmu study control` defaults (default quick)",
     )
-    p.add_argument(
+    add_choice_option(
+        p,
         "--optimize",
-        choices=("quick", "none"),
-        default="quick",
-        help="a short multi-objective optimisation of suspension and seat in the "
+        ("quick", "none"),
+        "a short multi-objective optimisation of suspension and seat in the "
         "report (quick: a small NSGA-II budget; `qcfmu optimize` for more)",
     )
     _common(p, "results/paper", other_road=False)  # the paper's studies: the paper's bump
@@ -300,7 +300,6 @@ def specs_from_args(args, which, tire_contact: str | None = None) -> list:
     params = params_from_args(args)
     if tire_contact is not None:
         params["tire_contact"] = car_spec("tire_contact").check(tire_contact)
-    fmus = fmus_from_args(args)
     other = road_options_from_args(args, _OTHER_ROAD)
     if "road" in other:
         other["profile"] = other.pop("road")
@@ -308,9 +307,8 @@ def specs_from_args(args, which, tire_contact: str | None = None) -> list:
         height=args.height,
         distance=args.distance,
         road_options=other,
+        **fmus_from_args(args),
         comm_step=comm_step_from_args(args, auto=True),
-        car_fmu=fmus["car"],
-        road_fmu=fmus["road"],
     )
     specs = []
     if "speed" in which:
@@ -373,15 +371,13 @@ def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
         )
     else:
         kw = dict(roughness.QUICK) if grid == "quick" else {}
-    fmus = fmus_from_args(args)
     # `qcfmu paper` has no --duration, --warmup, --waves, --n-max: the defaults.
     return roughness.make_spec(
+        **fmus_from_args(args),
         duration=getattr(args, "duration", roughness.DEFAULT_DURATION),
         warmup=getattr(args, "warmup", roughness.DEFAULT_WARMUP),
         params=params_from_args(args),
         comm_step=fixed_step(args),
-        car_fmu=fmus["car"],
-        road_fmu=fmus["road"],
         road_options=road_options_from_args(args, ("waves", "n_max")),
         folder=folder,
         exposure_hours=exposure_from_args(args),
@@ -402,16 +398,14 @@ def _timing(summary) -> str:
 
 
 def _cmd_study(args) -> int:
-    tire_models = args.tire_contact == "unilateral"
-    specs = specs_from_args(args, (args.study,), "linear" if tire_models else None)
-    res = studies.run_study(specs, args.out, tire_models, **running_from_args(args))
-    _print(res.lines() + [f"wrote {f}" for f in res.files] + [_timing(res.summary)])
-    return 0 if res.summary.ok else 1
-
-
-def _cmd_hardware(args) -> int:
-    (spec,) = specs_from_args(args, ("speed",))
-    res = hardware.run_hardware(spec, args.out, **running_from_args(args))
+    """``study speed``, ``study damping`` and ``study hardware`` (the speed study's grid)."""
+    if args.study == "hardware":
+        (spec,) = specs_from_args(args, ("speed",))
+        res = hardware.run_hardware(spec, args.out, **running_from_args(args))
+    else:
+        tire_models = args.tire_contact == "unilateral"
+        specs = specs_from_args(args, (args.study,), "linear" if tire_models else None)
+        res = studies.run_study(specs, args.out, tire_models, **running_from_args(args))
     _print(res.lines() + [f"wrote {f}" for f in res.files] + [_timing(res.summary)])
     return 0 if res.summary.ok else 1
 
@@ -457,7 +451,6 @@ def register_control(kinds):
     )
     add_param_option(p, g, "a car parameter (not C_s: --dampings) or a controller parameter")
     p.set_defaults(func=_cmd_control)
-    return p
 
 
 def _cmd_control(args) -> int:
@@ -489,7 +482,6 @@ def _cmd_paper(args) -> int:
 
     tire_models = args.tire_contact == "unilateral"
     specs = specs_from_args(args, ("speed", "damping"), "linear" if tire_models else None)
-    fmus = fmus_from_args(args)
     paper = Paper(
         specs,
         None
@@ -498,7 +490,7 @@ def _cmd_paper(args) -> int:
         () if args.control == "none" else control.paper_grid(args.control, fixed_step(args)),
         None
         if args.optimize == "none"
-        else paper_setup(params_from_args(args), fmus["car"], fmus["road"]),
+        else paper_setup(params_from_args(args), **fmus_from_args(args)),
         None if args.validation == "none" else args.validation,
         tire_models,
         command_line("paper"),

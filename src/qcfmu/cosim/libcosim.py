@@ -65,6 +65,7 @@ from qcfmu.cosim.system import (
     CONNECTIONS,
     QUARTER_CAR_ON_ROAD,
     ROAD,
+    VALUE_TYPES,
     existing_fmu,
     fmu_files,
 )
@@ -221,18 +222,14 @@ def simulate(
         raise LibcosimError(f"libcosim could not load the FMUs: {last_error()}")
     cv, rv = variable_refs(execution, car), variable_refs(execution, rd)
     car_values = {**p, "F_act": force} if force else p
-    initial_value = {
-        "Integer": lambda slave, ref, v: execution.integer_initial_value(slave, ref, int(v)),
-        "String": lambda slave, ref, v: execution.string_initial_value(slave, ref, str(v)),
-        "Real": lambda slave, ref, v: execution.real_initial_value(slave, ref, float(v)),
-    }
     for slave, comp, refs, values in (
         (car, CAR, cv, car_values),
         (rd, ROAD, rv, road.fmu_parameters()),
     ):
         kinds = {v.name: v.kind for v in comp.info.variables}
         for name, value in values.items():
-            if not initial_value[kinds[name]](slave, refs[name], value):
+            initial_value = getattr(execution, f"{kinds[name].lower()}_initial_value")
+            if not initial_value(slave, refs[name], VALUE_TYPES[kinds[name]](value)):
                 raise LibcosimError(f"setting {comp.name}.{name} = {value!r}: {last_error()}")
     for out, inp in CONNECTIONS:
         if execution.connect_real_variables(rd, rv[out], car, cv[inp]) != 0:

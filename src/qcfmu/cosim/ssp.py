@@ -73,6 +73,7 @@ from qcfmu.cosim.system import (
     ROAD,
     ROAD_FMU,
     ROAD_OUTPUTS,
+    VALUE_TYPES,
     Component,
     Connection,
     System,
@@ -154,10 +155,9 @@ def ssv_xml(info, values: Mapping[str, float | int]) -> bytes:
     var = {v.name: v for v in info.variables}
     root = _root("ssv:ParameterSet", ("ssv", "ssc"), version="1.0", name=PARAMETER_SET)
     params = _sub(root, "ssv:Parameters")
-    cast = {"Integer": int, "String": str}
     for name, value in values.items():
         kind, unit = var[name].kind, var[name].unit
-        value = cast.get(kind, float)(value)
+        value = VALUE_TYPES[kind](value)
         _sub(
             _sub(params, "ssv:Parameter", name=name),
             f"ssv:{kind}",
@@ -413,7 +413,7 @@ def read_ssp(path: str | Path, complete: bool = True) -> Archive:
                     continue
                 pset = _xml(zf, src, path)
                 for par in pset.iterfind("ssv:Parameters/ssv:Parameter", NS):
-                    for kind, cast in (("Real", float), ("Integer", int), ("String", str)):
+                    for kind, cast in VALUE_TYPES.items():
                         el = par.find(f"ssv:{kind}", NS)
                         if el is not None:
                             values[par.get("name")] = cast(el.get("value"))

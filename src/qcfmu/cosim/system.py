@@ -39,6 +39,8 @@ from qcfmu.fmu.interface import (
 
 #: The package-data folder (inside the ``qcfmu`` package) holding the built FMUs and SSP.
 DATA_FOLDER = "fmus"
+#: The Python type of a value of each kind of FMI variable (parameter sets, start values).
+VALUE_TYPES = {"Real": float, "Integer": int, "String": str}
 
 
 @dataclass(frozen=True)
@@ -53,11 +55,11 @@ class Component:
     fmu: str
     info: FmuInfo | None = None
 
-    def names(self, causality: str) -> tuple[str, ...]:
-        """The component's declared variables of this causality (parameter, input, output)."""
-        if self.info is None:
-            return ()
-        return tuple(v.name for v in self.info.variables if v.causality == causality)
+    def names(self, causality: str, attribute: str = "name") -> tuple[str, ...]:
+        """The ``attribute`` of the component's declared variables of this causality
+        (parameter, input, output)."""
+        variables = () if self.info is None else self.info.variables
+        return tuple(getattr(v, attribute) for v in variables if v.causality == causality)
 
     @property
     def parameters(self) -> tuple[str, ...]:
@@ -75,14 +77,12 @@ class Component:
     def columns(self) -> tuple[str, ...]:
         """The results column each output fills (aligned with ``outputs``): its name, or
         the interface's ``column`` (the car's seat_in_contact fills seat_contact)."""
-        return tuple(v.column or v.name for v in self.info.variables if v.causality == "output")
+        return tuple(c or n for c, n in zip(self.names("output", "column"), self.outputs))
 
     @property
     def feedthrough(self) -> tuple[str, ...]:
         """Outputs that depend directly on an input (at the same time instant)."""
-        if self.info is None:
-            return ()
-        return tuple(v.name for v in self.info.variables if v.causality == "output" and v.depends)
+        return tuple(n for d, n in zip(self.names("output", "depends"), self.outputs) if d)
 
 
 @dataclass(frozen=True)
