@@ -44,25 +44,16 @@ _RENAME = {"seed": "--road-seed"}
 _CONTROLLED = tuple(law for law in LAWS if LAW_GAINS[law])
 
 
-def _bounds_help() -> str:
-    return "; ".join(v.text() for v in opt.default_variables())
-
-
-def _gains_help() -> str:
-    return "; ".join(
+def register(subparsers) -> None:
+    """Add ``optimize`` to the subcommands."""
+    bounds = "; ".join(v.text() for v in opt.default_variables())
+    gains = "; ".join(
         f"{law}: " + ", ".join(v.text() for v in opt.default_variables(law)) for law in _CONTROLLED
     )
-
-
-def _constraints_help() -> str:
-    return ", ".join(
+    constraints = ", ".join(
         f"{c.label} {opt.UNITS[c.name]} ({opt.DESIGN_FIGURES[c.name]})"
         for c in opt.default_constraints()
     )
-
-
-def register(subparsers) -> None:
-    """Add ``optimize`` to the subcommands."""
 
     p = subparsers.add_parser(
         "optimize",
@@ -79,13 +70,13 @@ def register(subparsers) -> None:
         metavar="NAME=LO:HI",
         help="a design variable, any car or controller parameter, with its bounds in the "
         "units of the parameter table; NAME=LO:HI:log searches its logarithm (repeatable; "
-        f"given, these are all the variables; default {_bounds_help()})",
+        f"given, these are all the variables; default {bounds})",
     )
     add_param_option(p, d, "a fixed car or controller parameter")
     add_controller_option(
         d,
         "close the loop with SuspensionController.fmu and design the law's gains "
-        f"(default variables then: {_gains_help()}); semi-active laws set C_s = 0 unless "
+        f"(default variables then: {gains}); semi-active laws set C_s = 0 unless "
         "--param C_s=... or --var C_s=...",
         choices=_CONTROLLED,
         fmu=True,
@@ -106,7 +97,7 @@ def register(subparsers) -> None:
         "static_deflection [m], NAME<=VALUE or NAME>=VALUE, e.g. "
         "max_abs_suspension_travel<=0.1, contact_lost_s<=0 (repeatable); one on a "
         "default's figure in the same direction replaces it, e.g. f_body>=0.8 "
-        f"(defaults: {_constraints_help()})",
+        f"(defaults: {constraints})",
     )
     d.add_argument(
         "--drop-constraint",

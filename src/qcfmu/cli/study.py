@@ -126,32 +126,26 @@ def _damping_grid(p, prefix=""):
         "suspension stiffness K_s [N/m]",
         _range(car_spec, "K_s"),
     )
-    for name, meta, what in (
-        ("speed_kmh", "KMH", "speed of the damping study [km/h] (default 10)"),
+    for name, typ, meta, what in (
+        ("speed_kmh", float, "KMH", "speed of the damping study [km/h] (default 10)"),
         (
             "length",
+            float,
             "M",
             "bump length of the damping study's figures and full --dampings grid [m] "
             "(default 1, the city bump)",
         ),
+        (
+            "other_lengths",
+            str,
+            "GRID",
+            "further bump lengths [m] the findings are decided on (the paper does not say "
+            f"which bump its damping study used; default {d['other_lengths']}, the speed "
+            "study's other bumps; none: only the one length)",
+        ),
     ):
-        g.add_argument(
-            f"--{prefix}{name.replace('_', '-')}",
-            dest=f"damping_{name}",
-            type=float,
-            default=d[name],
-            metavar=meta,
-            help=what,
-        )
-    g.add_argument(
-        f"--{prefix}other-lengths",
-        dest="damping_other_lengths",
-        default=d["other_lengths"],
-        metavar="GRID",
-        help="further bump lengths [m] the findings are decided on (the paper does not "
-        f"say which bump its damping study used; default {d['other_lengths']}, the speed "
-        "study's other bumps; none: only the one length)",
-    )
+        option, dest = f"--{prefix}{name.replace('_', '-')}", f"damping_{name}"
+        g.add_argument(option, dest=dest, type=typ, default=d[name], metavar=meta, help=what)
     add_grid_option(
         g,
         "--other-dampings",
@@ -183,8 +177,7 @@ def register(subparsers) -> None:
         description=__doc__,
         formatter_class=fmt,
     )
-    kinds = study.add_subparsers(dest="study", metavar="STUDY")
-    kinds.required = True
+    kinds = study.add_subparsers(dest="study", metavar="STUDY", required=True)
     p = kinds.add_parser(
         "speed",
         help="figs. 6-8: speed x bump length",
@@ -214,7 +207,34 @@ def register(subparsers) -> None:
     _roughness_grid(p)
     _common(p, "results/roughness", bump=False)
     p.set_defaults(func=_cmd_roughness)
-    register_control(kinds)
+    p = kinds.add_parser(
+        "control",
+        help="passive against active and semi-active suspension "
+        "(SuspensionController.fmu) on bumps and ISO 8608 roads",
+        description=control.__doc__,
+        formatter_class=fmt,
+    )
+    add_out_option(p, "results/control")
+    add_running_options(p)
+    g = p.add_argument_group("grid")
+    roads = ", ".join(f"{k} = {v}" for k, v in control.ROADS.items())
+    add_grid_option(g, "--roads", "1,2,3,4", f"roads: {roads}")
+    add_grid_option(g, "--seeds", "0,1,2", "random-road seeds (the bumps run once)")
+    add_grid_option(
+        g,
+        "--dampings",
+        ",".join(f"{c:g}" for c in control.DEFAULT_DAMPINGS),
+        "passive C_s sweep [N.s/m], the trade-off curve",
+    )
+    add_record_options(g, control.DEFAULT_DURATION, control.DEFAULT_WARMUP)
+    add_comm_step_option(
+        g,
+        "communication and output step",
+        max_sample_interval(),
+        "the comfort metrics need >= 500 Hz",
+    )
+    add_param_option(p, g, "a car parameter (not C_s: --dampings) or a controller parameter")
+    p.set_defaults(func=_cmd_control)
     p = kinds.add_parser(
         "hardware",
         help="figs. 6-8 again with a bilinear damper and bump stops: how much each of the "
@@ -414,43 +434,9 @@ def _cmd_roughness(args) -> int:
     spec = roughness_spec_from_args(args)
     res = roughness.run_spec(spec, args.out, **running_from_args(args))
     summary = res["run"]
-    _print([res["markdown"], summary.line(spec)])
-    _print([f"wrote {res[k]}" for k in ("summary_csv", "figure", "markdown_file")])
-    print(_timing(summary))
+    wrote = [f"wrote {res[k]}" for k in ("summary_csv", "figure", "markdown_file")]
+    _print([res["markdown"], summary.line(spec), *wrote, _timing(summary)])
     return 0 if summary.ok else 1
-
-
-def register_control(kinds):
-    """Add ``study control`` to the ``study`` subcommands ``kinds``."""
-
-    p = kinds.add_parser(
-        "control",
-        help="passive against active and semi-active suspension "
-        "(SuspensionController.fmu) on bumps and ISO 8608 roads",
-        description=control.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_out_option(p, "results/control")
-    add_running_options(p)
-    g = p.add_argument_group("grid")
-    roads = ", ".join(f"{k} = {v}" for k, v in control.ROADS.items())
-    add_grid_option(g, "--roads", "1,2,3,4", f"roads: {roads}")
-    add_grid_option(g, "--seeds", "0,1,2", "random-road seeds (the bumps run once)")
-    add_grid_option(
-        g,
-        "--dampings",
-        ",".join(f"{c:g}" for c in control.DEFAULT_DAMPINGS),
-        "passive C_s sweep [N.s/m], the trade-off curve",
-    )
-    add_record_options(g, control.DEFAULT_DURATION, control.DEFAULT_WARMUP)
-    add_comm_step_option(
-        g,
-        "communication and output step",
-        max_sample_interval(),
-        "the comfort metrics need >= 500 Hz",
-    )
-    add_param_option(p, g, "a car parameter (not C_s: --dampings) or a controller parameter")
-    p.set_defaults(func=_cmd_control)
 
 
 def _cmd_control(args) -> int:

@@ -143,10 +143,8 @@ def _units(parent, prefix: str, used: set[str]) -> None:
 
 
 def system_name(road: RoadSpec, controller: Mapping[str, float] | None = None) -> str:
-    if controller is None:
-        return f"QuarterCarOn{road.profile.capitalize()}"
-    law = "".join(w.capitalize() for w in law_name(int(controller["law"])).split("-"))
-    return f"QuarterCar{law}On{road.profile.capitalize()}"
+    words = [] if controller is None else law_name(int(controller["law"])).split("-")
+    return f"QuarterCar{''.join(w.capitalize() for w in words)}On{road.profile.capitalize()}"
 
 
 def ssv_xml(info, values: Mapping[str, float | int]) -> bytes:
