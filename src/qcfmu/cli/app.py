@@ -359,7 +359,6 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help=what, description=what[0].upper() + what[1:] + ".")
     p.add_argument(
         "--dest",
-        default=None,
         metavar="DIR",
         help="output folder (default: fmus/ of the source checkout qcfmu runs from; "
         "required when qcfmu is installed)",

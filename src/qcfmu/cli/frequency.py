@@ -26,7 +26,6 @@ def register(subparsers):
     add_out_option(p, "results/frf", what="output folder (created)")
     p.add_argument(
         "--frequencies",
-        default=None,
         metavar="FMIN:FMAX[:N] | F1,F2,...",
         help="log-spaced band FMIN to FMAX Hz with N points (default 0.1:80:400), "
         "or a comma-separated list of frequencies [Hz]",

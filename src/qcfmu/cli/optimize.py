@@ -66,7 +66,6 @@ def register(subparsers) -> None:
     d.add_argument(
         "--var",
         action="append",
-        default=None,
         metavar="NAME=LO:HI",
         help="a design variable, any car or controller parameter, with its bounds in the "
         "units of the parameter table; NAME=LO:HI:log searches its logarithm (repeatable; "
@@ -117,14 +116,12 @@ def register(subparsers) -> None:
     )
     c.add_argument(
         "--cases",
-        default=None,
         metavar="FILE.json",
         help="load cases from a JSON file (bumps, ISO 8608 roads with seeds; see docs/optimize.md)",
     )
     c.add_argument(
         "--aggregate",
         choices=opt.AGGREGATES,
-        default=None,
         help="objective over the load cases: mean (default) or worst",
     )
     add_road_options(c, defaults=False, rename=_RENAME)

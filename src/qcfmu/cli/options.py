@@ -342,13 +342,11 @@ def add_running_options(parser) -> None:
     r.add_argument(
         "--workers",
         type=int,
-        default=None,
         metavar="N",
         help="worker processes (default: all cores; 1 = in this process)",
     )
     r.add_argument(
         "--scheduler",
-        default=None,
         metavar="ADDRESS",
         help="run the cases on the Dask scheduler at ADDRESS (host:port), or "
         "'local' to start a local Dask cluster of --workers processes",
@@ -362,20 +360,14 @@ def add_running_options(parser) -> None:
     r.add_argument(
         "--start-method",
         choices=("forkserver", "spawn"),
-        default=None,
         help="how worker processes start (default forkserver where available)",
     )
 
 
 def running_from_args(args) -> dict:
     """The running options as keyword arguments of :class:`qcfmu.studies.runner.Engine`."""
-    return {
-        "workers": args.workers,
-        "scheduler": args.scheduler,
-        "restart": args.restart,
-        "progress": not args.no_progress,
-        "start_method": args.start_method,
-    }
+    same = {k: getattr(args, k) for k in ("workers", "scheduler", "restart", "start_method")}
+    return {**same, "progress": not args.no_progress}
 
 
 def parameter_table() -> str:
@@ -402,7 +394,7 @@ def add_controller_option(parser, help: str, choices=LAWS, fmu: bool = False) ->
     """``--controller LAW``, one of ``choices`` (default every law of
     :data:`qcfmu.core.parameters.LAWS`), read by :func:`law_from_args`; with ``fmu``, also
     ``--controller-fmu`` (default the SuspensionController.fmu qcfmu builds)."""
-    parser.add_argument("--controller", choices=choices, default=None, metavar="LAW", help=help)
+    parser.add_argument("--controller", choices=choices, metavar="LAW", help=help)
     if fmu:
         parser.add_argument(
             "--controller-fmu",

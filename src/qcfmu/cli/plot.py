@@ -30,13 +30,11 @@ def register(subparsers):
     p.add_argument("file", metavar="FILE.csv", help="CSV with a header row and a 'time' column [s]")
     p.add_argument(
         "--out",
-        default=None,
         metavar="FILE.png",
         help="the figure (default: FILE.png next to the CSV)",
     )
     p.add_argument(
         "--title",
-        default=None,
         help="figure title (default: the run's source, road, speed and links from "
         "FILE.csv.json, or the file name without it)",
     )

@@ -405,11 +405,6 @@ def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
     )
 
 
-def _print(lines) -> None:
-    for line in lines:
-        print(line)
-
-
 def _timing(summary) -> str:
     return (
         f"{sum(summary.computed.values())} cases in {summary.wall_s:.1f} s "
@@ -426,7 +421,7 @@ def _cmd_study(args) -> int:
         tire_models = args.tire_contact == "unilateral"
         specs = specs_from_args(args, (args.study,), "linear" if tire_models else None)
         res = studies.run_study(specs, args.out, tire_models, **running_from_args(args))
-    _print(res.lines() + [f"wrote {f}" for f in res.files] + [_timing(res.summary)])
+    print(*res.lines(), *(f"wrote {f}" for f in res.files), _timing(res.summary), sep="\n")
     return 0 if res.summary.ok else 1
 
 
@@ -435,7 +430,7 @@ def _cmd_roughness(args) -> int:
     res = roughness.run_spec(spec, args.out, **running_from_args(args))
     summary = res["run"]
     wrote = [f"wrote {res[k]}" for k in ("summary_csv", "figure", "markdown_file")]
-    _print([res["markdown"], summary.line(spec), *wrote, _timing(summary)])
+    print(res["markdown"], summary.line(spec), *wrote, _timing(summary), sep="\n")
     return 0 if summary.ok else 1
 
 
@@ -454,11 +449,9 @@ def _cmd_control(args) -> int:
     )
     res = control.run(args.out, grid, **running_from_args(args))
     note = [res["grid_note"]] if res["grid_note"] else []
-    _print([*note, res["finding"], f"wrote {res['csv']}", *(f"wrote {f}" for f in res["figures"])])
-    print(
-        f"{res['computed']} runs computed, {res['reused']} reused, {res['failed']} failed "
-        f"in {res['wall_s']:.1f} s"
-    )
+    wrote = [f"wrote {f}" for f in (res["csv"], *res["figures"])]
+    counts = f"{res['computed']} runs computed, {res['reused']} reused, {res['failed']} failed"
+    print(*note, res["finding"], *wrote, f"{counts} in {res['wall_s']:.1f} s", sep="\n")
     return 0 if not res["failed"] else 1
 
 
@@ -483,5 +476,5 @@ def _cmd_paper(args) -> int:
         args.hardware,
     )
     res = run_paper(paper, args.out, **running_from_args(args))
-    _print(res.lines)
+    print(*res.lines, sep="\n")
     return 0 if res.ok else 1

@@ -61,17 +61,9 @@ class Component:
         variables = () if self.info is None else self.info.variables
         return tuple(getattr(v, attribute) for v in variables if v.causality == causality)
 
-    @property
-    def parameters(self) -> tuple[str, ...]:
-        return self.names("parameter")
-
-    @property
-    def inputs(self) -> tuple[str, ...]:
-        return self.names("input")
-
-    @property
-    def outputs(self) -> tuple[str, ...]:
-        return self.names("output")
+    parameters = property(lambda self: self.names("parameter"))
+    inputs = property(lambda self: self.names("input"))
+    outputs = property(lambda self: self.names("output"))
 
     @property
     def columns(self) -> tuple[str, ...]:
