@@ -7,7 +7,7 @@ import math
 import sys
 import warnings
 
-from qcfmu.cli.options import add_exposure_option, exposure_from_args, read_run
+from qcfmu.cli.options import add_exposure_option, read_run
 from qcfmu.comfort import (
     A8_ACTION,
     A8_LIMIT,
@@ -17,6 +17,7 @@ from qcfmu.comfort import (
     VDV_RATIO_LIMIT,
     WEIGHTINGS,
     CrestFactorWarning,
+    check_exposure_hours,
     get_weighting,
 )
 from qcfmu.core.parameters import unknown_name_message
@@ -90,7 +91,7 @@ def _cli_comfort(args) -> int:
             f"choose one of: {', '.join(accels) or 'a_h, a_b, a_s, a_u'}"
         )
     w = get_weighting(args.weighting)
-    hours = exposure_from_args(args)
+    hours = check_exposure_hours(args.exposure_hours)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CrestFactorWarning)  # reported below instead
         m = comfort_metrics(table["time"], table[args.signal], w, hours)

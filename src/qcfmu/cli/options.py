@@ -28,7 +28,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from qcfmu.comfort import DEFAULT_EXPOSURE_HOURS, check_exposure_hours
+from qcfmu.comfort import DEFAULT_EXPOSURE_HOURS
 from qcfmu.core import iso8608
 from qcfmu.core.controller import Controller
 from qcfmu.core.parameters import (
@@ -464,7 +464,7 @@ def add_record_options(group, duration: float, warmup: float) -> None:
 
 def add_exposure_option(group) -> None:
     """``--exposure-hours H``: the daily exposure of the health figures (A(8), daily VDV);
-    read it with :func:`exposure_from_args`."""
+    checked by :func:`qcfmu.comfort.check_exposure_hours` (its allowed range (0, 24] h)."""
     group.add_argument(
         "--exposure-hours",
         type=float,
@@ -473,11 +473,6 @@ def add_exposure_option(group) -> None:
         help="daily exposure of the health figures A(8) and daily VDV [h] (default "
         f"{DEFAULT_EXPOSURE_HOURS:g}, the Directive's reference day; allowed (0, 24])",
     )
-
-
-def exposure_from_args(args) -> float:
-    """``--exposure-hours`` checked against its allowed range (0, 24] h."""
-    return check_exposure_hours(args.exposure_hours)
 
 
 def cars_from_args(args) -> list[dict]:

@@ -33,13 +33,12 @@ from qcfmu.cli.options import (
     comm_step_from_args,
     command_line,
     controller_from_args,
-    exposure_from_args,
     fmus_from_args,
     params_from_args,
     road_options_from_args,
     running_from_args,
 )
-from qcfmu.comfort import check_sample_interval, max_sample_interval
+from qcfmu.comfort import check_exposure_hours, check_sample_interval, max_sample_interval
 from qcfmu.core.parameters import AUTO_STEP, DEFAULT_STEP, car_spec, road_spec
 from qcfmu.studies import cases as studies
 from qcfmu.studies import control, findings, hardware, roughness
@@ -116,16 +115,11 @@ def _range(spec, name: str) -> str:
 def _damping_grid(p, prefix=""):
     g = p.add_argument_group("damping study (figs. 9-11)")
     d = DAMPING_DEFAULTS
-    add_grid_option(
-        g, "--dampings", d["dampings"], "suspension damping C_s [N.s/m]", _range(car_spec, "C_s")
-    )
-    add_grid_option(
-        g,
-        "--stiffnesses",
-        d["stiffnesses"],
-        "suspension stiffness K_s [N/m]",
-        _range(car_spec, "K_s"),
-    )
+    for name, what, spec in (
+        ("dampings", "suspension damping C_s [N.s/m]", "C_s"),
+        ("stiffnesses", "suspension stiffness K_s [N/m]", "K_s"),
+    ):
+        add_grid_option(g, f"--{name}", d[name], what, _range(car_spec, spec))
     for name, typ, meta, what in (
         ("speed_kmh", float, "KMH", "speed of the damping study [km/h] (default 10)"),
         (
@@ -400,7 +394,7 @@ def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
         comm_step=fixed_step(args),
         road_options=road_options_from_args(args, ("waves", "n_max")),
         folder=folder,
-        exposure_hours=exposure_from_args(args),
+        exposure_hours=check_exposure_hours(args.exposure_hours),
         **kw,
     )
 

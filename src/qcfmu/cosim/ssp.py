@@ -423,10 +423,9 @@ def read_ssp(path: str | Path, complete: bool = True) -> Archive:
             for c in system.iterfind("ssd:Connections/ssd:Connection", NS)
         )
     de = root.find("ssd:DefaultExperiment", NS)
-    alg = (
-        None
-        if de is None
-        else de.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
+    alg = root.find(
+        "ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm",
+        NS,
     )
     if alg is None or de.get("stopTime") is None or alg.get("baseStepSize") is None:
         raise ValueError(
