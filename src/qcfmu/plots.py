@@ -289,9 +289,8 @@ def frequency_response(fr, path) -> Path:
                 textcoords="offset points",
                 fontsize=7,
             )
-        axes[0].legend(fontsize=7, loc="lower left")
-        axes[1].legend(fontsize=7, loc="lower left")
-        axes[2].legend(fontsize=7, loc="lower center")
+        for ax, loc in zip(axes, ("lower left", "lower left", "lower center")):
+            ax.legend(fontsize=7, loc=loc)
         axes[0].set_title("Frequency response of the quarter car from the road (exact state space)")
         return save(fig, path)
 

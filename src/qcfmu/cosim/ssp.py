@@ -115,12 +115,7 @@ CONNECTION_ENDS = ("startElement", "startConnector", "endElement", "endConnector
 
 
 def _root(tag: str, prefixes: tuple[str, ...], **attrs) -> ET.Element:
-    el = ET.Element(tag)
-    for p in prefixes:
-        el.set(f"xmlns:{p}", NS[p])
-    for k, v in attrs.items():
-        el.set(k, v)
-    return el
+    return ET.Element(tag, {**{f"xmlns:{p}": NS[p] for p in prefixes}, **attrs})
 
 
 def _sub(parent, tag, **attrs) -> ET.Element:
