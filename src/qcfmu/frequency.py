@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qcfmu.comfort import analog_response
+from qcfmu.comfort import analog_magnitude
 from qcfmu.core.parameters import BILINEAR, car_parameters, nonlinear_links
 from qcfmu.metrics import trapezoid
 from qcfmu.reference import modes, state_space
@@ -182,7 +182,7 @@ class FrequencyResponse:
 
     def weighted_head(self) -> np.ndarray:
         """|Wk(f)| |a_h / z_y| [(m/s2)/m]: the Wk-weighted head transmissibility."""
-        return np.abs(analog_response("Wk", self.frequency)) * self.gain("a_h")
+        return analog_magnitude("Wk", self.frequency) * self.gain("a_h")
 
 
 def response(
@@ -251,7 +251,7 @@ def seat_transmissibility(
     f = np.logspace(math.log10(n_min * speed), math.log10(n_max * speed), points)
     fr = response(params, f)
     Gt = np.asarray(road_psd(f / speed), dtype=float) / speed
-    wk2 = np.abs(analog_response("Wk", f)) ** 2
+    wk2 = analog_magnitude("Wk", f) ** 2
     aw = {
         f"aw_{s[-1]}": math.sqrt(float(trapezoid(wk2 * np.abs(fr.G[s]) ** 2 * Gt, f)))
         for s in ("a_b", "a_s", "a_h")

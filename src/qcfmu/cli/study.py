@@ -306,14 +306,15 @@ def register(subparsers) -> None:
     p.set_defaults(func=_cmd_paper)
 
 
-def specs_from_args(args, which, tire_contact: str | None = None) -> list:
+def specs_from_args(args, which) -> list:
     """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input.
 
-    ``tire_contact`` ('linear' | 'unilateral') overrides --param tire_contact.
+    With ``--tire-contact unilateral`` they are the linear tire's (over --param tire_contact):
+    the study reruns them with the unilateral one.
     """
     params = params_from_args(args)
-    if tire_contact is not None:
-        params["tire_contact"] = car_spec("tire_contact").check(tire_contact)
+    if getattr(args, "tire_contact", None) == "unilateral":
+        params["tire_contact"] = car_spec("tire_contact").check("linear")
     other = road_options_from_args(args, _OTHER_ROAD)
     if "road" in other:
         other["profile"] = other.pop("road")
@@ -413,7 +414,7 @@ def _cmd_study(args) -> int:
         res = hardware.run_hardware(spec, args.out, **running_from_args(args))
     else:
         tire_models = args.tire_contact == "unilateral"
-        specs = specs_from_args(args, (args.study,), "linear" if tire_models else None)
+        specs = specs_from_args(args, (args.study,))
         res = studies.run_study(specs, args.out, tire_models, **running_from_args(args))
     print(*res.lines(), *(f"wrote {f}" for f in res.files), _timing(res.summary), sep="\n")
     return 0 if res.summary.ok else 1
@@ -453,10 +454,8 @@ def _cmd_paper(args) -> int:
     from qcfmu.studies.optimize_report import paper_setup  # heavy: matplotlib, pymoo
     from qcfmu.studies.paper import Paper, run_paper  # heavy: matplotlib
 
-    tire_models = args.tire_contact == "unilateral"
-    specs = specs_from_args(args, ("speed", "damping"), "linear" if tire_models else None)
     paper = Paper(
-        specs,
+        specs_from_args(args, ("speed", "damping")),
         None
         if args.roughness == "none"
         else roughness_spec_from_args(args, args.roughness, folder="roughness"),
@@ -465,7 +464,7 @@ def _cmd_paper(args) -> int:
         if args.optimize == "none"
         else paper_setup(params_from_args(args), **fmus_from_args(args)),
         None if args.validation == "none" else args.validation,
-        tire_models,
+        args.tire_contact == "unilateral",
         command_line("paper"),
         args.hardware,
     )
