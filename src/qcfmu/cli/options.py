@@ -117,38 +117,34 @@ def _road_default(name: str, profile_chosen: bool = True):
     return road_spec(name).default
 
 
+#: The help of the road options told in words (not by the road table), " (default X)" added
+#: where the option has a default.
+_WORDS = {
+    "road": "road profile",
+    "ramp": "trapezoid, table or cushion ramp length on each side [m] (default length/4; the "
+    "table and the cushion: height over their standard gradient, docs/roads.md; "
+    "allowed (0, length/2])",
+    "profile_file": "measured road profile for --road profile: a CSV with the header "
+    "distance,elevation [m] or an OpenCRG .crg file (docs/roads.md)",
+    "interpolation": "how --road profile joins its samples: linear or cubic (scipy's "
+    "not-a-knot cubic spline)",
+    "roughness": "ISO 8608 road class A..H (or 1..8): Gd(0.1 cycles/m) = 16e-6 * 4**(k-1) "
+    "m^3, k = 1..8",
+}
+
+
 def _road_help(name: str, default) -> str:
     numeric = default is not None and not isinstance(default, str)
     shown = f"default {default:g}; " if numeric else ""
-    if name == "road":
-        return "road profile" + ("" if default is None else f" (default {default})")
+    if name in _WORDS:
+        word = iso8608.class_letter(default) if name == "roughness" and default else default
+        return _WORDS[name] + ("" if default is None else f" (default {word})")
     if name == "speed_kmh":
         return f"vehicle speed [km/h] ({shown}allowed (0, {road_spec('speed').max * 3.6:g}] km/h)"
-    if name == "ramp":
-        return (
-            "trapezoid, table or cushion ramp length on each side [m] (default length/4; the "
-            "table and the cushion: height over their standard gradient, docs/roads.md; "
-            "allowed (0, length/2])"
-        )
-    if name == "profile_file":
-        return (
-            "measured road profile for --road profile: a CSV with the header distance,elevation "
-            "[m] or an OpenCRG .crg file (docs/roads.md)"
-        )
-    if name == "interpolation":
-        return (
-            f"how --road profile joins its samples: linear or cubic (scipy's not-a-knot cubic "
-            f"spline){' (default linear)' if default is not None else ''}"
-        )
     if name in ("height", "length") and default is None:
         dims = ", ".join(f"{n} {d[name]:g} m" for n, d in PROFILE_DIMENSIONS.items() if name in d)
         p = road_spec(name)
         return f"{p.description} [m] (default {p.default:g} m; {dims}; allowed {p.range_text()})"
-    if name == "roughness":
-        return (
-            "ISO 8608 road class A..H (or 1..8): Gd(0.1 cycles/m) = 16e-6 * 4**(k-1) m^3, "
-            f"k = 1..8{' (default C)' if default is not None else ''}"
-        )
     p = road_spec(name)
     unit = f" [{p.unit}]" if p.unit and name not in _ISO else ""
     return f"{p.description}{unit} ({shown}allowed {p.range_text()})"
