@@ -25,14 +25,7 @@ import textwrap
 import threading
 
 from qcfmu import __version__
-from qcfmu.cli import comfort as comfort_cli
-from qcfmu.cli import frequency as frequency_cli
-from qcfmu.cli import optimize as optimize_cli
-from qcfmu.cli import plot as plot_cli
-from qcfmu.cli import roads as roads_cli
-from qcfmu.cli import seat as seat_cli
-from qcfmu.cli import ssp as ssp_cli
-from qcfmu.cli import study as study_cli
+from qcfmu.cli import comfort, frequency, optimize, plot, roads, seat, ssp, study
 from qcfmu.cli.options import (
     UsageError,
     add_case_options,
@@ -205,15 +198,13 @@ def _cmd_modes(args) -> int:
     if note:
         print(f"qcfmu modes: note: {note}", file=sys.stderr)
     print(modes_markdown(params))
-    warning = free_body_warning(params)
-    if warning:
+    if warning := free_body_warning(params):
         print(f"qcfmu modes: warning: {warning}", file=sys.stderr)
     return 0
 
 
 def _cmd_build(args) -> int:
-    for path in build_all(args.dest):
-        print(f"built {path}")
+    print(*(f"built {path}" for path in build_all(args.dest)), sep="\n")
     return 0
 
 
@@ -365,14 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_build)
 
-    comfort_cli.register(sub)
-    frequency_cli.register(sub)
-    seat_cli.register(sub)
-    plot_cli.register(sub)
-    study_cli.register(sub)
-    ssp_cli.register(sub)
-    optimize_cli.register(sub)
-    roads_cli.register(sub)
+    for module in (comfort, frequency, seat, plot, study, ssp, optimize, roads):
+        module.register(sub)  # the commands of their own modules, in --help's order
     for name, leaf in _leaf_parsers(parser):
         leaf.epilog = "\n\n".join(filter(None, (leaf.epilog, exit_status(name))))
     return parser

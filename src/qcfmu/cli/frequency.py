@@ -57,8 +57,7 @@ def _cli_frf(args) -> int:
     from qcfmu.plots import frequency_response as plot_frf  # heavy: matplotlib
 
     params = car_parameters(params_from_args(args))
-    _, note = frequency.about_rest(params)
-    if note:
+    if note := frequency.about_rest(params)[1]:
         print(f"qcfmu frf: note: {note}", file=sys.stderr)
     freqs = parse_frequencies(args.frequencies)
     out = check_writable_dir(args.out, "--out", create=True)

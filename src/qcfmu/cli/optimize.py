@@ -203,8 +203,7 @@ def _cmd_optimize(args) -> int:
 
     setup = setup_from_args(args)
     res = opt.optimize(setup, args.out, **running_from_args(args))
-    files = list(res.files) + write_figures(res)
-    files.append(write_report(res, command_line("optimize")))
+    files = [*res.files, *write_figures(res), write_report(res, command_line("optimize"))]
     n = len(res.rows)
     print(
         f"{n} designs + {len(res.references)} reference designs "

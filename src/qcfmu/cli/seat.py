@@ -69,8 +69,7 @@ def _cli_seat(args) -> int:
             f"(FRF), {r['seat_rel_diff']:+.2%}; a_w floor {r['aw_s_time']:.4g} / "
             f"{r['aw_s_frf']:.4g} m/s2"
         )
-    for f in files:
-        print(f"wrote {f}")
+    print(*(f"wrote {f}" for f in files), sep="\n")
     ok, sentence = seat.agreement(rows, params)
     if ok:
         print(sentence)

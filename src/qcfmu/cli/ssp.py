@@ -39,8 +39,7 @@ def _cmd_export(args) -> int:
     out = ssp.export_ssp(
         args.path, road, params, args.stop_time, args.comm_step, controller=controller
     )
-    problems = ssp.validate_ssp(out)
-    if problems:
+    if problems := ssp.validate_ssp(out):
         raise ValueError(
             f"{out} does not validate against the SSP 1.0 schema: " + "; ".join(problems[:5])
         )

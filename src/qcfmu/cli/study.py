@@ -63,13 +63,16 @@ _OTHER_ROAD = ("road", "profile_file", "interpolation", "ramp")
 def _common(
     p: argparse.ArgumentParser,
     out_default: str,
+    func,
     bump: bool = True,
     tire_models: bool = True,
     other_road: bool = True,
 ) -> None:
     """The options every study subcommand shares (and the bump's, with ``bump``; with
     ``tire_models`` too, the bump studies' rerun with the unilateral tire; with ``other_road``
-    the road options that put another road in the bump's place)."""
+    the road options that put another road in the bump's place), and ``func``, the function
+    that runs the subcommand."""
+    p.set_defaults(func=func)
     add_out_option(p, out_default)
     add_running_options(p)
     b = p.add_argument_group("bump and car" if bump else "car")
@@ -179,8 +182,7 @@ def register(subparsers) -> None:
         "speed, one curve per bump length (paper figs. 6-8).",
     )
     _speed_grid(p)
-    _common(p, "results/study")
-    p.set_defaults(func=_cmd_study)
+    _common(p, "results/study", _cmd_study)
     p = kinds.add_parser(
         "damping",
         help="figs. 9-11: C_s x K_s",
@@ -190,8 +192,7 @@ def register(subparsers) -> None:
         "--other-lengths).",
     )
     _damping_grid(p)
-    _common(p, "results/study")
-    p.set_defaults(func=_cmd_study)
+    _common(p, "results/study", _cmd_study)
     p = kinds.add_parser(
         "roughness",
         help="ISO 8608 random roads: comfort and road holding against speed, classes A-E",
@@ -199,8 +200,7 @@ def register(subparsers) -> None:
         formatter_class=fmt,
     )
     _roughness_grid(p)
-    _common(p, "results/roughness", bump=False)
-    p.set_defaults(func=_cmd_roughness)
+    _common(p, "results/roughness", _cmd_roughness, bump=False)
     p = kinds.add_parser(
         "control",
         help="passive against active and semi-active suspension "
@@ -247,8 +247,7 @@ def register(subparsers) -> None:
         "switch of the links; docs/studies.md gives the time).",
     )
     _speed_grid(p)
-    _common(p, "results/hardware", tire_models=False)
-    p.set_defaults(func=_cmd_study)
+    _common(p, "results/hardware", _cmd_study, tire_models=False)
     p = subparsers.add_parser(
         "paper",
         help="the studies, the validation and report.md",
@@ -302,8 +301,7 @@ def register(subparsers) -> None:
         "a short multi-objective optimisation of suspension and seat in the "
         "report (quick: a small NSGA-II budget; `qcfmu optimize` for more)",
     )
-    _common(p, "results/paper", other_road=False)  # the paper's studies: the paper's bump
-    p.set_defaults(func=_cmd_paper)
+    _common(p, "results/paper", _cmd_paper, other_road=False)  # the paper's studies: its bump
 
 
 def specs_from_args(args, which) -> list:
