@@ -38,8 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
-from qcfmu.comfort import analog_response
+from qcfmu.comfort import analog_magnitude
 from qcfmu.core.parameters import BILINEAR, car_parameters, nonlinear_links
+from qcfmu.metrics import trapezoid
 from qcfmu.reference import modes, state_space
 from qcfmu.results import write_csv_atomic
 
@@ -181,7 +182,7 @@ class FrequencyResponse:
 
     def weighted_head(self) -> np.ndarray:
         """|Wk(f)| |a_h / z_y| [(m/s2)/m]: the Wk-weighted head transmissibility."""
-        return np.abs(analog_response("Wk", self.frequency)) * self.gain("a_h")
+        return analog_magnitude("Wk", self.frequency) * self.gain("a_h")
 
 
 def response(
@@ -250,14 +251,9 @@ def seat_transmissibility(
     f = np.logspace(math.log10(n_min * speed), math.log10(n_max * speed), points)
     fr = response(params, f)
     Gt = np.asarray(road_psd(f / speed), dtype=float) / speed
-    wk2 = np.abs(analog_response("Wk", f)) ** 2
-    trap = getattr(np, "trapezoid", None) or np.trapz
+    wk2 = analog_magnitude("Wk", f) ** 2
     aw = {
-        s: math.sqrt(float(trap(wk2 * np.abs(fr.G[s]) ** 2 * Gt, f))) for s in ("a_h", "a_b", "a_s")
+        f"aw_{s[-1]}": math.sqrt(float(trapezoid(wk2 * np.abs(fr.G[s]) ** 2 * Gt, f)))
+        for s in ("a_b", "a_s", "a_h")
     }
-    return {
-        "aw_b": aw["a_b"],
-        "aw_s": aw["a_s"],
-        "aw_h": aw["a_h"],
-        "seat": aw["a_b"] / aw["a_s"],
-    }
+    return {**aw, "seat": aw["aw_b"] / aw["aw_s"]}

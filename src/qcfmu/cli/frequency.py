@@ -26,14 +26,12 @@ def register(subparsers):
     add_out_option(p, "results/frf", what="output folder (created)")
     p.add_argument(
         "--frequencies",
-        default=None,
         metavar="FMIN:FMAX[:N] | F1,F2,...",
         help="log-spaced band FMIN to FMAX Hz with N points (default 0.1:80:400), "
         "or a comma-separated list of frequencies [Hz]",
     )
     add_param_option(p)
     p.set_defaults(func=_cli_frf)
-    return p
 
 
 def parse_frequencies(text: str | None):
@@ -59,8 +57,7 @@ def _cli_frf(args) -> int:
     from qcfmu.plots import frequency_response as plot_frf  # heavy: matplotlib
 
     params = car_parameters(params_from_args(args))
-    _, note = frequency.about_rest(params)
-    if note:
+    if note := frequency.about_rest(params)[1]:
         print(f"qcfmu frf: note: {note}", file=sys.stderr)
     freqs = parse_frequencies(args.frequencies)
     out = check_writable_dir(args.out, "--out", create=True)

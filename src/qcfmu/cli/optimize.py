@@ -17,6 +17,7 @@ from pathlib import Path
 
 from qcfmu.cli.options import (
     UsageError,
+    add_choice_option,
     add_comm_step_option,
     add_controller_option,
     add_fmu_options,
@@ -43,25 +44,16 @@ _RENAME = {"seed": "--road-seed"}
 _CONTROLLED = tuple(law for law in LAWS if LAW_GAINS[law])
 
 
-def _bounds_help() -> str:
-    return "; ".join(v.text() for v in opt.default_variables())
-
-
-def _gains_help() -> str:
-    return "; ".join(
+def register(subparsers) -> None:
+    """Add ``optimize`` to the subcommands."""
+    bounds = "; ".join(v.text() for v in opt.default_variables())
+    gains = "; ".join(
         f"{law}: " + ", ".join(v.text() for v in opt.default_variables(law)) for law in _CONTROLLED
     )
-
-
-def _constraints_help() -> str:
-    return ", ".join(
+    constraints = ", ".join(
         f"{c.label} {opt.UNITS[c.name]} ({opt.DESIGN_FIGURES[c.name]})"
         for c in opt.default_constraints()
     )
-
-
-def register(subparsers) -> None:
-    """Add ``optimize`` to the subcommands."""
 
     p = subparsers.add_parser(
         "optimize",
@@ -74,17 +66,16 @@ def register(subparsers) -> None:
     d.add_argument(
         "--var",
         action="append",
-        default=None,
         metavar="NAME=LO:HI",
         help="a design variable, any car or controller parameter, with its bounds in the "
         "units of the parameter table; NAME=LO:HI:log searches its logarithm (repeatable; "
-        f"given, these are all the variables; default {_bounds_help()})",
+        f"given, these are all the variables; default {bounds})",
     )
     add_param_option(p, d, "a fixed car or controller parameter")
     add_controller_option(
         d,
         "close the loop with SuspensionController.fmu and design the law's gains "
-        f"(default variables then: {_gains_help()}); semi-active laws set C_s = 0 unless "
+        f"(default variables then: {gains}); semi-active laws set C_s = 0 unless "
         "--param C_s=... or --var C_s=...",
         choices=_CONTROLLED,
         fmu=True,
@@ -105,7 +96,7 @@ def register(subparsers) -> None:
         "static_deflection [m], NAME<=VALUE or NAME>=VALUE, e.g. "
         "max_abs_suspension_travel<=0.1, contact_lost_s<=0 (repeatable); one on a "
         "default's figure in the same direction replaces it, e.g. f_body>=0.8 "
-        f"(defaults: {_constraints_help()})",
+        f"(defaults: {constraints})",
     )
     d.add_argument(
         "--drop-constraint",
@@ -125,14 +116,12 @@ def register(subparsers) -> None:
     )
     c.add_argument(
         "--cases",
-        default=None,
         metavar="FILE.json",
         help="load cases from a JSON file (bumps, ISO 8608 roads with seeds; see docs/optimize.md)",
     )
     c.add_argument(
         "--aggregate",
         choices=opt.AGGREGATES,
-        default=None,
         help="objective over the load cases: mean (default) or worst",
     )
     add_road_options(c, defaults=False, rename=_RENAME)
@@ -148,11 +137,11 @@ def register(subparsers) -> None:
         ("--seed", 1, "random seed of the algorithm (default 1; same seed, same run)"),
     ):
         g.add_argument(flag, type=int, default=default, metavar="N", help=what)
-    g.add_argument(
+    add_choice_option(
+        g,
         "--engine",
-        choices=opt.ENGINES,
-        default="fmpy",
-        help="evaluate by co-simulating the FMUs (fmpy, default) or by the exact "
+        opt.ENGINES,
+        "evaluate by co-simulating the FMUs (fmpy, default) or by the exact "
         "reference (the front is then re-evaluated through the FMUs)",
     )
     add_running_options(p)
@@ -190,9 +179,9 @@ def setup_from_args(args):
         aggregate = aggregate or file_agg
     else:
         cases = [one] if one is not None else opt.default_cases()
-    fmus = fmus_from_args(args)
     return opt.Setup(
         variables,
+        **fmus_from_args(args),
         objectives=args.objectives,
         constraints=opt.constraints_with_defaults(args.constraint, args.drop_constraint),
         cases=cases,
@@ -205,8 +194,6 @@ def setup_from_args(args):
         controller=law,
         controller_params=controller_from_args(args),
         comm_step=comm_step_from_args(args),
-        car_fmu=fmus["car"],
-        road_fmu=fmus["road"],
         controller_fmu=args.controller_fmu,
     )
 
@@ -216,8 +203,7 @@ def _cmd_optimize(args) -> int:
 
     setup = setup_from_args(args)
     res = opt.optimize(setup, args.out, **running_from_args(args))
-    files = list(res.files) + write_figures(res)
-    files.append(write_report(res, command_line("optimize")))
+    files = [*res.files, *write_figures(res), write_report(res, command_line("optimize"))]
     n = len(res.rows)
     print(
         f"{n} designs + {len(res.references)} reference designs "

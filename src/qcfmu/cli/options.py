@@ -28,7 +28,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from qcfmu.comfort import DEFAULT_EXPOSURE_HOURS, check_exposure_hours
+from qcfmu.comfort import DEFAULT_EXPOSURE_HOURS
 from qcfmu.core import iso8608
 from qcfmu.core.controller import Controller
 from qcfmu.core.parameters import (
@@ -117,38 +117,34 @@ def _road_default(name: str, profile_chosen: bool = True):
     return road_spec(name).default
 
 
+#: The help of the road options told in words (not by the road table), " (default X)" added
+#: where the option has a default.
+_WORDS = {
+    "road": "road profile",
+    "ramp": "trapezoid, table or cushion ramp length on each side [m] (default length/4; the "
+    "table and the cushion: height over their standard gradient, docs/roads.md; "
+    "allowed (0, length/2])",
+    "profile_file": "measured road profile for --road profile: a CSV with the header "
+    "distance,elevation [m] or an OpenCRG .crg file (docs/roads.md)",
+    "interpolation": "how --road profile joins its samples: linear or cubic (scipy's "
+    "not-a-knot cubic spline)",
+    "roughness": "ISO 8608 road class A..H (or 1..8): Gd(0.1 cycles/m) = 16e-6 * 4**(k-1) "
+    "m^3, k = 1..8",
+}
+
+
 def _road_help(name: str, default) -> str:
     numeric = default is not None and not isinstance(default, str)
     shown = f"default {default:g}; " if numeric else ""
-    if name == "road":
-        return "road profile" + ("" if default is None else f" (default {default})")
+    if name in _WORDS:
+        word = iso8608.class_letter(default) if name == "roughness" and default else default
+        return _WORDS[name] + ("" if default is None else f" (default {word})")
     if name == "speed_kmh":
         return f"vehicle speed [km/h] ({shown}allowed (0, {road_spec('speed').max * 3.6:g}] km/h)"
-    if name == "ramp":
-        return (
-            "trapezoid, table or cushion ramp length on each side [m] (default length/4; the "
-            "table and the cushion: height over their standard gradient, docs/roads.md; "
-            "allowed (0, length/2])"
-        )
-    if name == "profile_file":
-        return (
-            "measured road profile for --road profile: a CSV with the header distance,elevation "
-            "[m] or an OpenCRG .crg file (docs/roads.md)"
-        )
-    if name == "interpolation":
-        return (
-            f"how --road profile joins its samples: linear or cubic (scipy's not-a-knot cubic "
-            f"spline){' (default linear)' if default is not None else ''}"
-        )
     if name in ("height", "length") and default is None:
         dims = ", ".join(f"{n} {d[name]:g} m" for n, d in PROFILE_DIMENSIONS.items() if name in d)
         p = road_spec(name)
         return f"{p.description} [m] (default {p.default:g} m; {dims}; allowed {p.range_text()})"
-    if name == "roughness":
-        return (
-            "ISO 8608 road class A..H (or 1..8): Gd(0.1 cycles/m) = 16e-6 * 4**(k-1) m^3, "
-            f"k = 1..8{' (default C)' if default is not None else ''}"
-        )
     p = road_spec(name)
     unit = f" [{p.unit}]" if p.unit and name not in _ISO else ""
     return f"{p.description}{unit} ({shown}allowed {p.range_text()})"
@@ -211,16 +207,18 @@ def add_case_options(
         add_road_options(parser.add_argument_group(title), names)
     add_param_option(parser, parser.add_argument_group("car parameters"))
     t = parser.add_argument_group("time")
-    t.add_argument(
-        "--stop-time",
-        type=float,
-        default=None,
-        metavar="S",
-        help=f"end of the run [s] (default: {SETTLE_TIME:g} s after the wheel leaves "
-        f"the profile; for the step, {SETTLE_TIME:g} s after it meets it)",
+    stop = (
+        f"end of the run [s] (default: {SETTLE_TIME:g} s after the wheel leaves the profile; "
+        f"for the step, {SETTLE_TIME:g} s after it meets it)"
     )
+    add_seconds_option(t, "--stop-time", None, stop)
     if step is not None:
-        t.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S", help=step)
+        add_seconds_option(t, "--step", DEFAULT_STEP, step)
+
+
+def add_seconds_option(group, option: str, default: float | None, help: str) -> None:
+    """An option that takes a time [s] (a number, shown as S)."""
+    group.add_argument(option, type=float, default=default, metavar="S", help=help)
 
 
 def add_param_option(
@@ -300,27 +298,19 @@ def comm_step_from_args(args, auto: bool = False) -> float | str:
 
 def add_fmu_options(parser) -> None:
     """``--car-fmu`` and ``--road-fmu`` (default: the FMUs qcfmu builds)."""
-    parser.add_argument(
-        "--car-fmu",
-        default=str(CAR_FMU),
-        metavar="FMU",
-        help=f"the quarter-car FMU (default {CAR_FMU})",
-    )
-    parser.add_argument(
-        "--road-fmu",
-        default=str(ROAD_FMU),
-        metavar="FMU",
-        help=f"the road-profile FMU (default {ROAD_FMU})",
-    )
+    for role, what, path in (("car", "quarter-car", CAR_FMU), ("road", "road-profile", ROAD_FMU)):
+        help = f"the {what} FMU (default {path})"
+        parser.add_argument(f"--{role}-fmu", default=str(path), metavar="FMU", help=help)
 
 
 def fmus_from_args(args) -> dict[str, str]:
-    """``--car-fmu`` and ``--road-fmu`` as {"car": path, "road": path}, each checked to exist."""
-    fmus = {"car": args.car_fmu, "road": args.road_fmu}
-    for role, path in fmus.items():
+    """``--car-fmu`` and ``--road-fmu`` as the keywords ``car_fmu=``, ``road_fmu=`` of the
+    studies and the optimiser, each checked to exist."""
+    fmus = {"car_fmu": args.car_fmu, "road_fmu": args.road_fmu}
+    for key, path in fmus.items():
         if not Path(path).is_file():
             raise FileNotFoundError(
-                f"--{role}-fmu {path!r}: file does not exist (run `qcfmu build`)"
+                f"--{key[:-4]}-fmu {path!r}: file does not exist (run `qcfmu build`)"
             )
     return fmus
 
@@ -337,19 +327,22 @@ def add_out_option(parser, default: str, kind: str = "dir", what: str | None = N
     )
 
 
+def add_choice_option(group, option: str, choices: tuple[str, ...], help: str) -> None:
+    """An option taking one of ``choices``, the first its default."""
+    group.add_argument(option, choices=choices, default=choices[0], help=help)
+
+
 def add_running_options(parser) -> None:
     """How the cases of a study run: workers, Dask, resume, progress, start method."""
     r = parser.add_argument_group("running")
     r.add_argument(
         "--workers",
         type=int,
-        default=None,
         metavar="N",
         help="worker processes (default: all cores; 1 = in this process)",
     )
     r.add_argument(
         "--scheduler",
-        default=None,
         metavar="ADDRESS",
         help="run the cases on the Dask scheduler at ADDRESS (host:port), or "
         "'local' to start a local Dask cluster of --workers processes",
@@ -363,20 +356,14 @@ def add_running_options(parser) -> None:
     r.add_argument(
         "--start-method",
         choices=("forkserver", "spawn"),
-        default=None,
         help="how worker processes start (default forkserver where available)",
     )
 
 
 def running_from_args(args) -> dict:
     """The running options as keyword arguments of :class:`qcfmu.studies.runner.Engine`."""
-    return {
-        "workers": args.workers,
-        "scheduler": args.scheduler,
-        "restart": args.restart,
-        "progress": not args.no_progress,
-        "start_method": args.start_method,
-    }
+    same = {k: getattr(args, k) for k in ("workers", "scheduler", "restart", "start_method")}
+    return {**same, "progress": not args.no_progress}
 
 
 def parameter_table() -> str:
@@ -403,7 +390,7 @@ def add_controller_option(parser, help: str, choices=LAWS, fmu: bool = False) ->
     """``--controller LAW``, one of ``choices`` (default every law of
     :data:`qcfmu.core.parameters.LAWS`), read by :func:`law_from_args`; with ``fmu``, also
     ``--controller-fmu`` (default the SuspensionController.fmu qcfmu builds)."""
-    parser.add_argument("--controller", choices=choices, default=None, metavar="LAW", help=help)
+    parser.add_argument("--controller", choices=choices, metavar="LAW", help=help)
     if fmu:
         parser.add_argument(
             "--controller-fmu",
@@ -464,25 +451,16 @@ def add_grid_option(group, option: str, default: str, what: str, allowed: str = 
 
 def add_record_options(group, duration: float, warmup: float) -> None:
     """``--duration`` and ``--warmup`` of a random-road record [s] (roughness, control)."""
-    group.add_argument(
-        "--duration",
-        type=float,
-        default=duration,
-        metavar="S",
-        help=f"seconds of random road at each speed (default {duration:g})",
-    )
-    group.add_argument(
-        "--warmup",
-        type=float,
-        default=warmup,
-        metavar="S",
-        help=f"start-up transient left out of the metrics [s] (default {warmup:g})",
-    )
+    for option, default, what in (
+        ("--duration", duration, "seconds of random road at each speed"),
+        ("--warmup", warmup, "start-up transient left out of the metrics [s]"),
+    ):
+        add_seconds_option(group, option, default, f"{what} (default {default:g})")
 
 
 def add_exposure_option(group) -> None:
     """``--exposure-hours H``: the daily exposure of the health figures (A(8), daily VDV);
-    read it with :func:`exposure_from_args`."""
+    checked by :func:`qcfmu.comfort.check_exposure_hours` (its allowed range (0, 24] h)."""
     group.add_argument(
         "--exposure-hours",
         type=float,
@@ -491,11 +469,6 @@ def add_exposure_option(group) -> None:
         help="daily exposure of the health figures A(8) and daily VDV [h] (default "
         f"{DEFAULT_EXPOSURE_HOURS:g}, the Directive's reference day; allowed (0, 24])",
     )
-
-
-def exposure_from_args(args) -> float:
-    """``--exposure-hours`` checked against its allowed range (0, 24] h."""
-    return check_exposure_hours(args.exposure_hours)
 
 
 def cars_from_args(args) -> list[dict]:

@@ -9,6 +9,7 @@ from qcfmu.cli.options import (
     UsageError,
     add_case_options,
     add_controller_option,
+    add_seconds_option,
     case_from_args,
     law_from_args,
     params_from_args,
@@ -38,8 +39,7 @@ def _cmd_export(args) -> int:
     out = ssp.export_ssp(
         args.path, road, params, args.stop_time, args.comm_step, controller=controller
     )
-    problems = ssp.validate_ssp(out)
-    if problems:
+    if problems := ssp.validate_ssp(out):
         raise ValueError(
             f"{out} does not validate against the SSP 1.0 schema: " + "; ".join(problems[:5])
         )
@@ -65,14 +65,11 @@ def register(subparsers) -> None:
         "fmus/QuarterCarSkyhook.ssp: `qcfmu build` writes those)",
     )
     add_case_options(p, step=None)
-    p.add_argument(
-        "--comm-step",
-        type=float,
-        default=DEFAULT_STEP,
-        metavar="S",
-        help=f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm "
-        f"[s] (default {DEFAULT_STEP:g}; a whole number of nanoseconds)",
+    step = (
+        f"communication step of the DefaultExperiment's osp:FixedStepAlgorithm [s] (default "
+        f"{DEFAULT_STEP:g}; a whole number of nanoseconds)"
     )
+    add_seconds_option(p, "--comm-step", DEFAULT_STEP, step)
     p.add_argument("--step", dest="comm_step", type=float, help=argparse.SUPPRESS)  # older name
     add_controller_option(
         p,

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 
 from qcfmu.cli.options import (
+    add_choice_option,
     add_comm_step_option,
     add_exposure_option,
     add_fmu_options,
@@ -32,13 +33,12 @@ from qcfmu.cli.options import (
     comm_step_from_args,
     command_line,
     controller_from_args,
-    exposure_from_args,
     fmus_from_args,
     params_from_args,
     road_options_from_args,
     running_from_args,
 )
-from qcfmu.comfort import check_sample_interval, max_sample_interval
+from qcfmu.comfort import check_exposure_hours, check_sample_interval, max_sample_interval
 from qcfmu.core.parameters import AUTO_STEP, DEFAULT_STEP, car_spec, road_spec
 from qcfmu.studies import cases as studies
 from qcfmu.studies import control, findings, hardware, roughness
@@ -63,13 +63,16 @@ _OTHER_ROAD = ("road", "profile_file", "interpolation", "ramp")
 def _common(
     p: argparse.ArgumentParser,
     out_default: str,
+    func,
     bump: bool = True,
     tire_models: bool = True,
     other_road: bool = True,
 ) -> None:
     """The options every study subcommand shares (and the bump's, with ``bump``; with
     ``tire_models`` too, the bump studies' rerun with the unilateral tire; with ``other_road``
-    the road options that put another road in the bump's place)."""
+    the road options that put another road in the bump's place), and ``func``, the function
+    that runs the subcommand."""
+    p.set_defaults(func=func)
     add_out_option(p, out_default)
     add_running_options(p)
     b = p.add_argument_group("bump and car" if bump else "car")
@@ -88,11 +91,11 @@ def _common(
         else "",
     )
     if bump and tire_models:
-        b.add_argument(
+        add_choice_option(
+            b,
             "--tire-contact",
-            choices=("linear", "unilateral"),
-            default="linear",
-            help="linear (the paper's tire, default) or unilateral: also rerun the "
+            ("linear", "unilateral"),
+            "linear (the paper's tire, default) or unilateral: also rerun the "
             "study with the tire that never pulls (the wheel leaves the road) "
             "into OUT/unilateral, draw it dashed in the figures and write "
             "OUT/tire_models.md (how much each figure changes)",
@@ -115,42 +118,31 @@ def _range(spec, name: str) -> str:
 def _damping_grid(p, prefix=""):
     g = p.add_argument_group("damping study (figs. 9-11)")
     d = DAMPING_DEFAULTS
-    add_grid_option(
-        g, "--dampings", d["dampings"], "suspension damping C_s [N.s/m]", _range(car_spec, "C_s")
-    )
-    add_grid_option(
-        g,
-        "--stiffnesses",
-        d["stiffnesses"],
-        "suspension stiffness K_s [N/m]",
-        _range(car_spec, "K_s"),
-    )
-    for name, meta, what in (
-        ("speed_kmh", "KMH", "speed of the damping study [km/h] (default 10)"),
+    for name, what, spec in (
+        ("dampings", "suspension damping C_s [N.s/m]", "C_s"),
+        ("stiffnesses", "suspension stiffness K_s [N/m]", "K_s"),
+    ):
+        add_grid_option(g, f"--{name}", d[name], what, _range(car_spec, spec))
+    for name, typ, meta, what in (
+        ("speed_kmh", float, "KMH", "speed of the damping study [km/h] (default 10)"),
         (
             "length",
+            float,
             "M",
             "bump length of the damping study's figures and full --dampings grid [m] "
             "(default 1, the city bump)",
         ),
+        (
+            "other_lengths",
+            str,
+            "GRID",
+            "further bump lengths [m] the findings are decided on (the paper does not say "
+            f"which bump its damping study used; default {d['other_lengths']}, the speed "
+            "study's other bumps; none: only the one length)",
+        ),
     ):
-        g.add_argument(
-            f"--{prefix}{name.replace('_', '-')}",
-            dest=f"damping_{name}",
-            type=float,
-            default=d[name],
-            metavar=meta,
-            help=what,
-        )
-    g.add_argument(
-        f"--{prefix}other-lengths",
-        dest="damping_other_lengths",
-        default=d["other_lengths"],
-        metavar="GRID",
-        help="further bump lengths [m] the findings are decided on (the paper does not "
-        f"say which bump its damping study used; default {d['other_lengths']}, the speed "
-        "study's other bumps; none: only the one length)",
-    )
+        option, dest = f"--{prefix}{name.replace('_', '-')}", f"damping_{name}"
+        g.add_argument(option, dest=dest, type=typ, default=d[name], metavar=meta, help=what)
     add_grid_option(
         g,
         "--other-dampings",
@@ -161,13 +153,12 @@ def _damping_grid(p, prefix=""):
     )
 
 
-def _roughness_grid(p, prefix=""):
+def _roughness_grid(p):
     g = p.add_argument_group("ISO 8608 random roads")
     d = ROUGHNESS_DEFAULTS
-    if not prefix:  # `qcfmu paper` has --roughness quick|full|none instead
-        add_grid_option(g, "--speeds", d["speeds"], "speeds [km/h]", "(0, 360]")
-        add_grid_option(g, "--classes", d["classes"], "ISO 8608 classes, e.g. A-E, ABC or A,C,E")
-        add_grid_option(g, "--seeds", d["seeds"], "random-phase seeds", _range(road_spec, "seed"))
+    add_grid_option(g, "--speeds", d["speeds"], "speeds [km/h]", "(0, 360]")
+    add_grid_option(g, "--classes", d["classes"], "ISO 8608 classes, e.g. A-E, ABC or A,C,E")
+    add_grid_option(g, "--seeds", d["seeds"], "random-phase seeds", _range(road_spec, "seed"))
     add_record_options(g, roughness.DEFAULT_DURATION, roughness.DEFAULT_WARMUP)
     add_road_options(g, ("waves", "n_max"), defaults=False)
     add_exposure_option(g)
@@ -183,8 +174,7 @@ def register(subparsers) -> None:
         description=__doc__,
         formatter_class=fmt,
     )
-    kinds = study.add_subparsers(dest="study", metavar="STUDY")
-    kinds.required = True
+    kinds = study.add_subparsers(dest="study", metavar="STUDY", required=True)
     p = kinds.add_parser(
         "speed",
         help="figs. 6-8: speed x bump length",
@@ -192,8 +182,7 @@ def register(subparsers) -> None:
         "speed, one curve per bump length (paper figs. 6-8).",
     )
     _speed_grid(p)
-    _common(p, "results/study")
-    p.set_defaults(func=_cmd_study)
+    _common(p, "results/study", _cmd_study)
     p = kinds.add_parser(
         "damping",
         help="figs. 9-11: C_s x K_s",
@@ -203,8 +192,7 @@ def register(subparsers) -> None:
         "--other-lengths).",
     )
     _damping_grid(p)
-    _common(p, "results/study")
-    p.set_defaults(func=_cmd_study)
+    _common(p, "results/study", _cmd_study)
     p = kinds.add_parser(
         "roughness",
         help="ISO 8608 random roads: comfort and road holding against speed, classes A-E",
@@ -212,9 +200,35 @@ def register(subparsers) -> None:
         formatter_class=fmt,
     )
     _roughness_grid(p)
-    _common(p, "results/roughness", bump=False)
-    p.set_defaults(func=_cmd_roughness)
-    register_control(kinds)
+    _common(p, "results/roughness", _cmd_roughness, bump=False)
+    p = kinds.add_parser(
+        "control",
+        help="passive against active and semi-active suspension "
+        "(SuspensionController.fmu) on bumps and ISO 8608 roads",
+        description=control.__doc__,
+        formatter_class=fmt,
+    )
+    add_out_option(p, "results/control")
+    add_running_options(p)
+    g = p.add_argument_group("grid")
+    roads = ", ".join(f"{k} = {v}" for k, v in control.ROADS.items())
+    add_grid_option(g, "--roads", "1,2,3,4", f"roads: {roads}")
+    add_grid_option(g, "--seeds", "0,1,2", "random-road seeds (the bumps run once)")
+    add_grid_option(
+        g,
+        "--dampings",
+        ",".join(f"{c:g}" for c in control.DEFAULT_DAMPINGS),
+        "passive C_s sweep [N.s/m], the trade-off curve",
+    )
+    add_record_options(g, control.DEFAULT_DURATION, control.DEFAULT_WARMUP)
+    add_comm_step_option(
+        g,
+        "communication and output step",
+        max_sample_interval(),
+        "the comfort metrics need >= 500 Hz",
+    )
+    add_param_option(p, g, "a car parameter (not C_s: --dampings) or a controller parameter")
+    p.set_defaults(func=_cmd_control)
     p = kinds.add_parser(
         "hardware",
         help="figs. 6-8 again with a bilinear damper and bump stops: how much each of the "
@@ -233,8 +247,7 @@ def register(subparsers) -> None:
         "switch of the links; docs/studies.md gives the time).",
     )
     _speed_grid(p)
-    _common(p, "results/hardware", tire_models=False)
-    p.set_defaults(func=_cmd_hardware)
+    _common(p, "results/hardware", _cmd_study, tire_models=False)
     p = subparsers.add_parser(
         "paper",
         help="the studies, the validation and report.md",
@@ -254,53 +267,52 @@ def register(subparsers) -> None:
         "`qcfmu study hardware`'s section to the report (off by default: it adds as many "
         "cases as the speed study, each about 15 times as costly)",
     )
-    p.add_argument(
+    add_choice_option(
+        p,
         "--validation",
-        choices=("full", "quick", "none"),
-        default="full",
-        help="validation cases and step sizes (default full)",
+        ("full", "quick", "none"),
+        "validation cases and step sizes (default full)",
     )
-    p.add_argument(
+    add_choice_option(
+        p,
         "--roughness",
-        choices=("quick", "full", "none"),
-        default="quick",
-        help="ISO 8608 random-road study in the report (the study the paper did not "
+        ("quick", "full", "none"),
+        "ISO 8608 random-road study in the report (the study the paper did not "
         f"do): quick = classes {roughness.DEFAULT_CLASSES[0]}-{roughness.DEFAULT_CLASSES[-1]} "
         f"at {', '.join(f'{v:g}' for v in roughness.QUICK['speeds_kmh'])} km/h, seeds "
         f"{', '.join(str(x) for x in roughness.QUICK['seeds'])}; full = "
         "`qcfmu study roughness` defaults (default quick)",
     )
     add_exposure_option(p)
-    p.add_argument(
+    add_choice_option(
+        p,
         "--control",
-        choices=("quick", "full", "none"),
-        default="quick",
-        help="passive against controlled suspensions (SuspensionController.fmu) in the "
+        ("quick", "full", "none"),
+        "passive against controlled suspensions (SuspensionController.fmu) in the "
         f"report: quick = {len(control.QUICK['seeds'])} seed(s), "
         f"{len(control.QUICK['dampings'])} passive dampings, {control.QUICK['duration']:g} s of "
         "random road, and the report says a quick grid decided it; full "
         "= `qcfmu study control` defaults (default quick)",
     )
-    p.add_argument(
+    add_choice_option(
+        p,
         "--optimize",
-        choices=("quick", "none"),
-        default="quick",
-        help="a short multi-objective optimisation of suspension and seat in the "
+        ("quick", "none"),
+        "a short multi-objective optimisation of suspension and seat in the "
         "report (quick: a small NSGA-II budget; `qcfmu optimize` for more)",
     )
-    _common(p, "results/paper", other_road=False)  # the paper's studies: the paper's bump
-    p.set_defaults(func=_cmd_paper)
+    _common(p, "results/paper", _cmd_paper, other_road=False)  # the paper's studies: its bump
 
 
-def specs_from_args(args, which, tire_contact: str | None = None) -> list:
+def specs_from_args(args, which) -> list:
     """The StudySpecs of parsed options (``which``: study names); ParameterError on bad input.
 
-    ``tire_contact`` ('linear' | 'unilateral') overrides --param tire_contact.
+    With ``--tire-contact unilateral`` they are the linear tire's (over --param tire_contact):
+    the study reruns them with the unilateral one.
     """
     params = params_from_args(args)
-    if tire_contact is not None:
-        params["tire_contact"] = car_spec("tire_contact").check(tire_contact)
-    fmus = fmus_from_args(args)
+    if getattr(args, "tire_contact", None) == "unilateral":
+        params["tire_contact"] = car_spec("tire_contact").check("linear")
     other = road_options_from_args(args, _OTHER_ROAD)
     if "road" in other:
         other["profile"] = other.pop("road")
@@ -308,9 +320,8 @@ def specs_from_args(args, which, tire_contact: str | None = None) -> list:
         height=args.height,
         distance=args.distance,
         road_options=other,
+        **fmus_from_args(args),
         comm_step=comm_step_from_args(args, auto=True),
-        car_fmu=fmus["car"],
-        road_fmu=fmus["road"],
     )
     specs = []
     if "speed" in which:
@@ -373,25 +384,18 @@ def roughness_spec_from_args(args, grid: str | None = None, folder: str = ""):
         )
     else:
         kw = dict(roughness.QUICK) if grid == "quick" else {}
-    fmus = fmus_from_args(args)
     # `qcfmu paper` has no --duration, --warmup, --waves, --n-max: the defaults.
     return roughness.make_spec(
+        **fmus_from_args(args),
         duration=getattr(args, "duration", roughness.DEFAULT_DURATION),
         warmup=getattr(args, "warmup", roughness.DEFAULT_WARMUP),
         params=params_from_args(args),
         comm_step=fixed_step(args),
-        car_fmu=fmus["car"],
-        road_fmu=fmus["road"],
         road_options=road_options_from_args(args, ("waves", "n_max")),
         folder=folder,
-        exposure_hours=exposure_from_args(args),
+        exposure_hours=check_exposure_hours(args.exposure_hours),
         **kw,
     )
-
-
-def _print(lines) -> None:
-    for line in lines:
-        print(line)
 
 
 def _timing(summary) -> str:
@@ -402,17 +406,15 @@ def _timing(summary) -> str:
 
 
 def _cmd_study(args) -> int:
-    tire_models = args.tire_contact == "unilateral"
-    specs = specs_from_args(args, (args.study,), "linear" if tire_models else None)
-    res = studies.run_study(specs, args.out, tire_models, **running_from_args(args))
-    _print(res.lines() + [f"wrote {f}" for f in res.files] + [_timing(res.summary)])
-    return 0 if res.summary.ok else 1
-
-
-def _cmd_hardware(args) -> int:
-    (spec,) = specs_from_args(args, ("speed",))
-    res = hardware.run_hardware(spec, args.out, **running_from_args(args))
-    _print(res.lines() + [f"wrote {f}" for f in res.files] + [_timing(res.summary)])
+    """``study speed``, ``study damping`` and ``study hardware`` (the speed study's grid)."""
+    if args.study == "hardware":
+        (spec,) = specs_from_args(args, ("speed",))
+        res = hardware.run_hardware(spec, args.out, **running_from_args(args))
+    else:
+        tire_models = args.tire_contact == "unilateral"
+        specs = specs_from_args(args, (args.study,))
+        res = studies.run_study(specs, args.out, tire_models, **running_from_args(args))
+    print(*res.lines(), *(f"wrote {f}" for f in res.files), _timing(res.summary), sep="\n")
     return 0 if res.summary.ok else 1
 
 
@@ -420,44 +422,9 @@ def _cmd_roughness(args) -> int:
     spec = roughness_spec_from_args(args)
     res = roughness.run_spec(spec, args.out, **running_from_args(args))
     summary = res["run"]
-    _print([res["markdown"], summary.line(spec)])
-    _print([f"wrote {res[k]}" for k in ("summary_csv", "figure", "markdown_file")])
-    print(_timing(summary))
+    wrote = [f"wrote {res[k]}" for k in ("summary_csv", "figure", "markdown_file")]
+    print(res["markdown"], summary.line(spec), *wrote, _timing(summary), sep="\n")
     return 0 if summary.ok else 1
-
-
-def register_control(kinds):
-    """Add ``study control`` to the ``study`` subcommands ``kinds``."""
-
-    p = kinds.add_parser(
-        "control",
-        help="passive against active and semi-active suspension "
-        "(SuspensionController.fmu) on bumps and ISO 8608 roads",
-        description=control.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_out_option(p, "results/control")
-    add_running_options(p)
-    g = p.add_argument_group("grid")
-    roads = ", ".join(f"{k} = {v}" for k, v in control.ROADS.items())
-    add_grid_option(g, "--roads", "1,2,3,4", f"roads: {roads}")
-    add_grid_option(g, "--seeds", "0,1,2", "random-road seeds (the bumps run once)")
-    add_grid_option(
-        g,
-        "--dampings",
-        ",".join(f"{c:g}" for c in control.DEFAULT_DAMPINGS),
-        "passive C_s sweep [N.s/m], the trade-off curve",
-    )
-    add_record_options(g, control.DEFAULT_DURATION, control.DEFAULT_WARMUP)
-    add_comm_step_option(
-        g,
-        "communication and output step",
-        max_sample_interval(),
-        "the comfort metrics need >= 500 Hz",
-    )
-    add_param_option(p, g, "a car parameter (not C_s: --dampings) or a controller parameter")
-    p.set_defaults(func=_cmd_control)
-    return p
 
 
 def _cmd_control(args) -> int:
@@ -475,11 +442,9 @@ def _cmd_control(args) -> int:
     )
     res = control.run(args.out, grid, **running_from_args(args))
     note = [res["grid_note"]] if res["grid_note"] else []
-    _print([*note, res["finding"], f"wrote {res['csv']}", *(f"wrote {f}" for f in res["figures"])])
-    print(
-        f"{res['computed']} runs computed, {res['reused']} reused, {res['failed']} failed "
-        f"in {res['wall_s']:.1f} s"
-    )
+    wrote = [f"wrote {f}" for f in (res["csv"], *res["figures"])]
+    counts = f"{res['computed']} runs computed, {res['reused']} reused, {res['failed']} failed"
+    print(*note, res["finding"], *wrote, f"{counts} in {res['wall_s']:.1f} s", sep="\n")
     return 0 if not res["failed"] else 1
 
 
@@ -487,23 +452,20 @@ def _cmd_paper(args) -> int:
     from qcfmu.studies.optimize_report import paper_setup  # heavy: matplotlib, pymoo
     from qcfmu.studies.paper import Paper, run_paper  # heavy: matplotlib
 
-    tire_models = args.tire_contact == "unilateral"
-    specs = specs_from_args(args, ("speed", "damping"), "linear" if tire_models else None)
-    fmus = fmus_from_args(args)
     paper = Paper(
-        specs,
+        specs_from_args(args, ("speed", "damping")),
         None
         if args.roughness == "none"
         else roughness_spec_from_args(args, args.roughness, folder="roughness"),
         () if args.control == "none" else control.paper_grid(args.control, fixed_step(args)),
         None
         if args.optimize == "none"
-        else paper_setup(params_from_args(args), fmus["car"], fmus["road"]),
+        else paper_setup(params_from_args(args), **fmus_from_args(args)),
         None if args.validation == "none" else args.validation,
-        tire_models,
+        args.tire_contact == "unilateral",
         command_line("paper"),
         args.hardware,
     )
     res = run_paper(paper, args.out, **running_from_args(args))
-    _print(res.lines)
+    print(*res.lines, sep="\n")
     return 0 if res.ok else 1

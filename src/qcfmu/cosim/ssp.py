@@ -73,6 +73,7 @@ from qcfmu.cosim.system import (
     ROAD,
     ROAD_FMU,
     ROAD_OUTPUTS,
+    VALUE_TYPES,
     Component,
     Connection,
     System,
@@ -114,12 +115,7 @@ CONNECTION_ENDS = ("startElement", "startConnector", "endElement", "endConnector
 
 
 def _root(tag: str, prefixes: tuple[str, ...], **attrs) -> ET.Element:
-    el = ET.Element(tag)
-    for p in prefixes:
-        el.set(f"xmlns:{p}", NS[p])
-    for k, v in attrs.items():
-        el.set(k, v)
-    return el
+    return ET.Element(tag, {**{f"xmlns:{p}": NS[p] for p in prefixes}, **attrs})
 
 
 def _sub(parent, tag, **attrs) -> ET.Element:
@@ -142,10 +138,8 @@ def _units(parent, prefix: str, used: set[str]) -> None:
 
 
 def system_name(road: RoadSpec, controller: Mapping[str, float] | None = None) -> str:
-    if controller is None:
-        return f"QuarterCarOn{road.profile.capitalize()}"
-    law = "".join(w.capitalize() for w in law_name(int(controller["law"])).split("-"))
-    return f"QuarterCar{law}On{road.profile.capitalize()}"
+    words = [] if controller is None else law_name(int(controller["law"])).split("-")
+    return f"QuarterCar{''.join(w.capitalize() for w in words)}On{road.profile.capitalize()}"
 
 
 def ssv_xml(info, values: Mapping[str, float | int]) -> bytes:
@@ -154,10 +148,9 @@ def ssv_xml(info, values: Mapping[str, float | int]) -> bytes:
     var = {v.name: v for v in info.variables}
     root = _root("ssv:ParameterSet", ("ssv", "ssc"), version="1.0", name=PARAMETER_SET)
     params = _sub(root, "ssv:Parameters")
-    cast = {"Integer": int, "String": str}
     for name, value in values.items():
         kind, unit = var[name].kind, var[name].unit
-        value = cast.get(kind, float)(value)
+        value = VALUE_TYPES[kind](value)
         _sub(
             _sub(params, "ssv:Parameter", name=name),
             f"ssv:{kind}",
@@ -413,7 +406,7 @@ def read_ssp(path: str | Path, complete: bool = True) -> Archive:
                     continue
                 pset = _xml(zf, src, path)
                 for par in pset.iterfind("ssv:Parameters/ssv:Parameter", NS):
-                    for kind, cast in (("Real", float), ("Integer", int), ("String", str)):
+                    for kind, cast in VALUE_TYPES.items():
                         el = par.find(f"ssv:{kind}", NS)
                         if el is not None:
                             values[par.get("name")] = cast(el.get("value"))
@@ -425,10 +418,9 @@ def read_ssp(path: str | Path, complete: bool = True) -> Archive:
             for c in system.iterfind("ssd:Connections/ssd:Connection", NS)
         )
     de = root.find("ssd:DefaultExperiment", NS)
-    alg = (
-        None
-        if de is None
-        else de.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
+    alg = root.find(
+        "ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm",
+        NS,
     )
     if alg is None or de.get("stopTime") is None or alg.get("baseStepSize") is None:
         raise ValueError(
