@@ -410,10 +410,15 @@ class Engine:
         if self.bar.n + len(todo) > (self.bar.total or 0):
             self.bar.total = self.bar.n + len(todo)
             self.bar.refresh()
-        running = Counter(t.describe() for t in side_tasks)  # side tasks left, by name
-        if running:
-            self.bar.set_postfix_str(", ".join(sorted(running)) + " running")
         left = Counter(owner[id(t)] for t in tasks)  # tasks not in yet, by study or side task
+        side_names = sorted({owner[id(t)] for t in side_tasks})
+
+        def side_state() -> str:
+            running = [n for n in side_names if left[n]]
+            return ", ".join(running) + " running" if running else "done"
+
+        if side_names:
+            self.bar.set_postfix_str(side_state())
         results: dict = {}  # id(side task) -> its result
         side_results: dict = {}
         hooks = [(set(names), fn) for names, fn in then]
@@ -461,10 +466,7 @@ class Engine:
                     side_results[g] = result
                 elif all(id(p) in results for p in parts[id(g)]):
                     side_results[g] = g.gather([results[id(p)] for p in parts[id(g)]])
-                running -= Counter([task.describe()])
-                self.bar.set_postfix_str(
-                    ", ".join(sorted(running)) + " running" if running else "done"
-                )
+                self.bar.set_postfix_str(side_state())
             else:
                 self._record(task, name, result)
                 self.bar.update(1)
