@@ -166,3 +166,29 @@ def test_leave_sys_path_takes_off_only_the_folder_of_its_entry(tmp_path):
     assert path == ["/nonexistent", folders[0], str(tmp_path), folders[2]]  # the first only
     assert not leave_sys_path("z_entry", path)
     assert path == ["/nonexistent", folders[0], str(tmp_path), folders[2]]
+
+
+def test_leave_sys_path_takes_off_its_folder_when_another_thread_inserts_one_meanwhile(
+    tmp_path, monkeypatch
+):
+    """Reading slavemodule.txt lets another thread run: here another FMU's instantiation puts
+    its folder first while the car's entry reads its own; the car's folder goes, the other
+    FMU's stays (an index found before the read would take off the other one)."""
+    import builtins
+
+    from qcfmu.fmu import slave
+
+    car, road = tmp_path / "car", tmp_path / "road"
+    for folder, entry in ((car, "car_entry"), (road, "road_entry")):
+        folder.mkdir()
+        (folder / "slavemodule.txt").write_text(entry)
+    path = [str(car), "/nonexistent"]
+
+    def read_while_road_is_inserted(name, *args, **kw):
+        if name == str(car / "slavemodule.txt") and str(road) not in path:
+            path.insert(0, str(road))  # the other thread's pythonfmu, during this read
+        return builtins.open(name, *args, **kw)
+
+    monkeypatch.setattr(slave, "open", read_while_road_is_inserted, raising=False)
+    assert leave_sys_path("car_entry", path)
+    assert path == [str(road), "/nonexistent"]

@@ -591,13 +591,16 @@ def leave_sys_path(entry_module: str, path: list[str] | None = None) -> bool:
     (one per insertion), so the host's own ``sys.path`` stays as it was.
     """
     entries = sys.path if path is None else path
-    for i, folder in enumerate(entries):
+    for folder in list(entries):  # a copy: reading a file lets another thread change entries
         try:
             with open(os.path.join(folder, "slavemodule.txt")) as f:
                 named = f.readline().strip()
         except (OSError, TypeError, ValueError):
             continue
         if named == entry_module:
-            del entries[i]
+            try:
+                entries.remove(folder)  # by value: its index may have moved meanwhile
+            except ValueError:  # another instance of this FMU took it off first
+                continue
             return True
     return False
