@@ -129,3 +129,23 @@ def test_a_terminated_state_restores_as_terminated(car):
     assert_refused(car, "terminated")
     car.call("fmi2FreeFMUstate", ctypes.byref(state))
     assert_car_recovers(car)
+
+
+def test_a_repeated_get_of_consecutive_outputs_gives_the_values_of_now(car):
+    """A get of the same consecutive value references as the last one is one slice of the
+    value table: after a step it gives the new values, and other lists (reversed, shorter,
+    repeated, with a gap, then the run again) give theirs, name by name."""
+    names = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u")
+    assert car.init() == OK and car.set_real("z_y", 0.01) == OK
+    st, first = car.get_real(*names)
+    assert st == OK and car.get_real(*names) == (OK, first)
+    assert car.step() == OK
+    st, now = car.get_real(*names)
+    assert st == OK and now != first  # the wheel moved
+    value = dict(zip(names, now))
+    for order in (names[::-1], names[:3], ("z_u", "z_u"), ("z_h", "z_s"), names):
+        assert car.get_real(*order) == (OK, [value[n] for n in order]), order
+    assert car.step() == OK
+    st, later = car.get_real(*names)
+    assert st == OK and later != now
+    assert [car.get_real(n)[1][0] for n in names] == later

@@ -27,16 +27,21 @@ with this module.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
-from .parameters import static_tire_deflection
+from .parameters import static_seat_load, static_tire_deflection
 
 STATE_NAMES = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u")
 ACCEL_NAMES = ("a_h", "a_b", "a_s", "a_u")
 #: The car's outputs, in FMU order (see :meth:`CarModel.outputs`).
 OUTPUT_NAMES = (*STATE_NAMES, *ACCEL_NAMES, "tire_deflection", "tire_force", "suspension_travel")
+#: What the outputs' linear map gives: OUTPUT_NAMES, then the cushion's total push of the
+#: linear car (its link output seat_force).
+MAP_NAMES = (*OUTPUT_NAMES, "seat_force")
 N_STATE = 8
 _N_AUG = 12  # state + [z, v, a] road hold + F_act
 #: What every force and output is a linear function of: the state, the road height
@@ -96,13 +101,15 @@ def newton(p: Mapping[str, float], F: Mapping[str, np.ndarray]) -> dict[str, np.
 
 
 def output_equations(p: Mapping[str, float]) -> dict[str, np.ndarray]:
-    """Every output of OUTPUT_NAMES as a linear form over SIGNALS.
+    """Every output of MAP_NAMES as a linear form over SIGNALS.
 
     The states themselves; the accelerations; ``tire_deflection`` = z_y - z_u
     (positive = compressed beyond static); ``tire_force`` = K_t (delta_st + z_y
     - z_u), the road's push on the wheel with the static load included
     (negative = the wheel has left the road); ``suspension_travel`` = z_s - z_u
-    (positive = extended).
+    (positive = extended); ``seat_force`` = (M_h + M_b) g + K_c (z_s - z_b) + C_c (v_s -
+    v_b), the cushion's push on the lower body with the static load included (negative
+    = it pulls: outside a cushion's validity, see docs/hardware.md).
     """
     s = signals()
     delta_st = static_tire_deflection(p)
@@ -111,7 +118,13 @@ def output_equations(p: Mapping[str, float]) -> dict[str, np.ndarray]:
     out["tire_deflection"] = s["z_y"] - s["z_u"]
     out["tire_force"] = p["K_t"] * delta_st * s["one"] + link_forces(p)["tire"]
     out["suspension_travel"] = s["z_s"] - s["z_u"]
+    out["seat_force"] = static_seat_load(p) * s["one"] + link_forces(p)["seat_cushion"]
     return out
+
+
+def state_norm(x) -> float:
+    """|x|: the Euclidean norm of the 8 states [m and m/s mixed] (inf or NaN if one is)."""
+    return math.hypot(*x[:8])
 
 
 def _matrix(forms: Mapping[str, np.ndarray], names: tuple[str, ...]) -> np.ndarray:
@@ -147,6 +160,8 @@ def expm(M: np.ndarray) -> np.ndarray:
 HUGE = 1.0e50
 #: Allowed equilibrium error of a step's transition matrix [m per m] (see CarModel.integrable).
 MAX_RESIDUAL = 1.0e-6
+#: The largest float: a state norm at most this is finite.
+_FINITE = sys.float_info.max
 #: An equilibrium of the car: the road held at z_y = 1 m with every body displaced by 1 m.
 _REST_SHIFT = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
 
@@ -168,8 +183,24 @@ class CarModel:
     """
 
     def __init__(self, params: Mapping[str, float]):
-        self.x = np.zeros(N_STATE)
+        # [x; z; v; a; F; 1]: the state, the step's inputs and the constant the fused map
+        # reads; the memoryviews (format "d") write and read single entries and lists at a
+        # fraction of numpy's cost per call
+        self._y13 = np.zeros(13)
+        self._y13[12] = 1.0
+        self._y_view: Any = self._y13.data
+        self._r = np.zeros(N_STATE + len(MAP_NAMES))  # the fused map's product
+        self._r_view: Any = self._r.data
         self.set_parameters(params)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state [m, m/s] (a copy: the car moves on without it)."""
+        return self._y13[:8].copy()
+
+    @x.setter
+    def x(self, value) -> None:
+        self._y13[:8] = value
 
     def set_parameters(self, params: Mapping[str, float]) -> None:
         self.params = dict(params)
@@ -189,14 +220,13 @@ class CarModel:
         self._last_T = np.zeros((N_STATE, _N_AUG))
         self._y = np.zeros(_N_AUG)
         # Outputs as one linear map of [x, z_y, F_act, 1] (the SIGNALS).
-        C = _matrix(output_equations(self.params), OUTPUT_NAMES)
+        C = _matrix(output_equations(self.params), MAP_NAMES)
         self._C = C
         self._w = np.zeros(len(SIGNALS))
         self._w[-1] = 1.0
-        self._y13 = np.zeros(13)
-        self._y13[12] = 1.0
         self._fused: dict[int, np.ndarray] = {}
-        self._fast: dict[float, np.ndarray] = {}  # step size -> fused map, while prepared
+        #: step size -> fused map, while prepared (see :meth:`fast_map`)
+        self.fast_maps: dict[float, np.ndarray] = {}
         #: d(outputs)/d(z_y) and d(outputs)/d(F_act): the direct feedthrough columns.
         self.feedthrough_z: list[float] = C[:, SIGNALS.index("z_y")].tolist()
         self.feedthrough_F: list[float] = C[:, SIGNALS.index("F_act")].tolist()
@@ -216,7 +246,7 @@ class CarModel:
         return False
 
     def reset(self) -> None:
-        self.x = np.zeros(N_STATE)
+        self.x = 0.0
 
     def transition(self, h: float) -> np.ndarray:
         """The 8x12 map [x; z; v; a; F] -> x(t + h), cached per h rounded to 1 ps."""
@@ -230,7 +260,7 @@ class CarModel:
             T = expm(self.generator * h)[:8, :].copy()
             self._cache[key] = T
         if key != self._last_key:
-            self._fast.clear()
+            self.fast_maps.clear()
         self.last_h, self._last_key, self._last_T = h, key, T
         return T
 
@@ -275,16 +305,17 @@ class CarModel:
         """Advance the state by h [s]; returns the new state (a new array)."""
         T = self.transition(h)
         y = self._y
-        y[:8] = self.x
+        y[:8] = self._y13[:8]
         y[8] = z
         y[9] = v
         y[10] = a
         y[11] = F
-        self.x = T @ y
-        return self.x
+        x = T @ y
+        self.x = x
+        return x
 
     def fused(self, h: float) -> np.ndarray:
-        """The 23x13 map [x; z; v; a; F; 1] -> [x(t+h); outputs at t+h with the held road].
+        """The 24x13 map [x; z; v; a; F; 1] -> [x(t+h); MAP_NAMES at t+h with the held road].
 
         The outputs use the road extrapolated by the hold, z + v h + a h^2/2, and F.
         """
@@ -316,39 +347,50 @@ class CarModel:
         rounding errors around a few values), so a step of a size seen since the last
         transition was computed costs one dictionary look-up.
         """
-        S = self._fast.get(h)
+        S = self.fast_maps.get(h)
         if S is None and self.prepared(h):
-            if len(self._fast) > 64:
-                self._fast.clear()
+            if len(self.fast_maps) > 64:
+                self.fast_maps.clear()
             S = self.fused(h)
             if self.prepared(h):  # fused() may have computed (and made last) another key
-                self._fast[h] = S
+                self.fast_maps[h] = S
         return S
 
-    def advance(self, h: float, z: float, v: float, a: float, F: float = 0.0) -> list[float]:
-        """step() and outputs() in one product: returns [x(t+h) (8), OUTPUT_NAMES (15)].
+    def advance(self, h: float, z: float, v: float, a: float, F: float = 0.0) -> list[float] | None:
+        """step() and outputs() in one product: [x(t+h) (8), MAP_NAMES (16)], committed
+        (``self.x``); None if x(t+h) is not finite (not committed).
 
-        The outputs assume the held road z + v h + a h^2/2 at t+h; the new state
-        is committed (``self.x``); the previous state array is left untouched.
+        The outputs assume the held road z + v h + a h^2/2 at t+h.
         """
         return self.advance_by(self.fused(h), z, v, a, F)
 
-    def advance_by(self, S: np.ndarray, z: float, v: float, a: float, F: float) -> list[float]:
-        """:meth:`advance` with the step's fused map S (:meth:`fused` or :meth:`fast_map`)."""
-        y = self._y13
-        y[:8] = self.x
+    def advance_by(
+        self, S: np.ndarray, z: float, v: float, a: float, F: float, limit: float = _FINITE
+    ) -> list[float] | None:
+        """:meth:`advance` with the step's fused map S (:meth:`fused` or :meth:`fast_map`),
+        committed if :func:`state_norm` of x(t+h) is at most ``limit``; otherwise None and
+        the state stays x(t) (:attr:`proposed` holds the x(t+h) refused)."""
+        y = self._y_view
         y[8] = z
         y[9] = v
         y[10] = a
         y[11] = F
-        r = S.dot(y)  # the same BLAS product as S @ y, at half the call's cost
-        self.x = r[:8]
-        return r.tolist()
+        S.dot(self._y13, self._r)  # the same BLAS product as S @ y, into the buffer
+        r = self._r_view.tolist()
+        if math.hypot(*r[:8]) <= limit:  # state_norm; False if not finite
+            y[:8] = self._r_view[:8]
+            return r
+        return None
+
+    @property
+    def proposed(self) -> np.ndarray:
+        """The x(t+h) of the last :meth:`advance_by` (the one refused, if it was)."""
+        return self._r[:8].copy()
 
     def outputs(self, z_y: float, F: float = 0.0) -> list[float]:
-        """All OUTPUT_NAMES for the current state, road height z_y [m] and F_act [N]."""
+        """All MAP_NAMES for the current state, road height z_y [m] and F_act [N]."""
         w = self._w
-        w[:8] = self.x
+        w[:8] = self._y13[:8]
         w[8] = z_y
         w[9] = F
         return (self._C @ w).tolist()

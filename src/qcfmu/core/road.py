@@ -396,12 +396,26 @@ class Road:
         self.breaks = self.starts[1:].copy()
         self._breaks_list = [float(b) for b in self.breaks]
         self._starts_list = [float(s) for s in self.starts]
-        # Many sines (iso8608): numpy arrays (amp, w, phi, amp w, amp w^2).
+        self._ends_list = [*self._breaks_list, math.inf]  # piece i is [starts[i], ends[i])
+        self._next_breaks = [*self._breaks_list, NO_BREAK]  # next_break within piece i
+        #: sample() of each piece that is a constant height (flat road), else None
+        self._constants = [
+            (float(p.poly[0]) if p.poly else 0.0, 0.0, 0.0, self._next_breaks[i])
+            if len(p.poly) <= 1 and not p.sines and p.arc is None
+            else None
+            for i, p in enumerate(self.pieces)
+        ]
+        # Many sines (iso8608): numpy arrays (amp, w, phi, amp w, amp w^2, weights).
         self._arrays: list[tuple[np.ndarray, ...] | None] = [None] * len(self.pieces)
         for i, p in enumerate(self.pieces):
             if len(p.sines) > _MANY:
                 amp, w, phi = (np.array(c, dtype=float) for c in zip(*p.sines))
-                self._arrays[i] = (amp, w, phi, amp * w, amp * w * w)
+                aw, aw2 = amp * w, amp * w * w
+                # (z, v, a'') of the phasors e = exp(j(w tau + phi)) seen as floats [Re, Im, ...]:
+                # sum amp Im(e), sum amp w Re(e), sum amp w^2 Im(e), in one product
+                weights = np.zeros((3, 2 * amp.size))
+                weights[0, 1::2], weights[1, 0::2], weights[2, 1::2] = amp, aw, aw2
+                self._arrays[i] = (amp, w, phi, aw, aw2, weights)
         # (piece, tau, exp(j(w tau + phi)), calls since fresh)
         self._last: tuple[int, float, np.ndarray, int] | None = None
         self._rotations: dict[float, np.ndarray] = {}
@@ -425,8 +439,7 @@ class Road:
 
     def next_break(self, t: float) -> float:
         """The first breakpoint strictly after t (beyond SNAP), or NO_BREAK."""
-        i = self.piece_index(t)  # breaks[i] = starts[i + 1]: the end of t's piece
-        return self._breaks_list[i] if i < len(self._breaks_list) else NO_BREAK
+        return self._next_breaks[self.piece_index(t)]
 
     def at(self, t: float) -> tuple[float, float, float]:
         """(z_y [m], z_y' [m/s], z_y'' [m/s2]) at scalar time t [s]."""
@@ -435,9 +448,14 @@ class Road:
     def sample(self, t: float) -> tuple[float, float, float, float]:
         """(z_y, z_y', z_y'') and next_break at scalar time t [s], from one piece look-up
         (the road FMU's outputs)."""
-        i = self.piece_index(t)
+        i, ts = self._hint, t + SNAP
+        if not self._starts_list[i] <= ts < self._ends_list[i]:
+            i = self.piece_index(t)
+        flat = self._constants[i]
+        if flat is not None:
+            return flat
         z, v, a = self._at(i, t)
-        return z, v, a, self._breaks_list[i] if i < len(self._breaks_list) else NO_BREAK
+        return z, v, a, self._next_breaks[i]
 
     def _at(self, i: int, t: float) -> tuple[float, float, float]:
         """:meth:`at` in piece i (the one holding t)."""
@@ -464,12 +482,9 @@ class Road:
             return z + dz, v + dv, a + da
         arrays = self._arrays[i]
         if arrays is not None:
-            amp, w, phi, aw, aw2 = arrays
-            e = self._phasors(i, tau, w, phi)
-            z += float(amp @ e.imag)
-            v += float(aw @ e.real)
-            a -= float(aw2 @ e.imag)
-            return z, v, a
+            w, phi, weights = arrays[1], arrays[2], arrays[5]
+            dz, dv, da = weights.dot(self._phasors(i, tau, w, phi).view(np.float64)).tolist()
+            return z + dz, v + dv, a - da
         for amp_i, w_i, phi_i in p.sines:
             arg = w_i * tau + phi_i
             s, co = math.sin(arg), math.cos(arg)
@@ -501,7 +516,8 @@ class Road:
                 rot.real, rot.imag = np.cos(arg), np.sin(arg)
                 self._rotations[d] = rot
             if rot is not None:
-                e = last[2] * rot
+                e = last[2]
+                np.multiply(e, rot, out=e)  # in place: the last phasors are not kept
                 self._last = (i, tau, e, last[3] + 1)
                 return e
         arg = w * tau + phi
@@ -530,7 +546,7 @@ class Road:
                     a[m] += k * (k - 1) * ck * tau ** (k - 2)
             arrays = self._arrays[i]
             if arrays is not None:
-                amp, w, phi, aw, aw2 = arrays
+                amp, w, phi, aw, aw2, _ = arrays
                 where = np.nonzero(m)[0]
                 for j in range(0, where.size, 1024):  # bounded (1024 x waves) temporaries
                     sel = where[j : j + 1024]

@@ -72,7 +72,8 @@ _LOGGER = fmi2CallbackLoggerTYPE(_route_log)
 
 class FmuInstance:
     """One FMU2Slave with its model description, value references, a message log and
-    raw fast calls (``do_step``, ``get_real``, ``set_real`` on the component ``c``)."""
+    raw fast calls (``do_step``, ``get_real``, ``set_real`` on the component ``c``, a
+    c_void_p; ``get_real``/``set_real`` take ctypes arguments only, see below)."""
 
     def __init__(self, path: str | Path, name: str):
         self.path = path = existing_fmu(path)
@@ -109,14 +110,19 @@ class FmuInstance:
             raise FmuError(f"{name} ({self.path})", "fmi2Instantiate", 4, self.messages) from None
         lib = ctypes.PyDLL(self.slave.dll._name)  # dlopen: the same handle, the GIL kept
 
-        def fast(name: str):
-            fn, typed = getattr(lib, name), self.slave._functions[name]
-            fn.argtypes, fn.restype = typed.argtypes, typed.restype
+        def fast(name: str, typed: bool):
+            fn = getattr(lib, name)
+            fn.restype = ctypes.c_int  # fmi2Status
+            if typed:
+                fn.argtypes = self.slave._functions[name].argtypes
             return fn
 
-        self.do_step, self.get_real = fast("fmi2DoStep"), fast("fmi2GetReal")
-        self.set_real = fast("fmi2SetReal")
-        self.c = self.slave.component
+        # get_real, set_real: (c, fmi2ValueReference array, c_size_t, fmi2Real array), passed
+        # as they are: ctypes' check of each argument against argtypes would cost as much as
+        # pythonfmu's side of the call; do_step converts its two floats (argtypes)
+        self.do_step = fast("fmi2DoStep", True)
+        self.get_real, self.set_real = fast("fmi2GetReal", False), fast("fmi2SetReal", False)
+        self.c = ctypes.c_void_p(self.slave.component)
 
     def _make_callbacks(self):
         _LOG_ROUTES[self.slave.instanceName] = self.messages

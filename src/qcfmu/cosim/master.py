@@ -466,7 +466,7 @@ class _Loop:
                 getattr(i, fn),
                 i.c,
                 i.refs(names),
-                len(names),
+                ctypes.c_size_t(len(names)),  # the calls take ctypes arguments only
                 block.view(offset, len(names)),
                 i,
                 what,

@@ -28,8 +28,8 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from qcfmu_fmu.core.car import HUGE, MAX_RESIDUAL, OUTPUT_NAMES, CarModel
-from qcfmu_fmu.core.hardware import LINK_OUTPUTS, OUTPUTS, HardwareCar, LinearLinks
+from qcfmu_fmu.core.car import HUGE, MAP_NAMES, MAX_RESIDUAL, OUTPUT_NAMES, CarModel, state_norm
+from qcfmu_fmu.core.hardware import OUTPUTS, HardwareCar
 from qcfmu_fmu.core.links import LinkError
 from qcfmu_fmu.core.parameters import (
     CAR_SPECS,
@@ -60,14 +60,13 @@ _FEEDTHROUGH = tuple(
 )
 assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
 assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUTS
-_I_FORCE = OUTPUT_NAMES.index("tire_force")
-_R_FORCE = 8 + _I_FORCE  # tire_force in CarModel.advance's list
+_I_FORCE, _I_SEAT = OUTPUT_NAMES.index("tire_force"), MAP_NAMES.index("seat_force")
+_R_FORCE, _R_SEAT = 8 + _I_FORCE, 8 + _I_SEAT  # in CarModel.advance's list
 _OUT_END = _OUT0 + len(OUTPUT_NAMES)
 _VR_CONTACT, _VR_FORCE = _VR["contact"], _VR["tire_force"]
-_VR_LINKS = _VR[LINK_OUTPUTS[0]]
-_LINKS_END = _VR_LINKS + len(LINK_OUTPUTS)
+_VR_SEAT, _VR_SEATED = _VR["seat_force"], _VR["seat_in_contact"]
 _READY = State.STEP_COMPLETE
-_DIVERGED = 1.0e6  # |state| beyond this [m or m/s] is reported as divergence
+_DIVERGED = 1.0e6  # |state| (car.state_norm) beyond this [m, m/s] is divergence
 
 
 def _masses(p):
@@ -84,14 +83,14 @@ def _overflow_message(p):
 
 class _LinearCar(CarModel):
     """CarModel with what the FMU's step needs of the parameters made once per parameter
-    set: ``link_outputs(x)`` (LINK_OUTPUTS, a LinearLinks) and ``shifts``, per output with
-    direct feedthrough its value reference and d/dz_y, d/dF_act."""
+    set: ``shifts``, per output with direct feedthrough its value reference and d/dz_y,
+    d/dF_act; ``z_shifts``, those that move with z_y, with d/dz_y."""
 
     def set_parameters(self, params):
         super().set_parameters(params)
-        self.link_outputs = LinearLinks(self.params).outputs
         fz, fF = self.feedthrough_z, self.feedthrough_F
         self.shifts = [(_OUT0 + i, fz[i], fF[i]) for i in _FEEDTHROUGH]
+        self.z_shifts = [(vr, kz) for vr, kz, _ in self.shifts if kz]
 
 
 class QuarterCar(Slave):
@@ -126,8 +125,12 @@ class QuarterCar(Slave):
             if not abs(dz) + abs(dF) < HUGE:
                 self.dirty = True
             elif self.links is None:  # linear in z_y and F_act
-                for vr, kz, kF in self.car.shifts:
-                    vals[vr] += kz * dz + kF * dF
+                if dF:
+                    for vr, kz, kF in self.car.shifts:
+                        vals[vr] += kz * dz + kF * dF
+                else:  # F_act as before (no controller): the outputs that move with z_y
+                    for vr, kz in self.car.z_shifts:
+                        vals[vr] += kz * dz
                 vals[_VR_CONTACT] = 1.0 if vals[_VR_FORCE] >= 0 else 0.0
             else:  # affine too while no guard of the links' regimes fails
                 shifted = self.links.shift(dz, dF)
@@ -203,13 +206,13 @@ class QuarterCar(Slave):
             if self.links is not None:
                 return self.links.outputs(self.car.x, z, F)
             out = self.car.outputs(z, F)
-            links = self.car.link_outputs(self.car.x)
-        return [*out, 1.0 if out[_I_FORCE] >= 0 else 0.0, 0.0, *links]
+        seat = out[_I_SEAT]
+        contact = 1.0 if out[_I_FORCE] >= 0 else 0.0
+        return [*out[:_I_SEAT], contact, 0.0, seat, 1.0 if seat >= 0 else 0.0, 0.0]
 
     # -- doStep ------------------------------------------------------------------------------
     def advance(self, t, h):
-        u = self.u
-        z, v, a, F = u["z_y"], u["v_y"], u["a_y"], u["F_act"]
+        z, v, a, F = self.vals[_VR_Z_Y : _VR_Z_Y + 4]  # the inputs as set
         if not self.slope_connected:
             return self._estimated_step(t, h, z, F)
         return self._step(t, h, z, v, a, F)
@@ -227,23 +230,24 @@ class QuarterCar(Slave):
         car = self.car
         if self.links is not None:
             return self._link_step(t, h, z, v, a, F)
-        S = car.fast_map(h) if abs(z) + abs(v) + abs(a) + abs(F) < HUGE else None
-        if S is None:  # a new step size, or inputs huge or not finite
+        S = car.fast_maps.get(h)
+        if S is None:
+            S = car.fast_map(h)
+        # new state and outputs, held road; None (not committed) if |x(t+h)| > 1e6 or not
+        # finite: inputs huge or not finite, or a diverging car, told apart off this path
+        r = None if S is None else car.advance_by(S, z, v, a, F, _DIVERGED)
+        if r is None:  # a new step size, or the step refused
             return self._careful_step(t, h, z, v, a, F)
-        before = car.x
-        r = car.advance_by(S, z, v, a, F)  # new state and outputs, held road
-        # |state before| <= 1e6, |inputs| < 1e50, |transition| < 1e50: no overflow here
-        if not sum(map(abs, r[:8])) < _DIVERGED:  # also NaN
-            return self._diverged(t, h, before, car.x)
         self.zy_eff = z + (v + 0.5 * a * h) * h
         self.F_eff = F
         if self.p_stale:
             self.dirty = True
         else:
             vals = self.vals
-            vals[_OUT0:_OUT_END] = r[8:]
+            vals[_OUT0:_OUT_END] = r[8:_R_SEAT]
             vals[_VR_CONTACT] = 1.0 if r[_R_FORCE] >= 0 else 0.0
-            vals[_VR_LINKS:_LINKS_END] = car.link_outputs(r)
+            vals[_VR_SEAT] = seat = r[_R_SEAT]
+            vals[_VR_SEATED] = 1.0 if seat >= 0 else 0.0
             self.dirty = False
         return True
 
@@ -274,7 +278,7 @@ class QuarterCar(Slave):
                 links.regimes, links.touchdown_velocity = regimes, landing
                 self.fail(f"step from t = {t!r} s (h = {h!r} s): {err}")
                 return False
-        if not sum(map(abs, links.last[:8])) < _DIVERGED:  # also NaN
+        if not state_norm(links.last) <= _DIVERGED:  # also NaN
             links.regimes, links.touchdown_velocity = regimes, landing
             return self._diverged(t, h, before, after)
         car.x = after
@@ -309,8 +313,7 @@ class QuarterCar(Slave):
                 )
                 return False
             after = car.step(h, z, v, a, F)
-            peak = float(abs(after).max())
-        if not peak < _DIVERGED:
+        if not state_norm(after) <= _DIVERGED:
             return self._diverged(t, h, before, after)
         self.zy_eff = z + (v + 0.5 * a * h) * h
         self.F_eff = F
@@ -319,12 +322,12 @@ class QuarterCar(Slave):
 
     def _diverged(self, t, h, before, after):
         self.car.x = before
-        with np.errstate(all="ignore"):
-            peak = float(abs(after).max())
+        norm = state_norm(after)
         inputs = ", ".join(f"{n} = {self.u[n]!r}" for n in _INPUTS)
         self.fail(
             f"state diverged or became non-finite in the step from t = {t!r} s (h = "
-            f"{h!r} s): max |state| = {peak!r}, allowed <= {_DIVERGED:g} (m, m/s); "
+            f"{h!r} s): |state| = {norm!r} (the norm of the 8 states), allowed <= "
+            f"{_DIVERGED:g} (m, m/s); "
             f"inputs {inputs}; check parameters, inputs and the step size"
         )
         return False

@@ -90,7 +90,12 @@ class RoadProfile(Slave):
         return [0.0, 0.0, 0.0, NO_BREAK] if road is None else road.sample(self.time)
 
     def advance(self, t, h):
-        self.dirty = True
+        road = self.model
+        if road is None:  # built when the outputs are next needed
+            self.dirty = True
+        else:  # the outputs at the new time t + h now: a master reads them every step
+            self.vals[self.outputs] = road.sample(t + h)
+            self.dirty = False
         return True
 
     def restore(self, state):

@@ -134,7 +134,8 @@ class Slave(Fmi2Slave):
     :meth:`advance`; the other hooks have defaults.  Attributes a subclass
     uses: ``p`` (parameters by name, as set), ``u`` (inputs by name), ``time``
     [s], ``state``, ``fault`` (the first fault's message, or None), ``vals``
-    (the value table's values) and ``dirty`` (outputs must be recomputed).
+    (the value table's values), ``outputs`` (the slice of ``vals`` that holds the
+    outputs) and ``dirty`` (outputs must be recomputed).
     """
 
     info: FmuInfo  # set by each slave class (an instance may carry its own: a measured road)
@@ -155,6 +156,8 @@ class Slave(Fmi2Slave):
         self.time = 0.0
         self.dirty = True
         self.table = table = ValueTable(info.variables)
+        #: the last consecutive Real value references got (the next get of them is a slice)
+        self._real_run: list[int] | None = None
         self.vals = table.vals
         variables = info.variables
         self.p: dict[str, Any] = {v.name: v.start for v in variables if v.causality == "parameter"}
@@ -163,8 +166,8 @@ class Slave(Fmi2Slave):
             v.name for v in variables if v.causality == "parameter" and v.variability == "tunable"
         )
         outputs = [i for i, v in enumerate(variables) if v.causality == "output"]
-        self.out0, self.n_out = outputs[0], len(outputs)
-        assert outputs == list(range(self.out0, self.out0 + self.n_out)), "outputs contiguous"
+        assert outputs == list(range(outputs[0], outputs[-1] + 1)), "outputs contiguous"
+        self.outputs = slice(outputs[0], outputs[-1] + 1)  # the outputs in ``vals``
         for vr, var in enumerate(variables):
             setter: Callable[[Any], None] | None = None
             if var.causality == "parameter":
@@ -309,7 +312,7 @@ class Slave(Fmi2Slave):
 
     def refresh(self) -> None:
         """Recompute the outputs into the value table."""
-        self.vals[self.out0 : self.out0 + self.n_out] = self.compute_outputs()
+        self.vals[self.outputs] = self.compute_outputs()
         self.dirty = False
 
     def _set_parameter(self, name: str, value: Any) -> None:
@@ -346,9 +349,13 @@ class Slave(Fmi2Slave):
         try:
             if self.dirty:
                 self.refresh()
+            if vrs == self._real_run:  # a master's per-step get: one slice
+                return self.vals[vrs[0] : vrs[0] + len(vrs)]
             t = self.table
             vals = self.vals
             if t.real.issuperset(vrs):
+                if vrs and vrs == list(range(vrs[0], vrs[0] + len(vrs))):
+                    self._real_run = list(vrs)
                 return [vals[vr] for vr in vrs]
             self._bad_get("fmi2GetReal", "Real", vrs, math.nan)
             return [vals[vr] if vr in t.real else math.nan for vr in vrs]
@@ -451,7 +458,8 @@ class Slave(Fmi2Slave):
             if (
                 self.state is not _STEP_COMPLETE
                 or not 0.0 < step_size <= MAX_STEP
-                or not abs(current_time - t) <= TIME_TOLERANCE + 1e-12 * abs(t)
+                or current_time != t
+                and not abs(current_time - t) <= TIME_TOLERANCE + 1e-12 * abs(t)
             ):
                 return self._refuse_step(current_time, step_size)
             if self.advance(current_time, step_size):
