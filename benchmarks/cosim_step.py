@@ -10,7 +10,10 @@
     the same variables (benchmarks/fmi_floor.py): what no pythonfmu-based model can go below;
   - no-FMI loop: the same arithmetic (Road.at, Road.next_break, CarModel.advance) in Python;
   - load + instantiate time per FMU (fresh extraction each time).
-Wall times are the minimum over --repeat interleaved runs.  --instructions also counts the
+Wall times are the minimum over --repeat interleaved runs, with OpenBLAS on one thread in this
+process and the baseline's (as the studies run their cases: qcfmu.studies.executor's
+single_threaded_blas; OpenBLAS's idle threads otherwise spin beside the tiny products of the
+car's step and take the second core from every loop measured).  --instructions also counts the
 instructions per step of the master, of the baseline and of the floor (valgrind's callgrind,
 the main thread: the difference between two run lengths, the mean over two hash seeds), which
 the load of a shared machine does not change.
@@ -45,6 +48,7 @@ from qcfmu.cosim import master as cosim  # noqa: E402
 from qcfmu.cosim import scratch  # noqa: E402
 from qcfmu.cosim.instance import FmuInstance  # noqa: E402
 from qcfmu.cosim.system import CAR_FMU, QUARTER_CAR_ON_ROAD, ROAD_FMU  # noqa: E402
+from qcfmu.studies.executor import BLAS_ENV, single_threaded_blas  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ROAD = "RoadSpec.from_kmh(40.0, length=1.0)"
@@ -96,7 +100,7 @@ class Before:
     """The baseline's Session in a child process, run on request."""
 
     def __init__(self, src: Path):
-        env = dict(os.environ, PYTHONPATH=str(src))
+        env = dict(os.environ, PYTHONPATH=str(src), **dict.fromkeys(BLAS_ENV, "1"))
         self.proc = subprocess.Popen(
             [sys.executable, "-c", BEFORE, str(CAR_FMU), str(ROAD_FMU)],
             stdin=subprocess.PIPE,
@@ -212,7 +216,7 @@ def main():
     road = RoadSpec.from_kmh(40.0, length=1.0)
     src = baseline_src(args.baseline)
     before = Before(src)
-    with floor_fmus() as (floor_car, floor_road):
+    with floor_fmus() as (floor_car, floor_road), single_threaded_blas():
         floor = {"car": floor_car, "road": floor_road}
         cosim.master(QUARTER_CAR_ON_ROAD, floor)
         coupled(road, 1.0)  # warm-up: caches, first reset
@@ -226,7 +230,8 @@ def main():
         cosim.master(QUARTER_CAR_ON_ROAD, floor).close()
         counts = instruction_counts(src, (floor_car, floor_road)) if args.instructions else None
     before.close()
-    b = [no_fmi(road, args.seconds) for _ in range(args.repeat)]
+    with single_threaded_blas():
+        b = [no_fmi(road, args.seconds) for _ in range(args.repeat)]
     lc = [load_time(CAR_FMU, "car") for _ in range(args.repeat)]
     lr = [load_time(ROAD_FMU, "road") for _ in range(args.repeat)]
     cm, om, fm, bm = min(c), min(o), min(f), min(b)
