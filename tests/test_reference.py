@@ -575,7 +575,7 @@ def test_car_model_accelerations_and_tire_force():
     rng = np.random.default_rng(3)
     car.x = rng.normal(scale=0.01, size=8)
     z_y, F = 0.03, 120.0
-    out = dict(zip(qmodel.MAP_NAMES, car.outputs(z_y, F), strict=True))
+    out = dict(zip(qmodel.OUTPUT_NAMES, car.outputs(z_y, F)))
     want = spec_accelerations(p, car.x[:4], car.x[4:], z_y, F)
     np.testing.assert_allclose(
         [out[n] for n in ("a_h", "a_b", "a_s", "a_u")], want, rtol=1e-13, atol=1e-12
@@ -585,20 +585,17 @@ def test_car_model_accelerations_and_tire_force():
     assert out["tire_deflection"] == pytest.approx(z_y - car.x[3], rel=1e-14)
     assert out["suspension_travel"] == pytest.approx(car.x[2] - car.x[3], rel=1e-14)
     np.testing.assert_array_equal([out[n] for n in qmodel.STATE_NAMES], car.x)
-    x = car.x
-    seat = (p["M_h"] + p["M_b"]) * G + p["K_c"] * (x[2] - x[1]) + p["C_c"] * (x[6] - x[5])
-    assert out["seat_force"] == pytest.approx(seat, rel=1e-13)
 
 
 def test_a_step_is_committed_only_if_the_new_state_is_within_the_limit():
-    """CarModel.advance_by: [x(t+h), MAP_NAMES at t+h with the held road] in one product,
+    """CarModel.advance_by: [x(t+h), OUTPUT_NAMES at t+h with the held road] in one product,
     the state committed if its norm is at most the limit, else kept (and the refused state
     readable); a non-finite result is refused whatever the limit."""
     car = qmodel.CarModel(car_parameters())
     h = 1e-3
     S = car.fused(h)
     r = car.advance_by(S, 0.01, 0.2, -3.0, 50.0, 1e6)
-    assert r is not None and len(r) == 8 + len(qmodel.MAP_NAMES)
+    assert r is not None and len(r) == 8 + len(qmodel.OUTPUT_NAMES)
     np.testing.assert_array_equal(car.x, r[:8])
     held = 0.01 + (0.2 + 0.5 * -3.0 * h) * h
     np.testing.assert_allclose(r[8:], car.outputs(held, 50.0), rtol=1e-12, atol=1e-9)
@@ -607,7 +604,7 @@ def test_a_step_is_committed_only_if_the_new_state_is_within_the_limit():
     np.testing.assert_array_equal(car.x, before)
     assert qmodel.state_norm(car.proposed) > 1e6
     assert car.advance_by(S, 2e4, 0.0, 0.0, 0.0, 1e6) is not None  # |x| ~ 1e4 m: bounded
-    assert car.advance_by(S, math.nan, 0.0, 0.0, 0.0) is None  # limit inf
+    assert car.advance_by(S, math.nan, 0.0, 0.0, 0.0) is None  # default: any finite state
     assert math.isnan(qmodel.state_norm(car.proposed))
     assert car.advance_by(S, 0.0, math.inf, 0.0, 0.0) is None
 

@@ -159,6 +159,22 @@ def test_save_continue_restore_continue_is_bitwise_identical(car, road):
         s.freeFMUstate(st)
 
 
+def test_a_restored_car_recomputes_the_seat_force_its_step_gave_bit_for_bit(car, road):
+    """The linear car's doStep writes the seat force with LinearLinks' formula spelled out;
+    after fmi2SetFMUstate the outputs are recomputed through LinearLinks itself: the same bits
+    (and the same states)."""
+    p = fresh_pair(car, road)
+    p.run(400)  # on the bump: the seat force moves
+    names = ("seat_force", "seat_in_contact", "stop_force", "z_h", "z_b", "z_s", "v_h", "v_b")
+    refs = [car.vr[n] for n in names]
+    stepped = p.c.getReal(refs)
+    state = p.c.getFMUstate()
+    p.c.setFMUstate(state)
+    p.c.freeFMUstate(state)
+    assert p.c.getReal(refs) == stepped
+    assert stepped[0] != 0.0 and stepped[2] == 0.0
+
+
 def test_link_regimes_are_part_of_the_state(car, road):
     """With every link switching, a state taken while the wheel flies restores the regimes:
     the continuation over touchdown, seat release and re-contact is bitwise identical."""

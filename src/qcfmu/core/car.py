@@ -33,15 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from .parameters import static_seat_load, static_tire_deflection
+from .parameters import static_tire_deflection
 
 STATE_NAMES = ("z_h", "z_b", "z_s", "z_u", "v_h", "v_b", "v_s", "v_u")
 ACCEL_NAMES = ("a_h", "a_b", "a_s", "a_u")
 #: The car's outputs, in FMU order (see :meth:`CarModel.outputs`).
 OUTPUT_NAMES = (*STATE_NAMES, *ACCEL_NAMES, "tire_deflection", "tire_force", "suspension_travel")
-#: What the outputs' linear map gives: OUTPUT_NAMES, then the cushion's total push of the
-#: linear car (its link output seat_force).
-MAP_NAMES = (*OUTPUT_NAMES, "seat_force")
 N_STATE = 8
 _N_AUG = 12  # state + [z, v, a] road hold + F_act
 #: What every force and output is a linear function of: the state, the road height
@@ -101,15 +98,13 @@ def newton(p: Mapping[str, float], F: Mapping[str, np.ndarray]) -> dict[str, np.
 
 
 def output_equations(p: Mapping[str, float]) -> dict[str, np.ndarray]:
-    """Every output of MAP_NAMES as a linear form over SIGNALS.
+    """Every output of OUTPUT_NAMES as a linear form over SIGNALS.
 
     The states themselves; the accelerations; ``tire_deflection`` = z_y - z_u
     (positive = compressed beyond static); ``tire_force`` = K_t (delta_st + z_y
     - z_u), the road's push on the wheel with the static load included
     (negative = the wheel has left the road); ``suspension_travel`` = z_s - z_u
-    (positive = extended); ``seat_force`` = (M_h + M_b) g + K_c (z_s - z_b) + C_c (v_s -
-    v_b), the cushion's push on the lower body with the static load included (negative
-    = it pulls: outside a cushion's validity, see docs/hardware.md).
+    (positive = extended).
     """
     s = signals()
     delta_st = static_tire_deflection(p)
@@ -118,7 +113,6 @@ def output_equations(p: Mapping[str, float]) -> dict[str, np.ndarray]:
     out["tire_deflection"] = s["z_y"] - s["z_u"]
     out["tire_force"] = p["K_t"] * delta_st * s["one"] + link_forces(p)["tire"]
     out["suspension_travel"] = s["z_s"] - s["z_u"]
-    out["seat_force"] = static_seat_load(p) * s["one"] + link_forces(p)["seat_cushion"]
     return out
 
 
@@ -189,7 +183,7 @@ class CarModel:
         self._y13 = np.zeros(13)
         self._y13[12] = 1.0
         self._y_view: Any = self._y13.data
-        self._r = np.zeros(N_STATE + len(MAP_NAMES))  # the fused map's product
+        self._r = np.zeros(N_STATE + len(OUTPUT_NAMES))  # the fused map's product
         self._r_view: Any = self._r.data
         self.set_parameters(params)
 
@@ -220,7 +214,7 @@ class CarModel:
         self._last_T = np.zeros((N_STATE, _N_AUG))
         self._y = np.zeros(_N_AUG)
         # Outputs as one linear map of [x, z_y, F_act, 1] (the SIGNALS).
-        C = _matrix(output_equations(self.params), MAP_NAMES)
+        C = _matrix(output_equations(self.params), OUTPUT_NAMES)
         self._C = C
         self._w = np.zeros(len(SIGNALS))
         self._w[-1] = 1.0
@@ -315,7 +309,7 @@ class CarModel:
         return x
 
     def fused(self, h: float) -> np.ndarray:
-        """The 24x13 map [x; z; v; a; F; 1] -> [x(t+h); MAP_NAMES at t+h with the held road].
+        """The 23x13 map [x; z; v; a; F; 1] -> [x(t+h); outputs at t+h with the held road].
 
         The outputs use the road extrapolated by the hold, z + v h + a h^2/2, and F.
         """
@@ -357,7 +351,7 @@ class CarModel:
         return S
 
     def advance(self, h: float, z: float, v: float, a: float, F: float = 0.0) -> list[float] | None:
-        """step() and outputs() in one product: [x(t+h) (8), MAP_NAMES (16)], committed
+        """step() and outputs() in one product: [x(t+h) (8), OUTPUT_NAMES (15)], committed
         (``self.x``); None if x(t+h) is not finite (not committed).
 
         The outputs assume the held road z + v h + a h^2/2 at t+h.
@@ -377,7 +371,8 @@ class CarModel:
         y[11] = F
         S.dot(self._y13, self._r)  # the same BLAS product as S @ y, into the buffer
         r = self._r_view.tolist()
-        if math.hypot(*r[:8]) <= limit:  # state_norm; False if not finite
+        # state_norm(r), its arguments spelled out (a third cheaper than a slice and *)
+        if math.hypot(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]) <= limit:
             y[:8] = self._r_view[:8]
             return r
         return None
@@ -388,7 +383,7 @@ class CarModel:
         return self._r[:8].copy()
 
     def outputs(self, z_y: float, F: float = 0.0) -> list[float]:
-        """All MAP_NAMES for the current state, road height z_y [m] and F_act [N]."""
+        """All OUTPUT_NAMES for the current state, road height z_y [m] and F_act [N]."""
         w = self._w
         w[:8] = self._y13[:8]
         w[8] = z_y

@@ -316,3 +316,20 @@ class HardwareCar:
             1.0 if seated else 0.0,
             out[4 + STOPS],
         ]
+
+
+class LinearLinks:
+    """LINK_OUTPUTS of the paper's linear car, with what depends only on the parameters
+    looked up once: the cushion's total force (M_h+M_b) g + K_c (z_s - z_b) + C_c (v_s - v_b)
+    [N], 1 where it is >= 0, and no stop.  ``params``: the parameters it was made for."""
+
+    def __init__(self, p: Mapping[str, float]):
+        self.params = p
+        #: (M_h + M_b) g [N], K_c [N/m], C_c [N.s/m]: the seat force's constants
+        self.seat = (static_seat_load(p), p["K_c"], p["C_c"])
+
+    def outputs(self, x: Sequence[float]) -> list[float]:
+        """LINK_OUTPUTS at state x."""
+        static, K_c, C_c = self.seat
+        seat = static + K_c * (x[2] - x[1]) + C_c * (x[6] - x[5])
+        return [seat, 1.0 if seat >= 0 else 0.0, 0.0]

@@ -28,8 +28,8 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from qcfmu_fmu.core.car import HUGE, MAP_NAMES, MAX_RESIDUAL, OUTPUT_NAMES, CarModel, state_norm
-from qcfmu_fmu.core.hardware import OUTPUTS, HardwareCar
+from qcfmu_fmu.core.car import HUGE, MAX_RESIDUAL, OUTPUT_NAMES, CarModel, state_norm
+from qcfmu_fmu.core.hardware import LINK_OUTPUTS, OUTPUTS, HardwareCar, LinearLinks
 from qcfmu_fmu.core.links import LinkError
 from qcfmu_fmu.core.parameters import (
     CAR_SPECS,
@@ -60,11 +60,12 @@ _FEEDTHROUGH = tuple(
 )
 assert _INPUT_VRS == list(range(_VR_Z_Y, _VR_Z_Y + 4))
 assert tuple(v.name for v in _INFO.variables if v.causality == "output") == OUTPUTS
-_I_FORCE, _I_SEAT = OUTPUT_NAMES.index("tire_force"), MAP_NAMES.index("seat_force")
-_R_FORCE, _R_SEAT = 8 + _I_FORCE, 8 + _I_SEAT  # in CarModel.advance's list
+_I_FORCE = OUTPUT_NAMES.index("tire_force")
+_R_FORCE = 8 + _I_FORCE  # tire_force in CarModel.advance's list
 _OUT_END = _OUT0 + len(OUTPUT_NAMES)
 _VR_CONTACT, _VR_FORCE = _VR["contact"], _VR["tire_force"]
-_VR_SEAT, _VR_SEATED = _VR["seat_force"], _VR["seat_in_contact"]
+_VR_SEAT, _VR_SEATED = _VR["seat_force"], _VR["seat_in_contact"]  # stop_force stays 0
+assert LINK_OUTPUTS == ("seat_force", "seat_in_contact", "stop_force")
 _READY = State.STEP_COMPLETE
 _DIVERGED = 1.0e6  # |state| (car.state_norm) beyond this [m, m/s] is divergence
 
@@ -83,11 +84,14 @@ def _overflow_message(p):
 
 class _LinearCar(CarModel):
     """CarModel with what the FMU's step needs of the parameters made once per parameter
-    set: ``shifts``, per output with direct feedthrough its value reference and d/dz_y,
-    d/dF_act; ``z_shifts``, those that move with z_y, with d/dz_y."""
+    set: ``link_outputs(x)`` (LINK_OUTPUTS, a LinearLinks) and its ``seat`` constants,
+    ``shifts``, per output with direct feedthrough its value reference and d/dz_y,
+    d/dF_act, and ``z_shifts``, those that move with z_y, with d/dz_y."""
 
     def set_parameters(self, params):
         super().set_parameters(params)
+        links = LinearLinks(self.params)
+        self.link_outputs, self.seat = links.outputs, links.seat
         fz, fF = self.feedthrough_z, self.feedthrough_F
         self.shifts = [(_OUT0 + i, fz[i], fF[i]) for i in _FEEDTHROUGH]
         self.z_shifts = [(vr, kz) for vr, kz, _ in self.shifts if kz]
@@ -206,9 +210,8 @@ class QuarterCar(Slave):
             if self.links is not None:
                 return self.links.outputs(self.car.x, z, F)
             out = self.car.outputs(z, F)
-        seat = out[_I_SEAT]
-        contact = 1.0 if out[_I_FORCE] >= 0 else 0.0
-        return [*out[:_I_SEAT], contact, 0.0, seat, 1.0 if seat >= 0 else 0.0, 0.0]
+            links = self.car.link_outputs(self.car.x)
+        return [*out, 1.0 if out[_I_FORCE] >= 0 else 0.0, 0.0, *links]
 
     # -- doStep ------------------------------------------------------------------------------
     def advance(self, t, h):
@@ -244,9 +247,11 @@ class QuarterCar(Slave):
             self.dirty = True
         else:
             vals = self.vals
-            vals[_OUT0:_OUT_END] = r[8:_R_SEAT]
+            vals[_OUT0:_OUT_END] = r[8:]
             vals[_VR_CONTACT] = 1.0 if r[_R_FORCE] >= 0 else 0.0
-            vals[_VR_SEAT] = seat = r[_R_SEAT]
+            # car.link_outputs(r) written out (its call would cost a tenth of this step)
+            static, K_c, C_c = car.seat
+            vals[_VR_SEAT] = seat = static + K_c * (r[2] - r[1]) + C_c * (r[6] - r[5])
             vals[_VR_SEATED] = 1.0 if seat >= 0 else 0.0
             self.dirty = False
         return True
