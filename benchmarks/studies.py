@@ -173,12 +173,15 @@ def pool_overhead(workers: int = 2) -> tuple[float, float, float, float]:
     Task CPU time does not grow when other processes compete for the cores, so
     pool CPU / serial CPU shows what the pool itself costs per case.
     """
+    from qcfmu.cosim import scratch
     from qcfmu.studies import cases as studies
     from qcfmu.studies import executor as study_exec
     from qcfmu.studies import runner
 
     spec = studies.make_spec("speed", (2.0, 1.0), tuple(float(v) for v in range(10, 30)))
-    cases, init = spec.cases(), ({"car": spec.car_fmu, "road": spec.road_fmu},)
+    # the workers unpack the FMUs into this process's temporary folder, which it removes
+    fmus = {"car": spec.car_fmu, "road": spec.road_fmu}
+    cases, init = spec.cases(), (fmus, str(scratch.root()))
     out = []
     for w in (1, workers):
         t = time.perf_counter()

@@ -106,7 +106,7 @@ def work(task):
     return out
 
 
-def init_worker(fmus: Mapping[str, str], scratch_dir: str | None = None) -> None:
+def init_worker(fmus: Mapping[str, str], scratch_dir: str) -> None:
     """Load the FMUs once per worker process (later runs fmi2Reset them): road and car,
     and the controlled system when ``fmus`` names a controller.
 
