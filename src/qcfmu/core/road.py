@@ -427,11 +427,10 @@ class Road:
         The last piece found, or the one after it, is tried first (a master steps
         forward), so a measured profile of many samples costs no search per step.
         """
-        starts, i, ts = self._starts_list, self._hint, t + SNAP
-        n = len(starts)
-        if starts[i] <= ts and (i + 1 == n or ts < starts[i + 1]):
+        starts, ends, i, ts = self._starts_list, self._ends_list, self._hint, t + SNAP
+        if starts[i] <= ts < ends[i]:
             return i
-        if i + 1 < n and starts[i + 1] <= ts and (i + 2 == n or ts < starts[i + 2]):
+        if i + 1 < len(starts) and starts[i + 1] <= ts < ends[i + 1]:
             self._hint = i + 1
             return i + 1
         self._hint = bisect.bisect_right(starts, ts) - 1
