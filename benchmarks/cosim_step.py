@@ -200,8 +200,9 @@ def instruction_counts(src: Path, floor, seeds=(1, 2), seconds: float = 2.0):
         return tuple(statistics.mean(f.result() for f in futures) for futures in runs)
 
 
-def verdict(value: float, target: float) -> str:
-    return "met" if value <= target else "NOT MET"
+def verdict(ok: bool) -> str:
+    """A target's verdict, as every benchmark prints it."""
+    return "met" if ok else "NOT met"
 
 
 def main():
@@ -241,21 +242,21 @@ def main():
     print(f"same arithmetic, no FMI:        {bm * 1e6:8.2f} us")
     print(
         f"ratio coupled / before:         {cm / om:8.3f} x   target <= 1.03: "
-        f"{verdict(cm / om, 1.03)}"
+        f"{verdict(cm / om <= 1.03)}"
     )
     print(
-        f"ratio coupled / floor:          {cm / fm:8.2f} x   target <= 1.3: {verdict(cm / fm, 1.3)}"
+        f"ratio coupled / floor:          {cm / fm:8.2f} x   target <= 1.3: {verdict(cm / fm <= 1.3)}"
     )
     print(
-        f"ratio coupled / no-FMI:         {cm / bm:8.2f} x   target <= 2: {verdict(cm / bm, 2.0)}"
+        f"ratio coupled / no-FMI:         {cm / bm:8.2f} x   target <= 2: {verdict(cm / bm <= 2.0)}"
     )
     print(
         f"load + instantiate QuarterCar:  {min(lc) * 1e3:7.1f} ms  target <= 100: "
-        f"{verdict(min(lc), 0.1)}"
+        f"{verdict(min(lc) <= 0.1)}"
     )
     print(
         f"load + instantiate RoadProfile: {min(lr) * 1e3:7.1f} ms  target <= 100: "
-        f"{verdict(min(lr), 0.1)}"
+        f"{verdict(min(lr) <= 0.1)}"
     )
     if counts is not None:
         ni, oi, fi = counts
@@ -264,11 +265,11 @@ def main():
         print(f"instructions per step, floor:   {fi:10.0f}")
         print(
             f"ratio coupled / before (instr): {ni / oi:8.3f} x   target <= 1.0: "
-            f"{verdict(ni / oi, 1.0)}"
+            f"{verdict(ni / oi <= 1.0)}"
         )
         print(
             f"ratio coupled / floor (instr):  {ni / fi:8.3f} x   target <= 1.3: "
-            f"{verdict(ni / fi, 1.3)}"
+            f"{verdict(ni / fi <= 1.3)}"
         )
 
 

@@ -45,6 +45,9 @@ from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from cosim_step import verdict  # noqa: E402
 
 from qcfmu.core.road import Road, RoadSpec  # noqa: E402
 from qcfmu.cosim import system  # noqa: E402
@@ -158,10 +161,6 @@ def reload_cycles(path: Path, count: int, steps: int) -> dict:
 
 #: Target: memory slope after the warm-up [kB per cycle].
 SLOPE_TARGET_KB = 3.0
-
-
-def verdict(ok: bool) -> str:
-    return "met" if ok else "NOT met"
 
 
 def main(argv=None) -> int:

@@ -134,7 +134,7 @@ def main():
     print(f"ratio car arithmetic links / linear: {min(a_links) / min(a_lin):6.2f} x")
     ratio = min(c_links) / min(c_lin)
     print(
-        f"ratio car FMU step links / linear:   {ratio:6.2f} x   target <= 3: {verdict(ratio, 3.0)}"
+        f"ratio car FMU step links / linear:   {ratio:6.2f} x   target <= 3: {verdict(ratio <= 3.0)}"
     )
 
 

@@ -8,7 +8,9 @@ Measured in the same run:
     default budget, population 24 and 12 generations), each as a fresh
     ``python -m qcfmu optimize`` process into its own empty folder, with
     ``--workers 1`` and ``--workers 2``: wall time, designs per second and the
-    speed-up (target >= 1.6 x on an idle machine);
+    speed-up (target >= 1.6 x on an idle machine); ``--repeat N`` runs each N
+    times, interleaved 1, 2, 2, 1, ... (a machine that drifts slower or faster
+    weighs on both sides alike), and sums each side's runs;
   - in this process: one co-simulation of each load case (the baseline,
     ``qcfmu.studies.optimize.run_case``) and one full evaluation of a design
     (both cases, metrics, ISO 2631 comfort):
@@ -22,9 +24,10 @@ Measured in the same run:
     0.5 ms, metrics on the 1 ms grid) against the exact front of a 40 x 40
     grid evaluated by the reference (:func:`qcfmu.studies.optimize.grid_rows`):
     hypervolume within 1 %, engine gap <= 1e-6.
-Other processes on the machine distort every time here: the load average and
-the cores two busy processes get are printed before and after.
-Usage: python benchmarks/optimize.py [--full] [--default] [--verify]
+Other processes on the machine, and cores slower than at other times, distort every
+time here: the load average, the cores two busy processes get and one core's time for
+a fixed loop (``studies.machine``) are printed before and after.
+Usage: python benchmarks/optimize.py [--full] [--repeat N] [--default] [--verify]
 """
 
 from __future__ import annotations
@@ -40,15 +43,13 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from studies import free_cores  # noqa: E402  (the same measure as the studies benchmark)
+from cosim_step import verdict  # noqa: E402
+
+from studies import machine, machine_text  # noqa: E402  (the same measure as the studies benchmark)
 
 BUDGET = ["--pop", "12", "--generations", "4"]
 #: ``--full``: the command's own budget (``--pop`` and ``--generations`` left out).
 FULL_BUDGET: list[str] = []
-
-
-def verdict(ok: bool) -> str:
-    return "met" if ok else "NOT met"
 
 
 def children_cpu() -> float:
@@ -166,14 +167,23 @@ def main():
     ap.add_argument("--full", action="store_true", help="the default budget on 1 and 2 workers")
     ap.add_argument("--default", action="store_true", help="also the default run with Ctrl-C")
     ap.add_argument("--verify", action="store_true", help="also the 40 x 40 grid verification")
-    args = ap.parse_args()
-    cores = free_cores()
-    print(
-        f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); free cores "
-        f"for 2 busy processes: {cores:.2f} (2.00 = an idle machine)"
+    ap.add_argument(
+        "--repeat", type=int, default=1, help="runs on each side, interleaved (default 1)"
     )
+    args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {args.repeat}")
+    before = machine_text(*machine())
+    print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); {before}")
     size = FULL_BUDGET if args.full else BUDGET
-    runs = {w: budget(w, size) for w in (1, 2)}
+    # ABBA order (1, 2, 2, 1, ...): a machine that drifts slower or faster in the meantime
+    # weighs on both sides alike; each side's figures are sums over its runs
+    order = [w for k in range(args.repeat) for w in ((1, 2) if k % 2 == 0 else (2, 1))]
+    sums = {1: [0.0, 0, 0.0], 2: [0.0, 0, 0.0]}
+    for w in order:
+        for i, x in enumerate(budget(w, size)):
+            sums[w][i] += x
+    runs = {w: tuple(v) for w, v in sums.items()}
     for w, (wall, n, cpu) in runs.items():
         # A pool's forkserver workers are not this process's children: CPU only in-process.
         extra = (
@@ -182,14 +192,15 @@ def main():
             if w == 1
             else ""
         )
+        runs_text = f" ({args.repeat} runs)" if args.repeat > 1 else ""
         print(
-            f"{' '.join(size) or 'the default budget'}, {w} worker(s): {wall:6.1f} s wall, {n} "
-            f"designs, {n / wall:5.2f} designs/s{extra}"
+            f"{' '.join(size) or 'the default budget'}, {w} worker(s){runs_text}: {wall:6.1f} s "
+            f"wall, {n} designs, {n / wall:5.2f} designs/s{extra}"
         )
     sp = runs[1][0] / runs[2][0]
     print(
         f"speed-up 1 -> 2 workers: {sp:.2f} x (target >= 1.6 on an idle machine: "
-        f"{verdict(sp >= 1.6)}; two busy processes got {cores:.2f} cores here)"
+        f"{verdict(sp >= 1.6)}; before the runs: {before})"
     )
     cos, ev = evaluation_cost()
     print(
@@ -207,7 +218,7 @@ def main():
     if args.verify:
         with tempfile.TemporaryDirectory(prefix="qcfmu-bench-") as tmp:
             print(verify(tmp))
-    print(f"load average after: {os.getloadavg()[0]:.2f}; free cores: {free_cores():.2f}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}; {machine_text(*machine())}")
 
 
 if __name__ == "__main__":

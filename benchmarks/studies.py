@@ -2,7 +2,9 @@
 """Wall time of ``qcfmu paper`` (all sections, and its paper part), speed-up, cost per case.
 
 Measured in the same run, each as a fresh ``python -m qcfmu`` process into
-its own empty folder (start-up, imports, figures and report included):
+its own empty folder (start-up, imports, figures and report included), each
+``qcfmu paper`` ``--repeat`` times in rotation, its fastest run kept (the
+targets are for idle cores, and other work on the machine only adds time):
   - ``qcfmu paper`` as the README's main job runs it (every section: the bump
     studies, the validation, the roughness, control and optimisation sections)
     on 2 workers: target <= TARGET_ALL s;
@@ -19,13 +21,18 @@ its own empty folder (start-up, imports, figures and report included):
     and comfort, in this process, on a sample of cases.
 Prints the wall and CPU times, the time of each section as ``qcfmu paper``
 prints it (its ``time:`` lines), cases per second, the speed-up 1 -> 2
-workers, and, before and after, the load average and the cores two busy
-processes actually get: the targets are for 2 idle cores, and other processes
-on the machine distort every number here (a verdict on a busy machine says
-little; the CPU times say what 2 idle cores would need at least).
+workers, and, before and after, the load average, the cores two busy
+processes actually get and the time one core takes for a fixed loop
+(:func:`machine`): the targets are for 2 idle cores, other processes on the
+machine distort every number here (a verdict on a busy machine says little;
+the CPU times say what 2 idle cores would need at least), and so do cores
+that run slower than at other times (a shared machine's do: the same run's
+CPU time then grows; the fixed loop, pure Python in the cache, shows it
+only in part).
 ``--record`` writes the measured figures to :data:`RECORD` (JSON), the file the
 README's quoted durations are checked against (tests/test_readme.py).
-Usage: python benchmarks/studies.py [--quick] [--validation full|quick|none] [--record]
+Usage: python benchmarks/studies.py [--quick] [--validation full|quick|none] [--repeat N]
+                                   [--record]
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ import argparse
 import datetime
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -147,16 +155,32 @@ def _burn(n: int = 10_000_000) -> float:
     return time.perf_counter() - t
 
 
-def free_cores(workers: int = 2) -> float:
-    """How many cores ``workers`` busy processes get now: workers * t_alone / t_together."""
+def machine(workers: int = 2) -> tuple[float, float]:
+    """(cores ``workers`` busy processes get now, seconds one process takes for a fixed loop).
+
+    The first says whether other work takes the cores: workers * t_alone / t_together,
+    t_together the mean time of the same loop in each of ``workers`` processes at once,
+    timed inside each, after every worker has started (a spawned worker's start-up, a few
+    tenths of a second, would otherwise count as lost cores).  The second, t_alone, says
+    how fast a core runs pure Python now; a shared machine's cores are not always as
+    fast, though a workload that needs memory and caches can slow down more than this
+    loop shows.
+    """
     import multiprocessing as mp
 
     alone = _burn()
     with mp.get_context("spawn").Pool(workers) as pool:
-        t = time.perf_counter()
-        pool.map(_burn, [10_000_000] * workers)
-        together = time.perf_counter() - t
-    return workers * alone / together
+        pool.map(time.sleep, [0.3] * workers, chunksize=1)  # every worker up
+        together = statistics.fmean(pool.map(_burn, [10_000_000] * workers, chunksize=1))
+    return workers * alone / together, alone
+
+
+def machine_text(free: float, loop: float) -> str:
+    """:func:`machine`'s figures as the benchmarks print them."""
+    return (
+        f"free cores for 2 busy processes: {free:.2f} (2.00 = an idle machine); "
+        f"one core's fixed loop: {loop:.2f} s"
+    )
 
 
 def _timed(task):
@@ -230,47 +254,70 @@ def main():
     ap.add_argument("--quick", action="store_true", help="coarser grids (5 km/h, 250 N.s/m)")
     ap.add_argument("--validation", choices=("full", "quick", "none"), default="full")
     ap.add_argument("--record", action="store_true", help=f"write the figures to {RECORD.name}")
+    ap.add_argument(
+        "--repeat", type=int, default=1, help="runs of each `qcfmu paper`, the fastest kept"
+    )
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {args.repeat}")
     grids = (QUICK if args.quick else []) + ["--validation", args.validation]
     full = not args.quick and args.validation == "full"  # the targets' workload
     cores = os.cpu_count() or 1
-    load, free = os.getloadavg()[0], free_cores()
+    load, (free, loop) = os.getloadavg()[0], machine()
+    print(f"load average before: {load:.2f} ({cores} cores); {machine_text(free, loop)}")
+    # Each `qcfmu paper` measured --repeat times, in rotation; each figure is its fastest
+    # run's (the targets are for idle cores: other work on the machine only adds time).
+    # key: "all" (every section, 2 workers) or the paper part's number of workers
+    plan = [("all", 2, grids)] + [(w, w, grids + PAPER_PART) for w in sorted({1, 2, cores})]
+    best: dict[object, tuple] = {}
+    walls: dict[object, list[float]] = {}
+    for _ in range(args.repeat):
+        for key, w, opts in plan:
+            wall, n, last = paper(w, opts)
+            walls.setdefault(key, []).append(wall)
+            if key not in best or wall < best[key][0]:
+                best[key] = (wall, LAST_CPU[0], n, last, list(LAST_SECTIONS))
+
+    def of_runs(key) -> str:
+        if args.repeat == 1:
+            return ""
+        return f" (fastest of {args.repeat}: " + ", ".join(f"{x:.2f}" for x in walls[key]) + " s)"
+
+    every, every_cpu, _, _, sections = best["all"]
     print(
-        f"load average before: {load:.2f} ({cores} cores); free cores for 2 "
-        f"busy processes: {free:.2f} (2.00 = an idle machine)"
+        f"qcfmu paper (all sections), 2 workers: {every:7.2f} s wall, {every_cpu:7.2f} s CPU"
+        + of_runs("all")
     )
-    every, _, last = paper(2, grids)
-    every_cpu = LAST_CPU[0]
-    print(f"qcfmu paper (all sections), 2 workers: {every:7.2f} s wall, {LAST_CPU[0]:7.2f} s CPU")
-    print("\n".join(f"  {ln}" for ln in LAST_SECTIONS))
+    print("\n".join(f"  {ln}" for ln in sections))
     if full:
         print(
             f"qcfmu paper, all sections: {every:7.2f} s, target <= {TARGET_ALL:g} s: "
-            f"{verdict(every, TARGET_ALL)}"
+            f"{verdict(every <= TARGET_ALL)}"
         )
     extra = grids + PAPER_PART
-    runs, cpu = {}, {}
-    for w in sorted({1, 2, cores}):
-        wall, n, last = paper(w, extra)
-        runs[w] = wall
-        cpu[w] = LAST_CPU[0]
+    runs = {w: best[w][0] for _, w, _ in plan[1:]}
+    cpu = {w: best[w][1] for _, w, _ in plan[1:]}
+    for w in runs:
+        n, last, sections = best[w][2:]
         print(
-            f"paper part, {w} worker(s): {wall:7.2f} s wall, {cpu[w]:7.2f} s CPU, {n} cases, "
-            f"{n / wall:6.2f} cases/s   [{last}]"
+            f"paper part, {w} worker(s): {runs[w]:7.2f} s wall, {cpu[w]:7.2f} s CPU, {n} cases, "
+            f"{n / runs[w]:6.2f} cases/s   [{last}]" + of_runs(w)
         )
         if w == 2:
-            print("\n".join(f"  {ln}" for ln in LAST_SECTIONS))
+            print("\n".join(f"  {ln}" for ln in sections))
     if 2 in runs:
         if full:
             print(
                 f"paper part, 2 workers: {runs[2]:7.2f} s, target <= {TARGET_PAPER:g} s: "
-                f"{verdict(runs[2], TARGET_PAPER)}"
+                f"{verdict(runs[2] <= TARGET_PAPER)}"
             )
         speedup = runs[1] / runs[2]
-        print(f"speed-up 1 -> 2 workers: {speedup:6.2f} x, target >= 1.7: {verdict(1.7, speedup)}")
+        print(
+            f"speed-up 1 -> 2 workers: {speedup:6.2f} x, target >= 1.7: {verdict(speedup >= 1.7)}"
+        )
         print(
             f"CPU time, 2 workers: {cpu[2]:.2f} s: on 2 idle cores at least "
-            f"{cpu[2] / 2:.2f} s wall (the CPU time does not grow much with the load)"
+            f"{cpu[2] / 2:.2f} s wall (the CPU time grows when the cores run slower)"
         )
         base, nb, _ = paper(2, extra + ["--roughness", "none"])
         base_cpu = LAST_CPU[0]
@@ -299,17 +346,19 @@ def main():
         + ", ".join(f"{k} {v * 1e3:.0f} ms ({v / total:.0%})" for k, v in cost.items())
         + f"; total {total * 1e3:.0f} ms"
     )
-    print(f"load average after: {os.getloadavg()[0]:.2f}; free cores: {free_cores():.2f}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}; {machine_text(*machine())}")
     if args.record and full and 2 in runs:
         figures = {
             "date": datetime.date.today().isoformat(),
             "cores": cores,
             "free_cores_before": round(free, 2),
+            "core_loop_s": round(loop, 2),
             "paper_s": round(every, 1),
             "paper_cpu_s": round(every_cpu, 1),
             "paper_part_s": round(runs[2], 1),
             "paper_part_cpu_s": round(cpu[2], 1),
             "paper_part_1_worker_s": round(runs[1], 1),
+            "runs": args.repeat,
         }
         RECORD.parent.mkdir(exist_ok=True)
         RECORD.write_text(json.dumps(figures, indent=1) + "\n")
