@@ -59,10 +59,14 @@ def test_quoted_cosimulation_gaps_are_those_of_the_worst_case():
         assert gap(m) <= 1e-4, (m, gap(m))  # "up to 1e-4"
 
 
+#: benchmarks/studies.py's targets for `qcfmu paper` with every section, and for its paper part.
+TARGETS = ("TARGET_ALL", "TARGET_PAPER")
+
+
 def test_quoted_paper_duration_is_the_benchmarks_target():
     text = " ".join(README.read_text().split())
     bench = (README.parent / "benchmarks" / "studies.py").read_text()
-    for name in ("TARGET_ALL", "TARGET_PAPER"):
+    for name in TARGETS:
         target = re.search(rf"^{name} = ([0-9.]+)$", bench, re.M).group(1)
         assert f"target of at most {float(target):g} s" in text, name
     assert "about a minute" not in text
@@ -78,8 +82,23 @@ def test_quoted_paper_durations_are_the_last_measurement():
         f"`qcfmu paper` {record['paper_s']:g} s with every section ({record['paper_cpu_s']:g} s",
         f"{record['paper_part_s']:g} s on 2 workers ({record['paper_part_1_worker_s']:g} s on 1)",
         f"busy processes {record['free_cores_before']:g} cores",
+        f"one core ran the benchmark's fixed loop in {record['core_loop_s']:g} s",
+        f"fastest of `--repeat` (this one: {record['runs']})",
     ):
         assert quoted in text, quoted
+    bench = (README.parent / "benchmarks" / "studies.py").read_text()
+    target = {n: float(re.search(rf"^{n} = ([0-9.]+)$", bench, re.M).group(1)) for n in TARGETS}
+    met = (
+        record["paper_s"] <= target["TARGET_ALL"],
+        record["paper_part_s"] <= target["TARGET_PAPER"],
+    )
+    verdict = {
+        (True, True): "both were met in that run",
+        (True, False): "the first was met in that run, the second was not",
+        (False, True): "the second was met in that run, the first was not",
+        (False, False): "neither was met in that run",
+    }[met]
+    assert f"met / not met verdict: {verdict}." in text, verdict
 
 
 def test_no_references_to_documents_a_user_does_not_have():
