@@ -59,16 +59,20 @@ def test_quoted_cosimulation_gaps_are_those_of_the_worst_case():
         assert gap(m) <= 1e-4, (m, gap(m))  # "up to 1e-4"
 
 
-#: benchmarks/studies.py's targets for `qcfmu paper` with every section, and for its paper part.
-TARGETS = ("TARGET_ALL", "TARGET_PAPER")
+def studies_targets() -> dict[str, float]:
+    """benchmarks/studies.py's targets [s]: TARGET_ALL (`qcfmu paper` with every section) and
+    TARGET_PAPER (its paper part)."""
+    bench = (README.parent / "benchmarks" / "studies.py").read_text()
+    return {
+        n: float(re.search(rf"^{n} = ([0-9.]+)$", bench, re.M).group(1))
+        for n in ("TARGET_ALL", "TARGET_PAPER")
+    }
 
 
 def test_quoted_paper_duration_is_the_benchmarks_target():
     text = " ".join(README.read_text().split())
-    bench = (README.parent / "benchmarks" / "studies.py").read_text()
-    for name in TARGETS:
-        target = re.search(rf"^{name} = ([0-9.]+)$", bench, re.M).group(1)
-        assert f"target of at most {float(target):g} s" in text, name
+    for name, target in studies_targets().items():
+        assert f"target of at most {target:g} s" in text, name
     assert "about a minute" not in text
 
 
@@ -86,8 +90,7 @@ def test_quoted_paper_durations_are_the_last_measurement():
         f"fastest of `--repeat` (this one: {record['runs']})",
     ):
         assert quoted in text, quoted
-    bench = (README.parent / "benchmarks" / "studies.py").read_text()
-    target = {n: float(re.search(rf"^{n} = ([0-9.]+)$", bench, re.M).group(1)) for n in TARGETS}
+    target = studies_targets()
     met = (
         record["paper_s"] <= target["TARGET_ALL"],
         record["paper_part_s"] <= target["TARGET_PAPER"],
