@@ -131,12 +131,15 @@ def _advance(Aaug, y0, taus, tick=None) -> np.ndarray:
     every 4096 samples."""
     Y = np.empty((len(taus), y0.size))
     y, tau_now, phi = y0, 0.0, propagator(Aaug, 13)
+    gap, step = math.nan, None  # the last gap and its exponential (a grid repeats its gap)
     for j, tau in enumerate(np.asarray(taus, dtype=float).tolist()):
         if tick is not None and not (j + 1) & 4095:
             tick(4096)
         dt = tau - tau_now
         if dt != 0.0:
-            y = phi(dt) @ y
+            if dt != gap:
+                gap, step = dt, phi(dt)
+            y = step.dot(y)  # y(tau) = expm(Aaug dt) y(tau - dt)
             tau_now = tau
         Y[j] = y
     return Y
