@@ -268,7 +268,8 @@ def main():
     # Each `qcfmu paper` measured --repeat times, in rotation; each figure is its fastest
     # run's (the targets are for idle cores: other work on the machine only adds time).
     # key: "all" (every section, 2 workers) or the paper part's number of workers
-    plan = [("all", 2, grids)] + [(w, w, grids + PAPER_PART) for w in sorted({1, 2, cores})]
+    extra = grids + PAPER_PART
+    plan = [("all", 2, grids)] + [(w, w, extra) for w in sorted({1, 2, cores})]
     best: dict[object, tuple] = {}
     walls: dict[object, list[float]] = {}
     for _ in range(args.repeat):
@@ -294,7 +295,6 @@ def main():
             f"qcfmu paper, all sections: {every:7.2f} s, target <= {TARGET_ALL:g} s: "
             f"{verdict(every <= TARGET_ALL)}"
         )
-    extra = grids + PAPER_PART
     runs = {w: best[w][0] for _, w, _ in plan[1:]}
     cpu = {w: best[w][1] for _, w, _ in plan[1:]}
     for w in runs:
